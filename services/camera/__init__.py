@@ -1,0 +1,1 @@
+"""Camera sources publishing ``cams/<cam>/rgbd``: a synthetic test pattern (no hardware)."""

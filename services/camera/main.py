@@ -1,0 +1,45 @@
+"""``vinenav camera --source testpattern [--cams front,back,left,right] [--rate 15]``
+
+Output: ``cams/<cam>/rgbd`` for each camera, at ``rate`` Hz on the injected clock. A camera
+nobody subscribes to is not rendered (publisher matching status), as the simulator does.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from ...runtime import Bus, run_service
+from ...schemas import CAMERAS, RGBD_TOPIC
+from .testpattern import TestPattern
+
+log = logging.getLogger("vinenav.camera")
+
+
+async def publish_testpattern(bus: Bus, cams: list[str], rate_hz: float, width: int = 640, height: int = 480,
+                              frames: int | None = None, always: bool = False) -> int:
+    for c in cams:
+        if c not in CAMERAS:
+            raise ValueError(f"unknown camera {c!r}; cameras are {', '.join(CAMERAS)}")
+    if rate_hz <= 0:
+        raise ValueError("--rate must be > 0")
+    sources = [(TestPattern(c, width, height, seed=i), bus.publisher(RGBD_TOPIC, cam=c)) for i, c in enumerate(cams)]
+    period_ns = int(1e9 / rate_hz)
+    next_ns = bus.clock.now_ns()
+    sent = i = 0
+    log.info("test pattern on %s at %.1f Hz, %dx%d", ", ".join(cams), rate_hz, width, height)
+    while frames is None or i < frames:
+        for src, pub in sources:
+            if always or pub.matching:
+                pub.publish(src.frame(i, next_ns))
+                sent += 1
+        i += 1
+        next_ns += period_ns
+        await bus.clock.sleep((next_ns - bus.clock.now_ns()) / 1e9)
+    return sent
+
+
+def main(cams: list[str], rate_hz: float, width: int, height: int) -> int:
+    async def run(bus: Bus) -> None:
+        await publish_testpattern(bus, cams, rate_hz, width, height)
+
+    return run_service("camera", run)

@@ -1,0 +1,1 @@
+"""Recorder: every recorded topic of a session into one MCAP file."""

@@ -1,0 +1,1 @@
+"""Replay: publish a recording back onto the bus with its original timing."""

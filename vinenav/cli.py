@@ -1,0 +1,149 @@
+"""The ``vinenav`` command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from . import __version__
+
+
+def _cams(text: str) -> list[str]:
+    from .schemas import CAMERAS
+
+    cams = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in cams if c not in CAMERAS]
+    if bad or not cams:
+        raise argparse.ArgumentTypeError(f"unknown camera {', '.join(bad) or text!r}; cameras are {', '.join(CAMERAS)}")
+    return cams
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError("width and height must be > 0")
+    return w, h
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="vinenav", description="Camera-only vineyard navigation over Zenoh.")
+    p.add_argument("--version", action="version", version=f"vinenav {__version__}")
+    z = p.add_argument_group("zenoh (default: peer on loopback, multicast scouting off)")
+    z.add_argument("--connect", metavar="ENDPOINTS", help="comma-separated endpoints to connect to, e.g. tcp/10.0.0.2:7447")
+    z.add_argument("--listen", metavar="ENDPOINTS", help="comma-separated endpoints to listen on")
+    z.add_argument("--zenoh-config", metavar="FILE", help="a full Zenoh JSON5 config file")
+    sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
+
+    s = sub.add_parser("up", help="launch the services of a compose file as local processes")
+    s.add_argument("compose", help="compose/FILE.yaml")
+    s.add_argument("--abort-on-exit", action="store_true", help="stop everything when one service exits for good")
+
+    s = sub.add_parser("status", help="list the live services (liveliness tokens health/<service>)")
+    s.add_argument("--timeout", type=float, default=1.0, help="seconds to wait for answers")
+    s.add_argument("--json", action="store_true")
+
+    s = sub.add_parser("record", help="record topics to an MCAP file")
+    s.add_argument("-o", "--output", required=True, help="FILE.mcap")
+    s.add_argument("keyexprs", nargs="*", help="key expressions (default: every recorded topic)")
+    s.add_argument("--compression", choices=["lz4", "zstd", "none"], default="lz4")
+    s.add_argument("--duration", type=float, help="stop after this many seconds")
+
+    s = sub.add_parser("replay", help="publish a recording back with its original timing")
+    s.add_argument("file", help="FILE.mcap")
+    s.add_argument("--speed", type=float, default=1.0, help="time scale; 0 = as fast as the transport allows")
+    s.add_argument("--loop", action="store_true")
+    s.add_argument("--only", action="append", default=[], metavar="KEYEXPR")
+    s.add_argument("--skip", action="append", default=[], metavar="KEYEXPR")
+
+    s = sub.add_parser("info", help="topics, counts, rates and duration of a recording")
+    s.add_argument("file", help="FILE.mcap")
+    s.add_argument("--json", action="store_true")
+
+    s = sub.add_parser("listen", help="print the rate (and with --echo, the content) of live topics")
+    s.add_argument("keyexpr", help="a registry key or key expression, e.g. cams/*/rgbd")
+    s.add_argument("--echo", action="store_true", help="print each message (images summarized)")
+    s.add_argument("--count", type=int, help="exit after this many messages")
+    s.add_argument("--duration", type=float, help="exit after this many seconds")
+
+    s = sub.add_parser("camera", help="camera source service (synthetic test pattern)")
+    s.add_argument("--source", choices=["testpattern"], default="testpattern")
+    s.add_argument("--cams", type=_cams, default=["front", "back", "left", "right"])
+    s.add_argument("--rate", type=float, default=15.0, help="Hz")
+    s.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
+
+    s = sub.add_parser("bench", help="benchmarks; each prints one JSON line last")
+    s.add_argument("name", choices=["bus"])
+    s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase")
+    s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
+    s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
+
+    s = sub.add_parser("topics", help="the topic registry")
+    s.add_argument("--json", action="store_true")
+    return p
+
+
+def _apply_zenoh_args(args: argparse.Namespace) -> None:
+    if args.connect:
+        os.environ["VINENAV_ZENOH_CONNECT"] = args.connect
+    if args.listen:
+        os.environ["VINENAV_ZENOH_LISTEN"] = args.listen
+    if args.zenoh_config:
+        os.environ["VINENAV_ZENOH_CONFIG"] = args.zenoh_config
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.cmd is None:
+        parser.print_help()
+        return 0
+    _apply_zenoh_args(args)
+
+    if args.cmd == "up":
+        from .launcher.up import up
+
+        return up(args.compose, args.abort_on_exit)
+    if args.cmd == "status":
+        from .tools import status
+
+        return status(args.timeout, args.json)
+    if args.cmd == "record":
+        from .services.recorder.main import main as record
+
+        return record(args.output, args.keyexprs, args.compression, args.duration)
+    if args.cmd == "replay":
+        from .services.replay.main import main as replay
+
+        return replay(args.file, args.speed, args.loop, args.only, args.skip)
+    if args.cmd == "info":
+        from .services.recorder.mcapio import recording_info
+
+        if not os.path.isfile(args.file):
+            print(f"vinenav info: no such file: {args.file}", file=sys.stderr)
+            return 2
+        info = recording_info(args.file)
+        print(json.dumps(info.to_json()) if args.json else info.render())
+        return 0
+    if args.cmd == "listen":
+        from .tools import listen
+
+        return listen(args.keyexpr, args.echo, args.count, args.duration)
+    if args.cmd == "camera":
+        from .services.camera.main import main as camera
+
+        return camera(args.cams, args.rate, *args.size)
+    if args.cmd == "bench":
+        from .bench.bus import main as bench_bus
+
+        return bench_bus(args.frames, args.rate, args.seconds)
+    if args.cmd == "topics":
+        from .tools import topics
+
+        return topics(args.json)
+    parser.error(f"unknown command {args.cmd}")
+    return 2

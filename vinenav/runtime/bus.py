@@ -1,0 +1,424 @@
+"""Typed publish/subscribe that services see, over Zenoh or in memory.
+
+A service only ever does::
+
+    pub = bus.publisher(CMD_VEL)
+    sub = bus.subscribe(RGBD_TOPIC, cam="front")
+    frame = await sub.recv()          # newest frame, decoded; malformed payloads are logged and dropped
+    pub.publish(CmdVel(linear_mps=0.5))
+
+``ZenohBus`` carries this over a Zenoh session; ``MemoryBus`` carries it inside one process with
+the same encoding, queueing and drop rules, so a service is unit-tested by feeding it messages
+and asserting on what it published.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import logging
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+import zenoh
+
+from ..schemas import (
+    HEALTH_KEYEXPR,
+    WIRE_ENCODING,
+    Congestion,
+    DecodeError,
+    Message,
+    Priority,
+    Reliability,
+    Topic,
+    decode_as,
+    encode,
+    health_key,
+    lookup,
+)
+from .clock import Clock, MonotonicClock
+from .inbox import Inbox
+
+log = logging.getLogger("vinenav.bus")
+
+M = TypeVar("M", bound=Message)
+
+#: (key, payload, received_ns) as it travels through an inbox
+RawItem = tuple[str, bytes, int]
+
+
+@dataclass(frozen=True)
+class Sample(Generic[M]):
+    key: str
+    msg: M
+    received_ns: int
+
+
+class _RateLimitedLog:
+    """At most one line per key every ``period_s`` seconds, with the count of the rest."""
+
+    def __init__(self, period_s: float = 5.0):
+        self.period_s = period_s
+        self._last: dict[str, tuple[float, int]] = {}
+
+    def warning(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        last, suppressed = self._last.get(key, (-1e9, 0))
+        if now - last >= self.period_s:
+            more = f" ({suppressed} more since last report)" if suppressed else ""
+            log.warning("%s%s", text, more)
+            self._last[key] = (now, 0)
+        else:
+            self._last[key] = (last, suppressed + 1)
+
+
+_bad_input = _RateLimitedLog()
+
+
+class Subscription(Generic[M]):
+    """Decoded samples of one topic (one key, or every key of a parametrized topic)."""
+
+    def __init__(self, topic: Topic, keyexpr: str, inbox: Inbox[RawItem], clock: Clock, undeclare: Callable[[], None]):
+        self.topic = topic
+        self.keyexpr = keyexpr
+        self._inbox = inbox
+        self._clock = clock
+        self._undeclare = undeclare
+        self.latest: M | None = None
+        self.latest_received_ns: int | None = None
+        self.errors = 0
+
+    def _decode(self, item: RawItem) -> Sample[M] | None:
+        key, payload, received_ns = item
+        try:
+            msg = decode_as(self.topic.model, payload, key)
+        except DecodeError as e:
+            self.errors += 1
+            _bad_input.warning(key, f"dropped malformed message on {e}")
+            return None
+        self.latest, self.latest_received_ns = msg, received_ns  # type: ignore[assignment]
+        return Sample(key, msg, received_ns)  # type: ignore[arg-type]
+
+    async def recv_sample(self) -> Sample[M]:
+        while True:
+            s = self._decode(await self._inbox.get())
+            if s is not None:
+                return s
+
+    async def recv(self) -> M:
+        return (await self.recv_sample()).msg
+
+    def poll(self) -> M | None:
+        """Every pending sample decoded in order (non-blocking); returns the newest, or None."""
+        newest = None
+        while (item := self._inbox.get_nowait()) is not None:
+            s = self._decode(item)
+            if s is not None:
+                newest = s.msg
+        return newest
+
+    def age_s(self) -> float:
+        if self.latest_received_ns is None:
+            return float("inf")
+        return (self._clock.now_ns() - self.latest_received_ns) / 1e9
+
+    def fresh(self, max_age_s: float | None = None) -> bool:
+        """A sample arrived within ``max_age_s`` (default: three nominal periods of the topic)."""
+        return self.age_s() <= (self.topic.max_age_s if max_age_s is None else max_age_s)
+
+    @property
+    def dropped(self) -> int:
+        return self._inbox.dropped
+
+    @property
+    def received(self) -> int:
+        return self._inbox.received
+
+    def close(self) -> None:
+        self._undeclare()
+
+
+class RawSubscription:
+    """Undecoded payloads of any key expression (recorder, bridges)."""
+
+    def __init__(self, keyexpr: str, inbox: Inbox[RawItem], undeclare: Callable[[], None]):
+        self.keyexpr = keyexpr
+        self._inbox = inbox
+        self._undeclare = undeclare
+
+    async def recv(self) -> RawItem:
+        return await self._inbox.get()
+
+    def poll(self) -> RawItem | None:
+        return self._inbox.get_nowait()
+
+    @property
+    def dropped(self) -> int:
+        return self._inbox.dropped
+
+    def close(self) -> None:
+        self._undeclare()
+
+
+class Publisher(Generic[M]):
+    """Publishes one concrete key. Fills ``seq``, and ``stamp_ns`` from the clock when it is 0."""
+
+    def __init__(self, topic: Topic, key: str, put: Callable[[bytes], None], matching: Callable[[], bool],
+                 clock: Clock, undeclare: Callable[[], None]):
+        self.topic = topic
+        self.key = key
+        self._put = put
+        self._matching = matching
+        self._clock = clock
+        self._undeclare = undeclare
+        self._seq = 0
+
+    def publish(self, msg: M) -> M:
+        if not isinstance(msg, self.topic.model):
+            raise TypeError(f"{self.key} carries {self.topic.model.__name__}, not {type(msg).__name__}")
+        self._seq += 1
+        msg.seq = self._seq
+        if msg.stamp_ns == 0:
+            msg.stamp_ns = self._clock.now_ns()
+        self._put(encode(msg))
+        return msg
+
+    @property
+    def matching(self) -> bool:
+        """Whether anyone subscribes to this key right now."""
+        return self._matching()
+
+    def close(self) -> None:
+        self._undeclare()
+
+
+def _key_for(topic: Topic, params: dict[str, str]) -> str:
+    if set(params) == set(topic.params):
+        return topic.key(**params)
+    if params:  # bind some parameters, leave the rest as wildcards
+        pattern = topic.pattern
+        for k in topic.params:
+            pattern = pattern.replace("{" + k + "}", params.get(k, "*"))
+        return pattern
+    return topic.keyexpr
+
+
+class Bus(ABC):
+    """Typed pub/sub plus liveliness; subclasses provide the transport."""
+
+    def __init__(self, clock: Clock | None = None):
+        self.clock: Clock = clock or MonotonicClock()
+        self._closers: list[Callable[[], None]] = []
+        self._closed = False
+
+    # ------------------------------------------------------------ transport hooks
+    @abstractmethod
+    def _declare_publisher(self, key: str, topic: Topic | None) -> tuple[Callable[[bytes], None], Callable[[], bool], Callable[[], None]]:
+        """-> (put(payload), matching(), undeclare())"""
+
+    @abstractmethod
+    def _declare_subscriber(self, keyexpr: str, push: Callable[[RawItem], None]) -> Callable[[], None]:
+        """Deliver every sample on ``keyexpr`` to ``push`` (from any thread); -> undeclare()"""
+
+    @abstractmethod
+    def declare_token(self, service: str) -> None:
+        """Liveliness token ``health/<service>``, alive as long as this bus is open."""
+
+    @abstractmethod
+    async def live_services(self, timeout_s: float = 1.0) -> list[str]:
+        """Names of the services whose liveliness token is alive."""
+
+    @abstractmethod
+    def _close_transport(self) -> None: ...
+
+    # ------------------------------------------------------------ typed API
+    def publisher(self, topic: Topic, **params: str) -> Publisher:
+        key = topic.key(**params)
+        put, matching, undeclare = self._declare_publisher(key, topic)
+        self._closers.append(undeclare)
+        return Publisher(topic, key, put, matching, self.clock, undeclare)
+
+    def subscribe(self, topic: Topic, depth: int | None = None, **params: str) -> Subscription:
+        keyexpr = _key_for(topic, params)
+        if depth is None:
+            # keep-newest means one slot per key: a wildcard over N cameras keeps N
+            depth = topic.depth * (1 if "*" not in keyexpr else len(topic.keys()))
+        inbox: Inbox[RawItem] = Inbox(asyncio.get_running_loop(), depth)
+        undeclare = self._declare_subscriber(keyexpr, inbox.push)
+        self._closers.append(undeclare)
+        return Subscription(topic, keyexpr, inbox, self.clock, undeclare)
+
+    def subscribe_raw(self, keyexprs: list[str], depth: int = 64) -> RawSubscription:
+        """One inbox fed by every key expression in ``keyexprs`` (FIFO, drop-oldest)."""
+        inbox: Inbox[RawItem] = Inbox(asyncio.get_running_loop(), depth)
+        undeclares = [self._declare_subscriber(k, inbox.push) for k in keyexprs]
+
+        def undeclare() -> None:
+            for u in undeclares:
+                u()
+
+        self._closers.append(undeclare)
+        return RawSubscription(",".join(keyexprs), inbox, undeclare)
+
+    def raw_publisher(self, key: str, block: bool = False) -> tuple[Callable[[bytes], None], Callable[[], bool]]:
+        """(put(payload), matching()) for already encoded messages (replay). QoS comes from the
+        registry when the key is known; ``block`` makes a full transmit queue wait instead of drop."""
+        try:
+            topic = lookup(key)
+        except KeyError:
+            topic = None
+        if block and topic is not None:
+            topic = dataclasses.replace(topic, congestion=Congestion.BLOCK)
+        put, matching, undeclare = self._declare_publisher(key, topic)
+        self._closers.append(undeclare)
+        return put, matching
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for undeclare in reversed(self._closers):
+            try:
+                undeclare()
+            except Exception as e:  # already gone; closing must finish
+                log.debug("undeclare failed: %s", e)
+        self._closers.clear()
+        self._close_transport()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ---------------------------------------------------------------- Zenoh
+
+_CONGESTION = {Congestion.DROP: zenoh.CongestionControl.DROP, Congestion.BLOCK: zenoh.CongestionControl.BLOCK}
+_PRIORITY = {p: getattr(zenoh.Priority, p.name) for p in Priority}
+_RELIABILITY = {Reliability.RELIABLE: zenoh.Reliability.RELIABLE, Reliability.BEST_EFFORT: zenoh.Reliability.BEST_EFFORT}
+_ENCODING = zenoh.Encoding("application/" + WIRE_ENCODING)
+
+
+def _once(fn: Callable[[], None]) -> Callable[[], None]:
+    done = False
+
+    def run() -> None:
+        nonlocal done
+        if not done:
+            done = True
+            fn()
+
+    return run
+
+
+class ZenohBus(Bus):
+    def __init__(self, session: zenoh.Session, clock: Clock | None = None):
+        super().__init__(clock)
+        self.session = session
+        self._tokens: list[zenoh.LivelinessToken] = []
+
+    def _declare_publisher(self, key, topic):
+        kw = {}
+        if topic is not None:
+            kw = dict(
+                congestion_control=_CONGESTION[topic.congestion],
+                priority=_PRIORITY[topic.priority],
+                express=topic.express,
+                reliability=_RELIABILITY[topic.reliability],
+            )
+        pub = self.session.declare_publisher(key, encoding=_ENCODING, **kw)
+        return pub.put, lambda: pub.matching_status, _once(pub.undeclare)
+
+    def _declare_subscriber(self, keyexpr, push):
+        now = self.clock.now_ns
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                push((str(sample.key_expr), sample.payload.to_bytes(), now()))
+            except Exception as e:  # never let an exception reach Zenoh's thread
+                log.error("subscriber callback for %s failed: %s", keyexpr, e)
+
+        sub = self.session.declare_subscriber(keyexpr, on_sample)
+        return _once(sub.undeclare)
+
+    def declare_token(self, service: str) -> None:
+        self._tokens.append(self.session.liveliness().declare_token(health_key(service)))
+
+    async def live_services(self, timeout_s: float = 1.0) -> list[str]:
+        def query() -> list[str]:
+            names = []
+            for reply in self.session.liveliness().get(HEALTH_KEYEXPR, timeout=timeout_s):
+                if reply.ok is not None:
+                    names.append(str(reply.ok.key_expr).split("/", 1)[1])
+            return sorted(set(names))
+
+        return await asyncio.to_thread(query)
+
+    def _close_transport(self) -> None:
+        for t in self._tokens:
+            try:
+                t.undeclare()
+            except Exception:
+                pass
+        self._tokens.clear()
+        self.session.close()
+
+
+# ---------------------------------------------------------------- in memory
+
+
+class MemoryBus(Bus):
+    """One process, no network: same codec, QoS-free delivery, same inboxes and drop rules.
+
+    ``sent`` keeps every message published through it (decoded), for assertions in tests.
+    """
+
+    def __init__(self, clock: Clock | None = None):
+        super().__init__(clock)
+        self._subs: dict[int, tuple[zenoh.KeyExpr, Callable[[RawItem], None]]] = {}
+        self._next = 0
+        self._tokens: set[str] = set()
+        self.sent: list[tuple[str, bytes]] = []
+
+    def _deliver(self, key: str, payload: bytes) -> None:
+        self.sent.append((key, payload))
+        ke = zenoh.KeyExpr(key)
+        now = self.clock.now_ns()
+        for expr, push in list(self._subs.values()):
+            if expr.intersects(ke):
+                push((key, payload, now))
+
+    def _declare_publisher(self, key, topic):
+        ke = zenoh.KeyExpr(key)
+        return (lambda payload: self._deliver(key, payload),
+                lambda: any(e.intersects(ke) for e, _ in self._subs.values()),
+                lambda: None)
+
+    def _declare_subscriber(self, keyexpr, push):
+        sid = self._next
+        self._next += 1
+        self._subs[sid] = (zenoh.KeyExpr(keyexpr), push)
+        return lambda: self._subs.pop(sid, None) and None
+
+    def inject(self, key: str, payload: bytes) -> None:
+        """Deliver raw bytes as if a remote peer had published them (malformed-input tests)."""
+        self._deliver(key, payload)
+
+    def messages(self, topic: Topic, **params: str) -> list[Message]:
+        """Every message published on ``topic`` (matching ``params``), decoded, in order."""
+        expr = zenoh.KeyExpr(_key_for(topic, params))
+        return [decode_as(topic.model, p, k) for k, p in self.sent if expr.intersects(zenoh.KeyExpr(k))]
+
+    def declare_token(self, service: str) -> None:
+        self._tokens.add(health_key(service).split("/", 1)[1])
+
+    async def live_services(self, timeout_s: float = 1.0) -> list[str]:
+        return sorted(self._tokens)
+
+    def _close_transport(self) -> None:
+        self._subs.clear()
+        self._tokens.clear()

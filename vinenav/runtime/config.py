@@ -1,0 +1,129 @@
+"""The one place a Zenoh configuration is built.
+
+Default (one machine, nothing to configure): every session is a *peer* on loopback with
+multicast scouting off. The first vinenav process to start listens on the well-known local
+endpoint (``tcp/127.0.0.1:7447``); every later one listens on an ephemeral loopback port and
+connects to it. Gossip then meshes the peers directly, so the first process may exit and the
+others keep talking; whoever starts next takes the free well-known port over and the others
+reconnect to it.
+
+Multi-machine use names endpoints explicitly (``--connect``/``--listen`` or the
+``VINENAV_ZENOH_CONNECT``/``VINENAV_ZENOH_LISTEN`` variables, comma separated) or a full Zenoh
+config file (``--zenoh-config``/``VINENAV_ZENOH_CONFIG``); with explicit endpoints nothing is
+guessed.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
+
+log = logging.getLogger("vinenav.zenoh")
+
+DEFAULT_HUB = "tcp/127.0.0.1:7447"
+EPHEMERAL = "tcp/127.0.0.1:0"
+
+
+class ZenohConfigError(ValueError):
+    pass
+
+
+@dataclass
+class ZenohOptions:
+    mode: str = "peer"
+    listen: list[str] = field(default_factory=list)
+    connect: list[str] = field(default_factory=list)
+    config_file: str | None = None
+    hub: str = DEFAULT_HUB
+
+    @property
+    def explicit(self) -> bool:
+        return bool(self.listen or self.connect or self.config_file)
+
+    @classmethod
+    def from_env(cls, env: dict[str, str] | None = None) -> ZenohOptions:
+        env = os.environ if env is None else env
+
+        def split(name: str) -> list[str]:
+            return [e.strip() for e in env.get(name, "").split(",") if e.strip()]
+
+        return cls(
+            mode=env.get("VINENAV_ZENOH_MODE", "peer"),
+            listen=split("VINENAV_ZENOH_LISTEN"),
+            connect=split("VINENAV_ZENOH_CONNECT"),
+            config_file=env.get("VINENAV_ZENOH_CONFIG") or None,
+            hub=env.get("VINENAV_ZENOH_HUB", DEFAULT_HUB),
+        )
+
+    def to_env(self) -> dict[str, str]:
+        """Environment that gives a child process the same options."""
+        out = {"VINENAV_ZENOH_MODE": self.mode, "VINENAV_ZENOH_HUB": self.hub}
+        if self.listen:
+            out["VINENAV_ZENOH_LISTEN"] = ",".join(self.listen)
+        if self.connect:
+            out["VINENAV_ZENOH_CONNECT"] = ",".join(self.connect)
+        if self.config_file:
+            out["VINENAV_ZENOH_CONFIG"] = self.config_file
+        return out
+
+
+def _check_endpoint(ep: str, what: str) -> None:
+    proto, sep, addr = ep.partition("/")
+    if not sep or not proto or not addr:
+        raise ZenohConfigError(f"{what}: {ep!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
+
+
+def build_config(opts: ZenohOptions, listen: list[str], connect: list[str]) -> zenoh.Config:
+    if opts.mode not in ("peer", "client", "router"):
+        raise ZenohConfigError(f"VINENAV_ZENOH_MODE: {opts.mode!r} is not peer, client or router")
+    for ep in listen:
+        _check_endpoint(ep, "listen")
+    for ep in connect:
+        _check_endpoint(ep, "connect")
+    if opts.config_file:
+        path = Path(opts.config_file)
+        if not path.is_file():
+            raise ZenohConfigError(f"zenoh config file {path} does not exist")
+        try:
+            conf = zenoh.Config.from_file(str(path))
+        except zenoh.ZError as e:
+            raise ZenohConfigError(f"zenoh config file {path}: {e}") from None
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(opts.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+        # keep retrying in the background: services may start in any order
+        conf.insert_json5("connect/timeout_ms", "0")
+        conf.insert_json5("connect/exit_on_failure", "false")
+        conf.insert_json5(
+            "connect/retry",
+            json.dumps({"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 2}),
+        )
+    return conf
+
+
+def open_session(opts: ZenohOptions | None = None) -> zenoh.Session:
+    """Open a session with ``opts`` (default: from the environment)."""
+    opts = ZenohOptions.from_env() if opts is None else opts
+    if opts.explicit:
+        conf = build_config(opts, opts.listen, opts.connect)
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError as e:
+            raise ZenohConfigError(f"cannot open zenoh session: {e}") from None
+    try:
+        session = zenoh.open(build_config(opts, [opts.hub], []))
+        log.debug("listening on the hub endpoint %s", opts.hub)
+        return session
+    except zenoh.ZError:
+        pass  # someone already holds the hub port: join it
+    return zenoh.open(build_config(opts, [EPHEMERAL], [opts.hub]))

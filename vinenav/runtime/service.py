@@ -1,0 +1,98 @@
+"""Running one service as an OS process.
+
+``run_service("recorder", main)`` opens the Zenoh session, picks the clock, declares the
+liveliness token ``health/<name>``, runs ``await main(bus)`` and, on SIGINT/SIGTERM, cancels it
+and closes everything (subscribers, publishers, token, session) so that the process exits
+promptly instead of hanging on a Zenoh callback thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import signal
+import sys
+from collections.abc import Awaitable, Callable
+
+from ..schemas import CLOCK
+from .bus import Bus, ZenohBus
+from .clock import Clock, MonotonicClock, SteppedClock
+from .config import ZenohConfigError, ZenohOptions, open_session
+
+log = logging.getLogger("vinenav")
+
+CLOCKS = ("monotonic", "sim")
+
+
+def setup_logging(level: str | None = None) -> None:
+    level = (level or os.environ.get("VINENAV_LOG", "INFO")).upper()
+    logging.basicConfig(
+        level=getattr(logging, level, logging.INFO),
+        format="%(asctime)s.%(msecs)03d %(levelname).1s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+        stream=sys.stderr,
+    )
+
+
+def make_clock(kind: str) -> Clock:
+    if kind == "monotonic":
+        return MonotonicClock()
+    if kind == "sim":
+        return SteppedClock()
+    raise ValueError(f"clock must be one of {CLOCKS}, got {kind!r}")
+
+
+async def _follow_sim_clock(bus: Bus, clock: SteppedClock) -> None:
+    sub = bus.subscribe(CLOCK, depth=64)
+    while True:
+        clock.set_ns((await sub.recv()).stamp_ns)
+
+
+async def serve(name: str, main: Callable[[Bus], Awaitable[None]], bus: Bus) -> None:
+    """Run ``main(bus)`` as service ``name`` until it returns or the process is signalled."""
+    loop = asyncio.get_running_loop()
+    task = asyncio.current_task()
+    assert task is not None
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, task.cancel)
+    follower = None
+    if isinstance(bus.clock, SteppedClock):
+        follower = asyncio.create_task(_follow_sim_clock(bus, bus.clock))
+    bus.declare_token(name)
+    try:
+        await main(bus)
+    finally:
+        if follower is not None:
+            follower.cancel()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+
+
+def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | None = None,
+                zenoh: ZenohOptions | None = None) -> int:
+    """Process entry point. Returns the exit code: 0 when stopped by a signal or done, 1 on error."""
+    setup_logging()
+    name = os.environ.get("VINENAV_SERVICE_NAME", name)
+    try:
+        clk = make_clock(clock or os.environ.get("VINENAV_CLOCK", "monotonic"))
+        session = open_session(zenoh)
+    except (ValueError, ZenohConfigError) as e:
+        log.error("%s: %s", name, e)
+        return 2
+    bus = ZenohBus(session, clk)
+    code = 0
+
+    async def amain() -> None:
+        await serve(name, main, bus)
+
+    try:
+        asyncio.run(amain())
+    except (asyncio.CancelledError, KeyboardInterrupt):
+        log.info("%s: stopping", name)
+    except Exception:
+        log.exception("%s failed", name)
+        code = 1
+    finally:
+        bus.close()
+    return code
