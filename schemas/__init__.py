@@ -1,6 +1,6 @@
 """Typed messages, the topic registry and the wire codec of vinenav."""
 
-from .codec import DecodeError, decode, decode_as, encode, peek_header
+from .codec import DecodeError, FrameEncoder, decode, decode_as, encode, peek_header
 from .messages import (
     CAMERAS,
     RGBD,

@@ -1,18 +1,24 @@
 """The one wire codec: pydantic model <-> msgpack map.
 
-Large byte fields (images) are packed as msgpack ``bin`` and come back as ``bytes`` that
-``Image.array()`` views without copying. Every failure to decode raises ``DecodeError``
-naming the topic and what is wrong with the payload.
+Encoding is plain msgpack of ``model_dump()`` (any msgpack reader decodes it); large byte
+fields are joined into the payload instead of being copied through msgpack's growing buffer.
+
+Decoding is zero-copy for byte fields: msgspec parses the payload against a skeleton of the
+model in which every ``Buffer`` field is a ``memoryview`` into the payload, then pydantic
+validates. So ``Image.array()`` on a received frame is a numpy view of the received bytes.
+Every failure raises ``DecodeError`` naming the topic and what is wrong.
 """
 
 from __future__ import annotations
 
-from typing import TypeVar
+import functools
+from typing import Any, TypeVar
 
 import msgpack
-from pydantic import ValidationError
+import msgspec
+from pydantic import BaseModel, ValidationError
 
-from .messages import Message
+from .messages import Message, _as_buffer
 from .registry import Topic, UnknownTopic, lookup
 
 M = TypeVar("M", bound=Message)
@@ -46,8 +52,8 @@ def _pack_into(obj: dict, parts: list, packer: msgpack.Packer) -> None:
         parts.append(packer.pack(k))
         if isinstance(v, dict):
             _pack_into(v, parts, packer)
-        elif isinstance(v, (bytes, bytearray)) and len(v) >= _BIG:
-            parts.append(_bin_header(len(v)))
+        elif isinstance(v, (bytes, bytearray, memoryview)) and memoryview(v).nbytes >= _BIG:
+            parts.append(_bin_header(memoryview(v).nbytes))
             parts.append(v)
         else:
             parts.append(packer.pack(v))
@@ -60,6 +66,32 @@ def encode(msg: Message) -> bytes:
     return b"".join(parts)
 
 
+class FrameEncoder:
+    """``encode`` into one reused buffer: a publisher of same-sized frames writes each frame
+    into warm memory instead of allocating 1.5 MB per frame. The returned buffer is valid until
+    the next call (Zenoh copies it synchronously on put)."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._packer = msgpack.Packer(use_bin_type=True)
+
+    def encode(self, msg: Message) -> bytes | bytearray:
+        parts: list = []
+        _pack_into(msg.model_dump(mode="python"), parts, self._packer)
+        total = sum(memoryview(p).nbytes for p in parts)
+        if total < _BIG:
+            return b"".join(parts)
+        if len(self._buf) != total:
+            self._buf = bytearray(total)
+        view = memoryview(self._buf)
+        pos = 0
+        for p in parts:
+            n = memoryview(p).nbytes
+            view[pos:pos + n] = p
+            pos += n
+        return self._buf
+
+
 def _describe(err: ValidationError) -> str:
     parts = []
     for e in err.errors()[:5]:
@@ -69,16 +101,41 @@ def _describe(err: ValidationError) -> str:
     return "; ".join(parts) + (f" (+{more} more)" if more > 0 else "")
 
 
+@functools.cache
+def _skeleton(model: type[BaseModel]) -> type[msgspec.Struct]:
+    """msgspec struct mirroring ``model``'s field names: Buffer fields as memoryview, nested
+    models as nested skeletons, everything else ``Any`` (pydantic validates it afterwards)."""
+    fields = []
+    for name, info in model.model_fields.items():
+        ann: Any = Any
+        if any(getattr(m, "func", None) is _as_buffer for m in info.metadata):
+            ann = memoryview
+        elif isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel):
+            ann = _skeleton(info.annotation)
+        fields.append((name, ann, msgspec.UNSET))
+    return msgspec.defstruct(f"_{model.__name__}Wire", fields, forbid_unknown_fields=True)
+
+
+def _to_dict(s: msgspec.Struct) -> dict:
+    out = {}
+    for f in s.__struct_fields__:
+        v = getattr(s, f)
+        if v is msgspec.UNSET:
+            continue
+        out[f] = _to_dict(v) if isinstance(v, msgspec.Struct) else v
+    return out
+
+
 def decode_as(model: type[M], payload: bytes | bytearray | memoryview, topic: str = "") -> M:
     name = topic or model.__name__
     try:
-        obj = msgpack.unpackb(payload, raw=False, use_list=True, strict_map_key=True)
-    except Exception as e:  # msgpack raises several unrelated types for bad bytes
-        raise DecodeError(name, f"not a msgpack payload ({type(e).__name__}: {e})") from None
-    if not isinstance(obj, dict):
-        raise DecodeError(name, f"expected a msgpack map, got {type(obj).__name__}")
+        wire = msgspec.msgpack.decode(payload, type=_skeleton(model))
+    except msgspec.ValidationError as e:
+        raise DecodeError(name, f"payload does not fit {model.__name__}: {e}") from None
+    except msgspec.DecodeError as e:
+        raise DecodeError(name, f"not a msgpack payload ({e})") from None
     try:
-        return model.model_validate(obj)
+        return model.model_validate(_to_dict(wire))
     except ValidationError as e:
         raise DecodeError(name, _describe(e)) from None
 

@@ -10,10 +10,10 @@ Rules (see docs/messages.md):
 from __future__ import annotations
 
 from enum import IntEnum
-from typing import Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PlainSerializer, PlainValidator, WithJsonSchema, model_validator
 
 CAMERAS: tuple[str, ...] = ("front", "back", "left", "right")
 Camera = Literal["front", "back", "left", "right"]
@@ -31,6 +31,26 @@ class Message(BaseModel):
 
 
 # ---------------------------------------------------------------- images
+
+
+def _as_buffer(v: Any) -> bytes | memoryview:
+    if isinstance(v, bytes):
+        return v
+    if isinstance(v, (bytearray, memoryview)):
+        mv = memoryview(v)
+        if not mv.c_contiguous:
+            raise ValueError("buffer must be contiguous")
+        return mv.cast("B") if mv.format != "B" or mv.ndim != 1 else mv
+    raise ValueError(f"expected bytes, got {type(v).__name__}")
+
+
+#: Raw bytes that may be a zero-copy view into a received payload (see codec.decode).
+Buffer = Annotated[
+    Any,
+    PlainValidator(_as_buffer),
+    PlainSerializer(lambda v: v, return_type=Any),
+    WithJsonSchema({"type": "string", "format": "binary", "contentEncoding": "msgpack-bin"}),
+]
 
 #: encoding -> (numpy dtype, channels)
 ENCODINGS: dict[str, tuple[str, int]] = {
@@ -50,7 +70,7 @@ class Image(BaseModel):
     width: int = Field(..., gt=0, le=16384)
     height: int = Field(..., gt=0, le=16384)
     encoding: str
-    data: bytes
+    data: Buffer
 
     @model_validator(mode="after")
     def _check_size(self) -> Image:
@@ -58,9 +78,9 @@ class Image(BaseModel):
             raise ValueError(f"unknown image encoding {self.encoding!r}; expected one of {sorted(ENCODINGS)}")
         dtype, ch = ENCODINGS[self.encoding]
         expected = self.width * self.height * ch * np.dtype(dtype).itemsize
-        if len(self.data) != expected:
+        if memoryview(self.data).nbytes != expected:
             raise ValueError(
-                f"image data is {len(self.data)} bytes but {self.width}x{self.height} {self.encoding} needs {expected}"
+                f"image data is {memoryview(self.data).nbytes} bytes but {self.width}x{self.height} {self.encoding} needs {expected}"
             )
         return self
 

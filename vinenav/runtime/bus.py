@@ -34,11 +34,12 @@ from ..schemas import (
     Priority,
     Reliability,
     Topic,
+    FrameEncoder,
     decode_as,
-    encode,
     health_key,
     lookup,
 )
+from .alloc import tune_allocator
 from .clock import Clock, MonotonicClock
 from .inbox import Inbox
 
@@ -175,6 +176,7 @@ class Publisher(Generic[M]):
         self._clock = clock
         self._undeclare = undeclare
         self._seq = 0
+        self._encoder = FrameEncoder()
 
     def publish(self, msg: M) -> M:
         if not isinstance(msg, self.topic.model):
@@ -183,7 +185,7 @@ class Publisher(Generic[M]):
         msg.seq = self._seq
         if msg.stamp_ns == 0:
             msg.stamp_ns = self._clock.now_ns()
-        self._put(encode(msg))
+        self._put(self._encoder.encode(msg))
         return msg
 
     @property
@@ -318,6 +320,7 @@ def _once(fn: Callable[[], None]) -> Callable[[], None]:
 class ZenohBus(Bus):
     def __init__(self, session: zenoh.Session, clock: Clock | None = None):
         super().__init__(clock)
+        tune_allocator()
         self.session = session
         self._tokens: list[zenoh.LivelinessToken] = []
 
@@ -384,7 +387,8 @@ class MemoryBus(Bus):
         self._tokens: set[str] = set()
         self.sent: list[tuple[str, bytes]] = []
 
-    def _deliver(self, key: str, payload: bytes) -> None:
+    def _deliver(self, key: str, payload: bytes | bytearray) -> None:
+        payload = bytes(payload)  # publishers reuse their buffer; Zenoh copies it, so do we
         self.sent.append((key, payload))
         ke = zenoh.KeyExpr(key)
         now = self.clock.now_ns()
