@@ -124,7 +124,7 @@ class RGBD(Message):
     camera: Camera
     rgb: Image
     depth: Image
-    intrinsics: Intrinsics = Field(default_factory=Intrinsics)
+    intrinsics: Intrinsics
     depth_scale_m: float = Field(0.001, gt=0, description="metres per depth unit")
     exposure_us: float = Field(0.0, ge=0, description="colour exposure time, 0 if unknown")
 

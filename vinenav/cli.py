@@ -39,6 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     z.add_argument("--zenoh-config", metavar="FILE", help="a full Zenoh JSON5 config file")
     sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
 
+    s = sub.add_parser("demo", help="the main job: run the demo stack and report what it recorded")
+    s.add_argument("-o", "--output", default="runs/demo", help="folder for the recording")
+    s.add_argument("--seconds", type=float, default=10.0)
+
     s = sub.add_parser("up", help="launch the services of a compose file as local processes")
     s.add_argument("compose", help="compose/FILE.yaml")
     s.add_argument("--abort-on-exit", action="store_true", help="stop everything when one service exits for good")
@@ -104,6 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     _apply_zenoh_args(args)
 
+    if args.cmd == "demo":
+        from .demo import demo
+
+        return demo(args.output, args.seconds)
     if args.cmd == "up":
         from .launcher.up import up
 

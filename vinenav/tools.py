@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import json
 import sys
-import time
 
 from .runtime import Bus, ZenohBus, open_session, run_service
 from .schemas import TOPICS, DecodeError, Image, decode, lookup
@@ -49,38 +48,39 @@ def summarize(msg) -> dict:
 def listen(keyexpr: str, echo: bool = False, count: int | None = None, duration_s: float | None = None) -> int:
     async def run(bus: Bus) -> None:
         sub = bus.subscribe_raw([keyexpr], depth=256)
-        n = 0
+        stats = {"n": 0, "bad": 0}
         per_key: dict[str, int] = {}
-        bad = 0
-        t_report = time.monotonic()
-        t_end = None if duration_s is None else t_report + duration_s
-        while count is None or n < count:
-            now = time.monotonic()
-            if t_end is not None and now >= t_end:
-                break
-            try:
-                key, payload, _ = await asyncio.wait_for(sub.recv(), 0.25)
-            except TimeoutError:
-                key = None
-            if key is not None:
+        clock = bus.clock
+        t_report = clock.now_ns()
+        t_end = None if duration_s is None else t_report + int(duration_s * 1e9)
+        try:
+            while (count is None or stats["n"] < count) and (t_end is None or clock.now_ns() < t_end):
                 try:
-                    msg = decode(key, payload)
-                except DecodeError as e:
-                    bad += 1
-                    print(f"malformed: {e}", file=sys.stderr)
-                else:
-                    n += 1
-                    per_key[key] = per_key.get(key, 0) + 1
-                    if echo:
-                        print(json.dumps({"key": key, **summarize(msg)}, default=str))
-            now = time.monotonic()
-            if now - t_report >= 1.0 and not echo:
-                span = now - t_report
-                rates = ", ".join(f"{k} {c / span:.1f} Hz" for k, c in sorted(per_key.items())) or "nothing"
-                print(f"{rates}{f' ({bad} malformed)' if bad else ''}", flush=True)
-                per_key.clear()
-                t_report = now
-        print(f"received {n} messages on {keyexpr}{f', {bad} malformed' if bad else ''}", flush=True)
+                    key, payload, _ = await asyncio.wait_for(sub.recv(), 0.25)
+                except TimeoutError:
+                    key = None
+                if key is not None:
+                    try:
+                        msg = decode(key, payload)
+                    except DecodeError as e:
+                        stats["bad"] += 1
+                        print(f"malformed: {e}", file=sys.stderr, flush=True)
+                    else:
+                        stats["n"] += 1
+                        per_key[key] = per_key.get(key, 0) + 1
+                        if echo:
+                            print(json.dumps({"key": key, **summarize(msg)}, default=str), flush=True)
+                now = clock.now_ns()
+                if now - t_report >= 1_000_000_000 and not echo:
+                    span = (now - t_report) / 1e9
+                    rates = ", ".join(f"{k} {c / span:.1f} Hz" for k, c in sorted(per_key.items())) or "nothing"
+                    suffix = f" ({stats['bad']} malformed)" if stats["bad"] else ""
+                    print(rates + suffix, flush=True)
+                    per_key.clear()
+                    t_report = now
+        finally:
+            bad = f", {stats['bad']} malformed" if stats["bad"] else ""
+            print(f"received {stats['n']} messages on {keyexpr}{bad}", flush=True)
 
     return run_service("listen", run)
 

@@ -59,7 +59,8 @@ class Sample(Generic[M]):
 
 
 class _RateLimitedLog:
-    """At most one line per key every ``period_s`` seconds, with the count of the rest."""
+    """At most one line per key and kind of problem every ``period_s`` seconds, with the count
+    of the rest (a broken producer at 15 Hz must not flood the log)."""
 
     def __init__(self, period_s: float = 5.0):
         self.period_s = period_s
@@ -76,9 +77,6 @@ class _RateLimitedLog:
             self._last[key] = (last, suppressed + 1)
 
 
-_bad_input = _RateLimitedLog()
-
-
 class Subscription(Generic[M]):
     """Decoded samples of one topic (one key, or every key of a parametrized topic)."""
 
@@ -91,6 +89,7 @@ class Subscription(Generic[M]):
         self.latest: M | None = None
         self.latest_received_ns: int | None = None
         self.errors = 0
+        self._bad_input = _RateLimitedLog()
 
     def _decode(self, item: RawItem) -> Sample[M] | None:
         key, payload, received_ns = item
@@ -98,7 +97,7 @@ class Subscription(Generic[M]):
             msg = decode_as(self.topic.model, payload, key)
         except DecodeError as e:
             self.errors += 1
-            _bad_input.warning(key, f"dropped malformed message on {e}")
+            self._bad_input.warning(f"{key}:{e.problem.split(':')[0]}", f"dropped malformed message on {e}")
             return None
         self.latest, self.latest_received_ns = msg, received_ns  # type: ignore[assignment]
         return Sample(key, msg, received_ns)  # type: ignore[arg-type]

@@ -1,0 +1,67 @@
+"""Rules of the codebase that a reviewer would otherwise have to remember."""
+
+import ast
+import re
+import subprocess
+from pathlib import Path
+
+from conftest import ROOT, vinenav_cmd
+
+from vinenav.cli import build_parser
+from vinenav.schemas import TOPICS
+
+SOURCES = [p for d in ("vinenav", "services", "bench") for p in (ROOT / d).rglob("*.py")]
+
+
+def _string_literals(path: Path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            yield node.lineno, node.value
+
+
+def test_no_topic_key_literal_outside_the_registry():
+    keys = {k for t in TOPICS for k in t.keys()} | {t.pattern for t in TOPICS} | {t.keyexpr for t in TOPICS}
+    keys -= {"clock", "odom", "estop"}  # also ordinary words (argparse choices, log text)
+    hits = [f"{p.relative_to(ROOT)}:{n}: {s!r}" for p in SOURCES for n, s in _string_literals(p) if s in keys]
+    assert not hits, "topic keys belong in schemas/registry.py:\n" + "\n".join(hits)
+
+
+def test_services_take_time_from_the_injected_clock():
+    banned = re.compile(r"\btime\.(time|monotonic|monotonic_ns|time_ns|perf_counter)\(|datetime\.now\(|asyncio\.sleep\(\s*[^0)]")
+    allowed = {"vinenav/runtime/clock.py"}
+    hits = []
+    for p in (ROOT / "services").rglob("*.py"):
+        rel = str(p.relative_to(ROOT))
+        for n, line in enumerate(p.read_text().splitlines(), 1):
+            if banned.search(line) and rel not in allowed:
+                hits.append(f"{rel}:{n}: {line.strip()}")
+    assert not hits, "services read time through their Clock:\n" + "\n".join(hits)
+
+
+def test_every_package_is_installed():
+    import tomllib
+
+    declared = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    mapping = {"vinenav": "vinenav", "schemas": "vinenav.schemas", "services": "vinenav.services", "bench": "vinenav.bench"}
+    found = set()
+    for top, pkg in mapping.items():
+        for init in (ROOT / top).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / top)
+            found.add(".".join([pkg, *rel.parts]) if rel.parts else pkg)
+    assert found == declared
+
+
+def test_readme_lists_every_command_and_the_two_setup_commands():
+    readme = (ROOT / "README.md").read_text()
+    sub = next(a for a in build_parser()._actions if a.dest == "cmd")
+    for name in sub.choices:
+        assert f"vinenav {name}" in readme, f"README does not mention `vinenav {name}`"
+    ci = (ROOT / ".ci" / "run").read_text()
+    test_cmd = re.search(r"<!-- test-command -->\n```bash\n(.+?)\n```", readme, re.S).group(1).strip()
+    assert test_cmd in ci, "the CI runs the README's test command"
+    assert re.search(r"<!-- demo-command -->\n```bash\n(.+?)\n```", readme, re.S)
+
+
+def test_help_runs():
+    out = subprocess.run(vinenav_cmd("--help"), capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0 and "record" in out.stdout and "replay" in out.stdout

@@ -1,0 +1,75 @@
+from pathlib import Path
+
+import pytest
+
+from vinenav.launcher.compose import ComposeError, interpolate, load_compose, parse_compose
+
+COMPOSE = Path(__file__).resolve().parents[1] / "compose"
+
+
+@pytest.mark.parametrize("path", sorted(COMPOSE.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_compose_file_is_valid(path):
+    c = load_compose(path, env={})
+    assert c.services
+    for spec in c.services.values():
+        assert spec.command[0] == "vinenav"
+
+
+def test_full_docker_compose_syntax():
+    c = parse_compose("""
+x-common: &common
+  restart: on-failure:3
+services:
+  base:
+    image: vinenav:latest
+    devices: ["/dev/ttyUSB0:/dev/ttyUSB0"]
+    command: ["vinenav", "camera", "--rate", 15]
+    environment:
+      - VINENAV_LOG=DEBUG
+      - EMPTY
+    <<: *common
+  planner:
+    command: vinenav listen cmd_vel
+    environment: {GAIN: 0.5, ENABLED: true}
+    depends_on: [base]
+""", env={})
+    assert c.services["base"].command == ["vinenav", "camera", "--rate", "15"]
+    assert c.services["base"].restart_policy == ("on-failure", 3)
+    assert c.services["base"].environment["VINENAV_LOG"] == "DEBUG"
+    assert c.services["planner"].environment == {"GAIN": "0.5", "ENABLED": "true"}
+    assert c.services["planner"].depends_on["base"].condition == "service_started"
+    assert c.start_order() == ["base", "planner"]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("services:\n  cam:\n    command: vinenav camera\n    restrat: always\n", "service 'cam', field 'restrat': unknown field"),
+    ("services:\n  cam:\n    command: vinenav camera\n    restart: sometimes\n", "service 'cam', field 'restart': 'sometimes' is not one of"),
+    ("services:\n  cam:\n    restart: always\n", "service 'cam', field 'command': required field is missing"),
+    ("services:\n  cam:\n    command: ''\n", "service 'cam', field 'command': must be a non-empty"),
+    ("services:\n  cam:\n    command: x\n    depends_on: [gps]\n", "service 'cam': depends_on names unknown service 'gps'"),
+    ("services:\n  a:\n    command: x\n    depends_on: [b]\n  b:\n    command: y\n    depends_on: [a]\n", "depends_on cycle: a -> b -> a"),
+    ("services:\n  a:\n    command: x\n    depends_on:\n      b: {condition: service_ready}\n  b:\n    command: y\n",
+     "service 'a', field 'depends_on.b.condition'"),
+    ("services:\n  a:\n    command: x\n    environment: 5\n", "service 'a', field 'environment': must be a mapping"),
+    ("services: {}\n", "no services"),
+    ("servces:\n  a: {command: x}\n", "field 'servces': unknown field"),
+    ("services:\n  a: [\n", "not valid YAML"),
+    ("- a\n- b\n", "expected a mapping"),
+])
+def test_compose_errors_name_service_and_field(text, message):
+    with pytest.raises(ComposeError) as err:
+        parse_compose(text, "robot.yaml", env={})
+    assert str(err.value).startswith("robot.yaml: ")
+    assert message in str(err.value)
+
+
+def test_variable_interpolation():
+    env = {"OUT": "runs/a.mcap", "EMPTY": ""}
+    assert interpolate("-o ${OUT} ${MISSING:-x} ${EMPTY:-d} $OUT $$HOME", env) == "-o runs/a.mcap x d runs/a.mcap $HOME"
+    c = parse_compose("services:\n  r:\n    command: vinenav record -o ${OUT}\n", env=env)
+    assert c.services["r"].command == ["vinenav", "record", "-o", "runs/a.mcap"]
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(ComposeError, match="no such compose file"):
+        load_compose(tmp_path / "nope.yaml")

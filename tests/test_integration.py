@@ -1,0 +1,157 @@
+"""Several OS processes over real Zenoh on loopback (each test on its own private hub port)."""
+
+import asyncio
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, Lines, vinenav_cmd
+
+from vinenav.runtime import ZenohBus, open_session
+from vinenav.schemas import RGBD_TOPIC, CmdVel, decode
+from vinenav.services.recorder.mcapio import read_messages, recording_info
+
+pytestmark = pytest.mark.integration
+
+
+def test_frames_cross_processes_and_garbage_is_dropped(spawn):
+    cam = spawn("camera", "--cams", "front,left", "--size", "64x48", "--rate", "30")
+    listener = Lines(spawn("listen", "cams/left/rgbd", "--count", "20"))
+
+    async def main():
+        bus = ZenohBus(open_session())
+        try:
+            sub = bus.subscribe(RGBD_TOPIC, cam="front")
+            frames = [await asyncio.wait_for(sub.recv(), 20) for _ in range(5)]
+            garbage, _ = bus.raw_publisher("cams/left/rgbd")
+            for _ in range(20):
+                garbage(b"\x93\x01\x02")
+                await asyncio.sleep(0.01)
+            return frames
+        finally:
+            bus.close()
+
+    frames = asyncio.run(main())
+    assert all(f.camera == "front" and f.rgb.array().shape == (48, 64, 3) for f in frames)
+    assert [f.seq for f in frames] == sorted(f.seq for f in frames)
+    assert listener.proc.wait(timeout=30) == 0
+    out = listener.text()
+    assert "malformed: cams/left/rgbd: payload does not fit RGBD" in out
+    assert "received 20 messages on cams/left/rgbd" in out
+    assert cam.poll() is None  # the source never noticed
+
+
+def test_status_lists_live_services(spawn):
+    spawn("camera", "--cams", "front", "--size", "32x24")
+    deadline = time.monotonic() + 15
+    while True:
+        out = subprocess.run(vinenav_cmd("status", "--json"), capture_output=True, text=True, timeout=20)
+        names = json.loads(out.stdout)["services"]
+        if "camera" in names or time.monotonic() > deadline:
+            break
+    assert names == ["camera"]
+
+
+def test_recorder_killed_with_sigkill_loses_at_most_one_second(spawn, tmp_path):
+    out = tmp_path / "kill.mcap"
+    spawn("camera", "--cams", "front,back,left,right", "--size", "320x240", "--rate", "15")
+    rec = spawn("record", "-o", str(out), "cams/*/rgbd")
+    deadline = time.monotonic() + 20
+    while (not out.exists() or out.stat().st_size < 2_000_000) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.5)
+    killed_ns = time.monotonic_ns()
+    os.kill(rec.pid, signal.SIGKILL)
+    rec.wait(timeout=10)
+    info = recording_info(out)
+    assert not info.complete
+    assert info.count > 4 * 15 * 2  # at least two seconds of four cameras
+    last = max(m.log_time_ns for m in read_messages(out))
+    assert (killed_ns - last) / 1e9 <= 1.0
+    for key, t in info.topics.items():
+        assert 12 <= t.rate_hz <= 18, (key, t.rate_hz)
+    # and the CLI reads it
+    cli = subprocess.run(vinenav_cmd("info", str(out)), capture_output=True, text=True, timeout=60)
+    assert cli.returncode == 0 and "NOT closed cleanly" in cli.stdout and "cams/front/rgbd" in cli.stdout
+
+
+def _record(spawn, out: Path, seconds: float, *keys: str) -> None:
+    rec = spawn("record", "-o", str(out), "--duration", str(seconds), *keys)
+    assert rec.wait(timeout=seconds + 30) == 0, rec.stdout.read()
+
+
+def test_record_then_replay_with_timing_and_filters(spawn, tmp_path, zenoh_env):
+    out = tmp_path / "drive.mcap"
+    cam = spawn("camera", "--cams", "front,back", "--size", "64x48", "--rate", "20")
+
+    async def publish_cmds():
+        bus = ZenohBus(open_session())
+        pub = bus.publisher(__import__("vinenav.schemas", fromlist=["CMD_VEL"]).CMD_VEL)
+        try:
+            for i in range(60):
+                pub.publish(CmdVel(linear_mps=i / 100))
+                await asyncio.sleep(0.05)
+        finally:
+            bus.close()
+
+    rec = spawn("record", "-o", str(out), "--duration", "3", "cams/*/rgbd", "cmd_vel")
+    time.sleep(0.3)
+    asyncio.run(publish_cmds())
+    assert rec.wait(timeout=40) == 0
+    cam.kill()
+    cam.wait()
+    info = recording_info(out)
+    assert info.complete and set(info.topics) == {"cams/front/rgbd", "cams/back/rgbd", "cmd_vel"}
+    n_front = info.topics["cams/front/rgbd"].count
+    assert n_front >= 40
+
+    # replay at double speed, only the front camera, into a recorder
+    out2 = tmp_path / "replayed.mcap"
+    rec2 = spawn("record", "-o", str(out2), "cams/**", "cmd_vel")
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    rp = subprocess.run(vinenav_cmd("replay", str(out), "--speed", "2", "--only", "cams/front/*"), env=zenoh_env,
+                        capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert rp.returncode == 0, rp.stderr
+    assert f"published {n_front} messages" in rp.stderr
+    span = (info.topics["cams/front/rgbd"].last_ns - info.topics["cams/front/rgbd"].first_ns) / 1e9
+    assert span / 2 * 0.8 <= took <= span / 2 + 3.0
+    time.sleep(0.5)
+    rec2.send_signal(signal.SIGINT)
+    assert rec2.wait(timeout=20) == 0
+    info2 = recording_info(out2)
+    assert set(info2.topics) == {"cams/front/rgbd"}
+    assert info2.topics["cams/front/rgbd"].count >= n_front * 0.95
+    replayed_rate = info2.topics["cams/front/rgbd"].rate_hz
+    assert replayed_rate == pytest.approx(2 * info.topics["cams/front/rgbd"].rate_hz, rel=0.2)
+    # payloads travel untouched
+    orig = [m.payload for m in read_messages(out) if m.key == "cams/front/rgbd"]
+    again = [m.payload for m in read_messages(out2)]
+    assert again[: len(orig) // 2] == orig[: len(orig) // 2] or set(again) <= set(orig)
+
+    # --speed 0 and --skip: as fast as possible, everything but cameras
+    out3 = tmp_path / "fast.mcap"
+    rec3 = spawn("record", "-o", str(out3), "cams/**", "cmd_vel")
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    rp = subprocess.run(vinenav_cmd("replay", str(out), "--speed", "0", "--skip", "cams/**"), env=zenoh_env,
+                        capture_output=True, text=True, timeout=60)
+    assert rp.returncode == 0 and time.monotonic() - t0 < span
+    time.sleep(0.5)
+    rec3.send_signal(signal.SIGTERM)
+    assert rec3.wait(timeout=20) == 0
+    cmds = [decode(m.key, m.payload).linear_mps for m in read_messages(out3)]
+    assert cmds == [decode(m.key, m.payload).linear_mps for m in read_messages(out) if m.key == "cmd_vel"]
+
+
+def test_replay_of_missing_file_and_bad_filter(spawn, tmp_path, zenoh_env):
+    r = subprocess.run(vinenav_cmd("replay", str(tmp_path / "none.mcap")), env=zenoh_env, capture_output=True, text=True)
+    assert r.returncode == 2 and "no such recording" in r.stderr
+    r = subprocess.run(vinenav_cmd("info", str(tmp_path / "none.mcap")), env=zenoh_env, capture_output=True, text=True)
+    assert r.returncode == 2 and "no such file" in r.stderr

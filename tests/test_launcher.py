@@ -1,0 +1,126 @@
+"""``vinenav up`` as a user runs it: real processes, real Zenoh, signals."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import ROOT, Lines, vinenav_cmd
+
+pytestmark = pytest.mark.integration
+
+
+def alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_up_prefixes_restarts_and_stops_within_two_seconds(spawn, zenoh_env):
+    up = spawn("up", str(ROOT / "compose" / "selftest.yaml"))
+    out = Lines(up)
+    _, m = out.wait_for(r"^camera +\| \[vinenav up\] started \(pid (\d+)\)")
+    cam_pid = int(m.group(1))
+    _, m = out.wait_for(r"^listener \| \[vinenav up\] started \(pid (\d+)\)")
+    listener_pid = int(m.group(1))
+    out.wait_for(r"^listener \| cams/front/rgbd 1\d\.\d Hz")  # prefixed output of a running service
+
+    # status sees both services through their liveliness tokens
+    deadline = time.monotonic() + 10
+    while True:
+        names = json.loads(subprocess.run(vinenav_cmd("status", "--json"), env=zenoh_env, capture_output=True,
+                                          text=True, timeout=20).stdout)["services"]
+        if names == ["camera", "listener"] or time.monotonic() > deadline:
+            break
+    assert names == ["camera", "listener"]
+
+    # a crashed service is restarted per its policy (restart: always)
+    n = len(out.lines)
+    os.kill(cam_pid, signal.SIGKILL)
+    out.wait_for(r"^camera +\| \[vinenav up\] exited \(signal SIGKILL\); restarting in 0\.5 s", start=n)
+    _, m = out.wait_for(r"^camera +\| \[vinenav up\] started \(pid (\d+), restart 1\)", start=n)
+    new_cam = int(m.group(1))
+    out.wait_for(r"^listener \| cams/front/rgbd 1\d\.\d Hz", start=len(out.lines))
+
+    # SIGTERM stops everything within 2 s
+    t0 = time.monotonic()
+    up.send_signal(signal.SIGTERM)
+    code = up.wait(timeout=10)
+    took = time.monotonic() - t0
+    assert took < 2.0, took
+    assert code == 0
+    assert not alive(new_cam) and not alive(listener_pid)
+    assert "all services stopped" in out.text()
+
+
+def test_up_ctrl_c_with_a_stubborn_service(tmp_path, spawn):
+    compose = tmp_path / "stubborn.yaml"
+    compose.write_text(f"""
+services:
+  stubborn:
+    command: ["{sys.executable}", "-c", "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', flush=True); time.sleep(60)"]
+""")
+    up = spawn("up", str(compose))
+    out = Lines(up)
+    out.wait_for(r"stubborn \| ready")
+    t0 = time.monotonic()
+    up.send_signal(signal.SIGINT)
+    up.wait(timeout=10)
+    assert time.monotonic() - t0 < 2.0
+    assert "did not stop within 1.5 s: killed" in out.text()
+
+
+def test_on_failure_restarts_with_backoff_then_gives_up(tmp_path, spawn):
+    compose = tmp_path / "flaky.yaml"
+    compose.write_text(f"""
+services:
+  flaky:
+    command: ["{sys.executable}", "-c", "print('trying'); raise SystemExit(3)"]
+    restart: on-failure:2
+""")
+    up = spawn("up", str(compose))
+    assert up.wait(timeout=30) == 3
+    text = Lines(up).text()
+    assert text.count("flaky | trying") == 3
+    assert "exited (exit code 3); restarting in 0.5 s" in text
+    assert "exited (exit code 3); restarting in 1.0 s" in text
+    assert re.search(r"flaky \| \[vinenav up\] exited \(exit code 3\)$", text, re.M)
+
+
+def test_abort_on_exit_stops_the_rest(tmp_path, spawn):
+    compose = tmp_path / "job.yaml"
+    compose.write_text(f"""
+services:
+  forever:
+    command: ["{sys.executable}", "-c", "import time; time.sleep(60)"]
+  job:
+    command: ["{sys.executable}", "-c", "print('done')"]
+    depends_on: [forever]
+""")
+    t0 = time.monotonic()
+    up = spawn("up", str(compose), "--abort-on-exit")
+    assert up.wait(timeout=30) == 0
+    assert time.monotonic() - t0 < 10
+    assert "job     | done" in Lines(up).text()
+
+
+def test_broken_compose_fails_at_start_naming_service_and_field(tmp_path, zenoh_env):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("services:\n  planner:\n    command: vinenav listen cmd_vel\n    restart: sometimes\n")
+    r = subprocess.run(vinenav_cmd("up", str(bad)), env=zenoh_env, capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2
+    assert f"{bad}: service 'planner', field 'restart'" in r.stderr
+
+
+def test_unknown_executable_is_reported(tmp_path, spawn):
+    compose = tmp_path / "typo.yaml"
+    compose.write_text("services:\n  cam:\n    command: vinenav-camera-typo --rate 5\n")
+    up = spawn("up", str(compose))
+    assert up.wait(timeout=30) != 0
+    assert "cannot start 'vinenav-camera-typo'" in Lines(up).text()

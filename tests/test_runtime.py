@@ -1,0 +1,199 @@
+import asyncio
+import logging
+import threading
+
+import msgpack
+import pytest
+from _examples import small_rgbd
+
+from vinenav.runtime import Inbox, MemoryBus, SteppedClock, serve
+from vinenav.schemas import CLOCK, CMD_VEL, ESTOP, PATH, RGBD_TOPIC, CmdVel, DetectedPath, EStop, SimClock, encode
+
+
+def run(coro):
+    return asyncio.run(asyncio.wait_for(coro, 10))
+
+
+def test_inbox_drop_oldest_and_keep_newest():
+    async def main():
+        loop = asyncio.get_running_loop()
+        fifo = Inbox(loop, depth=3)
+        for i in range(5):
+            fifo.push(i)
+        assert [await fifo.get() for _ in range(3)] == [2, 3, 4]
+        assert fifo.dropped == 2 and fifo.received == 5
+        newest = Inbox(loop, depth=1)
+        for i in range(10):
+            newest.push(i)
+        assert await newest.get() == 9 and newest.get_nowait() is None
+
+    run(main())
+
+
+def test_inbox_wakes_consumer_from_another_thread():
+    async def main():
+        n = 500
+        inbox = Inbox(asyncio.get_running_loop(), depth=n)
+
+        def produce():
+            for i in range(n):
+                inbox.push(i)
+
+        threading.Thread(target=produce).start()
+        got = [await inbox.get() for _ in range(n)]
+        assert got == list(range(n))
+
+    run(main())
+
+
+def test_inbox_rejects_bad_depth():
+    async def main():
+        with pytest.raises(ValueError):
+            Inbox(asyncio.get_running_loop(), depth=0)
+
+    run(main())
+
+
+def test_memory_bus_typed_pub_sub_fills_header():
+    async def main():
+        clock = SteppedClock(start_ns=1_000)
+        bus = MemoryBus(clock)
+        sub = bus.subscribe(CMD_VEL)
+        pub = bus.publisher(CMD_VEL)
+        pub.publish(CmdVel(linear_mps=0.4))
+        msg = await sub.recv()
+        assert msg.linear_mps == 0.4 and msg.seq == 1 and msg.stamp_ns == 1_000
+        clock.advance(0.5)
+        pub.publish(CmdVel(linear_mps=0.5, stamp_ns=77))
+        msg = await sub.recv()
+        assert msg.seq == 2 and msg.stamp_ns == 77
+        assert sub.fresh() and sub.age_s() == 0.0
+        clock.advance(1.0)
+        assert not sub.fresh()  # cmd_vel at 15 Hz: stale after three periods
+        assert [m.linear_mps for m in bus.messages(CMD_VEL)] == [0.4, 0.5]
+        with pytest.raises(TypeError, match="carries CmdVel, not EStop"):
+            pub.publish(EStop())
+
+    run(main())
+
+
+def test_memory_bus_wildcards_and_matching():
+    async def main():
+        bus = MemoryBus()
+        front = bus.publisher(RGBD_TOPIC, cam="front")
+        back = bus.publisher(RGBD_TOPIC, cam="back")
+        assert not front.matching
+        every = bus.subscribe(RGBD_TOPIC)  # all four cameras, newest of each
+        only_back = bus.subscribe(RGBD_TOPIC, cam="back")
+        assert front.matching
+        front.publish(small_rgbd("front"))
+        back.publish(small_rgbd("back"))
+        back.publish(small_rgbd("back", seed=3))
+        got = [(await every.recv_sample()) for _ in range(3)]
+        assert [s.key for s in got] == ["cams/front/rgbd", "cams/back/rgbd", "cams/back/rgbd"]
+        assert (await only_back.recv()).camera == "back"
+        assert only_back.dropped == 1  # keep-newest: the first back frame was replaced
+        only_back.close()
+        every.close()
+        assert not back.matching
+
+    run(main())
+
+
+def test_malformed_message_is_logged_dropped_and_service_keeps_running(caplog):
+    """A service loop fed garbage, a wrong type and a wrong image size keeps serving good input."""
+
+    async def echo_service(bus):
+        sub = bus.subscribe(PATH, cam="front")
+        pub = bus.publisher(CMD_VEL)
+        while True:
+            path = await sub.recv()
+            pub.publish(CmdVel(angular_radps=path.heading_rad, ref_stamp_ns=path.stamp_ns))
+
+    async def main():
+        bus = MemoryBus()
+        task = asyncio.create_task(serve("echo", echo_service, bus))
+        await asyncio.sleep(0)
+        out = bus.subscribe(CMD_VEL, depth=10)
+        for bad in (b"\xc1\xc1", msgpack.packb({"camera": "front", "heading_rad": "left"}),
+                    msgpack.packb({"camera": "front", "u_px": [1.0], "v_px": []})):
+            bus.inject("path/front", bad)
+            for _ in range(3):
+                await asyncio.sleep(0)
+        bus.publisher(PATH, cam="front").publish(DetectedPath(camera="front", heading_rad=0.25, stamp_ns=5))
+        msg = await out.recv()
+        assert msg.angular_radps == 0.25 and msg.ref_stamp_ns == 5
+        assert not task.done()
+        assert await bus.live_services() == ["echo"]
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+
+    with caplog.at_level(logging.WARNING, logger="vinenav.bus"):
+        run(main())
+    text = caplog.text
+    assert "dropped malformed message on path/front: not a msgpack payload" in text
+    assert "field 'heading_rad'" in text
+    assert "u_px, v_px and score must have the same length" in text
+
+
+def test_stepped_clock_wakes_sleepers_in_order():
+    async def main():
+        clock = SteppedClock()
+        woke = []
+
+        async def sleeper(name, s):
+            await clock.sleep(s)
+            woke.append((name, clock.now_ns()))
+
+        tasks = [asyncio.create_task(sleeper(n, s)) for n, s in (("b", 0.2), ("a", 0.1), ("c", 0.3))]
+        await asyncio.sleep(0)
+        clock.advance(0.15)
+        await asyncio.sleep(0)
+        assert woke == [("a", 150_000_000)]
+        clock.set_ns(100)  # never backwards
+        assert clock.now_ns() == 150_000_000
+        clock.advance(1.0)
+        await asyncio.gather(*tasks)
+        assert [n for n, _ in woke] == ["a", "b", "c"]
+
+    run(main())
+
+
+def test_service_under_sim_clock_follows_clock_topic():
+    async def ticker(bus):
+        pub = bus.publisher(ESTOP)
+        await bus.clock.sleep(0.5)
+        pub.publish(EStop(reason="half a second of sim time"))
+
+    async def main():
+        bus = MemoryBus(SteppedClock())
+        out = bus.subscribe(ESTOP)
+        task = asyncio.create_task(serve("ticker", ticker, bus))
+        clock_pub = bus.publisher(CLOCK)
+        for tick in range(1, 10):
+            clock_pub.publish(SimClock(stamp_ns=tick * 100_000_000, tick=tick))
+            await asyncio.sleep(0.01)
+        await task
+        msg = out.poll()
+        assert msg is not None and msg.stamp_ns == 500_000_000
+
+    run(main())
+
+
+def test_publisher_stamps_big_frames_through_reused_buffer():
+    async def main():
+        bus = MemoryBus()
+        sub = bus.subscribe(RGBD_TOPIC, cam="front", depth=1)
+        pub = bus.publisher(RGBD_TOPIC, cam="front")
+        for seed in range(3):
+            pub.publish(small_rgbd(w=200, h=100, seed=seed))
+        frames = bus.messages(RGBD_TOPIC, cam="front")
+        assert [f.rgb.array()[0, 0].tolist() for f in frames] == [small_rgbd(w=200, h=100, seed=s).rgb.array()[0, 0].tolist() for s in range(3)]
+        assert (await sub.recv()).seq == 3
+
+    run(main())
+
+
+def test_encode_of_example_is_stable():
+    assert encode(CmdVel(linear_mps=1.0)) == encode(CmdVel(linear_mps=1.0))

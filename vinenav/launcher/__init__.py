@@ -1,0 +1,1 @@
+"""`vinenav up`: compose files as local processes."""
