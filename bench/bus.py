@@ -29,7 +29,7 @@ import numpy as np
 import zenoh
 
 from ..runtime import ZenohBus, ZenohOptions, open_session
-from ..schemas import RGBD, RGBD_TOPIC, Image
+from ..schemas import RGBD, RGBD_TOPIC, Image, Intrinsics
 
 RAW_KEY = "bench/raw"  # not a vinenav topic: the bare-Zenoh baseline
 CTL_KEY = "bench/ctl"
@@ -51,7 +51,7 @@ def _frame(i: int) -> RGBD:
     rgb = rng.integers(0, 255, (H, W, 3), dtype=np.uint8)
     depth = rng.integers(0, 10000, (H, W), dtype=np.uint16)
     return RGBD(camera="front", frame_id="front_optical", rgb=Image.from_array(rgb, "rgb8"),
-                depth=Image.from_array(depth, "16UC1"))
+                depth=Image.from_array(depth, "16UC1"), intrinsics=Intrinsics())
 
 
 # ---------------------------------------------------------------- sender (child process)
@@ -153,11 +153,23 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
     child = subprocess.Popen([sys.executable, "-m", "vinenav.bench.bus", "--role", "send", "--endpoint", endpoint,
                               "--frames", str(frames), "--rate", str(rate_hz), "--seconds", str(seconds)])
     consumer = asyncio.create_task(consume())
+
+    async def watch_sender() -> None:
+        while child.poll() is None:
+            await asyncio.sleep(0.2)
+        if child.returncode != 0:
+            consumer.cancel()
+            raise RuntimeError(f"the sending process failed (exit code {child.returncode})")
+
+    watcher = asyncio.create_task(watch_sender())
     try:
         await asyncio.wait_for(consumer, timeout=60 + frames / rate_hz + 2 * seconds)
     except asyncio.CancelledError:
-        pass  # the sender said done
+        if watcher.done() and watcher.exception():
+            raise watcher.exception() from None
+        # otherwise the sender said done
     finally:
+        watcher.cancel()
         child.wait(timeout=60)
         raw_sub.undeclare()
         ctl_sub.undeclare()

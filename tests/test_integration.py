@@ -155,3 +155,14 @@ def test_replay_of_missing_file_and_bad_filter(spawn, tmp_path, zenoh_env):
     assert r.returncode == 2 and "no such recording" in r.stderr
     r = subprocess.run(vinenav_cmd("info", str(tmp_path / "none.mcap")), env=zenoh_env, capture_output=True, text=True)
     assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_bus_benchmark_runs_and_reports(zenoh_env):
+    """The benchmark's plumbing (numbers are its output, not asserted here)."""
+    r = subprocess.run(vinenav_cmd("bench", "bus", "--frames", "20", "--rate", "40", "--seconds", "0.3"), env=zenoh_env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    assert {"bench", "p50_ms", "p99_ms", "fps", "raw_p50_ms", "ratio_p50"} <= set(result)
+    assert result["bench"] == "bus" and result["frames_received"] == 20 and result["raw_frames_received"] == 20
+    assert result["frame_bytes"] == 640 * 480 * 5
