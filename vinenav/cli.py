@@ -86,6 +86,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
 
+    s = sub.add_parser("sim", help="the simulated vineyard")
+    simsub = s.add_subparsers(dest="sim_cmd", metavar="SIMCOMMAND", required=True)
+    t = simsub.add_parser("make-vineyard", help="build a vineyard world and its field map from a spec")
+    t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("-o", "--output", required=True, help="folder for world.xml, field.geojson, spec.yaml")
+    t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
+    t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("-o", "--output", required=True, help="snap.png")
+    t.add_argument("--pose", help="east,north,yaw_deg in ENU (default: 3 m into the first lane)")
+    t.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
+
     s = sub.add_parser("topics", help="the topic registry")
     s.add_argument("--json", action="store_true")
     return p
@@ -149,6 +160,12 @@ def main(argv: list[str] | None = None) -> int:
         from .bench.bus import main as bench_bus
 
         return bench_bus(args.frames, args.rate, args.seconds)
+    if args.cmd == "sim":
+        from .services.sim import tools as simtools
+
+        if args.sim_cmd == "make-vineyard":
+            return simtools.make_vineyard(args.spec, args.output)
+        return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
     if args.cmd == "topics":
         from .tools import topics
 

@@ -1,0 +1,163 @@
+"""Vineyard specs: every parameter the simulator builds a vineyard from, validated.
+
+A spec is YAML or JSON (or a preset name: ``crt``, ``vg3``, ``rn``). A wrong field fails with
+its name: ``vineyard.yaml: field 'lane_width_m': Input should be less than or equal to 3.5``.
+
+Field frame: x along the lanes (from their surveyed start), y across them (to the left looking
+from the start), origin at the start of the first vine line. It is turned into ENU by
+``lane_heading_deg`` (compass azimuth of start -> end) around the datum.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class SpecError(ValueError):
+    pass
+
+
+class Ditch(BaseModel):
+    """A trench across the lanes (a tractor ditch) at ``at_m`` along them."""
+
+    model_config = ConfigDict(extra="forbid")
+    at_m: float = Field(..., ge=0, description="distance from the lanes' start")
+    width_m: float = Field(1.2, gt=0, le=5)
+    depth_m: float = Field(0.15, ge=0, le=0.5)
+
+
+class Sun(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    azimuth_deg: float = Field(180.0, ge=0, lt=360, description="compass direction the light comes from")
+    elevation_deg: float = Field(35.0, ge=5, le=90)
+    strength: float = Field(0.8, ge=0.1, le=1.5)
+
+
+class Colors(BaseModel):
+    """Base colours (linear RGB 0..1); each seed perturbs them."""
+
+    model_config = ConfigDict(extra="forbid")
+    soil: tuple[float, float, float] = (0.42, 0.33, 0.24)
+    grass: tuple[float, float, float] = (0.33, 0.42, 0.18)
+    wood: tuple[float, float, float] = (0.36, 0.27, 0.19)
+    post: tuple[float, float, float] = (0.55, 0.50, 0.44)
+    leaf: tuple[float, float, float] = (0.22, 0.40, 0.12)
+    sky: tuple[float, float, float] = (0.62, 0.74, 0.90)
+
+
+class VineyardSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = "custom"
+    seed: int = Field(0, ge=0)
+    datum_lat_deg: float = Field(42.8735, ge=-90, le=90)
+    datum_lon_deg: float = Field(-77.0286, ge=-180, le=180)
+    datum_height_m: float = 200.0
+    lane_heading_deg: float = Field(90.0, ge=0, lt=360, description="compass azimuth of the lanes, start -> end")
+
+    vine_lines: int = Field(6, ge=2, le=40, description="lines of posts and vines; lanes = vine_lines - 1")
+    lane_width_m: float = Field(2.8, ge=2.4, le=3.5, description="distance between neighbouring vine lines")
+    line_length_m: float = Field(100.0, ge=30, le=150)
+    post_spacing_m: float = Field(6.0, ge=3, le=12)
+    vine_spacing_m: float = Field(1.2, ge=0.6, le=3.0)
+    trellis_height_m: float = Field(1.0, ge=0.6, le=1.6, description="height of the cordon wire")
+    headland_m: float = Field(8.0, ge=4, le=25, description="open ground beyond the line ends and the outer lines")
+
+    slope_along_deg: float = Field(0.0, ge=-10, le=10)
+    slope_across_deg: float = Field(0.0, ge=-10, le=10)
+    roughness_m: float = Field(0.02, ge=0, le=0.1, description="amplitude of small terrain bumps")
+    ruts_depth_m: float = Field(0.03, ge=0, le=0.15, description="wheel ruts along each lane")
+    ditches: list[Ditch] = Field(default_factory=list)
+
+    vine_age: Literal["young", "mature"] = "mature"
+    canopy: Literal["winter", "budbreak", "leafy"] = "leafy"
+    canopy_density: float = Field(0.8, ge=0, le=1)
+    dead_vine_rate: float = Field(0.03, ge=0, le=0.5, description="chance that a vine is missing")
+    weed_density_per_m2: float = Field(0.2, ge=0, le=3)
+    grass_height_m: float = Field(0.08, ge=0, le=0.6)
+
+    soil: Literal["loam", "sand", "clay"] = "loam"
+    colors: Colors = Field(default_factory=Colors)
+    sun: Sun = Field(default_factory=Sun)
+    survey_noise_m: float = Field(0.0, ge=0, le=1.0, description="std of the surveyed lane end points")
+
+    @model_validator(mode="after")
+    def _check(self) -> VineyardSpec:
+        for d in self.ditches:
+            if d.at_m > self.line_length_m:
+                raise ValueError(f"ditch at {d.at_m} m lies beyond the {self.line_length_m} m lines")
+        return self
+
+    @property
+    def lanes(self) -> int:
+        return self.vine_lines - 1
+
+
+PRESETS: dict[str, dict] = {
+    # mature vines, 120 m lanes on a 10 deg slope with a tractor ditch, lanes east-west
+    "crt": dict(name="crt", seed=1, vine_lines=7, lane_width_m=2.9, line_length_m=120, post_spacing_m=6.0,
+                vine_spacing_m=1.2, slope_across_deg=10.0, slope_along_deg=1.5, roughness_m=0.03, ruts_depth_m=0.05,
+                ditches=[dict(at_m=70.0, width_m=1.4, depth_m=0.18)], vine_age="mature", canopy="leafy",
+                canopy_density=0.85, dead_vine_rate=0.04, weed_density_per_m2=0.25, grass_height_m=0.10,
+                lane_heading_deg=90.0, sun=dict(azimuth_deg=200.0, elevation_deg=30.0, strength=0.85)),
+    # newly planted: thin trunks, sparse canopy, 90 m on a slope, next to crt
+    "vg3": dict(name="vg3", seed=2, vine_lines=5, lane_width_m=2.7, line_length_m=90, post_spacing_m=7.0,
+                vine_spacing_m=1.5, slope_across_deg=8.0, slope_along_deg=-2.0, roughness_m=0.025, ruts_depth_m=0.03,
+                vine_age="young", canopy="budbreak", canopy_density=0.35, dead_vine_rate=0.08,
+                weed_density_per_m2=0.4, grass_height_m=0.15, lane_heading_deg=92.0,
+                datum_lat_deg=42.8741, datum_lon_deg=-77.0312,
+                sun=dict(azimuth_deg=160.0, elevation_deg=40.0, strength=0.9)),
+    # flat and sandy, 70 m, lanes north-south: driving south the front camera faces the sun
+    "rn": dict(name="rn", seed=3, vine_lines=5, lane_width_m=3.0, line_length_m=70, post_spacing_m=6.0,
+               vine_spacing_m=1.2, slope_across_deg=0.0, slope_along_deg=0.0, roughness_m=0.015, ruts_depth_m=0.02,
+               vine_age="mature", canopy="winter", canopy_density=0.6, dead_vine_rate=0.03, weed_density_per_m2=0.1,
+               grass_height_m=0.05, soil="sand", lane_heading_deg=180.0,
+               colors=dict(soil=(0.62, 0.55, 0.42), grass=(0.45, 0.47, 0.30)),
+               datum_lat_deg=42.8857, datum_lon_deg=-77.0205,
+               sun=dict(azimuth_deg=180.0, elevation_deg=25.0, strength=1.1)),
+}
+
+
+def _describe(err: ValidationError, where: str) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"])
+        msg = "unknown field" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
+        lines.append(f"{where}: field '{loc}': {msg}" if loc else f"{where}: {msg}")
+    return "\n".join(lines)
+
+
+def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
+    if not isinstance(data, dict):
+        raise SpecError(f"{where}: a vineyard spec is a mapping of fields")
+    base = {}
+    preset = data.get("preset")
+    if preset is not None:
+        if preset not in PRESETS:
+            raise SpecError(f"{where}: field 'preset': {preset!r} is not one of {', '.join(PRESETS)}")
+        base = dict(PRESETS[preset])
+        data = {k: v for k, v in data.items() if k != "preset"}
+    try:
+        return VineyardSpec.model_validate({**base, **data})
+    except ValidationError as e:
+        raise SpecError(_describe(e, where)) from None
+
+
+def load_spec(spec: str | Path) -> VineyardSpec:
+    """A preset name, or a YAML/JSON file (which may say ``preset: crt`` and override fields)."""
+    text = str(spec)
+    if text in PRESETS:
+        return VineyardSpec.model_validate(PRESETS[text])
+    path = Path(text)
+    if not path.is_file():
+        raise SpecError(f"{text}: neither a preset ({', '.join(PRESETS)}) nor a spec file")
+    try:
+        data = json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, json.JSONDecodeError) as e:
+        raise SpecError(f"{path}: cannot be read: {e}") from None
+    return parse_spec(data, str(path))

@@ -1,0 +1,93 @@
+"""``vinenav sim make-vineyard`` and ``vinenav sim snapshot``."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ...robot import load_robot
+from .field import Field
+from .spec import SpecError, load_spec
+from .world import build_mjcf
+
+
+def make_vineyard(spec_arg: str, out_dir: str) -> int:
+    try:
+        spec = load_spec(spec_arg)
+    except SpecError as e:
+        print(f"vinenav sim make-vineyard: {e}", file=sys.stderr)
+        return 2
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    field = Field(spec)
+    xml = build_mjcf(field, load_robot())
+    (out / "world.xml").write_text(xml)
+    field.write_field_map(out / "field.geojson")
+    (out / "spec.yaml").write_text(yaml.safe_dump(json.loads(spec.model_dump_json()), sort_keys=False))
+    alive = sum(p.alive for p in field.plants)
+    print(f"vineyard {spec.name} (seed {spec.seed}): {spec.lanes} lanes of {spec.line_length_m:g} m, "
+          f"{len(field.posts)} posts, {alive} vines ({len(field.plants) - alive} dead), built in {time.monotonic() - t0:.1f} s")
+    for name in ("world.xml", "field.geojson", "spec.yaml"):
+        print(f"  {out / name}")
+    return 0
+
+
+def _parse_pose(text: str | None, field: Field) -> tuple[float, float, float]:
+    """'e,n,yaw_deg' in ENU, or the start of the first lane, 3 m in, facing along it."""
+    if text:
+        try:
+            e, n, yaw = (float(v) for v in text.split(","))
+        except ValueError:
+            raise SpecError(f"--pose {text!r} is not east,north,yaw_deg") from None
+        return e, n, math.radians(yaw)
+    e, n = field.to_enu(3.0, field.lane_center_y(0))
+    return float(e), float(n), field.yaw
+
+
+def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640, height: int = 480) -> int:
+    import cv2
+    import mujoco
+
+    from .pose import quat_from_rpy, terrain_pose
+    from .render import RGBDRenderer, depth_to_mm
+
+    try:
+        spec = load_spec(spec_arg)
+        field = Field(spec)
+        e, n, yaw = _parse_pose(pose, field)
+    except SpecError as err:
+        print(f"vinenav sim snapshot: {err}", file=sys.stderr)
+        return 2
+    robot = load_robot()
+    model = mujoco.MjModel.from_xml_string(build_mjcf(field, robot, width, height))
+    data = mujoco.MjData(model)
+    z, roll, pitch = terrain_pose(field, e, n, yaw, robot)
+    data.mocap_pos[0] = [e, n, z]
+    data.mocap_quat[0] = quat_from_rpy(roll, pitch, yaw)
+    mujoco.mj_forward(model, data)
+    renderer = RGBDRenderer(model, width, height)
+    rng = np.random.default_rng(spec.seed)
+    rows = []
+    for cam in ("front", "back", "left", "right"):
+        rgb, z_m = renderer.render(data, cam)
+        mm = depth_to_mm(z_m, rng, robot.depth_max_m)
+        vis = cv2.applyColorMap((np.clip(mm / (robot.depth_max_m * 1000), 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_TURBO)
+        vis[mm == 0] = 0
+        tile = np.hstack([rgb[:, :, ::-1], vis])
+        cv2.putText(tile, cam, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2)
+        rows.append(tile)
+    renderer.close()
+    img = np.vstack(rows)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(out, img)
+    print(f"snapshot of {spec.name} at e={e:.2f} n={n:.2f} yaw={math.degrees(yaw):.1f} deg "
+          f"(roll {math.degrees(roll):.1f}, pitch {math.degrees(pitch):.1f}): {out} "
+          f"({img.shape[1]}x{img.shape[0]}, RGB | depth 0-{robot.depth_max_m:g} m, black = no return)")
+    return 0

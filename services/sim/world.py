@@ -1,0 +1,203 @@
+"""Vineyard spec -> MuJoCo world (MJCF), procedurally and deterministically from the seed.
+
+The world frame is ENU around the datum. Static vineyard parts are visual only (no contacts:
+collisions with posts and trunks are computed exactly from the plant list, see robot.py) and
+merged into one mesh per material and 12 m chunk of each vine line. The robot is a mocap body
+carrying the four cameras of the robot description.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...robot import RobotDescription
+from ...schemas import Intrinsics
+from .field import GRID_M, Field
+from .mesh import MeshBuilder
+
+CHUNK_M = 12.0
+TILE_M = 12.0  # terrain tile length along the lanes
+
+
+def _rgb(c) -> str:
+    return " ".join(f"{float(np.clip(v, 0, 1)):.3f}" for v in c)
+
+
+def _jitter(rng, c, amount=0.08):
+    return np.clip(np.asarray(c) * rng.uniform(1 - amount, 1 + amount, 3), 0, 1)
+
+
+def camera_xyaxes(mount) -> str:
+    """MuJoCo camera axes (x right, y up; it looks along -z) in base_link."""
+    R = mount.rotation()  # columns: right, down, forward (optical frame)
+    right, down = R[:, 0], R[:, 1]
+    up = -down
+    return " ".join(f"{v:.6f}" for v in (*right, *up))
+
+
+def sim_intrinsics(robot: RobotDescription, width: int, height: int) -> Intrinsics:
+    """What the simulated cameras really are: the robot's vertical focal length (scaled to the
+    resolution), square pixels, principal point at the image centre (pixel centres at integers).
+    MuJoCo renders exactly this pinhole (tests/test_sim.py projects a marker to check)."""
+    fy = robot.intrinsics.fy * height / robot.intrinsics.height
+    return Intrinsics(width=width, height=height, fx=fy, fy=fy, cx=(width - 1) / 2, cy=(height - 1) / 2)
+
+
+def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: int = 480) -> str:
+    spec = field.spec
+    rng = np.random.default_rng(spec.seed + 4000)
+    col = spec.colors
+    soil, grass, wood, post, leaf = (_jitter(rng, c) for c in (col.soil, col.grass, col.wood, col.post, col.leaf))
+
+    assets: list[str] = []
+    geoms: list[str] = []
+
+    # ---------------------------------------------------------------- terrain, in tiles (culled per camera)
+    t = field.terrain
+    soil_tex = {"loam": 0.35, "sand": 0.25, "clay": 0.3}[spec.soil]
+    assets.append(f'<texture name="soil" type="2d" builtin="flat" width="512" height="512" rgb1="{_rgb(soil)}" '
+                  f'rgb2="{_rgb(grass)}" mark="random" random="{soil_tex}" markrgb="{_rgb(grass)}"/>')
+    qz = " ".join(f"{q:.6f}" for q in (math.cos(field.yaw / 2), 0, 0, math.sin(field.yaw / 2)))
+    step = int(TILE_M / GRID_M)
+    for k, i0 in enumerate(range(0, t.nx - 1, step)):
+        i1 = min(i0 + step, t.nx - 1)
+        z = t.z[:, i0:i1 + 1]
+        zmin, zmax = float(z.min()), float(z.max())
+        span = max(zmax - zmin, 1e-3)
+        rx, ry = (i1 - i0) * GRID_M / 2, (t.ny - 1) * GRID_M / 2
+        cx, cy = t.x0 + i0 * GRID_M + rx, t.y0 + ry
+        ce, cn = field.to_enu(cx, cy)
+        assets.append(f'<hfield name="terrain{k}" nrow="{t.ny}" ncol="{i1 - i0 + 1}" size="{rx:.3f} {ry:.3f} {span:.4f} 0.5" '
+                      f'elevation="{" ".join(f"{v:.4f}" for v in np.flipud((z - zmin) / span).ravel())}"/>')  # MuJoCo rows run +y to -y
+        assets.append(f'<material name="soil{k}" texture="soil" texrepeat="{rx / 2:.2f} {ry / 2:.2f}" specular="0.05" shininess="0.05"/>')
+        geoms.append(f'<geom name="terrain{k}" type="hfield" hfield="terrain{k}" material="soil{k}" '
+                     f'pos="{float(ce):.3f} {float(cn):.3f} {zmin:.4f}" quat="{qz}" contype="0" conaffinity="0"/>')
+
+    # ---------------------------------------------------------------- vine lines, in chunks
+    def enu(x, y, z):
+        e, n = field.to_enu(x, y)
+        return float(e), float(n), float(z)
+
+    mature = spec.vine_age == "mature"
+    trunk_r = 0.045 if mature else 0.015
+    th = spec.trellis_height_m
+    chunks: dict[tuple[int, int, str], MeshBuilder] = {}
+
+    def part(line: int, x: float, kind: str) -> MeshBuilder:
+        key = (line, int(x // CHUNK_M), kind)
+        return chunks.setdefault(key, MeshBuilder())
+
+    for (x, y, line) in field.posts:
+        z = float(t.height(x, y))
+        end = x < 0.1 or x > spec.line_length_m - 0.1
+        half = 0.06 if end else 0.04
+        part(line, x, "post").box(enu(x, y, z + (th + 0.35) / 2), (half, half, (th + 0.35) / 2), field.yaw)
+    for line, y in enumerate(field.line_y):
+        # cordon wire and a top wire along each line, per chunk
+        for x0 in np.arange(0, spec.line_length_m, CHUNK_M):
+            x1 = min(x0 + CHUNK_M, spec.line_length_m)
+            z0, z1 = float(t.height(x0, y)), float(t.height(x1, y))
+            part(line, x0, "wire").rod(enu(x0, y, z0 + th), enu(x1, y, z1 + th), 0.004, sides=3)
+            part(line, x0, "wire").rod(enu(x0, y, z0 + th + 0.35), enu(x1, y, z1 + th + 0.35), 0.003, sides=3)
+    prng = np.random.default_rng(spec.seed + 5000)
+    for p in field.plants:
+        if not p.alive:
+            continue
+        z = float(t.height(p.x, p.y))
+        top = (p.x + math.sin(p.lean_rad) * th, p.y + math.cos(p.lean_rad) * 0.02)
+        wood_mesh = part(p.line, p.x, "wood")
+        wood_mesh.rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale, sides=5)
+        # cordon arms along the wire
+        arm = spec.vine_spacing_m * 0.45
+        for sgn in (-1, 1):
+            wood_mesh.rod(enu(top[0], top[1], z + th), enu(top[0] + sgn * arm, top[1], z + th + 0.02),
+                          trunk_r * 0.6, sides=4)
+        if spec.canopy == "winter":
+            # bare canes standing up from the cordon
+            n_canes = int(2 + 6 * spec.canopy_density * p.scale) if mature else 2
+            for _ in range(n_canes):
+                cx_ = top[0] + prng.uniform(-arm, arm)
+                h = prng.uniform(0.3, 0.8) * p.scale
+                wood_mesh.rod(enu(cx_, top[1], z + th), enu(cx_ + prng.normal(0, 0.08), top[1] + prng.normal(0, 0.08),
+                                                             z + th + h), 0.008, sides=3)
+        else:
+            leafy = spec.canopy == "leafy"
+            n = int((2 + (5 if leafy else 2) * spec.canopy_density) * (1.0 if mature else 0.5) * p.scale)
+            leaves = part(p.line, p.x, "leaf")
+            for _ in range(max(n, 1)):
+                lx = top[0] + prng.uniform(-arm, arm)
+                lz = z + th + prng.uniform(-0.05, 0.75 if leafy else 0.35) * p.scale
+                r = (0.34 if leafy else 0.16) * prng.uniform(0.6, 1.2) * (1.0 if mature else 0.6)
+                leaves.blob(enu(lx, top[1] + prng.normal(0, 0.12), lz), (r, r * 0.8, r * 0.7), prng)
+    # weeds and grass tufts: under the vine lines and, sparser, in the lanes
+    wrng = np.random.default_rng(spec.seed + 6000)
+    area = spec.line_length_m * (field.line_y[-1] + 1.0)
+    for _ in range(int(spec.weed_density_per_m2 * area)):
+        line = int(wrng.integers(0, spec.vine_lines))
+        x = float(wrng.uniform(0, spec.line_length_m))
+        y = float(field.line_y[line] + wrng.normal(0, 0.35 if wrng.random() < 0.7 else spec.lane_width_m / 3))
+        h = spec.grass_height_m * wrng.uniform(0.5, 1.6)
+        if h < 0.01:
+            continue
+        z = float(t.height(x, y))
+        part(line, x, "weed").blob(enu(x, y, z + h * 0.4), (h * 0.9, h * 0.9, h * 0.6), wrng)
+
+    materials = {
+        "post": (post, 0.05), "wire": ((0.55, 0.55, 0.55), 0.3), "wood": (wood, 0.05),
+        "leaf": (leaf, 0.1), "weed": (_jitter(rng, grass, 0.15), 0.05),
+    }
+    for kind, (c, spec_) in materials.items():
+        assets.append(f'<material name="{kind}" rgba="{_rgb(c)} 1" specular="{spec_}" shininess="0.1"/>')
+    for (line, ci, kind), mb in sorted(chunks.items()):
+        if mb.empty:
+            continue
+        name = f"{kind}_{line}_{ci}"
+        assets.append(mb.mjcf(name))
+        geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{kind}" contype="0" conaffinity="0" group="1"/>')
+
+    # ---------------------------------------------------------------- light and sky
+    az, el = math.radians(spec.sun.azimuth_deg), math.radians(spec.sun.elevation_deg)
+    to_sun = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])  # ENU
+    s = spec.sun.strength
+    sky = _jitter(rng, col.sky, 0.05)
+
+    # ---------------------------------------------------------------- robot
+    L, W = robot.length_m, robot.width_m
+    intr = sim_intrinsics(robot, width, height)
+    fovy = math.degrees(2 * math.atan((height / 2) / intr.fy))
+    cams = [f'<camera name="{name}" pos="{m.x_m} {m.y_m} {m.z_m}" xyaxes="{camera_xyaxes(m)}" fovy="{fovy:.6f}"/>'
+            for name, m in robot.cameras.items()]
+    wr = robot.wheel_radius_m
+    robot_xml = f"""
+    <body name="robot" mocap="true" pos="0 0 0">
+      <geom name="chassis" type="box" size="{L / 2:.3f} {W / 2 - 0.08:.3f} 0.12" pos="0 0 {wr + 0.08:.3f}" rgba="0.85 0.7 0.1 1" contype="0" conaffinity="0" group="3"/>
+      <geom name="mast" type="cylinder" size="0.03 0.45" pos="0 0 0.55" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0" group="3"/>
+      {"".join(f'<geom type="cylinder" size="{wr} 0.06" pos="{sx * robot.wheelbase_m / 2:.3f} {sy * robot.track_m / 2:.3f} {wr}" euler="90 0 0" rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="3"/>' for sx in (-1, 1) for sy in (-1, 1))}
+      {"".join(cams)}
+    </body>"""
+
+    extent = max(field.extent[1] - field.extent[0], field.extent[3] - field.extent[2])
+    return f"""<mujoco model="vineyard_{spec.name}_{spec.seed}">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.01" gravity="0 0 -9.81"/>
+  <statistic extent="{extent:.1f}" center="0 0 0"/>
+  <visual>
+    <quality shadowsize="0" offsamples="0" numslices="6" numstacks="3" numquads="1"/>
+    <global offwidth="{max(width, 640)}" offheight="{max(height, 480)}" fovy="42"/>
+    <map znear="{0.08 / extent:.6f}" zfar="{60.0 / extent:.4f}" haze="0.2"/>
+    <headlight ambient="{0.35 * s:.3f} {0.35 * s:.3f} {0.35 * s:.3f}" diffuse="0.1 0.1 0.1" specular="0 0 0"/>
+    <rgba haze="{_rgb(sky)} 1" fog="{_rgb(sky)} 1"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="{_rgb(sky)}" rgb2="{_rgb(sky * 0.8)}" width="64" height="64"/>
+    {chr(10).join("    " + a for a in assets)}
+  </asset>
+  <worldbody>
+    <light name="sun" directional="true" castshadow="false" dir="{-to_sun[0]:.4f} {-to_sun[1]:.4f} {-to_sun[2]:.4f}" diffuse="{0.75 * s:.3f} {0.72 * s:.3f} {0.66 * s:.3f}" specular="0.1 0.1 0.1"/>
+    {chr(10).join("    " + g for g in geoms)}
+    {robot_xml}
+  </worldbody>
+</mujoco>
+"""
