@@ -88,8 +88,9 @@ def depth_to_mm(z_m: np.ndarray, rng: np.random.Generator | None, max_m: float =
         # a surface seen at a grazing angle returns nothing: large relative depth change per pixel
         gy, gx = np.gradient(np.where(valid, z, 0.0))
         valid &= np.hypot(gx, gy) < grazing * np.maximum(z, 0.1)
+    z = np.where(valid, z, 0.0)
     if rng is not None and noise_k > 0:
-        z = z + rng.standard_normal(z.shape) * noise_k * z * z
+        z += rng.standard_normal(z.shape) * noise_k * z * z
     out = np.zeros(z.shape, np.uint16)
     out[valid] = np.clip(np.round(z[valid] * 1000.0), 1, 65535).astype(np.uint16)
     return out
