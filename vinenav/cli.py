@@ -91,11 +91,22 @@ def build_parser() -> argparse.ArgumentParser:
     t = simsub.add_parser("make-vineyard", help="build a vineyard world and its field map from a spec")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="folder for world.xml, field.geojson, spec.yaml")
+    t = simsub.add_parser("run", help="run the simulated vineyard as a service (cameras, GNSS, base)")
+    t.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime")
+    t.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT")
+    t.add_argument("--duration", type=float, help="stop after this much sim time, seconds")
+    t.add_argument("--start-lane", type=int, default=1, help="lane (1-based) the robot starts in")
+    t.add_argument("--always-render", type=_cams, default=[], help="cameras to render even if nobody listens")
     t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="snap.png")
     t.add_argument("--pose", help="east,north,yaw_deg in ENU (default: 3 m into the first lane)")
     t.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
+
+    s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
+    s.add_argument("--field", required=True, help="FIELD.geojson")
+    s.add_argument("--lanes", help="comma-separated lane ids in driving order (default: all, in order)")
 
     s = sub.add_parser("topics", help="the topic registry")
     s.add_argument("--json", action="store_true")
@@ -165,7 +176,14 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.sim_cmd == "make-vineyard":
             return simtools.make_vineyard(args.spec, args.output)
+        if args.sim_cmd == "run":
+            return simtools.run(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
+                                tuple(args.always_render))
         return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
+    if args.cmd == "rtk-nav":
+        from .services.rtk_nav.main import main as rtk_nav
+
+        return rtk_nav(args.field, args.lanes.split(",") if args.lanes else None)
     if args.cmd == "topics":
         from .tools import topics
 

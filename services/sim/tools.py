@@ -91,3 +91,17 @@ def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640,
           f"(roll {math.degrees(roll):.1f}, pitch {math.degrees(pitch):.1f}): {out} "
           f"({img.shape[1]}x{img.shape[0]}, RGB | depth 0-{robot.depth_max_m:g} m, black = no return)")
     return 0
+
+
+def run(spec_arg: str, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
+        always_cams: tuple[str, ...] = ()) -> int:
+    try:
+        spec = load_spec(spec_arg)
+        if not 0 <= start_lane < spec.lanes:
+            raise SpecError(f"--start-lane {start_lane + 1}: the vineyard has lanes 1..{spec.lanes}")
+    except SpecError as e:
+        print(f"vinenav sim run: {e}", file=sys.stderr)
+        return 2
+    from .main import main
+
+    return main(spec, mode, width, height, duration_s, start_lane, always_cams)

@@ -1,0 +1,73 @@
+"""``vinenav rtk-nav --field FIELD.geojson [--lanes L1,L2,...]``: RTK waypoint navigation.
+
+Inputs: ``gps/rtk`` (pose), ``clock`` in simulation (each tick gets a command covering it).
+Outputs: ``cmd_vel`` and ``nav/state`` (lane being driven or headed for; front camera active).
+A stale RTK fix (older than 0.5 s) or an invalid one stops the robot.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from ...fieldmap import load_field_map
+from ...geo import heading_to_yaw
+from ...runtime import Bus, SteppedClock, run_service
+from ...schemas import CLOCK, CMD_VEL, NAV_STATE, RTK, CmdVel, LaneState, NavState
+from .follower import Follower, FollowerParams, plan_route
+
+log = logging.getLogger("vinenav.rtk_nav")
+STALE_S = 0.5
+
+
+async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
+                   params: FollowerParams | None = None) -> Follower:
+    fm = load_field_map(field_path)
+    follower = Follower(plan_route(fm, lane_ids, (params or FollowerParams()).headland_m), params)
+    ids = [fm.lanes.index(fm.lane(i)) for i in lane_ids] if lane_ids else list(range(len(fm.lanes)))
+    rtk = bus.subscribe(RTK)
+    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
+    sim = isinstance(bus.clock, SteppedClock)
+    ticks = bus.subscribe(CLOCK, depth=4) if sim else None
+    last_nav: tuple | None = None
+    last_nav_ns = 0
+    last_logged = None
+    fix = None
+    while True:
+        if ticks is not None:
+            tick = await ticks.recv()
+            ref = tick.stamp_ns
+            fix = rtk.poll() or fix
+        else:
+            fix = await rtk.recv()
+            ref = fix.stamp_ns
+        usable = fix is not None and fix.valid and rtk.fresh(STALE_S)
+        if usable:
+            e, n, _ = fm.enu.to_enu(fix.lat_deg, fix.lon_deg, fix.height_m)
+            v, w = follower.command(float(e), float(n), heading_to_yaw(fix.azimuth_deg))
+        else:
+            v, w = 0.0, 0.0
+        leg = follower.leg
+        state = LaneState.DONE if follower.done else (
+            LaneState.TRACK_FRONT if leg.kind == "follow" and leg.in_lane else
+            LaneState.TRANSIT if leg.kind == "follow" else LaneState.TURN_OUT)
+        lane_id = leg.lane_id if leg else fm.lanes[ids[-1]].id
+        nav = (state, lane_id)
+        now = bus.clock.now_ns()
+        if nav != last_nav or now - last_nav_ns >= 1_000_000_000:
+            last_nav, last_nav_ns = nav, now
+            nav_pub.publish(NavState(state=state, lane_id=lane_id, lane_index=[ln.id for ln in fm.lanes].index(lane_id),
+                                     active_cameras=["front"], reason="rtk waypoint navigation"))
+            if nav != last_logged:
+                last_logged = nav
+                log.info("%s %s", state.name, lane_id)
+        cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=usable))
+        if follower.done and not sim:
+            return follower
+
+
+def main(field_path: str, lane_ids: list[str] | None = None) -> int:
+    async def run(bus: Bus) -> None:
+        await navigate(bus, field_path, lane_ids)
+
+    return run_service("rtk_nav", run)
+

@@ -1,0 +1,101 @@
+"""``vinenav sim run --vineyard SPEC [--mode lockstep|realtime]``: the simulator as a service.
+
+Inputs: ``cmd_vel`` (the base's command), ``nav/state`` (which cameras are active, which lane
+the robot is heading for: the sim renders only cameras someone listens to, and counts entering
+another lane as an intervention).
+Outputs: ``cams/<cam>/rgbd``, ``gps/rtk``, ``gps/dgps``, ``odom``, ``base/status``, ``clock``,
+``sim/truth``, ``sim/event`` — the real drivers' topics and types, plus the evaluation-only ones.
+
+Lockstep: render the frames of tick k, then wait for a ``cmd_vel`` whose ``ref_stamp_ns`` covers
+tick k before stepping; a run is the same whatever the CPU speed. Real time: ticks follow the
+wall clock; a ``cmd_vel`` older than 0.5 s means stop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+
+from ...runtime import Bus, MonotonicClock, run_service
+from ...schemas import CAMERAS, CLOCK, CMD_VEL, NAV_STATE, RGBD_TOPIC, CmdVel
+from .core import SimOptions, Simulator, lane_index
+from .spec import VineyardSpec
+
+log = logging.getLogger("vinenav.sim")
+
+CMD_TIMEOUT_S = 0.5
+
+
+async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: float | None = None,
+                  always_cams: tuple[str, ...] = ()) -> Simulator:
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
+    pubs: dict = {}
+
+    def publish(topic, params, msg) -> None:
+        key = (topic.pattern, tuple(sorted(params.items())))
+        pub = pubs.get(key)
+        if pub is None:
+            pub = pubs[key] = bus.publisher(topic, **params)
+        pub.publish(msg)
+
+    frames = {c: bus.publisher(RGBD_TOPIC, cam=c) for c in CAMERAS}
+    cmd_sub = bus.subscribe(CMD_VEL, depth=16)
+    nav_sub = bus.subscribe(NAV_STATE)
+    wall = MonotonicClock()  # real-time pacing only; never reaches the messages
+    cmd = CmdVel()
+    cmd_wall = -1e18
+    active: set[str] = set(always_cams)
+    t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
+    start_wall = wall.now_ns()
+    waited_log = 0.0
+    publish(CLOCK, {}, sim.clock_msg())
+    log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
+    while t_end is None or sim.now_ns < t_end:
+        nav = nav_sub.poll()
+        if nav is not None:
+            active = set(nav.active_cameras) | set(always_cams)
+            sim.nav_lane = lane_index(nav.lane_id)
+        cams = [c for c in CAMERAS if c in active or frames[c].matching]
+        for f in sim.frames(cams) if cams else []:
+            frames[f.camera].publish(f)
+        tick_ns = sim.now_ns
+        if mode == "lockstep":
+            t_wait = time.monotonic()
+            while cmd.ref_stamp_ns < tick_ns:
+                try:
+                    cmd = await asyncio.wait_for(cmd_sub.recv(), 5.0)
+                except TimeoutError:
+                    waited = time.monotonic() - t_wait
+                    if waited - waited_log >= 5.0:
+                        waited_log = waited
+                        log.info("lockstep: waiting for a cmd_vel covering tick %d (%.0f s)", sim.k, waited)
+            waited_log = 0.0
+            v, w = cmd.linear_mps, cmd.angular_radps
+        else:
+            due = start_wall + sim.tick_ns(sim.k + 1)
+            await wall.sleep((due - wall.now_ns()) / 1e9)
+            newest = cmd_sub.poll()
+            if newest is not None:
+                cmd, cmd_wall = newest, wall.now_ns()
+            fresh = (wall.now_ns() - cmd_wall) / 1e9 <= CMD_TIMEOUT_S
+            v, w = (cmd.linear_mps, cmd.angular_radps) if fresh and cmd.valid else (0.0, 0.0)
+        for topic, params, msg in sim.tick(v, w, lockstep=mode == "lockstep"):
+            publish(topic, params, msg)
+        if sim.k % 150 == 0:
+            s = sim.base.state
+            log.info("t=%.0f s: e=%.1f n=%.1f, %d interventions", sim.now_ns / 1e9, s.e, s.n, len(sim.interventions))
+    return sim
+
+
+def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
+         always_cams: tuple[str, ...] = ()) -> int:
+    async def run(bus: Bus) -> None:
+        sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane))
+        try:
+            await run_sim(bus, sim, mode, duration_s, always_cams)
+        finally:
+            sim.close()
+
+    return run_service("sim", run)
