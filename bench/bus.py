@@ -74,9 +74,7 @@ async def _send(endpoint: str, frames: int, rate_hz: float, seconds: float) -> N
         raw.put(buf)
 
     def put_typed() -> None:
-        msg = template.model_copy()
-        msg.stamp_ns = 0  # the publisher stamps it now
-        typed.publish(msg)
+        typed.publish(template.model_copy())  # unstamped: the publisher stamps it now
 
     half = 0.5 / rate_hz
     for _ in range(frames):

@@ -124,3 +124,29 @@ def test_unknown_executable_is_reported(tmp_path, spawn):
     up = spawn("up", str(compose))
     assert up.wait(timeout=30) != 0
     assert "cannot start 'vinenav-camera-typo'" in Lines(up).text()
+
+
+def test_service_completed_successfully_orders_a_one_shot_job(tmp_path, spawn):
+    marker = tmp_path / "prepared"
+    compose = tmp_path / "prep.yaml"
+    compose.write_text(f"""
+services:
+  prepare:
+    command: ["{sys.executable}", "-c", "import pathlib; pathlib.Path('{marker}').write_text('x'); print('prepared')"]
+  main:
+    command: ["{sys.executable}", "-c", "import pathlib; print('saw', pathlib.Path('{marker}').exists())"]
+    depends_on:
+      prepare: {{condition: service_completed_successfully}}
+  never:
+    command: ["{sys.executable}", "-c", "print('should not run')"]
+    depends_on:
+      broken: {{condition: service_completed_successfully}}
+  broken:
+    command: ["{sys.executable}", "-c", "raise SystemExit(4)"]
+""")
+    up = spawn("up", str(compose))
+    assert up.wait(timeout=30) == 4  # the failed job's code
+    text = Lines(up).text()
+    assert "main    | saw True" in text
+    assert "never   | [vinenav up] not started: broken did not complete successfully" in text
+    assert "should not run" not in text

@@ -108,6 +108,10 @@ class Simulator:
         mujoco.mj_kinematics(self._model, self._data)
         mujoco.mj_camlight(self._model, self._data)
 
+    @property
+    def renders(self) -> bool:
+        return self._renderer is not None
+
     def frames(self, cams: list[str]) -> list[RGBD]:
         """RGB-D of the given cameras at the current tick's time."""
         if self._renderer is None:

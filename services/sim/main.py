@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import time
 
 from ...runtime import Bus, MonotonicClock, run_service
 from ...schemas import CAMERAS, CLOCK, CMD_VEL, NAV_STATE, RGBD_TOPIC, CmdVel
@@ -45,6 +44,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
     nav_sub = bus.subscribe(NAV_STATE)
     wall = MonotonicClock()  # real-time pacing only; never reaches the messages
     cmd = CmdVel()
+    covered_ns = -1
     cmd_wall = -1e18
     active: set[str] = set(always_cams)
     t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
@@ -57,22 +57,26 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
         if nav is not None:
             active = set(nav.active_cameras) | set(always_cams)
             sim.nav_lane = lane_index(nav.lane_id)
-        cams = [c for c in CAMERAS if c in active or frames[c].matching]
+        cams = [c for c in CAMERAS if c in active or frames[c].matching] if sim.renders else []
         for f in sim.frames(cams) if cams else []:
             frames[f.camera].publish(f)
         tick_ns = sim.now_ns
         if mode == "lockstep":
-            t_wait = time.monotonic()
-            while cmd.ref_stamp_ns < tick_ns:
+            t_wait = wall.now_ns()
+            while covered_ns < tick_ns:
                 try:
-                    cmd = await asyncio.wait_for(cmd_sub.recv(), 5.0)
+                    cmd = await asyncio.wait_for(cmd_sub.recv(), 0.5)
+                    covered_ns = max(covered_ns, cmd.ref_stamp_ns)
                 except TimeoutError:
-                    waited = time.monotonic() - t_wait
+                    # a controller that joined late never saw this tick: say it again
+                    publish(CLOCK, {}, sim.clock_msg())
+                    waited = (wall.now_ns() - t_wait) / 1e9
                     if waited - waited_log >= 5.0:
                         waited_log = waited
                         log.info("lockstep: waiting for a cmd_vel covering tick %d (%.0f s)", sim.k, waited)
             waited_log = 0.0
-            v, w = cmd.linear_mps, cmd.angular_radps
+            await asyncio.sleep(0)  # let in-process peers run even when the command was already there
+            v, w = (cmd.linear_mps, cmd.angular_radps) if cmd.valid else (0.0, 0.0)
         else:
             due = start_wall + sim.tick_ns(sim.k + 1)
             await wall.sleep((due - wall.now_ns()) / 1e9)

@@ -54,6 +54,7 @@ class ServiceState:
     starts: int = 0
     last_code: int | None = None
     started: asyncio.Event = field(default_factory=asyncio.Event)
+    ended: asyncio.Event = field(default_factory=asyncio.Event)
     finished: bool = False
 
 
@@ -129,6 +130,13 @@ class Launcher:
             await self.states[dep].started.wait()
             if cond.condition == "service_healthy":
                 await self._wait_healthy(dep)
+            elif cond.condition == "service_completed_successfully":
+                await self.states[dep].ended.wait()
+                if self.states[dep].last_code != 0:
+                    self.say(st.name, f"[vinenav up] not started: {dep} did not complete successfully")
+                    st.finished = True
+                    st.ended.set()
+                    return
         policy, max_retries = st.spec.restart_policy
         failures = 0
         backoff = BACKOFF_START_S
@@ -169,7 +177,11 @@ class Launcher:
                 pass
             backoff = min(backoff * 2, BACKOFF_MAX_S)
         st.finished = True
-        if self.abort_on_exit and not self._stopping.is_set():
+        st.ended.set()
+        one_shot = any(other.spec.depends_on.get(st.name) is not None
+                       and other.spec.depends_on[st.name].condition == "service_completed_successfully"
+                       for other in self.states.values()) and st.last_code == 0
+        if self.abort_on_exit and not self._stopping.is_set() and not one_shot:
             self.exit_code = st.last_code if st.last_code and st.last_code > 0 else self.exit_code
             self._stopping.set()
 

@@ -164,7 +164,8 @@ class RawSubscription:
 
 
 class Publisher(Generic[M]):
-    """Publishes one concrete key. Fills ``seq``, and ``stamp_ns`` from the clock when it is 0."""
+    """Publishes one concrete key. Fills ``seq``, and ``stamp_ns`` from the clock unless the
+    message was given one explicitly (0 included: simulation time starts at 0)."""
 
     def __init__(self, topic: Topic, key: str, put: Callable[[bytes], None], matching: Callable[[], bool],
                  clock: Clock, undeclare: Callable[[], None]):
@@ -182,7 +183,7 @@ class Publisher(Generic[M]):
             raise TypeError(f"{self.key} carries {self.topic.model.__name__}, not {type(msg).__name__}")
         self._seq += 1
         msg.seq = self._seq
-        if msg.stamp_ns == 0:
+        if "stamp_ns" not in msg.model_fields_set:
             msg.stamp_ns = self._clock.now_ns()
         self._put(self._encoder.encode(msg))
         return msg
@@ -373,39 +374,55 @@ class ZenohBus(Bus):
 # ---------------------------------------------------------------- in memory
 
 
+class _MemoryNet:
+    def __init__(self) -> None:
+        self.subs: dict[int, tuple[zenoh.KeyExpr, Callable[[RawItem], None], Clock]] = {}
+        self.next = 0
+        self.tokens: set[str] = set()
+        self.sent: list[tuple[str, bytes]] = []
+
+
 class MemoryBus(Bus):
     """One process, no network: same codec, QoS-free delivery, same inboxes and drop rules.
 
     ``sent`` keeps every message published through it (decoded), for assertions in tests.
+    ``peer(clock)`` is another endpoint of the same in-memory network with its own clock, so
+    several services (e.g. a simulator on its own time and a controller on the sim clock) run
+    together in one test.
     """
 
-    def __init__(self, clock: Clock | None = None):
+    def __init__(self, clock: Clock | None = None, _net: _MemoryNet | None = None):
         super().__init__(clock)
-        self._subs: dict[int, tuple[zenoh.KeyExpr, Callable[[RawItem], None]]] = {}
-        self._next = 0
-        self._tokens: set[str] = set()
-        self.sent: list[tuple[str, bytes]] = []
+        self._net = _net or _MemoryNet()
+        self._mine: set[int] = set()
+
+    def peer(self, clock: Clock | None = None) -> MemoryBus:
+        return MemoryBus(clock, self._net)
+
+    @property
+    def sent(self) -> list[tuple[str, bytes]]:
+        return self._net.sent
 
     def _deliver(self, key: str, payload: bytes | bytearray) -> None:
         payload = bytes(payload)  # publishers reuse their buffer; Zenoh copies it, so do we
-        self.sent.append((key, payload))
+        self._net.sent.append((key, payload))
         ke = zenoh.KeyExpr(key)
-        now = self.clock.now_ns()
-        for expr, push in list(self._subs.values()):
+        for expr, push, clock in list(self._net.subs.values()):
             if expr.intersects(ke):
-                push((key, payload, now))
+                push((key, payload, clock.now_ns()))
 
     def _declare_publisher(self, key, topic):
         ke = zenoh.KeyExpr(key)
         return (lambda payload: self._deliver(key, payload),
-                lambda: any(e.intersects(ke) for e, _ in self._subs.values()),
+                lambda: any(e.intersects(ke) for e, _, _ in self._net.subs.values()),
                 lambda: None)
 
     def _declare_subscriber(self, keyexpr, push):
-        sid = self._next
-        self._next += 1
-        self._subs[sid] = (zenoh.KeyExpr(keyexpr), push)
-        return lambda: self._subs.pop(sid, None) and None
+        sid = self._net.next
+        self._net.next += 1
+        self._net.subs[sid] = (zenoh.KeyExpr(keyexpr), push, self.clock)
+        self._mine.add(sid)
+        return lambda: self._net.subs.pop(sid, None) and None
 
     def inject(self, key: str, payload: bytes) -> None:
         """Deliver raw bytes as if a remote peer had published them (malformed-input tests)."""
@@ -414,14 +431,15 @@ class MemoryBus(Bus):
     def messages(self, topic: Topic, **params: str) -> list[Message]:
         """Every message published on ``topic`` (matching ``params``), decoded, in order."""
         expr = zenoh.KeyExpr(_key_for(topic, params))
-        return [decode_as(topic.model, p, k) for k, p in self.sent if expr.intersects(zenoh.KeyExpr(k))]
+        return [decode_as(topic.model, p, k) for k, p in self._net.sent if expr.intersects(zenoh.KeyExpr(k))]
 
     def declare_token(self, service: str) -> None:
-        self._tokens.add(health_key(service).split("/", 1)[1])
+        self._net.tokens.add(health_key(service).split("/", 1)[1])
 
     async def live_services(self, timeout_s: float = 1.0) -> list[str]:
-        return sorted(self._tokens)
+        return sorted(self._net.tokens)
 
     def _close_transport(self) -> None:
-        self._subs.clear()
-        self._tokens.clear()
+        for sid in self._mine:
+            self._net.subs.pop(sid, None)
+        self._mine.clear()
