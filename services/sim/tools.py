@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from ...robot import load_robot
+from ...runtime import MonotonicClock
 from .field import Field
 from .spec import SpecError, load_spec
 from .world import build_mjcf
@@ -25,7 +25,8 @@ def make_vineyard(spec_arg: str, out_dir: str) -> int:
         return 2
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.monotonic()
+    clock = MonotonicClock()
+    t0 = clock.now_ns()
     field = Field(spec)
     xml = build_mjcf(field, load_robot())
     (out / "world.xml").write_text(xml)
@@ -33,7 +34,7 @@ def make_vineyard(spec_arg: str, out_dir: str) -> int:
     (out / "spec.yaml").write_text(yaml.safe_dump(json.loads(spec.model_dump_json()), sort_keys=False))
     alive = sum(p.alive for p in field.plants)
     print(f"vineyard {spec.name} (seed {spec.seed}): {spec.lanes} lanes of {spec.line_length_m:g} m, "
-          f"{len(field.posts)} posts, {alive} vines ({len(field.plants) - alive} dead), built in {time.monotonic() - t0:.1f} s")
+          f"{len(field.posts)} posts, {alive} vines ({len(field.plants) - alive} dead), built in {(clock.now_ns() - t0) / 1e9:.1f} s")
     for name in ("world.xml", "field.geojson", "spec.yaml"):
         print(f"  {out / name}")
     return 0
