@@ -81,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
 
     s = sub.add_parser("bench", help="benchmarks; each prints one JSON line last")
-    s.add_argument("name", choices=["bus"])
+    s.add_argument("name", choices=["bus", "sim"])
     s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
@@ -168,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
 
         return camera(args.cams, args.rate, *args.size)
     if args.cmd == "bench":
+        if args.name == "sim":
+            from .bench.sim import main as bench_sim
+
+            return bench_sim()
         from .bench.bus import main as bench_bus
 
         return bench_bus(args.frames, args.rate, args.seconds)

@@ -79,7 +79,8 @@ class Simulator:
         self.nav_lane: int | None = None
         self.interventions: list[SimEvent] = []
         self._model = self._data = self._renderer = None
-        self._depth_rng = np.random.default_rng(seed + 7004)
+        self._depth_noise = None
+        self._noise_seed = seed + 7004
         if render:
             self._build_world()
         from .world import sim_intrinsics
@@ -116,13 +117,15 @@ class Simulator:
         """RGB-D of the given cameras at the current tick's time."""
         if self._renderer is None:
             raise RuntimeError("this simulator was built without rendering")
-        from .render import depth_to_mm
+        from .render import DepthNoise, depth_to_mm
 
+        if self._depth_noise is None and self.opts.depth_noise:
+            self._depth_noise = DepthNoise((self.opts.height, self.opts.width), np.random.default_rng(self._noise_seed))
         self._sync_pose()
         out = []
         for cam in cams:
             rgb, z = self._renderer.render(self._data, cam)
-            mm = depth_to_mm(z, self._depth_rng if self.opts.depth_noise else None, self.robot.depth_max_m)
+            mm = depth_to_mm(z, self._depth_noise, self.robot.depth_max_m)
             out.append(RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
                             rgb=Image.from_array(rgb, "rgb8"), depth=Image.from_array(mm, "16UC1"),
                             intrinsics=self.intrinsics))

@@ -17,7 +17,8 @@ import numpy as np  # noqa: E402
 
 
 class RGBDRenderer:
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, hide_groups: tuple[int, ...] = (3,)):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, hide_groups: tuple[int, ...] = (3,),
+                 lod_near_m: float = 14.0):
         self.model = model
         self.width, self.height = width, height
         self._gl = mujoco.GLContext(max(width, 640), max(height, 480))
@@ -28,6 +29,7 @@ class RGBDRenderer:
         self.option = mujoco.MjvOption()
         for g in hide_groups:
             self.option.geomgroup[g] = 0
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0  # nothing in a vineyard is a mirror
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self.viewport = mujoco.MjrRect(0, 0, width, height)
@@ -35,6 +37,11 @@ class RGBDRenderer:
         self._depth = np.empty((height, width), np.float32)
         self._alpha = model.geom_rgba[:, 3].copy()
         self._cullable = np.array([model.geom_bodyid[i] == 0 for i in range(model.ngeom)])
+        # level of detail: geoms named *_fine_* / *_coarse_* come in pairs
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) or "" for i in range(model.ngeom)]
+        self._fine = np.array(["_fine_" in n for n in names])
+        self._coarse = np.array(["_coarse_" in n for n in names])
+        self.lod_near_m = lod_near_m
         ext = model.stat.extent
         self.near = model.vis.map.znear * ext
         self.far = model.vis.map.zfar * ext
@@ -72,6 +79,8 @@ class RGBDRenderer:
         margin = np.arcsin(np.clip(r / dist, 0, 1))
         visible = (dist - r < self.far) & ((np.arccos(cosang) - margin < hfov * 1.15) | (dist < r))
         visible |= ~self._cullable
+        near = dist - r < self.lod_near_m
+        visible &= ~(self._fine & ~near) & ~(self._coarse & near)
         m.geom_rgba[:, 3] = np.where(visible, self._alpha, 0.0)
 
     def close(self) -> None:
@@ -79,18 +88,33 @@ class RGBDRenderer:
         self._gl.free()
 
 
-def depth_to_mm(z_m: np.ndarray, rng: np.random.Generator | None, max_m: float = 10.0,
+class DepthNoise:
+    """Unit normal noise fields drawn once and reused by random pick: per-pixel noise without
+    drawing 300k normals per frame (the expensive part of simulating a depth camera)."""
+
+    def __init__(self, shape: tuple[int, int], rng: np.random.Generator, bank: int = 8):
+        self.rng = rng
+        self.fields = rng.standard_normal((bank, *shape), dtype=np.float32)
+
+    def sample(self) -> np.ndarray:
+        return self.fields[int(self.rng.integers(len(self.fields)))]
+
+
+def depth_to_mm(z_m: np.ndarray, noise: DepthNoise | np.random.Generator | None, max_m: float = 10.0,
                 noise_k: float = 0.0025, grazing: float = 0.25) -> np.ndarray:
-    """Metres -> uint16 millimetres as a D435 driver publishes: noisy, 0 where invalid."""
-    z = z_m.astype(np.float64, copy=True)
-    valid = np.isfinite(z) & (z > 0.1) & (z <= max_m)
+    """Metres -> uint16 millimetres as a D435 driver publishes: noisy (std noise_k * z^2), 0 where
+    invalid (no return, nearer than 0.1 m, beyond ``max_m``, or a surface seen edge-on: a depth
+    step between neighbouring pixels larger than ``grazing`` times the depth)."""
+    z = np.asarray(z_m, dtype=np.float32)
+    valid = (z > 0.1) & (z <= max_m)  # inf (no return) fails the second test
+    zc = np.where(valid, z, np.float32(0.0))
     if grazing > 0:
-        # a surface seen at a grazing angle returns nothing: large relative depth change per pixel
-        gy, gx = np.gradient(np.where(valid, z, 0.0))
-        valid &= np.hypot(gx, gy) < grazing * np.maximum(z, 0.1)
-    z = np.where(valid, z, 0.0)
-    if rng is not None and noise_k > 0:
-        z += rng.standard_normal(z.shape) * noise_k * z * z
-    out = np.zeros(z.shape, np.uint16)
-    out[valid] = np.clip(np.round(z[valid] * 1000.0), 1, 65535).astype(np.uint16)
-    return out
+        dx = np.abs(np.diff(zc, axis=1, append=zc[:, -1:]))
+        dy = np.abs(np.diff(zc, axis=0, append=zc[-1:, :]))
+        valid &= np.maximum(dx, dy) < grazing * np.maximum(zc, np.float32(0.1))
+    if noise is not None and noise_k > 0:
+        n = noise.sample() if isinstance(noise, DepthNoise) else noise.standard_normal(z.shape, dtype=np.float32)
+        zc = zc + n * (np.float32(noise_k) * zc * zc)
+    mm = np.clip(zc * np.float32(1000.0) + np.float32(0.5), 1, 65535).astype(np.uint16)
+    mm[~valid] = 0
+    return mm

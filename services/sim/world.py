@@ -18,7 +18,9 @@ from .field import GRID_M, Field
 from .mesh import MeshBuilder
 
 CHUNK_M = 12.0
-TILE_M = 12.0  # terrain tile length along the lanes
+TILE_M = 12.0  # terrain tiles, square
+COARSE_STRIDE = 4  # far tiles: every 4th sample (1 m)
+LOD_NEAR_M = 14.0  # fine terrain within this distance of a camera
 
 
 def _rgb(c) -> str:
@@ -56,24 +58,32 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
 
     # ---------------------------------------------------------------- terrain, in tiles (culled per camera)
     t = field.terrain
-    soil_tex = {"loam": 0.35, "sand": 0.25, "clay": 0.3}[spec.soil]
-    assets.append(f'<texture name="soil" type="2d" builtin="flat" width="512" height="512" rgb1="{_rgb(soil)}" '
-                  f'rgb2="{_rgb(grass)}" mark="random" random="{soil_tex}" markrgb="{_rgb(grass)}"/>')
     qz = " ".join(f"{q:.6f}" for q in (math.cos(field.yaw / 2), 0, 0, math.sin(field.yaw / 2)))
     step = int(TILE_M / GRID_M)
-    for k, i0 in enumerate(range(0, t.nx - 1, step)):
+    for ti, i0 in enumerate(range(0, t.nx - 1, step)):
         i1 = min(i0 + step, t.nx - 1)
-        z = t.z[:, i0:i1 + 1]
-        zmin, zmax = float(z.min()), float(z.max())
-        span = max(zmax - zmin, 1e-3)
-        rx, ry = (i1 - i0) * GRID_M / 2, (t.ny - 1) * GRID_M / 2
-        cx, cy = t.x0 + i0 * GRID_M + rx, t.y0 + ry
-        ce, cn = field.to_enu(cx, cy)
-        assets.append(f'<hfield name="terrain{k}" nrow="{t.ny}" ncol="{i1 - i0 + 1}" size="{rx:.3f} {ry:.3f} {span:.4f} 0.5" '
-                      f'elevation="{" ".join(f"{v:.4f}" for v in np.flipud((z - zmin) / span).ravel())}"/>')  # MuJoCo rows run +y to -y
-        assets.append(f'<material name="soil{k}" texture="soil" texrepeat="{rx / 2:.2f} {ry / 2:.2f}" specular="0.05" shininess="0.05"/>')
-        geoms.append(f'<geom name="terrain{k}" type="hfield" hfield="terrain{k}" material="soil{k}" '
-                     f'pos="{float(ce):.3f} {float(cn):.3f} {zmin:.4f}" quat="{qz}" contype="0" conaffinity="0"/>')
+        for tj, j0 in enumerate(range(0, t.ny - 1, step)):
+            j1 = min(j0 + step, t.ny - 1)
+            # two levels of detail: the renderer shows the fine one near the camera
+            for lod, stride in (("fine", 1), ("coarse", COARSE_STRIDE)):
+                cols = list(range(i0, i1, stride)) + [i1]
+                rows = list(range(j0, j1, stride)) + [j1]
+                z = t.z[np.ix_(rows, cols)]
+                zmin, zmax = float(z.min()), float(z.max())
+                span = max(zmax - zmin, 1e-3)
+                rx, ry = (i1 - i0) * GRID_M / 2, (j1 - j0) * GRID_M / 2
+                cx, cy = t.x0 + i0 * GRID_M + rx, t.y0 + j0 * GRID_M + ry
+                ce, cn = field.to_enu(cx, cy)
+                name = f"terrain_{lod}_{ti}_{tj}"
+                elev = " ".join(f"{v:.4f}" for v in np.flipud((z - zmin) / span).ravel())  # MuJoCo rows run +y to -y
+                assets.append(f'<hfield name="{name}" nrow="{len(rows)}" ncol="{len(cols)}" size="{rx:.3f} {ry:.3f} {span:.4f} 0.3" '
+                              f'elevation="{elev}"/>')
+                geoms.append(f'<geom name="{name}" type="hfield" hfield="{name}" material="soil" '
+                             f'pos="{float(ce):.3f} {float(cn):.3f} {zmin:.4f}" quat="{qz}" contype="0" conaffinity="0" '
+                             f'group="{0 if lod == "fine" else 2}"/>')
+    # untextured: texturing the ground costs llvmpipe ~40 % of a frame; its look comes from the
+    # shaded relief (ruts, bumps, ditches), weeds, light and the sensor noise added per frame
+    assets.append(f'<material name="soil" rgba="{_rgb(soil)} 1" specular="0.02" shininess="0.02"/>')
 
     # ---------------------------------------------------------------- vine lines, in chunks
     def enu(x, y, z):
@@ -109,6 +119,8 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         top = (p.x + math.sin(p.lean_rad) * th, p.y + math.cos(p.lean_rad) * 0.02)
         wood_mesh = part(p.line, p.x, "wood")
         wood_mesh.rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale, sides=5)
+        # far level of detail: a 3-sided trunk and one block of canopy per vine
+        part(p.line, p.x, "wood_coarse").rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale * 1.2, sides=3)
         # cordon arms along the wire
         arm = spec.vine_spacing_m * 0.45
         for sgn in (-1, 1):
@@ -126,6 +138,9 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
             leafy = spec.canopy == "leafy"
             n = int((2 + (5 if leafy else 2) * spec.canopy_density) * (1.0 if mature else 0.5) * p.scale)
             leaves = part(p.line, p.x, "leaf")
+            hz = (0.45 if leafy else 0.22) * p.scale * (1.0 if mature else 0.6)
+            part(p.line, p.x, "leaf_coarse").box(enu(top[0], top[1], z + th + hz * 0.8),
+                                                 (spec.vine_spacing_m * 0.5, 0.3 * (1.0 if mature else 0.6), hz), field.yaw)
             for _ in range(max(n, 1)):
                 lx = top[0] + prng.uniform(-arm, arm)
                 lz = z + th + prng.uniform(-0.05, 0.75 if leafy else 0.35) * p.scale
@@ -150,12 +165,15 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
     }
     for kind, (c, spec_) in materials.items():
         assets.append(f'<material name="{kind}" rgba="{_rgb(c)} 1" specular="{spec_}" shininess="0.1"/>')
+    lod_kinds = {"leaf", "wood", "weed"}  # these have a far version (weeds: none, they vanish)
     for (line, ci, kind), mb in sorted(chunks.items()):
         if mb.empty:
             continue
-        name = f"{kind}_{line}_{ci}"
+        base, _, coarse = kind.partition("_")
+        lod = "_coarse" if coarse else ("_fine" if base in lod_kinds else "")
+        name = f"{base}{lod}_{line}_{ci}"
         assets.append(mb.mjcf(name))
-        geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{kind}" contype="0" conaffinity="0" group="1"/>')
+        geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{base}" contype="0" conaffinity="0" group="1"/>')
 
     # ---------------------------------------------------------------- light and sky
     az, el = math.radians(spec.sun.azimuth_deg), math.radians(spec.sun.elevation_deg)
@@ -191,7 +209,7 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
     <rgba haze="{_rgb(sky)} 1" fog="{_rgb(sky)} 1"/>
   </visual>
   <asset>
-    <texture name="sky" type="skybox" builtin="gradient" rgb1="{_rgb(sky)}" rgb2="{_rgb(sky * 0.8)}" width="64" height="64"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="{_rgb(sky)}" rgb2="{_rgb(sky * 0.8)}" width="16" height="16"/>
     {chr(10).join("    " + a for a in assets)}
   </asset>
   <worldbody>

@@ -380,6 +380,7 @@ class _MemoryNet:
         self.next = 0
         self.tokens: set[str] = set()
         self.sent: list[tuple[str, bytes]] = []
+        self.keep_sent = True
 
 
 class MemoryBus(Bus):
@@ -391,9 +392,10 @@ class MemoryBus(Bus):
     together in one test.
     """
 
-    def __init__(self, clock: Clock | None = None, _net: _MemoryNet | None = None):
+    def __init__(self, clock: Clock | None = None, _net: _MemoryNet | None = None, keep_sent: bool = True):
         super().__init__(clock)
         self._net = _net or _MemoryNet()
+        self._net.keep_sent = self._net.keep_sent and keep_sent
         self._mine: set[int] = set()
 
     def peer(self, clock: Clock | None = None) -> MemoryBus:
@@ -405,7 +407,8 @@ class MemoryBus(Bus):
 
     def _deliver(self, key: str, payload: bytes | bytearray) -> None:
         payload = bytes(payload)  # publishers reuse their buffer; Zenoh copies it, so do we
-        self._net.sent.append((key, payload))
+        if self._net.keep_sent:
+            self._net.sent.append((key, payload))
         ke = zenoh.KeyExpr(key)
         for expr, push, clock in list(self._net.subs.values()):
             if expr.intersects(ke):
