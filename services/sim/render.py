@@ -59,9 +59,11 @@ class RGBDRenderer:
         mujoco.mjr_readPixels(self._rgb, self._depth, self.viewport, self.context)
         rgb = np.flipud(self._rgb).copy()
         d = np.flipud(self._depth)
-        z = self.near / (1.0 - d * (1.0 - self.near / self.far))
+        z = d * np.float32(-(1.0 - self.near / self.far))  # OpenGL depth -> metres along the axis
+        z += np.float32(1.0)
+        np.divide(np.float32(self.near), z, out=z)
         z[d >= 1.0] = np.inf
-        return rgb, z.astype(np.float32)
+        return rgb, z
 
     def _cull(self, data: mujoco.MjData, cid: int) -> None:
         """Hide static geoms that cannot be in this camera's view (behind it, outside its
@@ -109,12 +111,26 @@ def depth_to_mm(z_m: np.ndarray, noise: DepthNoise | np.random.Generator | None,
     valid = (z > 0.1) & (z <= max_m)  # inf (no return) fails the second test
     zc = np.where(valid, z, np.float32(0.0))
     if grazing > 0:
-        dx = np.abs(np.diff(zc, axis=1, append=zc[:, -1:]))
-        dy = np.abs(np.diff(zc, axis=0, append=zc[-1:, :]))
-        valid &= np.maximum(dx, dy) < grazing * np.maximum(zc, np.float32(0.1))
+        g = np.empty_like(zc)
+        np.subtract(zc[:, 1:], zc[:, :-1], out=g[:, :-1])
+        g[:, -1] = 0
+        np.abs(g, out=g)
+        gv = np.empty_like(zc)
+        np.subtract(zc[1:], zc[:-1], out=gv[:-1])
+        gv[-1] = 0
+        np.abs(gv, out=gv)
+        np.maximum(g, gv, out=g)
+        np.multiply(zc, np.float32(grazing), out=gv)
+        np.maximum(gv, np.float32(0.1 * grazing), out=gv)
+        valid &= g < gv
     if noise is not None and noise_k > 0:
         n = noise.sample() if isinstance(noise, DepthNoise) else noise.standard_normal(z.shape, dtype=np.float32)
-        zc = zc + n * (np.float32(noise_k) * zc * zc)
-    mm = np.clip(zc * np.float32(1000.0) + np.float32(0.5), 1, 65535).astype(np.uint16)
-    mm[~valid] = 0
-    return mm
+        sq = zc * zc
+        sq *= n
+        sq *= np.float32(noise_k)
+        zc += sq
+    zc *= np.float32(1000.0)
+    zc += np.float32(0.5)
+    np.clip(zc, 1, 65535, out=zc)
+    zc *= valid  # invalid -> 0
+    return zc.astype(np.uint16)
