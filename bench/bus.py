@@ -65,7 +65,7 @@ async def _send(endpoint: str, frames: int, rate_hz: float, seconds: float) -> N
     size = len(template.rgb.data) + len(template.depth.data)
     buf = bytearray(os.urandom(size))
     t_wait = time.monotonic() + 10
-    while not (typed.matching and raw.matching_status) and time.monotonic() < t_wait:
+    while not (typed.matching and raw.matching_status.matching) and time.monotonic() < t_wait:
         await asyncio.sleep(0.05)
     await asyncio.sleep(0.3)
 

@@ -283,11 +283,16 @@ class EStop(Message):
 
 
 class SimClock(Message):
-    """``clock``: simulation time is the header ``stamp_ns``."""
+    """``clock``: simulation time is the header ``stamp_ns``.
+
+    ``inputs_ns`` lists, per key, the stamp of the newest sample the simulator published before
+    this tick: a lockstep controller waits until it has those, since samples of different keys
+    may reach it in any order."""
 
     tick: int = Field(0, ge=0)
     step_ns: int = Field(0, ge=0)
     lockstep: bool = False
+    inputs_ns: dict[str, int] = Field(default_factory=dict)
 
 
 class SimTruth(Message):

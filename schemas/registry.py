@@ -30,7 +30,7 @@ from .messages import (
 )
 
 #: Bumped when a topic is added or its QoS changes; written into every recording.
-REGISTRY_VERSION = "1"
+REGISTRY_VERSION = "2"
 
 #: Zenoh encoding string used on the wire and as the MCAP message encoding.
 WIRE_ENCODING = "msgpack"
@@ -145,7 +145,9 @@ CMD_VEL = Topic("cmd_vel", CmdVel, 15.0, congestion=Congestion.BLOCK, priority=P
                 doc="velocity command")
 ESTOP = Topic("estop", EStop, None, congestion=Congestion.BLOCK, priority=Priority.REAL_TIME, express=True,
               queue=QueuePolicy.DROP_OLDEST, depth=32, doc="stop request")
-CLOCK = Topic("clock", SimClock, 15.0, congestion=Congestion.BLOCK, priority=Priority.REAL_TIME, express=True,
+# same priority as the sensor streams and no express: Zenoh keeps one session's messages of one
+# priority in order, so in lockstep a controller that sees tick k has seen every sample before it
+CLOCK = Topic("clock", SimClock, 15.0, congestion=Congestion.BLOCK, priority=Priority.DATA_HIGH,
               doc="simulation time")
 SIM_TRUTH = Topic("sim/truth", SimTruth, 15.0, queue=QueuePolicy.DROP_OLDEST, depth=50, doc="true pose (evaluation only)")
 SIM_EVENT = Topic("sim/event", SimEvent, None, congestion=Congestion.BLOCK, queue=QueuePolicy.DROP_OLDEST, depth=64,

@@ -78,3 +78,30 @@ def test_hub_is_taken_over_when_its_holder_exits():
             b.close()
 
     asyncio.run(asyncio.wait_for(main(), 60))
+
+
+def test_publisher_matching_follows_remote_subscribers():
+    hub = f"tcp/127.0.0.1:{free_port()}"
+
+    async def main():
+        a = ZenohBus(open_session(ZenohOptions(hub=hub)))
+        b = ZenohBus(open_session(ZenohOptions(hub=hub)))
+        pub = a.publisher(CMD_VEL)
+        await asyncio.sleep(0.3)
+        assert pub.matching is False
+        sub = b.subscribe(CMD_VEL)
+        for _ in range(50):
+            if pub.matching:
+                break
+            await asyncio.sleep(0.05)
+        assert pub.matching is True
+        sub.close()
+        for _ in range(50):
+            if not pub.matching:
+                break
+            await asyncio.sleep(0.05)
+        assert pub.matching is False
+        a.close()
+        b.close()
+
+    asyncio.run(asyncio.wait_for(main(), 30))

@@ -166,3 +166,23 @@ def test_bus_benchmark_runs_and_reports(zenoh_env):
     assert {"bench", "p50_ms", "p99_ms", "fps", "raw_p50_ms", "ratio_p50"} <= set(result)
     assert result["bench"] == "bus" and result["frames_received"] == 20 and result["raw_frames_received"] == 20
     assert result["frame_bytes"] == 640 * 480 * 5
+
+
+def test_demo_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
+    """`vinenav demo` end to end (sim, RTK navigator, recorder as processes), twice: the same
+    trajectory bit for bit, whatever the scheduling."""
+    from vinenav.schemas import decode
+
+    runs = []
+    for i in range(2):
+        out = tmp_path / f"demo{i}"
+        r = subprocess.run(vinenav_cmd("demo", "--vineyard", "rn", "--lanes", "L1", "-o", str(out)), env=zenoh_env,
+                           capture_output=True, text=True, timeout=240, cwd=ROOT)
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        assert "interventions: 0" in r.stdout and "trajectory plot" in r.stdout
+        assert (out / "trajectory.png").is_file() and (out / "vineyard" / "field.geojson").is_file()
+        runs.append([(m.stamp_ns, m.x_m, m.y_m, m.yaw_rad)
+                     for m in (decode(x.key, x.payload) for x in read_messages(out / "run.mcap") if x.key == "sim/truth")])
+    n = min(len(runs[0]), len(runs[1]))
+    assert n > 15 * 60  # a lane of 70 m takes more than a minute of sim time
+    assert runs[0][:n] == runs[1][:n]

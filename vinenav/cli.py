@@ -39,9 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     z.add_argument("--zenoh-config", metavar="FILE", help="a full Zenoh JSON5 config file")
     sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
 
-    s = sub.add_parser("demo", help="the main job: run the demo stack and report what it recorded")
-    s.add_argument("-o", "--output", default="runs/demo", help="folder for the recording")
-    s.add_argument("--seconds", type=float, default=10.0)
+    s = sub.add_parser("demo", help="the main job: a simulated vineyard driven lane by lane, recorded and summarized")
+    s.add_argument("-o", "--output", default="runs/demo", help="folder for the vineyard, recording and plot")
+    s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file")
+    s.add_argument("--lanes", default="all", help="lane ids to drive, e.g. L1,L2 (default: all)")
 
     s = sub.add_parser("up", help="launch the services of a compose file as local processes")
     s.add_argument("compose", help="compose/FILE.yaml")
@@ -106,7 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
-    s.add_argument("--lanes", help="comma-separated lane ids in driving order (default: all, in order)")
+    s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
+    s.add_argument("--exit-when-done", action="store_true", help="exit after the last lane (in simulation too)")
+    s.add_argument("--cameras", default="front", help="cameras to keep active in nav/state, comma-separated, or 'none'")
 
     s = sub.add_parser("topics", help="the topic registry")
     s.add_argument("--json", action="store_true")
@@ -133,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from .demo import demo
 
-        return demo(args.output, args.seconds)
+        return demo(args.output, args.vineyard, args.lanes)
     if args.cmd == "up":
         from .launcher.up import up
 
@@ -187,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "rtk-nav":
         from .services.rtk_nav.main import main as rtk_nav
 
-        return rtk_nav(args.field, args.lanes.split(",") if args.lanes else None)
+        lanes = args.lanes.split(",") if args.lanes and args.lanes != "all" else None
+        cams = () if args.cameras == "none" else tuple(_cams(args.cameras))
+        return rtk_nav(args.field, lanes, args.exit_when_done, cams)
     if args.cmd == "topics":
         from .tools import topics
 

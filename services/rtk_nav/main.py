@@ -1,12 +1,14 @@
 """``vinenav rtk-nav --field FIELD.geojson [--lanes L1,L2,...]``: RTK waypoint navigation.
 
 Inputs: ``gps/rtk`` (pose), ``clock`` in simulation (each tick gets a command covering it).
-Outputs: ``cmd_vel`` and ``nav/state`` (lane being driven or headed for; front camera active).
+Outputs: ``cmd_vel`` and ``nav/state`` (lane being driven or headed for; the cameras to keep
+active, by default the front one, whose frames a data collection records).
 A stale RTK fix (older than 0.5 s) or an invalid one stops the robot.
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
 
 from ...fieldmap import load_field_map
@@ -20,7 +22,8 @@ STALE_S = 0.5
 
 
 async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
-                   params: FollowerParams | None = None) -> Follower:
+                   params: FollowerParams | None = None, exit_when_done: bool = False,
+                   cameras: tuple[str, ...] = ("front",)) -> Follower:
     fm = load_field_map(field_path)
     follower = Follower(plan_route(fm, lane_ids, (params or FollowerParams()).headland_m), params)
     ids = [fm.lanes.index(fm.lane(i)) for i in lane_ids] if lane_ids else list(range(len(fm.lanes)))
@@ -37,6 +40,14 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
             tick = await ticks.recv()
             ref = tick.stamp_ns
             fix = rtk.poll() or fix
+            # lockstep: the tick says which fix exists; it may still be on its way
+            need = tick.inputs_ns.get(RTK.key(), 0)
+            while need and (fix is None or fix.stamp_ns < need):
+                try:
+                    fix = await asyncio.wait_for(rtk.recv(), 1.0)
+                except TimeoutError:
+                    log.warning("tick %d: fix %d ns never arrived", tick.tick, need)
+                    break
         else:
             fix = await rtk.recv()
             ref = fix.stamp_ns
@@ -56,18 +67,20 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
         if nav != last_nav or now - last_nav_ns >= 1_000_000_000:
             last_nav, last_nav_ns = nav, now
             nav_pub.publish(NavState(state=state, lane_id=lane_id, lane_index=[ln.id for ln in fm.lanes].index(lane_id),
-                                     active_cameras=["front"], reason="rtk waypoint navigation"))
+                                     active_cameras=list(cameras), reason="rtk waypoint navigation"))
             if nav != last_logged:
                 last_logged = nav
                 log.info("%s %s", state.name, lane_id)
         cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=usable))
-        if follower.done and not sim:
+        if follower.done and (exit_when_done or not sim):
+            log.info("route done")
             return follower
 
 
-def main(field_path: str, lane_ids: list[str] | None = None) -> int:
+def main(field_path: str, lane_ids: list[str] | None = None, exit_when_done: bool = False,
+         cameras: tuple[str, ...] = ("front",)) -> int:
     async def run(bus: Bus) -> None:
-        await navigate(bus, field_path, lane_ids)
+        await navigate(bus, field_path, lane_ids, exit_when_done=exit_when_done, cameras=cameras)
 
     return run_service("rtk_nav", run)
 

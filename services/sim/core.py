@@ -75,6 +75,7 @@ class Simulator:
         self.dgps = DgpsReceiver(self.field.enu, np.random.default_rng(seed + 7003))
         self.monitor = Monitor(self.field, self.robot, self.opts.lane_departure_m, self.opts.stall_s)
         self.k = 0  # tick index
+        self._latest: dict[str, int] = {}  # key -> stamp of the newest sample published
         self.substep = 0
         self.nav_lane: int | None = None
         self.interventions: list[SimEvent] = []
@@ -141,7 +142,8 @@ class Simulator:
         return self.tick_ns(self.k)
 
     def clock_msg(self) -> SimClock:
-        return SimClock(stamp_ns=self.now_ns, tick=self.k, step_ns=self.tick_ns(self.k + 1) - self.now_ns)
+        return SimClock(stamp_ns=self.now_ns, tick=self.k, step_ns=self.tick_ns(self.k + 1) - self.now_ns,
+                        inputs_ns=dict(self._latest))
 
     # ------------------------------------------------------------ stepping
     def tick(self, v: float, omega: float, lockstep: bool = False) -> list[Out]:
@@ -179,7 +181,10 @@ class Simulator:
         out.append((SIM_TRUTH, {}, SimTruth(stamp_ns=self.now_ns, frame_id="enu", x_m=s.e, y_m=s.n, z_m=s.z,
                                              roll_rad=s.roll, pitch_rad=s.pitch, yaw_rad=s.yaw,
                                              linear_mps=s.v, angular_radps=s.omega)))
-        out.append((CLOCK, {}, SimClock(stamp_ns=self.now_ns, tick=self.k, step_ns=t1 - t0, lockstep=lockstep)))
+        for topic, params, msg in out:
+            self._latest[topic.key(**params)] = msg.stamp_ns
+        out.append((CLOCK, {}, SimClock(stamp_ns=self.now_ns, tick=self.k, step_ns=t1 - t0, lockstep=lockstep,
+                                        inputs_ns=dict(self._latest))))
         return out
 
     def close(self) -> None:

@@ -334,7 +334,7 @@ class ZenohBus(Bus):
                 reliability=_RELIABILITY[topic.reliability],
             )
         pub = self.session.declare_publisher(key, encoding=_ENCODING, **kw)
-        return pub.put, lambda: pub.matching_status, _once(pub.undeclare)
+        return pub.put, lambda: pub.matching_status.matching, _once(pub.undeclare)
 
     def _declare_subscriber(self, keyexpr, push):
         now = self.clock.now_ns
