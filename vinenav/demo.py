@@ -34,7 +34,7 @@ def find_compose(name: str) -> Path:
 def summarize(run: Path, spec_path: Path, png: Path | None = None) -> str:
     """Per-lane distance to the lane centre (while inside a lane) and interventions, from the
     recording's ``sim/truth`` and ``sim/event``."""
-    from .schemas import decode
+    from .schemas import SIM_EVENT, SIM_TRUTH, decode
     from .services.recorder.mcapio import read_messages
     from .services.sim.field import Field
     from .services.sim.spec import load_spec
@@ -43,10 +43,10 @@ def summarize(run: Path, spec_path: Path, png: Path | None = None) -> str:
     spec = field.spec
     pts, events = [], []
     for m in read_messages(run):
-        if m.key == "sim/truth":
+        if m.key == SIM_TRUTH.key():
             t = decode(m.key, m.payload)
             pts.append((t.stamp_ns, t.x_m, t.y_m))
-        elif m.key == "sim/event":
+        elif m.key == SIM_EVENT.key():
             events.append(decode(m.key, m.payload))
     if not pts:
         return "no sim/truth in the recording"
