@@ -90,14 +90,17 @@ class Image(BaseModel):
         return np.frombuffer(self.data, dtype=dtype).reshape(shape)
 
     @classmethod
-    def from_array(cls, arr: np.ndarray, encoding: str) -> Image:
+    def from_array(cls, arr: np.ndarray, encoding: str, copy: bool = True) -> Image:
+        """An image of ``arr``. ``copy=False`` shares the array's memory (no copy of the pixels):
+        the caller must not write to the array while the message is in use."""
         if encoding not in ENCODINGS:
             raise ValueError(f"unknown image encoding {encoding!r}")
         dtype, ch = ENCODINGS[encoding]
         arr = np.ascontiguousarray(arr, dtype=dtype)
         if (ch == 1 and arr.ndim != 2) or (ch > 1 and (arr.ndim != 3 or arr.shape[2] != ch)):
             raise ValueError(f"array of shape {arr.shape} does not fit encoding {encoding}")
-        return cls(width=arr.shape[1], height=arr.shape[0], encoding=encoding, data=arr.tobytes())
+        data = arr.tobytes() if copy else memoryview(arr).cast("B")
+        return cls(width=arr.shape[1], height=arr.shape[0], encoding=encoding, data=data)
 
 
 class Intrinsics(BaseModel):

@@ -168,3 +168,16 @@ def test_peek_header_reads_stamp_and_seq():
 def test_enums_travel_as_ints():
     raw = msgpack.unpackb(encode(NavState(state=LaneState.TURN_IN)))
     assert raw["state"] == 4 and type(raw["state"]) is int
+
+
+def test_image_from_array_without_copy_shares_memory_and_encodes_the_same():
+    arr = np.arange(200 * 100 * 3, dtype=np.uint32).astype(np.uint8).reshape(100, 200, 3)
+    shared = Image.from_array(arr, "rgb8", copy=False)
+    copied = Image.from_array(arr, "rgb8")
+    assert np.shares_memory(shared.array(), arr) and not np.shares_memory(copied.array(), arr)
+    assert shared == copied
+    a = RGBD(camera="front", rgb=shared, depth=Image.from_array(np.zeros((100, 200), np.uint16), "16UC1", copy=False),
+             intrinsics={"width": 200, "height": 100})
+    b = RGBD(camera="front", rgb=copied, depth=Image.from_array(np.zeros((100, 200), np.uint16), "16UC1"),
+             intrinsics={"width": 200, "height": 100})
+    assert encode(a) == encode(b) == FrameEncoder().encode(a)

@@ -128,7 +128,7 @@ class Simulator:
             rgb, z = self._renderer.render(self._data, cam)
             mm = depth_to_mm(z, self._depth_noise, self.robot.depth_max_m)
             out.append(RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
-                            rgb=Image.from_array(rgb, "rgb8"), depth=Image.from_array(mm, "16UC1"),
+                            rgb=Image.from_array(rgb, "rgb8", copy=False), depth=Image.from_array(mm, "16UC1", copy=False),
                             intrinsics=self.intrinsics))
         return out
 
