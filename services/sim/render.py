@@ -12,6 +12,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -30,6 +31,13 @@ class RGBDRenderer:
         for g in hide_groups:
             self.option.geomgroup[g] = 0
         self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0  # nothing in a vineyard is a mirror
+        # the skybox costs llvmpipe ~6 ms a frame; the sky is painted into the pixels with no
+        # return instead: the world's haze colour at the horizon, a little deeper above
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        haze = np.asarray(model.vis.rgba.haze[:3], dtype=np.float64)
+        rows = np.linspace(0.82, 1.0, height)[:, None] * haze[None, :]
+        self._sky = np.ascontiguousarray(np.broadcast_to((np.clip(rows, 0, 1) * 255).astype(np.uint8)[:, None, :],
+                                                         (height, width, 3)))
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self.viewport = mujoco.MjrRect(0, 0, width, height)
@@ -59,6 +67,7 @@ class RGBDRenderer:
         mujoco.mjr_readPixels(self._rgb, self._depth, self.viewport, self.context)
         rgb = np.flipud(self._rgb).copy()
         d = np.flipud(self._depth)
+        cv2.copyTo(self._sky, (d >= 1.0).view(np.uint8), rgb)  # in place; numpy's masked copy is 100x slower
         z = d * np.float32(-(1.0 - self.near / self.far))  # OpenGL depth -> metres along the axis
         z += np.float32(1.0)
         np.divide(np.float32(self.near), z, out=z)
