@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 
 class RGBDRenderer:
     def __init__(self, model: mujoco.MjModel, width: int, height: int, hide_groups: tuple[int, ...] = (3,),
-                 lod_near_m: float = 14.0):
+                 lod_near_m: float = 6.0):
         self.model = model
         self.width, self.height = width, height
         self._gl = mujoco.GLContext(max(width, 640), max(height, 480))
