@@ -20,7 +20,6 @@ from .mesh import MeshBuilder
 CHUNK_M = 12.0
 TILE_M = 12.0  # terrain tiles, square
 COARSE_STRIDE = 4  # far tiles: every 4th sample (1 m)
-LOD_NEAR_M = 14.0  # fine terrain within this distance of a camera
 
 
 def _rgb(c) -> str:
