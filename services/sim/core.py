@@ -8,8 +8,7 @@ at 50 Hz, both receivers at 10 Hz, ``base/status`` at 1 Hz, ``clock`` and ``sim/
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,7 +55,6 @@ class SimOptions:
     lane_departure_m: float = 0.6
     stall_s: float = 20.0
     depth_noise: bool = True
-    extra: dict = field(default_factory=dict)
 
 
 class Simulator:
@@ -199,6 +197,3 @@ def lane_index(lane_id: str) -> int | None:
         return int(lane_id[1:]) - 1
     return None
 
-
-def heading_error(yaw: float, target: float) -> float:
-    return (yaw - target + math.pi) % (2 * math.pi) - math.pi
