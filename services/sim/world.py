@@ -140,11 +140,19 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
             hz = (0.45 if leafy else 0.22) * p.scale * (1.0 if mature else 0.6)
             part(p.line, p.x, "leaf_coarse").box(enu(top[0], top[1], z + th + hz * 0.8),
                                                  (spec.vine_spacing_m * 0.5, 0.3 * (1.0 if mature else 0.6), hz), field.yaw)
-            for _ in range(max(n, 1)):
+            # a trained (vertically shoot-positioned) vine: a wall of foliage above the cordon,
+            # ragged with a few clusters sticking out
+            thick = (0.34 if leafy else 0.18) * (1.0 if mature else 0.6) * spec.canopy_density ** 0.5
+            if thick > 0.03:
+                wall_h = hz * 2 * prng.uniform(0.85, 1.1)
+                leaves.box(enu(top[0] + prng.normal(0, 0.05), top[1] + prng.normal(0, 0.04), z + th + 0.05 + wall_h / 2),
+                           (spec.vine_spacing_m * prng.uniform(0.42, 0.52), thick / 2, wall_h / 2),
+                           field.yaw + prng.normal(0, 0.04))
+            for _ in range(max(n // 2, 1)):
                 lx = top[0] + prng.uniform(-arm, arm)
                 lz = z + th + prng.uniform(-0.05, 0.75 if leafy else 0.35) * p.scale
-                r = (0.34 if leafy else 0.16) * prng.uniform(0.6, 1.2) * (1.0 if mature else 0.6)
-                leaves.blob(enu(lx, top[1] + prng.normal(0, 0.12), lz), (r, r * 0.8, r * 0.7), prng)
+                r = (0.28 if leafy else 0.14) * prng.uniform(0.6, 1.2) * (1.0 if mature else 0.6)
+                leaves.blob(enu(lx, top[1] + prng.normal(0, 0.16), lz), (r, r * 0.8, r * 0.7), prng)
     # weeds and grass tufts: under the vine lines and, sparser, in the lanes
     wrng = np.random.default_rng(spec.seed + 6000)
     area = spec.line_length_m * (field.line_y[-1] + 1.0)
