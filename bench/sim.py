@@ -1,8 +1,8 @@
 """``vinenav bench sim``: how fast the simulated vineyard renders and runs.
 
 - renders_per_s_640 / _320: RGB-D renders (colour and depth from one pass, converted to the
-  driver's uint16 millimetres) per second on the crt preset, cycling through the four cameras
-  from a pose inside a lane;
+  driver's uint16 millimetres with noise) per second on the crt preset, cycling through the four
+  cameras from a pose inside a lane; the median of three batches;
 - lockstep_realtime_factor: sim time / wall time of the lockstep loop with all four cameras
   rendered and published at 15 Hz each over an in-memory bus, and a trivial controller that
   answers every tick.
@@ -29,12 +29,14 @@ def _renders_per_s(width: int, height: int, frames: int) -> float:
     sim = Simulator(load_spec("crt"), SimOptions(width=width, height=height, start_lane=2, start_x_m=30.0))
     cams = ["front", "back", "left", "right"]
     sim.frames(cams)  # warm up
-    t0 = time.perf_counter()
-    for i in range(frames):
-        sim.frames([cams[i % 4]])
-    rate = frames / (time.perf_counter() - t0)
+    rates = []
+    for _ in range(3):  # the median of three batches: this machine's speed wanders by 10-20 %
+        t0 = time.perf_counter()
+        for i in range(frames // 3):
+            sim.frames([cams[i % 4]])
+        rates.append((frames // 3) / (time.perf_counter() - t0))
     sim.close()
-    return rate
+    return sorted(rates)[1]
 
 
 def _lockstep_factor(seconds: float, width: int, height: int) -> float:
