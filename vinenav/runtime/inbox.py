@@ -26,6 +26,7 @@ class Inbox(Generic[T]):
         self._lock = threading.Lock()
         self._waiter: asyncio.Future | None = None
         self._wake_sent = False
+        self._loop_thread = threading.get_ident()  # built inside the loop it feeds
         self.received = 0
         self.dropped = 0
 
@@ -41,7 +42,10 @@ class Inbox(Generic[T]):
                 self._wake_sent = True
         if wake:
             try:
-                self._loop.call_soon_threadsafe(self._wake)
+                if threading.get_ident() == self._loop_thread:
+                    self._loop.call_soon(self._wake)  # same thread (in-memory bus): no self-pipe write
+                else:
+                    self._loop.call_soon_threadsafe(self._wake)
             except RuntimeError:  # loop already closed: the process is shutting down
                 pass
 
