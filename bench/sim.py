@@ -55,6 +55,7 @@ def _lockstep_factor(seconds: float, width: int, height: int) -> float:
         sim = Simulator(load_spec("crt"), SimOptions(width=width, height=height, start_lane=2, start_x_m=10.0))
         bus = MemoryBus(keep_sent=False)
         ctl = asyncio.create_task(serve("controller", controller, bus.peer(SteppedClock())))
+        await asyncio.sleep(0.05)  # the controller subscribes before the first tick (else the sim waits 0.5 s for it)
         t0 = time.perf_counter()
         await run_sim(bus, sim, "lockstep", duration_s=seconds, always_cams=("front", "back", "left", "right"))
         wall = time.perf_counter() - t0
