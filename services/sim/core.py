@@ -80,6 +80,7 @@ class Simulator:
         self._model = self._data = self._renderer = None
         self._depth_noise = None
         self._noise_seed = seed + 7004
+        self._post = None
         if render:
             self._build_world()
         from .world import sim_intrinsics
@@ -121,14 +122,20 @@ class Simulator:
         if self._depth_noise is None and self.opts.depth_noise:
             self._depth_noise = DepthNoise((self.opts.height, self.opts.width), np.random.default_rng(self._noise_seed))
         self._sync_pose()
-        out = []
+        if self._post is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            # depth post-processing (numpy, GIL released) of one camera overlaps the next render
+            self._post = ThreadPoolExecutor(max_workers=1, thread_name_prefix="depth")
+        pending = []
         for cam in cams:
             rgb, z = self._renderer.render(self._data, cam)
-            mm = depth_to_mm(z, self._depth_noise, self.robot.depth_max_m)
-            out.append(RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
-                            rgb=Image.from_array(rgb, "rgb8", copy=False), depth=Image.from_array(mm, "16UC1", copy=False),
-                            intrinsics=self.intrinsics))
-        return out
+            noise = self._depth_noise.sample() if self._depth_noise is not None else None  # drawn here: same order
+            pending.append((cam, rgb, self._post.submit(depth_to_mm, z, noise, self.robot.depth_max_m)))
+        return [RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
+                     rgb=Image.from_array(rgb, "rgb8", copy=False),
+                     depth=Image.from_array(fut.result(), "16UC1", copy=False), intrinsics=self.intrinsics)
+                for cam, rgb, fut in pending]
 
     # ------------------------------------------------------------ time
     @staticmethod
@@ -186,6 +193,9 @@ class Simulator:
         return out
 
     def close(self) -> None:
+        if self._post is not None:
+            self._post.shutdown(wait=True)
+            self._post = None
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

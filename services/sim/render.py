@@ -111,7 +111,7 @@ class DepthNoise:
         return self.fields[int(self.rng.integers(len(self.fields)))]
 
 
-def depth_to_mm(z_m: np.ndarray, noise: DepthNoise | np.random.Generator | None, max_m: float = 10.0,
+def depth_to_mm(z_m: np.ndarray, noise: DepthNoise | np.random.Generator | np.ndarray | None, max_m: float = 10.0,
                 noise_k: float = 0.0025, grazing: float = 0.25) -> np.ndarray:
     """Metres -> uint16 millimetres as a D435 driver publishes: noisy (std noise_k * z^2), 0 where
     invalid (no return, nearer than 0.1 m, beyond ``max_m``, or a surface seen edge-on: a depth
@@ -133,7 +133,12 @@ def depth_to_mm(z_m: np.ndarray, noise: DepthNoise | np.random.Generator | None,
         np.maximum(gv, np.float32(0.1 * grazing), out=gv)
         valid &= g < gv
     if noise is not None and noise_k > 0:
-        n = noise.sample() if isinstance(noise, DepthNoise) else noise.standard_normal(z.shape, dtype=np.float32)
+        if isinstance(noise, np.ndarray):  # a unit-noise field drawn by the caller
+            n = noise
+        elif isinstance(noise, DepthNoise):
+            n = noise.sample()
+        else:
+            n = noise.standard_normal(z.shape, dtype=np.float32)
         sq = zc * zc
         sq *= n
         sq *= np.float32(noise_k)
