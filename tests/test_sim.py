@@ -200,3 +200,10 @@ def test_make_vineyard_and_snapshot_commands(tmp_path):
     bad.write_text("lane_width_m: 9\n")
     r = subprocess.run(vinenav_cmd("sim", "make-vineyard", str(bad), "-o", str(out)), capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "field 'lane_width_m'" in r.stderr
+
+
+def test_ground_texture_is_an_option():
+    plain = build_mjcf(Field(load_spec("rn")), load_robot(), 160, 120)
+    textured = build_mjcf(Field(VineyardSpec(**{**PRESETS["rn"], "ground_texture": True})), load_robot(), 160, 120)
+    assert 'texture name="soil"' not in plain and 'texture name="soil"' in textured
+    assert mujoco.MjModel.from_xml_string(textured).ntex >= 2

@@ -82,6 +82,7 @@ class VineyardSpec(BaseModel):
     grass_height_m: float = Field(0.08, ge=0, le=0.6)
 
     soil: Literal["loam", "sand", "clay"] = "loam"
+    ground_texture: bool = Field(False, description="noise texture on the ground (about 20 % slower to render)")
     colors: Colors = Field(default_factory=Colors)
     sun: Sun = Field(default_factory=Sun)
     survey_noise_m: float = Field(0.0, ge=0, le=1.0, description="std of the surveyed lane end points")

@@ -80,9 +80,18 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
                 geoms.append(f'<geom name="{name}" type="hfield" hfield="{name}" material="soil" '
                              f'pos="{float(ce):.3f} {float(cn):.3f} {zmin:.4f}" quat="{qz}" contype="0" conaffinity="0" '
                              f'group="{0 if lod == "fine" else 2}"/>')
-    # untextured: texturing the ground costs llvmpipe ~40 % of a frame; its look comes from the
-    # shaded relief (ruts, bumps, ditches), weeds, light and the sensor noise added per frame
-    assets.append(f'<material name="soil" rgba="{_rgb(soil)} 1" specular="0.02" shininess="0.02"/>')
+    speck = {"loam": 0.3, "sand": 0.15, "clay": 0.25}[spec.soil] * (0.5 + rng.random())
+    if spec.ground_texture:
+        # soil with grass specks, random per seed; 64x64 texels repeated every 3 m. It costs
+        # llvmpipe about a fifth of a frame, hence off by default
+        assets.append(f'<texture name="soil" type="2d" builtin="flat" width="64" height="64" rgb1="{_rgb(soil)}" '
+                      f'rgb2="{_rgb(soil)}" mark="random" random="{min(speck, 0.6):.3f}" markrgb="{_rgb(_jitter(rng, grass, 0.2))}"/>')
+        assets.append(f'<material name="soil" texture="soil" texrepeat="{TILE_M / 3:.1f} {TILE_M / 3:.1f}" '
+                      f'specular="0.02" shininess="0.02"/>')
+    else:
+        # untextured: the ground's look comes from the shaded relief (ruts, bumps, ditches),
+        # weeds, light and colours per seed
+        assets.append(f'<material name="soil" rgba="{_rgb(soil)} 1" specular="0.02" shininess="0.02"/>')
 
     # ---------------------------------------------------------------- vine lines, in chunks
     def enu(x, y, z):
