@@ -192,9 +192,12 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{base}" contype="0" conaffinity="0" group="1"/>')
 
     # ---------------------------------------------------------------- light and sky
-    az, el = math.radians(spec.sun.azimuth_deg), math.radians(spec.sun.elevation_deg)
+    # the spec's sun, varied per seed (a model must not learn one light)
+    lrng = np.random.default_rng(spec.seed + 8000)
+    az = math.radians(spec.sun.azimuth_deg + lrng.uniform(-15, 15))
+    el = math.radians(float(np.clip(spec.sun.elevation_deg + lrng.uniform(-5, 5), 5, 90)))
     to_sun = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])  # ENU
-    s = spec.sun.strength
+    s = spec.sun.strength * lrng.uniform(0.9, 1.1)
     sky = _jitter(rng, col.sky, 0.05)
 
     # ---------------------------------------------------------------- robot
