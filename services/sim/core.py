@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from ...robot import RobotDescription, load_robot
@@ -34,7 +35,9 @@ from .base import DiffDriveBase
 from .field import Field
 from .gnss import DgpsReceiver, RtkReceiver
 from .monitor import Monitor
+from .pose import quat_from_rpy
 from .spec import VineyardSpec
+from .world import build_mjcf, sim_intrinsics
 
 CAMERA_HZ = 15
 SUBSTEPS = 10  # 150 Hz base integration
@@ -65,7 +68,6 @@ class Simulator:
         self.robot = robot or load_robot()
         self.field = Field(spec)
         seed = spec.seed if self.opts.seed is None else self.opts.seed
-        self.rng = np.random.default_rng(seed + 7000)
         e, n = self.field.to_enu(self.opts.start_x_m, self.field.lane_center_y(self.opts.start_lane))
         self.base = DiffDriveBase(self.robot, self.field, float(e), float(n), self.field.yaw,
                                   np.random.default_rng(seed + 7001))
@@ -83,26 +85,17 @@ class Simulator:
         self._post = None
         if render:
             self._build_world()
-        from .world import sim_intrinsics
-
         self.intrinsics = sim_intrinsics(self.robot, self.opts.width, self.opts.height)
 
     # ------------------------------------------------------------ world and cameras
     def _build_world(self) -> None:
-        import mujoco
-
         from .render import RGBDRenderer
-        from .world import build_mjcf
 
         self._model = mujoco.MjModel.from_xml_string(build_mjcf(self.field, self.robot, self.opts.width, self.opts.height))
         self._data = mujoco.MjData(self._model)
         self._renderer = RGBDRenderer(self._model, self.opts.width, self.opts.height)
 
     def _sync_pose(self) -> None:
-        import mujoco
-
-        from .pose import quat_from_rpy
-
         s = self.base.state
         self._data.mocap_pos[0] = [s.e, s.n, s.z]
         self._data.mocap_quat[0] = quat_from_rpy(s.roll, s.pitch, s.yaw)
@@ -117,7 +110,7 @@ class Simulator:
         """RGB-D of the given cameras at the current tick's time."""
         if self._renderer is None:
             raise RuntimeError("this simulator was built without rendering")
-        from .render import DepthNoise, depth_to_mm
+        from .render import DepthNoise, depth_to_mm  # loads the GL stack: only when rendering
 
         if self._depth_noise is None and self.opts.depth_noise:
             self._depth_noise = DepthNoise((self.opts.height, self.opts.width), np.random.default_rng(self._noise_seed))

@@ -35,7 +35,6 @@ class Field:
 
     def __init__(self, spec: VineyardSpec):
         self.spec = spec
-        self.rng = np.random.default_rng(spec.seed)
         self.yaw = heading_to_yaw(spec.lane_heading_deg)  # ENU yaw of the field's +x axis
         self._c, self._s = math.cos(self.yaw), math.sin(self.yaw)
         self.enu = EnuFrame(spec.datum_lat_deg, spec.datum_lon_deg, spec.datum_height_m)

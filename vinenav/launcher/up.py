@@ -55,7 +55,6 @@ class ServiceState:
     last_code: int | None = None
     started: asyncio.Event = field(default_factory=asyncio.Event)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
-    finished: bool = False
 
 
 class Launcher:
@@ -134,7 +133,6 @@ class Launcher:
                 await self.states[dep].ended.wait()
                 if self.states[dep].last_code != 0:
                     self.say(st.name, f"[vinenav up] not started: {dep} did not complete successfully")
-                    st.finished = True
                     st.ended.set()
                     return
         policy, max_retries = st.spec.restart_policy
@@ -176,7 +174,6 @@ class Launcher:
             except TimeoutError:
                 pass
             backoff = min(backoff * 2, BACKOFF_MAX_S)
-        st.finished = True
         st.ended.set()
         one_shot = any(other.spec.depends_on.get(st.name) is not None
                        and other.spec.depends_on[st.name].condition == "service_completed_successfully"
@@ -230,7 +227,7 @@ class Launcher:
         summary = ", ".join(f"{n}: {c if c is not None else 'not started'}" for n, c in codes.items())
         self.out.write(f"[vinenav up] all services stopped ({summary})\n")
         self.out.flush()
-        if not self.exit_code and all(st.finished for st in self.states.values()):
+        if not self.exit_code and all(st.ended.is_set() for st in self.states.values()):
             failed = [c for c in codes.values() if c]
             self.exit_code = max((c for c in failed if c > 0), default=0) if failed else 0
         return self.exit_code
