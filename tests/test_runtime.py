@@ -197,3 +197,25 @@ def test_publisher_stamps_big_frames_through_reused_buffer():
 
 def test_encode_of_example_is_stable():
     assert encode(CmdVel(linear_mps=1.0)) == encode(CmdVel(linear_mps=1.0))
+
+
+def test_recv_covering_waits_for_the_sample_a_tick_announces():
+    async def main():
+        bus = MemoryBus()
+        sub = bus.subscribe(CMD_VEL, depth=10)
+        pub = bus.publisher(CMD_VEL)
+        pub.publish(CmdVel(stamp_ns=100))
+        pub.publish(CmdVel(stamp_ns=200))
+        assert (await sub.recv_covering(150)).stamp_ns == 200  # already pending: the newest
+
+        async def later():
+            await asyncio.sleep(0.05)
+            pub.publish(CmdVel(stamp_ns=250))
+            pub.publish(CmdVel(stamp_ns=300, linear_mps=0.3))
+
+        asyncio.create_task(later())
+        got = await sub.recv_covering(300, timeout_s=2.0)
+        assert got.stamp_ns == 300 and got.linear_mps == 0.3
+        assert await sub.recv_covering(400, timeout_s=0.05) is None
+
+    run(main())

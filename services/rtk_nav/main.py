@@ -8,7 +8,6 @@ A stale RTK fix (older than 0.5 s) or an invalid one stops the robot.
 
 from __future__ import annotations
 
-import asyncio
 import logging
 
 from ...fieldmap import load_field_map
@@ -26,7 +25,8 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
                    cameras: tuple[str, ...] = ("front",)) -> Follower:
     fm = load_field_map(field_path)
     follower = Follower(plan_route(fm, lane_ids, (params or FollowerParams()).headland_m), params)
-    ids = [fm.lanes.index(fm.lane(i)) for i in lane_ids] if lane_ids else list(range(len(fm.lanes)))
+    lane_index = {ln.id: i for i, ln in enumerate(fm.lanes)}
+    last_lane = follower.legs[-1].lane_id
     rtk = bus.subscribe(RTK)
     cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
     sim = isinstance(bus.clock, SteppedClock)
@@ -40,14 +40,11 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
             tick = await ticks.recv()
             ref = tick.stamp_ns
             fix = rtk.poll() or fix
-            # lockstep: the tick says which fix exists; it may still be on its way
-            need = tick.inputs_ns.get(RTK.key(), 0)
-            while need and (fix is None or fix.stamp_ns < need):
-                try:
-                    fix = await asyncio.wait_for(rtk.recv(), 1.0)
-                except TimeoutError:
-                    log.warning("tick %d: fix %d ns never arrived", tick.tick, need)
-                    break
+            need = tick.inputs_ns.get(RTK.key(), 0)  # lockstep: the fix of this tick may still be on its way
+            if need and (fix is None or fix.stamp_ns < need):
+                fix = await rtk.recv_covering(need) or fix
+                if fix is None or fix.stamp_ns < need:
+                    log.warning("tick %d: the fix stamped %d ns never arrived", tick.tick, need)
         else:
             fix = await rtk.recv()
             ref = fix.stamp_ns
@@ -61,12 +58,12 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
         state = LaneState.DONE if follower.done else (
             LaneState.TRACK_FRONT if leg.kind == "follow" and leg.in_lane else
             LaneState.TRANSIT if leg.kind == "follow" else LaneState.TURN_OUT)
-        lane_id = leg.lane_id if leg else fm.lanes[ids[-1]].id
+        lane_id = leg.lane_id if leg else last_lane
         nav = (state, lane_id)
         now = bus.clock.now_ns()
         if nav != last_nav or now - last_nav_ns >= 1_000_000_000:
             last_nav, last_nav_ns = nav, now
-            nav_pub.publish(NavState(state=state, lane_id=lane_id, lane_index=[ln.id for ln in fm.lanes].index(lane_id),
+            nav_pub.publish(NavState(state=state, lane_id=lane_id, lane_index=lane_index[lane_id],
                                      active_cameras=list(cameras), reason="rtk waypoint navigation"))
             if nav != last_logged:
                 last_logged = nav

@@ -120,6 +120,25 @@ class Subscription(Generic[M]):
                 newest = s.msg
         return newest
 
+    async def recv_covering(self, stamp_ns: int, timeout_s: float = 1.0) -> M | None:
+        """The newest sample stamped ``stamp_ns`` or later: from what is pending, else the next
+        ones to arrive. In lockstep a clock tick says which samples exist before it
+        (``SimClock.inputs_ns``); samples of different keys may still be on their way. None if it
+        does not come within ``timeout_s`` (wall time)."""
+        self.poll()
+        if self.latest is not None and self.latest.stamp_ns >= stamp_ns:
+            return self.latest
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while (left := deadline - loop.time()) > 0:
+            try:
+                msg = await asyncio.wait_for(self.recv(), left)
+            except TimeoutError:
+                break
+            if msg.stamp_ns >= stamp_ns:
+                return self.poll() or msg
+        return None
+
     def age_s(self) -> float:
         if self.latest_received_ns is None:
             return float("inf")
