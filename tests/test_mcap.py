@@ -95,3 +95,15 @@ def test_all_examples_survive_recording(tmp_path):
     w.close()
     got = {m.key: decode(m.key, m.payload) for m in read_messages(path)}
     assert got == {t.keys()[0]: ex[t.model] for t in TOPICS}
+
+
+def test_recording_keys_from_the_summary_or_by_reading_through(tmp_path):
+    from vinenav.services.recorder.mcapio import recording_keys
+
+    path = tmp_path / "a.mcap"
+    write_sample(path).close()
+    assert recording_keys(path) == (["cams/front/rgbd", "cmd_vel", "someone/else"], True)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    keys, complete = recording_keys(cut)
+    assert not complete and "cams/front/rgbd" in keys

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
@@ -239,3 +240,17 @@ def recording_info(path: str | os.PathLike) -> RecordingInfo:
         t.bytes += len(m.payload)
         t.last_ns = m.log_time_ns
     return RecordingInfo(Path(path), topics, rec.metadata, rec.complete, rec.problem, Path(path).stat().st_size)
+
+
+def recording_keys(path: str | os.PathLike) -> tuple[list[str], bool]:
+    """(keys, closed cleanly). From the summary at the end of the file when the recorder closed
+    it, without reading the messages; a file cut short is read through instead."""
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+        if summary is not None and summary.channels:
+            return sorted({c.topic for c in summary.channels.values()}), True
+    except Exception:  # no footer or summary: the recorder did not close the file
+        pass
+    info = recording_info(path)
+    return sorted(info.topics), info.complete

@@ -16,7 +16,7 @@ from pathlib import Path
 import zenoh
 
 from ...runtime import Bus, run_service
-from ..recorder.mcapio import Recording, read_messages, recording_info
+from ..recorder.mcapio import Recording, read_messages, recording_keys
 
 log = logging.getLogger("vinenav.replay")
 
@@ -45,13 +45,13 @@ async def replay(bus: Bus, path: Path, speed: float = 1.0, loop: bool = False, o
                  skip: Iterable[str] = (), wait_s: float = 1.0, max_passes: int | None = None) -> ReplayStats:
     if speed < 0:
         raise ValueError("--speed must be >= 0")
-    info = recording_info(path)
-    if not info.complete:
-        log.warning("%s was not closed cleanly (%s); replaying what it holds", path, info.problem)
+    recorded, complete = recording_keys(path)
+    if not complete:
+        log.warning("%s was not closed cleanly; replaying what it holds", path)
     keep = key_filter(only, skip)
-    keys = [k for k in info.topics if keep(k)]
+    keys = [k for k in recorded if keep(k)]
     if not keys:
-        raise ValueError(f"{path}: no recorded key passes --only/--skip (recorded: {', '.join(sorted(info.topics))})")
+        raise ValueError(f"{path}: no recorded key passes --only/--skip (recorded: {', '.join(recorded)})")
     pubs = {k: bus.raw_publisher(k, block=speed == 0) for k in keys}
     # give discovery a moment: replaying into a network nobody has joined yet loses the start
     waited = 0.0
