@@ -109,21 +109,26 @@ def test_record_then_replay_with_timing_and_filters(spawn, tmp_path, zenoh_env):
     n_front = info.topics["cams/front/rgbd"].count
     assert n_front >= 40
 
+    def replay_into(dst: Path, *replay_args: str, stop=signal.SIGINT):
+        """Record while `vinenav replay` runs; (replay result, seconds it took)."""
+        rec = spawn("record", "-o", str(dst), "cams/**", "cmd_vel")
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        rp = subprocess.run(vinenav_cmd("replay", str(out), *replay_args), env=zenoh_env,
+                            capture_output=True, text=True, timeout=60)
+        took = time.monotonic() - t0
+        time.sleep(0.5)
+        rec.send_signal(stop)
+        assert rec.wait(timeout=20) == 0
+        return rp, took
+
     # replay at double speed, only the front camera, into a recorder
     out2 = tmp_path / "replayed.mcap"
-    rec2 = spawn("record", "-o", str(out2), "cams/**", "cmd_vel")
-    time.sleep(1.0)
-    t0 = time.monotonic()
-    rp = subprocess.run(vinenav_cmd("replay", str(out), "--speed", "2", "--only", "cams/front/*"), env=zenoh_env,
-                        capture_output=True, text=True, timeout=60)
-    took = time.monotonic() - t0
+    rp, took = replay_into(out2, "--speed", "2", "--only", "cams/front/*")
     assert rp.returncode == 0, rp.stderr
     assert f"published {n_front} messages" in rp.stderr
     span = (info.topics["cams/front/rgbd"].last_ns - info.topics["cams/front/rgbd"].first_ns) / 1e9
     assert span / 2 * 0.8 <= took <= span / 2 + 3.0
-    time.sleep(0.5)
-    rec2.send_signal(signal.SIGINT)
-    assert rec2.wait(timeout=20) == 0
     info2 = recording_info(out2)
     assert set(info2.topics) == {"cams/front/rgbd"}
     assert info2.topics["cams/front/rgbd"].count >= n_front * 0.95
@@ -132,19 +137,12 @@ def test_record_then_replay_with_timing_and_filters(spawn, tmp_path, zenoh_env):
     # payloads travel untouched
     orig = [m.payload for m in read_messages(out) if m.key == "cams/front/rgbd"]
     again = [m.payload for m in read_messages(out2)]
-    assert again[: len(orig) // 2] == orig[: len(orig) // 2] or set(again) <= set(orig)
+    assert again and set(again) <= set(orig)
 
     # --speed 0 and --skip: as fast as possible, everything but cameras
     out3 = tmp_path / "fast.mcap"
-    rec3 = spawn("record", "-o", str(out3), "cams/**", "cmd_vel")
-    time.sleep(1.0)
-    t0 = time.monotonic()
-    rp = subprocess.run(vinenav_cmd("replay", str(out), "--speed", "0", "--skip", "cams/**"), env=zenoh_env,
-                        capture_output=True, text=True, timeout=60)
-    assert rp.returncode == 0 and time.monotonic() - t0 < span
-    time.sleep(0.5)
-    rec3.send_signal(signal.SIGTERM)
-    assert rec3.wait(timeout=20) == 0
+    rp, took = replay_into(out3, "--speed", "0", "--skip", "cams/**", stop=signal.SIGTERM)
+    assert rp.returncode == 0 and took < span
     cmds = [decode(m.key, m.payload).linear_mps for m in read_messages(out3)]
     assert cmds == [decode(m.key, m.payload).linear_mps for m in read_messages(out) if m.key == "cmd_vel"]
 
