@@ -19,6 +19,7 @@ import msgspec
 from pydantic import BaseModel, ValidationError
 
 from .messages import Message, _as_buffer
+from .validation import field_problems
 from .registry import Topic, UnknownTopic, lookup
 
 M = TypeVar("M", bound=Message)
@@ -92,15 +93,6 @@ class FrameEncoder:
         return self._buf
 
 
-def _describe(err: ValidationError) -> str:
-    parts = []
-    for e in err.errors()[:5]:
-        loc = ".".join(str(p) for p in e["loc"]) or "<message>"
-        parts.append(f"field '{loc}': {e['msg']}")
-    more = err.error_count() - len(parts)
-    return "; ".join(parts) + (f" (+{more} more)" if more > 0 else "")
-
-
 @functools.cache
 def _skeleton(model: type[BaseModel]) -> type[msgspec.Struct]:
     """msgspec struct mirroring ``model``'s field names: Buffer fields as memoryview, nested
@@ -137,7 +129,7 @@ def decode_as(model: type[M], payload: bytes | bytearray | memoryview, topic: st
     try:
         return model.model_validate(_to_dict(wire))
     except ValidationError as e:
-        raise DecodeError(name, _describe(e)) from None
+        raise DecodeError(name, "; ".join(field_problems(e, limit=5))) from None
 
 
 def decode(topic: Topic | str, payload: bytes | bytearray | memoryview) -> Message:

@@ -207,3 +207,17 @@ def test_ground_texture_is_an_option():
     textured = build_mjcf(Field(VineyardSpec(**{**PRESETS["rn"], "ground_texture": True})), load_robot(), 160, 120)
     assert 'texture name="soil"' not in plain and 'texture name="soil"' in textured
     assert mujoco.MjModel.from_xml_string(textured).ntex >= 2
+
+
+def test_bad_robot_description_names_every_field(tmp_path):
+    from vinenav.robot import DEFAULT
+
+    d = yaml.safe_load(DEFAULT.read_text())
+    d["max_speed_mps"] = -1
+    d["bogus"] = 1
+    p = tmp_path / "robot.yaml"
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(ValueError) as err:
+        load_robot(p)
+    assert f"{p}: field 'max_speed_mps': Input should be greater than 0" in str(err.value)
+    assert f"{p}: field 'bogus': unknown field" in str(err.value)

@@ -10,6 +10,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .schemas import CAMERAS, Intrinsics
+from .schemas.validation import field_problems
 
 DEFAULT = Path(__file__).with_name("data") / "husky_d435.yaml"
 
@@ -64,5 +65,4 @@ def load_robot(path: str | Path | None = None) -> RobotDescription:
     except (OSError, yaml.YAMLError) as e:
         raise ValueError(f"{p}: cannot be read: {e}") from None
     except ValidationError as e:
-        first = e.errors()[0]
-        raise ValueError(f"{p}: field '{'.'.join(map(str, first['loc']))}': {first['msg']}") from None
+        raise ValueError("\n".join(f"{p}: {line}" for line in field_problems(e))) from None

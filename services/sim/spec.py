@@ -17,6 +17,8 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from ...schemas.validation import field_problems
+
 
 class SpecError(ValueError):
     pass
@@ -124,15 +126,6 @@ PRESETS: dict[str, dict] = {
 }
 
 
-def _describe(err: ValidationError, where: str) -> str:
-    lines = []
-    for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"])
-        msg = "unknown field" if e["type"] == "extra_forbidden" else e["msg"].removeprefix("Value error, ")
-        lines.append(f"{where}: field '{loc}': {msg}" if loc else f"{where}: {msg}")
-    return "\n".join(lines)
-
-
 def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
     if not isinstance(data, dict):
         raise SpecError(f"{where}: a vineyard spec is a mapping of fields")
@@ -146,7 +139,7 @@ def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
     try:
         return VineyardSpec.model_validate({**base, **data})
     except ValidationError as e:
-        raise SpecError(_describe(e, where)) from None
+        raise SpecError("\n".join(f"{where}: {p}" for p in field_problems(e))) from None
 
 
 def load_spec(spec: str | Path) -> VineyardSpec:

@@ -18,6 +18,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from ..schemas.validation import problems
+
 #: accepted for docker compose, no meaning for ``vinenav up``
 CONTAINER_ONLY_KEYS = frozenset({
     "image", "build", "network_mode", "networks", "ipc", "pid", "volumes", "devices", "privileged",
@@ -181,17 +183,11 @@ def _interpolate_tree(obj: Any, env: dict[str, str]) -> Any:
 
 def _describe(err: ValidationError, path: str) -> str:
     lines = []
-    for e in err.errors():
-        loc = [str(p) for p in e["loc"]]
+    for loc, msg in problems(err):
         if len(loc) >= 2 and loc[0] == "services":
             where = f"service '{loc[1]}'" + (f", field '{'.'.join(loc[2:])}'" if len(loc) > 2 else "")
         else:
             where = f"field '{'.'.join(loc)}'"
-        msg = e["msg"].removeprefix("Value error, ")
-        if e["type"] == "extra_forbidden":
-            msg = "unknown field"
-        elif e["type"] == "missing":
-            msg = "required field is missing"
         lines.append(f"{path}: {where}: {msg}" if loc else f"{path}: {msg}")
     return "\n".join(lines)
 
