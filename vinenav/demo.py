@@ -52,8 +52,8 @@ def summarize(run: Path, spec_path: Path, png: Path | None = None) -> str:
         return "no sim/truth in the recording"
     arr = np.array(pts, dtype=np.float64)
     fx, fy = field.to_field(arr[:, 1], arr[:, 2])
-    lane = np.floor(fy / spec.lane_width_m).astype(int)
-    inside = (fx > 2.0) & (fx < spec.line_length_m - 2.0) & (lane >= 0) & (lane < spec.lanes)
+    lane = field.lane_at(fx, fy, margin_m=2.0)  # tracking: inside a lane, away from its ends
+    inside = lane >= 0
     lines = [f"{'lane':<6} {'samples':>7} {'mean |offset| m':>16} {'max |offset| m':>15}"]
     for k in range(spec.lanes):
         sel = inside & (lane == k)

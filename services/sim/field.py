@@ -59,6 +59,14 @@ class Field:
             raise IndexError(f"lane {lane} outside 0..{self.spec.lanes - 1}")
         return float((self.line_y[lane] + self.line_y[lane + 1]) / 2)
 
+    def lane_at(self, x, y, margin_m: float = 0.0):
+        """Index of the lane whose strip holds field point (x, y), at least ``margin_m`` inside
+        the line ends; -1 elsewhere. Scalars or arrays."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        k = np.floor(y / self.spec.lane_width_m).astype(int)
+        ok = (x >= margin_m) & (x <= self.spec.line_length_m - margin_m) & (k >= 0) & (k < self.spec.lanes)
+        return np.where(ok, k, -1)
+
     @cached_property
     def posts(self) -> list[tuple[float, float, int]]:
         """(x, y, line) of every trellis post, end posts included."""

@@ -51,10 +51,8 @@ class Monitor:
 
     def lane_at(self, x: float, y: float) -> int | None:
         """The lane (index) whose strip contains field point (x, y), if it is between the line ends."""
-        if not 0.0 <= x <= self.field.spec.line_length_m:
-            return None
-        k = int(math.floor(y / self.field.spec.lane_width_m))
-        return k if 0 <= k < self.field.spec.lanes else None
+        k = int(self.field.lane_at(x, y))
+        return k if k >= 0 else None
 
     def _reset_pose(self, lane: int, x: float, yaw: float) -> tuple[float, float, float]:
         f = self.field
