@@ -7,7 +7,7 @@ import json
 import sys
 
 from .runtime import Bus, ZenohBus, open_session, run_service
-from .schemas import TOPICS, DecodeError, Image, decode, lookup
+from .schemas import TOPICS, DecodeError, Image, decode
 
 
 def status(timeout_s: float = 1.0, as_json: bool = False) -> int:
@@ -104,4 +104,4 @@ def topics(as_json: bool = False) -> int:
     return 0
 
 
-__all__ = ["status", "listen", "topics", "lookup"]
+__all__ = ["status", "listen", "topics"]
