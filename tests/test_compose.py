@@ -9,10 +9,20 @@ COMPOSE = Path(__file__).resolve().parents[1] / "compose"
 
 @pytest.mark.parametrize("path", sorted(COMPOSE.glob("*.yaml")), ids=lambda p: p.name)
 def test_every_shipped_compose_file_is_valid(path):
-    c = load_compose(path, env={})
+    required = {"COLLECT_FIELD": "field.geojson"}  # ${VAR:?...}: no default on purpose
+    c = load_compose(path, env=required)
     assert c.services
     for spec in c.services.values():
         assert spec.command[0] == "vinenav"
+        # every command parses with the real CLI (catches a renamed or missing option)
+        from vinenav.cli import build_parser
+
+        build_parser().parse_args(spec.command[1:])
+
+
+def test_required_variable_names_itself():
+    with pytest.raises(ComposeError, match="COLLECT_FIELD is not set: the field map"):
+        load_compose(COMPOSE / "collect_robot.yaml", env={})
 
 
 def test_full_docker_compose_syntax():

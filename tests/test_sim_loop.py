@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from vinenav.fieldmap import FieldMapError, parse_field_map
+from vinenav.frames import rpy_matrix, rtk_base_pose
 from vinenav.geo import heading_to_yaw
 from vinenav.robot import load_robot
 from vinenav.runtime import MemoryBus, SteppedClock, serve
@@ -79,7 +80,12 @@ def test_receivers():
                 truth.append(msg)
     enu = sim.field.enu
     s = sim.base.state
-    r_err = [math.hypot(*(np.array(enu.to_enu(m.lat_deg, m.lon_deg)[:2]) - [s.e, s.n])) for m in rtk]
+    lever = sim.robot.ins.position
+    r_err = [math.hypot(*(rtk_base_pose(m, enu, lever)[0][:2] - [s.e, s.n])) for m in rtk]
+    # what the receiver reports is the INS output point, off base_link by the lever arm (tilted)
+    raw = np.mean([np.array(enu.to_enu(m.lat_deg, m.lon_deg, m.height_m)) for m in rtk], axis=0)
+    expect = np.array([s.e, s.n, s.z]) + rpy_matrix(s.roll, s.pitch, s.yaw) @ lever
+    assert np.linalg.norm(raw - expect) < 0.01 and np.linalg.norm(raw[:2] - [s.e, s.n]) > 0.15
     d_err = [math.hypot(*(np.array(enu.to_enu(m.lat_deg, m.lon_deg)[:2]) - [s.e, s.n])) for m in dgps]
     assert np.mean(r_err) < 0.03
     assert max(d_err) <= 5.0 + 1e-6 and np.mean(d_err) > 0.3
@@ -128,8 +134,8 @@ def test_rtk_waypoint_run_through_every_lane_without_interventions():
     while not fol.done and sim.now_ns < 1200e9:
         for topic, _, msg in sim.tick(v, w):
             if topic is RTK:
-                e, n, _ = fm.enu.to_enu(msg.lat_deg, msg.lon_deg, msg.height_m)
-                v, w = fol.command(e, n, heading_to_yaw(msg.azimuth_deg))
+                p, _ = rtk_base_pose(msg, fm.enu, sim.robot.ins.position)
+                v, w = fol.command(p[0], p[1], heading_to_yaw(msg.azimuth_deg))
                 sim.nav_lane = lane_index(fol.leg.lane_id) if fol.leg else None
                 if fol.leg and fol.leg.in_lane:
                     x, y = sim.field.to_field(sim.base.state.e, sim.base.state.n)

@@ -30,6 +30,34 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _lanes(text: str) -> list[str] | None:
+    """'all' -> None; '1-3' -> L1,L2,L3; '2,4' or 'L2,L4' -> L2,L4."""
+    if text in ("", "all"):
+        return None
+    out: list[str] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                a, b = (int(x.strip().lstrip("Ll")) for x in part.split("-", 1))
+                if a < 1 or b < a:
+                    raise ValueError
+                out += [f"L{k}" for k in range(a, b + 1)]
+            elif part:
+                out.append(f"L{int(part.lstrip('Ll'))}" if part.lstrip("Ll").isdigit() else part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: lanes are 'all', a range like 1-3, or ids like L1,L3") from None
+    return out
+
+
+def _excursion_args(s: argparse.ArgumentParser, default_every: float) -> None:
+    s.add_argument("--excursion-every-m", type=float, default=default_every, metavar="M",
+                   help=f"heading excursion every M metres along a lane, 0 = none (default {default_every:g})")
+    s.add_argument("--excursion-deg", type=float, default=30.0, help="excursion amplitude, up to 30 deg (default 30)")
+    s.add_argument("--excursion-s", type=float, default=10.0, help="length of one excursion (default 10 s)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the excursions' amplitudes and sides")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vinenav", description="Camera-only vineyard navigation over Zenoh.")
     p.add_argument("--version", action="version", version=f"vinenav {__version__}")
@@ -43,6 +71,44 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", default="runs/demo", help="folder for the vineyard, recording and plot")
     s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file")
     s.add_argument("--lanes", default="all", help="lane ids to drive, e.g. L1,L2 (default: all)")
+
+    s = sub.add_parser("collect", help="drive lanes with RTK waypoint navigation and heading excursions, recording for annotation")
+    s.add_argument("-o", "--output", required=True, help="FILE.mcap (in sim, the vineyard is built beside it)")
+    s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file (simulation)")
+    s.add_argument("--lanes", type=_lanes, default=["L1", "L2", "L3"], help="lanes to drive: 1-3 (default), L2,L4 or all")
+    s.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT (simulation)")
+    _excursion_args(s, default_every=30.0)
+    s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers (compose/collect_robot.yaml)")
+    s.add_argument("--field", help="FIELD.geojson (required with --robot)")
+
+    s = sub.add_parser("annotate", help="label every front frame of an RTK drive with its lane (heatmap dataset)")
+    s.add_argument("recording", help="RUN.mcap from vinenav collect")
+    s.add_argument("--field", required=True, help="FIELD.geojson of the vineyard")
+    s.add_argument("-o", "--output", required=True, help="DATASET folder (new or empty)")
+    s.add_argument("--preview", type=int, default=0, metavar="N", help="write N overlay PNGs to DATASET/preview/")
+    s.add_argument("--stride", type=int, default=1, help="keep every Nth frame (default: every frame)")
+    s.add_argument("--split", choices=["segment", "lane"], default="segment",
+                   help="train/val split by time segment (default) or by lane")
+    s.add_argument("--val-fraction", type=float, default=0.2, help="segment split: share of validation blocks")
+    s.add_argument("--segment-s", type=float, default=20.0, help="segment split: block length in seconds")
+    s.add_argument("--val-lanes", default="", help="lane split: validation lane ids, e.g. L3")
+    s.add_argument("--time-offset-ms", type=float, default=0.0, help="camera clock minus GNSS clock")
+    s.add_argument("--sigma-px", type=float, default=15.0, help="label Gaussian sigma at 640 px width (default 15)")
+    s.add_argument("--label-scale", type=float, default=1.0, help="label resolution relative to the image (default 1)")
+    s.add_argument("--camera", default="front", choices=["front", "back", "left", "right"])
+    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
+
+    s = sub.add_parser("label-quality", help="auto labels vs the simulator's true lane centre line, and their sensitivity to the camera mount")
+    s.add_argument("recording", help="RUN.mcap of a simulated collection (needs sim/truth)")
+    s.add_argument("--vineyard", required=True, help="the vineyard's folder (spec.yaml, field.geojson) from the collection")
+    s.add_argument("--stride", type=int, default=5, help="check every Nth frame (default 5)")
+    s.add_argument("--json", action="store_true")
+
+    s = sub.add_parser("dataset", help="annotated datasets")
+    dsub = s.add_subparsers(dest="dataset_cmd", metavar="DATASETCOMMAND", required=True)
+    t = dsub.add_parser("info", help="frames, splits, lanes, sizes and what was skipped")
+    t.add_argument("dataset", help="DATASET folder")
+    t.add_argument("--json", action="store_true")
 
     s = sub.add_parser("up", help="launch the services of a compose file as local processes")
     s.add_argument("compose", help="compose/FILE.yaml")
@@ -110,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
     s.add_argument("--exit-when-done", action="store_true", help="exit after the last lane (in simulation too)")
     s.add_argument("--cameras", default="front", help="cameras to keep active in nav/state, comma-separated, or 'none'")
+    _excursion_args(s, default_every=0.0)
+    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
 
     s = sub.add_parser("topics", help="the topic registry")
     s.add_argument("--json", action="store_true")
@@ -137,6 +205,25 @@ def main(argv: list[str] | None = None) -> int:
         from .demo import demo
 
         return demo(args.output, args.vineyard, args.lanes)
+    if args.cmd == "collect":
+        from .collect import collect
+
+        if not 0 <= args.excursion_deg <= 30:
+            parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
+        return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
+                       args.excursion_s, args.seed, args.robot, args.field)
+    if args.cmd == "annotate":
+        from .annotate import run_annotate
+
+        return run_annotate(args)
+    if args.cmd == "label-quality":
+        from .labelcheck import main as label_quality
+
+        return label_quality(args.recording, args.vineyard, args.stride, args.json)
+    if args.cmd == "dataset":
+        from .dataset import info
+
+        return info(args.dataset, args.json)
     if args.cmd == "up":
         from .launcher.up import up
 
@@ -190,9 +277,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "rtk-nav":
         from .services.rtk_nav.main import main as rtk_nav
 
-        lanes = args.lanes.split(",") if args.lanes and args.lanes != "all" else None
+        from .services.rtk_nav.follower import FollowerParams
+
+        lanes = _lanes(args.lanes or "all")
         cams = () if args.cameras == "none" else tuple(_cams(args.cameras))
-        return rtk_nav(args.field, lanes, args.exit_when_done, cams)
+        try:
+            params = FollowerParams(excursion_every_m=args.excursion_every_m, excursion_deg=args.excursion_deg,
+                                    excursion_s=args.excursion_s, seed=args.seed)
+        except ValueError as e:
+            parser.error(str(e))
+        return rtk_nav(args.field, lanes, args.exit_when_done, cams, params, args.robot)
     if args.cmd == "topics":
         from .tools import topics
 

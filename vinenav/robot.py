@@ -22,6 +22,7 @@ class CameraMount(BaseModel):
     z_m: float = Field(..., gt=0)
     yaw_deg: float
     pitch_deg: float = Field(0.0, ge=-60, le=60, description="down positive")
+    roll_deg: float = Field(0.0, ge=-30, le=30, description="about the optical axis, clockwise as the camera sees")
 
     def rotation(self) -> np.ndarray:
         """R (3x3) taking optical-frame vectors (x right, y down, z forward) into base_link."""
@@ -29,7 +30,21 @@ class CameraMount(BaseModel):
         fwd = np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), -math.sin(pitch)])
         right = np.array([math.sin(yaw), -math.cos(yaw), 0.0])
         down = np.cross(fwd, right)
+        if self.roll_deg:
+            c, s = math.cos(math.radians(self.roll_deg)), math.sin(math.radians(self.roll_deg))
+            right, down = c * right + s * down, -s * right + c * down
         return np.column_stack([right, down, fwd])
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.x_m, self.y_m, self.z_m])
+
+
+class Point(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    x_m: float = 0.0
+    y_m: float = 0.0
+    z_m: float = 0.0
 
     @property
     def position(self) -> np.ndarray:
@@ -51,6 +66,8 @@ class RobotDescription(BaseModel):
     cameras: dict[str, CameraMount]
     intrinsics: Intrinsics
     depth_max_m: float = Field(10.0, gt=0)
+    ins: Point = Field(default_factory=Point,
+                       description="the point whose position gps/rtk reports (INS output point), in base_link")
 
     def model_post_init(self, _ctx) -> None:
         bad = set(self.cameras) - set(CAMERAS)

@@ -1,5 +1,8 @@
 """``vinenav rtk-nav --field FIELD.geojson [--lanes L1,L2,...]``: RTK waypoint navigation.
 
+With ``--excursion-every-m M`` it swings the heading away from the lane and back every M metres
+(data collection, see follower.py).
+
 Inputs: ``gps/rtk`` (pose), ``clock`` in simulation (each tick gets a command covering it).
 Outputs: ``cmd_vel`` and ``nav/state`` (lane being driven or headed for; the cameras to keep
 active, by default the front one, whose frames a data collection records).
@@ -11,7 +14,9 @@ from __future__ import annotations
 import logging
 
 from ...fieldmap import load_field_map
+from ...frames import rtk_base_pose
 from ...geo import heading_to_yaw
+from ...robot import load_robot
 from ...runtime import Bus, SteppedClock, run_service
 from ...schemas import CLOCK, CMD_VEL, NAV_STATE, RTK, CmdVel, LaneState, NavState
 from .follower import Follower, FollowerParams, plan_route
@@ -22,8 +27,9 @@ STALE_S = 0.5
 
 async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
                    params: FollowerParams | None = None, exit_when_done: bool = False,
-                   cameras: tuple[str, ...] = ("front",)) -> Follower:
+                   cameras: tuple[str, ...] = ("front",), robot_path: str | None = None) -> Follower:
     fm = load_field_map(field_path)
+    lever = load_robot(robot_path).ins.position
     follower = Follower(plan_route(fm, lane_ids, (params or FollowerParams()).headland_m), params)
     lane_index = {ln.id: i for i, ln in enumerate(fm.lanes)}
     last_lane = follower.legs[-1].lane_id
@@ -50,8 +56,8 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
             ref = fix.stamp_ns
         usable = fix is not None and fix.valid and rtk.fresh(STALE_S)
         if usable:
-            e, n, _ = fm.enu.to_enu(fix.lat_deg, fix.lon_deg, fix.height_m)
-            v, w = follower.command(float(e), float(n), heading_to_yaw(fix.azimuth_deg))
+            p, _ = rtk_base_pose(fix, fm.enu, lever)  # the INS lever arm taken off: matters on a slope
+            v, w = follower.command(float(p[0]), float(p[1]), heading_to_yaw(fix.azimuth_deg), fix.stamp_ns / 1e9)
         else:
             v, w = 0.0, 0.0
         leg = follower.leg
@@ -59,15 +65,16 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
             LaneState.TRACK_FRONT if leg.kind == "follow" and leg.in_lane else
             LaneState.TRANSIT if leg.kind == "follow" else LaneState.TURN_OUT)
         lane_id = leg.lane_id if leg else last_lane
-        nav = (state, lane_id)
+        reason = "rtk waypoint navigation" + (", heading excursion" if follower.excursion is not None else "")
+        nav = (state, lane_id, reason)
         now = bus.clock.now_ns()
         if nav != last_nav or now - last_nav_ns >= 1_000_000_000:
             last_nav, last_nav_ns = nav, now
             nav_pub.publish(NavState(state=state, lane_id=lane_id, lane_index=lane_index[lane_id],
-                                     active_cameras=list(cameras), reason="rtk waypoint navigation"))
+                                     active_cameras=list(cameras), reason=reason))
             if nav != last_logged:
                 last_logged = nav
-                log.info("%s %s", state.name, lane_id)
+                log.info("%s %s%s", state.name, lane_id, " (heading excursion)" if follower.excursion else "")
         cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=usable))
         if follower.done and (exit_when_done or not sim):
             log.info("route done")
@@ -75,9 +82,13 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
 
 
 def main(field_path: str, lane_ids: list[str] | None = None, exit_when_done: bool = False,
-         cameras: tuple[str, ...] = ("front",)) -> int:
+         cameras: tuple[str, ...] = ("front",), params: FollowerParams | None = None,
+         robot_path: str | None = None) -> int:
     async def run(bus: Bus) -> None:
-        await navigate(bus, field_path, lane_ids, exit_when_done=exit_when_done, cameras=cameras)
+        f = await navigate(bus, field_path, lane_ids, params, exit_when_done=exit_when_done, cameras=cameras,
+                           robot_path=robot_path)
+        if f.p.excursion_every_m > 0:
+            log.info("%d heading excursions", f.excursions_done)
 
     return run_service("rtk_nav", run)
 

@@ -71,7 +71,7 @@ class Simulator:
         e, n = self.field.to_enu(self.opts.start_x_m, self.field.lane_center_y(self.opts.start_lane))
         self.base = DiffDriveBase(self.robot, self.field, float(e), float(n), self.field.yaw,
                                   np.random.default_rng(seed + 7001))
-        self.rtk = RtkReceiver(self.field.enu, np.random.default_rng(seed + 7002))
+        self.rtk = RtkReceiver(self.field.enu, np.random.default_rng(seed + 7002), lever_m=self.robot.ins.position)
         self.dgps = DgpsReceiver(self.field.enu, np.random.default_rng(seed + 7003))
         self.monitor = Monitor(self.field, self.robot, self.opts.lane_departure_m, self.opts.stall_s)
         self.k = 0  # tick index

@@ -1,7 +1,8 @@
 """Simulated receivers, publishing what the real drivers publish.
 
-- RTK GNSS-INS (NovAtel SMART7-like, ``gps/rtk``): centimetre position noise, attitude with
-  tenth-of-a-degree noise, INS_RTKFIXED.
+- RTK GNSS-INS (NovAtel SMART7-like, ``gps/rtk``): the position of the INS output point (the
+  robot description's ``ins`` lever arm) with centimetre noise, attitude with tenth-of-a-degree
+  noise, INS_RTKFIXED.
 - Low-cost DGPS (Swift Duro-like, ``gps/dgps``): an error that wanders slowly (first-order
   random walk, time constant ``tau_s``) and stays within about ``max_m``; course over ground
   from the motion.
@@ -13,19 +14,23 @@ import math
 
 import numpy as np
 
+from ...frames import ins_from_base, rpy_matrix
 from ...geo import EnuFrame, yaw_to_heading
 from ...schemas import GnssFix, RtkFix
 from .base import BaseState
 
 
 class RtkReceiver:
-    def __init__(self, enu: EnuFrame, rng: np.random.Generator, pos_std_m: float = 0.01, att_std_deg: float = 0.1):
+    def __init__(self, enu: EnuFrame, rng: np.random.Generator, pos_std_m: float = 0.01, att_std_deg: float = 0.1,
+                 lever_m: np.ndarray | None = None):
         self.enu, self.rng = enu, rng
         self.pos_std_m, self.att_std_deg = pos_std_m, att_std_deg
+        self.lever_m = np.zeros(3) if lever_m is None else np.asarray(lever_m, float)
 
     def fix(self, s: BaseState, stamp_ns: int) -> RtkFix:
         de, dn, du = self.rng.normal(0, self.pos_std_m, 3)
-        lat, lon, h = self.enu.to_geodetic(s.e + de, s.n + dn, s.z + du)
+        pe, pn, pu = ins_from_base([s.e, s.n, s.z], rpy_matrix(s.roll, s.pitch, s.yaw), self.lever_m)
+        lat, lon, h = self.enu.to_geodetic(pe + de, pn + dn, pu + du)
         a = self.att_std_deg
         return RtkFix(
             stamp_ns=stamp_ns, frame_id="base_link", lat_deg=lat, lon_deg=lon, height_m=h,

@@ -19,3 +19,6 @@ cameras:
   right: {x_m: 0.0, y_m: -0.06, z_m: 1.0, yaw_deg: -90.0, pitch_deg: 12.0}
 intrinsics: {width: 640, height: 480, fx: 605.4, fy: 605.6, cx: 324.6, cy: 241.3}
 depth_max_m: 10.0
+# The RTK GNSS-INS reports the position of this point (its output point), in base_link: the
+# annotation and the RTK navigator take the lever arm off, which matters on a slope.
+ins: {x_m: -0.20, y_m: 0.0, z_m: 0.75}

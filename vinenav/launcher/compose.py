@@ -146,11 +146,16 @@ class ComposeFile(BaseModel):
         return order
 
 
-_VAR = re.compile(r"\$\{(\w+)(?::?-([^}]*))?\}|\$(\w+)")
+_VAR = re.compile(r"\$\{(\w+)(?:(:?[-?])([^}]*))?\}|\$(\w+)")
+
+
+class MissingVariable(ValueError):
+    pass
 
 
 def interpolate(text: str, env: dict[str, str]) -> str:
-    """docker compose variable substitution: ``${VAR}``, ``${VAR:-default}``, ``$VAR``, ``$$``."""
+    """docker compose variable substitution: ``${VAR}``, ``${VAR:-default}``, ``${VAR:?message}``
+    (an error when unset or empty), ``$VAR``, ``$$``."""
     out = []
     i = 0
     while i < len(text):
@@ -160,10 +165,13 @@ def interpolate(text: str, env: dict[str, str]) -> str:
             continue
         m = _VAR.match(text, i)
         if m:
-            name = m.group(1) or m.group(3)
-            default = m.group(2)
+            name = m.group(1) or m.group(4)
+            op, arg = m.group(2), m.group(3)
             val = env.get(name)
-            out.append(val if val not in (None, "") else (default or ""))
+            empty = val is None or (val == "" and op is not None and op.startswith(":"))
+            if op and op.endswith("?") and empty:
+                raise MissingVariable(f"variable {name} is not set: {arg or 'required'}")
+            out.append(val if not empty and val is not None else (arg if op and op.endswith("-") else "") or "")
             i = m.end()
         else:
             out.append(text[i])
@@ -208,7 +216,10 @@ def parse_compose(text: str, path: str = "<compose>", env: dict[str, str] | None
                                   if k not in CONTAINER_ONLY_KEYS and not str(k).startswith("x-")}
             elif spec is None:
                 services[name] = {}
-    raw = _interpolate_tree(raw, dict(os.environ) if env is None else env)
+    try:
+        raw = _interpolate_tree(raw, dict(os.environ) if env is None else env)
+    except MissingVariable as e:
+        raise ComposeError(f"{path}: {e}") from None
     try:
         return ComposeFile.model_validate(raw)
     except ValidationError as e:

@@ -1,0 +1,104 @@
+"""``vinenav collect``: the one RTK drive per field whose recording ``vinenav annotate`` labels.
+
+In simulation (default) it builds the vineyard, launches ``compose/collect.yaml`` (simulator in
+lockstep, RTK waypoint navigation with heading excursions, a recorder) and drives the chosen
+lanes; with ``--robot`` it launches ``compose/collect_robot.yaml`` beside the real drivers.
+It ends with what was recorded and the command that annotates it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import sys
+from pathlib import Path
+
+from .launcher.compose import ComposeError, load_compose
+from .launcher.up import Launcher
+
+
+def summarize_collection(mcap: Path) -> str:
+    from .schemas import CLOCK, NAV_STATE, RGBD_TOPIC, RTK, SIM_EVENT, decode
+    from .services.recorder.mcapio import Recording, read_messages
+
+    front = RGBD_TOPIC.key(cam="front")
+    counts = {front: 0, RTK.key(): 0, CLOCK.key(): 0}
+    interventions: list[str] = []
+    excursions = 0
+    in_excursion = False
+    first = last = None
+    rec = Recording(mcap)
+    for m in read_messages(mcap, rec):
+        if m.key in counts:
+            counts[m.key] += 1
+        if m.key == front:
+            first = m.publish_time_ns if first is None else first
+            last = m.publish_time_ns
+        elif m.key == NAV_STATE.key():
+            now = "excursion" in decode(m.key, m.payload).reason
+            excursions += now and not in_excursion
+            in_excursion = now
+        elif m.key == SIM_EVENT.key():
+            ev = decode(m.key, m.payload)
+            if ev.kind == "intervention":
+                interventions.append(f"t={ev.stamp_ns / 1e9:.1f} s {ev.detail}")
+    lines = [f"recording: {mcap} ({mcap.stat().st_size / 1e9:.2f} GB{'' if rec.complete else ', NOT closed cleanly: ' + rec.problem})",
+             f"  front frames: {counts[front]}"
+             + (f" over {(last - first) / 1e9:.0f} s" if first is not None and last is not None else ""),
+             f"  gps/rtk fixes: {counts[RTK.key()]}",
+             f"  heading excursions: {excursions}"]
+    ticks = counts[CLOCK.key()]
+    if ticks:
+        lost = ticks - counts[front]
+        lines.append(f"  sim ticks: {ticks}; interventions: {len(interventions)}"
+                     + (f"; WARNING: {lost} ticks have no front frame in the recording" if lost > 2 else ""))
+        lines += [f"    {i}" for i in interventions]
+    return "\n".join(lines)
+
+
+def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, size: tuple[int, int] = (640, 480),
+            every_m: float = 30.0, amp_deg: float = 30.0, exc_s: float = 10.0, seed: int = 0,
+            robot: bool = False, field: str | None = None) -> int:
+    from .demo import find_compose
+
+    mcap = Path(out)
+    if mcap.suffix != ".mcap":
+        print(f"vinenav collect: -o {out}: the recording is an .mcap file", file=sys.stderr)
+        return 2
+    mcap.parent.mkdir(parents=True, exist_ok=True)
+    if mcap.exists():
+        mcap.unlink()
+    lane_arg = ",".join(lanes) if lanes else "all"
+    env = {"COLLECT_MCAP": str(mcap), "COLLECT_LANES": lane_arg, "EXCURSION_EVERY_M": f"{every_m:g}",
+           "EXCURSION_DEG": f"{amp_deg:g}", "EXCURSION_S": f"{exc_s:g}", "COLLECT_SEED": str(seed)}
+    if robot:
+        if not field or not Path(field).is_file():
+            print(f"vinenav collect --robot: --field FIELD.geojson is required ({field or 'not given'})", file=sys.stderr)
+            return 2
+        env["COLLECT_FIELD"] = field
+        name = "collect_robot.yaml"
+        field_path = Path(field)
+    else:
+        first = lanes[0][1:] if lanes and lanes[0][1:].isdigit() else "1"
+        env.update({"COLLECT_DIR": str(mcap.parent), "VINEYARD": vineyard, "COLLECT_SIZE": f"{size[0]}x{size[1]}",
+                    "COLLECT_START_LANE": first})
+        name = "collect.yaml"
+        field_path = mcap.parent / "vineyard" / "field.geojson"  # compose/collect.yaml builds it there
+    os.environ.update(env)
+    try:
+        path = find_compose(name)
+        compose = load_compose(path)
+    except ComposeError as e:
+        print(f"vinenav collect: {e}", file=sys.stderr)
+        return 2
+    where = "the robot" if robot else f"vineyard {vineyard}"
+    print(f"vinenav collect: {where}, lanes {lane_arg}, excursions every {every_m:g} m up to {amp_deg:g} deg: "
+          f"{', '.join(compose.services)} from {path}", flush=True)
+    code = asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
+    if not mcap.is_file():
+        print(f"vinenav collect: no recording was written ({mcap})", file=sys.stderr)
+        return code or 1
+    print()
+    print(summarize_collection(mcap))
+    print(f"\nnext: vinenav annotate {mcap} --field {field_path} -o {mcap.parent / 'dataset'} --preview 8", flush=True)
+    return code
