@@ -357,7 +357,7 @@ def read_drive(mcap, camera: str = "front"):
 
 def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | None = None,
              split: SplitRule | None = None, camera: str = "front", stride: int = 1, preview: int = 0,
-             label_scale: float = 1.0, robot_path: str | None = None, shard_frames: int = 256,
+             label_scale: float = 0.5, robot_path: str | None = None, shard_frames: int = 256,
              progress=None, clock=None) -> AnnotateReport:
     import json as _json
     from pathlib import Path
@@ -369,6 +369,9 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
     from .schemas import RGBD_TOPIC, DecodeError, decode
     from .services.recorder.mcapio import read_messages
 
+    from .runtime.alloc import tune_allocator
+
+    tune_allocator()  # frame-sized buffers reused instead of fresh pages for every chunk and frame
     params = params or LabelParams()
     split = split or SplitRule()
     clock = clock or MonotonicClock()
@@ -450,6 +453,19 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
     say(f"labelling {n_total} frames (pass 2)")
     t_pass = clock.now_ns()
     info: dict = {}
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="annotate")
+    pending: deque = deque()
+
+    def store(rgb, depth, lab, rec_meta, with_preview) -> None:
+        label = heat.render(lab.pieces)
+        writer.append(rgb, depth, label)
+        meta_f.write(_json.dumps(rec_meta) + "\n")
+        if with_preview:
+            rep.preview.append(str(write_preview(out / "preview", rec_meta["i"], rgb, depth, label, lab, rec_meta)))
+
     try:
         for m in read_messages(mcap):
             if m.key != key:
@@ -478,10 +494,9 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
             rgb = msg.rgb.array()
             if msg.rgb.encoding == "bgr8":
                 rgb = rgb[:, :, ::-1]
-            label = heat.render(lab.pieces)
-            shard, row = writer.append(rgb, msg.depth.array(), label)
             counts[(spl, lab.visible)] += 1
-            rec_meta = {"i": n, "shard": shard, "row": row, "stamp_ns": msg.stamp_ns, "lane": lanes[lab.lane].lane.id,
+            rec_meta = {"i": n, "shard": n // shard_frames, "row": n % shard_frames, "stamp_ns": msg.stamp_ns,
+                        "lane": lanes[lab.lane].lane.id,
                         "split": spl, "visible": lab.visible, "visible_px": round(lab.visible_px, 1),
                         "e_m": round(float(pose[0][0]), 3), "n_m": round(float(pose[0][1]), 3),
                         "u_m": round(float(pose[0][2]), 3), "roll_rad": round(float(pose[1][0]), 5),
@@ -489,14 +504,19 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
                         "along_m": round(lab.along_m, 2), "offset_m": round(lab.offset_m, 3),
                         "heading_rad": round(lab.heading_rad, 5),
                         "path_px": [np.round(p, 1).tolist() for p in lab.pieces]}
-            meta_f.write(_json.dumps(rec_meta) + "\n")
-            if n in preview_at:
-                rep.preview.append(str(write_preview(out / "preview", n, rgb, msg.depth.array(), label, lab, rec_meta)))
+            # heatmap, shard write and preview on the worker (cv2 and file writes release the GIL),
+            # overlapping the next frame's read and decode; a bounded window keeps memory flat
+            pending.append(pool.submit(store, rgb, msg.depth.array(), lab, rec_meta, n in preview_at))
+            while len(pending) > 6:
+                pending.popleft().result()
             n += 1
             if n % 500 == 0:
                 dt = (clock.now_ns() - t_pass) / 1e9
                 say(f"  {n}/{n_total} frames, {n / dt:.0f} frames/s")
+        while pending:
+            pending.popleft().result()
     finally:
+        pool.shutdown(wait=True)
         meta_f.close()
         shards = writer.close() if writer is not None else []
     skipped["duplicate or undecodable"] = n_total - n - skipped["size differs from the first frame"]
@@ -506,7 +526,7 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
         "format": FORMAT, "source": str(mcap), "field": str(field_path), "camera": camera,
         "robot": robot.name, "mount": robot.cameras[camera].model_dump(), **info,
         "params": {k: getattr(params, k) for k in params.__dataclass_fields__},
-        "stride": stride, "split": {"rule": split.describe(), **{k: getattr(split, k) for k in split.__dataclass_fields__}},
+        "stride": stride, "split": {**{k: getattr(split, k) for k in split.__dataclass_fields__}, "describe": split.describe()},
         "frames": n, "counts": {f"{s}{'' if v else '_out_of_view'}": c for (s, v), c in sorted(counts.items())},
         "frames_in_recording": len(stamps), "skipped": rep.skipped, "shards": shards,
         "lanes": {g.lane.id: {"height_coverage": round(g.covered, 3)} for g in lanes},

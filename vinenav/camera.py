@@ -76,43 +76,42 @@ def clip_near(poly_c: np.ndarray, near: float) -> list[np.ndarray]:
 
 def clip_to_image(poly: np.ndarray, width: int, height: int) -> list[np.ndarray]:
     """Pieces of a pixel polyline inside the image rectangle [-0.5, w-0.5] x [-0.5, h-0.5]
-    (Liang-Barsky per segment)."""
+    (Liang-Barsky on every segment at once)."""
+    if len(poly) < 2:
+        return []
+    a, b = poly[:-1], poly[1:]
+    d = b - a
     lo = np.array([-0.5, -0.5])
     hi = np.array([width - 0.5, height - 0.5])
-    pieces: list[list[np.ndarray]] = []
-    cur: list[np.ndarray] = []
-    for a, b in zip(poly[:-1], poly[1:]):
-        d = b - a
-        t0, t1 = 0.0, 1.0
-        ok = True
-        for k in range(2):
-            for p, q in ((-d[k], a[k] - lo[k]), (d[k], hi[k] - a[k])):
-                if p == 0:
-                    if q < 0:
-                        ok = False
-                elif p < 0:
-                    t0 = max(t0, q / p)
-                else:
-                    t1 = min(t1, q / p)
-        if not ok or t0 > t1:
-            if len(cur) >= 2:
-                pieces.append(cur)
-            cur = []
-            continue
-        pa, pb = a + t0 * d, a + t1 * d
-        if cur and (t0 > 0 or np.any(np.abs(cur[-1] - pa) > 1e-9)):
-            if len(cur) >= 2:
-                pieces.append(cur)
-            cur = []
-        if not cur:
-            cur = [pa]
-        cur.append(pb)
-        if t1 < 1.0:
-            pieces.append(cur)
-            cur = []
-    if len(cur) >= 2:
-        pieces.append(cur)
-    return [np.array(p) for p in pieces if len(p) >= 2]
+    t0 = np.zeros(len(a))
+    t1 = np.ones(len(a))
+    ok = np.ones(len(a), bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for p, q in ((-d, a - lo), (d, hi - a)):  # each (N, 2): the four boundaries
+            for k in range(2):
+                pk, qk = p[:, k], q[:, k]
+                par = pk == 0
+                ok &= ~(par & (qk < 0))
+                r = qk / pk
+                t0 = np.where(~par & (pk < 0), np.maximum(t0, r), t0)
+                t1 = np.where(~par & (pk > 0), np.minimum(t1, r), t1)
+    ok &= t0 <= t1
+    pa = a + t0[:, None] * d
+    pb = a + t1[:, None] * d
+    pieces: list[np.ndarray] = []
+    idx = np.flatnonzero(ok)
+    if not len(idx):
+        return []
+    # consecutive kept segments join when the first runs to its end and the next starts at its start
+    joined = (np.diff(idx) == 1) & (t1[idx[:-1]] >= 1.0) & (t0[idx[1:]] <= 0.0)
+    starts = np.concatenate([[0], np.flatnonzero(~joined) + 1])
+    ends = np.concatenate([starts[1:], [len(idx)]])
+    for s0, s1 in zip(starts, ends):
+        seg = idx[s0:s1]
+        pts = np.vstack([pa[seg[:1]], pb[seg]])
+        if len(pts) >= 2 and np.any(np.abs(pts[-1] - pts[0]) > 0):
+            pieces.append(pts)
+    return pieces
 
 
 def polyline_length(pieces: list[np.ndarray]) -> float:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,8 +33,43 @@ class DatasetError(ValueError):
     pass
 
 
+HEADER_BYTES = 128  # fixed-size .npy header, rewritten in place with the final frame count
+
+
+def npy_header(dtype, shape: tuple[int, ...]) -> bytes:
+    """A version 1.0 ``.npy`` header padded to HEADER_BYTES (numpy reads any space padding)."""
+    d = "{'descr': %r, 'fortran_order': False, 'shape': %r, }" % (np.dtype(dtype).str, tuple(shape))
+    hlen = HEADER_BYTES - 10
+    if len(d) + 1 > hlen:
+        raise ValueError(f"shape {shape} does not fit a {HEADER_BYTES}-byte header")
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", hlen) + (d.ljust(hlen - 1) + "\n").encode("latin1")
+
+
+class _NpyAppender:
+    """An ``.npy`` file written one row at a time with plain writes (no memory map: page faults
+    on a fresh mapping cost more than the copy)."""
+
+    def __init__(self, path: Path, dtype, row_shape: tuple[int, ...]):
+        self.path, self.dtype, self.row_shape = path, np.dtype(dtype), tuple(row_shape)
+        self.f = open(path, "wb")
+        self.f.write(npy_header(self.dtype, (0, *self.row_shape)))
+        self.rows = 0
+        self.row_bytes = int(np.prod(self.row_shape)) * self.dtype.itemsize
+
+    def append(self, a: np.ndarray) -> None:
+        if a.shape != self.row_shape or a.dtype != self.dtype:
+            raise ValueError(f"{self.path.name}: row {a.shape} {a.dtype}, expected {self.row_shape} {self.dtype}")
+        self.f.write(memoryview(np.ascontiguousarray(a)).cast("B"))
+        self.rows += 1
+
+    def close(self) -> None:
+        self.f.seek(0)
+        self.f.write(npy_header(self.dtype, (self.rows, *self.row_shape)))
+        self.f.close()
+
+
 class ShardWriter:
-    """Appends frames to fixed-size memory-mapped shards; the last one is cut to its length."""
+    """Appends frames to shards of ``shard_frames`` frames each."""
 
     def __init__(self, root: Path, size: tuple[int, int], label_size: tuple[int, int], shard_frames: int = 256):
         self.dir = root / "shards"
@@ -42,55 +78,38 @@ class ShardWriter:
         self.lw, self.lh = label_size
         self.shard_frames = shard_frames
         self.shards: list[dict] = []
-        self._arrays: dict[str, np.memmap] | None = None
-        self._row = 0
+        self._files: dict[str, _NpyAppender] | None = None
 
     def _open(self) -> None:
         name = f"{len(self.shards):05d}"
-        n, h, w = self.shard_frames, self.h, self.w
-        mk = np.lib.format.open_memmap
-        self._arrays = {
-            "rgb": mk(self.dir / f"{name}.rgb.npy", "w+", np.uint8, (n, h, w, 3)),
-            "depth": mk(self.dir / f"{name}.depth.npy", "w+", np.uint16, (n, h, w)),
-            "label": mk(self.dir / f"{name}.label.npy", "w+", np.uint8, (n, self.lh, self.lw)),
+        self._files = {
+            "rgb": _NpyAppender(self.dir / f"{name}.rgb.npy", np.uint8, (self.h, self.w, 3)),
+            "depth": _NpyAppender(self.dir / f"{name}.depth.npy", np.uint16, (self.h, self.w)),
+            "label": _NpyAppender(self.dir / f"{name}.label.npy", np.uint8, (self.lh, self.lw)),
         }
         self.shards.append({"name": name, "count": 0})
-        self._row = 0
 
     def append(self, rgb: np.ndarray, depth: np.ndarray, label: np.ndarray) -> tuple[int, int]:
-        if self._arrays is None:
+        if self._files is None:
             self._open()
-        a = self._arrays
-        a["rgb"][self._row] = rgb
-        a["depth"][self._row] = depth
-        a["label"][self._row] = label
-        where = (len(self.shards) - 1, self._row)
-        self._row += 1
-        self.shards[-1]["count"] = self._row
-        if self._row == self.shard_frames:
+        f = self._files
+        f["rgb"].append(rgb)
+        f["depth"].append(depth)
+        f["label"].append(label)
+        row = self.shards[-1]["count"]
+        self.shards[-1]["count"] = row + 1
+        if row + 1 == self.shard_frames:
             self._close_shard()
-        return where
+        return len(self.shards) - 1, row
 
     def _close_shard(self) -> None:
-        if self._arrays is None:
-            return
-        name, count = self.shards[-1]["name"], self.shards[-1]["count"]
-        for kind, arr in self._arrays.items():
-            arr.flush()
-            if count < self.shard_frames:  # cut the last shard to the frames it holds
-                path = self.dir / f"{name}.{kind}.npy"
-                tmp = path.with_suffix(".tmp.npy")
-                np.save(tmp, np.asarray(arr[:count]))
-                del arr
-                os.replace(tmp, path)
-        self._arrays = None
+        if self._files is not None:
+            for f in self._files.values():
+                f.close()
+            self._files = None
 
     def close(self) -> list[dict]:
         self._close_shard()
-        if self.shards and self.shards[-1]["count"] == 0:
-            for kind in ("rgb", "depth", "label"):
-                (self.dir / f"{self.shards[-1]['name']}.{kind}.npy").unlink(missing_ok=True)
-            self.shards.pop()
         return self.shards
 
 
@@ -152,7 +171,7 @@ class Dataset:
                  f"field map: {inf['field']}",
                  f"camera:    {inf['camera']} {inf['width']}x{inf['height']}, label {inf['label_width']}x"
                  f"{inf['label_height']}, sigma {inf['sigma_px']:.1f} px (label pixels)",
-                 f"split:     {inf['split']['rule']}",
+                 f"split:     {inf['split'].get('describe', inf['split']['rule'])}",
                  f"frames:    {len(self.meta)}"
                  + "".join(f", {k} {splits[k]} ({vis[(k, False)]} with the lane out of view)" for k in ("train", "val"))]
         lines.append("per lane:  " + ", ".join(f"{ln} {lanes[(ln, 'train')]}/{lanes[(ln, 'val')]}"
