@@ -3,7 +3,8 @@
 For each frame (DESIGN.md, Method; the paper's x_c = P [R|t] x_w):
 1. the base pose at the frame time is interpolated between the ``gps/rtk`` fixes around it
    (position linearly, attitude on unwrapped angles), after the camera/GNSS time offset; the
-   INS lever arm of the robot description is taken off;
+   INS lever arm of the robot description is taken off; the fixes are first smoothed offline
+   (a local quadratic fit over ``smooth_s``), which halves the label error from receiver noise;
 2. the lane the robot is in is the field-map lane whose strip holds the base position; its
    centre line, from the surveyed start to the surveyed end point, is sampled every
    ``step_m`` with the ground height *recorded* along that lane: every fix gives the plane of the
@@ -53,6 +54,7 @@ class LabelParams:
     near_m: float = 0.3
     max_range_m: float = 40.0
     max_gap_s: float = 0.25
+    smooth_s: float = 1.2  # Savitzky-Golay (quadratic) window over the fixes; 0: raw fixes
     time_offset_s: float = 0.0  # camera clock - GNSS clock: a frame stamped t was taken at GNSS time t - offset
     max_std_m: float = 0.10
     lane_margin_m: float = 1.0  # how far beyond a lane's ends the robot still counts as in it
@@ -77,7 +79,7 @@ class PoseTrack:
 
     @classmethod
     def from_fixes(cls, fixes: list, enu, lever_b: np.ndarray, max_gap_s: float = 0.25,
-                   max_std_m: float = 0.10) -> PoseTrack:
+                   max_std_m: float = 0.10, smooth_s: float = 0.0) -> PoseTrack:
         good = [f for f in fixes if f.valid and max(f.lat_std_m, f.lon_std_m) <= max_std_m]
         good.sort(key=lambda f: f.stamp_ns)
         rejected = len(fixes) - len(good)
@@ -94,7 +96,10 @@ class PoseTrack:
         ins = np.column_stack([e, n, u])
         p = base_from_ins(ins, rpy_matrix(roll, pitch, yaw), lever_b)
         keep = np.concatenate([[True], np.diff(t) > 0])  # duplicate stamps
-        return cls(t[keep], p[keep], np.column_stack([roll, pitch, yaw])[keep], int(max_gap_s * 1e9), rejected)
+        t, p, rpy = t[keep], p[keep], np.column_stack([roll, pitch, yaw])[keep]
+        if smooth_s > 0 and len(t) > 2:
+            p, rpy = smooth_track(t, p, rpy, smooth_s, int(max_gap_s * 1e9))
+        return cls(t, p, rpy, int(max_gap_s * 1e9), rejected)
 
     def __len__(self) -> int:
         return len(self.t_ns)
@@ -113,6 +118,34 @@ class PoseTrack:
             return None
         a = (t_ns - t0) / (t1 - t0)
         return self.p[i - 1] + a * (self.p[i] - self.p[i - 1]), self.rpy[i - 1] + a * (self.rpy[i] - self.rpy[i - 1])
+
+
+def savgol_centre(half: int) -> np.ndarray:
+    """Savitzky-Golay weights (quadratic fit) for the centre of a window of 2*half+1 samples."""
+    k = np.arange(-half, half + 1, dtype=float)
+    A = np.column_stack([np.ones_like(k), k, k * k])
+    return np.linalg.pinv(A)[0]
+
+
+def smooth_track(t: np.ndarray, p: np.ndarray, rpy: np.ndarray, window_s: float, max_gap_ns: int):
+    """Offline, non-causal smoothing of the fixes: a local quadratic fit over ``window_s`` (it
+    keeps turns and the excursions' curvature, and averages the receiver's white noise down by
+    about 2.4x at 1.2 s and 10 Hz). Runs between gaps separately; runs too short stay raw."""
+    p, rpy = p.copy(), rpy.copy()
+    dt = float(np.median(np.diff(t))) / 1e9
+    half = int(round(window_s / dt / 2))
+    if half < 2:
+        return p, rpy
+    w = savgol_centre(half)
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(t) > max_gap_ns) + 1, [len(t)]])
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if b - a < 2 * half + 1:
+            continue
+        for arr in (p, rpy):
+            seg = arr[a:b]
+            sm = np.stack([np.convolve(seg[:, c], w[::-1], mode="valid") for c in range(seg.shape[1])], 1)
+            arr[a + half:b - half] = sm
+    return p, rpy
 
 
 # ---------------------------------------------------------------------------- lanes
@@ -398,7 +431,7 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
                             "record it with the frames (vinenav collect)")
     if not len(stamps):
         raise AnnotateError(f"{mcap}: no {RGBD_TOPIC.key(cam=camera)} frames in the recording")
-    track = PoseTrack.from_fixes(fixes, fm.enu, robot.ins.position, params.max_gap_s, params.max_std_m)
+    track = PoseTrack.from_fixes(fixes, fm.enu, robot.ins.position, params.max_gap_s, params.max_std_m, params.smooth_s)
     if track.rejected:
         rep.warnings.append(f"{track.rejected} of {len(fixes)} RTK fixes were not RTK-grade (std > {params.max_std_m} m) "
                             "or invalid, and were not used")
