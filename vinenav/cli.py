@@ -150,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
 
     s = sub.add_parser("bench", help="benchmarks; each prints one JSON line last")
-    s.add_argument("name", choices=["bus", "sim"])
+    s.add_argument("name", choices=["bus", "sim", "annotate"])
     s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
@@ -264,6 +264,10 @@ def main(argv: list[str] | None = None) -> int:
             from .bench.sim import main as bench_sim
 
             return bench_sim()
+        if args.name == "annotate":
+            from .bench.annotate import main as bench_annotate
+
+            return bench_annotate()
         from .bench.bus import main as bench_bus
 
         return bench_bus(args.frames, args.rate, args.seconds)

@@ -18,7 +18,7 @@ from .launcher.up import Launcher
 
 
 def summarize_collection(mcap: Path) -> str:
-    from .schemas import CLOCK, NAV_STATE, RGBD_TOPIC, RTK, SIM_EVENT, decode
+    from .schemas import CLOCK, NAV_STATE, RGBD_TOPIC, RTK, SIM_EVENT, decode, peek_header
     from .services.recorder.mcapio import Recording, read_messages
 
     front = RGBD_TOPIC.key(cam="front")
@@ -32,8 +32,9 @@ def summarize_collection(mcap: Path) -> str:
         if m.key in counts:
             counts[m.key] += 1
         if m.key == front:
-            first = m.publish_time_ns if first is None else first
-            last = m.publish_time_ns
+            stamp = peek_header(m.payload)[0]
+            first = stamp if first is None else first
+            last = stamp
         elif m.key == NAV_STATE.key():
             now = "excursion" in decode(m.key, m.payload).reason
             excursions += now and not in_excursion

@@ -169,7 +169,8 @@ class Follower:
             self.excursions_done += 1
             return None
         lane_yaw = math.atan2(u[1], u[0])
-        lateral = float(np.cross(u, pos - leg.a))  # left of the leg positive
+        r = pos - leg.a
+        lateral = float(u[0] * r[1] - u[1] * r[0])  # left of the leg positive
         hold = float(np.clip(-0.5 * lateral, -0.2, 0.2))  # rad: stay inside the lane
         want = lane_yaw + ex.amplitude_rad * math.sin(2 * math.pi * tau / self.p.excursion_s) + hold
         w = float(np.clip(2.5 * float(wrap_angle(want - yaw)), -self.p.turn_rate_radps, self.p.turn_rate_radps))
