@@ -116,3 +116,16 @@ def clip_to_image(poly: np.ndarray, width: int, height: int) -> list[np.ndarray]
 
 def polyline_length(pieces: list[np.ndarray]) -> float:
     return float(sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in pieces))
+
+
+def pixels_to_ground(cam: CameraModel, uv: np.ndarray, z_ground: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Flat-ground homography: pixels -> (N, 2) points (x forward, y left) in base_link where the
+    rays meet the plane z = ``z_ground``; ``ok`` is False for rays at or above the horizon."""
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    rays = np.column_stack([(uv[:, 0] - cam.K[0, 2]) / cam.K[0, 0], (uv[:, 1] - cam.K[1, 2]) / cam.K[1, 1],
+                            np.ones(len(uv))]) @ cam.R_bc.T
+    dz = rays[:, 2]
+    ok = dz < -1e-6
+    s = np.where(ok, (z_ground - cam.t_bc[2]) / np.where(ok, dz, -1.0), np.nan)
+    pts = cam.t_bc[None, :2] + s[:, None] * rays[:, :2]
+    return pts, ok

@@ -172,6 +172,7 @@ class Follower:
         r = pos - leg.a
         lateral = float(u[0] * r[1] - u[1] * r[0])  # left of the leg positive
         hold = float(np.clip(-0.5 * lateral, -0.2, 0.2))  # rad: stay inside the lane
-        want = lane_yaw + ex.amplitude_rad * math.sin(2 * math.pi * tau / self.p.excursion_s) + hold
+        lim = math.radians(self.p.excursion_deg)
+        want = lane_yaw + float(np.clip(ex.amplitude_rad * math.sin(2 * math.pi * tau / self.p.excursion_s) + hold, -lim, lim))
         w = float(np.clip(2.5 * float(wrap_angle(want - yaw)), -self.p.turn_rate_radps, self.p.turn_rate_radps))
         return self.p.excursion_speed_mps, w

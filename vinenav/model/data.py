@@ -1,0 +1,115 @@
+"""Training data from an annotated dataset: frames resized to the network input once and kept
+in memory, augmentations that stay valid for heatmaps.
+
+- The whole split is resized once (RGB with area averaging, depth with nearest neighbour so no
+  invalid zero is averaged into a valid range, the label with area averaging) and held as
+  compact arrays: at 160x120 a frame is 95 kB, so a few thousand frames fit easily.
+- Augmentations (training only): colour (brightness, contrast, saturation, a small hue shift
+  of the channels' gains), depth noise growing with the square of the distance and random
+  dropouts to 0 as a D435 gives, and a horizontal flip of image, depth and label together (the
+  lane's centre flips with the image, so the label stays true).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import torch
+
+from ..dataset import Dataset
+
+
+class FrameCache:
+    """One split of a dataset at the network's input size: rgb (N, h, w, 3) uint8, depth (N, h,
+    w) uint16 mm, label (N, h/2, w/2) uint8."""
+
+    def __init__(self, ds: Dataset, split: str | None, size: tuple[int, int], progress=None,
+                 max_frames: int | None = None):
+        w, h = size
+        idx = ds.frames(split)
+        if max_frames is not None and len(idx) > max_frames:
+            idx = [idx[int(i)] for i in np.linspace(0, len(idx) - 1, max_frames).round()]
+        self.index = idx
+        n = len(idx)
+        self.rgb = np.empty((n, h, w, 3), np.uint8)
+        self.depth = np.empty((n, h, w), np.uint16)
+        self.label = np.empty((n, h // 2, w // 2), np.uint8)
+        self.meta = []
+        for j, i in enumerate(idx):
+            s = ds.sample(i)
+            self.rgb[j] = cv2.resize(np.asarray(s.rgb), (w, h), interpolation=cv2.INTER_AREA)
+            self.depth[j] = cv2.resize(np.asarray(s.depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
+            self.label[j] = cv2.resize(np.asarray(s.label), (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+            self.meta.append(s.meta)
+            if progress and (j + 1) % 500 == 0:
+                progress(j + 1, n)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+
+def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator):
+    """One training sample's augmentation (numpy, uint8/uint16 in and out)."""
+    x = rgb.astype(np.float32)
+    # colour: brightness, contrast, saturation, per-channel gain (a white-balance / hue shift)
+    x = x * rng.uniform(0.7, 1.3)
+    mean = x.mean()
+    x = (x - mean) * rng.uniform(0.7, 1.3) + mean
+    grey = x.mean(axis=2, keepdims=True)
+    x = grey + (x - grey) * rng.uniform(0.6, 1.4)
+    x = x * rng.uniform(0.92, 1.08, 3)
+    rgb = np.clip(x, 0, 255).astype(np.uint8)
+    # depth: noise ~ d^2 and dropouts
+    d = depth_mm.astype(np.float32)
+    sigma = rng.uniform(0.0, 0.004) * (d / 1000.0) ** 2 * 1000.0  # mm
+    d = d + rng.standard_normal(d.shape).astype(np.float32) * sigma
+    d[rng.random(d.shape) < rng.uniform(0.0, 0.05)] = 0
+    d[depth_mm == 0] = 0
+    depth = np.clip(d, 0, 65535).astype(np.uint16)
+    if rng.random() < 0.5:
+        rgb, depth, label = rgb[:, ::-1], depth[:, ::-1], label[:, ::-1]
+    return np.ascontiguousarray(rgb), np.ascontiguousarray(depth), np.ascontiguousarray(label)
+
+
+def to_batch(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray | None = None):
+    """uint8 (N, h, w, 3), uint16 (N, h, w), uint8 labels -> normalized input and targets."""
+    from .net import normalize_batch
+
+    r = torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div_(255.0)
+    d = torch.from_numpy(depth.astype(np.float32)).unsqueeze(1).div_(1000.0)
+    x = normalize_batch(r, d)
+    y = None if label is None else torch.from_numpy(label).unsqueeze(1).float().div_(255.0)
+    return x, y
+
+
+class Batches:
+    """Shuffled (training) or ordered batches of a FrameCache; a subset for one DDP rank."""
+
+    def __init__(self, cache: FrameCache, batch: int, train: bool, seed: int, rank: int = 0, world: int = 1):
+        self.cache, self.batch, self.train = cache, batch, train
+        self.seed, self.rank, self.world = seed, rank, world
+        self.epoch = 0
+
+    def __len__(self) -> int:
+        n = int(math.ceil(len(self.cache) / self.world))
+        return int(math.ceil(n / self.batch))
+
+    def __iter__(self):
+        rng = np.random.default_rng((self.seed, self.epoch))
+        order = rng.permutation(len(self.cache)) if self.train else np.arange(len(self.cache))
+        if self.world > 1:  # the same permutation on every rank, each its own share (padded to equal length)
+            per = int(math.ceil(len(order) / self.world))
+            order = np.resize(order, per * self.world)[self.rank::self.world]
+        aug = np.random.default_rng((self.seed, self.epoch, self.rank, 1))
+        for k in range(0, len(order), self.batch):
+            sel = order[k:k + self.batch]
+            if self.train:
+                parts = [augment(self.cache.rgb[i], self.cache.depth[i], self.cache.label[i], aug) for i in sel]
+                rgb = np.stack([p[0] for p in parts])
+                depth = np.stack([p[1] for p in parts])
+                label = np.stack([p[2] for p in parts])
+            else:
+                rgb, depth, label = self.cache.rgb[sel], self.cache.depth[sel], self.cache.label[sel]
+            yield to_batch(rgb, depth, label)

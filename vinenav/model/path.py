@@ -1,0 +1,121 @@
+"""The path from a heatmap (the paper: in each heatmap row, the pixel of highest value).
+
+1. Per row: the column of the peak, its value (after the sigmoid) as the row's confidence; rows
+   below ``min_score`` are dropped. A row is *split* when a second peak, at least ``split_gap``
+   heatmap pixels away, reaches ``split_ratio`` of the first: two lanes, or a lane and a gap
+   between dead vines; split rows are dropped too.
+2. In the image: a robust line fit u = a v + b (iteratively reweighted least squares with Huber
+   weights) through the rows kept.
+3. In the bird's-eye view: the kept points through the flat-ground homography of the camera
+   (``camera.pixels_to_ground``) into base_link, then the same robust fit y = m x + c: heading
+   = atan(m) and offset = c, the path's lateral position where it crosses x = 0 (signs below).
+4. 'No path' (``found=False``) rather than a wrong path: fewer than ``min_rows`` rows kept,
+   more than ``max_split`` of the confident rows split, or fewer than half of the kept points
+   within ``inlier_m`` of the BEV line.
+
+Signs (base_link, REP-103): ``heading_rad`` is the direction of the path relative to the
+robot's x axis, counter-clockwise positive (a path turning left is positive); ``offset_m`` is the
+path's y at x = 0: positive when the path lies to the robot's left. For a back camera both are
+expressed in base_link too, so the planner reads every camera the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import CameraModel, pixels_to_ground
+
+
+@dataclass
+class PathParams:
+    min_score: float = 0.3
+    min_rows: int = 8
+    split_ratio: float = 0.6
+    split_gap_px: int = 6  # heatmap pixels at 80 px width; scaled with the width
+    max_split: float = 0.3
+    inlier_m: float = 0.25
+    max_range_m: float = 12.0
+
+
+@dataclass
+class Path:
+    found: bool
+    u_px: np.ndarray = field(default_factory=lambda: np.zeros(0))  # input-image pixels
+    v_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    score: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    bev: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # base_link x, y of the kept rows
+    heading_rad: float = 0.0
+    offset_m: float = 0.0
+    image_slope: float = 0.0  # du/dv of the image line
+    confidence: float = 0.0
+    reason: str = ""
+
+
+def robust_line(x: np.ndarray, y: np.ndarray, iters: int = 6, k: float | None = None) -> tuple[float, float, np.ndarray]:
+    """y = m x + c by IRLS with Huber weights; returns (m, c, residuals)."""
+    w = np.ones_like(x)
+    m = c = 0.0
+    for _ in range(iters):
+        A = np.column_stack([x * np.sqrt(w), np.sqrt(w)])
+        sol, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
+        m, c = float(sol[0]), float(sol[1])
+        r = y - (m * x + c)
+        scale = k if k is not None else max(1.4826 * float(np.median(np.abs(r))), 1e-6)
+        w = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))
+    return m, c, y - (m * x + c)
+
+
+def row_peaks(heat: np.ndarray, p: PathParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, peak columns, peak values, split flags) of a (h, w) heatmap of probabilities."""
+    h, w = heat.shape
+    cols = heat.argmax(axis=1)
+    vals = heat[np.arange(h), cols]
+    gap = max(2, round(p.split_gap_px * w / 80))
+    jj = np.arange(w)[None, :]
+    far = np.abs(jj - cols[:, None]) >= gap
+    second = np.where(far, heat, 0.0).max(axis=1)
+    split = second >= p.split_ratio * np.maximum(vals, 1e-6)
+    return np.arange(h), cols, vals, split
+
+
+def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams | None = None) -> Path:
+    """The path from one heatmap of probabilities (h, w) at half the input resolution of ``cam``
+    (the model's input camera: its width is twice the heatmap's)."""
+    p = p or PathParams()
+    rows, cols, vals, split = row_peaks(heat, p)
+    confident = vals >= p.min_score
+    n_conf = int(confident.sum())
+    if n_conf and (split & confident).sum() > p.max_split * n_conf:
+        return Path(False, confidence=0.0, reason="split: two candidate paths")
+    keep = confident & ~split
+    if keep.sum() < p.min_rows:
+        return Path(False, confidence=float(vals.mean()), reason="flat heatmap: too few confident rows")
+    # heatmap pixel -> input pixel centre (a 2x2 block of input pixels)
+    u = (cols[keep] + 0.5) * 2 - 0.5
+    v = (rows[keep] + 0.5) * 2 - 0.5
+    s = vals[keep]
+    a, b, _ = robust_line(v, u)
+    out = Path(True, u, v, s, image_slope=a)
+    conf = float(s.mean()) * min(1.0, keep.sum() / max(p.min_rows * 3, 1))
+    if cam is None:
+        out.confidence = conf
+        return out
+    pts, ok = pixels_to_ground(cam, np.column_stack([u, v]))
+    ok &= np.hypot(pts[:, 0], pts[:, 1]) <= p.max_range_m
+    if ok.sum() < max(3, p.min_rows // 2):
+        out.found, out.reason, out.confidence = False, "path not on the ground in view", 0.0
+        return out
+    out.u_px, out.v_px, out.score, pts = u[ok], v[ok], s[ok], pts[ok]
+    m, c, r = robust_line(pts[:, 0], pts[:, 1], k=0.1)
+    inl = np.abs(r) <= p.inlier_m
+    if inl.mean() < 0.5:
+        out.found, out.reason, out.confidence = False, "points do not line up on the ground", 0.0
+        return out
+    out.bev = pts
+    out.heading_rad = math.atan(m)
+    out.offset_m = c
+    out.confidence = float(np.clip(conf * inl.mean(), 0, 1))
+    return out
