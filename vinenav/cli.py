@@ -112,6 +112,44 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("dataset", help="DATASET folder")
     t.add_argument("--json", action="store_true")
 
+    s = sub.add_parser("train", help="train the path network on an annotated dataset")
+    s.add_argument("dataset", help="DATASET folder from vinenav annotate")
+    s.add_argument("-o", "--output", required=True, help="runs/NAME: weights, metrics, loss curve")
+    s.add_argument("--recipe", choices=["scratch", "paper"], default="scratch",
+                   help="scratch (default): lr 1e-3 cosine, wd 1e-4, batch 32; paper: Adam lr 1e-5, wd 0.004, batch 64")
+    s.add_argument("--epochs", type=int, default=12)
+    s.add_argument("--lr", type=float, help="learning rate (default: the recipe's)")
+    s.add_argument("--weight-decay", type=float, help="Adam weight decay (default: the recipe's)")
+    s.add_argument("--batch", type=int, help="batch size (default: the recipe's)")
+    s.add_argument("--input", type=_size, default=(160, 120), help="network input WIDTHxHEIGHT (default 160x120; the paper 640x480)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--init", metavar="WEIGHTS", help="start from these weights (fine-tuning on a new collection)")
+    s.add_argument("--resume", metavar="LAST.pt", help="continue a run from its last.pt")
+    s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    s.add_argument("--max-train-frames", type=int, help="use at most this many training frames (evenly spread)")
+
+    s = sub.add_parser("export-onnx", help="the path network's weights as an ONNX file (fixed input size)")
+    s.add_argument("weights", help="WEIGHTS.pt from vinenav train")
+    s.add_argument("-o", "--output", required=True, help="MODEL.onnx")
+    s.add_argument("--input", type=_size, help="network input WIDTHxHEIGHT (default: the one it was trained at)")
+
+    s = sub.add_parser("perception", help="perception service: the path network on the active cameras -> path/<cam>")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--cameras", type=_cams, default=["front"], help="active cameras until nav/state says otherwise")
+    s.add_argument("--threads", type=int, default=0, help="inference threads (default: the backend's)")
+    s.add_argument("--stale-s", type=float, default=0.3, help="frames older than this give invalid paths")
+    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
+
+    s = sub.add_parser("evaluate-detection", help="the paper's Table 1 in sim: detected vs true heading in a 360 deg turn")
+    s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--rate", type=float, default=0.25, help="turn rate, rad/s (default 0.25)")
+    s.add_argument("--worst", type=int, default=0, metavar="N", help="write overlays of the N worst frames to -o")
+    s.add_argument("-o", "--output", help="folder for the worst-case overlays")
+    s.add_argument("--json", action="store_true", help="also print the results as JSON (last line)")
+
     s = sub.add_parser("up", help="launch the services of a compose file as local processes")
     s.add_argument("compose", help="compose/FILE.yaml")
     s.add_argument("--abort-on-exit", action="store_true", help="stop everything when one service exits for good")
@@ -150,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
 
     s = sub.add_parser("bench", help="benchmarks; each prints one JSON line last")
-    s.add_argument("name", choices=["bus", "sim", "annotate"])
+    s.add_argument("name", choices=["bus", "sim", "annotate", "perception"])
+    s.add_argument("--weights", help="perception: WEIGHTS.pt (default: the packaged crt weights)")
     s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
@@ -226,6 +265,31 @@ def main(argv: list[str] | None = None) -> int:
         from .dataset import info
 
         return info(args.dataset, args.json)
+    if args.cmd == "train":
+        from .model.train import main as train
+
+        return train(args)
+    if args.cmd == "export-onnx":
+        from .model.infer import export_onnx
+
+        try:
+            out = export_onnx(args.weights, args.output, args.input)
+        except (ValueError, FileNotFoundError) as e:
+            print(f"vinenav export-onnx: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB)")
+        return 0
+    if args.cmd == "perception":
+        from .services.perception.main import main as perception
+
+        return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot)
+    if args.cmd == "evaluate-detection":
+        from .model.evaluate import main as evaluate
+
+        if args.worst and not args.output:
+            parser.error("--worst needs -o FOLDER")
+        return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
+                        args.json, args.worst, args.output, args.rate)
     if args.cmd == "up":
         from .launcher.up import up
 
@@ -264,6 +328,10 @@ def main(argv: list[str] | None = None) -> int:
             from .bench.sim import main as bench_sim
 
             return bench_sim()
+        if args.name == "perception":
+            from .bench.perception import main as bench_perception
+
+            return bench_perception(args.weights)
         if args.name == "annotate":
             from .bench.annotate import main as bench_annotate
 

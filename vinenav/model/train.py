@@ -110,7 +110,7 @@ def validate(model: nn.Module, batches, loss_fn) -> dict:
                         col_err.append(np.abs((path.u_px[ok] + 0.5) / 2 - 0.5 - t[r[ok]].argmax(axis=1)).mean())
     model.train()
     return {"val_loss": tot / max(n, 1), "val_col_err_px": float(np.mean(col_err)) if col_err else float("nan"),
-            "val_found": found / max(vis, 1)}
+            "val_found": float(found / max(vis, 1))}
 
 
 def plot_losses(rows: list[dict], png: Path) -> None:
@@ -224,7 +224,7 @@ def train(cfg: TrainConfig) -> dict:
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            run += float(loss) * len(x)
+            run += float(loss.detach()) * len(x)
             seen += len(x)
             bar.set_postfix(loss=f"{run / seen:.4f}", lr=f"{opt.param_groups[0]['lr']:.1e}")
         row = {"epoch": epoch + 1, "train_loss": run / max(seen, 1), "lr": opt.param_groups[0]["lr"]}

@@ -1,0 +1,1 @@
+"""Perception: the path network on the active cameras, publishing path/<cam>."""

@@ -1,0 +1,127 @@
+"""``vinenav perception [--weights W] [--backend onnx|torch]``: the path of each active camera.
+
+Inputs: ``nav/state`` (which cameras are active; before the first one arrives, ``--cameras``),
+``cams/<cam>/rgbd`` of the active cameras only: a camera nobody needs is not subscribed, so the
+simulator does not render it.
+Output: ``path/<cam>`` (``DetectedPath``) for every frame processed, ``ref_stamp_ns`` = the
+frame's stamp.
+
+Always the newest frame: each camera's subscription keeps only the newest frame (the registry's
+keep-newest queue), and inference runs on a worker thread while newer frames replace older ones,
+so no queue of stale frames builds up. A frame older than ``--stale-s`` when inference starts,
+or one marked invalid, gives a path marked invalid (and not found): the planner must not steer
+on it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ...camera import CameraModel
+from ...model.infer import PathModel
+from ...robot import load_robot
+from ...runtime import Bus, run_service
+from ...schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
+
+log = logging.getLogger("vinenav.perception")
+
+
+def path_message(cam: str, frame, path) -> DetectedPath:
+    return DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam, ref_stamp_ns=frame.stamp_ns,
+                        u_px=np.round(path.u_px, 2).tolist(), v_px=np.round(path.v_px, 2).tolist(),
+                        score=np.round(path.score, 4).tolist(),
+                        bev_x_m=np.round(path.bev[:, 0], 4).tolist() if path.found else [],
+                        bev_y_m=np.round(path.bev[:, 1], 4).tolist() if path.found else [],
+                        heading_rad=float(path.heading_rad), offset_m=float(path.offset_m),
+                        confidence=float(np.clip(path.confidence, 0, 1)), found=bool(path.found), valid=True)
+
+
+async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,
+                   robot_path: str | None = None, max_frames: int | None = None) -> int:
+    """Runs until cancelled (or ``max_frames`` frames answered); returns how many were."""
+    robot = load_robot(robot_path)
+    nav = bus.subscribe(NAV_STATE)
+    pubs = {c: bus.publisher(PATH, cam=c) for c in CAMERAS}
+    subs: dict = {}
+    tasks: dict[str, asyncio.Task] = {}
+    cams_models: dict[tuple, CameraModel] = {}
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="infer")
+    loop = asyncio.get_running_loop()
+    active = set(cameras)
+    processed = 0
+    nav_task = asyncio.ensure_future(nav.recv())
+
+    def sync() -> None:
+        for c in list(subs):
+            if c not in active:
+                tasks.pop(c).cancel()
+                subs.pop(c).close()
+                log.info("camera %s inactive", c)
+        for c in sorted(active - set(subs)):
+            if c not in robot.cameras:
+                log.warning("camera %s is not in the robot description: ignored", c)
+                continue
+            subs[c] = bus.subscribe(RGBD_TOPIC, cam=c)
+            tasks[c] = asyncio.ensure_future(subs[c].recv())
+            log.info("camera %s active", c)
+
+    sync()
+    try:
+        while max_frames is None or processed < max_frames:
+            done, _ = await asyncio.wait([nav_task, *tasks.values()], return_when=asyncio.FIRST_COMPLETED)
+            if nav_task in done:
+                state = nav_task.result()
+                nav_task = asyncio.ensure_future(nav.recv())
+                if set(state.active_cameras) != active:
+                    active = set(state.active_cameras)
+                    sync()
+            for cam, t in list(tasks.items()):
+                if t not in done:
+                    continue
+                frame = t.result()
+                newer = subs[cam].poll()  # a frame that arrived meanwhile replaces it
+                frame = newer or frame
+                tasks[cam] = asyncio.ensure_future(subs[cam].recv())
+                age = (bus.clock.now_ns() - frame.stamp_ns) / 1e9
+                if not frame.valid or age > stale_s:
+                    pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
+                                                   ref_stamp_ns=frame.stamp_ns, valid=False, found=False))
+                    log.debug("%s: frame %s (age %.2f s): path marked invalid", cam,
+                              "invalid" if not frame.valid else "stale", age)
+                    processed += 1
+                    continue
+                key = (cam, frame.intrinsics.width, frame.intrinsics.height, frame.intrinsics.fx, frame.intrinsics.cx)
+                cm = cams_models.get(key)
+                if cm is None:
+                    cm = cams_models[key] = CameraModel.of(frame.intrinsics, robot.cameras[cam])
+                rgb, depth = frame.rgb.array(), frame.depth.array()
+                if frame.rgb.encoding == "bgr8":
+                    rgb = rgb[:, :, ::-1]
+                path, _ = await loop.run_in_executor(pool, model.detect, rgb, depth, cm)
+                pubs[cam].publish(path_message(cam, frame, path))
+                processed += 1
+                if processed % 150 == 0:
+                    log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f", processed, cam,
+                             "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
+                             path.confidence)
+    finally:
+        for t in [nav_task, *tasks.values()]:
+            t.cancel()
+        for s in subs.values():
+            s.close()
+        pool.shutdown(wait=False)
+    return processed
+
+
+def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: int = 0, stale_s: float = 0.3,
+         robot_path: str | None = None) -> int:
+    async def run(bus: Bus) -> None:
+        model = PathModel(weights, backend, threads)
+        log.info("path network %s on %s, input %s", model.weights.name, backend, model.input)
+        await perceive(bus, model, cameras, stale_s, robot_path)
+
+    return run_service("perception", run)

@@ -1,0 +1,214 @@
+"""The path network, its training, the path from a heatmap, both backends, the perception service."""
+
+import asyncio
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from vinenav.annotate import HeatmapRenderer, SplitRule, annotate
+from vinenav.camera import CameraModel
+from vinenav.model.net import PathNet, count_parameters, normalize
+from vinenav.model.path import extract_path
+from vinenav.model.train import TrainConfig, load_weights, save_weights, train
+from vinenav.robot import load_robot
+from vinenav.runtime import MemoryBus, SteppedClock
+from vinenav.schemas import PATH, RGBD, RGBD_TOPIC, Image, NavState
+from vinenav.services.rtk_nav.follower import FollowerParams
+from vinenav.services.sim.offline import drive_and_record
+from vinenav.services.sim.spec import load_spec
+from vinenav.services.sim.world import sim_intrinsics
+
+ROBOT = load_robot()
+
+
+def test_network_shape_and_size():
+    m = PathNet().eval()
+    with torch.no_grad():
+        assert m(torch.zeros(1, 4, 480, 640)).shape == (1, 1, 240, 320)  # half the input, as the paper
+        assert m(torch.zeros(2, 4, 120, 160)).shape == (2, 1, 60, 80)
+    assert m.conv1.in_channels == 4
+    assert count_parameters(m) * 2 < 30e6  # fp16 weights fit the 30 MB a committed file may take
+
+
+def test_normalization_of_rgb_and_depth():
+    rgb = np.full((2, 3, 3), 255, np.uint8)
+    depth = np.array([[0, 5000, 20000], [10000, 2500, 0]], np.uint16)
+    x = normalize(rgb, depth)
+    assert x.shape == (4, 2, 3) and x.dtype == np.float32
+    assert np.allclose(x[3], [[-1.0, 0.0, 1.0], [1.0, -0.5, -1.0]])
+    assert x[0, 0, 0] == pytest.approx((1 - 0.485) / 0.229)
+
+
+def _cam(w=160, h=120):
+    return CameraModel.of(sim_intrinsics(ROBOT, 640, 480), ROBOT.cameras["front"]).scaled(w, h)
+
+
+def _ground_line_heatmap(heading_deg: float, offset_m: float, w=160, h=120):
+    """The heatmap a perfect network would give for a lane centre line on flat ground."""
+    cam = _cam(w, h)
+    xs = np.linspace(0.5, 30, 200)
+    pts = np.column_stack([xs, offset_m + xs * math.tan(math.radians(heading_deg)), np.zeros_like(xs)])
+    pc = cam.world_to_camera(pts, np.zeros(3), np.eye(3))
+    from vinenav.camera import clip_near, clip_to_image
+
+    pieces = [q for p in clip_near(pc, 0.3) for q in clip_to_image(cam.project(p), w, h)]
+    heat = HeatmapRenderer(w // 2, h // 2, 15 * (w // 2) / 640, w, h).render(pieces).astype(np.float32) / 255
+    return heat, cam
+
+
+@pytest.mark.parametrize("heading,offset", [(0.0, 0.0), (10.0, 0.2), (-15.0, -0.3)])
+def test_path_from_a_heatmap_in_the_birds_eye_view(heading, offset):
+    heat, cam = _ground_line_heatmap(heading, offset)
+    p = extract_path(heat, cam)
+    assert p.found and p.confidence > 0.5
+    assert math.degrees(p.heading_rad) == pytest.approx(heading, abs=1.5)
+    assert p.offset_m == pytest.approx(offset, abs=0.08)
+
+
+def test_no_path_rather_than_a_wrong_one():
+    flat = np.full((60, 80), 0.1, np.float32)
+    assert not extract_path(flat, _cam()).found
+    a, _ = _ground_line_heatmap(-20.0, -1.0)
+    b, _ = _ground_line_heatmap(20.0, 1.0)
+    two = np.maximum(a, b)  # two lanes at once
+    p = extract_path(two, _cam())
+    assert not p.found and "split" in p.reason
+
+
+def _save_random(tmp_path, size=(160, 120)):
+    torch.manual_seed(1)
+    m = PathNet()
+    with torch.no_grad():  # non-trivial BN statistics, so the backends are compared on real arithmetic
+        for mod in m.modules():
+            if isinstance(mod, torch.nn.BatchNorm2d):
+                mod.running_mean.uniform_(-0.1, 0.1)
+                mod.running_var.uniform_(0.5, 1.5)
+                mod.weight.uniform_(0.5, 1.5)
+    p = tmp_path / "w.pt"
+    save_weights(m, p, TrainConfig(dataset="", out="", width=size[0], height=size[1]))
+    return p
+
+
+def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
+    from vinenav.model.infer import PathModel
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    w = _save_random(tmp_path)
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    depth = rng.integers(0, 12000, (480, 640), dtype=np.uint16)
+    a = PathModel(w, "torch").heatmap(rgb, depth)
+    b = PathModel(w, "onnx").heatmap(rgb, depth)
+    assert a.shape == b.shape == (60, 80)
+    assert np.abs(a - b).max() < 1e-4
+    assert list((tmp_path / "cache" / "onnx").glob("*-160x120.onnx"))  # exported once, then reused
+    out = tmp_path / "m.onnx"
+    r = subprocess.run([sys.executable, "-m", "vinenav", "export-onnx", str(w), "-o", str(out), "--input", "320x240"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    c = PathModel(out, "onnx")
+    assert c.input == "320x240" and c.heatmap(rgb, depth).shape == (120, 160)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pds")
+    drive_and_record(load_spec("crt"), d / "run.mcap", 16.0, ["L1"], size=(320, 240),
+                     params=FollowerParams(excursion_every_m=4, excursion_s=5, excursion_margin_m=2))
+    annotate(str(d / "run.mcap"), str(d / "field.geojson"), str(d / "ds"), split=SplitRule(segment_s=4.0, val_fraction=0.5), stride=2)
+    return d / "ds"
+
+
+def _cfg(dataset, out, **kw):
+    base = dict(dataset=str(dataset), out=str(out), epochs=1, batch=8, width=64, height=48, seed=3, threads=1,
+                max_train_frames=24)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_training_logs_checkpoints_resumes_and_is_deterministic(dataset, tmp_path):
+    r1 = train(_cfg(dataset, tmp_path / "a", epochs=2))
+    r2 = train(_cfg(dataset, tmp_path / "b", epochs=2))
+    losses = [[(h["train_loss"], h["val_loss"]) for h in r["history"]] for r in (r1, r2)]
+    assert len(losses[0]) == 2 and losses[0] == losses[1]  # same seed, same run
+    lines = (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(x)["epoch"] for x in lines] == [1, 2]
+    assert (tmp_path / "a" / "loss.png").stat().st_size > 1000
+    m, ck = load_weights(tmp_path / "a" / "best.pt")
+    assert ck["input"] == [64, 48] and ck["metrics"]["val_loss"] == pytest.approx(r1["best_val_loss"])
+    # resume: a third epoch from last.pt continues the history
+    r3 = train(_cfg(dataset, tmp_path / "a", epochs=3, resume=str(tmp_path / "a" / "last.pt")))
+    assert [h["epoch"] for h in r3["history"]] == [1, 2, 3]
+    # fine-tuning from existing weights starts where they are: its first loss is lower than from scratch
+    r4 = train(_cfg(dataset, tmp_path / "c", init=str(tmp_path / "a" / "best.pt")))
+    assert r4["history"][0]["train_loss"] < r1["history"][0]["train_loss"]
+
+
+def test_training_with_ddp_on_two_cpu_processes(dataset, tmp_path):
+    out = tmp_path / "ddp"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port",
+                        str(29500 + os.getpid() % 1000), "-m", "vinenav", "train", str(dataset), "-o", str(out),
+                        "--epochs", "1", "--batch", "8", "--input", "64x48", "--threads", "1", "--max-train-frames", "16"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (out / "best.pt").is_file() and len((out / "metrics.jsonl").read_text().splitlines()) == 1
+
+
+def test_train_refuses_a_missing_dataset(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "vinenav", "train", str(tmp_path / "nope"), "-o", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "not a vinenav dataset" in r.stderr
+
+
+# ------------------------------------------------------------------ the service
+
+
+def _frame(stamp_ns, cam="front", valid=True, w=320, h=240):
+    rgb = np.full((h, w, 3), 90, np.uint8)
+    depth = np.full((h, w), 3000, np.uint16)
+    return RGBD(stamp_ns=stamp_ns, camera=cam, valid=valid, rgb=Image.from_array(rgb, "rgb8"),
+                depth=Image.from_array(depth, "16UC1"), intrinsics=sim_intrinsics(ROBOT, w, h))
+
+
+def test_perception_service_follows_the_active_cameras_and_marks_stale_input(tmp_path, monkeypatch):
+    from vinenav.model.infer import PathModel
+    from vinenav.schemas import NAV_STATE
+    from vinenav.services.perception.main import perceive
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    model = PathModel(_save_random(tmp_path), "onnx")
+    clock = SteppedClock()
+    bus = MemoryBus(clock)
+    feed = bus.peer(SteppedClock())
+
+    async def scenario():
+        task = asyncio.ensure_future(perceive(bus, model, ("front",), stale_s=0.3, max_frames=4))
+        await asyncio.sleep(0.05)
+        front, back = feed.publisher(RGBD_TOPIC, cam="front"), feed.publisher(RGBD_TOPIC, cam="back")
+        assert front.matching and not back.matching  # the inactive camera is not even subscribed
+        clock.set_ns(1_000_000_000)
+        front.publish(_frame(1_000_000_000))
+        await asyncio.sleep(0.3)
+        front.publish(_frame(100_000_000))  # 0.9 s old: stale
+        await asyncio.sleep(0.3)
+        feed.publisher(NAV_STATE).publish(NavState(active_cameras=["back", "left"]))
+        await asyncio.sleep(0.1)
+        assert back.matching and not front.matching
+        back.publish(_frame(1_000_000_000, "back"))
+        await asyncio.sleep(0.3)
+        back.publish(_frame(1_000_000_000, "back", valid=False))
+        return await asyncio.wait_for(task, 5)
+
+    processed = asyncio.run(scenario())
+    assert processed == 4
+    paths = {c: list(bus.messages(PATH, cam=c)) for c in ("front", "back")}
+    assert [p.valid for p in paths["front"]] == [True, False]  # the stale frame gives an invalid path
+    assert paths["front"][0].ref_stamp_ns == 1_000_000_000 and paths["front"][0].camera == "front"
+    assert [p.valid for p in paths["back"]] == [True, False]  # an invalid frame gives an invalid path

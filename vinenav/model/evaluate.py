@@ -1,0 +1,139 @@
+"""``vinenav evaluate-detection --vineyard SPEC``: the paper's Table 1 in the simulator.
+
+The robot stands mid-lane and turns 360 deg in place; for every front frame the detected path's
+heading (path.py, in base_link) is compared with the true heading of the robot to the lane
+(``sim/truth`` against the lane direction, either way along the lane). The table gives the mean
+absolute deviation per bin of the true heading, [-25,-15), [-15,-5), [-5,5), [5,15), [15,25]
+degrees, and how often a path was found at all. Robot heading h to the lane means the lane
+appears at -h in base_link; the deviation is (-detected) - h.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+BINS = [(-25, -15), (-15, -5), (-5, 5), (5, 15), (15, 25)]
+BIN_NAMES = ["[-25,-15)", "[-15,-5)", "[-5,5)", "[5,15)", "[15,25]"]
+
+
+def _bin(h_deg: float) -> int:
+    for k, (a, b) in enumerate(BINS):
+        if a <= h_deg < b or (k == len(BINS) - 1 and h_deg == b):
+            return k
+    return -1
+
+
+def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = None, size=(640, 480),
+             worst: int = 0, out_dir: str | None = None) -> dict:
+    from ..camera import CameraModel
+    from ..geo import wrap_angle
+    from ..services.sim.core import SimOptions, Simulator
+    from ..services.sim.spec import load_spec
+
+    spec = load_spec(spec_arg)
+    k = lane if lane is not None else spec.lanes // 2
+    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=spec.line_length_m / 2))
+    lane_yaw = sim.field.yaw
+    yaw0 = sim.base.state.yaw
+    cam = None
+    rows: list[tuple[float, float, bool, float]] = []
+    keep: list[tuple[float, int, np.ndarray, np.ndarray, object, float]] = []
+    turned = 0.0
+    last = yaw0
+    try:
+        while turned < 2 * math.pi:
+            (f,) = sim.frames(["front"])
+            s = sim.base.state
+            if cam is None:
+                cam = CameraModel.of(f.intrinsics, sim.robot.cameras["front"])
+            rel = float(wrap_angle(s.yaw - lane_yaw))
+            if abs(rel) > math.pi / 2:  # facing the lane the other way
+                rel = float(wrap_angle(rel + math.pi))
+            h = math.degrees(rel)
+            if _bin(h) >= 0:
+                path, heat = model.detect(f.rgb.array(), f.depth.array(), cam)
+                det = -math.degrees(path.heading_rad) if path.found else float("nan")
+                rows.append((h, det, path.found, path.confidence))
+                if worst and path.found:
+                    dev = abs(det - h)
+                    keep.append((dev, len(rows) - 1, f.rgb.array().copy(), heat, path, h))
+                    keep.sort(key=lambda t: -t[0])
+                    del keep[worst:]
+            sim.tick(0.0, rate_radps)
+            turned += abs(float(wrap_angle(sim.base.state.yaw - last)))
+            last = sim.base.state.yaw
+    finally:
+        sim.close()
+    arr = np.array([(h, d, fnd, c) for h, d, fnd, c in rows], dtype=float) if rows else np.zeros((0, 4))
+    out = {"vineyard": spec.name, "lane": f"L{k + 1}", "bins": BIN_NAMES, "mean_abs_dev_deg": [], "frames": [],
+           "found": [], "input": getattr(model, "input", ""), "backend": getattr(model, "backend", "")}
+    for b in range(len(BINS)):
+        sel = np.array([_bin(h) == b for h in arr[:, 0]], bool) if len(arr) else np.zeros(0, bool)
+        found = sel & (arr[:, 2] > 0) if len(arr) else sel
+        dev = np.abs(arr[found, 1] - arr[found, 0]) if found.any() else np.array([np.nan])
+        out["mean_abs_dev_deg"].append(round(float(np.nanmean(dev)), 2) if found.any() else None)
+        out["frames"].append(int(sel.sum()))
+        out["found"].append(round(float(found.sum() / max(sel.sum(), 1)), 3))
+    if worst and out_dir:
+        out["worst"] = _write_worst(keep, Path(out_dir), spec.name)
+    return out
+
+
+def _write_worst(keep, folder: Path, name: str) -> list[str]:
+    import cv2
+
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    for j, (dev, i, rgb, heat, path, h) in enumerate(keep):
+        hh, ww = rgb.shape[:2]
+        bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+        hm = cv2.resize((heat * 255).astype(np.uint8), (ww, hh), interpolation=cv2.INTER_LINEAR)
+        a = (hm.astype(np.float32) / 255 * 0.6)[:, :, None]
+        over = (bgr * (1 - a) + cv2.applyColorMap(hm, cv2.COLORMAP_JET) * a).astype(np.uint8)
+        for u, v in zip(path.u_px, path.v_px):
+            cv2.circle(over, (int(round(u)), int(round(v))), 2, (255, 255, 255), -1)
+        txt = f"{name}: true heading {h:+.1f} deg, detected {-math.degrees(path.heading_rad):+.1f} deg (|dev| {dev:.1f})"
+        cv2.putText(over, txt, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(over, txt, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+        p = folder / f"worst_{name}_{j}.png"
+        cv2.imwrite(str(p), cv2.resize(np.hstack([bgr, over]), (ww, hh // 2), interpolation=cv2.INTER_AREA))
+        files.append(str(p))
+    return files
+
+
+def render(results: list[dict]) -> str:
+    lines = ["Path detection in a 360 deg in-place turn mid-lane: mean absolute heading deviation (deg)",
+             "by robot heading to the lane (deg); in brackets the share of frames with a path found",
+             f"{'vineyard':<9}" + "".join(f"{b:>16}" for b in BIN_NAMES)]
+    for r in results:
+        cells = [f"{'-' if v is None else f'{v:.2f}'} ({100 * fnd:.0f}%)" for v, fnd in zip(r["mean_abs_dev_deg"], r["found"])]
+        lines.append(f"{r['vineyard']:<9}" + "".join(f"{c:>16}" for c in cells))
+    return "\n".join(lines)
+
+
+def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool, worst: int = 0,
+         out_dir: str | None = None, rate: float = 0.25) -> int:
+    from ..services.sim.spec import SpecError
+    from .infer import PathModel
+
+    try:
+        model = PathModel(weights, backend)
+        results = []
+        for v in vineyards:
+            print(f"evaluate-detection: {v} ...", file=sys.stderr, flush=True)
+            results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir))
+    except (SpecError, FileNotFoundError, ValueError) as e:
+        print(f"vinenav evaluate-detection: {e}", file=sys.stderr)
+        return 2
+    print(render(results))
+    for r in results:
+        for f in r.get("worst", []):
+            print(f"  worst case: {f}")
+    if as_json:
+        print(json.dumps(results if len(results) > 1 else results[0]))
+    return 0

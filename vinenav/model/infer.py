@@ -1,0 +1,134 @@
+"""Running the path network: two backends with one interface.
+
+- ``torch``: the network in eager mode (any device torch has);
+- ``onnx``: ONNX Runtime on the CPU, from an ``.onnx`` file or exported on first use from the
+  weights into a cache (``~/.cache/vinenav/onnx/<hash of the weights>-<W>x<H>.onnx``).
+``PathModel.heatmap(rgb, depth_mm)`` resizes a frame to the network input (RGB by area, depth by
+nearest neighbour), normalizes it (net.normalize), runs it and returns the heatmap of
+probabilities at half the input resolution. ``PathModel.detect`` adds the path (path.py).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path as FsPath
+
+import cv2
+import numpy as np
+
+from ..camera import CameraModel
+from .net import normalize
+from .path import Path, PathParams, extract_path
+
+DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_crt.pt"
+
+
+def cache_dir() -> FsPath:
+    return FsPath(os.environ.get("VINENAV_CACHE", FsPath.home() / ".cache" / "vinenav")) / "onnx"
+
+
+def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[int, int] | None = None) -> FsPath:
+    """The network of ``weights`` as ONNX with a fixed (1, 4, H, W) input named ``rgbd`` and a
+    (1, 1, H/2, W/2) output of logits named ``logits``."""
+    import torch
+
+    from .train import load_weights
+
+    model, ck = load_weights(weights)
+    w, h = size or tuple(ck.get("input", (160, 120)))
+    model.eval()
+    out = FsPath(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp.onnx")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
+        torch.onnx.export(model, (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"], output_names=["logits"],
+                          opset_version=17, dynamo=False)
+    os.replace(tmp, out)
+    return out
+
+
+class PathModel:
+    def __init__(self, weights: str | os.PathLike | None = None, backend: str = "onnx", threads: int = 0,
+                 size: tuple[int, int] | None = None, params: PathParams | None = None):
+        if backend not in ("onnx", "torch"):
+            raise ValueError(f"backend must be onnx or torch, got {backend!r}")
+        self.backend = backend
+        self.params = params or PathParams()
+        path = FsPath(weights) if weights else DEFAULT_WEIGHTS
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such weights file")
+        self.weights = path
+        if path.suffix == ".onnx":
+            if backend != "onnx":
+                raise ValueError(f"{path}: an ONNX file runs on the onnx backend")
+            self._open_onnx(path, threads)
+            return
+        if backend == "torch":
+            import torch
+
+            from .train import load_weights
+
+            self._model, ck = load_weights(path)
+            self._model.eval()
+            self.size = tuple(size or ck.get("input", (160, 120)))
+            if threads:
+                torch.set_num_threads(threads)
+            self._torch = torch
+        else:
+            from .train import load_weights
+
+            _, ck = load_weights(path)
+            self.size = tuple(size or ck.get("input", (160, 120)))
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}.onnx"
+            if not onnx.is_file():
+                export_onnx(path, onnx, self.size)
+            self._open_onnx(onnx, threads)
+
+    def _open_onnx(self, path: FsPath, threads: int) -> None:
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        if threads:
+            so.intra_op_num_threads = threads
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        self._sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        shape = self._sess.get_inputs()[0].shape
+        self.size = (int(shape[3]), int(shape[2]))
+        self.onnx_path = path
+
+    @property
+    def input(self) -> str:
+        return f"{self.size[0]}x{self.size[1]}"
+
+    def prepare(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+        w, h = self.size
+        if rgb.shape[1] != w or rgb.shape[0] != h:
+            rgb = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA)
+            depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
+        return normalize(rgb, depth_mm)[None]
+
+    def logits(self, x: np.ndarray) -> np.ndarray:
+        if self.backend == "onnx":
+            return self._sess.run(None, {"rgbd": x})[0]
+        with self._torch.inference_mode():
+            return self._model(self._torch.from_numpy(x)).numpy()
+
+    def heatmap(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+        z = self.logits(self.prepare(rgb, depth_mm))[0, 0]
+        return 1.0 / (1.0 + np.exp(-z))
+
+    def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None) -> tuple[Path, np.ndarray]:
+        """(path in the pixels of the *given* image and in base_link, heatmap)."""
+        heat = self.heatmap(rgb, depth_mm)
+        h, w = rgb.shape[:2]
+        small = cam.scaled(*self.size) if cam is not None else None
+        path = extract_path(heat, small, self.params)
+        sx, sy = w / self.size[0], h / self.size[1]
+        path.u_px = (path.u_px + 0.5) * sx - 0.5
+        path.v_px = (path.v_px + 0.5) * sy - 0.5
+        return path, heat
