@@ -1,4 +1,5 @@
-# The embedded default: a simulated vineyard and the RTK waypoint navigator driving it.
+# The embedded default: a simulated vineyard, the RTK waypoint navigator driving it, and
+# perception finding the lane in the front camera (path/front; the camera-based planner joins later).
 #   vinenav up compose/sim.yaml            (VINEYARD=vg3, SIM_MODE=realtime to change)
 # The field map comes from `vinenav sim make-vineyard ${VINEYARD} -o runs/vineyards/${VINEYARD}`.
 services:
@@ -14,6 +15,14 @@ services:
         condition: service_completed_successfully
   rtk_nav:
     command: vinenav rtk-nav --field runs/vineyards/${VINEYARD:-crt}/field.geojson
+    environment:
+      VINENAV_CLOCK: sim
+    restart: on-failure:3
+    depends_on:
+      sim:
+        condition: service_healthy
+  perception:
+    command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
     environment:
       VINENAV_CLOCK: sim
     restart: on-failure:3

@@ -237,6 +237,7 @@ class DetectedPath(Message):
     offset_m: float = 0.0
     confidence: float = Field(0.0, ge=0, le=1)
     found: bool = False
+    curvature_1pm: float = Field(0.0, description="curvature of the BEV path, 1/m, left positive")
 
     @model_validator(mode="after")
     def _check_lengths(self) -> DetectedPath:

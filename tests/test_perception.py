@@ -212,3 +212,30 @@ def test_perception_service_follows_the_active_cameras_and_marks_stale_input(tmp
     assert [p.valid for p in paths["front"]] == [True, False]  # the stale frame gives an invalid path
     assert paths["front"][0].ref_stamp_ns == 1_000_000_000 and paths["front"][0].camera == "front"
     assert [p.valid for p in paths["back"]] == [True, False]  # an invalid frame gives an invalid path
+
+
+# ------------------------------------------------------------------ the packaged weights
+
+
+def test_packaged_weights_meet_table_1_on_the_training_vineyard(tmp_path, monkeypatch):
+    """The committed weights, through the deployed backend, in a (quick) 360 deg turn on crt:
+    the paper's bar of <= 2.5 deg in the three central heading bins, and a path nearly always."""
+    from vinenav.model.evaluate import evaluate
+    from vinenav.model.infer import DEFAULT_WEIGHTS, PathModel
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    assert DEFAULT_WEIGHTS.stat().st_size < 30e6
+    r = evaluate("crt", PathModel(None, "onnx"), rate_radps=0.5)
+    assert r["input"] == "160x120" and min(r["frames"]) >= 5
+    assert all(d is not None and d <= 2.5 for d in r["mean_abs_dev_deg"][1:4]), r
+    assert min(r["found"][1:4]) >= 0.8, r
+
+
+def test_perception_benchmark_reports(tmp_path):
+    env = dict(os.environ, VINENAV_CACHE=str(tmp_path / "cache"))
+    r = subprocess.run([sys.executable, "-m", "vinenav", "bench", "perception", "--frames", "20"], capture_output=True,
+                       text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert {"bench", "fps", "p50_ms", "p99_ms", "input", "backend", "baseline_fps"} <= set(res)
+    assert res["bench"] == "perception" and res["backend"] == "onnx" and res["fps"] > 0

@@ -145,10 +145,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
     s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
-    s.add_argument("--rate", type=float, default=0.25, help="turn rate, rad/s (default 0.25)")
+    s.add_argument("--rate", type=float, default=0.15, help="turn rate, rad/s (default 0.15)")
     s.add_argument("--worst", type=int, default=0, metavar="N", help="write overlays of the N worst frames to -o")
     s.add_argument("-o", "--output", help="folder for the worst-case overlays")
     s.add_argument("--json", action="store_true", help="also print the results as JSON (last line)")
+
+    s = sub.add_parser("planner", help="planner service: the BEV controller on path/front -> cmd_vel")
+    s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
+    s.add_argument("--v-max", type=float, default=0.8, help="top speed, m/s")
+
+    s = sub.add_parser("track-lane", help="one lane tracked end to end in sim by the BEV controller; deviation figures")
+    s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
+    s.add_argument("--reference", default="perception", help="truth, perception or truth,perception")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
+    s.add_argument("--plot", help="PNG of the lateral deviation along the lane")
+    s.add_argument("--json", action="store_true")
 
     s = sub.add_parser("up", help="launch the services of a compose file as local processes")
     s.add_argument("compose", help="compose/FILE.yaml")
@@ -190,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="benchmarks; each prints one JSON line last")
     s.add_argument("name", choices=["bus", "sim", "annotate", "perception"])
     s.add_argument("--weights", help="perception: WEIGHTS.pt (default: the packaged crt weights)")
-    s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase")
+    s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase (bus, perception)")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
 
@@ -290,6 +303,18 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--worst needs -o FOLDER")
         return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
                         args.json, args.worst, args.output, args.rate)
+    if args.cmd == "planner":
+        from .services.planner.main import main as planner
+
+        return planner(args.offset, args.v_max)
+    if args.cmd == "track-lane":
+        from .tracking import main as track_lane
+
+        refs = [r.strip() for r in args.reference.split(",") if r.strip()]
+        if not refs or set(refs) - {"truth", "perception"}:
+            parser.error("--reference is truth, perception or both, comma-separated")
+        return track_lane([v.strip() for v in args.vineyard.split(",") if v.strip()], refs, args.weights,
+                          args.backend, args.offset, args.plot, args.json)
     if args.cmd == "up":
         from .launcher.up import up
 
@@ -331,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.name == "perception":
             from .bench.perception import main as bench_perception
 
-            return bench_perception(args.weights)
+            return bench_perception(args.weights, args.frames)
         if args.name == "annotate":
             from .bench.annotate import main as bench_annotate
 

@@ -37,7 +37,8 @@ def path_message(cam: str, frame, path) -> DetectedPath:
                         bev_x_m=np.round(path.bev[:, 0], 4).tolist() if path.found else [],
                         bev_y_m=np.round(path.bev[:, 1], 4).tolist() if path.found else [],
                         heading_rad=float(path.heading_rad), offset_m=float(path.offset_m),
-                        confidence=float(np.clip(path.confidence, 0, 1)), found=bool(path.found), valid=True)
+                        confidence=float(np.clip(path.confidence, 0, 1)), found=bool(path.found), valid=True,
+                        curvature_1pm=float(path.curvature))
 
 
 async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,

@@ -98,10 +98,10 @@ def _write_worst(keep, folder: Path, name: str) -> list[str]:
         for u, v in zip(path.u_px, path.v_px):
             cv2.circle(over, (int(round(u)), int(round(v))), 2, (255, 255, 255), -1)
         txt = f"{name}: true heading {h:+.1f} deg, detected {-math.degrees(path.heading_rad):+.1f} deg (|dev| {dev:.1f})"
-        cv2.putText(over, txt, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(over, txt, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(over, txt, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4, cv2.LINE_AA)
+        cv2.putText(over, txt, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
         p = folder / f"worst_{name}_{j}.png"
-        cv2.imwrite(str(p), cv2.resize(np.hstack([bgr, over]), (ww, hh // 2), interpolation=cv2.INTER_AREA))
+        cv2.imwrite(str(p), cv2.resize(np.hstack([bgr, over]), (ww * 4 // 3, hh * 2 // 3), interpolation=cv2.INTER_AREA))
         files.append(str(p))
     return files
 

@@ -50,6 +50,7 @@ class Path:
     heading_rad: float = 0.0
     offset_m: float = 0.0
     image_slope: float = 0.0  # du/dv of the image line
+    curvature: float = 0.0  # 1/m of a quadratic through the BEV inliers (0 when they span < 3 m)
     confidence: float = 0.0
     reason: str = ""
 
@@ -117,5 +118,9 @@ def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams
     out.bev = pts
     out.heading_rad = math.atan(m)
     out.offset_m = c
+    xi = pts[inl, 0]
+    if len(xi) >= 6 and np.ptp(xi) >= 3.0:
+        q = np.polyfit(xi, pts[inl, 1], 2)
+        out.curvature = float(2 * q[0] / (1 + (q[1] + 2 * q[0] * np.median(xi)) ** 2) ** 1.5)
     out.confidence = float(np.clip(conf * inl.mean(), 0, 1))
     return out

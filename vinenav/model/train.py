@@ -60,8 +60,9 @@ class TrainConfig:
 
 def save_weights(model: nn.Module, path: Path, cfg: TrainConfig, extra: dict | None = None, half: bool = False) -> None:
     sd = {k: (v.half() if half and v.is_floating_point() else v) for k, v in model.state_dict().items()}
+    extra = json.loads(json.dumps(extra or {}, default=float))  # plain Python: loads with weights_only
     torch.save({"format": "vinenav-pathnet/1", "state_dict": sd, "input": [cfg.width, cfg.height],
-                "config": asdict(cfg), **(extra or {})}, path)
+                "config": asdict(cfg), **extra}, path)
 
 
 def load_weights(path: str | os.PathLike, map_location: str = "cpu") -> tuple[PathNet, dict]:

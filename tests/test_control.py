@@ -1,0 +1,82 @@
+"""The BEV controller on known geometric cases, and lane tracking in the simulator."""
+
+import math
+
+import pytest
+
+from vinenav.control import ControlParams, RateLimiter, errors, pd_feedback_linearized, speed_for, track
+from vinenav.tracking import track_lane, truth_path
+
+P = ControlParams()
+
+
+def test_errors_of_simple_geometry():
+    # path straight ahead, 0.5 m to the left: the robot is 0.5 m right of it
+    assert errors(0.0, 0.5) == pytest.approx((-0.5, 0.0))
+    # path turned 10 deg left through the robot: robot heading -10 deg to it, the look-ahead point drifts right
+    e_y, e_psi = errors(math.radians(10), 0.0, lookahead_m=1.0)
+    assert e_psi == pytest.approx(-math.radians(10)) and e_y == pytest.approx(-math.sin(math.radians(10)))
+    # a setpoint 0.3 m to the left: on the path counts as 0.3 m too far right
+    assert errors(0.0, 0.0, d=0.3)[0] == pytest.approx(-0.3)
+
+
+def test_robot_left_of_the_lane_steers_right_and_vice_versa():
+    _, w_left = track(0.0, -0.4, 0.0, 1.0, P)  # path 0.4 m to the right: the robot is left of it
+    _, w_right = track(0.0, 0.4, 0.0, 1.0, P)
+    assert w_left < 0 < w_right
+    assert w_left == pytest.approx(-w_right)
+
+
+def test_heading_error_alone_turns_back_onto_the_path():
+    _, w = track(math.radians(15), 0.0, 0.0, 1.0, P)  # path heads 15 deg left of the robot
+    assert w > 0
+    _, w0 = track(0.0, 0.0, 0.0, 1.0, P)
+    assert w0 == pytest.approx(0.0)
+
+
+def test_feedback_linearization_gives_the_pd_lateral_acceleration():
+    v = 0.7
+    for e_y, e_psi in ((0.2, 0.0), (-0.1, 0.2), (0.05, -0.3)):
+        w = pd_feedback_linearized(e_y, e_psi, v, ControlParams(omega_max_radps=10))
+        lat_acc = v * math.cos(e_psi) * w
+        kp, kd = P.natural_freq**2, 2 * P.natural_freq
+        assert lat_acc == pytest.approx(-kp * e_y - kd * v * math.sin(e_psi))
+
+
+def test_speed_falls_with_curvature_and_low_confidence():
+    assert speed_for(0.0, 1.0, P) == pytest.approx(P.v_max_mps)
+    assert speed_for(0.2, 1.0, P) < P.v_max_mps
+    assert speed_for(0.0, 0.4, P) < P.v_max_mps
+    assert speed_for(0.0, 0.0, P) == pytest.approx(P.v_min_mps)
+
+
+def test_rate_limiter_bounds_speed_and_acceleration():
+    lim = RateLimiter(P)
+    v, w = lim(5.0, 5.0, 0.1)
+    assert v == pytest.approx(P.accel_mps2 * 0.1) and w == pytest.approx(P.alpha_radps2 * 0.1)
+    for _ in range(100):
+        v, w = lim(5.0, -5.0, 0.1)
+    assert v == pytest.approx(P.v_max_mps) and w == pytest.approx(-P.omega_max_radps)
+
+
+def test_truth_path_in_base_link():
+    from vinenav.services.sim.field import Field
+    from vinenav.services.sim.spec import load_spec
+
+    f = Field(load_spec("crt"))
+    e, n = f.to_enu(50.0, f.lane_center_y(2) - 0.3)  # 0.3 m right of the centre line
+    psi, c = truth_path(f, 2, float(e), float(n), f.yaw + math.radians(5))
+    assert psi == pytest.approx(-math.radians(5)) and c * math.cos(psi) == pytest.approx(0.3, abs=1e-6)
+
+
+def test_controller_alone_tracks_the_true_lane():
+    r = track_lane("vg3", "truth")
+    s = r.summary(length_m=90)
+    assert s["interventions"] == 0 and s["mean_pos_dev_m"] < 0.05 and s["mean_head_dev_deg"] < 1.5
+    assert max(r.along) > 90  # to the end of the lane
+
+
+def test_lateral_setpoint_keeps_a_constant_distance():
+    r = track_lane("rn", "truth", params=ControlParams(offset_setpoint_m=0.4), max_s=60)
+    late = [d for d, a in zip(r.pos_dev, r.along) if a > 15]
+    assert sum(late) / len(late) == pytest.approx(0.4, abs=0.05)

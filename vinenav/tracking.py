@@ -1,0 +1,183 @@
+"""``vinenav track-lane``: one lane tracked end to end in the simulator, and how well.
+
+Two references for the same controller (control.py), in one process and lockstep (frame k ->
+command -> physics step k):
+- ``truth``: the lane's true centre line in base_link from the simulator (the controller alone);
+- ``perception``: the path network on the front camera (path.py), as the planner runs it.
+Deviation (the paper's measures): positional = signed distance of the robot from the lane's
+centre line, heading = robot heading minus the lane direction, from the simulator's true pose
+downsampled to 1 Hz, while *tracking*: farther than 12 m from both lane end points.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .control import ControlParams
+from .geo import wrap_angle
+
+
+def truth_path(field_, lane: int, e: float, n: float, yaw: float, forward: bool = True) -> tuple[float, float]:
+    """(psi, c) of the lane's true centre line in base_link of a robot at (e, n, yaw)."""
+    lane_yaw = field_.yaw + (0.0 if forward else math.pi)
+    psi = float(wrap_angle(lane_yaw - yaw))
+    s0, _ = field_.lane_ends(lane)
+    rel = s0 - np.array([e, n])
+    xr = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
+    yr = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1]
+    return psi, yr - xr * math.tan(psi)
+
+
+@dataclass
+class TrackResult:
+    vineyard: str
+    reference: str
+    lane: str
+    t: list = field(default_factory=list)
+    e: list = field(default_factory=list)
+    n: list = field(default_factory=list)
+    pos_dev: list = field(default_factory=list)
+    head_dev: list = field(default_factory=list)
+    along: list = field(default_factory=list)
+    interventions: list = field(default_factory=list)
+    no_path_frames: int = 0
+    frames: int = 0
+
+    def summary(self, end_radius_m: float = 12.0, length_m: float = 0.0) -> dict:
+        t = np.array(self.t)
+        keep = np.zeros(len(t), bool)
+        if len(t):
+            sec = np.floor(t).astype(int)
+            first = np.concatenate([[True], np.diff(sec) > 0])  # 1 Hz
+            along = np.array(self.along)
+            keep = first & (along > end_radius_m) & (along < length_m - end_radius_m)
+        pd = np.abs(np.array(self.pos_dev))[keep]
+        hd = np.abs(np.array(self.head_dev))[keep]
+        return {"vineyard": self.vineyard, "reference": self.reference, "lane": self.lane,
+                "samples_1hz": int(keep.sum()),
+                "mean_pos_dev_m": round(float(pd.mean()), 4) if len(pd) else None,
+                "max_pos_dev_m": round(float(pd.max()), 4) if len(pd) else None,
+                "mean_head_dev_deg": round(float(np.degrees(hd).mean()), 3) if len(hd) else None,
+                "interventions": len(self.interventions), "no_path_frames": self.no_path_frames,
+                "frames": self.frames}
+
+
+def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
+               params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0) -> TrackResult:
+    from .camera import CameraModel
+    from .services.sim.core import SimOptions, Simulator
+    from .services.sim.spec import load_spec
+
+    spec = load_spec(spec_arg)
+    k = spec.lanes // 2 if lane is None else lane
+    p = params or ControlParams()
+    render = reference == "perception"
+    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=1.0), render=render)
+    sim.nav_lane = k
+    f = sim.field
+    L = spec.line_length_m
+    from .schemas import DetectedPath
+    from .services.perception.main import path_message
+    from .services.planner.main import LaneTracker
+
+    tracker = LaneTracker(p)  # the planner's controller, with its memory and limits
+    res = TrackResult(spec.name, reference, f"L{k + 1}")
+    cam = None
+    try:
+        while sim.now_ns / 1e9 < max_s:
+            s = sim.base.state
+            x, y = f.to_field(s.e, s.n)
+            if float(x) >= L + 1.0:
+                break
+            if render:
+                (fr,) = sim.frames(["front"])
+                if cam is None:
+                    cam = CameraModel.of(fr.intrinsics, sim.robot.cameras["front"])
+                path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cam)
+                msg = path_message("front", fr, path)
+                res.no_path_frames += not path.found
+            else:
+                psi, c = truth_path(f, k, s.e, s.n, s.yaw)
+                msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
+            res.frames += 1
+            v, w, _ = tracker.step(msg, sim.now_ns)
+            before = len(sim.interventions)
+            sim.tick(v, w)
+            if len(sim.interventions) > before:
+                res.interventions += [ev.detail for ev in sim.interventions[before:]]
+                tracker.lim.reset()
+            s = sim.base.state
+            x, y = f.to_field(s.e, s.n)
+            res.t.append(sim.now_ns / 1e9)
+            res.e.append(s.e)
+            res.n.append(s.n)
+            res.along.append(float(x))
+            res.pos_dev.append(float(y) - f.lane_center_y(k))
+            res.head_dev.append(float(wrap_angle(s.yaw - f.yaw)))
+    finally:
+        sim.close()
+    return res
+
+
+def plot_tracks(results: list[TrackResult], png: str) -> None:
+    """Lateral deviation along the lane for each run (exaggerated scale), one panel."""
+    import cv2
+
+    w, h, m = 900, 360, 50
+    img = np.full((h, w, 3), 255, np.uint8)
+    span = 0.5  # +-0.5 m
+    L = max(max(r.along) for r in results if r.along)
+    cv2.line(img, (m, h // 2), (w - m, h // 2), (160, 160, 160), 1)
+    for yv in (-0.25, 0.25):
+        yy = int(h / 2 - yv / span * (h / 2 - m))
+        cv2.line(img, (m, yy), (w - m, yy), (225, 225, 225), 1)
+        cv2.putText(img, f"{yv:+.2f} m", (4, yy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (90, 90, 90), 1)
+    colours = [(200, 80, 30), (30, 30, 200), (30, 160, 30), (160, 30, 160), (30, 160, 160), (90, 90, 90)]
+    for i, r in enumerate(results):
+        xs = np.array(r.along)
+        ys = np.array(r.pos_dev)
+        pts = np.column_stack([m + xs / L * (w - 2 * m), h / 2 - np.clip(ys, -span, span) / span * (h / 2 - m)])
+        cv2.polylines(img, [pts.astype(np.int32).reshape(-1, 1, 2)], False, colours[i % len(colours)], 1, cv2.LINE_AA)
+        cv2.putText(img, f"{r.vineyard} {r.reference}", (m + 10, 20 + 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    colours[i % len(colours)], 1, cv2.LINE_AA)
+    cv2.putText(img, "distance along the lane (m) ->", (w // 2 - 100, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    cv2.putText(img, "lateral deviation from the lane centre (left +)", (m, h - 30), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    cv2.imwrite(png, img)
+
+
+def main(vineyards: list[str], references: list[str], weights: str | None, backend: str, offset_m: float,
+         png: str | None, as_json: bool) -> int:
+    from .services.sim.spec import SpecError, load_spec
+
+    model = None
+    if "perception" in references:
+        from .model.infer import PathModel
+
+        model = PathModel(weights, backend)
+    rows, runs = [], []
+    try:
+        for v in vineyards:
+            for ref in references:
+                print(f"track-lane: {v} with {ref} ...", file=sys.stderr, flush=True)
+                r = track_lane(v, ref, model=model, params=ControlParams(offset_setpoint_m=offset_m))
+                runs.append(r)
+                rows.append(r.summary(length_m=load_spec(v).line_length_m))
+    except (SpecError, FileNotFoundError, ValueError) as e:
+        print(f"vinenav track-lane: {e}", file=sys.stderr)
+        return 2
+    print(f"{'vineyard':<9} {'reference':<11} {'lane':<5} {'mean |pos| m':>13} {'max |pos| m':>12} "
+          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15}")
+    for r in rows:
+        print(f"{r['vineyard']:<9} {r['reference']:<11} {r['lane']:<5} {r['mean_pos_dev_m']:>13.3f} {r['max_pos_dev_m']:>12.3f} "
+              f"{r['mean_head_dev_deg']:>16.2f} {r['interventions']:>14} {r['no_path_frames']:>15}")
+    if png:
+        plot_tracks(runs, png)
+        print(f"plot: {png}")
+    if as_json:
+        print(json.dumps(rows))
+    return 0
