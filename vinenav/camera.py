@@ -129,3 +129,26 @@ def pixels_to_ground(cam: CameraModel, uv: np.ndarray, z_ground: float = 0.0) ->
     s = np.where(ok, (z_ground - cam.t_bc[2]) / np.where(ok, dz, -1.0), np.nan)
     pts = cam.t_bc[None, :2] + s[:, None] * rays[:, :2]
     return pts, ok
+
+
+def pixels_to_base_by_depth(cam: CameraModel, uv: np.ndarray, depth_m: np.ndarray, min_m: float = 0.3,
+                            max_m: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels lifted with the depth image (aligned to this camera's resolution) into base_link:
+    (N, 3) points and ``ok`` where a valid depth was found (median of the 3x3 neighbourhood,
+    zeros ignored). No flat-ground assumption: slopes, ditches and bumps come out as they are."""
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    h, w = depth_m.shape
+    ui = np.clip(np.round(uv[:, 0]).astype(int), 1, w - 2)
+    vi = np.clip(np.round(uv[:, 1]).astype(int), 1, h - 2)
+    win = np.stack([depth_m[vi + dv, ui + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)], 1)
+    win = np.where(win > 0, win, np.nan)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            z = np.nanmedian(win, axis=1)
+    ok = np.isfinite(z) & (z >= min_m) & (z <= max_m)
+    z = np.where(ok, z, 1.0)
+    pc = np.column_stack([(uv[:, 0] - cam.K[0, 2]) / cam.K[0, 0] * z, (uv[:, 1] - cam.K[1, 2]) / cam.K[1, 1] * z, z])
+    return pc @ cam.R_bc.T + cam.t_bc, ok

@@ -201,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
 
     s = sub.add_parser("bench", help="benchmarks; each prints one JSON line last")
-    s.add_argument("name", choices=["bus", "sim", "annotate", "perception"])
+    s.add_argument("name", choices=["bus", "sim", "annotate", "perception", "bev"])
     s.add_argument("--weights", help="perception: WEIGHTS.pt (default: the packaged crt weights)")
     s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase (bus, perception)")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
@@ -353,6 +353,10 @@ def main(argv: list[str] | None = None) -> int:
             from .bench.sim import main as bench_sim
 
             return bench_sim()
+        if args.name == "bev":
+            from .bench.bev import main as bench_bev
+
+            return bench_bev()
         if args.name == "perception":
             from .bench.perception import main as bench_perception
 

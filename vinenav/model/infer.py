@@ -105,12 +105,15 @@ class PathModel:
     def input(self) -> str:
         return f"{self.size[0]}x{self.size[1]}"
 
-    def prepare(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+    def resize(self, rgb: np.ndarray, depth_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w, h = self.size
         if rgb.shape[1] != w or rgb.shape[0] != h:
             rgb = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA)
             depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
-        return normalize(rgb, depth_mm)[None]
+        return rgb, depth_mm
+
+    def prepare(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+        return normalize(*self.resize(rgb, depth_mm))[None]
 
     def logits(self, x: np.ndarray) -> np.ndarray:
         if self.backend == "onnx":
@@ -124,10 +127,13 @@ class PathModel:
 
     def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None) -> tuple[Path, np.ndarray]:
         """(path in the pixels of the *given* image and in base_link, heatmap)."""
-        heat = self.heatmap(rgb, depth_mm)
+        small_rgb, small_depth = self.resize(rgb, depth_mm)
+        z = self.logits(normalize(small_rgb, small_depth)[None])[0, 0]
+        heat = 1.0 / (1.0 + np.exp(-z))
         h, w = rgb.shape[:2]
         small = cam.scaled(*self.size) if cam is not None else None
-        path = extract_path(heat, small, self.params)
+        depth_m = small_depth.astype(np.float32) / 1000.0 if self.params.bev == "depth" else None
+        path = extract_path(heat, small, self.params, depth_m)
         sx, sy = w / self.size[0], h / self.size[1]
         path.u_px = (path.u_px + 0.5) * sx - 0.5
         path.v_px = (path.v_px + 0.5) * sy - 0.5

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera import CameraModel, pixels_to_ground
+from ..camera import CameraModel, pixels_to_base_by_depth, pixels_to_ground
 
 
 @dataclass
@@ -38,6 +38,7 @@ class PathParams:
     max_split: float = 0.3
     inlier_m: float = 0.25
     max_range_m: float = 12.0
+    bev: str = "homography"  # "homography": flat ground; "depth": lift with the depth image where valid
 
 
 @dataclass
@@ -82,9 +83,12 @@ def row_peaks(heat: np.ndarray, p: PathParams) -> tuple[np.ndarray, np.ndarray, 
     return np.arange(h), cols, vals, split
 
 
-def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams | None = None) -> Path:
+def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams | None = None,
+                 depth_m: np.ndarray | None = None) -> Path:
     """The path from one heatmap of probabilities (h, w) at half the input resolution of ``cam``
-    (the model's input camera: its width is twice the heatmap's)."""
+    (the model's input camera: its width is twice the heatmap's). With ``p.bev == "depth"`` and
+    a depth image (metres, at the input resolution) the points are lifted by their depth where
+    it is valid, by the flat-ground homography elsewhere."""
     p = p or PathParams()
     rows, cols, vals, split = row_peaks(heat, p)
     confident = vals >= p.min_score
@@ -104,7 +108,14 @@ def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams
     if cam is None:
         out.confidence = conf
         return out
-    pts, ok = pixels_to_ground(cam, np.column_stack([u, v]))
+    uv = np.column_stack([u, v])
+    pts, ok = pixels_to_ground(cam, uv)
+    if p.bev == "depth" and depth_m is not None:
+        lifted, dok = pixels_to_base_by_depth(cam, uv, depth_m)
+        pts = np.where(dok[:, None], lifted[:, :2], pts)
+        ok = ok | dok
+    elif p.bev not in ("homography", "depth"):
+        raise ValueError(f"bev must be homography or depth, got {p.bev!r}")
     ok &= np.hypot(pts[:, 0], pts[:, 1]) <= p.max_range_m
     if ok.sum() < max(3, p.min_rows // 2):
         out.found, out.reason, out.confidence = False, "path not on the ground in view", 0.0
