@@ -80,3 +80,40 @@ def test_lateral_setpoint_keeps_a_constant_distance():
     r = track_lane("rn", "truth", params=ControlParams(offset_setpoint_m=0.4), max_s=60)
     late = [d for d, a in zip(r.pos_dev, r.along) if a > 15]
     assert sum(late) / len(late) == pytest.approx(0.4, abs=0.05)
+
+
+def test_camera_only_tracking_over_zenoh(tmp_path, zenoh_env):
+    """compose/track.yaml as a user runs it: sim (lockstep) -> perception -> planner -> cmd_vel."""
+    import json
+    import subprocess
+
+    import yaml
+    from conftest import ROOT, vinenav_cmd
+
+    from vinenav.schemas import CMD_VEL, PATH, SIM_EVENT, SIM_TRUTH, decode
+    from vinenav.services.recorder.mcapio import read_messages
+
+    spec = tmp_path / "small.yaml"
+    spec.write_text(yaml.safe_dump({"preset": "crt", "line_length_m": 40, "vine_lines": 3, "ditches": []}))
+    out = tmp_path / "track"
+    env = dict(zenoh_env, VINEYARD=str(spec), TRACK_OUT=str(out), TRACK_SECONDS="16", VINENAV_CACHE=str(tmp_path / "cache"))
+    r = subprocess.run(vinenav_cmd("up", str(ROOT / "compose" / "track.yaml"), "--abort-on-exit"), env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    paths, cmds, truth, events = [], [], [], []
+    for m in read_messages(out / "run.mcap"):
+        if m.key == PATH.key(cam="front"):
+            paths.append(decode(m.key, m.payload))
+        elif m.key == CMD_VEL.key():
+            cmds.append(decode(m.key, m.payload))
+        elif m.key == SIM_TRUTH.key():
+            truth.append(decode(m.key, m.payload))
+        elif m.key == SIM_EVENT.key():
+            events.append(decode(m.key, m.payload))
+    assert len(paths) > 200 and sum(p.found for p in paths) > 0.95 * len(paths)
+    # lockstep: every command answers a frame whose path it used
+    found_at = {p.ref_stamp_ns for p in paths if p.found}
+    assert sum(c.ref_stamp_ns in found_at for c in cmds) > 0.95 * len(cmds)
+    travelled = truth[-1].x_m - truth[0].x_m
+    assert travelled > 9.0, json.dumps([truth[0].x_m, truth[-1].x_m])  # 16 s, from standstill
+    assert not [e for e in events if e.kind == "intervention"]

@@ -64,7 +64,7 @@ class TrackResult:
                 "max_pos_dev_m": round(float(pd.max()), 4) if len(pd) else None,
                 "mean_head_dev_deg": round(float(np.degrees(hd).mean()), 3) if len(hd) else None,
                 "interventions": len(self.interventions), "no_path_frames": self.no_path_frames,
-                "frames": self.frames}
+                "frames": self.frames, "reached_m": round(max(self.along), 2) if self.along else 0.0}
 
 
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
@@ -92,7 +92,7 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
         while sim.now_ns / 1e9 < max_s:
             s = sim.base.state
             x, y = f.to_field(s.e, s.n)
-            if float(x) >= L + 1.0:
+            if float(x) >= L:
                 break
             if render:
                 (fr,) = sim.frames(["front"])
@@ -105,7 +105,9 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
                 psi, c = truth_path(f, k, s.e, s.n, s.yaw)
                 msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
             res.frames += 1
-            v, w, _ = tracker.step(msg, sim.now_ns)
+            v, w, status = tracker.step(msg, sim.now_ns)
+            if float(x) > L - 6.0 and status.startswith("no path"):
+                break  # the lane ends in front of the camera: the planner has stopped at its end
             before = len(sim.interventions)
             sim.tick(v, w)
             if len(sim.interventions) > before:
@@ -171,10 +173,10 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
         print(f"vinenav track-lane: {e}", file=sys.stderr)
         return 2
     print(f"{'vineyard':<9} {'reference':<11} {'lane':<5} {'mean |pos| m':>13} {'max |pos| m':>12} "
-          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15}")
+          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15} {'reached m':>10}")
     for r in rows:
         print(f"{r['vineyard']:<9} {r['reference']:<11} {r['lane']:<5} {r['mean_pos_dev_m']:>13.3f} {r['max_pos_dev_m']:>12.3f} "
-              f"{r['mean_head_dev_deg']:>16.2f} {r['interventions']:>14} {r['no_path_frames']:>15}")
+              f"{r['mean_head_dev_deg']:>16.2f} {r['interventions']:>14} {r['no_path_frames']:>15} {r['reached_m']:>10.1f}")
     if png:
         plot_tracks(runs, png)
         print(f"plot: {png}")
