@@ -117,3 +117,32 @@ def test_camera_only_tracking_over_zenoh(tmp_path, zenoh_env):
     travelled = truth[-1].x_m - truth[0].x_m
     assert travelled > 9.0, json.dumps([truth[0].x_m, truth[-1].x_m])  # 16 s, from standstill
     assert not [e for e in events if e.kind == "intervention"]
+
+
+def test_line_filter_averages_noise_follows_motion_and_refuses_outliers():
+    import numpy as np
+
+    from vinenav.control import LineFilter
+
+    rng = np.random.default_rng(0)
+    f = LineFilter()
+    est, raw = [], []
+    for _ in range(200):  # standing still 0.2 m right of a straight line, noisy back-camera paths
+        f.predict(0.0, 0.0, 1 / 15)
+        c = 0.2 + rng.normal(0, 0.08)
+        f.update(0.0 + rng.normal(0, 0.01), c, 0.8, "back")
+        est.append(f.line()[1])
+        raw.append(c)
+    assert abs(np.mean(est[50:]) - 0.2) < 0.02 and np.std(est[50:]) < 0.3 * np.std(raw[50:])
+    # driving 1 m at 10 deg towards the line with no measurement: odometry carries the estimate
+    f = LineFilter()
+    f.update(math.radians(-10), 0.5, 1.0)  # path 0.5 m left, robot heading 10 deg left of it
+    for _ in range(15):
+        f.predict(1.0, 0.0, 1 / 15)
+    ey = f.x[0]
+    assert ey == pytest.approx(-0.5 * math.cos(math.radians(10)) + math.sin(math.radians(10)), abs=1e-3)
+    # a path 2 m off the estimate is refused; a run of them means the estimate was wrong
+    assert f.update(0.0, 2.5, 1.0) is False and f.rejected == 1
+    for _ in range(f.reset_after):
+        f.update(0.0, 2.5, 1.0)
+    assert f.line()[1] == pytest.approx(2.5)

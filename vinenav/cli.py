@@ -160,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
     s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
     s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
+    s.add_argument("--camera", choices=["front", "back"], default="front", help="the camera perception tracks with")
+    s.add_argument("--fuse", choices=["on", "off", "both"], default="on",
+                   help="Kalman filter of the line with odometry (on), raw paths (off), or both side by side")
     s.add_argument("--plot", help="PNG of the lateral deviation along the lane")
     s.add_argument("--json", action="store_true")
 
@@ -313,8 +316,9 @@ def main(argv: list[str] | None = None) -> int:
         refs = [r.strip() for r in args.reference.split(",") if r.strip()]
         if not refs or set(refs) - {"truth", "perception"}:
             parser.error("--reference is truth, perception or both, comma-separated")
+        fuse = {"on": (True,), "off": (False,), "both": (False, True)}[args.fuse]
         return track_lane([v.strip() for v in args.vineyard.split(",") if v.strip()], refs, args.weights,
-                          args.backend, args.offset, args.plot, args.json)
+                          args.backend, args.offset, args.plot, args.json, args.camera, fuse)
     if args.cmd == "up":
         from .launcher.up import up
 

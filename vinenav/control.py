@@ -99,3 +99,86 @@ class RateLimiter:
 
     def reset(self, v: float = 0.0, w: float = 0.0) -> None:
         self.v, self.w = v, w
+
+
+# ---------------------------------------------------------------------------- fusing paths over time
+
+
+@dataclass
+class FilterParams:
+    q_lateral: float = 0.02**2  # m^2/s: lateral drift the odometry does not see (slip, lane bends)
+    q_heading: float = math.radians(1.0) ** 2  # rad^2/s
+    r_lateral_front: float = 0.03**2  # m^2 at confidence 1: measurement noise of the front camera
+    r_heading_front: float = math.radians(0.6) ** 2
+    back_scale: float = 6.0  # the back camera's line is extended past the robot: its offset is worse
+    gate_sigma: float = 4.0  # a measurement this many sigmas off is not used
+
+
+class LineFilter:
+    """A Kalman filter of the robot's pose relative to the lane line, x = (e_y, e_psi) (the
+    robot's distance left of the line and its heading to it), propagated with odometry
+    (d(e_y)/dt = v sin(e_psi), d(e_psi)/dt = omega) and corrected by every camera's path.
+
+    The paper's back-camera tracking extended the back camera's path ahead of the robot and
+    found control less stable: the line is seen 1.5-12 m behind, so at the robot its heading
+    noise becomes offset noise. Here each measurement counts by its noise: a back-camera line
+    weighs less (``back_scale``), between frames the odometry carries the estimate, and a path
+    far off the prediction (``gate_sigma``) is refused."""
+
+    def __init__(self, p: FilterParams | None = None):
+        self.p = p or FilterParams()
+        self.x: list[float] | None = None
+        self.P = [[1.0, 0.0], [0.0, 1.0]]
+        self.rejected = 0
+        self._streak = 0  # refusals in a row: after ``reset_after`` the filter starts again from the path
+        self.reset_after = 8
+
+    def predict(self, v: float, omega: float, dt: float) -> None:
+        if self.x is None:
+            return
+        ey, ep = self.x
+        self.x = [ey + v * dt * math.sin(ep), ep + omega * dt]
+        f = v * dt * math.cos(ep)
+        (a, b), (c, d) = self.P
+        # P = F P F' + Q with F = [[1, f], [0, 1]]
+        a2 = a + f * (b + c) + f * f * d
+        b2 = b + f * d
+        c2 = c + f * d
+        self.P = [[a2 + self.p.q_lateral * dt, b2], [c2, d + self.p.q_heading * dt]]
+
+    def update(self, psi: float, c: float, confidence: float, camera: str = "front") -> bool:
+        """Correct with one camera's line (heading psi, offset c in base_link)."""
+        z = [-c * math.cos(psi), -psi]
+        scale = (self.p.back_scale if camera == "back" else 1.0) / max(confidence, 0.05)
+        R = [self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)]
+        if self.x is None:
+            self.x, self.P = z, [[R[0], 0.0], [0.0, R[1]]]
+            return True
+        (a, b), (cc, d) = self.P
+        S = [[a + R[0], b], [cc, d + R[1]]]
+        det = S[0][0] * S[1][1] - S[0][1] * S[1][0]
+        Si = [[S[1][1] / det, -S[0][1] / det], [-S[1][0] / det, S[0][0] / det]]
+        y = [z[0] - self.x[0], z[1] - self.x[1]]
+        m2 = y[0] * (Si[0][0] * y[0] + Si[0][1] * y[1]) + y[1] * (Si[1][0] * y[0] + Si[1][1] * y[1])
+        if m2 > self.p.gate_sigma**2:
+            self.rejected += 1
+            self._streak += 1
+            if self._streak >= self.reset_after:  # the estimate, not the paths, is wrong
+                self.x, self.P, self._streak = z, [[R[0], 0.0], [0.0, R[1]]], 0
+                return True
+            return False
+        self._streak = 0
+        K = [[a * Si[0][0] + b * Si[1][0], a * Si[0][1] + b * Si[1][1]],
+             [cc * Si[0][0] + d * Si[1][0], cc * Si[0][1] + d * Si[1][1]]]
+        self.x = [self.x[0] + K[0][0] * y[0] + K[0][1] * y[1], self.x[1] + K[1][0] * y[0] + K[1][1] * y[1]]
+        self.P = [[(1 - K[0][0]) * a - K[0][1] * cc, (1 - K[0][0]) * b - K[0][1] * d],
+                  [-K[1][0] * a + (1 - K[1][1]) * cc, -K[1][0] * b + (1 - K[1][1]) * d]]
+        return True
+
+    def line(self) -> tuple[float, float] | None:
+        """The filtered line as (psi, c) in base_link."""
+        if self.x is None:
+            return None
+        ey, ep = self.x
+        psi = -ep
+        return psi, -ey / math.cos(psi)

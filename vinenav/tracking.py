@@ -45,6 +45,7 @@ class TrackResult:
     head_dev: list = field(default_factory=list)
     along: list = field(default_factory=list)
     interventions: list = field(default_factory=list)
+    omega: list = field(default_factory=list)
     no_path_frames: int = 0
     frames: int = 0
 
@@ -64,11 +65,13 @@ class TrackResult:
                 "max_pos_dev_m": round(float(pd.max()), 4) if len(pd) else None,
                 "mean_head_dev_deg": round(float(np.degrees(hd).mean()), 3) if len(hd) else None,
                 "interventions": len(self.interventions), "no_path_frames": self.no_path_frames,
+                "omega_jerk_radps2": round(float(np.mean(np.abs(np.diff(self.omega)))) * 15, 4) if len(self.omega) > 1 else None,
                 "frames": self.frames, "reached_m": round(max(self.along), 2) if self.along else 0.0}
 
 
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
-               params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0) -> TrackResult:
+               params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0, camera: str = "front",
+               fuse: bool = True) -> TrackResult:
     from .camera import CameraModel
     from .services.sim.core import SimOptions, Simulator
     from .services.sim.spec import load_spec
@@ -77,7 +80,9 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     k = spec.lanes // 2 if lane is None else lane
     p = params or ControlParams()
     render = reference == "perception"
-    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=1.0), render=render)
+    # the back camera needs lane behind it: its run starts 15 m in (as state 1 begins 12 m before an end)
+    start = 1.0 if camera == "front" else 15.0
+    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=start), render=render)
     sim.nav_lane = k
     f = sim.field
     L = spec.line_length_m
@@ -85,8 +90,9 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     from .services.perception.main import path_message
     from .services.planner.main import LaneTracker
 
-    tracker = LaneTracker(p)  # the planner's controller, with its memory and limits
-    res = TrackResult(spec.name, reference, f"L{k + 1}")
+    tracker = LaneTracker(p, fuse=fuse)  # the planner's controller, with its memory, filter and limits
+    res = TrackResult(spec.name, reference + ("" if camera == "front" else f" ({camera})") + ("" if fuse else ", raw"),
+                      f"L{k + 1}")
     cam = None
     try:
         while sim.now_ns / 1e9 < max_s:
@@ -95,19 +101,20 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
             if float(x) >= L:
                 break
             if render:
-                (fr,) = sim.frames(["front"])
+                (fr,) = sim.frames([camera])
                 if cam is None:
-                    cam = CameraModel.of(fr.intrinsics, sim.robot.cameras["front"])
+                    cam = CameraModel.of(fr.intrinsics, sim.robot.cameras[camera])
                 path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cam)
-                msg = path_message("front", fr, path)
+                msg = path_message(camera, fr, path)
                 res.no_path_frames += not path.found
             else:
                 psi, c = truth_path(f, k, s.e, s.n, s.yaw)
                 msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
             res.frames += 1
-            v, w, status = tracker.step(msg, sim.now_ns)
+            v, w, status = tracker.step(msg, sim.now_ns, (s.v, s.omega))  # odometry: what the base achieved
             if float(x) > L - 6.0 and status.startswith("no path"):
                 break  # the lane ends in front of the camera: the planner has stopped at its end
+            res.omega.append(w)
             before = len(sim.interventions)
             sim.tick(v, w)
             if len(sim.interventions) > before:
@@ -153,7 +160,7 @@ def plot_tracks(results: list[TrackResult], png: str) -> None:
 
 
 def main(vineyards: list[str], references: list[str], weights: str | None, backend: str, offset_m: float,
-         png: str | None, as_json: bool) -> int:
+         png: str | None, as_json: bool, camera: str = "front", fuse_modes: tuple[bool, ...] = (True,)) -> int:
     from .services.sim.spec import SpecError, load_spec
 
     model = None
@@ -165,18 +172,24 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
     try:
         for v in vineyards:
             for ref in references:
-                print(f"track-lane: {v} with {ref} ...", file=sys.stderr, flush=True)
-                r = track_lane(v, ref, model=model, params=ControlParams(offset_setpoint_m=offset_m))
-                runs.append(r)
-                rows.append(r.summary(length_m=load_spec(v).line_length_m))
+                for fuse in fuse_modes if ref == "perception" else (True,):
+                    print(f"track-lane: {v} with {ref}{'' if fuse else ' (raw paths)'} ...", file=sys.stderr, flush=True)
+                    r = track_lane(v, ref, model=model, params=ControlParams(offset_setpoint_m=offset_m),
+                                   camera=camera if ref == "perception" else "front", fuse=fuse)
+                    runs.append(r)
+                    rows.append(r.summary(length_m=load_spec(v).line_length_m))
     except (SpecError, FileNotFoundError, ValueError) as e:
         print(f"vinenav track-lane: {e}", file=sys.stderr)
         return 2
-    print(f"{'vineyard':<9} {'reference':<11} {'lane':<5} {'mean |pos| m':>13} {'max |pos| m':>12} "
-          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15} {'reached m':>10}")
+    print(f"{'vineyard':<9} {'reference':<24} {'lane':<5} {'mean |pos| m':>13} {'max |pos| m':>12} "
+          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15} {'reached m':>10} {'|d omega/dt|':>13}")
     for r in rows:
-        print(f"{r['vineyard']:<9} {r['reference']:<11} {r['lane']:<5} {r['mean_pos_dev_m']:>13.3f} {r['max_pos_dev_m']:>12.3f} "
-              f"{r['mean_head_dev_deg']:>16.2f} {r['interventions']:>14} {r['no_path_frames']:>15} {r['reached_m']:>10.1f}")
+        def num(x, fmt):
+            return "-" if x is None else format(x, fmt)
+
+        print(f"{r['vineyard']:<9} {r['reference']:<24} {r['lane']:<5} {num(r['mean_pos_dev_m'], '>13.3f')} "
+              f"{num(r['max_pos_dev_m'], '>12.3f')} {num(r['mean_head_dev_deg'], '>16.2f')} {r['interventions']:>14} "
+              f"{r['no_path_frames']:>15} {r['reached_m']:>10.1f} {num(r['omega_jerk_radps2'], '>13.3f')}")
     if png:
         plot_tracks(runs, png)
         print(f"plot: {png}")

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 
-from ...control import ControlParams, RateLimiter, track
+from ...control import ControlParams, LineFilter, RateLimiter, track
 from ...runtime import Bus, SteppedClock, run_service
 from ...schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, CmdVel, LaneState, NavState
 
@@ -26,23 +26,35 @@ log = logging.getLogger("vinenav.planner")
 class LaneTracker:
     """The controller with its memory: the last path, since when there is none, rate limits."""
 
-    def __init__(self, params: ControlParams | None = None, slow_after_s: float = 1.0, stop_after_s: float = 3.0):
+    def __init__(self, params: ControlParams | None = None, slow_after_s: float = 1.0, stop_after_s: float = 3.0,
+                 fuse: bool = True):
         self.p = params or ControlParams()
         self.lim = RateLimiter(self.p)
+        self.filter = LineFilter() if fuse else None
         self.slow_after_s, self.stop_after_s = slow_after_s, stop_after_s
         self.line: tuple[float, float, float] | None = None  # psi, c, curvature
         self.last_good_ns: int | None = None
         self.last_ns: int | None = None
 
-    def step(self, path, now_ns: int) -> tuple[float, float, str]:
-        """(v, omega, status) for the newest path (or None) at ``now_ns``."""
+    def step(self, path, now_ns: int, odom: tuple[float, float] | None = None) -> tuple[float, float, str]:
+        """(v, omega, status) for the newest path (or None) at ``now_ns``; ``odom`` = the base's
+        measured (v, omega) since the last step (default: the last command)."""
         dt = 1 / 15 if self.last_ns is None else max(1e-3, min(0.5, (now_ns - self.last_ns) / 1e9))
         self.last_ns = now_ns
         conf = 0.0
+        if self.filter is not None:
+            self.filter.predict(*(odom if odom is not None else (self.lim.v, self.lim.w)), dt)
         if path is not None and path.valid and path.found:
-            self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
-            self.last_good_ns = now_ns
-            conf = path.confidence
+            used = True
+            if self.filter is not None:
+                used = self.filter.update(path.heading_rad, path.offset_m, path.confidence, path.camera)
+            if used:
+                self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
+                self.last_good_ns = now_ns
+                conf = path.confidence
+        if self.filter is not None and self.line is not None and self.filter.line() is not None:
+            psi, c = self.filter.line()
+            self.line = (psi, c, self.line[2])
         since = float("inf") if self.last_good_ns is None else (now_ns - self.last_good_ns) / 1e9
         if self.line is None or since > self.stop_after_s:
             v, w = self.lim(0.0, 0.0, dt)
