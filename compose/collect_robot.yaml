@@ -4,9 +4,9 @@
 #   vinenav collect --robot --field FIELD.geojson --lanes 1-3 -o run.mcap
 services:
   recorder:
-    command: vinenav record -o ${COLLECT_MCAP:-runs/collect/run.mcap} cams/front/rgbd gps/* odom base/status nav/state cmd_vel estop
+    command: vinenav record -o ${COLLECT_MCAP:-runs/collect/run.mcap} ${COLLECT_RECORD_CAMS:-cams/front/rgbd} gps/* odom base/status nav/state cmd_vel estop
   rtk_nav:
-    command: vinenav rtk-nav --field ${COLLECT_FIELD:?the field map, FIELD.geojson} --lanes ${COLLECT_LANES:-L1,L2,L3} --cameras front --exit-when-done --excursion-every-m ${EXCURSION_EVERY_M:-30} --excursion-deg ${EXCURSION_DEG:-30} --excursion-s ${EXCURSION_S:-10} --seed ${COLLECT_SEED:-0}
+    command: vinenav rtk-nav --field ${COLLECT_FIELD:?the field map, FIELD.geojson} --lanes ${COLLECT_LANES:-L1,L2,L3} --cameras ${COLLECT_CAMERAS:-front} --exit-when-done --excursion-every-m ${EXCURSION_EVERY_M:-30} --excursion-deg ${EXCURSION_DEG:-30} --excursion-s ${EXCURSION_S:-10} --seed ${COLLECT_SEED:-0}
     environment:
       VINENAV_CLOCK: monotonic
     depends_on:

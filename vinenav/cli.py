@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lanes", type=_lanes, default=["L1", "L2", "L3"], help="lanes to drive: 1-3 (default), L2,L4 or all")
     s.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT (simulation)")
     _excursion_args(s, default_every=30.0)
+    s.add_argument("--cameras", type=_cams, default=["front"], help="cameras to record (default front; e.g. front,back)")
     s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers (compose/collect_robot.yaml)")
     s.add_argument("--field", help="FIELD.geojson (required with --robot)")
 
@@ -113,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--json", action="store_true")
 
     s = sub.add_parser("train", help="train the path network on an annotated dataset")
-    s.add_argument("dataset", help="DATASET folder from vinenav annotate")
+    s.add_argument("dataset", nargs="+", help="DATASET folder(s) from vinenav annotate (several train as one)")
     s.add_argument("-o", "--output", required=True, help="runs/NAME: weights, metrics, loss curve")
     s.add_argument("--recipe", choices=["scratch", "paper"], default="scratch",
                    help="scratch (default): lr 1e-3 cosine, wd 1e-4, batch 32; paper: Adam lr 1e-5, wd 0.004, batch 64")
@@ -268,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         if not 0 <= args.excursion_deg <= 30:
             parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
         return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
-                       args.excursion_s, args.seed, args.robot, args.field)
+                       args.excursion_s, args.seed, args.robot, args.field, tuple(args.cameras))
     if args.cmd == "annotate":
         from .annotate import run_annotate
 

@@ -59,7 +59,7 @@ def summarize_collection(mcap: Path) -> str:
 
 def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, size: tuple[int, int] = (640, 480),
             every_m: float = 30.0, amp_deg: float = 30.0, exc_s: float = 10.0, seed: int = 0,
-            robot: bool = False, field: str | None = None) -> int:
+            robot: bool = False, field: str | None = None, cameras: tuple[str, ...] = ("front",)) -> int:
     from .demo import find_compose
 
     mcap = Path(out)
@@ -70,7 +70,8 @@ def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, siz
     if mcap.exists():
         mcap.unlink()
     lane_arg = ",".join(lanes) if lanes else "all"
-    env = {"COLLECT_MCAP": str(mcap), "COLLECT_LANES": lane_arg, "EXCURSION_EVERY_M": f"{every_m:g}",
+    env = {"COLLECT_MCAP": str(mcap), "COLLECT_LANES": lane_arg, "COLLECT_CAMERAS": ",".join(cameras),
+           "COLLECT_RECORD_CAMS": " ".join(f"cams/{c}/rgbd" for c in cameras), "EXCURSION_EVERY_M": f"{every_m:g}",
            "EXCURSION_DEG": f"{amp_deg:g}", "EXCURSION_S": f"{exc_s:g}", "COLLECT_SEED": str(seed)}
     if robot:
         if not field or not Path(field).is_file():

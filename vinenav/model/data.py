@@ -49,6 +49,19 @@ class FrameCache:
     def __len__(self) -> int:
         return len(self.index)
 
+    @classmethod
+    def concat(cls, parts: list[FrameCache]) -> FrameCache:
+        """Several datasets' frames as one (e.g. front and back cameras, or two fields)."""
+        if len(parts) == 1:
+            return parts[0]
+        out = cls.__new__(cls)
+        out.index = [i for p in parts for i in p.index]
+        out.rgb = np.concatenate([p.rgb for p in parts])
+        out.depth = np.concatenate([p.depth for p in parts])
+        out.label = np.concatenate([p.label for p in parts])
+        out.meta = [m for p in parts for m in p.meta]
+        return out
+
 
 def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator):
     """One training sample's augmentation (numpy, uint8/uint16 in and out)."""

@@ -179,12 +179,15 @@ def train(cfg: TrainConfig) -> dict:
         if main_proc:
             print(msg, file=sys.stderr, flush=True)
 
-    ds = Dataset(cfg.dataset)
     size = (cfg.width, cfg.height)
-    say(f"loading {cfg.dataset} at {cfg.width}x{cfg.height}")
-    tr = FrameCache(ds, "train", size, max_frames=cfg.max_train_frames,
-                    progress=lambda j, n: say(f"  train {j}/{n}"))
-    va = FrameCache(ds, "val", size, max_frames=cfg.max_val_frames)
+    trs, vas = [], []
+    for path in cfg.dataset.split(","):  # several datasets train as one
+        ds = Dataset(path)
+        say(f"loading {path} at {cfg.width}x{cfg.height}")
+        trs.append(FrameCache(ds, "train", size, max_frames=cfg.max_train_frames,
+                              progress=lambda j, n: say(f"  train {j}/{n}")))
+        vas.append(FrameCache(ds, "val", size, max_frames=cfg.max_val_frames))
+    tr, va = FrameCache.concat(trs), FrameCache.concat(vas)
     if not len(tr) or not len(va):
         raise ValueError(f"{cfg.dataset}: needs frames in both splits (train {len(tr)}, val {len(va)})")
     say(f"  {len(tr)} training and {len(va)} validation frames")
@@ -257,7 +260,7 @@ def train(cfg: TrainConfig) -> dict:
 
 def main(args) -> int:
     rec = RECIPES[args.recipe]
-    cfg = TrainConfig(dataset=args.dataset, out=args.output, recipe=args.recipe, epochs=args.epochs,
+    cfg = TrainConfig(dataset=",".join(args.dataset), out=args.output, recipe=args.recipe, epochs=args.epochs,
                       lr=args.lr if args.lr is not None else rec["lr"],
                       weight_decay=args.weight_decay if args.weight_decay is not None else rec["weight_decay"],
                       batch=args.batch if args.batch is not None else rec["batch"], schedule=rec["schedule"],
