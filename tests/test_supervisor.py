@@ -1,0 +1,122 @@
+"""The lane state machine over every state x event, and the navigation sequence."""
+
+import math
+
+import pytest
+
+from vinenav.fieldmap import parse_field_map
+from vinenav.schemas import LaneState as S
+from vinenav.services.sim.field import Field
+from vinenav.services.sim.spec import load_spec
+from vinenav.supervisor import Inputs, Memory, Params, PathObs, Plan, plan_sequence, step
+
+P = Params()
+PLAN = Plan(("L1", "L2", "L3"), (True, False, True), (1, 1, 1), (6.0, 6.0, 0.0))
+GOOD = PathObs(True, 0.0, 0.0, 0.9, 0.05)
+OFF = PathObs(True, math.radians(30), 1.0, 0.9, 0.05)  # a lane in view, not centred
+STALE2 = PathObs(True, 0.0, 0.0, 0.9, 2.0)
+STALE4 = PathObs(True, 0.0, 0.0, 0.9, 4.0)
+
+# events: what the inputs say, on top of a quiet baseline (all paths good, far from the end)
+BASE = dict(dist_to_end_m=50.0, front=GOOD, back=GOOD, side=OFF, side_depth_rise=False, odom_yaw_rad=0.0, odom_dist_m=0.0)
+EVENTS = {
+    "nothing": {},
+    "end_near": {"dist_to_end_m": 11.0},
+    "depth_rise": {"side_depth_rise": True},
+    "side_centred_after_turn": {"side": GOOD, "odom_yaw_rad": math.radians(90)},
+    "side_centred_too_early": {"side": GOOD, "odom_yaw_rad": math.radians(20)},
+    "front_centred_after_turn": {"odom_yaw_rad": math.radians(90)},
+    "over_turned": {"odom_yaw_rad": math.radians(130), "front": OFF},
+    "paths_stale_2s": {"front": STALE2, "back": STALE2},
+    "paths_stale_4s": {"front": STALE4, "back": STALE4},
+    "moved_far": {"odom_dist_m": 40.0},
+}
+H, D = S.HELP, S.DONE
+# expected next state for state (rows) x event (columns), lane 0 of three
+EXPECT = {
+    S.TRACK_FRONT: dict(nothing=S.TRACK_FRONT, end_near=S.TRACK_BACK, depth_rise=S.TRACK_FRONT,
+                        side_centred_after_turn=S.TRACK_FRONT, side_centred_too_early=S.TRACK_FRONT,
+                        front_centred_after_turn=S.TRACK_FRONT, over_turned=S.TRACK_FRONT, paths_stale_2s=S.TRACK_FRONT,
+                        paths_stale_4s=H, moved_far=S.TRACK_FRONT),
+    S.TRACK_BACK: dict(nothing=S.TRACK_BACK, end_near=S.TRACK_BACK, depth_rise=S.TURN_OUT,
+                       side_centred_after_turn=S.TRACK_BACK, side_centred_too_early=S.TRACK_BACK,
+                       front_centred_after_turn=S.TRACK_BACK, over_turned=S.TRACK_BACK, paths_stale_2s=S.TRACK_BACK,
+                       paths_stale_4s=H, moved_far=H),
+    S.TURN_OUT: dict(nothing=S.TURN_OUT, end_near=S.TURN_OUT, depth_rise=S.TURN_OUT, side_centred_after_turn=S.TRANSIT,
+                     side_centred_too_early=S.TURN_OUT, front_centred_after_turn=S.TURN_OUT, over_turned=H,
+                     paths_stale_2s=S.TURN_OUT, paths_stale_4s=S.TURN_OUT, moved_far=S.TURN_OUT),
+    S.TRANSIT: dict(nothing=S.TRANSIT, end_near=S.TRANSIT, depth_rise=S.TRANSIT, side_centred_after_turn=S.TURN_IN,
+                    side_centred_too_early=S.TURN_IN, front_centred_after_turn=S.TRANSIT, over_turned=S.TRANSIT,
+                    paths_stale_2s=S.TRANSIT, paths_stale_4s=S.TRANSIT, moved_far=H),
+    S.TURN_IN: dict(nothing=S.TURN_IN, end_near=S.TURN_IN, depth_rise=S.TURN_IN, side_centred_after_turn=S.TRACK_FRONT,
+                    side_centred_too_early=S.TURN_IN, front_centred_after_turn=S.TRACK_FRONT, over_turned=H,
+                    paths_stale_2s=S.TURN_IN, paths_stale_4s=S.TURN_IN, moved_far=S.TURN_IN),
+    S.DONE: {e: D for e in EVENTS},
+    S.HELP: {e: H for e in EVENTS},
+}
+
+
+@pytest.mark.parametrize("state", list(EXPECT), ids=lambda s: s.name)
+@pytest.mark.parametrize("event", list(EVENTS))
+def test_every_state_and_event(state, event):
+    mem = Memory(state=state, lane=0, was_centred=False)
+    inp = Inputs(**{**BASE, **EVENTS[event]})
+    new, act = step(mem, inp, P, PLAN)
+    assert new.state == EXPECT[state][event], (state.name, event, new.reason)
+    if new.state in (S.HELP, S.DONE):
+        assert act.mode == "stop" and act.reason
+    if new.state == S.TURN_IN and state == S.TRANSIT:
+        assert act.turn_dir == 1  # the end of L1 turns left
+    if new.state == S.TRACK_FRONT and state == S.TURN_IN:
+        assert new.lane == 1  # on the next lane
+
+
+def test_slow_down_before_asking_for_help():
+    _, act = step(Memory(), Inputs(**{**BASE, "front": STALE2}), P, PLAN)
+    assert act.mode == "track" and act.speed_scale == P.slow_scale
+    _, act = step(Memory(), Inputs(**BASE), P, PLAN)
+    assert act.speed_scale == 1.0 and act.active_cameras == ("front",)
+
+
+def test_last_lane_ends_at_the_turning_point():
+    new, act = step(Memory(state=S.TRACK_BACK, lane=2), Inputs(**{**BASE, "side_depth_rise": True}), P, PLAN)
+    assert new.state == S.DONE and act.mode == "stop"
+
+
+def test_transit_counts_the_lanes_it_passes_to_skip_some():
+    plan = Plan(("L1", "L3"), (True, True), (2, 2), (20.0, 0.0))  # skip one lane
+    mem = Memory(state=S.TRANSIT, was_centred=True)  # the finished lane is centred as the transit starts
+    seq = [GOOD, OFF, OFF, GOOD, GOOD, OFF, GOOD]  # leave it, pass L2, then L3 comes centred
+    states = []
+    for k, side in enumerate(seq):
+        mem, _ = step(mem, Inputs(**{**BASE, "side": side, "odom_dist_m": 0.5 * k}), P, plan)
+        states.append(mem.state)
+    assert states[:6] == [S.TRANSIT] * 6 and states[6] == S.TURN_IN
+
+
+def test_whole_sequence_runs_through_every_state():
+    mem = Memory()
+    script = [
+        (dict(dist_to_end_m=30.0), S.TRACK_FRONT),
+        (dict(dist_to_end_m=11.5), S.TRACK_BACK),
+        (dict(dist_to_end_m=5.0, side_depth_rise=True, odom_dist_m=8.0), S.TURN_OUT),
+        (dict(odom_yaw_rad=math.radians(45), odom_dist_m=8.0), S.TURN_OUT),
+        (dict(odom_yaw_rad=math.radians(89), side=GOOD, odom_dist_m=8.0), S.TRANSIT),
+        (dict(odom_yaw_rad=math.radians(89), side=OFF, odom_dist_m=9.0), S.TRANSIT),
+        (dict(odom_yaw_rad=math.radians(89), side=GOOD, odom_dist_m=11.0), S.TURN_IN),
+        (dict(odom_yaw_rad=math.radians(179), odom_dist_m=11.0), S.TRACK_FRONT),
+    ]
+    for extra, want in script:
+        mem, act = step(mem, Inputs(**{**BASE, "side": OFF, **extra}), P, PLAN)
+        assert mem.state == want, (want.name, mem.reason)
+    assert mem.lane == 1
+
+
+def test_plan_from_the_field_map():
+    fm = parse_field_map(Field(load_spec("crt")).field_map())  # lanes run east, L2 north of L1
+    p = plan_sequence(fm)
+    assert p.lanes == ("L1", "L2", "L3", "L4", "L5", "L6")
+    assert p.turn_left[:3] == (True, False, True)  # serpentine: east end turns left, west end right
+    s = plan_sequence(fm, "L2", count=3, skip=1)
+    assert s.lanes == ("L2", "L4", "L6") and s.passes == (2, 2, 2)
+    assert s.transit_max_m[0] == pytest.approx(2 * 2.9 * 1.5 + 2.0, rel=0.01)

@@ -1,0 +1,220 @@
+"""The lane state machine of the row switching (the paper's states 0-4), as a pure function.
+
+    0 TRACK_FRONT  track the lane with the front camera, until the low-cost GPS puts the robot
+                   within ``end_radius_m`` (12 m) of the lane's surveyed end
+    1 TRACK_BACK   track with the back camera and watch the turn-side camera's depth: where it
+                   rises (past the last vines) is the turning point; on the last lane: DONE
+    2 TURN_OUT     turn 90 deg in place toward the next lane until the side camera sees the
+                   just-finished lane centred
+    3 TRANSIT      drive straight along the headland until the side camera sees the next lane
+                   centred (counting the lanes passed, to skip some)
+    4 TURN_IN      turn 90 deg in place, the same way, until the front camera sees the lane
+                   centred; then 0 on the new lane
+
+``step(mem, inputs, params, plan) -> (mem, action)``: no I/O, no clock; everything it knows comes
+in ``Inputs`` (the caller measures odometry and path ages), everything it decides goes out in
+``Action``. Fail safe: the path a state steers by older than ``slow_after_s`` (1 s) -> slow down;
+older than ``stop_after_s`` (3 s), a turn past ``max_turn_deg``, or a transit past its length ->
+HELP (stop and ask), never a guess.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .fieldmap import FieldMap
+from .schemas import LaneState
+
+
+@dataclass(frozen=True)
+class PathObs:
+    found: bool
+    heading_rad: float = 0.0
+    offset_m: float = 0.0
+    confidence: float = 0.0
+    age_s: float = 0.0  # since the newest frame this camera's path came from
+
+
+@dataclass(frozen=True)
+class Inputs:
+    dist_to_end_m: float | None = None  # low-cost GPS to the current lane's surveyed end
+    front: PathObs | None = None
+    back: PathObs | None = None
+    side: PathObs | None = None  # the turn-side camera
+    side_depth_rise: bool = False  # the turn-side camera's depth rose: past the last vines
+    odom_yaw_rad: float = 0.0  # integrated odometry yaw (unwrapped)
+    odom_dist_m: float = 0.0  # integrated odometry distance
+
+
+@dataclass(frozen=True)
+class Params:
+    end_radius_m: float = 12.0
+    centred_offset_m: float = 0.25
+    centred_heading_deg: float = 8.0
+    min_turn_deg: float = 60.0  # a turn cannot end before this
+    max_turn_deg: float = 120.0  # past this: HELP
+    slow_after_s: float = 1.0
+    stop_after_s: float = 3.0
+    slow_scale: float = 0.3
+    max_back_track_m: float = 30.0  # no turning point within this: HELP
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The navigation sequence: the lanes in driving order, the turn direction at the end of
+    each (True = left), how many lanes the transit after it passes, its length limit."""
+
+    lanes: tuple[str, ...]
+    turn_left: tuple[bool, ...]
+    passes: tuple[int, ...]
+    transit_max_m: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Memory:
+    state: LaneState = LaneState.TRACK_FRONT
+    lane: int = 0  # index into Plan.lanes
+    entry_yaw: float = 0.0
+    entry_dist: float = 0.0
+    passed: int = 0  # lanes seen centred in TRANSIT
+    was_centred: bool = True  # the side camera's last view, for counting lanes edge by edge
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Action:
+    mode: str  # "track" | "turn" | "straight" | "stop"
+    camera: str = "front"  # the camera tracked
+    turn_dir: int = 0  # +1 left, -1 right
+    speed_scale: float = 1.0
+    active_cameras: tuple[str, ...] = ("front",)
+    reason: str = ""
+
+
+def centred(p: PathObs | None, prm: Params) -> bool:
+    return (p is not None and p.found and p.age_s <= prm.slow_after_s and abs(p.offset_m) <= prm.centred_offset_m
+            and abs(math.degrees(p.heading_rad)) <= prm.centred_heading_deg)
+
+
+def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, **kw) -> Memory:
+    return replace(mem, state=state, entry_yaw=inp.odom_yaw_rad, entry_dist=inp.odom_dist_m, reason=reason, **kw)
+
+
+def _side(plan: Plan, lane: int) -> str:
+    return "left" if plan.turn_left[min(lane, len(plan.turn_left) - 1)] else "right"
+
+
+def _track(mem: Memory, p: PathObs | None, cam: str, active: tuple[str, ...], prm: Params, inp: Inputs
+           ) -> tuple[Memory, Action] | None:
+    """The fail-safe of a tracking state: HELP when its path is gone too long, else None."""
+    age = math.inf if p is None else p.age_s
+    if age > prm.stop_after_s:
+        m = _enter(mem, LaneState.HELP, inp, f"{cam} camera: no path for {prm.stop_after_s:g} s")
+        return m, Action("stop", cam, active_cameras=active, reason=m.reason)
+    return None
+
+
+def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Action]:
+    s = mem.state
+    turned = abs(inp.odom_yaw_rad - mem.entry_yaw)
+    moved = inp.odom_dist_m - mem.entry_dist
+    last = mem.lane >= len(plan.lanes) - 1
+    side = _side(plan, mem.lane)
+    tdir = 1 if side == "left" else -1
+
+    if s in (LaneState.DONE, LaneState.HELP):
+        return mem, Action("stop", reason=mem.reason or s.name.lower())
+
+    if s == LaneState.TRACK_FRONT:
+        if inp.dist_to_end_m is not None and inp.dist_to_end_m <= prm.end_radius_m:
+            mem = _enter(mem, LaneState.TRACK_BACK, inp, f"{inp.dist_to_end_m:.1f} m to the lane end: back camera")
+            return mem, Action("track", "back", active_cameras=("back", side), reason=mem.reason)
+        help_ = _track(mem, inp.front, "front", ("front",), prm, inp)
+        if help_:
+            return help_
+        slow = inp.front is None or not inp.front.found or inp.front.age_s > prm.slow_after_s
+        return mem, Action("track", "front", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=("front",),
+                           reason="front path lost: slowing down" if slow else "tracking the lane")
+
+    if s == LaneState.TRACK_BACK:
+        if inp.side_depth_rise:
+            if last:
+                mem = _enter(mem, LaneState.DONE, inp, "last lane done")
+                return mem, Action("stop", reason=mem.reason)
+            mem = _enter(mem, LaneState.TURN_OUT, inp, f"turning point: turning {side}")
+            return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
+        if moved > prm.max_back_track_m:
+            mem = _enter(mem, LaneState.HELP, inp, f"no turning point within {prm.max_back_track_m:g} m")
+            return mem, Action("stop", reason=mem.reason)
+        help_ = _track(mem, inp.back, "back", ("back", side), prm, inp)
+        if help_:
+            return help_
+        slow = inp.back is None or not inp.back.found or inp.back.age_s > prm.slow_after_s
+        return mem, Action("track", "back", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=("back", side),
+                           reason="back path lost: slowing down" if slow else "tracking with the back camera")
+
+    if s == LaneState.TURN_OUT:
+        if turned > math.radians(prm.max_turn_deg):
+            mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
+            return mem, Action("stop", reason=mem.reason)
+        if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
+            mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, was_centred=True)
+            return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason)
+        return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
+
+    if s == LaneState.TRANSIT:
+        limit = plan.transit_max_m[min(mem.lane, len(plan.transit_max_m) - 1)]
+        need = plan.passes[min(mem.lane, len(plan.passes) - 1)]
+        now = centred(inp.side, prm)
+        passed = mem.passed + (now and not mem.was_centred)
+        mem = replace(mem, passed=passed, was_centred=now)
+        if passed >= need:
+            mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in")
+            return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason)
+        if moved > limit:
+            mem = _enter(mem, LaneState.HELP, inp, f"crossed {moved:.1f} m without finding the next lane")
+            return mem, Action("stop", reason=mem.reason)
+        return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason)
+
+    if s == LaneState.TURN_IN:
+        if turned > math.radians(prm.max_turn_deg):
+            mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
+            return mem, Action("stop", reason=mem.reason)
+        if turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
+            mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1)
+            return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
+        return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason)
+
+    raise ValueError(f"unknown state {s!r}")
+
+
+def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = None, skip: int = 0) -> Plan:
+    """Lanes in the field map's order from ``first``, every (skip+1)-th, serpentine; at each end
+    the turn goes toward the next lane, from the geometry."""
+    lanes = list(fm.lanes)
+    i0 = 0 if first is None else [ln.id for ln in lanes].index(first)
+    picked = lanes[i0::skip + 1]
+    if count is not None:
+        picked = picked[:count]
+    if not picked:
+        raise ValueError("no lanes to drive")
+    turn_left, transit = [], []
+    for j, lane in enumerate(picked):
+        d = lane.direction if j % 2 == 0 else -lane.direction  # serpentine: every other lane backwards
+        if j + 1 < len(picked):
+            nxt = picked[j + 1]
+            end = lane.end if j % 2 == 0 else lane.start
+            nxt_entry = nxt.end if j % 2 == 0 else nxt.start
+            rel = nxt_entry - end
+            turn_left.append(bool(d[0] * rel[1] - d[1] * rel[0] > 0))
+            transit.append(float(np.linalg.norm(rel)) * 1.5 + 2.0)
+        else:
+            turn_left.append(True)
+            transit.append(0.0)
+    return Plan(tuple(ln.id for ln in picked), tuple(turn_left), tuple([skip + 1] * len(picked)), tuple(transit))
+
+
+__all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred", "plan_sequence", "step"]
