@@ -239,3 +239,30 @@ def test_perception_benchmark_reports(tmp_path):
     res = json.loads(r.stdout.strip().splitlines()[-1])
     assert {"bench", "fps", "p50_ms", "p99_ms", "input", "backend", "baseline_fps"} <= set(res)
     assert res["bench"] == "perception" and res["backend"] == "onnx" and res["fps"] > 0
+
+
+@pytest.mark.parametrize("camera,heading,offset", [("back", 8.0, 0.3), ("back", -5.0, -0.2), ("left", 4.0, 0.2),
+                                                   ("right", -6.0, -0.25)])
+def test_path_of_back_and_side_cameras(camera, heading, offset):
+    """The back camera's line comes out in base_link; a side camera's in its own ground frame."""
+    from vinenav.camera import clip_near, clip_to_image
+
+    w, h = 160, 120
+    cam = CameraModel.of(sim_intrinsics(ROBOT, 640, 480), ROBOT.cameras[camera]).scaled(w, h)
+    yaw = math.atan2(cam.R_bc[1, 2], cam.R_bc[0, 2])
+    s = np.linspace(0.5, 30, 200)  # along the camera's axis, then into base_link
+    if camera == "back":  # heading/offset given in base_link: the line y = offset + x tan(heading), behind
+        xs = -s
+        ys = offset + xs * math.tan(math.radians(heading))
+    else:  # in the camera's ground frame
+        xr, yr = s, offset + s * math.tan(math.radians(heading))
+        xs = math.cos(yaw) * xr - math.sin(yaw) * yr
+        ys = math.sin(yaw) * xr + math.cos(yaw) * yr
+    pc = cam.world_to_camera(np.column_stack([xs, ys, np.zeros_like(xs)]), np.zeros(3), np.eye(3))
+    pieces = [q for p in clip_near(pc, 0.3) for q in clip_to_image(cam.project(p), w, h)]
+    heat = HeatmapRenderer(w // 2, h // 2, 15 * (w // 2) / 640, w, h).render(pieces).astype(np.float32) / 255
+    p = extract_path(heat, cam)
+    assert p.found, p.reason
+    assert p.frame == ("base_link" if camera == "back" else f"{camera}_ground")
+    assert math.degrees(p.heading_rad) == pytest.approx(heading, abs=1.5)
+    assert p.offset_m == pytest.approx(offset, abs=0.1)

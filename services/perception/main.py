@@ -31,7 +31,7 @@ log = logging.getLogger("vinenav.perception")
 
 
 def path_message(cam: str, frame, path) -> DetectedPath:
-    return DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam, ref_stamp_ns=frame.stamp_ns,
+    return DetectedPath(stamp_ns=frame.stamp_ns, frame_id=path.frame, camera=cam, ref_stamp_ns=frame.stamp_ns,
                         u_px=np.round(path.u_px, 2).tolist(), v_px=np.round(path.v_px, 2).tolist(),
                         score=np.round(path.score, 4).tolist(),
                         bev_x_m=np.round(path.bev[:, 0], 4).tolist() if path.found else [],

@@ -16,7 +16,11 @@
 Signs (base_link, REP-103): ``heading_rad`` is the direction of the path relative to the
 robot's x axis, counter-clockwise positive (a path turning left is positive); ``offset_m`` is the
 path's y at x = 0: positive when the path lies to the robot's left. For a back camera both are
-expressed in base_link too, so the planner reads every camera the same way.
+expressed in base_link too, so the planner reads every camera the same way. A side camera's
+lane runs across base_link (where its y-intercept does not exist): its heading and offset are in
+the camera's ground frame (x along the camera's axis on the ground, y to its left), and
+``Path.frame`` says so (``left_ground``, ``right_ground``). The fit is always done in the
+camera's ground frame.
 """
 
 from __future__ import annotations
@@ -52,6 +56,7 @@ class Path:
     offset_m: float = 0.0
     image_slope: float = 0.0  # du/dv of the image line
     curvature: float = 0.0  # 1/m of a quadratic through the BEV inliers (0 when they span < 3 m)
+    frame: str = "base_link"  # of heading/offset: base_link (front, back) or <cam>_ground (left, right)
     confidence: float = 0.0
     reason: str = ""
 
@@ -121,17 +126,33 @@ def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams
         out.found, out.reason, out.confidence = False, "path not on the ground in view", 0.0
         return out
     out.u_px, out.v_px, out.score, pts = u[ok], v[ok], s[ok], pts[ok]
-    m, c, r = robust_line(pts[:, 0], pts[:, 1], k=0.1)
+    # fit in the camera's own ground frame (x along its axis): a side camera's lane runs along
+    # base_link's y, where y = m x + c has no finite slope
+    cam_yaw = math.atan2(cam.R_bc[1, 2], cam.R_bc[0, 2])
+    cy_, sy_ = math.cos(cam_yaw), math.sin(cam_yaw)
+    xr = cy_ * pts[:, 0] + sy_ * pts[:, 1]
+    yr = -sy_ * pts[:, 0] + cy_ * pts[:, 1]
+    m, c, r = robust_line(xr, yr, k=0.1)
     inl = np.abs(r) <= p.inlier_m
     if inl.mean() < 0.5:
         out.found, out.reason, out.confidence = False, "points do not line up on the ground", 0.0
         return out
     out.bev = pts
-    out.heading_rad = math.atan(m)
-    out.offset_m = c
-    xi = pts[inl, 0]
+    curv = 0.0
+    xi = xr[inl]
     if len(xi) >= 6 and np.ptp(xi) >= 3.0:
-        q = np.polyfit(xi, pts[inl, 1], 2)
-        out.curvature = float(2 * q[0] / (1 + (q[1] + 2 * q[0] * np.median(xi)) ** 2) ** 1.5)
+        q = np.polyfit(xi, yr[inl], 2)
+        curv = float(2 * q[0] / (1 + (q[1] + 2 * q[0] * np.median(xi)) ** 2) ** 1.5)
+    if abs(cy_) >= 0.5:  # front or back: the line in base_link
+        theta = math.atan(m) + cam_yaw
+        theta = (theta + math.pi / 2) % math.pi - math.pi / 2  # a line has no direction
+        x0, y0 = -c * sy_, c * cy_  # the fitted line's point at x' = 0, in base_link
+        out.heading_rad = theta
+        out.offset_m = y0 - x0 * math.tan(theta)
+        out.curvature = curv if cy_ > 0 else -curv
+        out.frame = "base_link"
+    else:  # a side camera: in its ground frame (x along the camera's axis, y to its left)
+        out.heading_rad, out.offset_m, out.curvature = math.atan(m), c, curv
+        out.frame = f"{'left' if sy_ > 0 else 'right'}_ground"
     out.confidence = float(np.clip(conf * inl.mean(), 0, 1))
     return out
