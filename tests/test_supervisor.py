@@ -120,3 +120,36 @@ def test_plan_from_the_field_map():
     s = plan_sequence(fm, "L2", count=3, skip=1)
     assert s.lanes == ("L2", "L4", "L6") and s.passes == (2, 2, 2)
     assert s.transit_max_m[0] == pytest.approx(2 * 2.9 * 1.5 + 2.0, rel=0.01)
+
+
+@pytest.mark.parametrize("name", ["crt", "vg3", "rn"])
+def test_side_depth_rises_past_the_last_vines(name):
+    """In each simulated vineyard: beside the vine line the left camera sees near returns; a
+    metre past its end none; the detector needs a run of open frames."""
+    from vinenav.services.sim.core import SimOptions, Simulator
+    from vinenav.supervisor import DepthRise, side_near_fraction
+
+    spec = load_spec(name)
+    sim = Simulator(spec, SimOptions(width=320, height=240, start_lane=1, start_x_m=20.0))
+    f = sim.field
+    frac = {}
+    for dx in (-30.0, -4.0, -2.0, 1.0, 2.5):
+        e, n = f.to_enu(spec.line_length_m + dx, f.lane_center_y(1))
+        sim.base.place(float(e), float(n), f.yaw)
+        (fl,) = sim.frames(["left"])
+        frac[dx] = side_near_fraction(fl.depth.array())
+    sim.close()
+    assert min(frac[-30.0], frac[-4.0], frac[-2.0]) > 0.04 and max(frac[1.0], frac[2.5]) < 0.01, frac
+    rise = DepthRise(0.01, 3)
+    seq = [frac[-4.0], frac[1.0], frac[-2.0], frac[1.0], frac[2.5], frac[2.5]]
+    assert [rise(v) for v in seq] == [False, False, False, False, False, True]
+
+
+def test_distance_to_the_lane_end_from_the_low_cost_fix():
+    from vinenav.supervisor import distance_to_lane_end
+
+    fm = parse_field_map(Field(load_spec("crt")).field_map())
+    lane = fm.lane("L2")
+    p = lane.end - 12.0 * lane.direction
+    assert distance_to_lane_end(fm, "L2", True, *p) == pytest.approx(12.0, abs=1e-6)
+    assert distance_to_lane_end(fm, "L2", False, *p) == pytest.approx(lane.length_m - 12.0, abs=1e-6)

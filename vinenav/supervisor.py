@@ -218,3 +218,40 @@ def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = No
 
 
 __all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred", "plan_sequence", "step"]
+
+
+# ---------------------------------------------------------------------------- inputs from sensors
+
+
+def side_near_fraction(depth_mm: np.ndarray, near_m: float = 2.5, band: tuple[float, float] = (0.0, 0.6)) -> float:
+    """The turn-side camera's depth statistic: the share of pixels in the upper part of the image
+    with a valid depth nearer than ``near_m``. Beside a vine line its posts, trunks and canopy
+    give 5-65 % (winter canes on rn the fewest); a metre past the last post it is 0: the depth
+    "rises" (measured on the three presets, ``tests/test_supervisor.py``)."""
+    h = depth_mm.shape[0]
+    rows = depth_mm[int(band[0] * h):int(band[1] * h)]
+    return float(((rows > 0) & (rows < near_m * 1000)).mean())
+
+
+class DepthRise:
+    """True once the near share has stayed below ``open_below`` for ``frames`` frames in a row
+    (one open frame is not the end of the line)."""
+
+    def __init__(self, open_below: float = 0.01, frames: int = 8):
+        self.open_below, self.frames = open_below, frames
+        self.run = 0
+
+    def __call__(self, near_fraction: float) -> bool:
+        self.run = self.run + 1 if near_fraction < self.open_below else 0
+        return self.run >= self.frames
+
+    def reset(self) -> None:
+        self.run = 0
+
+
+def distance_to_lane_end(fm: FieldMap, lane_id: str, forward: bool, e: float, n: float) -> float:
+    """Distance (m) from an ENU position (the low-cost GPS fix) to the surveyed end point the
+    robot is driving toward: the lane's end when ``forward``, its start otherwise."""
+    lane = fm.lane(lane_id)
+    end = lane.end if forward else lane.start
+    return float(math.hypot(end[0] - e, end[1] - n))
