@@ -59,7 +59,7 @@ EXPECT = {
 @pytest.mark.parametrize("state", list(EXPECT), ids=lambda s: s.name)
 @pytest.mark.parametrize("event", list(EVENTS))
 def test_every_state_and_event(state, event):
-    mem = Memory(state=state, lane=0, was_centred=False)
+    mem = Memory(state=state, lane=0, was_centred=False, counted_at=-10.0)
     inp = Inputs(**{**BASE, **EVENTS[event]})
     new, act = step(mem, inp, P, PLAN)
     assert new.state == EXPECT[state][event], (state.name, event, new.reason)
@@ -86,10 +86,11 @@ def test_last_lane_ends_at_the_turning_point():
 def test_transit_counts_the_lanes_it_passes_to_skip_some():
     plan = Plan(("L1", "L3"), (True, True), (2, 2), (20.0, 0.0))  # skip one lane
     mem = Memory(state=S.TRANSIT, was_centred=True)  # the finished lane is centred as the transit starts
-    seq = [GOOD, OFF, OFF, GOOD, GOOD, OFF, GOOD]  # leave it, pass L2, then L3 comes centred
+    # leave it, flicker back to centred too soon (not a lane), pass L2 at 3 m, then L3 comes centred at 6 m
+    seq = [(GOOD, 0.0), (OFF, 0.5), (GOOD, 0.8), (OFF, 1.5), (GOOD, 3.0), (OFF, 4.0), (GOOD, 6.0)]
     states = []
-    for k, side in enumerate(seq):
-        mem, _ = step(mem, Inputs(**{**BASE, "side": side, "odom_dist_m": 0.5 * k}), P, plan)
+    for side, dist in seq:
+        mem, _ = step(mem, Inputs(**{**BASE, "side": side, "odom_dist_m": dist}), P, plan)
         states.append(mem.state)
     assert states[:6] == [S.TRANSIT] * 6 and states[6] == S.TURN_IN
 
@@ -103,7 +104,7 @@ def test_whole_sequence_runs_through_every_state():
         (dict(odom_yaw_rad=math.radians(45), odom_dist_m=8.0), S.TURN_OUT),
         (dict(odom_yaw_rad=math.radians(89), side=GOOD, odom_dist_m=8.0), S.TRANSIT),
         (dict(odom_yaw_rad=math.radians(89), side=OFF, odom_dist_m=9.0), S.TRANSIT),
-        (dict(odom_yaw_rad=math.radians(89), side=GOOD, odom_dist_m=11.0), S.TURN_IN),
+        (dict(odom_yaw_rad=math.radians(89), side=GOOD, odom_dist_m=10.9), S.TURN_IN),
         (dict(odom_yaw_rad=math.radians(179), odom_dist_m=11.0), S.TRACK_FRONT),
     ]
     for extra, want in script:

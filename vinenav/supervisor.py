@@ -60,6 +60,7 @@ class Params:
     stop_after_s: float = 3.0
     slow_scale: float = 0.3
     max_back_track_m: float = 30.0  # no turning point within this: HELP
+    min_lane_spacing_m: float = 1.5  # a lane counts in TRANSIT only this far from the last one counted
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,7 @@ class Memory:
     entry_dist: float = 0.0
     passed: int = 0  # lanes seen centred in TRANSIT
     was_centred: bool = True  # the side camera's last view, for counting lanes edge by edge
+    counted_at: float = 0.0  # odometry distance where TRANSIT last counted a lane (or began)
     reason: str = ""
 
 
@@ -161,7 +163,8 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
             mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
             return mem, Action("stop", reason=mem.reason)
         if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
-            mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, was_centred=True)
+            mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, was_centred=True,
+                         counted_at=inp.odom_dist_m)
             return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason)
         return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
 
@@ -169,8 +172,10 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         limit = plan.transit_max_m[min(mem.lane, len(plan.transit_max_m) - 1)]
         need = plan.passes[min(mem.lane, len(plan.passes) - 1)]
         now = centred(inp.side, prm)
-        passed = mem.passed + (now and not mem.was_centred)
-        mem = replace(mem, passed=passed, was_centred=now)
+        new_lane = now and not mem.was_centred and inp.odom_dist_m - mem.counted_at >= prm.min_lane_spacing_m
+        passed = mem.passed + new_lane
+        mem = replace(mem, passed=passed, was_centred=now,
+                      counted_at=inp.odom_dist_m if new_lane else mem.counted_at)
         if passed >= need:
             mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in")
             return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason)
