@@ -146,3 +146,35 @@ def test_line_filter_averages_noise_follows_motion_and_refuses_outliers():
     for _ in range(f.reset_after):
         f.update(0.0, 2.5, 1.0)
     assert f.line()[1] == pytest.approx(2.5)
+
+
+def test_planner_answers_each_tick_with_the_path_of_its_frame():
+    """The planner service on the in-memory bus: lockstep, no Zenoh."""
+    import asyncio
+
+    from vinenav.runtime import MemoryBus, SteppedClock
+    from vinenav.schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, DetectedPath, SimClock
+    from vinenav.services.planner.main import plan
+
+    bus = MemoryBus(SteppedClock())
+    feed = bus.peer(SteppedClock())
+
+    async def scenario():
+        task = asyncio.ensure_future(plan(bus))
+        await asyncio.sleep(0.05)
+        clk, path = feed.publisher(CLOCK), feed.publisher(PATH, cam="front")
+        for k in range(3):
+            t = k * 66_666_667
+            bus.clock.set_ns(t)
+            clk.publish(SimClock(stamp_ns=t, tick=k, lockstep=True))
+            await asyncio.sleep(0.02)
+            path.publish(DetectedPath(stamp_ns=t, camera="front", ref_stamp_ns=t, found=True, confidence=0.9,
+                                      offset_m=-0.3))  # the lane 0.3 m to the right
+            await asyncio.sleep(0.05)
+        task.cancel()
+
+    asyncio.run(scenario())
+    cmds = bus.messages(CMD_VEL)
+    assert [c.ref_stamp_ns for c in cmds] == [0, 66_666_667, 133_333_334]
+    assert cmds[-1].angular_radps < 0 < cmds[-1].linear_mps  # steers right, toward the lane
+    assert bus.messages(NAV_STATE)[0].active_cameras == ["front"]

@@ -399,7 +399,7 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
     from .fieldmap import load_field_map
     from .robot import load_robot
     from .runtime import MonotonicClock
-    from .schemas import RGBD_TOPIC, DecodeError, decode
+    from .schemas import RGBD_TOPIC, DecodeError, decode, peek_header
     from .services.recorder.mcapio import read_messages
 
     from .runtime.alloc import tune_allocator
@@ -504,11 +504,12 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
             if m.key != key:
                 continue
             try:
+                stamp = peek_header(m.payload)[0]  # frames not chosen (stride, headland) are never decoded
+                spl = chosen.get(stamp)
+                if spl is None or stamp in seen:
+                    continue
                 msg = decode(m.key, m.payload)
             except DecodeError:
-                continue
-            spl = chosen.get(msg.stamp_ns)
-            if spl is None or msg.stamp_ns in seen:
                 continue
             seen.add(msg.stamp_ns)
             pose = track.at(msg.stamp_ns - offset_ns)
@@ -598,6 +599,7 @@ def write_preview(folder, i: int, rgb: np.ndarray, depth_mm: np.ndarray, label: 
 
 def run_annotate(args) -> int:
     """``vinenav annotate``: the command line around ``annotate``."""
+    import os
     import sys
 
     from .fieldmap import FieldMapError
@@ -614,8 +616,6 @@ def run_annotate(args) -> int:
     if split.rule == "lane" and not split.val_lanes:
         say("vinenav annotate: --split lane needs --val-lanes, e.g. --val-lanes L3")
         return 2
-    import os
-
     if not os.path.isfile(args.recording):
         say(f"vinenav annotate: no such recording: {args.recording}")
         return 2

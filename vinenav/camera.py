@@ -7,6 +7,7 @@ robot description, the base pose from the RTK GNSS-INS or the simulator's truth.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -141,13 +142,9 @@ def pixels_to_base_by_depth(cam: CameraModel, uv: np.ndarray, depth_m: np.ndarra
     ui = np.clip(np.round(uv[:, 0]).astype(int), 1, w - 2)
     vi = np.clip(np.round(uv[:, 1]).astype(int), 1, h - 2)
     win = np.stack([depth_m[vi + dv, ui + du] for dv in (-1, 0, 1) for du in (-1, 0, 1)], 1)
-    win = np.where(win > 0, win, np.nan)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            z = np.nanmedian(win, axis=1)
+    with warnings.catch_warnings():  # a window without any valid depth is NaN, not a warning
+        warnings.simplefilter("ignore", RuntimeWarning)
+        z = np.nanmedian(np.where(win > 0, win, np.nan), axis=1)
     ok = np.isfinite(z) & (z >= min_m) & (z <= max_m)
     z = np.where(ok, z, 1.0)
     pc = np.column_stack([(uv[:, 0] - cam.K[0, 2]) / cam.K[0, 0] * z, (uv[:, 1] - cam.K[1, 2]) / cam.K[1, 1] * z, z])

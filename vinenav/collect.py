@@ -61,6 +61,7 @@ def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, siz
             every_m: float = 30.0, amp_deg: float = 30.0, exc_s: float = 10.0, seed: int = 0,
             robot: bool = False, field: str | None = None, cameras: tuple[str, ...] = ("front",)) -> int:
     from .demo import find_compose
+    from .schemas import RGBD_TOPIC
 
     mcap = Path(out)
     if mcap.suffix != ".mcap":
@@ -71,7 +72,7 @@ def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, siz
         mcap.unlink()
     lane_arg = ",".join(lanes) if lanes else "all"
     env = {"COLLECT_MCAP": str(mcap), "COLLECT_LANES": lane_arg, "COLLECT_CAMERAS": ",".join(cameras),
-           "COLLECT_RECORD_CAMS": " ".join(f"cams/{c}/rgbd" for c in cameras), "EXCURSION_EVERY_M": f"{every_m:g}",
+           "COLLECT_RECORD_CAMS": " ".join(RGBD_TOPIC.key(cam=c) for c in cameras), "EXCURSION_EVERY_M": f"{every_m:g}",
            "EXCURSION_DEG": f"{amp_deg:g}", "EXCURSION_S": f"{exc_s:g}", "COLLECT_SEED": str(seed)}
     if robot:
         if not field or not Path(field).is_file():

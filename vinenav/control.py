@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass
 class ControlParams:
@@ -127,8 +129,8 @@ class LineFilter:
 
     def __init__(self, p: FilterParams | None = None):
         self.p = p or FilterParams()
-        self.x: list[float] | None = None
-        self.P = [[1.0, 0.0], [0.0, 1.0]]
+        self.x: np.ndarray | None = None  # (e_y, e_psi)
+        self.P = np.eye(2)
         self.rejected = 0
         self._streak = 0  # refusals in a row: after ``reset_after`` the filter starts again from the path
         self.reset_after = 8
@@ -137,42 +139,31 @@ class LineFilter:
         if self.x is None:
             return
         ey, ep = self.x
-        self.x = [ey + v * dt * math.sin(ep), ep + omega * dt]
-        f = v * dt * math.cos(ep)
-        (a, b), (c, d) = self.P
-        # P = F P F' + Q with F = [[1, f], [0, 1]]
-        a2 = a + f * (b + c) + f * f * d
-        b2 = b + f * d
-        c2 = c + f * d
-        self.P = [[a2 + self.p.q_lateral * dt, b2], [c2, d + self.p.q_heading * dt]]
+        F = np.array([[1.0, v * dt * math.cos(ep)], [0.0, 1.0]])
+        self.x = np.array([ey + v * dt * math.sin(ep), ep + omega * dt])
+        self.P = F @ self.P @ F.T + np.diag([self.p.q_lateral * dt, self.p.q_heading * dt])
 
     def update(self, psi: float, c: float, confidence: float, camera: str = "front") -> bool:
         """Correct with one camera's line (heading psi, offset c in base_link)."""
-        z = [-c * math.cos(psi), -psi]
+        z = np.array([-c * math.cos(psi), -psi])
         scale = (self.p.back_scale if camera == "back" else 1.0) / max(confidence, 0.05)
-        R = [self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)]
+        R = np.diag([self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)])
         if self.x is None:
-            self.x, self.P = z, [[R[0], 0.0], [0.0, R[1]]]
+            self.x, self.P = z, R
             return True
-        (a, b), (cc, d) = self.P
-        S = [[a + R[0], b], [cc, d + R[1]]]
-        det = S[0][0] * S[1][1] - S[0][1] * S[1][0]
-        Si = [[S[1][1] / det, -S[0][1] / det], [-S[1][0] / det, S[0][0] / det]]
-        y = [z[0] - self.x[0], z[1] - self.x[1]]
-        m2 = y[0] * (Si[0][0] * y[0] + Si[0][1] * y[1]) + y[1] * (Si[1][0] * y[0] + Si[1][1] * y[1])
-        if m2 > self.p.gate_sigma**2:
+        S = self.P + R
+        y = z - self.x
+        if float(y @ np.linalg.solve(S, y)) > self.p.gate_sigma**2:
             self.rejected += 1
             self._streak += 1
             if self._streak >= self.reset_after:  # the estimate, not the paths, is wrong
-                self.x, self.P, self._streak = z, [[R[0], 0.0], [0.0, R[1]]], 0
+                self.x, self.P, self._streak = z, R, 0
                 return True
             return False
         self._streak = 0
-        K = [[a * Si[0][0] + b * Si[1][0], a * Si[0][1] + b * Si[1][1]],
-             [cc * Si[0][0] + d * Si[1][0], cc * Si[0][1] + d * Si[1][1]]]
-        self.x = [self.x[0] + K[0][0] * y[0] + K[0][1] * y[1], self.x[1] + K[1][0] * y[0] + K[1][1] * y[1]]
-        self.P = [[(1 - K[0][0]) * a - K[0][1] * cc, (1 - K[0][0]) * b - K[0][1] * d],
-                  [-K[1][0] * a + (1 - K[1][1]) * cc, -K[1][0] * b + (1 - K[1][1]) * d]]
+        K = self.P @ np.linalg.inv(S)
+        self.x = self.x + K @ y
+        self.P = (np.eye(2) - K) @ self.P
         return True
 
     def line(self) -> tuple[float, float] | None:

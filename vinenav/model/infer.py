@@ -112,24 +112,23 @@ class PathModel:
             depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
         return rgb, depth_mm
 
-    def prepare(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
-        return normalize(*self.resize(rgb, depth_mm))[None]
-
     def logits(self, x: np.ndarray) -> np.ndarray:
         if self.backend == "onnx":
             return self._sess.run(None, {"rgbd": x})[0]
         with self._torch.inference_mode():
             return self._model(self._torch.from_numpy(x)).numpy()
 
-    def heatmap(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
-        z = self.logits(self.prepare(rgb, depth_mm))[0, 0]
+    def _probabilities(self, small_rgb: np.ndarray, small_depth: np.ndarray) -> np.ndarray:
+        z = self.logits(normalize(small_rgb, small_depth)[None])[0, 0]
         return 1.0 / (1.0 + np.exp(-z))
+
+    def heatmap(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
+        return self._probabilities(*self.resize(rgb, depth_mm))
 
     def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None) -> tuple[Path, np.ndarray]:
         """(path in the pixels of the *given* image and in base_link, heatmap)."""
         small_rgb, small_depth = self.resize(rgb, depth_mm)
-        z = self.logits(normalize(small_rgb, small_depth)[None])[0, 0]
-        heat = 1.0 / (1.0 + np.exp(-z))
+        heat = self._probabilities(small_rgb, small_depth)
         h, w = rgb.shape[:2]
         small = cam.scaled(*self.size) if cam is not None else None
         depth_m = small_depth.astype(np.float32) / 1000.0 if self.params.bev == "depth" else None
