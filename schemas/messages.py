@@ -238,6 +238,8 @@ class DetectedPath(Message):
     confidence: float = Field(0.0, ge=0, le=1)
     found: bool = False
     curvature_1pm: float = Field(0.0, description="curvature of the BEV path, 1/m, left positive")
+    near_fraction: float = Field(0.0, ge=0, le=1, description="share of the upper 60 % of the depth image nearer "
+                                 "than 2.5 m: beside a vine line it is high, past its end it drops (the turning point)")
 
     @model_validator(mode="after")
     def _check_lengths(self) -> DetectedPath:

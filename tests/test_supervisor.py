@@ -72,10 +72,25 @@ def test_every_state_and_event(state, event):
 
 
 def test_slow_down_before_asking_for_help():
-    _, act = step(Memory(), Inputs(**{**BASE, "front": STALE2}), P, PLAN)
+    _, act = step(Memory(), Inputs(**{**BASE, "front": STALE2, "back": STALE2}), P, PLAN)
     assert act.mode == "track" and act.speed_scale == P.slow_scale
     _, act = step(Memory(), Inputs(**BASE), P, PLAN)
     assert act.speed_scale == 1.0 and act.active_cameras == ("front",)
+
+
+def test_back_camera_helps_while_the_front_one_sees_no_lane():
+    now = PathObs(True, 0.0, 0.0, 0.9, 0.0)
+    lost = PathObs(False, age_s=0.5)
+    mem, act = step(Memory(), Inputs(**{**BASE, "front": lost, "back": None}), P, PLAN)
+    assert act.active_cameras == ("front", "back") and mem.support  # asks for the back camera
+    mem, act = step(mem, Inputs(**{**BASE, "front": PathObs(False, age_s=2.0), "back": now}), P, PLAN)
+    assert act.speed_scale == 1.0 and mem.state == S.TRACK_FRONT  # the back camera's lane: no slowing
+    mem, _ = step(mem, Inputs(**{**BASE, "front": PathObs(False, age_s=3.5), "back": now}), P, PLAN)
+    assert mem.state == S.TRACK_FRONT  # not blind: no help needed
+    for k in range(P.support_release_ticks):
+        assert mem.support, k  # the front camera must be back for a while
+        mem, act = step(mem, Inputs(**{**BASE, "front": now, "back": now}), P, PLAN)
+    assert not mem.support and act.active_cameras == ("front",)
 
 
 def test_last_lane_ends_at_the_turning_point():

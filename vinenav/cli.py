@@ -30,6 +30,21 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _lane_range(text: str | None, skip: int = 0) -> tuple[str | None, int | None]:
+    """'A-B' -> (first lane id, how many lanes are driven from A to B every skip+1-th); None: all."""
+    if text in (None, "", "all"):
+        return None, None
+    try:
+        a, b = (int(x.strip().lstrip("Ll")) for x in text.split("-", 1)) if "-" in text else (int(text.lstrip("Ll")),) * 2
+    except ValueError:
+        raise ValueError(f"--lanes {text!r}: expected A-B, e.g. 1-4") from None
+    if a < 1 or b < a:
+        raise ValueError(f"--lanes {text!r}: expected A-B with 1 <= A <= B")
+    if skip < 0:
+        raise ValueError(f"--skip {skip}: must be 0 or more")
+    return f"L{a}", len(range(a, b + 1, skip + 1))
+
+
 def _lanes(text: str) -> list[str] | None:
     """'all' -> None; '1-3' -> L1,L2,L3; '2,4' or 'L2,L4' -> L2,L4."""
     if text in ("", "all"):
@@ -151,9 +166,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", help="folder for the worst-case overlays")
     s.add_argument("--json", action="store_true", help="also print the results as JSON (last line)")
 
-    s = sub.add_parser("planner", help="planner service: the BEV controller on path/front -> cmd_vel")
+    s = sub.add_parser("planner", help="planner service: lane state machine + BEV controller on path/<cam> -> cmd_vel, nav/state")
     s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
     s.add_argument("--v-max", type=float, default=0.8, help="top speed, m/s")
+    s.add_argument("--field", help="FIELD.geojson: drive the lane sequence with the lane state machine "
+                   "(without: track the lane ahead with the front camera)")
+    s.add_argument("--lanes", default="all", help="with --field: A-B, lanes A to B in driving order (default all)")
+    s.add_argument("--skip", type=int, default=0, help="with --field: lanes skipped at each switch")
+    s.add_argument("--exit-when-done", action="store_true", help="with --field: exit after the last lane")
 
     s = sub.add_parser("track-lane", help="one lane tracked end to end in sim by the BEV controller; deviation figures")
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
@@ -223,11 +243,23 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--duration", type=float, help="stop after this much sim time, seconds")
     t.add_argument("--start-lane", type=int, default=1, help="lane (1-based) the robot starts in")
     t.add_argument("--always-render", type=_cams, default=[], help="cameras to render even if nobody listens")
+    t.add_argument("--seed", type=int, help="sensor noise seed (default: the vineyard's)")
     t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="snap.png")
     t.add_argument("--pose", help="east,north,yaw_deg in ENU (default: 3 m into the first lane)")
     t.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
+
+    s = sub.add_parser("navigate", help="complete autonomous trials through a simulated vineyard, recorded")
+    s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    s.add_argument("--trials", type=int, default=1, help="trials, seeds --seed, --seed+1, ...")
+    s.add_argument("--seed", type=int, default=1, help="the first trial's seed (sensor noise)")
+    s.add_argument("--lanes", default="1-4", help="A-B: lanes A to B in driving order (default 1-4)")
+    s.add_argument("--skip", type=int, default=0, help="lanes skipped at each switch (1 = every other lane)")
+    s.add_argument("-o", "--output", default="runs/navigate", help="folder for the trials' recordings and results")
+    s.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT")
+    s.add_argument("--max-s", type=float, default=0.0, help="sim-time limit of a trial (default: from the lanes)")
+    s.add_argument("--json", action="store_true", help="print the results as one JSON line last")
 
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
@@ -309,8 +341,24 @@ def main(argv: list[str] | None = None) -> int:
                         args.json, args.worst, args.output, args.rate)
     if args.cmd == "planner":
         from .services.planner.main import main as planner
+        from .services.planner.main import main_navigate
 
+        if args.field:
+            try:
+                first, count = _lane_range(args.lanes, args.skip)
+            except ValueError as e:
+                parser.error(str(e))
+            return main_navigate(args.field, first, count, args.skip, args.exit_when_done, args.offset, args.v_max)
         return planner(args.offset, args.v_max)
+    if args.cmd == "navigate":
+        from .navigate import navigate
+
+        try:
+            first, count = _lane_range(args.lanes, args.skip)
+        except ValueError as e:
+            parser.error(str(e))
+        return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
+                        args.max_s, args.json)
     if args.cmd == "track-lane":
         from .tracking import main as track_lane
 
@@ -380,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
             return simtools.make_vineyard(args.spec, args.output)
         if args.sim_cmd == "run":
             return simtools.run(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
-                                tuple(args.always_render))
+                                tuple(args.always_render), args.seed)
         return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
     if args.cmd == "rtk-nav":
         from .services.rtk_nav.main import main as rtk_nav

@@ -49,6 +49,9 @@ class FieldMap:
                 return ln
         raise KeyError(f"no lane {lane_id!r} in the field map")
 
+    def lane_index(self, lane_id: str) -> int:
+        return [ln.id for ln in self.lanes].index(self.lane(lane_id).id)
+
 
 def parse_field_map(doc: dict, where: str = "<field map>") -> FieldMap:
     if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":

@@ -8,8 +8,9 @@
                    just-finished lane centred
     3 TRANSIT      drive straight along the headland until the side camera sees the next lane
                    centred (counting the lanes passed, to skip some)
-    4 TURN_IN      turn 90 deg in place, the same way, until the front camera sees the lane
-                   centred; then 0 on the new lane
+    4 TURN_IN      turn 90 deg in place, the same way (a quarter turn from the transit's heading,
+                   which the side camera kept square to the lanes), until the front camera sees
+                   the lane ahead; then 0 on the new lane
 
 ``step(mem, inputs, params, plan) -> (mem, action)``: no I/O, no clock; everything it knows comes
 in ``Inputs`` (the caller measures odometry and path ages), everything it decides goes out in
@@ -35,7 +36,7 @@ class PathObs:
     heading_rad: float = 0.0
     offset_m: float = 0.0
     confidence: float = 0.0
-    age_s: float = 0.0  # since the newest frame this camera's path came from
+    age_s: float = 0.0  # since this camera last gave a usable path (found, confident): 0 when this one is
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,14 @@ class Params:
     slow_scale: float = 0.3
     max_back_track_m: float = 30.0  # no turning point within this: HELP
     min_lane_spacing_m: float = 1.5  # a lane counts in TRANSIT only this far from the last one counted
+    spacing_fraction: float = 0.7  # ... and at least this share of the plan's lane spacing
+    back_speed_scale: float = 0.5  # the lane's last metres on the back camera, slower: the turn comes
+    heading_gain: float = 0.1  # TRANSIT: how much each side-camera view corrects the headland heading
+    heading_min_confidence: float = 0.4
+    heading_max_offset_m: float = 0.3
+    turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
+    support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
+    support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
 
 
 @dataclass(frozen=True)
@@ -72,6 +81,10 @@ class Plan:
     turn_left: tuple[bool, ...]
     passes: tuple[int, ...]
     transit_max_m: tuple[float, ...]
+    lane_spacing_m: tuple[float, ...] = ()  # per transit: the distance from one lane to the next
+
+    def lane_id(self, i: int) -> str:
+        return self.lanes[min(i, len(self.lanes) - 1)]
 
 
 @dataclass(frozen=True)
@@ -83,6 +96,9 @@ class Memory:
     passed: int = 0  # lanes seen centred in TRANSIT
     was_centred: bool = True  # the side camera's last view, for counting lanes edge by edge
     counted_at: float = 0.0  # odometry distance where TRANSIT last counted a lane (or began)
+    yaw_ref: float | None = None  # odometry yaw to hold in TRANSIT, or to reach in TURN_IN
+    support: bool = False  # TRACK_FRONT: the back camera helps while the front one sees no lane
+    front_ok: int = 0  # ticks in a row with a front path
     reason: str = ""
 
 
@@ -91,9 +107,10 @@ class Action:
     mode: str  # "track" | "turn" | "straight" | "stop"
     camera: str = "front"  # the camera tracked
     turn_dir: int = 0  # +1 left, -1 right
-    speed_scale: float = 1.0
+    speed_scale: float = 1.0  # a cap: at most this share of the top speed
     active_cameras: tuple[str, ...] = ("front",)
     reason: str = ""
+    yaw_target: float | None = None  # "straight": the heading to hold; "turn": the heading to stop at
 
 
 def centred(p: PathObs | None, prm: Params) -> bool:
@@ -134,12 +151,24 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         if inp.dist_to_end_m is not None and inp.dist_to_end_m <= prm.end_radius_m:
             mem = _enter(mem, LaneState.TRACK_BACK, inp, f"{inp.dist_to_end_m:.1f} m to the lane end: back camera")
             return mem, Action("track", "back", active_cameras=("back", side), reason=mem.reason)
-        help_ = _track(mem, inp.front, "front", ("front",), prm, inp)
+        # a stretch where the front camera sees no lane (a gap in the vines, glare): the back camera,
+        # which still has the lane behind, helps out until the front one is back for a while
+        f_age = math.inf if inp.front is None else inp.front.age_s
+        front_ok = mem.front_ok + 1 if f_age == 0.0 else 0
+        support = (mem.support or f_age > prm.support_after_s) and front_ok < prm.support_release_ticks
+        mem = replace(mem, support=support, front_ok=front_ok)
+        cams = ("front", "back") if support else ("front",)
+        best = inp.front
+        if support and inp.back is not None and (best is None or inp.back.age_s < best.age_s):
+            best = inp.back
+        help_ = _track(mem, best, "front", cams, prm, inp)
         if help_:
             return help_
-        slow = inp.front is None or not inp.front.found or inp.front.age_s > prm.slow_after_s
-        return mem, Action("track", "front", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=("front",),
-                           reason="front path lost: slowing down" if slow else "tracking the lane")
+        slow = best is None or best.age_s > prm.slow_after_s
+        why = "front path lost: slowing down" if slow else (
+            "tracking the lane (the back camera helps)" if support else "tracking the lane")
+        return mem, Action("track", "front", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=cams,
+                           reason=why)
 
     if s == LaneState.TRACK_BACK:
         if inp.side_depth_rise:
@@ -154,8 +183,9 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         help_ = _track(mem, inp.back, "back", ("back", side), prm, inp)
         if help_:
             return help_
-        slow = inp.back is None or not inp.back.found or inp.back.age_s > prm.slow_after_s
-        return mem, Action("track", "back", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=("back", side),
+        slow = inp.back is None or inp.back.age_s > prm.slow_after_s
+        return mem, Action("track", "back", speed_scale=prm.slow_scale if slow else prm.back_speed_scale,
+                           active_cameras=("back", side),
                            reason="back path lost: slowing down" if slow else "tracking with the back camera")
 
     if s == LaneState.TURN_OUT:
@@ -163,35 +193,58 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
             mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
             return mem, Action("stop", reason=mem.reason)
         if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
+            # the side camera looks down the finished lane: its heading says how far the robot is
+            # from square to it; the transit holds the corrected heading
             mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, was_centred=True,
-                         counted_at=inp.odom_dist_m)
-            return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason)
+                         counted_at=inp.odom_dist_m, yaw_ref=inp.odom_yaw_rad + inp.side.heading_rad)
+            return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=mem.yaw_ref)
         return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
 
     if s == LaneState.TRANSIT:
         limit = plan.transit_max_m[min(mem.lane, len(plan.transit_max_m) - 1)]
         need = plan.passes[min(mem.lane, len(plan.passes) - 1)]
         now = centred(inp.side, prm)
-        new_lane = now and not mem.was_centred and inp.odom_dist_m - mem.counted_at >= prm.min_lane_spacing_m
+        spacing = plan.lane_spacing_m[min(mem.lane, len(plan.lane_spacing_m) - 1)] if plan.lane_spacing_m else 0.0
+        gap = max(prm.min_lane_spacing_m, prm.spacing_fraction * spacing)
+        new_lane = now and not mem.was_centred and inp.odom_dist_m - mem.counted_at >= gap
         passed = mem.passed + new_lane
+        ref = inp.odom_yaw_rad if mem.yaw_ref is None else mem.yaw_ref
+        sd = inp.side
+        if (sd is not None and sd.found and sd.age_s == 0.0 and sd.confidence >= prm.heading_min_confidence
+                and abs(sd.offset_m) <= prm.heading_max_offset_m):  # seen off-centre, its heading is biased
+            ref += prm.heading_gain * (inp.odom_yaw_rad + sd.heading_rad - ref)
         mem = replace(mem, passed=passed, was_centred=now,
-                      counted_at=inp.odom_dist_m if new_lane else mem.counted_at)
+                      counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
         if passed >= need:
-            mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in")
-            return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason)
+            mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",
+                         yaw_ref=ref + tdir * math.pi / 2)
+            return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason,
+                               yaw_target=mem.yaw_ref)
         if moved > limit:
             mem = _enter(mem, LaneState.HELP, inp, f"crossed {moved:.1f} m without finding the next lane")
             return mem, Action("stop", reason=mem.reason)
-        return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason)
+        return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=ref)
 
     if s == LaneState.TURN_IN:
         if turned > math.radians(prm.max_turn_deg):
             mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
             return mem, Action("stop", reason=mem.reason)
-        if turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
+        if mem.yaw_ref is not None:
+            # square to the lanes (the transit's heading, from the side camera) and a quarter turn:
+            # the front camera, which has the new lane ahead, confirms
+            to_go = tdir * (mem.yaw_ref - inp.odom_yaw_rad)
+            if to_go <= math.radians(prm.turn_tol_deg):
+                f = inp.front
+                if f is not None and f.found and abs(f.offset_m) <= 2 * prm.centred_offset_m:
+                    mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None)
+                    return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
+                if f is not None and f.age_s > prm.stop_after_s:
+                    mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
+                    return mem, Action("stop", reason=mem.reason)
+        elif turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
             mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1)
             return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
-        return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason)
+        return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason, yaw_target=mem.yaw_ref)
 
     raise ValueError(f"unknown state {s!r}")
 
@@ -206,7 +259,7 @@ def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = No
         picked = picked[:count]
     if not picked:
         raise ValueError("no lanes to drive")
-    turn_left, transit = [], []
+    turn_left, transit, spacing = [], [], []
     for j, lane in enumerate(picked):
         d = lane.direction if j % 2 == 0 else -lane.direction  # serpentine: every other lane backwards
         if j + 1 < len(picked):
@@ -216,10 +269,13 @@ def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = No
             rel = nxt_entry - end
             turn_left.append(bool(d[0] * rel[1] - d[1] * rel[0] > 0))
             transit.append(float(np.linalg.norm(rel)) * 1.5 + 2.0)
+            spacing.append(float(np.linalg.norm(rel)) / (skip + 1))
         else:
             turn_left.append(True)
             transit.append(0.0)
-    return Plan(tuple(ln.id for ln in picked), tuple(turn_left), tuple([skip + 1] * len(picked)), tuple(transit))
+            spacing.append(spacing[-1] if spacing else 0.0)
+    return Plan(tuple(ln.id for ln in picked), tuple(turn_left), tuple([skip + 1] * len(picked)), tuple(transit),
+                tuple(spacing))
 
 
 __all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred", "plan_sequence", "step"]

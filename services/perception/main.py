@@ -4,7 +4,7 @@ Inputs: ``nav/state`` (which cameras are active; before the first one arrives, `
 ``cams/<cam>/rgbd`` of the active cameras only: a camera nobody needs is not subscribed, so the
 simulator does not render it.
 Output: ``path/<cam>`` (``DetectedPath``) for every frame processed, ``ref_stamp_ns`` = the
-frame's stamp.
+frame's stamp, with the frame's near-depth share (``near_fraction``: the turning-point cue).
 
 Always the newest frame: each camera's subscription keeps only the newest frame (the registry's
 keep-newest queue), and inference runs on a worker thread while newer frames replace older ones,
@@ -26,12 +26,14 @@ from ...model.infer import PathModel
 from ...robot import load_robot
 from ...runtime import Bus, run_service
 from ...schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
+from ...supervisor import side_near_fraction
 
 log = logging.getLogger("vinenav.perception")
 
 
-def path_message(cam: str, frame, path) -> DetectedPath:
-    return DetectedPath(stamp_ns=frame.stamp_ns, frame_id=path.frame, camera=cam, ref_stamp_ns=frame.stamp_ns,
+def path_message(cam: str, frame, path, depth: np.ndarray | None = None) -> DetectedPath:
+    near = side_near_fraction(depth) if depth is not None else 0.0
+    return DetectedPath(near_fraction=near, stamp_ns=frame.stamp_ns, frame_id=path.frame, camera=cam, ref_stamp_ns=frame.stamp_ns,
                         u_px=np.round(path.u_px, 2).tolist(), v_px=np.round(path.v_px, 2).tolist(),
                         score=np.round(path.score, 4).tolist(),
                         bev_x_m=np.round(path.bev[:, 0], 4).tolist() if path.found else [],
@@ -103,7 +105,7 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 if frame.rgb.encoding == "bgr8":
                     rgb = rgb[:, :, ::-1]
                 path, _ = await loop.run_in_executor(pool, model.detect, rgb, depth, cm)
-                pubs[cam].publish(path_message(cam, frame, path))
+                pubs[cam].publish(path_message(cam, frame, path, depth))
                 processed += 1
                 if processed % 150 == 0:
                     log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f", processed, cam,

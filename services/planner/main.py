@@ -14,11 +14,15 @@ Fail safe: a path not found keeps the last line and slows down; no valid path fo
 
 from __future__ import annotations
 
+import asyncio
 import logging
+import math
+
+import numpy as np
 
 from ...control import ControlParams, LineFilter, RateLimiter, track
 from ...runtime import Bus, SteppedClock, run_service
-from ...schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, CmdVel, LaneState, NavState
+from ...schemas import CAMERAS, CLOCK, CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, CmdVel, LaneState, NavState
 
 log = logging.getLogger("vinenav.planner")
 
@@ -33,25 +37,50 @@ class LaneTracker:
         self.filter = LineFilter() if fuse else None
         self.slow_after_s, self.stop_after_s = slow_after_s, stop_after_s
         self.line: tuple[float, float, float] | None = None  # psi, c, curvature
+        self.conf = 0.0
+        self.slow_scale = 0.3
         self.last_good_ns: int | None = None
         self.last_ns: int | None = None
 
+    def reset(self) -> None:
+        """Forget the line (after a turn there is a new one), keep the rate limits' state."""
+        if self.filter is not None:
+            self.filter = LineFilter(self.filter.p)
+        self.line = None
+        self.last_good_ns = None
+        self.conf = 0.0
+
+    def seed(self, psi: float, c: float, now_ns: int, sigma_m: float = 0.3, sigma_deg: float = 5.0) -> None:
+        """Start from a line known otherwise (after a turn into a lane: straight ahead)."""
+        self.line = (psi, c, 0.0)
+        self.last_good_ns = now_ns
+        self.conf = 0.5
+        if self.filter is not None:
+            self.filter.x = np.array([-c * math.cos(psi), -psi])
+            self.filter.P = np.diag([sigma_m**2, math.radians(sigma_deg) ** 2])
+
     def step(self, path, now_ns: int, odom: tuple[float, float] | None = None) -> tuple[float, float, str]:
-        """(v, omega, status) for the newest path (or None) at ``now_ns``; ``odom`` = the base's
-        measured (v, omega) since the last step (default: the last command)."""
+        """(v, omega, status) for the newest path (or None, or a list of this tick's paths from
+        several cameras, all fused) at ``now_ns``; ``odom`` = the base's measured (v, omega)
+        since the last step (default: the last command)."""
         dt = 1 / 15 if self.last_ns is None else max(1e-3, min(0.5, (now_ns - self.last_ns) / 1e9))
         self.last_ns = now_ns
-        conf = 0.0
+        conf = self.conf * 0.95  # a frame without a path: the last confidence, fading
         if self.filter is not None:
             self.filter.predict(*(odom if odom is not None else (self.lim.v, self.lim.w)), dt)
-        if path is not None and path.valid and path.found:
+        got = 0
+        for path in path if isinstance(path, (list, tuple)) else [path]:
+            if path is None or not path.valid or not path.found:
+                continue
             used = True
             if self.filter is not None:
                 used = self.filter.update(path.heading_rad, path.offset_m, path.confidence, path.camera)
             if used:
-                self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
+                if not got or path.camera == "front":
+                    self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
                 self.last_good_ns = now_ns
-                conf = path.confidence
+                conf = max(conf, path.confidence) if got else path.confidence
+                got += 1
         if self.filter is not None and self.line is not None and self.filter.line() is not None:
             psi, c = self.filter.line()
             self.line = (psi, c, self.line[2])
@@ -59,9 +88,10 @@ class LaneTracker:
         if self.line is None or since > self.stop_after_s:
             v, w = self.lim(0.0, 0.0, dt)
             return v, w, "no path: stopped, asking for help" if self.line is not None else "waiting for a path"
-        if since > self.slow_after_s:
-            conf = 0.0  # creep on the last line
+        self.conf = conf
         v, w = track(self.line[0], self.line[1], self.line[2], conf, self.p)
+        if since > self.slow_after_s:
+            v = min(v, self.slow_scale * self.p.v_max_mps)  # slow down on the last line
         v, w = self.lim(v, w, dt)
         return v, w, "tracking" if since <= self.slow_after_s else "path lost: slowing down"
 
@@ -98,5 +128,89 @@ async def plan(bus: Bus, params: ControlParams | None = None, camera: str = "fro
 def main(offset_m: float = 0.0, v_max: float = 0.8) -> int:
     async def run(bus: Bus) -> None:
         await plan(bus, ControlParams(offset_setpoint_m=offset_m, v_max_mps=v_max))
+
+    return run_service("planner", run)
+
+
+# ------------------------------------------------------------------------ the whole vineyard
+
+
+async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s: float = 2.0) -> str:
+    """The lane state machine (``navigator.Navigator``) on ``path/<cam>``, ``odom`` and
+    ``gps/dgps``: ``cmd_vel`` every tick, ``nav/state`` on change and at 1 Hz (its active
+    cameras tell perception and the simulator which cameras to serve). Returns the final state
+    when ``exit_when_done`` and the sequence is done."""
+    paths = {c: bus.subscribe(PATH, cam=c) for c in CAMERAS}
+    odom, dgps = bus.subscribe(ODOM, depth=64), bus.subscribe(DGPS)
+    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
+    sim = isinstance(bus.clock, SteppedClock)
+    ticks = bus.subscribe(CLOCK, depth=4) if sim else None
+    last_key, last_nav_ns = None, -(10**18)
+    log.info("plan: %s, turning %s", " -> ".join(nav.plan.lanes),
+             ", ".join("left" if t else "right" for t in nav.plan.turn_left[:-1]) or "-")
+
+    def take(sub, handler) -> None:
+        m = sub.poll()
+        if m is not None:
+            handler(m)
+
+    while True:
+        if ticks is not None:
+            tick = await ticks.recv()
+            ref = now = tick.stamp_ns
+            for sub, topic, handler in ((odom, ODOM, nav.on_odom), (dgps, DGPS, nav.on_dgps)):
+                take(sub, handler)
+                need = tick.inputs_ns.get(topic.key(), 0)  # lockstep: this tick's samples may still be on their way
+                if need and (sub.latest is None or sub.latest.stamp_ns < need):
+                    m = await sub.recv_covering(need)
+                    if m is not None:
+                        handler(m)
+            got = {}
+            for cam in nav.wanted(ref):
+                p = await paths[cam].recv_covering(ref, timeout_s=path_timeout_s)
+                if p is None or p.ref_stamp_ns != ref:
+                    log.warning("tick %d: no path/%s for this tick's frame", tick.tick, cam)
+                    continue
+                got[cam] = p
+        else:
+            cam = nav.action.camera if nav.action.camera in nav.active else "front"
+            try:
+                await asyncio.wait_for(paths[cam].recv_covering(bus.clock.now_ns(), 1.0), 1 / 15)
+            except TimeoutError:
+                pass
+            take(odom, nav.on_odom)
+            take(dgps, nav.on_dgps)
+            now = bus.clock.now_ns()
+            got = {}
+            for c in nav.wanted(now):
+                p = paths[c].poll() or paths[c].latest
+                if p is not None and (now - p.ref_stamp_ns) / 1e9 <= 0.3:
+                    got[c] = p
+            ref = max((p.ref_stamp_ns for p in got.values()), default=0)
+        v, w, state = nav.step(now, got)
+        key = (state.state, state.lane_id, tuple(state.active_cameras), state.reason)
+        if key != last_key or now - last_nav_ns >= 1_000_000_000:
+            nav_pub.publish(state)
+            if key[:2] != (last_key or (None, None))[:2]:
+                log.info("%s %s: %s", state.state.name, state.lane_id, state.reason)
+            last_key, last_nav_ns = key, now
+        cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=True))
+        if exit_when_done and nav.state == LaneState.DONE and abs(v) < 1e-3 and abs(w) < 1e-3:
+            nav_pub.publish(state)
+            return nav.state.name
+
+
+def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,
+                  offset_m: float = 0.0, v_max: float = 0.8) -> int:
+    from ...fieldmap import load_field_map
+    from ...navigator import NavParams, Navigator
+    from ...supervisor import plan_sequence
+
+    fm = load_field_map(field_path)
+    plan = plan_sequence(fm, first, count, skip)
+
+    async def run(bus: Bus) -> None:
+        nav = Navigator(fm, plan, NavParams(control=ControlParams(offset_setpoint_m=offset_m, v_max_mps=v_max)))
+        await supervise(bus, nav, exit_when_done)
 
     return run_service("planner", run)

@@ -94,9 +94,9 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
 
 
 def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
-         always_cams: tuple[str, ...] = ()) -> int:
+         always_cams: tuple[str, ...] = (), seed: int | None = None) -> int:
     async def run(bus: Bus) -> None:
-        sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane))
+        sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane, seed=seed))
         try:
             await run_sim(bus, sim, mode, duration_s, always_cams)
         finally:

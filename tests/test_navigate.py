@@ -1,0 +1,164 @@
+"""The whole vineyard: the navigator's inputs and camera hand-over, the planner service running
+the lane state machine, deviations split as the papers do, and a lane switch in the simulator
+on perception."""
+
+import asyncio
+import math
+
+import numpy as np
+import pytest
+
+from vinenav.fieldmap import parse_field_map
+from vinenav.navigator import TICK_NS, NavParams, Navigator
+from vinenav.schemas import ODOM, CmdVel, DetectedPath, GnssFix, LaneState, Odometry
+from vinenav.services.sim.field import Field
+from vinenav.services.sim.spec import load_spec
+from vinenav.supervisor import plan_sequence
+from vinenav.trajectory import deviation_table, downsample_1hz, split
+
+FM = parse_field_map(Field(load_spec("crt")).field_map())
+
+
+def _along(lane, s, left, backwards=False):
+    d = lane.direction
+    nrm = np.array([-d[1], d[0]])
+    p = lane.start + d * s + nrm * left
+    yaw = math.atan2(d[1], d[0]) + (math.pi if backwards else 0.0)
+    return p[0], p[1], yaw
+
+
+def test_deviation_split_by_12m_circles_with_known_values():
+    l1, l2 = FM.lane("L1"), FM.lane("L2")
+    pts = [_along(l1, 5.0, 0.10), _along(l1, 60.0, -0.05), _along(l1, 115.0, 0.20),  # L1 east: in, mid, out
+           _along(l2, 115.0, 0.30, True), _along(l2, 60.0, 0.0, True),  # L2 west: the east end is its entry
+           (l1.end[0] + 2.0, l1.end[1] + 1.5, 1.57)]  # the headland: no lane
+    e, n, yaw = (np.array(c) for c in zip(*pts))
+    yaw[1] += math.radians(2.0)  # 2 deg left of the lane direction
+    s = split(FM, e, n, yaw)
+    assert list(s.part) == ["entering", "tracking", "exiting", "entering", "tracking", ""]
+    assert list(s.lane) == ["L1", "L1", "L1", "L2", "L2", ""]
+    # left of the driving direction is positive: driving west, the lane's left is the robot's right
+    np.testing.assert_allclose(s.position_m[:5], [0.10, -0.05, 0.20, -0.30, 0.0], atol=1e-9)
+    assert math.degrees(s.heading_rad[1]) == pytest.approx(2.0)
+    t = deviation_table(s)
+    assert t["position_m"]["entering"] == {"mean": 0.2, "std": 0.1, "max": -0.3, "samples": 2}
+    assert t["position_m"]["tracking"]["mean"] == pytest.approx(0.025)
+    assert t["heading_deg"]["tracking"]["max"] == pytest.approx(2.0)
+
+
+def test_downsample_to_1hz_keeps_the_first_sample_of_each_second():
+    t = np.arange(0, 3.0, 1 / 15)
+    assert list(downsample_1hz(t)) == [0, 15, 30]
+
+
+def _odom(yaw, travel, t=0):
+    return Odometry(stamp_ns=t, yaw_rad=yaw, left_travel_m=travel, right_travel_m=travel)
+
+
+def test_navigator_integrates_odometry_across_the_yaw_wrap():
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+    for k, yaw in enumerate([3.0, 3.1, -3.1, -3.0]):  # +0.28 rad through +-pi
+        nav.on_odom(_odom(yaw, 0.5 * k))
+    assert nav.yaw == pytest.approx(0.1 + (2 * math.pi - 6.2) + 0.1)
+    assert nav.dist == pytest.approx(1.5)
+
+
+def _path(cam, t, found=True, offset=0.0, near=0.4):
+    return DetectedPath(stamp_ns=t, camera=cam, ref_stamp_ns=t, found=found, confidence=0.9 if found else 0.0,
+                        offset_m=offset, near_fraction=near, valid=True)
+
+
+def test_lane_end_hands_over_to_the_back_and_side_cameras_after_a_warm_up():
+    plan = plan_sequence(FM, "L1", 2)
+    nav = Navigator(FM, plan, NavParams(handover_ticks=3))
+    lane = FM.lane("L1")
+    e, n = lane.end - lane.direction * 10.0  # 10 m before the end of L1
+    lat, lon, _ = FM.enu.to_geodetic(e, n)
+    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+    assert nav.wanted(0) == ["front"]
+    v, w, st = nav.step(0, {"front": _path("front", 0)})
+    assert st.state == LaneState.TRACK_BACK and st.lane_id == "L1"
+    assert set(st.active_cameras) == {"front", "back", "left"}  # front stays on while back and left warm up
+    for k in (1, 2):
+        assert nav.wanted(k * TICK_NS) == ["front"]  # not yet: their frames may not flow
+        nav.step(k * TICK_NS, {"front": _path("front", k * TICK_NS)})
+    t = 3 * TICK_NS
+    assert sorted(nav.wanted(t)) == ["back", "front", "left"]
+    _, _, st = nav.step(t, {c: _path(c, t) for c in ("front", "back", "left")})
+    assert st.active_cameras == ["back", "left"]  # handed over: the front camera is off
+    # the side camera's depth rises past the last vines: after rise_frames open frames, the turn
+    for k in range(4, 4 + nav.p.rise_frames):
+        t = k * TICK_NS
+        v, w, st = nav.step(t, {c: _path(c, t, near=0.0) for c in ("back", "left")})
+    assert st.state == LaneState.TURN_OUT and st.lane_id == "L2"  # heading for the next lane now
+    v, w, st = nav.step(t + TICK_NS, {"left": _path("left", t + TICK_NS, near=0.0)})
+    assert w > 0 and st.active_cameras == ["left"]  # turning left, in place, toward L2
+
+
+def test_planner_service_runs_the_state_machine_in_lockstep():
+    """``supervise`` on the in-memory bus: it waits for this tick's odometry and path, answers
+    every tick, and says its state and active cameras on nav/state."""
+    from vinenav.runtime import MemoryBus, SteppedClock
+    from vinenav.schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, SimClock
+    from vinenav.services.planner.main import supervise
+
+    bus = MemoryBus(SteppedClock())
+    feed = bus.peer(SteppedClock())
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+
+    async def scenario():
+        task = asyncio.ensure_future(supervise(bus, nav, path_timeout_s=0.5))
+        await asyncio.sleep(0.05)
+        clk, path, odom = feed.publisher(CLOCK), feed.publisher(PATH, cam="front"), feed.publisher(ODOM)
+        for k in range(4):
+            t = k * TICK_NS
+            bus.clock.set_ns(t)
+            clk.publish(SimClock(stamp_ns=t, tick=k, lockstep=True, inputs_ns={ODOM.key(): t}))
+            await asyncio.sleep(0.02)
+            odom.publish(_odom(0.01 * k, 0.05 * k, t))
+            path.publish(_path("front", t, offset=0.3))  # the lane 0.3 m to the left
+            await asyncio.sleep(0.05)
+        task.cancel()
+
+    asyncio.run(scenario())
+    cmds: list[CmdVel] = bus.messages(CMD_VEL)
+    assert [c.ref_stamp_ns for c in cmds] == [k * TICK_NS for k in range(4)]
+    assert cmds[-1].angular_radps > 0 < cmds[-1].linear_mps  # steers left, toward the lane
+    st = bus.messages(NAV_STATE)[0]
+    assert st.state == LaneState.TRACK_FRONT and st.lane_id == "L1" and st.active_cameras == ["front"]
+    assert nav.dist == pytest.approx(0.15)
+
+
+def test_lane_range_of_the_command_line():
+    from vinenav.cli import _lane_range
+
+    assert _lane_range("1-4") == ("L1", 4)
+    assert _lane_range("2-6", skip=1) == ("L2", 3)  # L2, L4, L6
+    assert _lane_range("all") == (None, None)
+    with pytest.raises(ValueError, match="--lanes"):
+        _lane_range("4-2")
+    with pytest.raises(ValueError, match="--lanes"):
+        _lane_range("one-two")
+
+
+SMALL = {"preset": "crt", "vine_lines": 3, "line_length_m": 36.0, "ditches": []}
+
+
+def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
+    """Two short lanes of crt and the switch between them, cameras only: the state machine
+    goes through every state, no intervention, close to the lane centre on the way out and in."""
+    import yaml
+
+    from vinenav.navigate import drive_inprocess
+
+    spec = tmp_path / "small.yaml"
+    spec.write_text(yaml.safe_dump(SMALL))
+    res = drive_inprocess(str(spec), "L1", 2, max_s=200.0)
+    states = [s for _, s, _, _ in res.transitions]
+    assert states == ["TRACK_BACK", "TURN_OUT", "TRANSIT", "TURN_IN", "TRACK_FRONT", "TRACK_BACK", "DONE"], \
+        res.transitions
+    assert res.interventions == []
+    fm = parse_field_map(Field(load_spec(spec)).field_map())
+    dev = res.deviations(fm)["position_m"]
+    assert dev["exiting"]["samples"] > 5 and dev["entering"]["samples"] > 5
+    assert dev["exiting"]["mean"] < 0.2 and dev["entering"]["mean"] < 0.2

@@ -1,0 +1,268 @@
+"""``vinenav navigate``: complete autonomous trials through a simulated vineyard.
+
+Each trial builds the vineyard, launches ``compose/navigate.yaml`` (the simulator in lockstep,
+perception, the planner with the lane state machine, a recorder) with its own seed, waits for the
+planner to finish the sequence (or ask for help), and then reads the trial's recording: the
+interventions and where they happened, the state transitions, and the deviation from the lane
+centre while tracking, exiting and entering (``trajectory.py``), from the simulator's true pose.
+
+``drive_inprocess`` runs the same pieces (simulator, path network, ``Navigator``) in one process,
+tick by tick: the tests use it, and it helps to look into one trial.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .schemas import LaneState
+
+
+@dataclass
+class TrialResult:
+    name: str
+    vineyard: str
+    lanes: tuple[str, ...]
+    seed: int
+    t: list = field(default_factory=list)
+    e: list = field(default_factory=list)
+    n: list = field(default_factory=list)
+    yaw: list = field(default_factory=list)
+    interventions: list = field(default_factory=list)  # (t_s, e, n, detail)
+    transitions: list = field(default_factory=list)  # (t_s, state, lane, reason)
+    end_state: str = ""
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    recording: str = ""
+
+    def deviations(self, fm) -> dict:
+        from .trajectory import deviation_table, downsample_1hz, split
+
+        t = np.asarray(self.t)
+        i = downsample_1hz(t)
+        s = split(fm, np.asarray(self.e)[i], np.asarray(self.n)[i], np.asarray(self.yaw)[i])
+        return deviation_table(s)
+
+    def summary(self, fm) -> dict:
+        return {"name": self.name, "vineyard": self.vineyard, "lanes": list(self.lanes), "seed": self.seed,
+                "completed": self.end_state == LaneState.DONE.name, "end_state": self.end_state,
+                "interventions": len(self.interventions),
+                "where": [{"t_s": round(t, 1), "e_m": round(e, 2), "n_m": round(n, 2), "what": d}
+                          for t, e, n, d in self.interventions],
+                **self.deviations(fm), "sim_s": round(self.sim_s, 1), "wall_s": round(self.wall_s, 1),
+                "recording": self.recording}
+
+
+def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int = 0, seed: int | None = None,
+                    model=None, size=(640, 480), max_s: float = 1500.0, params=None, verbose: bool = False,
+                    start_lane: int | None = None) -> TrialResult:
+    import time
+
+    from .fieldmap import parse_field_map
+    from .model.infer import PathModel
+    from .navigator import NavParams, Navigator
+    from .schemas import DGPS, ODOM
+    from .services.perception.main import path_message
+    from .services.sim.core import SimOptions, Simulator, lane_index
+    from .services.sim.spec import load_spec
+    from .camera import CameraModel
+    from .supervisor import plan_sequence
+
+    spec = load_spec(spec_arg)
+    t_wall = time.monotonic()
+    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], seed=seed,
+                                     start_lane=lane_index(first) if start_lane is None else start_lane))
+    try:
+        fm = parse_field_map(sim.field.field_map())
+        plan = plan_sequence(fm, first, count, skip)
+        nav = Navigator(fm, plan, params or NavParams())
+        model = model or PathModel(None, "onnx")
+        res = TrialResult(f"{spec.name}-s{seed if seed is not None else spec.seed}", spec.name, plan.lanes,
+                          spec.seed if seed is None else seed)
+        cams: dict = {}
+        n_seen = 0
+        while sim.now_ns < max_s * 1e9:
+            now = sim.now_ns
+            want = nav.wanted(now)
+            paths = {}
+            for f in sim.frames(list(nav.active)) if nav.active else []:
+                if f.camera not in want:
+                    continue
+                cm = cams.get(f.camera)
+                if cm is None:
+                    cm = cams[f.camera] = CameraModel.of(f.intrinsics, sim.robot.cameras[f.camera])
+                depth = f.depth.array()
+                p, _ = model.detect(f.rgb.array(), depth, cm)
+                paths[f.camera] = path_message(f.camera, f, p, depth)
+            v, w, state = nav.step(now, paths)
+            sim.nav_lane = lane_index(state.lane_id)
+            for topic, _, msg in sim.tick(v, w, lockstep=True):
+                if topic is ODOM:
+                    nav.on_odom(msg)
+                elif topic is DGPS:
+                    nav.on_dgps(msg)
+            s = sim.base.state
+            res.t.append(sim.now_ns / 1e9)
+            res.e.append(s.e)
+            res.n.append(s.n)
+            res.yaw.append(s.yaw)
+            for ev in sim.interventions[n_seen:]:
+                res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
+                if verbose:
+                    print(f"  t={ev.stamp_ns / 1e9:6.1f} s INTERVENTION {ev.detail}", file=sys.stderr, flush=True)
+            n_seen = len(sim.interventions)
+            while len(res.transitions) < len(nav.transitions):
+                ts, st, ln, why = nav.transitions[len(res.transitions)]
+                res.transitions.append((ts / 1e9, st.name, ln, why))
+                if verbose:
+                    print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
+            if nav.state == LaneState.DONE:
+                break
+        res.end_state = nav.state.name
+        res.sim_s = sim.now_ns / 1e9
+        res.wall_s = time.monotonic() - t_wall
+        return res
+    finally:
+        sim.close()
+
+
+def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
+    """A trial's result from its recording: true pose, interventions, state transitions."""
+    from .schemas import NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
+    from .services.recorder.mcapio import read_messages
+
+    res = TrialResult(name, vineyard, tuple(lanes), seed, recording=str(mcap))
+    last = None
+    for m in read_messages(mcap):
+        if m.key == SIM_TRUTH.key():
+            t = decode(m.key, m.payload)
+            res.t.append(t.stamp_ns / 1e9)
+            res.e.append(t.x_m)
+            res.n.append(t.y_m)
+            res.yaw.append(t.yaw_rad)
+        elif m.key == SIM_EVENT.key():
+            ev = decode(m.key, m.payload)
+            if ev.kind == "intervention":
+                res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
+        elif m.key == NAV_STATE.key():
+            st = decode(m.key, m.payload)
+            if (st.state, st.lane_id) != last:
+                last = (st.state, st.lane_id)
+                res.transitions.append((st.stamp_ns / 1e9, st.state.name, st.lane_id, st.reason))
+                res.end_state = st.state.name
+    res.sim_s = res.t[-1] if res.t else 0.0
+    return res
+
+
+def format_trial(s: dict) -> str:
+    def f(part: str) -> str:
+        p, h = s["position_m"][part], s["heading_deg"][part]
+        if p["mean"] is None:
+            return f"{part:<9} -"
+        return (f"{part:<9} {p['mean']:.3f} +- {p['std']:.3f} m (max {p['max']:+.2f}), "
+                f"{h['mean']:.2f} +- {h['std']:.2f} deg (max {h['max']:+.1f}), {p['samples']} s")
+
+    head = (f"{s['name']}: {'completed' if s['completed'] else 'NOT completed (' + s['end_state'] + ')'} "
+            f"{'-'.join(s['lanes'])} in {s['sim_s']:.0f} s sim ({s['wall_s']:.0f} s wall), "
+            f"{s['interventions']} interventions")
+    lines = [head] + [f"  {f(p)}" for p in ("tracking", "exiting", "entering")]
+    lines += [f"  intervention at t={w['t_s']:.1f} s (e={w['e_m']:.1f}, n={w['n_m']:.1f}): {w['what']}" for w in s["where"]]
+    return "\n".join(lines)
+
+
+def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
+             size=(640, 480), max_s: float = 0.0, as_json: bool = False) -> int:
+    import asyncio
+    import json
+    import os
+    import time
+    from pathlib import Path
+
+    from .demo import find_compose
+    from .fieldmap import load_field_map
+    from .launcher.compose import ComposeError, load_compose
+    from .launcher.up import Launcher
+    from .services.sim.spec import SpecError, load_spec
+    from .supervisor import plan_sequence
+
+    try:
+        spec = load_spec(vineyard)
+    except SpecError as e:
+        print(f"vinenav navigate: {e}", file=sys.stderr)
+        return 2
+    first = first or "L1"
+    a = int(first[1:])
+    count = count or len(range(a, spec.lanes + 1, skip + 1))
+    last = a + (count - 1) * (skip + 1)
+    if trials < 1 or a > spec.lanes or last > spec.lanes:
+        print(f"vinenav navigate: lanes {first}..L{last} (skip {skip}) are not all in {spec.name}'s "
+              f"{spec.lanes} lanes, or --trials < 1", file=sys.stderr)
+        return 2
+    limit = max_s or (count * (spec.line_length_m / 0.5 + 60.0) + 60.0)
+    root = Path(out)
+    results = []
+    for k in range(trials):
+        s_k = seed + k
+        name = f"{spec.name}-{first}x{count}{'-skip' + str(skip) if skip else ''}-seed{s_k}"
+        tdir = root / name
+        tdir.mkdir(parents=True, exist_ok=True)
+        mcap = tdir / "run.mcap"
+        if mcap.exists():
+            mcap.unlink()
+        spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") else str(Path(vineyard).resolve())
+        os.environ.update({"VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
+                           "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
+                           "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip)})
+        try:
+            path = find_compose("navigate.yaml")
+            compose = load_compose(path)
+        except ComposeError as e:
+            print(f"vinenav navigate: {e}", file=sys.stderr)
+            return 2
+        print(f"vinenav navigate: trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "
+              f"at most {limit:.0f} s sim", flush=True)
+        t0 = time.monotonic()
+        code = asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
+        wall = time.monotonic() - t0
+        if not mcap.is_file():
+            print(f"vinenav navigate: trial {name} wrote no recording (launcher exit {code})", file=sys.stderr)
+            return code or 1
+        fm = load_field_map(tdir / "vineyard" / "field.geojson")
+        plan = plan_sequence(fm, first, count, skip)
+        res = read_trial(mcap, name, spec.name, plan.lanes, s_k)
+        res.wall_s = wall
+        summ = res.summary(fm)
+        results.append(summ)
+        (tdir / "result.json").write_text(json.dumps(summ, indent=1))
+        print(format_trial(summ), flush=True)
+    total = sum(r["interventions"] for r in results)
+    done = sum(r["completed"] for r in results)
+    report = {"vineyard": spec.name, "trials": results, "interventions": total, "completed": done}
+    (root / f"{spec.name}-results.json").write_text(json.dumps(report, indent=1))
+    print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions in total; "
+          f"recordings and results under {root}/", flush=True)
+    if as_json:
+        print(json.dumps(report))
+    return 0 if done == len(results) else 1
+
+
+def _main_inprocess(argv: list[str]) -> int:  # python -m vinenav.navigate SPEC FIRST COUNT [SKIP] [SEED]
+    import json
+
+    from .fieldmap import parse_field_map
+    from .services.sim.field import Field
+    from .services.sim.spec import load_spec
+
+    spec = argv[0]
+    res = drive_inprocess(spec, argv[1], int(argv[2]), int(argv[3]) if len(argv) > 3 else 0,
+                          int(argv[4]) if len(argv) > 4 else None, verbose=True)
+    fm = parse_field_map(Field(load_spec(spec)).field_map())
+    print(json.dumps(res.summary(fm)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main_inprocess(sys.argv[1:]))
