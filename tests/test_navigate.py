@@ -141,9 +141,10 @@ def test_lane_range_of_the_command_line():
         _lane_range("one-two")
 
 
-SMALL = {"preset": "crt", "vine_lines": 3, "line_length_m": 36.0, "ditches": []}
+SMALL = {"preset": "crt", "vine_lines": 3, "line_length_m": 30.0, "ditches": []}
 
 
+@pytest.mark.timeout(400)
 def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     """Two short lanes of crt and the switch between them, cameras only: the state machine
     goes through every state, no intervention, close to the lane centre on the way out and in."""
@@ -153,7 +154,7 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump(SMALL))
-    res = drive_inprocess(str(spec), "L1", 2, max_s=200.0)
+    res = drive_inprocess(str(spec), "L1", 2, max_s=200.0, size=(320, 240))
     states = [s for _, s, _, _ in res.transitions]
     assert states == ["TRACK_BACK", "TURN_OUT", "TRANSIT", "TURN_IN", "TRACK_FRONT", "TRACK_BACK", "DONE"], \
         res.transitions

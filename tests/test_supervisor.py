@@ -155,10 +155,34 @@ def test_side_depth_rises_past_the_last_vines(name):
         (fl,) = sim.frames(["left"])
         frac[dx] = side_near_fraction(fl.depth.array())
     sim.close()
-    assert min(frac[-30.0], frac[-4.0], frac[-2.0]) > 0.04 and max(frac[1.0], frac[2.5]) < 0.01, frac
-    rise = DepthRise(0.01, 3)
+    assert min(frac[-30.0], frac[-4.0], frac[-2.0]) > 0.04 and max(frac[1.0], frac[2.5]) < 0.003, frac
+    rise = DepthRise(0.003, 3)
     seq = [frac[-4.0], frac[1.0], frac[-2.0], frac[1.0], frac[2.5], frac[2.5]]
     assert [rise(v) for v in seq] == [False, False, False, False, False, True]
+
+
+def test_a_gap_in_young_vines_is_not_the_end_of_the_line():
+    """vg3, lane 2 driven west: its last 4 m before the end post have dead vines; the right
+    camera sees only the trellis wire there, nothing a metre past the end post."""
+    import math
+
+    from vinenav.services.sim.core import SimOptions, Simulator
+    from vinenav.supervisor import DepthRise, side_near_fraction
+
+    spec = load_spec("vg3")
+    sim = Simulator(spec, SimOptions(start_lane=1))
+    f = sim.field
+    frac = {}
+    for x in (2.5, 1.5, -1.5):
+        e, n = f.to_enu(x, f.lane_center_y(1))
+        sim.base.place(float(e), float(n), f.yaw + math.pi)
+        (fr,) = sim.frames(["right"])
+        frac[x] = side_near_fraction(fr.depth.array())
+    sim.close()
+    assert 0.003 < min(frac[2.5], frac[1.5]) < 0.02 and frac[-1.5] < 0.003, frac
+    rise = DepthRise()
+    assert not any(rise(frac[2.5]) for _ in range(20))
+    assert [rise(frac[-1.5]) for _ in range(rise.frames)][-1]
 
 
 def test_distance_to_the_lane_end_from_the_low_cost_fix():

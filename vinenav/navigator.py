@@ -46,7 +46,7 @@ class NavParams:
     turn_gain: float = 2.0  # TURN_IN: omega = gain * (target heading - yaw), at most turn_rate
     handover_ticks: int = 3
     min_confidence: float = 0.1  # a found path below this is not usable
-    rise_open_below: float = 0.01
+    rise_open_below: float = 0.003
     rise_frames: int = 8
     resume_s: float = 1.0
 

@@ -287,7 +287,8 @@ __all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred",
 def side_near_fraction(depth_mm: np.ndarray, near_m: float = 2.5, band: tuple[float, float] = (0.0, 0.6)) -> float:
     """The turn-side camera's depth statistic: the share of pixels in the upper part of the image
     with a valid depth nearer than ``near_m``. Beside a vine line its posts, trunks and canopy
-    give 5-65 % (winter canes on rn the fewest); a metre past the last post it is 0: the depth
+    give 5-65 % (winter canes on rn the fewest); in a stretch of dead young vines between two
+    posts only the trellis wire is left, 0.5-1 %; a metre past the end post it is 0: the depth
     "rises" (measured on the three presets, ``tests/test_supervisor.py``)."""
     h = depth_mm.shape[0]
     rows = depth_mm[int(band[0] * h):int(band[1] * h)]
@@ -296,9 +297,10 @@ def side_near_fraction(depth_mm: np.ndarray, near_m: float = 2.5, band: tuple[fl
 
 class DepthRise:
     """True once the near share has stayed below ``open_below`` for ``frames`` frames in a row
-    (one open frame is not the end of the line)."""
+    (one open frame is not the end of the line). The threshold lies below what the trellis wire
+    alone gives: a gap in the vines is not the end of the line."""
 
-    def __init__(self, open_below: float = 0.01, frames: int = 8):
+    def __init__(self, open_below: float = 0.003, frames: int = 8):
         self.open_below, self.frames = open_below, frames
         self.run = 0
 
