@@ -146,6 +146,12 @@ def test_line_filter_averages_noise_follows_motion_and_refuses_outliers():
     for _ in range(f.reset_after):
         f.update(0.0, 2.5, 1.0)
     assert f.line()[1] == pytest.approx(2.5)
+    # a run of wild paths that disagree among themselves (a camera blinded near a lane end) is
+    # not a reason to give up the estimate
+    for k in range(3 * f.reset_after):
+        f.update(math.radians(20 if k % 2 else -5), 2.5 - (1.2 if k % 3 else 0.0), 0.5, "back")
+    psi, c = f.line()
+    assert abs(c - 2.5) < 0.1 and abs(math.degrees(psi)) < 3.0
 
 
 def test_planner_answers_each_tick_with_the_path_of_its_frame():

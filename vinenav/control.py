@@ -132,8 +132,9 @@ class LineFilter:
         self.x: np.ndarray | None = None  # (e_y, e_psi)
         self.P = np.eye(2)
         self.rejected = 0
-        self._streak = 0  # refusals in a row: after ``reset_after`` the filter starts again from the path
-        self.reset_after = 8
+        self._refused: list[np.ndarray] = []  # refusals in a row: after ``reset_after`` consistent
+        self.reset_after = 8  # ones the filter starts again from the paths
+        self.consistent = (0.15, math.radians(3.0))  # m, rad: how close those paths must agree
 
     def predict(self, v: float, omega: float, dt: float) -> None:
         if self.x is None:
@@ -155,12 +156,16 @@ class LineFilter:
         y = z - self.x
         if float(y @ np.linalg.solve(S, y)) > self.p.gate_sigma**2:
             self.rejected += 1
-            self._streak += 1
-            if self._streak >= self.reset_after:  # the estimate, not the paths, is wrong
-                self.x, self.P, self._streak = z, R, 0
-                return True
+            self._refused = (self._refused + [z])[-self.reset_after:]
+            if len(self._refused) >= self.reset_after:
+                zs = np.array(self._refused)
+                spread = np.abs(zs - np.median(zs, axis=0)).max(axis=0)
+                if spread[0] <= self.consistent[0] and spread[1] <= self.consistent[1]:
+                    # the paths agree with each other, not with the estimate: the estimate is wrong
+                    self.x, self.P, self._refused = np.median(zs, axis=0), R, []
+                    return True
             return False
-        self._streak = 0
+        self._refused = []
         K = self.P @ np.linalg.inv(S)
         self.x = self.x + K @ y
         self.P = (np.eye(2) - K) @ self.P

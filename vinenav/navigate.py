@@ -237,7 +237,14 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         summ = res.summary(fm)
         results.append(summ)
         (tdir / "result.json").write_text(json.dumps(summ, indent=1))
+        if res.t:
+            from .demo import _plot
+            from .services.sim.field import Field
+
+            _plot(Field(load_spec(tdir / "vineyard" / "spec.yaml")), np.asarray(res.e), np.asarray(res.n),
+                  [(e, n) for _, e, n, _ in res.interventions], tdir / "trajectory.png")
         print(format_trial(summ), flush=True)
+        print(f"  recording {mcap}, trajectory {tdir / 'trajectory.png'}", flush=True)
     total = sum(r["interventions"] for r in results)
     done = sum(r["completed"] for r in results)
     report = {"vineyard": spec.name, "trials": results, "interventions": total, "completed": done}
