@@ -1,6 +1,7 @@
 """The lane state machine over every state x event, and the navigation sequence."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -193,3 +194,34 @@ def test_distance_to_the_lane_end_from_the_low_cost_fix():
     p = lane.end - 12.0 * lane.direction
     assert distance_to_lane_end(fm, "L2", True, *p) == pytest.approx(12.0, abs=1e-6)
     assert distance_to_lane_end(fm, "L2", False, *p) == pytest.approx(lane.length_m - 12.0, abs=1e-6)
+
+
+def test_transit_holds_the_heading_the_side_camera_squares_and_turn_in_stops_at_a_quarter_turn():
+    # the turn out ends 7 deg short of square: the side camera sees the finished lane 7 deg off
+    side = PathObs(True, math.radians(7), 0.05, 0.9, 0.0)
+    mem = Memory(state=S.TURN_OUT, lane=0)
+    mem, act = step(mem, Inputs(**{**BASE, "side": side, "odom_yaw_rad": math.radians(83)}), P, PLAN)
+    assert mem.state == S.TRANSIT and act.mode == "straight"
+    assert math.degrees(act.yaw_target) == pytest.approx(90.0)  # 83 deg turned + 7 deg seen
+    # a nearly centred view refines it; one far off the centre (perspective-biased) does not
+    off = PathObs(True, math.radians(5), 0.6, 0.9, 0.0)
+    m2, a2 = step(mem, Inputs(**{**BASE, "side": off, "odom_yaw_rad": math.radians(90)}), P, PLAN)
+    assert math.degrees(a2.yaw_target) == pytest.approx(90.0)
+    near = PathObs(True, math.radians(5), 0.1, 0.9, 0.0)
+    m3, a3 = step(mem, Inputs(**{**BASE, "side": near, "odom_yaw_rad": math.radians(90)}), P, PLAN)
+    assert math.degrees(a3.yaw_target) == pytest.approx(90.0 + P.heading_gain * 5.0)
+    # the next lane counted: the turn in aims at a quarter turn from the held heading
+    mem = replace(mem, counted_at=-10.0, was_centred=False)
+    mem, act = step(mem, Inputs(**{**BASE, "side": GOOD, "odom_yaw_rad": math.radians(90), "odom_dist_m": 3.0}),
+                    P, PLAN)
+    assert mem.state == S.TURN_IN and math.degrees(act.yaw_target) == pytest.approx(180.0)
+    # not there yet: keeps turning, whatever the front camera says
+    m4, a4 = step(mem, Inputs(**{**BASE, "odom_yaw_rad": math.radians(170)}), P, PLAN)
+    assert m4.state == S.TURN_IN and a4.mode == "turn"
+    # there, the front camera sees the lane ahead: tracking the next lane
+    m5, _ = step(mem, Inputs(**{**BASE, "odom_yaw_rad": math.radians(179)}), P, PLAN)
+    assert m5.state == S.TRACK_FRONT and m5.lane == 1
+    # there, but no lane ahead for 3 s: help
+    m6, a6 = step(mem, Inputs(**{**BASE, "front": PathObs(False, age_s=3.5), "odom_yaw_rad": math.radians(180)}),
+                  P, PLAN)
+    assert m6.state == H and a6.mode == "stop"
