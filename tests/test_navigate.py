@@ -141,25 +141,29 @@ def test_lane_range_of_the_command_line():
         _lane_range("one-two")
 
 
-SMALL = {"preset": "crt", "vine_lines": 3, "line_length_m": 30.0, "ditches": []}
+SMALL = {"preset": "crt", "vine_lines": 5, "line_length_m": 30.0, "ditches": []}
 
 
 @pytest.mark.timeout(400)
 def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
-    """Two short lanes of crt and the switch between them, cameras only: the state machine
-    goes through every state, no intervention, close to the lane centre on the way out and in."""
+    """Short lanes of crt, from lane 1 to lane 3 skipping lane 2 (as a sprayer does), cameras
+    only: the state machine goes through every state, counts the lane it passes, no
+    intervention, close to the lane centre on the way out and in."""
     import yaml
 
     from vinenav.navigate import drive_inprocess
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump(SMALL))
-    res = drive_inprocess(str(spec), "L1", 2, max_s=200.0, size=(320, 240))
+    res = drive_inprocess(str(spec), "L1", 2, skip=1, max_s=250.0, size=(320, 240))
+    assert res.lanes == ("L1", "L3")
     states = [s for _, s, _, _ in res.transitions]
     assert states == ["TRACK_BACK", "TURN_OUT", "TRANSIT", "TURN_IN", "TRACK_FRONT", "TRACK_BACK", "DONE"], \
         res.transitions
-    assert res.interventions == []
+    assert res.interventions == [] and res.help_requests == []
     fm = parse_field_map(Field(load_spec(spec)).field_map())
+    lanes = split(fm, res.e, res.n, res.yaw).lane
+    assert [k for i, k in enumerate(lanes) if k and (i == 0 or lanes[i - 1] != k)] == ["L1", "L3"]  # never in L2
     dev = res.deviations(fm)["position_m"]
     assert dev["exiting"]["samples"] > 5 and dev["entering"]["samples"] > 5
     assert dev["exiting"]["mean"] < 0.2 and dev["entering"]["mean"] < 0.2

@@ -114,6 +114,7 @@ class FilterParams:
     r_heading_front: float = math.radians(0.6) ** 2
     back_scale: float = 6.0  # the back camera's line is extended past the robot: its offset is worse
     gate_sigma: float = 4.0  # a measurement this many sigmas off is not used
+    back_reset_scale: int = 3  # refused back-camera lines must agree this many times longer to reset the estimate
 
 
 class LineFilter:
@@ -156,8 +157,10 @@ class LineFilter:
         y = z - self.x
         if float(y @ np.linalg.solve(S, y)) > self.p.gate_sigma**2:
             self.rejected += 1
-            self._refused = (self._refused + [z])[-self.reset_after:]
-            if len(self._refused) >= self.reset_after:
+            # the back camera sees the lane 1.5-12 m behind: its line must disagree longer
+            need = self.reset_after * (self.p.back_reset_scale if camera == "back" else 1)
+            self._refused = (self._refused + [z])[-need:]
+            if len(self._refused) >= need:
                 zs = np.array(self._refused)
                 spread = np.abs(zs - np.median(zs, axis=0)).max(axis=0)
                 if spread[0] <= self.consistent[0] and spread[1] <= self.consistent[1]:

@@ -32,6 +32,7 @@ class TrialResult:
     n: list = field(default_factory=list)
     yaw: list = field(default_factory=list)
     interventions: list = field(default_factory=list)  # (t_s, e, n, detail)
+    help_requests: list = field(default_factory=list)  # (t_s, reason): the planner stopped and asked
     transitions: list = field(default_factory=list)  # (t_s, state, lane, reason)
     end_state: str = ""
     sim_s: float = 0.0
@@ -49,7 +50,8 @@ class TrialResult:
     def summary(self, fm) -> dict:
         return {"name": self.name, "vineyard": self.vineyard, "lanes": list(self.lanes), "seed": self.seed,
                 "completed": self.end_state == LaneState.DONE.name, "end_state": self.end_state,
-                "interventions": len(self.interventions),
+                "interventions": len(self.interventions), "help_requests": len(self.help_requests),
+                "help": [{"t_s": round(t, 1), "why": why} for t, why in self.help_requests],
                 "where": [{"t_s": round(t, 1), "e_m": round(e, 2), "n_m": round(n, 2), "what": d}
                           for t, e, n, d in self.interventions],
                 **self.deviations(fm), "sim_s": round(self.sim_s, 1), "wall_s": round(self.wall_s, 1),
@@ -117,6 +119,8 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
             while len(res.transitions) < len(nav.transitions):
                 ts, st, ln, why = nav.transitions[len(res.transitions)]
                 res.transitions.append((ts / 1e9, st.name, ln, why))
+                if st == LaneState.HELP:
+                    res.help_requests.append((ts / 1e9, why))
                 if verbose:
                     print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
             if nav.state == LaneState.DONE:
@@ -150,6 +154,8 @@ def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
         elif m.key == NAV_STATE.key():
             st = decode(m.key, m.payload)
             if (st.state, st.lane_id) != last:
+                if st.state == LaneState.HELP and (last is None or last[0] != LaneState.HELP):
+                    res.help_requests.append((st.stamp_ns / 1e9, st.reason))
                 last = (st.state, st.lane_id)
                 res.transitions.append((st.stamp_ns / 1e9, st.state.name, st.lane_id, st.reason))
                 res.end_state = st.state.name
@@ -167,9 +173,10 @@ def format_trial(s: dict) -> str:
 
     head = (f"{s['name']}: {'completed' if s['completed'] else 'NOT completed (' + s['end_state'] + ')'} "
             f"{'-'.join(s['lanes'])} in {s['sim_s']:.0f} s sim ({s['wall_s']:.0f} s wall), "
-            f"{s['interventions']} interventions")
+            f"{s['interventions']} interventions, {s['help_requests']} help requests")
     lines = [head] + [f"  {f(p)}" for p in ("tracking", "exiting", "entering")]
     lines += [f"  intervention at t={w['t_s']:.1f} s (e={w['e_m']:.1f}, n={w['n_m']:.1f}): {w['what']}" for w in s["where"]]
+    lines += [f"  help asked at t={h['t_s']:.1f} s: {h['why']}" for h in s["help"]]
     return "\n".join(lines)
 
 
@@ -246,10 +253,13 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         print(format_trial(summ), flush=True)
         print(f"  recording {mcap}, trajectory {tdir / 'trajectory.png'}", flush=True)
     total = sum(r["interventions"] for r in results)
+    helps = sum(r["help_requests"] for r in results)
     done = sum(r["completed"] for r in results)
-    report = {"vineyard": spec.name, "trials": results, "interventions": total, "completed": done}
+    report = {"vineyard": spec.name, "trials": results, "interventions": total, "help_requests": helps,
+              "completed": done}
     (root / f"{spec.name}-results.json").write_text(json.dumps(report, indent=1))
-    print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions in total; "
+    print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions and {helps} help requests "
+          f"in total; "
           f"recordings and results under {root}/", flush=True)
     if as_json:
         print(json.dumps(report))

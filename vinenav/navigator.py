@@ -45,6 +45,7 @@ class NavParams:
     heading_gain: float = 1.5  # transit: omega = gain * (heading to hold - yaw)
     turn_gain: float = 2.0  # TURN_IN: omega = gain * (target heading - yaw), at most turn_rate
     handover_ticks: int = 3
+    back_omega_max_radps: float = 0.3  # tracking on the back camera
     min_confidence: float = 0.1  # a found path below this is not usable
     rise_open_below: float = 0.003
     rise_frames: int = 8
@@ -61,7 +62,7 @@ class Navigator:
         self.mem = Memory()
         self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames)
         self.active: tuple[str, ...] = ("front",)
-        self.since: dict[str, int] = {"front": -(10**18)}  # when each active camera became active
+        self.since: dict[str, int] = {}  # when each active camera became active (front: the first tick, ready)
         self.last_good: dict[str, int] = {}
         self.yaw = 0.0  # unwrapped odometry yaw
         self.dist = 0.0  # odometry distance travelled
@@ -91,6 +92,8 @@ class Navigator:
 
     def ready(self, cam: str, now_ns: int) -> bool:
         """An active camera whose frames surely flow: the planner may wait for its paths."""
+        if not self.since and cam == "front":
+            return True  # before the first tick: the front camera is on from the start
         return cam in self.active and now_ns - self.since.get(cam, now_ns) >= self.p.handover_ticks * TICK_NS
 
     def wanted(self, now_ns: int) -> list[str]:
@@ -121,6 +124,8 @@ class Navigator:
 
     def step(self, now_ns: int, paths: dict) -> tuple[float, float, NavState]:
         """(v, omega, nav/state) for this tick; ``paths``: camera -> DetectedPath (or missing)."""
+        if not self.since and self.active == ("front",) and not self.transitions:  # the first tick
+            self.since["front"] = now_ns - self.p.handover_ticks * TICK_NS
         mem0 = self.mem
         side = "left" if self.plan.turn_left[min(mem0.lane, len(self.plan.turn_left) - 1)] else "right"
         if mem0.state == LaneState.TRACK_BACK and side in paths and self.ready(side, now_ns):
@@ -175,6 +180,8 @@ class Navigator:
             # handed over from): the line filter fuses them, each by its noise
             used = [paths[c] for c in ("front", "back") if c in paths and self.ready(c, now_ns)]
             v, w, _ = tr.step(used, now_ns, self.odom_vw)
+            if act.camera == "back":  # the lane's last straight metres: a sharp turn can only be a bad line
+                w = max(-p.back_omega_max_radps, min(p.back_omega_max_radps, w))
             return min(v, act.speed_scale * p.control.v_max_mps), w  # the state's speed cap
         tr.last_ns = now_ns
         if act.mode == "turn":
