@@ -206,7 +206,9 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         now = centred(inp.side, prm)
         spacing = plan.lane_spacing_m[min(mem.lane, len(plan.lane_spacing_m) - 1)] if plan.lane_spacing_m else 0.0
         gap = max(prm.min_lane_spacing_m, prm.spacing_fraction * spacing)
-        new_lane = now and not mem.was_centred and inp.odom_dist_m - mem.counted_at >= gap
+        # a lane counts when seen centred far enough from the last one counted (or the transit's
+        # start): the distance, not a change of view, keeps one lane from counting twice
+        new_lane = now and inp.odom_dist_m - mem.counted_at >= gap
         passed = mem.passed + new_lane
         ref = inp.odom_yaw_rad if mem.yaw_ref is None else mem.yaw_ref
         sd = inp.side
