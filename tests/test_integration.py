@@ -178,8 +178,11 @@ def test_demo_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
         assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
         assert "interventions: 0" in r.stdout and "trajectory plot" in r.stdout
         assert (out / "trajectory.png").is_file() and (out / "vineyard" / "field.geojson").is_file()
-        runs.append([(m.stamp_ns, m.x_m, m.y_m, m.yaw_rad)
-                     for m in (decode(x.key, x.payload) for x in read_messages(out / "run.mcap") if x.key == "sim/truth")])
-    n = min(len(runs[0]), len(runs[1]))
-    assert n > 15 * 60  # a lane of 70 m takes more than a minute of sim time
-    assert runs[0][:n] == runs[1][:n]
+        runs.append({m.stamp_ns: (m.x_m, m.y_m, m.yaw_rad)
+                     for m in (decode(x.key, x.payload) for x in read_messages(out / "run.mcap") if x.key == "sim/truth")})
+    # sim/truth may be dropped by a starved transport (it is not a BLOCK topic): compare the
+    # true poses at every sim time both recordings hold
+    common = runs[0].keys() & runs[1].keys()
+    assert len(common) > 15 * 60  # a lane of 70 m takes more than a minute of sim time
+    assert len(common) >= 0.9 * min(len(runs[0]), len(runs[1]))
+    assert all(runs[0][t] == runs[1][t] for t in common)
