@@ -8,13 +8,8 @@ It ends with what was recorded and the command that annotates it.
 
 from __future__ import annotations
 
-import asyncio
-import os
 import sys
 from pathlib import Path
-
-from .launcher.compose import ComposeError, load_compose
-from .launcher.up import Launcher
 
 
 def summarize_collection(mcap: Path) -> str:
@@ -60,7 +55,7 @@ def summarize_collection(mcap: Path) -> str:
 def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, size: tuple[int, int] = (640, 480),
             every_m: float = 30.0, amp_deg: float = 30.0, exc_s: float = 10.0, seed: int = 0,
             robot: bool = False, field: str | None = None, cameras: tuple[str, ...] = ("front",)) -> int:
-    from .demo import find_compose
+    from .demo import run_compose
     from .schemas import RGBD_TOPIC
 
     mcap = Path(out)
@@ -87,17 +82,9 @@ def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, siz
                     "COLLECT_START_LANE": first})
         name = "collect.yaml"
         field_path = mcap.parent / "vineyard" / "field.geojson"  # compose/collect.yaml builds it there
-    os.environ.update(env)
-    try:
-        path = find_compose(name)
-        compose = load_compose(path)
-    except ComposeError as e:
-        print(f"vinenav collect: {e}", file=sys.stderr)
-        return 2
     where = "the robot" if robot else f"vineyard {vineyard}"
-    print(f"vinenav collect: {where}, lanes {lane_arg}, excursions every {every_m:g} m up to {amp_deg:g} deg: "
-          f"{', '.join(compose.services)} from {path}", flush=True)
-    code = asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
+    code = run_compose(name, env, "vinenav collect",
+                       f"{where}, lanes {lane_arg}, excursions every {every_m:g} m up to {amp_deg:g} deg")
     if not mcap.is_file():
         print(f"vinenav collect: no recording was written ({mcap})", file=sys.stderr)
         return code or 1

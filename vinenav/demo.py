@@ -31,6 +31,20 @@ def find_compose(name: str) -> Path:
     raise ComposeError(f"compose/{name} not found in {Path.cwd()} or {SOURCE_ROOT}")
 
 
+def run_compose(name: str, env: dict[str, str], prog: str, what: str) -> int:
+    """Launch ``compose/NAME`` with ``env`` as local processes until one exits (the way
+    ``demo``, ``collect`` and ``navigate`` run their jobs); a broken compose file: 2, said."""
+    os.environ.update(env)
+    try:
+        path = find_compose(name)
+        compose = load_compose(path)
+    except ComposeError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    print(f"{prog}: {what}: {', '.join(compose.services)} from {path}", flush=True)
+    return asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
+
+
 def summarize(run: Path, spec_path: Path, png: Path | None = None) -> str:
     """Per-lane distance to the lane centre (while inside a lane) and interventions, from the
     recording's ``sim/truth`` and ``sim/event``."""
@@ -101,15 +115,8 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str = "all") 
     run = out / "run.mcap"
     if run.exists():
         run.unlink()
-    os.environ.update({"DEMO_OUT": str(out), "VINEYARD": vineyard, "DEMO_LANES": lanes})
-    try:
-        path = find_compose("demo.yaml")
-        compose = load_compose(path)
-    except ComposeError as e:
-        print(f"vinenav demo: {e}", file=sys.stderr)
-        return 2
-    print(f"vinenav demo: vineyard {vineyard}, lanes {lanes}: {', '.join(compose.services)} from {path}", flush=True)
-    code = asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
+    code = run_compose("demo.yaml", {"DEMO_OUT": str(out), "VINEYARD": vineyard, "DEMO_LANES": lanes},
+                       "vinenav demo", f"vineyard {vineyard}, lanes {lanes}")
     if not run.is_file():
         print(f"vinenav demo: no recording was written ({run})", file=sys.stderr)
         return code or 1

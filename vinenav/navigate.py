@@ -12,7 +12,6 @@ tick by tick: the tests use it, and it helps to look into one trial.
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass, field
 
@@ -63,14 +62,14 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
                     start_lane: int | None = None) -> TrialResult:
     import time
 
+    from .camera import CameraModel
     from .fieldmap import parse_field_map
     from .model.infer import PathModel
-    from .navigator import NavParams, Navigator
+    from .navigator import Navigator, NavParams
     from .schemas import DGPS, ODOM
     from .services.perception.main import path_message
     from .services.sim.core import SimOptions, Simulator, lane_index
     from .services.sim.spec import load_spec
-    from .camera import CameraModel
     from .supervisor import plan_sequence
 
     spec = load_spec(spec_arg)
@@ -182,16 +181,12 @@ def format_trial(s: dict) -> str:
 
 def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
              size=(640, 480), max_s: float = 0.0, as_json: bool = False) -> int:
-    import asyncio
     import json
-    import os
     import time
     from pathlib import Path
 
-    from .demo import find_compose
+    from .demo import run_compose
     from .fieldmap import load_field_map
-    from .launcher.compose import ComposeError, load_compose
-    from .launcher.up import Launcher
     from .services.sim.spec import SpecError, load_spec
     from .supervisor import plan_sequence
 
@@ -220,19 +215,13 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         if mcap.exists():
             mcap.unlink()
         spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") else str(Path(vineyard).resolve())
-        os.environ.update({"VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
-                           "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
-                           "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip)})
-        try:
-            path = find_compose("navigate.yaml")
-            compose = load_compose(path)
-        except ComposeError as e:
-            print(f"vinenav navigate: {e}", file=sys.stderr)
-            return 2
-        print(f"vinenav navigate: trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "
-              f"at most {limit:.0f} s sim", flush=True)
+        env = {"VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
+               "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
+               "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip)}
         t0 = time.monotonic()
-        code = asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
+        code = run_compose("navigate.yaml", env, "vinenav navigate",
+                           f"trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "
+                           f"at most {limit:.0f} s sim")
         wall = time.monotonic() - t0
         if not mcap.is_file():
             print(f"vinenav navigate: trial {name} wrote no recording (launcher exit {code})", file=sys.stderr)
