@@ -168,7 +168,7 @@ def test_bus_benchmark_runs_and_reports(zenoh_env):
 def test_demo_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
     """`vinenav demo` end to end (sim, RTK navigator, recorder as processes), twice: the same
     trajectory bit for bit, whatever the scheduling."""
-    from vinenav.schemas import decode
+    from vinenav.schemas import SIM_TRUTH, decode
 
     runs = []
     for i in range(2):
@@ -179,7 +179,7 @@ def test_demo_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
         assert "interventions: 0" in r.stdout and "trajectory plot" in r.stdout
         assert (out / "trajectory.png").is_file() and (out / "vineyard" / "field.geojson").is_file()
         runs.append({m.stamp_ns: (m.x_m, m.y_m, m.yaw_rad)
-                     for m in (decode(x.key, x.payload) for x in read_messages(out / "run.mcap") if x.key == "sim/truth")})
+                     for m in (decode(x.key, x.payload) for x in read_messages(out / "run.mcap") if x.key == SIM_TRUTH.key())})
     # sim/truth may be dropped by a starved transport (it is not a BLOCK topic): compare the
     # true poses at every sim time both recordings hold
     common = runs[0].keys() & runs[1].keys()

@@ -60,7 +60,7 @@ EXPECT = {
 @pytest.mark.parametrize("state", list(EXPECT), ids=lambda s: s.name)
 @pytest.mark.parametrize("event", list(EVENTS))
 def test_every_state_and_event(state, event):
-    mem = Memory(state=state, lane=0, was_centred=False, counted_at=-10.0)
+    mem = Memory(state=state, lane=0, counted_at=-10.0)
     inp = Inputs(**{**BASE, **EVENTS[event]})
     new, act = step(mem, inp, P, PLAN)
     assert new.state == EXPECT[state][event], (state.name, event, new.reason)
@@ -101,7 +101,7 @@ def test_last_lane_ends_at_the_turning_point():
 
 def test_transit_counts_the_lanes_it_passes_to_skip_some():
     plan = Plan(("L1", "L3"), (True, True), (2, 2), (20.0, 0.0))  # skip one lane
-    mem = Memory(state=S.TRANSIT, was_centred=True)  # the finished lane is centred as the transit starts
+    mem = Memory(state=S.TRANSIT)  # the finished lane is centred as the transit starts
     # leave it, flicker back to centred too soon (not a lane), pass L2 at 3 m, then L3 comes centred at 6 m
     seq = [(GOOD, 0.0), (OFF, 0.5), (GOOD, 0.8), (OFF, 1.5), (GOOD, 3.0), (OFF, 4.0), (GOOD, 6.0)]
     states = []
@@ -211,7 +211,7 @@ def test_transit_holds_the_heading_the_side_camera_squares_and_turn_in_stops_at_
     m3, a3 = step(mem, Inputs(**{**BASE, "side": near, "odom_yaw_rad": math.radians(90)}), P, PLAN)
     assert math.degrees(a3.yaw_target) == pytest.approx(90.0 + P.heading_gain * 5.0)
     # the next lane counted: the turn in aims at a quarter turn from the held heading
-    mem = replace(mem, counted_at=-10.0, was_centred=False)
+    mem = replace(mem, counted_at=-10.0)
     mem, act = step(mem, Inputs(**{**BASE, "side": GOOD, "odom_yaw_rad": math.radians(90), "odom_dist_m": 3.0}),
                     P, PLAN)
     assert mem.state == S.TURN_IN and math.degrees(act.yaw_target) == pytest.approx(180.0)

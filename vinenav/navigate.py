@@ -7,7 +7,7 @@ interventions and where they happened, the state transitions, and the deviation 
 centre while tracking, exiting and entering (``trajectory.py``), from the simulator's true pose.
 
 ``drive_inprocess`` runs the same pieces (simulator, path network, ``Navigator``) in one process,
-tick by tick: the tests use it, and it helps to look into one trial.
+tick by tick: the tests use it.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
     from .model.infer import PathModel
     from .navigator import Navigator, NavParams
     from .schemas import DGPS, ODOM
-    from .services.perception.main import path_message
+    from .services.perception.main import SIDE_CAMERAS, path_message
     from .services.sim.core import SimOptions, Simulator, lane_index
     from .services.sim.spec import load_spec
     from .supervisor import plan_sequence
@@ -97,7 +97,7 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
                     cm = cams[f.camera] = CameraModel.of(f.intrinsics, sim.robot.cameras[f.camera])
                 depth = f.depth.array()
                 p, _ = model.detect(f.rgb.array(), depth, cm)
-                paths[f.camera] = path_message(f.camera, f, p, depth)
+                paths[f.camera] = path_message(f.camera, f, p, depth if f.camera in SIDE_CAMERAS else None)
             v, w, state = nav.step(now, paths)
             sim.nav_lane = lane_index(state.lane_id)
             for topic, _, msg in sim.tick(v, w, lockstep=True):
@@ -253,22 +253,3 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
     if as_json:
         print(json.dumps(report))
     return 0 if done == len(results) else 1
-
-
-def _main_inprocess(argv: list[str]) -> int:  # python -m vinenav.navigate SPEC FIRST COUNT [SKIP] [SEED]
-    import json
-
-    from .fieldmap import parse_field_map
-    from .services.sim.field import Field
-    from .services.sim.spec import load_spec
-
-    spec = argv[0]
-    res = drive_inprocess(spec, argv[1], int(argv[2]), int(argv[3]) if len(argv) > 3 else 0,
-                          int(argv[4]) if len(argv) > 4 else None, verbose=True)
-    fm = parse_field_map(Field(load_spec(spec)).field_map())
-    print(json.dumps(res.summary(fm)))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_main_inprocess(sys.argv[1:]))

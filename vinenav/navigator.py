@@ -23,7 +23,6 @@ newest ``odom`` and ``gps/dgps``; ``step`` returns the command and the ``nav/sta
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 from .control import ControlParams
@@ -62,7 +61,8 @@ class Navigator:
         self.mem = Memory()
         self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames)
         self.active: tuple[str, ...] = ("front",)
-        self.since: dict[str, int] = {}  # when each active camera became active (front: the first tick, ready)
+        self.since: dict[str, int] = {"front": -(10**18)}  # when each active camera became active (front: ready)
+        self.t0: int | None = None  # the first tick: no camera's path is older than that
         self.last_good: dict[str, int] = {}
         self.yaw = 0.0  # unwrapped odometry yaw
         self.dist = 0.0  # odometry distance travelled
@@ -92,8 +92,6 @@ class Navigator:
 
     def ready(self, cam: str, now_ns: int) -> bool:
         """An active camera whose frames surely flow: the planner may wait for its paths."""
-        if not self.since and cam == "front":
-            return True  # before the first tick: the front camera is on from the start
         return cam in self.active and now_ns - self.since.get(cam, now_ns) >= self.p.handover_ticks * TICK_NS
 
     def wanted(self, now_ns: int) -> list[str]:
@@ -119,13 +117,13 @@ class Navigator:
         if p is not None and p.valid and p.found and p.confidence >= self.p.min_confidence:
             self.last_good[cam] = now_ns
             return PathObs(True, p.heading_rad, p.offset_m, p.confidence, 0.0)
-        ref = max(self.last_good.get(cam, -(10**18)), self.since.get(cam, now_ns))
+        ref = max(self.last_good.get(cam, -(10**18)), self.since.get(cam, now_ns), self.t0)
         return PathObs(False, age_s=(now_ns - ref) / 1e9)
 
     def step(self, now_ns: int, paths: dict) -> tuple[float, float, NavState]:
         """(v, omega, nav/state) for this tick; ``paths``: camera -> DetectedPath (or missing)."""
-        if not self.since and self.active == ("front",) and not self.transitions:  # the first tick
-            self.since["front"] = now_ns - self.p.handover_ticks * TICK_NS
+        if self.t0 is None:
+            self.t0 = now_ns
         mem0 = self.mem
         side = "left" if self.plan.turn_left[min(mem0.lane, len(self.plan.turn_left) - 1)] else "right"
         if mem0.state == LaneState.TRACK_BACK and side in paths and self.ready(side, now_ns):

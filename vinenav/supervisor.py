@@ -94,7 +94,6 @@ class Memory:
     entry_yaw: float = 0.0
     entry_dist: float = 0.0
     passed: int = 0  # lanes seen centred in TRANSIT
-    was_centred: bool = True  # the side camera's last view, for counting lanes edge by edge
     counted_at: float = 0.0  # odometry distance where TRANSIT last counted a lane (or began)
     yaw_ref: float | None = None  # odometry yaw to hold in TRANSIT, or to reach in TURN_IN
     support: bool = False  # TRACK_FRONT: the back camera helps while the front one sees no lane
@@ -195,7 +194,7 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
             # the side camera looks down the finished lane: its heading says how far the robot is
             # from square to it; the transit holds the corrected heading
-            mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, was_centred=True,
+            mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0,
                          counted_at=inp.odom_dist_m, yaw_ref=inp.odom_yaw_rad + inp.side.heading_rad)
             return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=mem.yaw_ref)
         return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
@@ -215,7 +214,7 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         if (sd is not None and sd.found and sd.age_s == 0.0 and sd.confidence >= prm.heading_min_confidence
                 and abs(sd.offset_m) <= prm.heading_max_offset_m):  # seen off-centre, its heading is biased
             ref += prm.heading_gain * (inp.odom_yaw_rad + sd.heading_rad - ref)
-        mem = replace(mem, passed=passed, was_centred=now,
+        mem = replace(mem, passed=passed,
                       counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
         if passed >= need:
             mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",

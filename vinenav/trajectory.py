@@ -28,7 +28,6 @@ class Split:
     lane: np.ndarray  # lane id per sample, "" in the headland
     position_m: np.ndarray
     heading_rad: np.ndarray
-    index: np.ndarray  # the samples' indices in the input
 
 
 def downsample_1hz(t_s: np.ndarray) -> np.ndarray:
@@ -75,7 +74,7 @@ def split(fm: FieldMap, e: np.ndarray, n: np.ndarray, yaw: np.ndarray, radius_m:
         lane_of[inside] = ln.id
         pos[inside] = (left * sgn)[inside]
         head[inside] = wrap_angle(yaw - np.where(fwd, lane_yaw, lane_yaw + math.pi))[inside]
-    return Split(part, lane_of, pos, head, np.arange(m))
+    return Split(part, lane_of, pos, head)
 
 
 def stats(values: np.ndarray) -> dict:

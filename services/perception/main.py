@@ -30,6 +30,8 @@ from ...supervisor import side_near_fraction
 
 log = logging.getLogger("vinenav.perception")
 
+SIDE_CAMERAS = ("left", "right")
+
 
 def path_message(cam: str, frame, path, depth: np.ndarray | None = None) -> DetectedPath:
     near = side_near_fraction(depth) if depth is not None else 0.0
@@ -105,7 +107,8 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 if frame.rgb.encoding == "bgr8":
                     rgb = rgb[:, :, ::-1]
                 path, _ = await loop.run_in_executor(pool, model.detect, rgb, depth, cm)
-                pubs[cam].publish(path_message(cam, frame, path, depth))
+                # the near-depth share is the turning-point cue of the side cameras only
+                pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None))
                 processed += 1
                 if processed % 150 == 0:
                     log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f", processed, cam,

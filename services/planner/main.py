@@ -14,7 +14,6 @@ Fail safe: a path not found keeps the last line and slows down; no valid path fo
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import math
 
@@ -174,10 +173,7 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
                 got[cam] = p
         else:
             cam = nav.action.camera if nav.action.camera in nav.active else "front"
-            try:
-                await asyncio.wait_for(paths[cam].recv_covering(bus.clock.now_ns(), 1.0), 1 / 15)
-            except TimeoutError:
-                pass
+            await paths[cam].recv_covering(bus.clock.now_ns(), timeout_s=1 / 15)  # at most one control period
             take(odom, nav.on_odom)
             take(dgps, nav.on_dgps)
             now = bus.clock.now_ns()
