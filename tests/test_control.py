@@ -152,6 +152,12 @@ def test_line_filter_averages_noise_follows_motion_and_refuses_outliers():
         f.update(math.radians(20 if k % 2 else -5), 2.5 - (1.2 if k % 3 else 0.0), 0.5, "back")
     psi, c = f.line()
     assert abs(c - 2.5) < 0.1 and abs(math.degrees(psi)) < 3.0
+    # nor is a long run of doubtful paths that agree among themselves (vg3: a front camera
+    # looking into a gap of dead vines saw one wrong line at confidence 0.3-0.5)
+    for _ in range(5 * f.reset_after):
+        f.update(math.radians(7), 2.9, 0.4)
+    psi, c = f.line()
+    assert abs(c - 2.5) < 0.1 and abs(math.degrees(psi)) < 3.0
 
 
 def test_planner_answers_each_tick_with_the_path_of_its_frame():

@@ -82,10 +82,12 @@ def build_parser() -> argparse.ArgumentParser:
     z.add_argument("--zenoh-config", metavar="FILE", help="a full Zenoh JSON5 config file")
     sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
 
-    s = sub.add_parser("demo", help="the main job: a simulated vineyard driven lane by lane, recorded and summarized")
-    s.add_argument("-o", "--output", default="runs/demo", help="folder for the vineyard, recording and plot")
+    s = sub.add_parser("demo", help="the main job: a simulated vineyard navigated on cameras alone, evaluated, reported")
+    s.add_argument("-o", "--output", default="runs/demo", help="folder for the vineyard, recording, plot and report")
     s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file")
-    s.add_argument("--lanes", default="all", help="lane ids to drive, e.g. L1,L2 (default: all)")
+    s.add_argument("--lanes", default="all", help="A-B: the lanes to navigate, in order (default: all)")
+    s.add_argument("--size", type=_size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
+    s.add_argument("--seed", type=int, default=1, help="sensor noise seed")
 
     s = sub.add_parser("collect", help="drive lanes with RTK waypoint navigation and heading excursions, recording for annotation")
     s.add_argument("-o", "--output", required=True, help="FILE.mcap (in sim, the vineyard is built beside it)")
@@ -200,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("keyexprs", nargs="*", help="key expressions (default: every recorded topic)")
     s.add_argument("--compression", choices=["lz4", "zstd", "none"], default="lz4")
     s.add_argument("--duration", type=float, help="stop after this many seconds")
+    s.add_argument("--every", action="append", metavar="KEYEXPR=SECONDS",
+                   help="keep one message per key and period of the keys matched (e.g. cams/*/rgbd=2); repeatable")
 
     s = sub.add_parser("replay", help="publish a recording back with its original timing")
     s.add_argument("file", help="FILE.mcap")
@@ -260,6 +264,34 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT")
     s.add_argument("--max-s", type=float, default=0.0, help="sim-time limit of a trial (default: from the lanes)")
     s.add_argument("--json", action="store_true", help="print the results as one JSON line last")
+    s.add_argument("--rtk", action="store_true", help="the RTK reference trial: the RTK waypoint navigator instead of the cameras")
+
+    s = sub.add_parser("evaluate", help="trajectory analysis of recordings (gps/rtk, field map, interventions) in the paper's Table 2 layout")
+    s.add_argument("recordings", nargs="+", metavar="RUN.mcap", help="trial recordings; LABEL=RUN.mcap names a row")
+    s.add_argument("--field", help="FIELD.geojson (default: vineyard/field.geojson beside each recording)")
+    s.add_argument("--reference", metavar="RTK.mcap", help="the RTK reference trial, a row of its own (RTK-GPS)")
+    s.add_argument("--json", metavar="OUT.json", help="write the evaluation as JSON")
+    s.add_argument("--plot", metavar="OUT.png", help="trajectories, maximum deviations and interventions")
+    s.add_argument("--radius", type=float, default=12.0, help="lane-end circles (m) that split exiting/entering (default 12)")
+    s.add_argument("--title", default="", help="a line printed above the table")
+    s.add_argument("--robot", help="robot description YAML, for the INS lever arm (default: the packaged Husky)")
+    s.add_argument("--at-ins", action="store_true", help="measure the gps/rtk point as reported, not base_link")
+
+    s = sub.add_parser("report", help="one HTML page: the evaluation tables, the trajectory plot, camera frames with the path drawn in")
+    s.add_argument("recordings", nargs="+", metavar="RUN.mcap", help="trial recordings; LABEL=RUN.mcap names a row")
+    s.add_argument("-o", "--output", default="report.html", help="REPORT.html (the plot and JSON are written beside it)")
+    s.add_argument("--field", help="FIELD.geojson (default: vineyard/field.geojson beside each recording)")
+    s.add_argument("--reference", metavar="RTK.mcap", help="the RTK reference trial, a row of its own")
+    s.add_argument("--frames", type=int, default=6, help="camera frames shown, spread over the first recording")
+    s.add_argument("--title", default="vinenav trial report")
+
+    s = sub.add_parser("export", help="rewrite a recording in Foxglove's schemas (cameras, map, poses, the detected path)")
+    s.add_argument("recording", metavar="RUN.mcap")
+    s.add_argument("--foxglove", action="store_true", help="Foxglove schemas (the one format)")
+    s.add_argument("-o", "--output", required=True, metavar="VIEW.mcap")
+    s.add_argument("--field", help="FIELD.geojson for the map and the ENU frame (default: beside the recording)")
+    s.add_argument("--robot", help="robot description YAML (camera mounts, INS lever arm)")
+    s.add_argument("--jpeg", action="store_true", help="colour images as JPEG (CompressedImage)")
 
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
@@ -294,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from .demo import demo
 
-        return demo(args.output, args.vineyard, args.lanes)
+        return demo(args.output, args.vineyard, args.lanes, args.size, args.seed)
     if args.cmd == "collect":
         from .collect import collect
 
@@ -358,7 +390,19 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             parser.error(str(e))
         return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
-                        args.max_s, args.json)
+                        args.max_s, args.json, args.rtk)
+    if args.cmd == "evaluate":
+        from .evaluate import main as evaluate_runs
+
+        return evaluate_runs(args)
+    if args.cmd == "report":
+        from .report import main as report
+
+        return report(args)
+    if args.cmd == "export":
+        from .export import main as export
+
+        return export(args)
     if args.cmd == "track-lane":
         from .tracking import main as track_lane
 
@@ -379,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "record":
         from .services.recorder.main import main as record
 
-        return record(args.output, args.keyexprs, args.compression, args.duration)
+        return record(args.output, args.keyexprs, args.compression, args.duration, args.every)
     if args.cmd == "replay":
         from .services.replay.main import main as replay
 

@@ -115,6 +115,8 @@ class FilterParams:
     back_scale: float = 6.0  # the back camera's line is extended past the robot: its offset is worse
     gate_sigma: float = 4.0  # a measurement this many sigmas off is not used
     back_reset_scale: int = 3  # refused back-camera lines must agree this many times longer to reset the estimate
+    confidence_power: float = 2.0  # measurement noise grows as 1 / confidence**power
+    reset_min_confidence: float = 0.5  # refused paths below this never reset the estimate
 
 
 class LineFilter:
@@ -125,8 +127,11 @@ class LineFilter:
     The paper's back-camera tracking extended the back camera's path ahead of the robot and
     found control less stable: the line is seen 1.5-12 m behind, so at the robot its heading
     noise becomes offset noise. Here each measurement counts by its noise: a back-camera line
-    weighs less (``back_scale``), between frames the odometry carries the estimate, and a path
-    far off the prediction (``gate_sigma``) is refused."""
+    weighs less (``back_scale``), so does a path of low confidence (noise as 1/confidence^2),
+    between frames the odometry carries the estimate, and a path far off the prediction
+    (``gate_sigma``) is refused. Refused paths restart the filter only when they are confident
+    and agree among themselves: on vg3 a blinded front camera gave runs of consistent but
+    wrong lines at confidence 0.3-0.5."""
 
     def __init__(self, p: FilterParams | None = None):
         self.p = p or FilterParams()
@@ -148,7 +153,7 @@ class LineFilter:
     def update(self, psi: float, c: float, confidence: float, camera: str = "front") -> bool:
         """Correct with one camera's line (heading psi, offset c in base_link)."""
         z = np.array([-c * math.cos(psi), -psi])
-        scale = (self.p.back_scale if camera == "back" else 1.0) / max(confidence, 0.05)
+        scale = (self.p.back_scale if camera == "back" else 1.0) / max(confidence, 0.05) ** self.p.confidence_power
         R = np.diag([self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)])
         if self.x is None:
             self.x, self.P = z, R
@@ -157,6 +162,8 @@ class LineFilter:
         y = z - self.x
         if float(y @ np.linalg.solve(S, y)) > self.p.gate_sigma**2:
             self.rejected += 1
+            if confidence < self.p.reset_min_confidence:
+                return False  # a doubtful path: neither used nor a reason to doubt the estimate
             # the back camera sees the lane 1.5-12 m behind: its line must disagree longer
             need = self.reset_after * (self.p.back_reset_scale if camera == "back" else 1)
             self._refused = (self._refused + [z])[-need:]

@@ -24,6 +24,8 @@ class EnuFrame:
     def to_enu(self, lat_deg, lon_deg, height_m=None):
         """(east, north, up) in metres; scalars or arrays."""
         h = self.height_m if height_m is None else height_m
+        if np.ndim(lat_deg) and not np.ndim(h):
+            h = np.full(np.shape(lat_deg), float(h))
         return self._t.transform(lat_deg, lon_deg, h)
 
     def to_geodetic(self, east_m, north_m, up_m=0.0):

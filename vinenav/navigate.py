@@ -1,10 +1,12 @@
 """``vinenav navigate``: complete autonomous trials through a simulated vineyard.
 
-Each trial builds the vineyard, launches ``compose/navigate.yaml`` (the simulator in lockstep,
+Each trial builds the vineyard, launches ``compose/sim.yaml`` (the simulator in lockstep,
 perception, the planner with the lane state machine, a recorder) with its own seed, waits for the
 planner to finish the sequence (or ask for help), and then reads the trial's recording: the
 interventions and where they happened, the state transitions, and the deviation from the lane
-centre while tracking, exiting and entering (``trajectory.py``), from the simulator's true pose.
+centre while tracking, exiting and entering, measured as ``vinenav evaluate`` does (1 Hz
+``gps/rtk``, ``evaluate.py``). ``--rtk`` runs the RTK reference trial instead
+(``compose/rtk.yaml``: the RTK waypoint navigator on the same vineyard).
 
 ``drive_inprocess`` runs the same pieces (simulator, path network, ``Navigator``) in one process,
 tick by tick: the tests use it.
@@ -180,12 +182,13 @@ def format_trial(s: dict) -> str:
 
 
 def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
-             size=(640, 480), max_s: float = 0.0, as_json: bool = False) -> int:
+             size=(640, 480), max_s: float = 0.0, as_json: bool = False, rtk: bool = False) -> int:
     import json
     import time
     from pathlib import Path
 
     from .demo import run_compose
+    from .evaluate import evaluate_run, format_table, plot, read_run, robot_lever, track_of
     from .fieldmap import load_field_map
     from .services.sim.spec import SpecError, load_spec
     from .supervisor import plan_sequence
@@ -205,10 +208,11 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         return 2
     limit = max_s or (count * (spec.line_length_m / 0.5 + 60.0) + 60.0)
     root = Path(out)
-    results = []
+    results, tracks, lever = [], [], robot_lever()
+    fm = None
     for k in range(trials):
         s_k = seed + k
-        name = f"{spec.name}-{first}x{count}{'-skip' + str(skip) if skip else ''}-seed{s_k}"
+        name = f"{spec.name}-{'rtk-' if rtk else ''}{first}x{count}{'-skip' + str(skip) if skip else ''}-seed{s_k}"
         tdir = root / name
         tdir.mkdir(parents=True, exist_ok=True)
         mcap = tdir / "run.mcap"
@@ -217,9 +221,10 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") else str(Path(vineyard).resolve())
         env = {"VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
                "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
-               "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip)}
+               "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip),
+               "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, skip + 1))}
         t0 = time.monotonic()
-        code = run_compose("navigate.yaml", env, "vinenav navigate",
+        code = run_compose("rtk.yaml" if rtk else "sim.yaml", env, "vinenav navigate",
                            f"trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "
                            f"at most {limit:.0f} s sim")
         wall = time.monotonic() - t0
@@ -231,14 +236,16 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         res = read_trial(mcap, name, spec.name, plan.lanes, s_k)
         res.wall_s = wall
         summ = res.summary(fm)
+        # the deviations as the paper measures them (and a real robot's recording allows): gps/rtk
+        run = read_run(mcap, name)
+        run.reference = rtk
+        ev = evaluate_run(run, fm, lever_m=lever)
+        summ.update({"position_m": ev["position_m"], "heading_deg": ev["heading_deg"],
+                     "measured_from": "gps/rtk at base_link, 1 Hz", "max_tracking_deviation_at": ev["max_tracking_deviation_at"]})
         results.append(summ)
+        tracks.append((name, track_of(run, fm, lever_m=lever), ev))
         (tdir / "result.json").write_text(json.dumps(summ, indent=1))
-        if res.t:
-            from .demo import _plot
-            from .services.sim.field import Field
-
-            _plot(Field(load_spec(tdir / "vineyard" / "spec.yaml")), np.asarray(res.e), np.asarray(res.n),
-                  [(e, n) for _, e, n, _ in res.interventions], tdir / "trajectory.png")
+        plot(fm, tracks[-1:], tdir / "trajectory.png")
         print(format_trial(summ), flush=True)
         print(f"  recording {mcap}, trajectory {tdir / 'trajectory.png'}", flush=True)
     total = sum(r["interventions"] for r in results)
@@ -246,10 +253,15 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
     done = sum(r["completed"] for r in results)
     report = {"vineyard": spec.name, "trials": results, "interventions": total, "help_requests": helps,
               "completed": done}
-    (root / f"{spec.name}-results.json").write_text(json.dumps(report, indent=1))
+    tag = f"{spec.name}{'-rtk' if rtk else ''}"
+    (root / f"{tag}-results.json").write_text(json.dumps(report, indent=1))
+    if fm is not None:
+        plot(fm, tracks, root / f"{tag}-trajectories.png")
+    print()
+    print(format_table(results, f"{spec.name}: {'RTK reference' if rtk else 'camera-only'} trials"))
     print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions and {helps} help requests "
           f"in total; "
-          f"recordings and results under {root}/", flush=True)
+          f"recordings and results under {root}/, all trajectories in {root / (tag + '-trajectories.png')}", flush=True)
     if as_json:
         print(json.dumps(report))
     return 0 if done == len(results) else 1

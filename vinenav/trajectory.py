@@ -45,8 +45,12 @@ def lane_spacing(fm: FieldMap) -> float:
     return float(abs(d[0] * rel[1] - d[1] * rel[0]))
 
 
-def split(fm: FieldMap, e: np.ndarray, n: np.ndarray, yaw: np.ndarray, radius_m: float = 12.0) -> Split:
+def split(fm: FieldMap, e: np.ndarray, n: np.ndarray, yaw: np.ndarray, radius_m: float = 12.0,
+          direction_yaw: np.ndarray | None = None) -> Split:
+    """Split samples (ENU e, n, heading yaw) by lane and part. ``direction_yaw``: the heading
+    that tells which way a lane is driven, where ``yaw`` may be NaN (default: ``yaw``)."""
     e, n, yaw = (np.asarray(x, dtype=np.float64) for x in (e, n, yaw))
+    way = yaw if direction_yaw is None else np.asarray(direction_yaw, dtype=np.float64)
     half = lane_spacing(fm) / 2
     m = len(e)
     part = np.full(m, "", dtype=object)
@@ -58,11 +62,12 @@ def split(fm: FieldMap, e: np.ndarray, n: np.ndarray, yaw: np.ndarray, radius_m:
         rx, ry = e - ln.start[0], n - ln.start[1]
         along = rx * d[0] + ry * d[1]
         left = d[0] * ry - d[1] * rx
-        inside = (along >= 0) & (along <= ln.length_m) & (np.abs(left) < half) & (lane_of == "")
+        eps = 1e-3  # a sample on a surveyed end point (to the mm) is in the lane
+        inside = (along >= -eps) & (along <= ln.length_m + eps) & (np.abs(left) < half) & (lane_of == "")
         if not inside.any():
             continue
         lane_yaw = math.atan2(d[1], d[0])
-        fwd = np.cos(yaw - lane_yaw) >= 0
+        fwd = np.cos(way - lane_yaw) >= 0
         sgn = np.where(fwd, 1.0, -1.0)
         dist_in = np.where(fwd, along, ln.length_m - along)  # from the end the robot came in by
         dist_out = ln.length_m - dist_in

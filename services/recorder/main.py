@@ -3,6 +3,9 @@
 Inputs: every key expression given (default: every topic the registry marks as recorded).
 Output: FILE.mcap. A SIGINT/SIGTERM closes the file with its index; a SIGKILL loses at most the
 last flush period (0.5 s).
+
+``--every KEYEXPR=SECONDS`` keeps at most one message per key and period (by header stamp) of
+the keys it matches: camera frames for a report, say, next to every path and command of a trial.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import errno
 import logging
+import sys
 from pathlib import Path
 
 from ...runtime import Bus, run_service
@@ -19,10 +23,60 @@ from .mcapio import RecordingWriter
 log = logging.getLogger("vinenav.recorder")
 
 
+class Throttle:
+    """At most one message per key every ``period`` seconds, for the keys a pattern matches."""
+
+    def __init__(self, every: dict[str, float] | None = None):
+        import zenoh
+
+        self.rules = [(zenoh.KeyExpr(k), int(s * 1e9)) for k, s in (every or {}).items()]
+        self._period: dict[str, int | None] = {}
+        self._last: dict[str, int] = {}
+        self.skipped = 0
+
+    def keep(self, key: str, stamp_ns: int) -> bool:
+        if not self.rules:
+            return True
+        if key not in self._period:
+            import zenoh
+
+            ke = zenoh.KeyExpr(key)
+            self._period[key] = next((p for r, p in self.rules if r.intersects(ke)), None)
+        period = self._period[key]
+        if period is None:
+            return True
+        last = self._last.get(key)
+        if last is not None and 0 <= stamp_ns - last < period:
+            self.skipped += 1
+            return False
+        self._last[key] = stamp_ns
+        return True
+
+
+def parse_every(items: list[str] | None) -> dict[str, float]:
+    """``["cams/*/rgbd=2", ...]`` -> {keyexpr: seconds}; a bad item: ValueError naming it."""
+    out = {}
+    for it in items or []:
+        key, sep, sec = it.rpartition("=")
+        try:
+            period = float(sec)
+        except ValueError:
+            period = -1.0
+        if not sep or not key or period <= 0:
+            raise ValueError(f"--every {it!r}: expected KEYEXPR=SECONDS with SECONDS > 0")
+        out[key] = period
+    return out
+
+
 async def record(bus: Bus, out: Path, keyexprs: list[str], compression: str = "lz4",
-                 duration_s: float | None = None, depth: int = 128) -> RecordingWriter:
+                 duration_s: float | None = None, depth: int = 128,
+                 every: dict[str, float] | None = None) -> RecordingWriter:
     out.parent.mkdir(parents=True, exist_ok=True)
-    writer = RecordingWriter(out, metadata={"keyexprs": ",".join(keyexprs)}, compression=compression)
+    meta = {"keyexprs": ",".join(keyexprs)}
+    if every:
+        meta["every"] = ",".join(f"{k}={v:g}" for k, v in every.items())
+    writer = RecordingWriter(out, metadata=meta, compression=compression)
+    throttle = Throttle(every)
     sub = bus.subscribe_raw(keyexprs, depth=depth)
     log.info("recording %s to %s", ", ".join(keyexprs), out)
     start = bus.clock.now_ns()
@@ -40,6 +94,8 @@ async def record(bus: Bus, out: Path, keyexprs: list[str], compression: str = "l
                     break
                 continue
             stamp, _ = peek_header(payload)
+            if not throttle.keep(key, stamp):
+                continue
             writer.write(key, payload, received_ns, stamp)
             if received_ns - last_report >= 5_000_000_000:
                 last_report = received_ns
@@ -61,10 +117,16 @@ async def record(bus: Bus, out: Path, keyexprs: list[str], compression: str = "l
     return writer
 
 
-def main(out: str, keyexprs: list[str] | None = None, compression: str = "lz4", duration_s: float | None = None) -> int:
+def main(out: str, keyexprs: list[str] | None = None, compression: str = "lz4", duration_s: float | None = None,
+         every: list[str] | None = None) -> int:
     keys = keyexprs or recorded_keyexprs()
+    try:
+        periods = parse_every(every)
+    except ValueError as e:
+        print(f"vinenav record: {e}", file=sys.stderr)
+        return 2
 
     async def run(bus: Bus) -> None:
-        await record(bus, Path(out), keys, compression, duration_s)
+        await record(bus, Path(out), keys, compression, duration_s, every=periods)
 
     return run_service("recorder", run)
