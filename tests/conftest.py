@@ -90,3 +90,8 @@ class Lines:
     def text(self) -> str:
         self._t.join(timeout=5)
         return "\n".join(self.lines)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--update-references", action="store_true",
+                     help="process replay: write the outputs as the new references (tests/data/replay/reference.json)")

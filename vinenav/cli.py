@@ -293,6 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", help="robot description YAML (camera mounts, INS lever arm)")
     s.add_argument("--jpeg", action="store_true", help="colour images as JPEG (CompressedImage)")
 
+    s = sub.add_parser("process-replay", help="a recorded segment through perception and planner in lockstep, vs the committed references")
+    s.add_argument("--update", action="store_true", help="accept the outputs as the new references")
+    s.add_argument("--record", action="store_true", help="record a new segment from the simulator first")
+    s.add_argument("--data", help="folder of segment.mcap, field.geojson, reference.json (default: tests/data/replay)")
+
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
     s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
@@ -403,6 +408,10 @@ def main(argv: list[str] | None = None) -> int:
         from .export import main as export
 
         return export(args)
+    if args.cmd == "process-replay":
+        from .process_replay import main as process_replay
+
+        return process_replay(args.record, args.update, args.data)
     if args.cmd == "track-lane":
         from .tracking import main as track_lane
 

@@ -42,7 +42,8 @@ def draw_path(rgb: np.ndarray, path, caption: str) -> np.ndarray:
             c = (0, int(255 * sc), int(255 * (1 - sc)))
             cv2.circle(img, (int(round(u)), int(round(v))), 2 * scale, c, -1, cv2.LINE_AA)
     cv2.rectangle(img, (0, 0), (img.shape[1], 16 * scale), (0, 0, 0), -1)
-    cv2.putText(img, caption, (4, 12 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.4 * scale, (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.putText(img, caption, (4, 12 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.4 * scale, (255, 255, 255), scale,
+                cv2.LINE_AA)
     return img
 
 
@@ -148,7 +149,7 @@ def report(recordings: list[str], out: str, field_map: str | None = None, refere
         state = f"{nav.state.name} {nav.lane_id}" if nav is not None else "-"
         fig = (f"{path.confidence:.2f} conf, {np.degrees(path.heading_rad):+.1f} deg, {path.offset_m:+.2f} m"
                if path is not None and path.found else "no path")
-        img = draw_path(rgb, path, f"t={t_s:.0f}s {cam} {state}: {fig}")
+        img = draw_path(rgb, path, f"t={t_s:.0f} s {cam} {state}")
         ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 85])
         parts.append(f"<figure><img src='{_b64(jpg.tobytes(), 'image/jpeg')}'><figcaption>t = {t_s:.1f} s, "
                      f"{cam} camera, {html.escape(state)}: {html.escape(fig)}</figcaption></figure>")

@@ -1,0 +1,57 @@
+"""Process replay: the committed segment (tests/data/replay) through perception and the planner in
+lockstep, compared with the committed references within per-field tolerances.
+
+A change to the model, the path extraction, the controller or the state machine fails here and is
+accepted, as a reviewed diff of reference.json, with
+``pytest tests/test_process_replay.py --update-references`` (or ``vinenav process-replay --update``).
+A new segment: ``vinenav process-replay --record``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import replace
+
+import pytest
+
+from vinenav.process_replay import DATA, REFERENCE, compare, replay_segment
+
+
+@pytest.fixture(scope="module")
+def replayed():
+    return replay_segment(DATA)
+
+
+def test_replay_reproduces_the_references(replayed, request):
+    ref_path = DATA / REFERENCE
+    if request.config.getoption("--update-references"):
+        ref_path.write_text(json.dumps(replayed, indent=0) + "\n")
+    ref = json.loads(ref_path.read_text())
+    assert len(replayed["path"]) == len(ref["path"]) == 60  # every frame answered
+    assert len(replayed["cmd_vel"]) == 60 and [c["ref_stamp_ns"] for c in replayed["cmd_vel"]] == \
+        [p["stamp_ns"] for p in replayed["path"]]  # lockstep: one command per frame, for that frame
+    diffs = compare(replayed, ref)
+    assert not diffs, "\n".join(diffs[:20]) + "\n(accept with: pytest tests/test_process_replay.py --update-references)"
+
+
+def test_a_changed_controller_shows_up(replayed):
+    """A softer lateral gain changes the commands beyond the tolerances; the paths stay."""
+    from vinenav.control import ControlParams
+    from vinenav.navigator import NavParams
+
+    soft = replay_segment(DATA, nav_params=NavParams(control=replace(ControlParams(), natural_freq=0.4)))
+    diffs = compare(soft, replayed)
+    assert any(d.startswith("cmd_vel[") and ".angular_radps" in d for d in diffs)
+    assert not [d for d in diffs if d.startswith("path")]
+
+
+def test_compare_names_the_field_and_the_tolerance(replayed):
+    bent = copy.deepcopy(replayed)
+    bent["path"][7]["heading_rad"] += 0.01
+    bent["path"][9]["found"] = not bent["path"][9]["found"]
+    bent["cmd_vel"].pop()
+    diffs = compare(bent, replayed)
+    assert any(d.startswith("path[7].heading_rad") and "tolerance 0.002" in d for d in diffs)
+    assert any(d.startswith("path[9].found") for d in diffs)
+    assert "cmd_vel: 59 messages, the reference has 60" in diffs
