@@ -107,3 +107,16 @@ def test_recording_keys_from_the_summary_or_by_reading_through(tmp_path):
     cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     keys, complete = recording_keys(cut)
     assert not complete and "cams/front/rgbd" in keys
+
+
+def test_recorder_keeps_one_frame_per_period_of_the_keys_matched():
+    from vinenav.services.recorder.main import Throttle, parse_every
+
+    th = Throttle(parse_every(["cams/*/rgbd=2"]))
+    kept = [t for t in range(0, 10_000_000_000, 66_666_667) if th.keep("cams/front/rgbd", t)]
+    assert [round(t / 1e9, 2) for t in kept] == [0.0, 2.0, 4.0, 6.0, 8.0]
+    assert all(th.keep("path/front", t) for t in range(0, 10**9, 10**8))  # other keys: everything
+    assert th.keep("cams/back/rgbd", 1_000_000_000)  # per key
+    for bad in ("cams/*/rgbd", "cams/*/rgbd=0", "=2", "cams/*/rgbd=soon"):
+        with pytest.raises(ValueError, match="KEYEXPR=SECONDS"):
+            parse_every([bad])

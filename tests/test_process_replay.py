@@ -28,9 +28,9 @@ def test_replay_reproduces_the_references(replayed, request):
     if request.config.getoption("--update-references"):
         ref_path.write_text(json.dumps(replayed, indent=0) + "\n")
     ref = json.loads(ref_path.read_text())
-    assert len(replayed["path"]) == len(ref["path"]) == 60  # every frame answered
-    assert len(replayed["cmd_vel"]) == 60 and [c["ref_stamp_ns"] for c in replayed["cmd_vel"]] == \
-        [p["stamp_ns"] for p in replayed["path"]]  # lockstep: one command per frame, for that frame
+    assert len(replayed["paths"]) == len(ref["paths"]) == 60  # every frame answered
+    assert len(replayed["commands"]) == 60 and [c["ref_stamp_ns"] for c in replayed["commands"]] == \
+        [p["stamp_ns"] for p in replayed["paths"]]  # lockstep: one command per frame, for that frame
     diffs = compare(replayed, ref)
     assert not diffs, "\n".join(diffs[:20]) + "\n(accept with: pytest tests/test_process_replay.py --update-references)"
 
@@ -42,16 +42,16 @@ def test_a_changed_controller_shows_up(replayed):
 
     soft = replay_segment(DATA, nav_params=NavParams(control=replace(ControlParams(), natural_freq=0.4)))
     diffs = compare(soft, replayed)
-    assert any(d.startswith("cmd_vel[") and ".angular_radps" in d for d in diffs)
-    assert not [d for d in diffs if d.startswith("path")]
+    assert any(d.startswith("commands[") and ".angular_radps" in d for d in diffs)
+    assert not [d for d in diffs if d.startswith("paths")]
 
 
 def test_compare_names_the_field_and_the_tolerance(replayed):
     bent = copy.deepcopy(replayed)
-    bent["path"][7]["heading_rad"] += 0.01
-    bent["path"][9]["found"] = not bent["path"][9]["found"]
-    bent["cmd_vel"].pop()
+    bent["paths"][7]["heading_rad"] += 0.01
+    bent["paths"][9]["found"] = not bent["paths"][9]["found"]
+    bent["commands"].pop()
     diffs = compare(bent, replayed)
-    assert any(d.startswith("path[7].heading_rad") and "tolerance 0.002" in d for d in diffs)
-    assert any(d.startswith("path[9].found") for d in diffs)
-    assert "cmd_vel: 59 messages, the reference has 60" in diffs
+    assert any(d.startswith("paths[7].heading_rad") and "tolerance 0.002" in d for d in diffs)
+    assert any(d.startswith("paths[9].found") for d in diffs)
+    assert "commands: 59 messages, the reference has 60" in diffs

@@ -31,11 +31,12 @@ SEGMENT = "segment.mcap"
 FIELD = "field.geojson"
 REFERENCE = "reference.json"
 
-# per topic: field -> absolute tolerance (0: exactly equal)
+# per output (paths: path/<cam>, commands: cmd_vel, states: nav/state changes): field -> absolute
+# tolerance (0: exactly equal)
 TOLERANCES: dict[str, dict[str, float]] = {
-    "path": {"found": 0, "heading_rad": 2e-3, "offset_m": 5e-3, "confidence": 1e-2, "curvature_1pm": 5e-3},
-    "cmd_vel": {"ref_stamp_ns": 0, "linear_mps": 5e-3, "angular_radps": 5e-3},
-    "nav/state": {"state": 0, "lane_id": 0, "active_cameras": 0},
+    "paths": {"found": 0, "heading_rad": 2e-3, "offset_m": 5e-3, "confidence": 1e-2, "curvature_1pm": 5e-3},
+    "commands": {"ref_stamp_ns": 0, "linear_mps": 5e-3, "angular_radps": 5e-3},
+    "states": {"state": 0, "lane_id": 0, "active_cameras": 0},
 }
 
 
@@ -177,26 +178,26 @@ async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: i
         await asyncio.gather(*tasks, return_exceptions=True)
     from .schemas import CAMERAS
 
-    return {"path": [m for c in CAMERAS for m in sim_bus.messages(PATH, cam=c)],
-            "cmd_vel": sim_bus.messages(CMD_VEL), "nav/state": sim_bus.messages(NAV_STATE)}
+    return {"paths": [m for c in CAMERAS for m in sim_bus.messages(PATH, cam=c)],
+            "commands": sim_bus.messages(CMD_VEL), "states": sim_bus.messages(NAV_STATE)}
 
 
 def outputs_of(got: dict) -> dict:
     """The compared fields of what perception and the planner published."""
-    paths = sorted(got["path"], key=lambda p: (p.ref_stamp_ns, p.camera))
+    paths = sorted(got["paths"], key=lambda p: (p.ref_stamp_ns, p.camera))
     nav, last = [], None
-    for s in got["nav/state"]:
+    for s in got["states"]:
         key = (s.state.name, s.lane_id, list(s.active_cameras))
         if key != last:
             nav.append({"stamp_ns": s.stamp_ns, "state": key[0], "lane_id": key[1], "active_cameras": key[2]})
             last = key
     return {
-        "path": [{"stamp_ns": p.ref_stamp_ns, "camera": p.camera, "found": p.found,
+        "paths": [{"stamp_ns": p.ref_stamp_ns, "camera": p.camera, "found": p.found,
                   **{k: round(float(getattr(p, k)), 6) for k in ("heading_rad", "offset_m", "confidence", "curvature_1pm")}}
                  for p in paths],
-        "cmd_vel": [{"ref_stamp_ns": c.ref_stamp_ns, "linear_mps": round(c.linear_mps, 6),
-                     "angular_radps": round(c.angular_radps, 6)} for c in got["cmd_vel"]],
-        "nav/state": nav,
+        "commands": [{"ref_stamp_ns": c.ref_stamp_ns, "linear_mps": round(c.linear_mps, 6),
+                      "angular_radps": round(c.angular_radps, 6)} for c in got["commands"]],
+        "states": nav,
     }
 
 

@@ -49,7 +49,7 @@ def draw_path(rgb: np.ndarray, path, caption: str) -> np.ndarray:
 
 def pick_frames(recording: str | Path, count: int = 6) -> list[tuple[float, str, np.ndarray, object, object]]:
     """Up to ``count`` camera frames spread over the run: (t_s, camera, rgb, path, nav state)."""
-    from .schemas import NAV_STATE, decode
+    from .schemas import CLOCK, NAV_STATE, decode
     from .schemas.codec import DecodeError
     from .services.recorder.mcapio import read_messages
 
@@ -74,7 +74,7 @@ def pick_frames(recording: str | Path, count: int = 6) -> list[tuple[float, str,
                 f = decode(m.key, m.payload)
                 frames.append((f.stamp_ns, f.camera, f.rgb.array().copy()))
                 nav[f.stamp_ns] = last_nav
-            elif m.key == "clock" and t0 is None:
+            elif m.key == CLOCK.key() and t0 is None:
                 t0 = decode(m.key, m.payload).stamp_ns
         except DecodeError:
             continue
@@ -99,13 +99,13 @@ def _table_html(trials: list[dict]) -> str:
 
 
 def transitions(recording: str | Path) -> list[tuple[float, str, str, str]]:
-    from .schemas import NAV_STATE, decode
+    from .schemas import CLOCK, NAV_STATE, decode
     from .schemas.codec import DecodeError
     from .services.recorder.mcapio import read_messages
 
     out, last, t0 = [], None, None
     for m in read_messages(recording):
-        if m.key == "clock" and t0 is None:
+        if m.key == CLOCK.key() and t0 is None:
             t0 = decode(m.key, m.payload).stamp_ns
         if m.key != NAV_STATE.key():
             continue
