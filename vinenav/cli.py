@@ -298,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--record", action="store_true", help="record a new segment from the simulator first")
     s.add_argument("--data", help="folder of segment.mcap, field.geojson, reference.json (default: tests/data/replay)")
 
+    s = sub.add_parser("gnss", help="GNSS service: NovAtel SPAN (OEM7 ASCII) -> gps/rtk, Swift Duro (NMEA) -> gps/dgps")
+    s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
+    s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
+
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
     s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
@@ -412,6 +416,10 @@ def main(argv: list[str] | None = None) -> int:
         from .process_replay import main as process_replay
 
         return process_replay(args.record, args.update, args.data)
+    if args.cmd == "gnss":
+        from .services.gnss.main import main as gnss
+
+        return gnss(args.rtk, args.dgps)
     if args.cmd == "track-lane":
         from .tracking import main as track_lane
 

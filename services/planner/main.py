@@ -190,7 +190,7 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
             if key[:2] != (last_key or (None, None))[:2]:
                 k = nav.plan.lanes.index(state.lane_id) + 1 if state.lane_id in nav.plan.lanes else 0
                 log.info("%s %s (lane %d of %d, %.0f s): %s", state.state.name, state.lane_id, k,
-                         len(nav.plan.lanes), (now - (nav.t0 or now)) / 1e9, state.reason)
+                         len(nav.plan.lanes), (now - (now if nav.t0 is None else nav.t0)) / 1e9, state.reason)
             last_key, last_nav_ns = key, now
         cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=True))
         if exit_when_done and nav.state == LaneState.DONE and abs(v) < 1e-3 and abs(w) < 1e-3:
