@@ -218,6 +218,8 @@ class BaseStatus(Message):
     right_current_a: float = 0.0
     mcu_uptime_ms: int = Field(0, ge=0)
     connected: bool = True
+    link_counters: dict[str, int] = Field(default_factory=dict, description="the driver's serial link: bad frames, "
+                                          "garbled bytes, retries, missing acks, refusals, reconnects, watchdog stops")
 
 
 # ---------------------------------------------------------------- perception / planning

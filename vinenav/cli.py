@@ -302,6 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
     s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
 
+    s = sub.add_parser("base-driver", help="Husky A200 base driver: cmd_vel -> the MCU's serial protocol; odom, base/status")
+    s.add_argument("--port", required=True, help="serial device of the MCU, e.g. /dev/husky (udev) or /dev/ttyUSB0")
+    s.add_argument("--baud", type=int, default=115200)
+    s.add_argument("--robot", help="robot description YAML (track, wheel radius, limits; default: the packaged Husky)")
+
+    s = sub.add_parser("husky-emulator", help="a Husky MCU on a pseudo-terminal, for the base driver without a robot")
+    s.add_argument("--link", required=True, help="path of the symlink to the pty, e.g. /tmp/husky")
+    s.add_argument("--corrupt-every", type=int, default=0, help="garble every N-th frame sent")
+    s.add_argument("--drop-ack-every", type=int, default=0, help="leave out every N-th acknowledgement")
+
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
     s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
@@ -420,6 +430,14 @@ def main(argv: list[str] | None = None) -> int:
         from .services.gnss.main import main as gnss
 
         return gnss(args.rtk, args.dgps)
+    if args.cmd == "base-driver":
+        from .services.base_driver.main import main as base_driver
+
+        return base_driver(args.port, args.baud, args.robot)
+    if args.cmd == "husky-emulator":
+        from .services.base_driver.emulator import main as emulator
+
+        return emulator(args.link, args.corrupt_every, args.drop_ack_every)
     if args.cmd == "track-lane":
         from .tracking import main as track_lane
 

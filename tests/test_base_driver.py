@@ -1,0 +1,164 @@
+"""The Husky base driver against the MCU emulator on a pseudo-terminal: the protocol, a drive,
+corrupted frames, missing acknowledgements, the watchdog, unplug / replug; fuzzed decoders."""
+
+from __future__ import annotations
+
+import struct
+import time
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from vinenav.runtime import MonotonicClock
+from vinenav.services.base_driver import horizon as hz
+from vinenav.services.base_driver.emulator import HuskyEmulator
+from vinenav.services.base_driver.main import BaseParams, HuskyDriver, wheel_speeds
+
+
+def test_crc_is_ccitt_false_and_frames_round_trip():
+    assert hz.crc16(b"123456789") == 0x29B1  # CRC-16/CCITT-FALSE check value
+    f = hz.set_wheel_speeds(0.5, -0.25, 1.0, 1.0)
+    raw = f.encode()
+    assert raw[0] == 0xAA and raw[11] == 0x55 and raw[1] == len(raw) - 3 and raw[1] ^ raw[2] == 0xFF
+    assert struct.unpack_from("<hhhh", raw, 12) == (50, -25, 100, 100)  # x100, little-endian int16
+    g = hz.decode(raw)
+    assert g == f and hz.wheel_speeds(g) == (0.5, -0.25, 1.0, 1.0)
+    bad = bytearray(raw)
+    bad[13] ^= 1
+    with pytest.raises(hz.FrameError, match="CRC"):
+        hz.decode(bytes(bad))
+
+
+def test_reader_resynchronises_after_garbage_and_corruption():
+    a, b = hz.request(hz.REQUEST_ENCODER).encode(), hz.encoder_data([1.5, -2.0], [0.5, -0.5]).encode()
+    broken = bytearray(a)
+    broken[-1] ^= 0xFF
+    stream = b"\x00\xaa\x13" + bytes(broken) + a[:5]
+    r = hz.FrameReader()
+    assert r.feed(stream) == []
+    got = r.feed(a[5:] + b"junk" + b)
+    assert [f.type for f in got] == [hz.REQUEST_ENCODER, hz.DATA_ENCODER]
+    assert hz.encoders(got[1]) == ([1.5, -2.0], [0.5, -0.5])
+    assert r.bad_frames == 1 and r.garbled_bytes > 0
+
+
+def test_inverse_kinematics_keeps_the_turn_when_limiting():
+    p = BaseParams(track_m=0.5, max_speed_mps=1.0)
+    assert wheel_speeds(0.5, 1.0, p) == pytest.approx((0.25, 0.75))
+    l, r = wheel_speeds(1.0, 2.0, p)  # 0.5 / 1.5 -> scaled to 1/3, 1
+    assert (l, r) == pytest.approx((1 / 3, 1.0)) and r / l == pytest.approx(3.0)
+
+
+class Recorder:
+    def __init__(self):
+        self.msgs = []
+
+    def __call__(self, topic, msg):
+        self.msgs.append((topic.key(), msg))
+
+    def of(self, key):
+        return [m for k, m in self.msgs if k == key]
+
+
+def drive_for(drv, clock, seconds, v, w):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        drv.command(v, w, clock.now_ns())
+        time.sleep(0.02)
+
+
+@pytest.fixture()
+def link(tmp_path):
+    return tmp_path / "husky"
+
+
+def test_a_drive_through_the_emulator(link):
+    """cmd_vel in, wheel speeds on the wire, encoders back as odometry, status at 1 Hz."""
+    rec, clock = Recorder(), MonotonicClock()
+    p = BaseParams(track_m=0.555, max_speed_mps=1.0, max_accel_mps2=2.0)
+    with HuskyEmulator(link) as emu:
+        drv = HuskyDriver(str(link), clock, rec, p).start()
+        drive_for(drv, clock, 1.5, 0.4, 0.0)
+        time.sleep(0.3)
+        drv.stop()
+    assert emu.max_speed == (1.0, 1.0) and emu.max_accel == (2.0, 2.0)  # set at start
+    assert emu.travel[0] == pytest.approx(emu.travel[1], abs=0.01) and 0.4 < emu.travel[0] < 0.85
+    odo = rec.of("odom")
+    assert len(odo) > 40
+    assert odo[-1].x_m == pytest.approx(emu.travel[0], abs=0.05) and abs(odo[-1].y_m) < 0.02
+    st = rec.of("base/status")
+    assert st and st[-1].connected and st[-1].battery_pct == pytest.approx(87.0) and st[-1].battery_v == 25.6
+    assert any("rx SET_DIFF_WHEEL_SPEEDS +0.40/+0.40" in line for line in emu.log)
+
+
+def test_missing_acks_are_retried_and_corrupt_frames_counted(link):
+    rec, clock = Recorder(), MonotonicClock()
+    with HuskyEmulator(link, corrupt_every=7, drop_ack_every=5) as emu:
+        drv = HuskyDriver(str(link), clock, rec, BaseParams()).start()
+        drive_for(drv, clock, 1.5, 0.3, 0.3)
+        drv.stop()
+    assert emu.counts["acks_dropped"] > 5 and emu.counts["frames_corrupted"] > 5
+    assert drv.stats.retries >= emu.counts["acks_dropped"] // 2 and drv.stats.bad_frames > 0
+    assert drv.stats.reconnects == 0  # retried, never gave up on the link
+    assert emu.travel[1] > emu.travel[0] > 0.1  # it still drove, turning left
+    last = rec.of("base/status")[-1]
+    assert last.link_counters["bad_frames"] > 0 and last.link_counters["retries"] > 0
+
+
+def test_watchdog_stops_the_base_without_fresh_commands(link):
+    rec, clock = Recorder(), MonotonicClock()
+    with HuskyEmulator(link, timeout_s=5.0) as emu:  # the MCU's own timeout out of the way
+        drv = HuskyDriver(str(link), clock, rec, BaseParams(watchdog_s=0.5)).start()
+        drive_for(drv, clock, 1.0, 0.5, 0.0)
+        t_last = time.monotonic()
+        while emu.target != [0.0, 0.0] and time.monotonic() - t_last < 3.0:
+            time.sleep(0.005)
+        stopped_after = time.monotonic() - t_last
+        drv.stop()
+    assert 0.45 <= stopped_after <= 0.9, stopped_after
+    assert drv.stats.watchdog_stops == 1
+
+
+def test_unplug_and_replug(link):
+    rec, clock = Recorder(), MonotonicClock()
+    p = BaseParams(reconnect_s=0.1, status_every_s=0.2)
+    with HuskyEmulator(link) as emu:
+        drv = HuskyDriver(str(link), clock, rec, p).start()
+        drive_for(drv, clock, 0.5, 0.3, 0.0)
+        emu.unplug()
+        drive_for(drv, clock, 0.6, 0.3, 0.0)
+        assert not drv.connected
+        emu.replug()
+        drive_for(drv, clock, 1.0, 0.3, 0.0)
+        drv.stop()
+    assert drv.stats.reconnects == 1 and drv.connected
+    states = [s.connected for s in rec.of("base/status")]
+    assert False in states and states[-1] is True
+    assert any("no MCU" in f for s in rec.of("base/status") if not s.connected for f in s.faults)
+    assert sum("rx SET_MAX_SPEED" in line for line in emu.log) == 2  # configured again after the replug
+
+
+FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+
+
+@FUZZ
+@given(st.lists(st.binary(max_size=64), max_size=8))
+def test_fuzz_frame_reader_never_raises(chunks):
+    r = hz.FrameReader()
+    for c in chunks:
+        for f in r.feed(c):
+            assert hz.decode(f.encode()) == f
+
+
+@FUZZ
+@given(st.sampled_from([hz.DATA_ENCODER, hz.DATA_SYSTEM_STATUS, hz.DATA_POWER_SYSTEM, hz.DATA_SAFETY_SYSTEM]),
+       st.binary(max_size=80))
+def test_fuzz_data_decoders_raise_only_frame_errors(kind, payload):
+    f = hz.Frame(kind, payload)
+    parse = {hz.DATA_ENCODER: hz.encoders, hz.DATA_SYSTEM_STATUS: hz.system_status,
+             hz.DATA_POWER_SYSTEM: hz.power_system, hz.DATA_SAFETY_SYSTEM: hz.safety_flags}[kind]
+    try:
+        parse(f)
+    except hz.FrameError:
+        pass
