@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from vinenav.runtime import MonotonicClock
 from vinenav.services.base_driver import horizon as hz
-from vinenav.services.base_driver.emulator import HuskyEmulator
+from vinenav.husky_emulator import HuskyEmulator
 from vinenav.services.base_driver.main import BaseParams, HuskyDriver, wheel_speeds
 
 

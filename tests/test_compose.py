@@ -9,7 +9,8 @@ COMPOSE = Path(__file__).resolve().parents[1] / "compose"
 
 @pytest.mark.parametrize("path", sorted(COMPOSE.glob("*.yaml")), ids=lambda p: p.name)
 def test_every_shipped_compose_file_is_valid(path):
-    required = {"COLLECT_FIELD": "field.geojson"}  # ${VAR:?...}: no default on purpose
+    required = {"COLLECT_FIELD": "field.geojson", "FIELD": "field.geojson",  # ${VAR:?...}: no default on purpose
+                "CAM_SERIALS": "front=1,back=2,left=3,right=4"}
     c = load_compose(path, env=required)
     assert c.services
     for spec in c.services.values():

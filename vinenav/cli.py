@@ -222,8 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--count", type=int, help="exit after this many messages")
     s.add_argument("--duration", type=float, help="exit after this many seconds")
 
-    s = sub.add_parser("camera", help="camera source service (synthetic test pattern)")
-    s.add_argument("--source", choices=["testpattern"], default="testpattern")
+    s = sub.add_parser("camera", help="camera source service: Intel RealSense D435s, their .bag recordings, or a test pattern")
+    s.add_argument("--source", choices=["testpattern", "realsense"], default="testpattern")
+    s.add_argument("--serials", help="realsense: CAMERA=SERIAL,... e.g. front=123622270001,back=123622270002")
+    s.add_argument("--bag", help="realsense: play recordings instead, CAMERA=FILE.bag,...")
     s.add_argument("--cams", type=_cams, default=["front", "back", "left", "right"])
     s.add_argument("--rate", type=float, default=15.0, help="Hz")
     s.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT")
@@ -435,7 +437,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return base_driver(args.port, args.baud, args.robot)
     if args.cmd == "husky-emulator":
-        from .services.base_driver.emulator import main as emulator
+        from .husky_emulator import main as emulator
 
         return emulator(args.link, args.corrupt_every, args.drop_ack_every)
     if args.cmd == "track-lane":
@@ -478,7 +480,10 @@ def main(argv: list[str] | None = None) -> int:
         return listen(args.keyexpr, args.echo, args.count, args.duration)
     if args.cmd == "camera":
         from .services.camera.main import main as camera
+        from .services.camera.main import main_realsense
 
+        if args.source == "realsense":
+            return main_realsense(args.serials, args.bag, *args.size, int(args.rate))
         return camera(args.cams, args.rate, *args.size)
     if args.cmd == "bench":
         if args.name == "sim":

@@ -70,15 +70,21 @@ class BaseParams:
 class HuskyLink:
     """The serial link to the MCU: frames out with acknowledgement and retries, data in."""
 
-    def __init__(self, port: str, baud: int = 115200, params: BaseParams | None = None):
+    def __init__(self, port: str, baud: int = 115200, params: BaseParams | None = None, clock=None):
         import serial
 
+        from ...runtime import MonotonicClock
+
+        self.clock = clock or MonotonicClock()
         self.p = params or BaseParams()
         self.ser = serial.Serial(port, baud, bytesize=8, parity="N", stopbits=1, timeout=0, write_timeout=0.5)
         self.reader = hz.FrameReader()
         self.stats = LinkStats()
         self.data: dict[int, hz.Frame] = {}
         self._acks: dict[int, hz.Frame] = {}
+
+    def _now(self) -> float:
+        return self.clock.now_ns() / 1e9
 
     def close(self) -> None:
         try:
@@ -115,8 +121,8 @@ class HuskyLink:
             self.stats.sent += 1
             if attempt:
                 self.stats.retries += 1
-            deadline = time.monotonic() + self.p.ack_timeout_s
-            while time.monotonic() < deadline:
+            deadline = self._now() + self.p.ack_timeout_s
+            while self._now() < deadline:
                 self.pump()
                 a = self._acks.pop(f.type, None)
                 if a is not None:
@@ -135,8 +141,8 @@ class HuskyLink:
         """Request a data frame once and wait for it (None if it does not come in time)."""
         self.data.pop(data, None)
         self.send(hz.request(req, 0))
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        deadline = self._now() + timeout_s
+        while self._now() < deadline:
             if data in self.data:
                 return self.data.pop(data)
             self.pump()
@@ -198,7 +204,7 @@ class HuskyDriver:
             self.thread.join(2.0)
 
     def _connect(self) -> None:
-        self.link = HuskyLink(self.port, self.baud, self.p)
+        self.link = HuskyLink(self.port, self.baud, self.p, self.clock)
         self.link.stats = self.stats
         self.link.send(hz.set_max_speed(self.p.max_speed_mps, self.p.max_speed_mps))
         self.link.send(hz.set_max_accel(self.p.max_accel_mps2, self.p.max_accel_mps2))
@@ -221,7 +227,7 @@ class HuskyDriver:
         period = 1.0 / self.p.rate_hz
         next_status = 0.0
         while not self._stop.is_set():
-            t0 = time.monotonic()
+            t0 = self.clock.now_ns() / 1e9
             try:
                 if self.link is None:
                     self._connect()
@@ -236,7 +242,7 @@ class HuskyDriver:
                 continue
             except Refused as e:
                 log.warning("%s", e)
-            self._stop.wait(max(0.0, period - (time.monotonic() - t0)))
+            self._stop.wait(max(0.0, period - (self.clock.now_ns() / 1e9 - t0)))
         if self.link is not None:  # leave the base stopped
             try:
                 self.link.send(hz.set_wheel_speeds(0.0, 0.0, self.p.max_accel_mps2, self.p.max_accel_mps2))

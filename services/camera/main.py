@@ -1,4 +1,6 @@
 """``vinenav camera --source testpattern [--cams front,back,left,right] [--rate 15]``
+``vinenav camera --source realsense --serials front=SERIAL,back=SERIAL,... [--bag front=F.bag]``
+(``realsense.py``: four D435, colour + depth aligned to colour, 640x480 at 15 Hz)
 
 Output: ``cams/<cam>/rgbd`` for each camera, at ``rate`` Hz on the injected clock. A camera
 nobody subscribes to is not rendered (publisher matching status), as the simulator does.
@@ -41,5 +43,23 @@ async def publish_testpattern(bus: Bus, cams: list[str], rate_hz: float, width: 
 def main(cams: list[str], rate_hz: float, width: int, height: int) -> int:
     async def run(bus: Bus) -> None:
         await publish_testpattern(bus, cams, rate_hz, width, height)
+
+    return run_service("camera", run)
+
+
+def main_realsense(serials: str | None, bags: str | None, width: int = 640, height: int = 480, fps: int = 15) -> int:
+    from .realsense import CameraError, open_cameras, parse_assignment, publish_realsense
+
+    try:
+        if bool(serials) == bool(bags):
+            raise CameraError("give --serials CAMERA=SERIAL,... (cameras) or --bag CAMERA=FILE.bag,... (recordings)")
+        streams = open_cameras(parse_assignment(serials, "serial") if serials else None,
+                               parse_assignment(bags, "bag") if bags else None, width, height, fps)
+    except CameraError as e:
+        print(f"vinenav camera: {e}")
+        return 2
+
+    async def run(bus: Bus) -> None:
+        await publish_realsense(bus, streams)
 
     return run_service("camera", run)

@@ -159,7 +159,7 @@ async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event
             if stop.is_set():
                 break
             log.warning("%s: %s; opening it again in %.1f s", src, e, backoff)
-            await asyncio.sleep(backoff)
+            await bus.clock.sleep(backoff)
             backoff = min(backoff_max_s, backoff * 2)
 
 

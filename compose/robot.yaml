@@ -1,0 +1,42 @@
+# On the Husky's computer: the drivers, perception and the planner. Device names come from the
+# udev rules of docs/hardware.md (/dev/husky, /dev/novatel, /dev/duro); camera serials and the
+# field map from the environment:
+#   CAM_SERIALS=front=123622270001,back=123622270002,left=123622270003,right=123622270004 \
+#   FIELD=fields/crt.geojson LANES=1-4 vinenav up compose/robot.yaml
+# Nothing here talks to a simulator; the base stops by itself (driver watchdog, MCU timeout)
+# when the planner or the link dies.
+services:
+  base_driver:
+    command: vinenav base-driver --port ${HUSKY_PORT:-/dev/husky} --baud 115200
+    environment:
+      VINENAV_CLOCK: monotonic
+    restart: always
+  gnss:
+    command: vinenav gnss --rtk ${NOVATEL:-/dev/novatel@115200} --dgps ${DURO:-/dev/duro@115200}
+    environment:
+      VINENAV_CLOCK: monotonic
+    restart: always
+  camera:
+    command: vinenav camera --source realsense --serials ${CAM_SERIALS:?CAM_SERIALS=front=SERIAL,back=SERIAL,left=SERIAL,right=SERIAL} --rate 15 --size 640x480
+    environment:
+      VINENAV_CLOCK: monotonic
+    restart: always
+  perception:
+    command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
+    environment:
+      VINENAV_CLOCK: monotonic
+    restart: always
+    depends_on:
+      camera: {condition: service_healthy}
+  planner:
+    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0}
+    environment:
+      VINENAV_CLOCK: monotonic
+    restart: on-failure:3
+    depends_on:
+      perception: {condition: service_healthy}
+      base_driver: {condition: service_healthy}
+      gnss: {condition: service_healthy}
+  recorder:
+    command: vinenav record -o ${RUN_MCAP:-runs/robot/run.mcap} gps/* odom base/status nav/state cmd_vel path/* estop cams/front/rgbd --every cams/*/rgbd=${FRAME_EVERY_S:-1}
+    restart: on-failure:3
