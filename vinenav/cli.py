@@ -314,6 +314,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--corrupt-every", type=int, default=0, help="garble every N-th frame sent")
     s.add_argument("--drop-ack-every", type=int, default=0, help="leave out every N-th acknowledgement")
 
+    s = sub.add_parser("certs", help="a CA and certificates (robot, planner, basestation) and the Zenoh profiles for mutual TLS")
+    s.add_argument("-o", "--output", required=True, help="folder for the CA, certificates and profiles")
+    s.add_argument("--robot-host", action="append", default=[], help="the robot's address as the base station reaches it (repeatable)")
+    s.add_argument("--tls-port", type=int, default=7448)
+    s.add_argument("--overwrite", action="store_true", help="make a new CA even if the folder has one")
+
+    s = sub.add_parser("gateway", help="the robot's Zenoh gateway: local hub + mutual TLS for the network, with access control")
+    s.add_argument("--profile", required=True, help="robot.json5 from vinenav certs")
+
     s = sub.add_parser("rtk-nav", help="RTK waypoint navigation along the surveyed lanes (planner service)")
     s.add_argument("--field", required=True, help="FIELD.geojson")
     s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
@@ -440,6 +449,14 @@ def main(argv: list[str] | None = None) -> int:
         from .husky_emulator import main as emulator
 
         return emulator(args.link, args.corrupt_every, args.drop_ack_every)
+    if args.cmd == "certs":
+        from .security import main_certs
+
+        return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite)
+    if args.cmd == "gateway":
+        from .security import main_gateway
+
+        return main_gateway(args.profile)
     if args.cmd == "track-lane":
         from .tracking import main as track_lane
 
