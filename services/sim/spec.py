@@ -132,7 +132,7 @@ def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
     base = {}
     preset = data.get("preset")
     if preset is not None:
-        if preset not in PRESETS:
+        if not isinstance(preset, str) or preset not in PRESETS:
             raise SpecError(f"{where}: field 'preset': {preset!r} is not one of {', '.join(PRESETS)}")
         base = dict(PRESETS[preset])
         data = {k: v for k, v in data.items() if k != "preset"}
