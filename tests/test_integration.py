@@ -165,24 +165,47 @@ def test_bus_benchmark_runs_and_reports(zenoh_env):
     assert result["frame_bytes"] == 640 * 480 * 5
 
 
-def test_demo_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
-    """`vinenav demo` end to end (sim, RTK navigator, recorder as processes), twice: the same
-    trajectory bit for bit, whatever the scheduling."""
+def test_rtk_reference_trial_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
+    """`vinenav navigate --rtk` end to end (sim, RTK navigator, recorder as processes), twice:
+    the same trajectory bit for bit, whatever the scheduling."""
     from vinenav.schemas import SIM_TRUTH, decode
 
     runs = []
     for i in range(2):
-        out = tmp_path / f"demo{i}"
-        r = subprocess.run(vinenav_cmd("demo", "--vineyard", "rn", "--lanes", "L1", "-o", str(out)), env=zenoh_env,
-                           capture_output=True, text=True, timeout=240, cwd=ROOT)
+        out = tmp_path / f"rtk{i}"
+        r = subprocess.run(vinenav_cmd("navigate", "--rtk", "--vineyard", "rn", "--lanes", "1", "-o", str(out)),
+                           env=zenoh_env, capture_output=True, text=True, timeout=240, cwd=ROOT)
         assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-        assert "interventions: 0" in r.stdout and "trajectory plot" in r.stdout
-        assert (out / "trajectory.png").is_file() and (out / "vineyard" / "field.geojson").is_file()
+        (trial,) = [p for p in out.iterdir() if p.is_dir()]
+        res = json.loads((trial / "result.json").read_text())
+        assert res["completed"] and res["interventions"] == 0 and (trial / "trajectory.png").is_file()
+        assert "Positional deviation" in r.stdout  # the Table 2 layout at the end
         runs.append({m.stamp_ns: (m.x_m, m.y_m, m.yaw_rad)
-                     for m in (decode(x.key, x.payload) for x in read_messages(out / "run.mcap") if x.key == SIM_TRUTH.key())})
+                     for m in (decode(x.key, x.payload) for x in read_messages(trial / "run.mcap") if x.key == SIM_TRUTH.key())})
     # sim/truth may be dropped by a starved transport (it is not a BLOCK topic): compare the
     # true poses at every sim time both recordings hold
     common = runs[0].keys() & runs[1].keys()
     assert len(common) > 15 * 60  # a lane of 70 m takes more than a minute of sim time
     assert len(common) >= 0.9 * min(len(runs[0]), len(runs[1]))
     assert all(runs[0][t] == runs[1][t] for t in common)
+
+
+@pytest.mark.timeout(400)
+def test_demo_end_to_end_on_a_small_vineyard(tmp_path, zenoh_env):
+    """`vinenav demo` as a user runs it, on a small vineyard: compose/sim.yaml (sim, perception,
+    planner, recorder as processes), two lanes and a switch on cameras alone, then the Table 2
+    layout, the plot and the report."""
+    import yaml
+
+    spec = tmp_path / "small.yaml"
+    spec.write_text(yaml.safe_dump({"preset": "crt", "vine_lines": 5, "line_length_m": 30.0, "ditches": []}))
+    out = tmp_path / "demo"
+    r = subprocess.run(vinenav_cmd("demo", "--vineyard", str(spec), "--lanes", "1-2", "-o", str(out)), env=zenoh_env,
+                       capture_output=True, text=True, timeout=380, cwd=ROOT)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "completed: 2 lanes" in r.stdout and "0 interventions" in r.stdout
+    assert "Positional deviation" in r.stdout and "TURN_IN L2" in r.stdout  # the Table, the planner's progress
+    ev = json.loads((out / "evaluation.json").read_text())
+    assert ev["trials"][0]["interventions"] == 0 and ev["trials"][0]["position_m"]["tracking"]["mean"] < 0.2
+    for f in ("trajectory.png", "report.html", "run.mcap"):
+        assert (out / f).is_file(), f

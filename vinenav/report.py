@@ -54,11 +54,17 @@ def pick_frames(recording: str | Path, count: int = 6) -> list[tuple[float, str,
     from .services.recorder.mcapio import read_messages
 
     stamps: list[tuple[int, str]] = []
+    with_path: set[tuple[int, str]] = set()
     for m in read_messages(recording):
         if m.key.startswith("cams/"):
             stamps.append((m.publish_time_ns, m.key))
+        elif m.key.startswith("path/"):
+            with_path.add((m.publish_time_ns, m.key.replace("path/", "cams/") + "/rgbd"))
     if not stamps:
         return []
+    # frames with the path found in them show most; the others only if there are too few
+    shown = [s for s in stamps if s in with_path]
+    stamps = shown if len(shown) >= count else stamps
     want = set(np.linspace(0, len(stamps) - 1, min(count, len(stamps))).round().astype(int).tolist())
     chosen = {k for i, k in enumerate(stamps) if i in want}
     frames, paths, nav, last_nav = [], {}, {}, None
