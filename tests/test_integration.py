@@ -209,3 +209,30 @@ def test_demo_end_to_end_on_a_small_vineyard(tmp_path, zenoh_env):
     assert ev["trials"][0]["interventions"] == 0 and ev["trials"][0]["position_m"]["tracking"]["mean"] < 0.2
     for f in ("trajectory.png", "report.html", "run.mcap"):
         assert (out / f).is_file(), f
+
+
+def test_a_full_disk_stops_the_recorder_cleanly_and_nothing_else(spawn, tmp_path):
+    """The recorder's file may not grow past 3 MB (RLIMIT_FSIZE: the kernel answers EFBIG as a
+    full disk would answer ENOSPC): it stops with a message, exit 0, the file reads to its last
+    complete record, and the camera goes on publishing."""
+    import resource
+
+    out = tmp_path / "full.mcap"
+    cam = spawn("camera", "--cams", "front,back", "--size", "320x240", "--rate", "15")
+    limit = 3_000_000
+
+    def small_disk():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    env = dict(os.environ)
+    r = subprocess.run(vinenav_cmd("record", "-o", str(out), "cams/*/rgbd", "--duration", "60"), env=env,
+                       capture_output=True, text=True, timeout=90, preexec_fn=small_disk)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "disk full" in r.stderr and "stopped after" in r.stderr
+    info = recording_info(out)
+    assert info.count > 10 and out.stat().st_size <= limit
+    assert cam.poll() is None  # the robot side is undisturbed
+    listen = subprocess.run(vinenav_cmd("listen", "cams/front/rgbd", "--count", "5"), capture_output=True, text=True,
+                            timeout=30)
+    assert listen.returncode == 0, listen.stderr[-1000:]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import errno
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -21,6 +22,8 @@ from ...schemas import peek_header, recorded_keyexprs
 from .mcapio import RecordingWriter
 
 log = logging.getLogger("vinenav.recorder")
+
+FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
 class Throttle:
@@ -103,10 +106,12 @@ async def record(bus: Bus, out: Path, keyexprs: list[str], compression: str = "l
             if deadline is not None and received_ns >= deadline:
                 break
     except OSError as e:
-        if e.errno == errno.ENOSPC:
-            log.error("disk full: recording stopped after %d messages; %s keeps everything up to the last flush",
-                      writer.count, out)
-        raise
+        if e.errno not in FULL:
+            raise
+        # a full disk (or quota, or file size limit): stop recording, say so, leave the rest alone
+        log.error("disk full (%s): recording stopped after %d messages, %.1f MB; %s keeps everything up to the "
+                  "last flush", os.strerror(e.errno), writer.count, writer.bytes / 1e6, out)
+        writer.abandon()
     finally:
         sub.close()
         try:

@@ -110,6 +110,14 @@ class RecordingWriter:
         finally:
             self._file.close()
 
+    def abandon(self) -> None:
+        """Stop writing without the summary (the disk is full): the file reads to its last
+        complete record."""
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
 
 @dataclass
 class RecordedMessage:
