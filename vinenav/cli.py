@@ -158,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--threads", type=int, default=0, help="inference threads (default: the backend's)")
     s.add_argument("--stale-s", type=float, default=0.3, help="frames older than this give invalid paths")
     s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
+    s.add_argument("--max-hz", type=float, help="answer at most this many frames a second per camera (fault tests)")
 
     s = sub.add_parser("evaluate-detection", help="the paper's Table 1 in sim: detected vs true heading in a 360 deg turn")
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
@@ -176,6 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lanes", default="all", help="with --field: A-B, lanes A to B in driving order (default all)")
     s.add_argument("--skip", type=int, default=0, help="with --field: lanes skipped at each switch")
     s.add_argument("--exit-when-done", action="store_true", help="with --field: exit after the last lane")
+    s.add_argument("--require", default="", help="services the robot drives on (e.g. perception,camera): "
+                   "if one dies the base is stopped at once until it is back")
+    s.add_argument("--state-file", help="with --field: keep where the sequence stands here; a restarted planner "
+                   "carries on from it")
 
     s = sub.add_parser("track-lane", help="one lane tracked end to end in sim by the BEV controller; deviation figures")
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
@@ -250,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--start-lane", type=int, default=1, help="lane (1-based) the robot starts in")
     t.add_argument("--always-render", type=_cams, default=[], help="cameras to render even if nobody listens")
     t.add_argument("--seed", type=int, help="sensor noise seed (default: the vineyard's)")
+    t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
+                   help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START for SECONDS (sim time)")
     t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="snap.png")
@@ -313,6 +320,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--link", required=True, help="path of the symlink to the pty, e.g. /tmp/husky")
     s.add_argument("--corrupt-every", type=int, default=0, help="garble every N-th frame sent")
     s.add_argument("--drop-ack-every", type=int, default=0, help="leave out every N-th acknowledgement")
+
+    s = sub.add_parser("faults", help="the fault suite in sim, real time: kills, camera stall, GNSS loss and jump, zero depth, starved perception")
+    s.add_argument("-o", "--output", default="runs/faults", help="folder for the results and each fault's recording")
+    s.add_argument("--only", action="append", help="run the faults whose name contains this (repeatable)")
+    s.add_argument("--seconds", type=float, default=45.0, help="sim seconds per fault (the fault strikes at 15 s)")
+
+    s = sub.add_parser("soak", help="four cameras, perception, planner and recorder in the real-time sim for minutes: RSS, control gaps, drops")
+    s.add_argument("--minutes", type=float, default=10.0)
+    s.add_argument("-o", "--output", default="runs/soak")
+    s.add_argument("--size", default="320x240", help="camera WIDTHxHEIGHT")
+    s.add_argument("--keep", action="store_true", help="keep the recording (gigabytes)")
 
     s = sub.add_parser("certs", help="a CA and certificates (robot, planner, basestation) and the Zenoh profiles for mutual TLS")
     s.add_argument("-o", "--output", required=True, help="folder for the CA, certificates and profiles")
@@ -393,7 +411,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "perception":
         from .services.perception.main import main as perception
 
-        return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot)
+        return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
+                          args.max_hz)
     if args.cmd == "evaluate-detection":
         from .model.evaluate import main as evaluate
 
@@ -410,7 +429,8 @@ def main(argv: list[str] | None = None) -> int:
                 first, count = _lane_range(args.lanes, args.skip)
             except ValueError as e:
                 parser.error(str(e))
-            return main_navigate(args.field, first, count, args.skip, args.exit_when_done, args.offset, args.v_max)
+            return main_navigate(args.field, first, count, args.skip, args.exit_when_done, args.offset, args.v_max,
+                                 tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file)
         return planner(args.offset, args.v_max)
     if args.cmd == "navigate":
         from .navigate import navigate
@@ -449,6 +469,14 @@ def main(argv: list[str] | None = None) -> int:
         from .husky_emulator import main as emulator
 
         return emulator(args.link, args.corrupt_every, args.drop_ack_every)
+    if args.cmd == "faults":
+        from .faults import main as faults
+
+        return faults(args.output, args.only, args.seconds)
+    if args.cmd == "soak":
+        from .soak import main as soak
+
+        return soak(args.minutes, args.output, args.size, args.keep)
     if args.cmd == "certs":
         from .security import main_certs
 
@@ -529,7 +557,7 @@ def main(argv: list[str] | None = None) -> int:
             return simtools.make_vineyard(args.spec, args.output)
         if args.sim_cmd == "run":
             return simtools.run(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
-                                tuple(args.always_render), args.seed)
+                                tuple(args.always_render), args.seed, args.fault)
         return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
     if args.cmd == "rtk-nav":
         from .services.rtk_nav.main import main as rtk_nav

@@ -11,7 +11,8 @@ battery, e-stop and MCU safety flags, currents, the link's counters, connected o
   sent again up to ``retries`` times; a refusal (range error, bad format...) is logged with its
   reason and counted. Frames with a bad CRC or length are dropped and counted.
 - **Watchdog**: no fresh ``cmd_vel`` for ``watchdog_s`` (0.5 s), and the base is commanded to
-  zero speed (and the MCU's own timeout stops it if the driver dies).
+  zero speed (and the MCU's own timeout stops it if the driver dies). The planner's liveliness
+  token going away (a killed planner) stops it at once.
 - **Reconnect**: when the port fails or goes away the driver says so in ``base/status``
   (``connected: false``) and opens it again every ``reconnect_s`` until it is back.
 """
@@ -335,17 +336,23 @@ def params_from_robot(robot_path: str | None = None, **over) -> BaseParams:
 
 async def drive(bus: Bus, port: str, params: BaseParams, baud: int = 115200) -> None:
     loop = asyncio.get_running_loop()
-    pubs = {ODOM: bus.publisher(ODOM), BASE_STATUS: bus.publisher(BASE_STATUS)}
+    pubs = {t.key(): bus.publisher(t) for t in (ODOM, BASE_STATUS)}
 
     def emit(topic, msg) -> None:
-        loop.call_soon_threadsafe(pubs[topic].publish, msg)
+        loop.call_soon_threadsafe(pubs[topic.key()].publish, msg)
 
     drv = HuskyDriver(port, bus.clock, emit, params, baud).start()
     cmds = bus.subscribe(CMD_VEL)
+    services = bus.watch_services()
     try:
         while True:
-            c = await cmds.recv()
-            if c.valid:
+            try:
+                c = await asyncio.wait_for(cmds.recv(), 0.02)
+            except TimeoutError:
+                c = None
+            if services.lost("planner"):  # the planner died: stop now, not when its last command goes stale
+                drv.command(0.0, 0.0, bus.clock.now_ns())
+            elif c is not None and c.valid:
                 drv.command(c.linear_mps, c.angular_radps, bus.clock.now_ns())
     finally:
         drv.stop()

@@ -46,8 +46,10 @@ def path_message(cam: str, frame, path, depth: np.ndarray | None = None) -> Dete
 
 
 async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,
-                   robot_path: str | None = None, max_frames: int | None = None) -> int:
-    """Runs until cancelled (or ``max_frames`` frames answered); returns how many were."""
+                   robot_path: str | None = None, max_frames: int | None = None, max_hz: float | None = None) -> int:
+    """Runs until cancelled (or ``max_frames`` frames answered); returns how many were.
+    ``max_hz``: answer at most this many frames per second and camera (a starved perception,
+    for the fault suite; the frames in between are dropped)."""
     robot = load_robot(robot_path)
     nav = bus.subscribe(NAV_STATE)
     pubs = {c: bus.publisher(PATH, cam=c) for c in CAMERAS}
@@ -58,6 +60,7 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
     loop = asyncio.get_running_loop()
     active = set(cameras)
     processed = 0
+    last_ns: dict[str, int] = {}
     nav_task = asyncio.ensure_future(nav.recv())
 
     def sync() -> None:
@@ -91,6 +94,9 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 newer = subs[cam].poll()  # a frame that arrived meanwhile replaces it
                 frame = newer or frame
                 tasks[cam] = asyncio.ensure_future(subs[cam].recv())
+                if max_hz and frame.stamp_ns - last_ns.get(cam, -(10**18)) < 1e9 / max_hz:
+                    continue
+                last_ns[cam] = frame.stamp_ns
                 age = (bus.clock.now_ns() - frame.stamp_ns) / 1e9
                 if not frame.valid or age > stale_s:
                     pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
@@ -124,10 +130,10 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
 
 
 def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: int = 0, stale_s: float = 0.3,
-         robot_path: str | None = None) -> int:
+         robot_path: str | None = None, max_hz: float | None = None) -> int:
     async def run(bus: Bus) -> None:
         model = PathModel(weights, backend, threads)
         log.info("path network %s on %s, input %s", model.weights.name, backend, model.input)
-        await perceive(bus, model, cameras, stale_s, robot_path)
+        await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz)
 
     return run_service("perception", run)

@@ -134,7 +134,8 @@ def main(offset_m: float = 0.0, v_max: float = 0.8) -> int:
 # ------------------------------------------------------------------------ the whole vineyard
 
 
-async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s: float = 2.0) -> str:
+async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s: float = 2.0,
+                    require: tuple[str, ...] = (), state_file: str | None = None) -> str:
     """The lane state machine (``navigator.Navigator``) on ``path/<cam>``, ``odom`` and
     ``gps/dgps``: ``cmd_vel`` every tick, ``nav/state`` on change and at 1 Hz (its active
     cameras tell perception and the simulator which cameras to serve). Returns the final state
@@ -145,6 +146,8 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
     sim = isinstance(bus.clock, SteppedClock)
     ticks = bus.subscribe(CLOCK, depth=4) if sim else None
     last_key, last_nav_ns = None, -(10**18)
+    services = bus.watch_services() if require else None
+    held = ""
     log.info("plan: %s, turning %s", " -> ".join(nav.plan.lanes),
              ", ".join("left" if t else "right" for t in nav.plan.turn_left[:-1]) or "-")
 
@@ -154,8 +157,8 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
             handler(m)
 
     while True:
-        if ticks is not None:
-            tick = await ticks.recv()
+        tick = await ticks.recv() if ticks is not None else None
+        if tick is not None and tick.lockstep:
             ref = now = tick.stamp_ns
             for sub, topic, handler in ((odom, ODOM, nav.on_odom), (dgps, DGPS, nav.on_dgps)):
                 take(sub, handler)
@@ -171,9 +174,10 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
                     log.warning("tick %d: no path/%s for this tick's frame", tick.tick, cam)
                     continue
                 got[cam] = p
-        else:
-            cam = nav.action.camera if nav.action.camera in nav.active else "front"
-            await paths[cam].recv_covering(bus.clock.now_ns(), timeout_s=1 / 15)  # at most one control period
+        else:  # on the robot, or the simulator in real time (its clock ticks pace the loop)
+            if tick is None:
+                cam = nav.action.camera if nav.action.camera in nav.active else "front"
+                await paths[cam].recv_covering(bus.clock.now_ns(), timeout_s=1 / 15)  # at most one control period
             take(odom, nav.on_odom)
             take(dgps, nav.on_dgps)
             now = bus.clock.now_ns()
@@ -184,10 +188,22 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
                     got[c] = p
             ref = max((p.ref_stamp_ns for p in got.values()), default=0)
         v, w, state = nav.step(now, got)
+        gone = [r for r in require if services.lost(r)] if services is not None else []
+        if gone:  # a service the robot drives on died: stop now, carry on when the launcher has it back
+            v = w = 0.0
+            nav.tracker.lim.reset()
+            state = state.model_copy(update={"reason": f"{', '.join(gone)} gone: stopped until it is back"})
+            if not held:
+                log.warning("%s gone: stopping the base", ", ".join(gone))
+        elif held:
+            log.info("%s back: carrying on", held)
+        held = ", ".join(gone)
         key = (state.state, state.lane_id, tuple(state.active_cameras), state.reason)
         if key != last_key or now - last_nav_ns >= 1_000_000_000:
             nav_pub.publish(state)
             if key[:2] != (last_key or (None, None))[:2]:
+                if state_file:
+                    save_state(state_file, nav)
                 k = nav.plan.lanes.index(state.lane_id) + 1 if state.lane_id in nav.plan.lanes else 0
                 log.info("%s %s (lane %d of %d, %.0f s): %s", state.state.name, state.lane_id, k,
                          len(nav.plan.lanes), (now - (now if nav.t0 is None else nav.t0)) / 1e9, state.reason)
@@ -198,8 +214,48 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
             return nav.state.name
 
 
+def save_state(path: str, nav) -> None:
+    """Where the sequence stands (state, lane), for a planner restarted after a crash."""
+    import json
+    import os
+
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump({"state": nav.mem.state.name, "lane": nav.mem.lane, "help_lane": nav.help_lane,
+                   "lanes": list(nav.plan.lanes)}, f)
+    os.replace(tmp, path)
+
+
+def resume_state(path: str, nav) -> str | None:
+    """Pick the sequence up where a previous planner left it. In a lane it carries on tracking
+    that lane; between lanes (its turn angles and counts are gone with it) it asks for help
+    naming the lane it was heading for. None: nothing to resume."""
+    import json
+    from dataclasses import replace
+
+    try:
+        with open(path) as f:
+            saved = json.load(f)
+        st, lane = LaneState[saved["state"]], int(saved["lane"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if saved.get("lanes") != list(nav.plan.lanes) or not 0 <= lane < len(nav.plan.lanes):
+        return None  # another sequence: start afresh
+    if st in (LaneState.TRACK_FRONT, LaneState.TRACK_BACK):
+        nav.mem = replace(nav.mem, state=LaneState.TRACK_FRONT, lane=lane, reason="restarted: carrying on in the lane")
+    elif st == LaneState.DONE:
+        nav.mem = replace(nav.mem, state=LaneState.DONE, lane=lane, reason="restarted: the sequence was done")
+    else:
+        ahead = int(saved.get("help_lane", lane + 1)) if st == LaneState.HELP else lane + 1
+        nav.help_lane = min(ahead, len(nav.plan.lanes) - 1)
+        nav.mem = replace(nav.mem, state=LaneState.HELP, lane=lane,
+                          reason=f"restarted between lanes: put me in {nav.plan.lane_id(nav.help_lane)}, facing along it")
+    return nav.mem.reason
+
+
 def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,
-                  offset_m: float = 0.0, v_max: float = 0.8) -> int:
+                  offset_m: float = 0.0, v_max: float = 0.8, require: tuple[str, ...] = (),
+                  state_file: str | None = None) -> int:
     from ...fieldmap import load_field_map
     from ...navigator import NavParams, Navigator
     from ...supervisor import plan_sequence
@@ -209,6 +265,10 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
 
     async def run(bus: Bus) -> None:
         nav = Navigator(fm, plan, NavParams(control=ControlParams(offset_setpoint_m=offset_m, v_max_mps=v_max)))
-        await supervise(bus, nav, exit_when_done)
+        if state_file:
+            why = resume_state(state_file, nav)
+            if why:
+                log.warning("%s (%s %s)", why, nav.mem.state.name, nav.lane_id())
+        await supervise(bus, nav, exit_when_done, require=require, state_file=state_file)
 
     return run_service("planner", run)

@@ -8,7 +8,12 @@ Outputs: ``cams/<cam>/rgbd``, ``gps/rtk``, ``gps/dgps``, ``odom``, ``base/status
 
 Lockstep: render the frames of tick k, then wait for a ``cmd_vel`` whose ``ref_stamp_ns`` covers
 tick k before stepping; a run is the same whatever the CPU speed. Real time: ticks follow the
-wall clock; a ``cmd_vel`` older than 0.5 s means stop.
+wall clock; a ``cmd_vel`` older than 0.5 s means stop, and so does the planner's liveliness
+token going away (a killed planner: the base stops at the next tick, as the Husky driver does).
+
+Faults on purpose (``--fault KIND@START:SECONDS``, sim time; ``vinenav faults`` uses them):
+``frames-stop`` (no camera frames), ``depth-zero`` (depth images all zeros), ``dgps-loss`` (no
+``gps/dgps``), ``gnss-jump`` (``gps/dgps`` 10 m east of the truth).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import asyncio
 import logging
 
 from ...runtime import Bus, MonotonicClock, run_service
-from ...schemas import CAMERAS, CLOCK, CMD_VEL, NAV_STATE, RGBD_TOPIC, CmdVel
+from ...schemas import CAMERAS, CLOCK, CMD_VEL, DGPS, NAV_STATE, RGBD_TOPIC, SIM_EVENT, CmdVel, SimEvent
 from .core import SimOptions, Simulator, lane_index
 from .spec import VineyardSpec
 
@@ -26,10 +31,52 @@ log = logging.getLogger("vinenav.sim")
 CMD_TIMEOUT_S = 0.5
 
 
+FAULTS = ("frames-stop", "depth-zero", "dgps-loss", "gnss-jump")
+
+
+def parse_faults(items: list[str] | None) -> list[tuple[str, float, float]]:
+    """``["frames-stop@20:2"]`` -> [(kind, start_s, end_s)]; ValueError naming a bad item."""
+    out = []
+    for it in items or []:
+        kind, _, when = it.partition("@")
+        start, _, dur = when.partition(":")
+        try:
+            t0, d = float(start), float(dur)
+        except ValueError:
+            t0 = d = -1.0
+        if kind not in FAULTS or t0 < 0 or d <= 0:
+            raise ValueError(f"--fault {it!r}: expected KIND@START:SECONDS with KIND one of {', '.join(FAULTS)}")
+        out.append((kind, t0, t0 + d))
+    return out
+
+
+def _faulty(faults, kind: str, t_s: float) -> bool:
+    return any(k == kind and a <= t_s < b for k, a, b in faults)
+
+
+def _zero_depth(f):
+    import numpy as np
+
+    from ...schemas import Image
+
+    z = np.zeros((f.depth.height, f.depth.width), np.uint16)
+    return f.model_copy(update={"depth": Image.from_array(z, "16UC1")})
+
+
+def _jumped(msg, sim, east_m: float = 10.0):
+    enu = sim.dgps.enu
+    e, n, u = enu.to_enu(msg.lat_deg, msg.lon_deg, msg.alt_m)
+    lat, lon, _ = enu.to_geodetic(e + east_m, n, u)
+    return msg.model_copy(update={"lat_deg": float(lat), "lon_deg": float(lon)})
+
+
 async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: float | None = None,
-                  always_cams: tuple[str, ...] = ()) -> Simulator:
+                  always_cams: tuple[str, ...] = (), faults: list[tuple[str, float, float]] | None = None) -> Simulator:
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
+    faults = faults or []
+    services = bus.watch_services() if mode == "realtime" else None
+    stopped_for_planner = False
     pubs: dict = {}
 
     def publish(topic, params, msg) -> None:
@@ -58,8 +105,11 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
             active = set(nav.active_cameras) | set(always_cams)
             sim.nav_lane = lane_index(nav.lane_id)
         cams = [c for c in CAMERAS if c in active or frames[c].matching] if sim.renders else []
+        t_s = sim.now_ns / 1e9
+        if cams and _faulty(faults, "frames-stop", t_s):
+            cams = []
         for f in sim.frames(cams) if cams else []:
-            frames[f.camera].publish(f)
+            frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
         tick_ns = sim.now_ns
         if mode == "lockstep":
             t_wait = wall.now_ns()
@@ -85,7 +135,20 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
                 cmd, cmd_wall = newest, wall.now_ns()
             fresh = (wall.now_ns() - cmd_wall) / 1e9 <= CMD_TIMEOUT_S
             v, w = (cmd.linear_mps, cmd.angular_radps) if fresh and cmd.valid else (0.0, 0.0)
+            gone = services is not None and services.lost("planner")
+            if gone:
+                v = w = 0.0  # the planner died: stop now, not when its last command goes stale
+            if gone != stopped_for_planner:
+                stopped_for_planner = gone
+                publish(SIM_EVENT, {}, SimEvent(stamp_ns=sim.now_ns, frame_id="enu", kind="note",
+                                                detail="planner gone: base stopped" if gone else "planner back",
+                                                x_m=sim.base.state.e, y_m=sim.base.state.n))
         for topic, params, msg in sim.tick(v, w, lockstep=mode == "lockstep"):
+            if topic is DGPS and faults:
+                if _faulty(faults, "dgps-loss", msg.stamp_ns / 1e9):
+                    continue
+                if _faulty(faults, "gnss-jump", msg.stamp_ns / 1e9):
+                    msg = _jumped(msg, sim)
             publish(topic, params, msg)
         if sim.k % 150 == 0:
             s = sim.base.state
@@ -94,11 +157,17 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
 
 
 def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
-         always_cams: tuple[str, ...] = (), seed: int | None = None) -> int:
+         always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None) -> int:
+    try:
+        planned = parse_faults(faults)
+    except ValueError as e:
+        print(f"vinenav sim run: {e}")
+        return 2
+
     async def run(bus: Bus) -> None:
         sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane, seed=seed))
         try:
-            await run_sim(bus, sim, mode, duration_s, always_cams)
+            await run_sim(bus, sim, mode, duration_s, always_cams, planned)
         finally:
             sim.close()
 

@@ -95,7 +95,7 @@ def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640,
 
 
 def run(spec_arg: str, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
-        always_cams: tuple[str, ...] = (), seed: int | None = None) -> int:
+        always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None) -> int:
     try:
         spec = load_spec(spec_arg)
         if not 0 <= start_lane < spec.lanes:
@@ -105,4 +105,4 @@ def run(spec_arg: str, mode: str, width: int, height: int, duration_s: float | N
         return 2
     from .main import main
 
-    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed)
+    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults)

@@ -1,6 +1,6 @@
 """Service runtime: Zenoh config, the Zenoh->asyncio bridge, typed buses, clocks, process runner."""
 
-from .bus import Bus, MemoryBus, Publisher, RawSubscription, Sample, Subscription, ZenohBus
+from .bus import Bus, MemoryBus, Publisher, RawSubscription, Sample, ServiceWatch, Subscription, ZenohBus
 from .clock import Clock, MonotonicClock, SteppedClock
 from .config import DEFAULT_HUB, ZenohConfigError, ZenohOptions, build_config, open_session
 from .inbox import Inbox

@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
+import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -227,6 +228,31 @@ def _key_for(topic: Topic, params: dict[str, str]) -> str:
     return topic.keyexpr
 
 
+class ServiceWatch:
+    """The live services (``health/<service>`` tokens); ``lost(name)`` is True once a service
+    that was seen alive has gone, until it is back."""
+
+    def __init__(self, clock: Clock):
+        self.clock = clock
+        self.alive: set[str] = set()
+        self.seen: set[str] = set()
+        self.lost_at: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def _update(self, service: str, alive: bool) -> None:
+        with self._lock:
+            if alive:
+                self.alive.add(service)
+                self.seen.add(service)
+                self.lost_at.pop(service, None)
+            elif service in self.alive:
+                self.alive.discard(service)
+                self.lost_at[service] = self.clock.now_ns()
+
+    def lost(self, service: str) -> bool:
+        return service in self.lost_at
+
+
 class Bus(ABC):
     """Typed pub/sub plus liveliness; subclasses provide the transport."""
 
@@ -251,6 +277,18 @@ class Bus(ABC):
     @abstractmethod
     async def live_services(self, timeout_s: float = 1.0) -> list[str]:
         """Names of the services whose liveliness token is alive."""
+
+    @abstractmethod
+    def _watch_tokens(self, on_change: Callable[[str, bool], None]) -> Callable[[], None]:
+        """Call ``on_change(service, alive)`` for every token there is and as tokens come and go
+        (from any thread); -> undeclare()"""
+
+    def watch_services(self) -> ServiceWatch:
+        """Which services are alive, kept up to date from their liveliness tokens: a service
+        that is killed loses its token as soon as its session's link drops."""
+        w = ServiceWatch(self.clock)
+        self._closers.append(self._watch_tokens(w._update))
+        return w
 
     @abstractmethod
     def _close_transport(self) -> None: ...
@@ -380,6 +418,17 @@ class ZenohBus(Bus):
 
         return await asyncio.to_thread(query)
 
+    def _watch_tokens(self, on_change):
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                name = str(sample.key_expr).split("/", 1)[1]
+                on_change(name, sample.kind == zenoh.SampleKind.PUT)
+            except Exception as e:  # never let an exception reach Zenoh's thread
+                log.error("liveliness callback failed: %s", e)
+
+        sub = self.session.liveliness().declare_subscriber(HEALTH_KEYEXPR, on_sample, history=True)
+        return _once(sub.undeclare)
+
     def _close_transport(self) -> None:
         for t in self._tokens:
             try:
@@ -398,6 +447,7 @@ class _MemoryNet:
         self.subs: dict[int, tuple[zenoh.KeyExpr, Callable[[RawItem], None], Clock]] = {}
         self.next = 0
         self.tokens: set[str] = set()
+        self.watchers: dict[int, Callable[[str, bool], None]] = {}
         self.sent: list[tuple[str, bytes]] = []
         self.keep_sent = True
 
@@ -416,6 +466,7 @@ class MemoryBus(Bus):
         self._net = _net or _MemoryNet()
         self._net.keep_sent = self._net.keep_sent and keep_sent
         self._mine: set[int] = set()
+        self._my_tokens: set[str] = set()
 
     def peer(self, clock: Clock | None = None) -> MemoryBus:
         return MemoryBus(clock, self._net)
@@ -456,12 +507,29 @@ class MemoryBus(Bus):
         return [decode_as(topic.model, p, k) for k, p in self._net.sent if expr.intersects(zenoh.KeyExpr(k))]
 
     def declare_token(self, service: str) -> None:
-        self._net.tokens.add(health_key(service).split("/", 1)[1])
+        name = health_key(service).split("/", 1)[1]
+        self._net.tokens.add(name)
+        self._my_tokens.add(name)
+        for w in list(self._net.watchers.values()):
+            w(name, True)
 
     async def live_services(self, timeout_s: float = 1.0) -> list[str]:
         return sorted(self._net.tokens)
 
+    def _watch_tokens(self, on_change):
+        wid = self._net.next
+        self._net.next += 1
+        self._net.watchers[wid] = on_change
+        for name in sorted(self._net.tokens):
+            on_change(name, True)
+        return lambda: self._net.watchers.pop(wid, None) and None
+
     def _close_transport(self) -> None:
+        for name in self._my_tokens:
+            self._net.tokens.discard(name)
+            for w in list(self._net.watchers.values()):
+                w(name, False)
+        self._my_tokens.clear()
         for sid in self._mine:
             self._net.subs.pop(sid, None)
         self._mine.clear()

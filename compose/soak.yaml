@@ -1,0 +1,32 @@
+# The soak (vinenav soak): the simulator in real time with all four cameras rendered at 15 Hz,
+# perception, the planner driving the lane sequence, and a recorder of everything, four camera
+# streams included.
+#   vinenav soak --minutes 10         (or: SOAK_OUT=runs/soak vinenav up compose/soak.yaml)
+services:
+  prepare:
+    command: vinenav sim make-vineyard ${VINEYARD:-crt} -o ${SOAK_OUT:-runs/soak}/vineyard
+  sim:
+    command: vinenav sim run --vineyard ${SOAK_OUT:-runs/soak}/vineyard/spec.yaml --mode realtime --size ${SOAK_SIZE:-320x240} --duration ${SOAK_SECONDS:-630} --always-render front,back,left,right
+    environment:
+      VINENAV_CLOCK: monotonic
+    depends_on:
+      prepare: {condition: service_completed_successfully}
+  recorder:
+    command: vinenav record -o ${SOAK_OUT:-runs/soak}/run.mcap
+    environment:
+      VINENAV_CLOCK: monotonic
+    depends_on:
+      sim: {condition: service_healthy}
+  perception:
+    command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
+    environment:
+      VINENAV_CLOCK: sim
+      VINENAV_LOG: WARNING
+    depends_on:
+      sim: {condition: service_healthy}
+  planner:
+    command: vinenav planner --field ${SOAK_OUT:-runs/soak}/vineyard/field.geojson --lanes all --require perception
+    environment:
+      VINENAV_CLOCK: sim
+    depends_on:
+      perception: {condition: service_healthy}

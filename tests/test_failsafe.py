@@ -1,0 +1,170 @@
+"""Fail-safe when a service dies: liveliness tokens go with their process, the planner stops the
+base when a service it drives on is gone, the base (Husky driver) stops when the planner is
+gone, a restarted planner picks its sequence up, the simulator's fault flags."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import vinenav_cmd
+from vinenav.runtime import MemoryBus, MonotonicClock, ZenohBus, open_session
+from vinenav.schemas import CMD_VEL, NAV_STATE, PATH, CmdVel, DetectedPath, LaneState
+
+
+def test_a_killed_process_loses_its_token_at_once(zenoh_env):
+    """kill -9: the session's link drops and every watcher sees the service gone."""
+    proc = subprocess.Popen(vinenav_cmd("camera", "--cams", "front", "--size", "64x48", "--rate", "5"), env=zenoh_env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+
+    async def scenario():
+        bus = ZenohBus(open_session())
+        try:
+            w = bus.watch_services()
+            t0 = time.monotonic()
+            while "camera" not in w.alive and time.monotonic() - t0 < 20:
+                await asyncio.sleep(0.01)
+            assert "camera" in w.alive and not w.lost("camera")
+            t_kill = time.monotonic()
+            os.kill(proc.pid, signal.SIGKILL)
+            while not w.lost("camera") and time.monotonic() - t_kill < 5:
+                await asyncio.sleep(0.001)
+            return time.monotonic() - t_kill, w.lost("camera")
+        finally:
+            bus.close()
+
+    try:
+        dt, lost = asyncio.run(scenario())
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    assert lost and dt < 0.2, dt
+
+
+def _path(t: int) -> DetectedPath:
+    return DetectedPath(stamp_ns=t, camera="front", ref_stamp_ns=t, found=True, confidence=0.9, heading_rad=0.0,
+                        offset_m=0.0, u_px=[1.0], v_px=[1.0], score=[0.9], bev_x_m=[1.0, 5.0], bev_y_m=[0.0, 0.0])
+
+
+def test_planner_stops_the_base_when_perception_dies_and_carries_on_when_it_is_back():
+    from test_navigate import FM
+
+    from vinenav.navigator import Navigator
+    from vinenav.services.planner.main import supervise
+    from vinenav.supervisor import plan_sequence
+
+    clock = MonotonicClock()
+    bus = MemoryBus(clock)
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+
+    async def scenario():
+        perc = bus.peer(clock)
+        perc.declare_token("perception")
+        pub = perc.publisher(PATH, cam="front")
+        task = asyncio.ensure_future(supervise(bus, nav, require=("perception",)))
+        marks = {}
+
+        async def feed(seconds):
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                pub.publish(_path(clock.now_ns()))
+                await asyncio.sleep(1 / 15)
+
+        await feed(1.0)
+        marks["killed"] = len(bus.messages(CMD_VEL))
+        perc.close()  # perception dies: its token goes
+        await asyncio.sleep(0.3)
+        marks["back"] = len(bus.messages(CMD_VEL))
+        perc2 = bus.peer(clock)
+        perc2.declare_token("perception")
+        pub = perc2.publisher(PATH, cam="front")
+        await feed(1.0)
+        task.cancel()
+        return marks
+
+    marks = asyncio.run(scenario())
+    cmds = bus.messages(CMD_VEL)
+    assert cmds[marks["killed"] - 1].linear_mps > 0.1  # driving before
+    assert cmds[marks["killed"] + 2].linear_mps == 0.0 == cmds[marks["killed"] + 2].angular_radps  # stopped at once
+    assert all(c.linear_mps == 0.0 for c in cmds[marks["killed"] + 2:marks["back"]])
+    assert cmds[-1].linear_mps > 0.0  # carries on
+    reasons = [s.reason for s in bus.messages(NAV_STATE)]
+    assert any("perception gone" in r for r in reasons)
+
+
+def test_a_restarted_planner_picks_the_sequence_up(tmp_path):
+    from test_navigate import FM
+
+    from vinenav.navigator import Navigator
+    from vinenav.services.planner.main import resume_state, save_state
+    from vinenav.supervisor import plan_sequence
+
+    f = str(tmp_path / "state.json")
+    plan = plan_sequence(FM, "L1", 3)
+    nav = Navigator(FM, plan)
+    assert resume_state(f, Navigator(FM, plan)) is None  # nothing saved yet
+    from dataclasses import replace
+
+    nav.mem = replace(nav.mem, state=LaneState.TRACK_BACK, lane=1)
+    save_state(f, nav)
+    again = Navigator(FM, plan)
+    assert "carrying on" in resume_state(f, again)
+    assert again.state == LaneState.TRACK_FRONT and again.mem.lane == 1
+    nav.mem = replace(nav.mem, state=LaneState.TRANSIT, lane=1)
+    save_state(f, nav)
+    again = Navigator(FM, plan)
+    assert "put me in L3" in resume_state(f, again) and again.state == LaneState.HELP
+    assert resume_state(f, Navigator(FM, plan_sequence(FM, "L2", 2))) is None  # another sequence: start afresh
+
+
+def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
+    from vinenav.husky_emulator import HuskyEmulator
+    from vinenav.services.base_driver.main import BaseParams, drive
+
+    link = tmp_path / "husky"
+    clock = MonotonicClock()
+    bus = MemoryBus(clock)
+    with HuskyEmulator(link, timeout_s=5.0) as emu:
+        async def scenario():
+            planner = bus.peer(clock)
+            planner.declare_token("planner")
+            cmd = planner.publisher(CMD_VEL)
+            task = asyncio.ensure_future(drive(bus, str(link), BaseParams(watchdog_s=0.5)))
+            for _ in range(30):
+                cmd.publish(CmdVel(linear_mps=0.4, angular_radps=0.0, valid=True))
+                await asyncio.sleep(0.03)
+            moving = list(emu.target)
+            t_gone = time.monotonic()
+            planner.close()
+            while emu.target != [0.0, 0.0] and time.monotonic() - t_gone < 2:
+                await asyncio.sleep(0.005)
+            dt = time.monotonic() - t_gone
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+            return moving, dt
+
+        moving, dt = asyncio.run(scenario())
+    assert moving == [0.4, 0.4]
+    assert dt < 0.2, dt  # well before the 0.5 s watchdog
+    from vinenav.schemas import BASE_STATUS, ODOM
+
+    assert bus.messages(ODOM) and bus.messages(BASE_STATUS)[-1].connected  # drive() publishes the base's side
+
+
+def test_sim_fault_flags_say_what_is_wrong():
+    from vinenav.services.sim.main import parse_faults
+
+    assert parse_faults(["frames-stop@15:2", "gnss-jump@20.5:10"]) == [("frames-stop", 15.0, 17.0),
+                                                                        ("gnss-jump", 20.5, 30.5)]
+    for bad in ("frames-stop", "lightning@1:2", "depth-zero@x:1", "dgps-loss@5:0"):
+        with pytest.raises(ValueError, match="KIND@START:SECONDS"):
+            parse_faults([bad])
+    r = subprocess.run([sys.executable, "-m", "vinenav", "sim", "run", "--fault", "nope@1:1"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "KIND@START:SECONDS" in r.stdout + r.stderr
