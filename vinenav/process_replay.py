@@ -93,8 +93,8 @@ class RecordedSim:
         """Sim time the replay runs: every recorded tick answered."""
         return (self.ticks[-1] - self.ticks[0]) / 1e9 + 1 / 15
 
-    def clock_msg(self):
-        return self.first_clock
+    def clock_msg(self, lockstep: bool = False):
+        return self.first_clock.model_copy(update={"lockstep": lockstep})
 
     def frames(self, cams: list[str]) -> list:
         return [f for f in self.frames_at.get(self.now_ns, []) if f.camera in cams]
@@ -125,10 +125,10 @@ class _TapSim:
 
         self._w.write(key, encode(msg), msg.stamp_ns, msg.stamp_ns)
 
-    def clock_msg(self):
+    def clock_msg(self, lockstep: bool = False):
         from .schemas import CLOCK
 
-        m = self._sim.clock_msg()
+        m = self._sim.clock_msg(lockstep)
         self._write(CLOCK.key(), m)
         return m
 

@@ -139,9 +139,9 @@ class Simulator:
     def now_ns(self) -> int:
         return self.tick_ns(self.k)
 
-    def clock_msg(self) -> SimClock:
+    def clock_msg(self, lockstep: bool = False) -> SimClock:
         return SimClock(stamp_ns=self.now_ns, tick=self.k, step_ns=self.tick_ns(self.k + 1) - self.now_ns,
-                        inputs_ns=dict(self._latest))
+                        inputs_ns=dict(self._latest), lockstep=lockstep)
 
     # ------------------------------------------------------------ stepping
     def tick(self, v: float, omega: float, lockstep: bool = False) -> list[Out]:

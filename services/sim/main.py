@@ -97,7 +97,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
     t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
     start_wall = wall.now_ns()
     waited_log = 0.0
-    publish(CLOCK, {}, sim.clock_msg())
+    publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
     log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
     while t_end is None or sim.now_ns < t_end:
         nav = nav_sub.poll()
@@ -119,7 +119,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
                     covered_ns = max(covered_ns, cmd.ref_stamp_ns)
                 except TimeoutError:
                     # a controller that joined late never saw this tick: say it again
-                    publish(CLOCK, {}, sim.clock_msg())
+                    publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
                     waited = (wall.now_ns() - t_wait) / 1e9
                     if waited - waited_log >= 5.0:
                         waited_log = waited
