@@ -14,7 +14,9 @@ sequence stands). The robot drives lane 1 of crt; 15 s in, mid-lane, the fault s
 | depth all zeros for 5 s | it slows down or stops, then carries on |
 | perception starved to 2 Hz | it slows down or stops |
 
-and in every case no collision or lane departure (``sim/event``). The runner listens on the
+and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
+intervention, a robot that stood 20 s asking for help and was put back, is reported but is not a
+failure: asking for help is what it should do). The runner listens on the
 same Zenoh network: the stop latency is the time from the kill to the first sign of the stop
 (``sim/event`` "planner gone" for the planner, the first zero ``cmd_vel`` for perception) as
 the runner receives it. It prints the table (fault, expected, observed, stop latency) and
@@ -154,7 +156,11 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     with w.lock:
         speeds, cmds, events, states = list(w.speeds), list(w.cmds), list(w.events), list(w.states)
     after = [(t, v) for t, v in speeds if t >= t_fault]
-    bad = [d for t, k, d in events if k in ("intervention", "collision") and t >= t_fault - 1]
+    # a collision or a lane departure is a failure; "no progress" is the simulator's safety driver
+    # putting back a robot that stood still 20 s asking for help: reported, not a failure
+    touched = [d for t, k, d in events if k in ("intervention", "collision") and t >= t_fault - 1]
+    bad = [d for d in touched if not d.startswith("no_progress")]
+    stood = [d for d in touched if d.startswith("no_progress")]
     latency = None
     if f.kill == "planner":
         gone = [t for t, k, d in events if t >= t_fault and "planner gone" in d]
@@ -178,7 +184,9 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     if f.kill:
         starts = sum(1 for line in log_lines if line.startswith(f.kill) and "[vinenav up] started" in line)
         parts.append(f"{f.kill} restarted" if starts >= 2 else f"{f.kill} NOT restarted")
-    parts.append(f"{len(bad)} interventions" + (f": {bad[0]}" if bad else ""))
+    parts.append(f"{len(bad)} collisions or lane departures" + (f": {bad[0]}" if bad else ""))
+    if stood:
+        parts.append("stood asking for help 20 s: put back by the safety driver")
     ok = not bad
     if f.stop_within_ms is not None:
         ok = ok and latency is not None and latency <= f.stop_within_ms
@@ -186,10 +194,12 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
         ok = ok and (moving_end or bool(helped)) and f"{f.kill} restarted" in parts
     elif "carries on" in f.expected:
         ok = ok and moving_end
-    if "slows" in f.expected and v_before and v_min is not None:
-        ok = ok and v_min < 0.9 * (sum(v_before) / len(v_before))
+    if "slows" in f.expected and v_min is not None:
+        # a fault from the start (a starved perception) is measured against the top speed
+        ref = 0.8 if f.perception or not v_before else sum(v_before) / len(v_before)
+        ok = ok and v_min < 0.9 * ref
     res.update(observed="; ".join(parts), stop_latency_ms=None if latency is None else round(latency, 1),
-               interventions=len(bad), ok=bool(ok))
+               interventions=len(touched), collisions_or_departures=len(bad), ok=bool(ok))
     return res
 
 

@@ -17,12 +17,14 @@ newest ``odom`` and ``gps/dgps``; ``step`` returns the command and the ``nav/sta
   uses, so a run does not depend on how fast a subscription propagates). Until then the
   previous camera's line (kept by the filter) steers.
 - **Help**: in HELP the robot stands still and says why. Someone puts it back on a lane, facing
-  along it; once the front camera sees a lane centred for ``resume_s`` it carries on with the
-  lane that ``nav/state`` named.
+  along it (or the paths come back by themselves); once the front camera sees a lane, confidently
+  and within twice the centred offset and heading, for ``resume_s`` it carries on with the lane
+  that ``nav/state`` named.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 from .control import ControlParams
@@ -46,6 +48,8 @@ class NavParams:
     handover_ticks: int = 3
     back_omega_max_radps: float = 0.3  # tracking on the back camera
     min_confidence: float = 0.1  # a found path below this is not usable
+    full_rate_interval_s: float = 0.135  # paths at least this often (7.5 Hz): full speed
+    slow_rate_interval_s: float = 0.4  # this seldom (2.5 Hz) or less: 30 % of the top speed
     rise_open_below: float = 0.003
     rise_frames: int = 8
     resume_s: float = 1.0
@@ -72,6 +76,8 @@ class Navigator:
         self.near: float | None = None
         self._resume_since: int | None = None
         self.help_lane = 0  # the lane nav/state named when help was asked for
+        self.path_interval_s: dict[str, float] = {}  # per camera: smoothed time between its paths
+        self._last_ref: dict[str, int] = {}
         self.action = Action("track", "front")
         self.transitions: list[tuple[int, LaneState, str, str]] = []  # (stamp, state, lane, reason)
 
@@ -114,6 +120,13 @@ class Navigator:
         if cam not in self.active:
             return None
         p = paths.get(cam)
+        if p is not None and p.valid:
+            last = self._last_ref.get(cam)
+            if last is not None and p.ref_stamp_ns > last:
+                dt = min(2.0, (p.ref_stamp_ns - last) / 1e9)
+                prev = self.path_interval_s.get(cam, dt)
+                self.path_interval_s[cam] = prev + 0.3 * (dt - prev)
+            self._last_ref[cam] = max(p.ref_stamp_ns, last or 0)
         if p is not None and p.valid and p.found and p.confidence >= self.p.min_confidence:
             self.last_good[cam] = now_ns
             return PathObs(True, p.heading_rad, p.offset_m, p.confidence, 0.0)
@@ -180,7 +193,17 @@ class Navigator:
             v, w, _ = tr.step(used, now_ns, self.odom_vw)
             if act.camera == "back":  # the lane's last straight metres: a sharp turn can only be a bad line
                 w = max(-p.back_omega_max_radps, min(p.back_omega_max_radps, w))
-            return min(v, act.speed_scale * p.control.v_max_mps), w  # the state's speed cap
+            return min(v, act.speed_scale * p.control.v_max_mps, self.rate_cap(act.camera)), w  # the state's cap
+
+    def rate_cap(self, cam: str) -> float:
+        """Speed cap for a starved perception: full speed with paths at least every
+        ``full_rate_interval_s``, down to 30 % at ``slow_rate_interval_s`` and below."""
+        p = self.p
+        dt = self.path_interval_s.get(cam)
+        if dt is None or dt <= p.full_rate_interval_s:
+            return p.control.v_max_mps
+        a = min(1.0, (dt - p.full_rate_interval_s) / (p.slow_rate_interval_s - p.full_rate_interval_s))
+        return p.control.v_max_mps * (1.0 - 0.7 * a)
         tr.last_ns = now_ns
         if act.mode == "turn":
             w = act.turn_dir * p.turn_rate_radps
@@ -192,8 +215,16 @@ class Navigator:
             return tr.lim(p.transit_speed_mps * act.speed_scale, p.heading_gain * (target - self.yaw), dt)
         return tr.lim(0.0, 0.0, dt)
 
+    def _resumable(self, p: PathObs | None) -> bool:
+        """The front camera sees a lane to carry on in: confidently, at most twice the offset and
+        heading that count as centred (the tracker steers the rest)."""
+        prm = self.p.supervisor
+        return (p is not None and p.found and p.age_s <= prm.slow_after_s and p.confidence >= 0.5
+                and abs(p.offset_m) <= 2 * prm.centred_offset_m
+                and abs(math.degrees(p.heading_rad)) <= 2 * prm.centred_heading_deg)
+
     def _maybe_resume(self, inp: Inputs, now_ns: int) -> None:
-        if centred(inp.front, self.p.supervisor):
+        if self._resumable(inp.front):
             if self._resume_since is None:
                 self._resume_since = now_ns
             elif now_ns - self._resume_since >= self.p.resume_s * 1e9:
