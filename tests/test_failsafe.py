@@ -168,3 +168,21 @@ def test_sim_fault_flags_say_what_is_wrong():
     r = subprocess.run([sys.executable, "-m", "vinenav", "sim", "run", "--fault", "nope@1:1"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "KIND@START:SECONDS" in r.stdout + r.stderr
+
+
+def test_a_starved_perception_slows_the_robot():
+    from test_navigate import FM
+
+    from vinenav.navigator import Navigator
+    from vinenav.supervisor import plan_sequence
+
+    def cap_after(interval_s):
+        nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+        for k in range(20):
+            t = int(k * interval_s * 1e9)
+            nav._obs("front", {"front": _path(t)}, t)
+        return nav.rate_cap("front")
+
+    assert cap_after(1 / 15) == pytest.approx(0.8)  # every frame: full speed
+    assert cap_after(0.5) == pytest.approx(0.24, abs=0.01)  # 2 Hz: 30 %
+    assert 0.24 < cap_after(0.25) < 0.8
