@@ -177,6 +177,8 @@ class Navigator:
         for c in cams:
             if c not in self.active:
                 self.since[c] = now_ns
+                self._last_ref.pop(c, None)  # its path rate is measured afresh
+                self.path_interval_s.pop(c, None)
         # the cameras handed over from stay on until the new ones are ready
         warming = any(now_ns - self.since[c] < self.p.handover_ticks * TICK_NS for c in cams)
         stay = tuple(c for c in self.active if c not in cams) if warming else ()
