@@ -219,40 +219,54 @@ def format_table(trials: list[dict], title: str = "") -> str:
 
 def plot(fm: FieldMap, tracks: list[tuple[str, Track, dict]], png: str | Path, radius_m: float = 12.0) -> None:
     """Lanes, trajectories, each trial's maximum tracking deviation and its interventions."""
+    plot_fields([(fm, tracks)], png, radius_m)
+
+
+def plot_fields(groups: list[tuple[FieldMap, list[tuple[str, Track, dict]]]], png: str | Path,
+                radius_m: float = 12.0) -> None:
+    """One panel per field map (trials of several vineyards side by side)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    pts = np.array([p for ln in fm.lanes for p in (ln.start, ln.end)])
-    span = np.ptp(pts, axis=0) + 2 * radius_m
-    w_in = 11.0
-    h_in = float(np.clip(w_in * span[1] / max(span[0], 1e-6), 3.5, 11.0)) + 1.2
-    fig, ax = plt.subplots(figsize=(w_in, h_in), dpi=110)
-    for ln in fm.lanes:
-        ax.plot([ln.start[0], ln.end[0]], [ln.start[1], ln.end[1]], color="0.6", lw=1, ls="--", zorder=1)
-        ax.annotate(ln.id, ln.start, fontsize=7, color="0.4", ha="right", va="center")
-        for p in (ln.start, ln.end):
-            ax.add_patch(plt.Circle(p, radius_m, color="0.85", fill=False, lw=0.6, zorder=0))
+    spans = []
+    for fm, _ in groups:
+        pts = np.array([p for ln in fm.lanes for p in (ln.start, ln.end)])
+        spans.append(np.ptp(pts, axis=0) + 2 * radius_m)
+    if len(groups) == 1:
+        w_in = 11.0
+        h_in = float(np.clip(w_in * spans[0][1] / max(spans[0][0], 1e-6), 3.5, 11.0)) + 1.2
+    else:
+        w_in, h_in = 5.5 * len(groups), 7.0
+    fig, axes = plt.subplots(1, len(groups), figsize=(w_in, h_in), dpi=110, squeeze=False)
     colours = plt.cm.tab10.colors
-    for k, (name, tr, res) in enumerate(tracks):
-        c = "k" if res.get("reference") else colours[k % len(colours)]
-        ax.plot(tr.e, tr.n, color=c, lw=1.2, label=f"{name} ({res['interventions']} int.)", zorder=2)
-        w = res.get("max_tracking_deviation_at")
-        if w:
-            ax.plot(w["e_m"], w["n_m"], "o", ms=12, mfc="none", mec=c, mew=2, zorder=3)
-            ax.annotate(f"{w['position_m']:+.2f} m", (w["e_m"], w["n_m"]), xytext=(8, 8),
-                        textcoords="offset points", fontsize=7, color=c)
-        for iv in res["where"]:
-            if iv["e_m"] is not None:
-                ax.plot(iv["e_m"], iv["n_m"], "x", ms=10, mew=2.5, color="red", zorder=4)
-    ax.set_aspect("equal")
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.set_title("trajectories (1 Hz RTK); circles: maximum deviation while row tracking; x: interventions",
+    k = 0
+    for ax, (fm, tracks) in zip(axes[0], groups):
+        for ln in fm.lanes:
+            ax.plot([ln.start[0], ln.end[0]], [ln.start[1], ln.end[1]], color="0.6", lw=1, ls="--", zorder=1)
+            ax.annotate(ln.id, ln.start, fontsize=7, color="0.4", ha="right", va="center")
+            for p in (ln.start, ln.end):
+                ax.add_patch(plt.Circle(p, radius_m, color="0.85", fill=False, lw=0.6, zorder=0))
+        for name, tr, res in tracks:
+            c = "k" if res.get("reference") else colours[k % len(colours)]
+            k += 1
+            ax.plot(tr.e, tr.n, color=c, lw=1.2, label=f"{name} ({res['interventions']} int.)", zorder=2)
+            w = res.get("max_tracking_deviation_at")
+            if w:
+                ax.plot(w["e_m"], w["n_m"], "o", ms=12, mfc="none", mec=c, mew=2, zorder=3)
+                ax.annotate(f"{w['position_m']:+.2f} m", (w["e_m"], w["n_m"]), xytext=(8, 8),
+                            textcoords="offset points", fontsize=7, color=c)
+            for iv in res["where"]:
+                if iv["e_m"] is not None:
+                    ax.plot(iv["e_m"], iv["n_m"], "x", ms=10, mew=2.5, color="red", zorder=4)
+        ax.set_aspect("equal")
+        ax.set_xlabel("east (m)")
+        ax.set_ylabel("north (m)")
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    fig.suptitle("trajectories (1 Hz RTK); circles: maximum deviation while row tracking; x: interventions",
                  fontsize=9)
-    ax.legend(fontsize=7, loc="best")
-    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
@@ -277,7 +291,7 @@ def evaluate(recordings: list[str], field_map: str | None = None, reference: str
     Positions are of base_link (from the robot description's INS lever arm) unless ``at_ins``."""
     lever = None if at_ins else robot_lever(robot)
     items = [(r, False) for r in recordings] + ([(reference, True)] if reference else [])
-    results, tracks, fms = [], [], []
+    results, groups = [], {}
     for k, (arg, ref) in enumerate(items):
         label, _, path = arg.rpartition("=") if "=" in arg and not Path(arg).exists() else (None, "", arg)
         run = read_run(path, label or ("RTK-GPS" if ref else None))
@@ -285,8 +299,9 @@ def evaluate(recordings: list[str], field_map: str | None = None, reference: str
         fm = field_for(Path(path), field_map)
         res = evaluate_run(run, fm, radius_m, lever)
         results.append(res)
-        tracks.append((run.name, track_of(run, fm, radius_m, lever_m=lever), res))
-        fms.append(fm)
+        key = json.dumps([[list(map(float, ln.start)), list(map(float, ln.end))] for ln in fm.lanes]
+                         + [fm.enu.lat_deg, fm.enu.lon_deg])
+        groups.setdefault(key, (fm, []))[1].append((run.name, track_of(run, fm, radius_m, lever_m=lever), res))
     report = {"radius_m": radius_m, "position_of": "gps/rtk as reported" if at_ins else "base_link", "trials": results}
     say = (lambda *a: None) if quiet else print
     say(format_table(results, title))
@@ -300,7 +315,7 @@ def evaluate(recordings: list[str], field_map: str | None = None, reference: str
         say(f"evaluation JSON: {json_out}")
     if plot_out:
         Path(plot_out).parent.mkdir(parents=True, exist_ok=True)
-        plot(fms[0], tracks, plot_out, radius_m)
+        plot_fields(list(groups.values()), plot_out, radius_m)
         say(f"trajectory plot: {plot_out}")
     return 0, report
 
