@@ -85,7 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("demo", help="the main job: a simulated vineyard navigated on cameras alone, evaluated, reported")
     s.add_argument("-o", "--output", default="runs/demo", help="folder for the vineyard, recording, plot and report")
     s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file")
-    s.add_argument("--lanes", default="all", help="A-B: the lanes to navigate, in order (default: all)")
+    s.add_argument("--lanes", default=None, help="A-B: the lanes to navigate, in order, or all (default: 1-5, the "
+                   "paper's trial of five lanes and four switches)")
     s.add_argument("--size", type=_size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
     s.add_argument("--seed", type=int, default=1, help="sensor noise seed")
 

@@ -2,7 +2,8 @@
 
 Builds the default vineyard (crt), launches ``compose/sim.yaml`` (the simulator in lockstep,
 perception with the committed weights, the planner with the lane state machine, a recorder) as
-local processes and navigates every lane on cameras alone. Then it evaluates the recording as
+local processes and navigates the paper's trial on cameras alone: five lanes and four switches
+(``--lanes all`` for every lane). Then it evaluates the recording as
 the paper does (``vinenav evaluate``: the Table 2 layout), writes the trajectory plot and the
 report (``vinenav report``), and says where the recording, plot and report are.
 
@@ -45,7 +46,11 @@ def run_compose(name: str, env: dict[str, str], prog: str, what: str) -> int:
     return asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
 
 
-def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str = "all", size=(320, 240), seed: int = 1) -> int:
+DEMO_LANES = 5  # the paper's trial: five lanes, four switches
+
+
+def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = None, size=(320, 240),
+         seed: int = 1) -> int:
     """Build the vineyard, navigate it on cameras alone (``compose/sim.yaml``), then evaluate the
     recording, write the report and say where everything is."""
     import time
@@ -59,7 +64,10 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str = "all", 
     except SpecError as e:
         print(f"vinenav demo: {e}", file=sys.stderr)
         return 2
-    a, b = (1, spec.lanes) if lanes in ("", "all") else _range(lanes)
+    if lanes is None:
+        a, b = 1, min(spec.lanes, DEMO_LANES)
+    else:
+        a, b = (1, spec.lanes) if lanes in ("", "all") else _range(lanes)
     if not 1 <= a <= b <= spec.lanes:
         print(f"vinenav demo: --lanes {lanes}: {spec.name} has lanes 1-{spec.lanes}", file=sys.stderr)
         return 2
