@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 GAP_BOUND_S = 0.2
+WATCHDOG_S = 0.5  # a gap this long would stop the base (the cmd_vel watchdog)
 
 
 def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", keep: bool = False) -> int:
@@ -103,7 +104,8 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
               "control": {"ticks": int(len(st)), "gap_p50_ms": round(float(np.percentile(gaps, 50)) * 1e3, 1) if len(gaps) else None,
                           "gap_p99_ms": round(float(np.percentile(gaps, 99)) * 1e3, 1) if len(gaps) else None,
                           "gap_max_ms": round(float(gaps.max()) * 1e3, 1) if len(gaps) else None,
-                          "over_bound": int((gaps > GAP_BOUND_S).sum()), "bound_ms": GAP_BOUND_S * 1e3},
+                          "over_bound": int((gaps > GAP_BOUND_S).sum()), "bound_ms": GAP_BOUND_S * 1e3,
+                          "over_watchdog": int((gaps > WATCHDOG_S).sum())},
               "recorder_dropped": drops[0]}
     (root / "soak.json").write_text(json.dumps(report, indent=1))
     _plot(samples, services, root / "soak.png")
@@ -116,7 +118,8 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
         print(f"{name:<11} RSS {r['start_mb']:7.1f} -> {r['end_mb']:7.1f} MB, second half {r['slope_mb_per_min']:+.2f} MB/min")
     c = report["control"]
     print(f"control: {c['ticks']} commands, gaps p50 {c['gap_p50_ms']} ms, p99 {c['gap_p99_ms']} ms, max "
-          f"{c['gap_max_ms']} ms, {c['over_bound']} over {c['bound_ms']:.0f} ms; recorder dropped {drops[0]}")
+          f"{c['gap_max_ms']} ms, {c['over_bound']} over {c['bound_ms']:.0f} ms, {c['over_watchdog']} over the "
+          f"{WATCHDOG_S * 1e3:.0f} ms watchdog; recorder dropped {drops[0]}")
     print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"}}))
     return 0
 
