@@ -144,11 +144,7 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
         for s in subs:
             s.undeclare()
         session.close()
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(timeout=15)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            os.killpg(proc.pid, signal.SIGKILL)
+        stop_launch(proc)
         (out / "launcher.log").write_text("\n".join(log_lines) + "\n")
 
 
@@ -201,6 +197,18 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     res.update(observed="; ".join(parts), stop_latency_ms=None if latency is None else round(latency, 1),
                interventions=len(touched), collisions_or_departures=len(bad), ok=bool(ok))
     return res
+
+
+def stop_launch(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """Stop a ``vinenav up`` started in its own process group: SIGTERM, then SIGKILL."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=timeout_s)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def _free_port() -> int:

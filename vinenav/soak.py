@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
 import threading
@@ -33,7 +32,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     import psutil
 
     from .demo import find_compose
-    from .faults import _free_port
+    from .faults import _free_port, stop_launch
     from .runtime import ZenohOptions, open_session
     from .schemas import CMD_VEL
 
@@ -82,11 +81,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     finally:
         sub.undeclare()
         session.close()
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(timeout=20)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            os.killpg(proc.pid, signal.SIGKILL)
+        stop_launch(proc)
     # skip the first 30 s (start-up, model loading)
     st = np.array([t for t in stamps if t - t0 > 30])
     gaps = np.diff(st) if len(st) > 1 else np.zeros(0)
