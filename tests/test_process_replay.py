@@ -1,10 +1,10 @@
-"""Process replay: the committed segment (tests/data/replay) through perception and the planner in
-lockstep, compared with the committed references within per-field tolerances.
+"""Process replay: the segment (recorded from its seed by the simulator, 7 s) through perception and
+the planner in lockstep, compared with the committed references (tests/data/replay/reference.json)
+within per-field tolerances, and with the live run that recorded it.
 
 A change to the model, the path extraction, the controller or the state machine fails here and is
 accepted, as a reviewed diff of reference.json, with
 ``pytest tests/test_process_replay.py --update-references`` (or ``vinenav process-replay --update``).
-A new segment: ``vinenav process-replay --record``.
 """
 
 from __future__ import annotations
@@ -15,15 +15,22 @@ from dataclasses import replace
 
 import pytest
 
-from vinenav.process_replay import DATA, REFERENCE, compare, replay_segment
+from vinenav.process_replay import DATA, LIVE, REFERENCE, compare, record_segment, replay_segment
 
 
 @pytest.fixture(scope="module")
-def replayed():
-    return replay_segment(DATA)
+def segment(tmp_path_factory):
+    d = tmp_path_factory.mktemp("replay")
+    record_segment(d)
+    return d
 
 
-def test_replay_reproduces_the_references(replayed, request):
+@pytest.fixture(scope="module")
+def replayed(segment):
+    return replay_segment(segment)
+
+
+def test_replay_reproduces_the_references(segment, replayed, request):
     ref_path = DATA / REFERENCE
     if request.config.getoption("--update-references"):
         ref_path.write_text(json.dumps(replayed, indent=0) + "\n")
@@ -31,16 +38,17 @@ def test_replay_reproduces_the_references(replayed, request):
     assert len(replayed["paths"]) == len(ref["paths"]) == 60  # every frame answered
     assert len(replayed["commands"]) == 60 and [c["ref_stamp_ns"] for c in replayed["commands"]] == \
         [p["stamp_ns"] for p in replayed["paths"]]  # lockstep: one command per frame, for that frame
+    assert not compare(replayed, json.loads((segment / LIVE).read_text()))  # the replay is the live run
     diffs = compare(replayed, ref)
     assert not diffs, "\n".join(diffs[:20]) + "\n(accept with: pytest tests/test_process_replay.py --update-references)"
 
 
-def test_a_changed_controller_shows_up(replayed):
+def test_a_changed_controller_shows_up(segment, replayed):
     """A softer lateral gain changes the commands beyond the tolerances; the paths stay."""
     from vinenav.control import ControlParams
     from vinenav.navigator import NavParams
 
-    soft = replay_segment(DATA, nav_params=NavParams(control=replace(ControlParams(), natural_freq=0.4)))
+    soft = replay_segment(segment, nav_params=NavParams(control=replace(ControlParams(), natural_freq=0.4)))
     diffs = compare(soft, replayed)
     assert any(d.startswith("commands[") and ".angular_radps" in d for d in diffs)
     assert not [d for d in diffs if d.startswith("paths")]

@@ -305,8 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("process-replay", help="a recorded segment through perception and planner in lockstep, vs the committed references")
     s.add_argument("--update", action="store_true", help="accept the outputs as the new references")
-    s.add_argument("--record", action="store_true", help="record a new segment from the simulator first")
-    s.add_argument("--data", help="folder of segment.mcap, field.geojson, reference.json (default: tests/data/replay)")
+    s.add_argument("--record", action="store_true", help="record the segment from the simulator again first")
+    s.add_argument("--segment-dir", help="folder of the generated segment (default: ~/.cache/vinenav/replay)")
 
     s = sub.add_parser("gnss", help="GNSS service: NovAtel SPAN (OEM7 ASCII) -> gps/rtk, Swift Duro (NMEA) -> gps/dgps")
     s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
@@ -457,7 +457,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "process-replay":
         from .process_replay import main as process_replay
 
-        return process_replay(args.record, args.update, args.data)
+        return process_replay(args.record, args.update, args.segment_dir)
     if args.cmd == "gnss":
         from .services.gnss.main import main as gnss
 

@@ -6,8 +6,11 @@ machine then shows up as a reviewed diff of ``tests/data/replay/reference.json``
 a surprise in a field trial.
 
 - **The segment** (``record_segment``): the simulator (crt, lane 1, 160x120 cameras: the network
-  input) driven by the real perception and planner services in lockstep on the in-memory bus;
-  what the simulator published (camera frames, odometry, GNSS, clock, ...) is recorded to MCAP.
+  input, seed 1) driven by the real perception and planner services in lockstep on the in-memory
+  bus; what the simulator published (camera frames, odometry, GNSS, clock, ...) is recorded to
+  MCAP, with the live run's outputs beside it. It is generated data: made from its seed in 7 s
+  into a cache folder (``~/.cache/vinenav/replay``, ``VINENAV_CACHE``) when missing, never
+  committed. Only the reviewed references, ``tests/data/replay/reference.json``, are.
 - **The replay** (``replay_segment``): ``RecordedSim`` plays the simulator's part from that file
   through the simulator's own lockstep loop (``run_sim``): each tick's frames, then, once the
   planner's ``cmd_vel`` covers the tick, that tick's odometry, GNSS and clock. Perception and the
@@ -17,7 +20,7 @@ a surprise in a field trial.
 
     vinenav process-replay                       # replay, compare, print the differences
     vinenav process-replay --update              # accept the new outputs as the references
-    vinenav process-replay --record              # a new segment; the live run's outputs as references
+    vinenav process-replay --record              # record the segment again (after a simulator change)
 """
 
 from __future__ import annotations
@@ -26,10 +29,11 @@ import asyncio
 import json
 from pathlib import Path
 
-DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "replay"
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "replay"  # the committed references
 SEGMENT = "segment.mcap"
 FIELD = "field.geojson"
 REFERENCE = "reference.json"
+LIVE = "live.json"
 
 # per output (paths: path/<cam>, commands: cmd_vel, states: nav/state changes): field -> absolute
 # tolerance (0: exactly equal)
@@ -201,11 +205,25 @@ def outputs_of(got: dict) -> dict:
     }
 
 
-def record_segment(out_dir: str | Path = DATA, vineyard: str = "crt", seconds: float = 4.0, size=(160, 120),
+def cache_dir() -> Path:
+    import os
+
+    return Path(os.environ.get("VINENAV_CACHE", Path.home() / ".cache" / "vinenav")) / "replay"
+
+
+def ensure_segment(seg_dir: str | Path | None = None) -> Path:
+    """The folder of the segment, recorded from its seed first if it is not there."""
+    d = Path(seg_dir) if seg_dir else cache_dir()
+    if not (d / SEGMENT).is_file() or not (d / FIELD).is_file():
+        record_segment(d)
+    return d
+
+
+def record_segment(out_dir: str | Path, vineyard: str = "crt", seconds: float = 4.0, size=(160, 120),
                    seed: int = 1) -> Path:
     """Drive lane 1 of ``vineyard`` for ``seconds`` with the live stack; record what the
     simulator published, the field map beside it, and what the live perception and planner
-    published as the references (a replay must reproduce the live run)."""
+    published (``live.json``: a replay must reproduce the live run)."""
     from .services.recorder.mcapio import RecordingWriter
     from .services.sim.core import SimOptions, Simulator
     from .services.sim.spec import load_spec
@@ -221,12 +239,12 @@ def record_segment(out_dir: str | Path = DATA, vineyard: str = "crt", seconds: f
     finally:
         w.close()
         sim.close()
-    (out / REFERENCE).write_text(json.dumps(live, indent=0) + "\n")
+    (out / LIVE).write_text(json.dumps(live, indent=0) + "\n")
     return out / SEGMENT
 
 
-def replay_segment(data_dir: str | Path = DATA, weights=None, nav_params=None) -> dict:
-    data = Path(data_dir)
+def replay_segment(seg_dir: str | Path | None = None, weights=None, nav_params=None) -> dict:
+    data = ensure_segment(seg_dir)
     sim = RecordedSim(data / SEGMENT)
     return outputs_of(asyncio.run(_stack(sim, data / FIELD, sim.duration_s, weights, nav_params=nav_params)))
 
@@ -252,13 +270,13 @@ def compare(got: dict, ref: dict, tolerances: dict | None = None) -> list[str]:
     return out
 
 
-def main(record: bool = False, update: bool = False, data_dir: str | None = None) -> int:
-    data = Path(data_dir) if data_dir else DATA
+def main(record: bool = False, update: bool = False, seg_dir: str | None = None) -> int:
+    seg = Path(seg_dir) if seg_dir else cache_dir()
     if record:
-        p = record_segment(data)
-        print(f"recorded {p} ({p.stat().st_size / 1e6:.1f} MB) and the live outputs as references; replaying it")
-    got = replay_segment(data)
-    ref_path = data / REFERENCE
+        p = record_segment(seg)
+        print(f"recorded {p} ({p.stat().st_size / 1e6:.1f} MB); replaying it")
+    got = replay_segment(seg)
+    ref_path = DATA / REFERENCE
     counts = ", ".join(f"{len(v)} {k}" for k, v in got.items())
     if update or not ref_path.is_file():
         ref_path.write_text(json.dumps(got, indent=0) + "\n")
@@ -272,4 +290,3 @@ def main(record: bool = False, update: bool = False, data_dir: str | None = None
     print(f"process replay: {counts}; {len(diffs)} differences beyond the tolerances"
           f"{'' if not diffs else ' (accept them with: vinenav process-replay --update)'}")
     return 1 if diffs else 0
-
