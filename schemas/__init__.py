@@ -45,6 +45,7 @@ from .registry import (
     UnknownTopic,
     health_key,
     lookup,
+    topic_of,
     recorded_keyexprs,
     schema_fingerprint,
 )

@@ -172,6 +172,11 @@ class UnknownTopic(KeyError):
         return f"no topic in the registry matches key {self.args[0]!r}"
 
 
+def topic_of(key: str) -> Topic | None:
+    """The topic a concrete key belongs to, or None for a key outside the registry."""
+    return _BY_KEY.get(key)
+
+
 def lookup(key: str) -> Topic:
     """The topic a concrete key belongs to."""
     topic = _BY_KEY.get(key)

@@ -94,7 +94,7 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
     from .frames import base_from_ins, rpy_matrix
     from .geo import EnuFrame, heading_to_yaw
     from .robot import load_robot
-    from .schemas import DGPS, NAV_STATE, ODOM, RTK, SIM_TRUTH, decode
+    from .schemas import DGPS, NAV_STATE, ODOM, PATH, RGBD_TOPIC, RTK, SIM_TRUTH, decode, topic_of
     from .schemas.codec import DecodeError
     from .services.recorder.mcapio import Recording, read_messages
 
@@ -153,7 +153,8 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
                         timestamp=_ts(t), parent_frame_id="base_link", child_frame_id=cam,
                         translation=fm_.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
                         rotation=_quat_from_matrix(mount.rotation())), t)
-            if m.key.startswith("cams/"):
+            topic = topic_of(m.key)
+            if topic is RGBD_TOPIC:
                 cam = msg.camera
                 rgb, depth, k = msg.rgb, msg.depth, msg.intrinsics
                 if jpeg:
@@ -178,7 +179,7 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
                 p = paths_by_frame.pop((cam, msg.stamp_ns), None)
                 if p is not None:
                     _annotate(log, ch, fm_, f"/cams/{cam}/path", p, t)
-            elif m.key.startswith("path/"):
+            elif topic is PATH:
                 paths_by_frame[(msg.camera, msg.ref_stamp_ns)] = msg
                 if len(paths_by_frame) > 256:
                     paths_by_frame.pop(next(iter(paths_by_frame)))

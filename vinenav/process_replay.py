@@ -48,7 +48,7 @@ class RecordedSim:
     """The simulator's part (``frames``, ``tick``, ``clock_msg``) played from a recording."""
 
     def __init__(self, path: str | Path):
-        from .schemas import CLOCK, decode, lookup
+        from .schemas import CLOCK, RGBD_TOPIC, decode, lookup
         from .services.recorder.mcapio import read_messages
 
         self.first_clock = None
@@ -56,7 +56,7 @@ class RecordedSim:
         outs: list[tuple[int, object, object]] = []
         for m in read_messages(path):
             msg = decode(m.key, m.payload)
-            if m.key.startswith("cams/"):
+            if lookup(m.key) is RGBD_TOPIC:
                 self.frames_at.setdefault(msg.stamp_ns, []).append(msg)
             elif m.key == CLOCK.key() and self.first_clock is None:
                 self.first_clock = msg

@@ -49,17 +49,22 @@ def draw_path(rgb: np.ndarray, path, caption: str) -> np.ndarray:
 
 def pick_frames(recording: str | Path, count: int = 6) -> list[tuple[float, str, np.ndarray, object, object]]:
     """Up to ``count`` camera frames spread over the run: (t_s, camera, rgb, path, nav state)."""
-    from .schemas import CLOCK, NAV_STATE, decode
+    from .schemas import CLOCK, NAV_STATE, PATH, RGBD_TOPIC, decode, topic_of
     from .schemas.codec import DecodeError
     from .services.recorder.mcapio import read_messages
 
     stamps: list[tuple[int, str]] = []
     with_path: set[tuple[int, str]] = set()
     for m in read_messages(recording):
-        if m.key.startswith("cams/"):
+        topic = topic_of(m.key)
+        if topic is RGBD_TOPIC:
             stamps.append((m.publish_time_ns, m.key))
-        elif m.key.startswith("path/"):
-            with_path.add((m.publish_time_ns, m.key.replace("path/", "cams/") + "/rgbd"))
+        elif topic is PATH:
+            try:
+                p = decode(m.key, m.payload)
+            except DecodeError:
+                continue
+            with_path.add((p.ref_stamp_ns, RGBD_TOPIC.key(cam=p.camera)))
     if not stamps:
         return []
     # frames with the path found in them show most; the others only if there are too few
@@ -70,13 +75,14 @@ def pick_frames(recording: str | Path, count: int = 6) -> list[tuple[float, str,
     frames, paths, nav, last_nav = [], {}, {}, None
     t0 = None
     for m in read_messages(recording):
+        topic = topic_of(m.key)
         try:
-            if m.key == NAV_STATE.key():
+            if topic is NAV_STATE:
                 last_nav = decode(m.key, m.payload)
-            elif m.key.startswith("path/"):
+            elif topic is PATH:
                 p = decode(m.key, m.payload)
                 paths[(p.camera, p.ref_stamp_ns)] = p
-            elif m.key.startswith("cams/") and (m.publish_time_ns, m.key) in chosen:
+            elif topic is RGBD_TOPIC and (m.publish_time_ns, m.key) in chosen:
                 f = decode(m.key, m.payload)
                 frames.append((f.stamp_ns, f.camera, f.rgb.array().copy()))
                 nav[f.stamp_ns] = last_nav
