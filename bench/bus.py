@@ -28,7 +28,7 @@ import time
 import numpy as np
 import zenoh
 
-from ..runtime import ZenohBus, ZenohOptions, open_session
+from ..runtime import ZenohBus, ZenohOptions, open_session, run_loop
 from ..schemas import RGBD, RGBD_TOPIC, Image, Intrinsics
 
 RAW_KEY = "bench/raw"  # not a vinenav topic: the bare-Zenoh baseline
@@ -206,7 +206,7 @@ def main(frames: int = 300, rate_hz: float = 30.0, seconds: float = 3.0) -> int:
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     print(f"bench bus: {frames} frames per path at {rate_hz:g} Hz, then {seconds:g} s back to back per path "
           f"({W}x{H} RGB-D, {(W * H * 5) / 1e6:.2f} MB)", file=sys.stderr, flush=True)
-    result = asyncio.run(_receive(endpoint, frames, rate_hz, seconds))
+    result = run_loop(_receive(endpoint, frames, rate_hz, seconds))
     print(f"runtime p50 {result['p50_ms']} ms p99 {result['p99_ms']} ms {result['fps']} fps | "
           f"raw p50 {result['raw_p50_ms']} ms p99 {result['raw_p99_ms']} ms {result['raw_fps']} fps",
           file=sys.stderr, flush=True)
@@ -222,4 +222,4 @@ if __name__ == "__main__":
     ap.add_argument("--rate", type=float, default=30.0)
     ap.add_argument("--seconds", type=float, default=3.0)
     a = ap.parse_args()
-    asyncio.run(_send(a.endpoint, a.frames, a.rate, a.seconds))
+    run_loop(_send(a.endpoint, a.frames, a.rate, a.seconds))

@@ -4,4 +4,4 @@ from .bus import Bus, MemoryBus, Publisher, RawSubscription, Sample, ServiceWatc
 from .clock import Clock, MonotonicClock, SteppedClock
 from .config import DEFAULT_HUB, ZenohConfigError, ZenohOptions, build_config, open_session
 from .inbox import Inbox
-from .service import run_service, serve, setup_logging
+from .service import run_loop, run_service, serve, setup_logging

@@ -79,9 +79,13 @@ class _RateLimitedLog:
 
 
 class Subscription(Generic[M]):
-    """Decoded samples of one topic (one key, or every key of a parametrized topic)."""
+    """Decoded samples of one topic (one key, or every key of a parametrized topic).
 
-    def __init__(self, topic: Topic, keyexpr: str, inbox: Inbox[RawItem], clock: Clock, undeclare: Callable[[], None]):
+    Payloads are decoded where they arrive (on Zenoh's thread, before the loop is woken), so the
+    asyncio side only takes ready messages and a malformed payload never reaches it: it is
+    counted in ``errors``, logged (rate-limited) and dropped."""
+
+    def __init__(self, topic: Topic, keyexpr: str, inbox: Inbox[Sample[M]], clock: Clock, undeclare: Callable[[], None]):
         self.topic = topic
         self.keyexpr = keyexpr
         self._inbox = inbox
@@ -92,22 +96,23 @@ class Subscription(Generic[M]):
         self.errors = 0
         self._bad_input = _RateLimitedLog()
 
-    def _decode(self, item: RawItem) -> Sample[M] | None:
+    def push(self, item: RawItem) -> None:
+        """Decode one received payload into the inbox (any thread)."""
         key, payload, received_ns = item
         try:
             msg = decode_as(self.topic.model, payload, key)
         except DecodeError as e:
             self.errors += 1
             self._bad_input.warning(f"{key}:{e.problem.split(':')[0]}", f"dropped malformed message on {e}")
-            return None
-        self.latest, self.latest_received_ns = msg, received_ns  # type: ignore[assignment]
-        return Sample(key, msg, received_ns)  # type: ignore[arg-type]
+            return
+        self._inbox.push(Sample(key, msg, received_ns))  # type: ignore[arg-type]
+
+    def _take(self, s: Sample[M]) -> Sample[M]:
+        self.latest, self.latest_received_ns = s.msg, s.received_ns
+        return s
 
     async def recv_sample(self) -> Sample[M]:
-        while True:
-            s = self._decode(await self._inbox.get())
-            if s is not None:
-                return s
+        return self._take(await self._inbox.get())
 
     async def recv(self) -> M:
         return (await self.recv_sample()).msg
@@ -115,10 +120,8 @@ class Subscription(Generic[M]):
     def poll(self) -> M | None:
         """Every pending sample decoded in order (non-blocking); returns the newest, or None."""
         newest = None
-        while (item := self._inbox.get_nowait()) is not None:
-            s = self._decode(item)
-            if s is not None:
-                newest = s.msg
+        while (s := self._inbox.get_nowait()) is not None:
+            newest = self._take(s).msg
         return newest
 
     async def recv_covering(self, stamp_ns: int, timeout_s: float = 1.0) -> M | None:
@@ -155,7 +158,8 @@ class Subscription(Generic[M]):
 
     @property
     def received(self) -> int:
-        return self._inbox.received
+        """Payloads that arrived, malformed ones included."""
+        return self._inbox.received + self.errors
 
     def close(self) -> None:
         self._undeclare()
@@ -305,10 +309,12 @@ class Bus(ABC):
         if depth is None:
             # keep-newest means one slot per key: a wildcard over N cameras keeps N
             depth = topic.depth * (1 if "*" not in keyexpr else len(topic.keys()))
-        inbox: Inbox[RawItem] = Inbox(asyncio.get_running_loop(), depth)
-        undeclare = self._declare_subscriber(keyexpr, inbox.push)
-        self._closers.append(undeclare)
-        return Subscription(topic, keyexpr, inbox, self.clock, undeclare)
+        inbox: Inbox[Sample] = Inbox(asyncio.get_running_loop(), depth)
+        undeclares: list[Callable[[], None]] = []
+        sub: Subscription = Subscription(topic, keyexpr, inbox, self.clock, lambda: [u() for u in undeclares] and None)
+        undeclares.append(self._declare_subscriber(keyexpr, sub.push))
+        self._closers.append(undeclares[0])
+        return sub
 
     def subscribe_raw(self, keyexprs: list[str], depth: int = 64) -> RawSubscription:
         """One inbox fed by every key expression in ``keyexprs`` (FIFO, drop-oldest)."""

@@ -13,14 +13,18 @@ import logging
 import os
 import signal
 import sys
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Coroutine
+from typing import Any, TypeVar
 
 from ..schemas import CLOCK
+from .alloc import trim
 from .bus import Bus, ZenohBus
 from .clock import Clock, MonotonicClock, SteppedClock
 from .config import ZenohConfigError, ZenohOptions, open_session
 
 log = logging.getLogger("vinenav")
+
+T = TypeVar("T")
 
 CLOCKS = ("monotonic", "sim")
 
@@ -33,6 +37,20 @@ def setup_logging(level: str | None = None) -> None:
         datefmt="%H:%M:%S",
         stream=sys.stderr,
     )
+
+
+def run_loop(coro: Coroutine[Any, Any, T]) -> T:
+    """Run ``coro`` to completion on the event loop services use: uvloop where it is installed
+    (a wake-up from Zenoh's threads into the loop takes about half as long as with the standard
+    loop: ``vinenav bench bus``), else asyncio's own. ``VINENAV_LOOP=asyncio`` forces the latter."""
+    if os.environ.get("VINENAV_LOOP", "uvloop") != "asyncio":
+        try:
+            import uvloop
+        except ImportError:
+            pass
+        else:
+            return uvloop.run(coro)
+    return asyncio.run(coro)
 
 
 def make_clock(kind: str) -> Clock:
@@ -49,6 +67,15 @@ async def _follow_sim_clock(bus: Bus, clock: SteppedClock) -> None:
         clock.set_ns((await sub.recv()).stamp_ns)
 
 
+TRIM_PERIOD_S = 30.0
+
+
+async def _trim_memory(period_s: float = TRIM_PERIOD_S) -> None:
+    """Wall-time housekeeping, never part of a service's logic: see ``alloc.trim``."""
+    while trim():
+        await asyncio.sleep(period_s)
+
+
 async def serve(name: str, main: Callable[[Bus], Awaitable[None]], bus: Bus) -> None:
     """Run ``main(bus)`` as service ``name`` until it returns or the process is signalled."""
     loop = asyncio.get_running_loop()
@@ -60,11 +87,14 @@ async def serve(name: str, main: Callable[[Bus], Awaitable[None]], bus: Bus) -> 
     if isinstance(bus.clock, SteppedClock):
         follower = asyncio.create_task(_follow_sim_clock(bus, bus.clock))
     bus.declare_token(name)
+    trimmer = asyncio.create_task(_trim_memory()) if isinstance(bus, ZenohBus) else None
     try:
         await main(bus)
     finally:
         if follower is not None:
             follower.cancel()
+        if trimmer is not None:
+            trimmer.cancel()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
 
@@ -87,7 +117,7 @@ def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | 
         await serve(name, main, bus)
 
     try:
-        asyncio.run(amain())
+        run_loop(amain())
     except (asyncio.CancelledError, KeyboardInterrupt):
         log.info("%s: stopping", name)
     except Exception:
