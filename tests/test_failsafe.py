@@ -186,3 +186,23 @@ def test_a_starved_perception_slows_the_robot():
     assert cap_after(1 / 15) == pytest.approx(0.8)  # every frame: full speed
     assert cap_after(0.5) == pytest.approx(0.24, abs=0.01)  # 2 Hz: 30 %
     assert 0.24 < cap_after(0.25) < 0.8
+
+
+def test_soak_control_figures_count_missed_ticks_and_gaps():
+    """`vinenav soak`'s control figures from arrival times: a tick is missed when no command
+    follows within 100 ms; command gaps are counted against 200 ms and the 500 ms watchdog."""
+    from vinenav.soak import control_figures
+
+    period = 1 / 15
+    ticks = [k * period for k in range(30)]
+    cmds = [t + 0.01 for t in ticks]
+    cmds[10] = ticks[10] + 0.05  # a slow answer, still in time
+    del cmds[20:27]  # the planner stalls for 7 ticks: a 0.53 s gap, over the watchdog
+    c = control_figures(ticks, cmds)
+    assert c["ticks"] == 30 and c["commands"] == 23
+    # ticks 20-25 wait longer than 100 ms for the command of tick 27; tick 26 only 77 ms
+    assert c["missed"] == 6
+    assert c["response_p50_ms"] == pytest.approx(10.0, abs=0.1) and c["response_max_ms"] > 400
+    assert c["over_watchdog"] == 1 and c["over_bound"] == 1
+    assert c["gap_max_ms"] == pytest.approx((27 - 19) * period * 1e3, abs=0.5)
+    assert c["tick_gap_max_ms"] == pytest.approx(period * 1e3, abs=0.1)

@@ -4,11 +4,17 @@ long while in the real-time simulator; is anything growing?
 ``compose/soak.yaml`` runs the simulator in real time with all four cameras rendered at 15 Hz,
 perception on all four, the planner driving the lane sequence, and a recorder of everything
 (the four camera streams included). Every 10 s the runner samples each service's resident
-memory (RSS) and, from the bus, the control loop: the gaps between consecutive ``cmd_vel``
-(a missed control tick is a gap over the bound, 200 ms at 15 Hz), and the recorder's count of
-messages dropped by a full queue. At the end it prints the RSS of each service at the start and
-the end and its slope over the second half (MB/min), the control gaps (p50, p99, max, how many
-over the bound), the recorder's drops, and writes ``soak.json`` and ``soak.png`` (RSS over time).
+memory (RSS) and, from the bus, the control loop:
+- each control tick (the simulator's ``clock``, 15 Hz) and the ``cmd_vel`` that answers it: a
+  tick is missed when no command follows it within ``RESPONSE_BOUND_S`` (100 ms, a period and a
+  half);
+- the gaps between consecutive ``cmd_vel`` against 200 ms and the base's 500 ms watchdog, and
+  the gaps between clock ticks (the simulator drops a tick's frames rather than fall behind
+  real time, and says how many);
+- the recorder's count of messages dropped by a full queue.
+At the end it prints the RSS of each service at the start and the end and its slope over the
+second half (MB/min), the control figures, the recorder's drops, and writes ``soak.json`` and
+``soak.png`` (RSS over time).
 The recording is deleted at the end unless ``--keep``: four cameras fill gigabytes.
 """
 
@@ -25,6 +31,38 @@ from pathlib import Path
 
 GAP_BOUND_S = 0.2
 WATCHDOG_S = 0.5  # a gap this long would stop the base (the cmd_vel watchdog)
+RESPONSE_BOUND_S = 0.1  # a control tick not answered within this is missed
+
+
+def _ms(x) -> float | None:
+    return round(float(x) * 1e3, 1)
+
+
+def control_figures(ticks, cmds) -> dict:
+    """From arrival times (s) of clock ticks and of cmd_vel: the response to each tick (time to
+    the first command after it), ticks missed (no command within ``RESPONSE_BOUND_S``), the gaps
+    between commands and between ticks."""
+    import numpy as np
+
+    ticks, cmds = np.sort(np.asarray(ticks, float)), np.sort(np.asarray(cmds, float))
+    out: dict = {"ticks": int(len(ticks)), "commands": int(len(cmds)), "response_bound_ms": _ms(RESPONSE_BOUND_S),
+                 "bound_ms": _ms(GAP_BOUND_S), "watchdog_ms": _ms(WATCHDOG_S)}
+    if len(ticks) and len(cmds):
+        i = np.searchsorted(cmds, ticks)
+        resp = np.where(i < len(cmds), cmds[np.minimum(i, len(cmds) - 1)] - ticks, np.inf)
+        answered = resp[np.isfinite(resp)]
+        out.update(response_p50_ms=_ms(np.percentile(answered, 50)) if len(answered) else None,
+                   response_p99_ms=_ms(np.percentile(answered, 99)) if len(answered) else None,
+                   response_max_ms=_ms(answered.max()) if len(answered) else None,
+                   missed=int((resp > RESPONSE_BOUND_S).sum()))
+    for name, ts in (("gap", cmds), ("tick_gap", ticks)):
+        g = np.diff(ts)
+        if len(g):
+            out.update({f"{name}_p50_ms": _ms(np.percentile(g, 50)), f"{name}_p99_ms": _ms(np.percentile(g, 99)),
+                        f"{name}_max_ms": _ms(g.max())})
+    g = np.diff(cmds)
+    out.update(over_bound=int((g > GAP_BOUND_S).sum()), over_watchdog=int((g > WATCHDOG_S).sum()))
+    return out
 
 
 def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", keep: bool = False) -> int:
@@ -34,7 +72,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     from .demo import find_compose
     from .faults import _free_port, stop_launch
     from .runtime import ZenohOptions, open_session
-    from .schemas import CMD_VEL
+    from .schemas import CLOCK, CMD_VEL
 
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -46,6 +84,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     pids: dict[str, int] = {}
     drops = [0]
+    frames_dropped = [0]
 
     def reader():
         with open(root / "launcher.log", "w") as logf:
@@ -57,11 +96,16 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
                 m = re.search(r"recorder.*?(\d+) dropped", line)
                 if m:
                     drops[0] = int(m.group(1))
+                m = re.search(r"frames of (\d+) ticks dropped", line)
+                if m:
+                    frames_dropped[0] = int(m.group(1))
 
     threading.Thread(target=reader, daemon=True).start()
     session = open_session(ZenohOptions(hub=hub))
     stamps: list[float] = []
+    tick_times: list[float] = []
     sub = session.declare_subscriber(CMD_VEL.key(), lambda s: stamps.append(time.monotonic()))
+    clock_sub = session.declare_subscriber(CLOCK.key(), lambda s: tick_times.append(time.monotonic()))
     samples: list[dict] = []
     t0 = time.monotonic()
     try:
@@ -80,11 +124,14 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
                   + f"  recorder drops {drops[0]}", flush=True)
     finally:
         sub.undeclare()
+        clock_sub.undeclare()
         session.close()
         stop_launch(proc)
     # skip the first 30 s (start-up, model loading)
-    st = np.array([t for t in stamps if t - t0 > 30])
-    gaps = np.diff(st) if len(st) > 1 else np.zeros(0)
+    t_stop = t0 + seconds + 20  # the stack is being stopped after this
+    control = control_figures([t for t in tick_times if t0 + 30 < t < t_stop],
+                              [t for t in stamps if t0 + 30 < t < t_stop + 1])
+    control["sim_ticks_frames_dropped"] = frames_dropped[0]
     services = sorted({k for r in samples for k in r if k not in ("t_s", "recorder_dropped", "prepare")})
     rss = {}
     for name in services:
@@ -96,11 +143,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
         slope = float(np.polyfit(t[half] / 60, m[half], 1)[0]) if half.sum() >= 2 else 0.0
         rss[name] = {"start_mb": float(m[min(3, len(m) - 1)]), "end_mb": float(m[-1]), "slope_mb_per_min": round(slope, 2)}
     report = {"minutes": minutes, "size": size, "rss": rss, "samples": samples,
-              "control": {"ticks": int(len(st)), "gap_p50_ms": round(float(np.percentile(gaps, 50)) * 1e3, 1) if len(gaps) else None,
-                          "gap_p99_ms": round(float(np.percentile(gaps, 99)) * 1e3, 1) if len(gaps) else None,
-                          "gap_max_ms": round(float(gaps.max()) * 1e3, 1) if len(gaps) else None,
-                          "over_bound": int((gaps > GAP_BOUND_S).sum()), "bound_ms": GAP_BOUND_S * 1e3,
-                          "over_watchdog": int((gaps > WATCHDOG_S).sum())},
+              "control": control,
               "recorder_dropped": drops[0]}
     (root / "soak.json").write_text(json.dumps(report, indent=1))
     _plot(samples, services, root / "soak.png")
@@ -112,9 +155,14 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     for name, r in rss.items():
         print(f"{name:<11} RSS {r['start_mb']:7.1f} -> {r['end_mb']:7.1f} MB, second half {r['slope_mb_per_min']:+.2f} MB/min")
     c = report["control"]
-    print(f"control: {c['ticks']} commands, gaps p50 {c['gap_p50_ms']} ms, p99 {c['gap_p99_ms']} ms, max "
-          f"{c['gap_max_ms']} ms, {c['over_bound']} over {c['bound_ms']:.0f} ms, {c['over_watchdog']} over the "
-          f"{WATCHDOG_S * 1e3:.0f} ms watchdog; recorder dropped {drops[0]}")
+    print(f"control: {c['ticks']} ticks, {c['commands']} commands; response p50 {c.get('response_p50_ms')} ms, "
+          f"p99 {c.get('response_p99_ms')} ms, max {c.get('response_max_ms')} ms, {c.get('missed')} ticks missed "
+          f"(not answered within {c['response_bound_ms']:.0f} ms)")
+    print(f"         command gaps p50 {c.get('gap_p50_ms')} ms, p99 {c.get('gap_p99_ms')} ms, max {c.get('gap_max_ms')} ms, "
+          f"{c['over_bound']} over {c['bound_ms']:.0f} ms, {c['over_watchdog']} over the {c['watchdog_ms']:.0f} ms "
+          f"watchdog; clock tick gaps p99 {c.get('tick_gap_p99_ms')} ms, max {c.get('tick_gap_max_ms')} ms "
+          f"(frames of {c['sim_ticks_frames_dropped']} ticks dropped to keep real time)")
+    print(f"recorder dropped {drops[0]} messages")
     print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"}}))
     return 0
 

@@ -97,6 +97,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
     t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
     start_wall = wall.now_ns()
     waited_log = 0.0
+    skipped = 0  # realtime: ticks whose frames were dropped to keep up
     publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
     log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
     while t_end is None or sim.now_ns < t_end:
@@ -107,6 +108,11 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
         cams = [c for c in CAMERAS if c in active or frames[c].matching] if sim.renders else []
         t_s = sim.now_ns / 1e9
         if cams and _faulty(faults, "frames-stop", t_s):
+            cams = []
+        if cams and mode == "realtime" and wall.now_ns() - (start_wall + sim.tick_ns(sim.k)) > sim.tick_ns(1):
+            # more than a tick behind real time: drop this tick's frames (a camera on a busy bus drops
+            # frames too) so that physics, clock and odometry keep their rate and the base its commands
+            skipped += 1
             cams = []
         for f in sim.frames(cams) if cams else []:
             frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
@@ -152,7 +158,8 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
             publish(topic, params, msg)
         if sim.k % 150 == 0:
             s = sim.base.state
-            log.info("t=%.0f s: e=%.1f n=%.1f, %d interventions", sim.now_ns / 1e9, s.e, s.n, len(sim.interventions))
+            log.info("t=%.0f s: e=%.1f n=%.1f, %d interventions%s", sim.now_ns / 1e9, s.e, s.n, len(sim.interventions),
+                     f", frames of {skipped} ticks dropped to keep real time" if mode == "realtime" else "")
     return sim
 
 
