@@ -25,6 +25,7 @@ services:
     command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
     environment:
       VINENAV_CLOCK: monotonic
+      VINENAV_NICE: "5"  # on a busy computer the planner and the base driver come first
     restart: always
     depends_on:
       camera: {condition: service_healthy}
@@ -39,4 +40,6 @@ services:
       gnss: {condition: service_healthy}
   recorder:
     command: vinenav record -o ${RUN_MCAP:-runs/robot/run.mcap} gps/* odom base/status nav/state cmd_vel path/* estop cams/front/rgbd --every cams/*/rgbd=${FRAME_EVERY_S:-1}
+    environment:
+      VINENAV_NICE: "10"  # recording yields to everything that drives
     restart: on-failure:3

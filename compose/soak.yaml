@@ -15,6 +15,7 @@ services:
     command: vinenav record -o ${SOAK_OUT:-runs/soak}/run.mcap
     environment:
       VINENAV_CLOCK: monotonic
+      VINENAV_NICE: "10"  # recording yields to the control path
     depends_on:
       sim: {condition: service_healthy}
   perception:
@@ -22,6 +23,7 @@ services:
     environment:
       VINENAV_CLOCK: sim
       VINENAV_LOG: WARNING
+      VINENAV_NICE: "5"  # a starved perception slows the robot; a starved planner would not stop it in time
     depends_on:
       sim: {condition: service_healthy}
   planner:

@@ -190,3 +190,20 @@ def test_planner_answers_each_tick_with_the_path_of_its_frame():
     assert [c.ref_stamp_ns for c in cmds] == [0, 66_666_667, 133_333_334]
     assert cmds[-1].angular_radps < 0 < cmds[-1].linear_mps  # steers right, toward the lane
     assert bus.messages(NAV_STATE)[0].active_cameras == ["front"]
+
+
+def test_track_lane_measures_perception_against_the_truth():
+    """track-lane's perception figures: the slope of the perceived line's lateral position (at
+    its points) on the true one, the residual about it, and the heading's slope and bias."""
+    import numpy as np
+
+    from vinenav.tracking import TrackResult
+
+    rng = np.random.default_rng(1)
+    r = TrackResult("rn", "perception (back)", "L3")
+    for y_t, p_t in zip(rng.uniform(-0.4, 0.4, 300), rng.uniform(-0.05, 0.05, 300)):
+        r.seen.append((0.6 * y_t + rng.normal(0, 0.02), y_t, 0.7 * p_t + math.radians(0.5), p_t))
+    fit = r.perception_fit()
+    assert fit["lateral_gain"] == pytest.approx(0.6, abs=0.02) and fit["lateral_resid_m"] == pytest.approx(0.02, abs=0.004)
+    assert fit["heading_gain"] == pytest.approx(0.7, abs=0.01) and fit["heading_bias_deg"] == pytest.approx(0.5, abs=0.01)
+    assert TrackResult("crt", "truth", "L1").perception_fit() == {}  # no perception, no figures

@@ -219,3 +219,20 @@ def test_recv_covering_waits_for_the_sample_a_tick_announces():
         assert await sub.recv_covering(400, timeout_s=0.05) is None
 
     run(main())
+
+
+def test_vinenav_nice_lowers_a_services_priority_and_rejects_bad_values():
+    import subprocess
+    import sys
+
+    import pytest
+
+    from vinenav.runtime.service import set_niceness
+
+    code = "import os; from vinenav.runtime.service import set_niceness; a = os.nice(0); print(set_niceness('3') - a)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "3", out.stderr
+    assert set_niceness(None) is None and set_niceness("") is None
+    for bad in ("-5", "twenty", "40"):
+        with pytest.raises(ValueError, match="VINENAV_NICE must be an integer from 0 to 19"):
+            set_niceness(bad)

@@ -48,6 +48,21 @@ class TrackResult:
     omega: list = field(default_factory=list)
     no_path_frames: int = 0
     frames: int = 0
+    #: perception against the truth, per frame with a path: (lateral position of the line at the
+    #: centre of its points measured, and true; heading measured, and true), base_link
+    seen: list = field(default_factory=list)
+
+    def perception_fit(self) -> dict:
+        """How the perceived line follows the true one: slope of measured on true lateral
+        position at the path's points (1 = right; below 1 = offsets seen too small) and of the
+        heading, and the lateral residual about that fit."""
+        if len(self.seen) < 20:
+            return {}
+        y_m, y_t, p_m, p_t = np.array(self.seen).T
+        gy = np.polyfit(y_t, y_m, 1)
+        gp = np.polyfit(p_t, p_m, 1)
+        return {"lateral_gain": round(float(gy[0]), 3), "lateral_resid_m": round(float(np.std(y_m - np.polyval(gy, y_t))), 3),
+                "heading_gain": round(float(gp[0]), 3), "heading_bias_deg": round(math.degrees(float(gp[1])), 2)}
 
     def summary(self, end_radius_m: float = 12.0, length_m: float = 0.0) -> dict:
         t = np.array(self.t)
@@ -66,7 +81,8 @@ class TrackResult:
                 "mean_head_dev_deg": round(float(np.degrees(hd).mean()), 3) if len(hd) else None,
                 "interventions": len(self.interventions), "no_path_frames": self.no_path_frames,
                 "omega_jerk_radps2": round(float(np.mean(np.abs(np.diff(self.omega)))) * 15, 4) if len(self.omega) > 1 else None,
-                "frames": self.frames, "reached_m": round(max(self.along), 2) if self.along else 0.0}
+                "frames": self.frames, "reached_m": round(max(self.along), 2) if self.along else 0.0,
+                **self.perception_fit()}
 
 
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
@@ -107,6 +123,11 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
                 path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cam)
                 msg = path_message(camera, fr, path)
                 res.no_path_frames += not path.found
+                if path.found and len(msg.bev_x_m):
+                    at = float(np.mean(msg.bev_x_m))  # where the camera sees the line
+                    psi_t, c_t = truth_path(f, k, s.e, s.n, s.yaw)
+                    res.seen.append((msg.offset_m + at * math.tan(msg.heading_rad), c_t + at * math.tan(psi_t),
+                                     msg.heading_rad, psi_t))
             else:
                 psi, c = truth_path(f, k, s.e, s.n, s.yaw)
                 msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
@@ -182,14 +203,17 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
         print(f"vinenav track-lane: {e}", file=sys.stderr)
         return 2
     print(f"{'vineyard':<9} {'reference':<24} {'lane':<5} {'mean |pos| m':>13} {'max |pos| m':>12} "
-          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15} {'reached m':>10} {'|d omega/dt|':>13}")
+          f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15} {'reached m':>10} {'|d omega/dt|':>13}"
+          f"  perception vs truth: {'lat. gain':>9} {'resid m':>7} {'head. gain':>10}")
     for r in rows:
         def num(x, fmt):
             return "-" if x is None else format(x, fmt)
 
         print(f"{r['vineyard']:<9} {r['reference']:<24} {r['lane']:<5} {num(r['mean_pos_dev_m'], '>13.3f')} "
               f"{num(r['max_pos_dev_m'], '>12.3f')} {num(r['mean_head_dev_deg'], '>16.2f')} {r['interventions']:>14} "
-              f"{r['no_path_frames']:>15} {r['reached_m']:>10.1f} {num(r['omega_jerk_radps2'], '>13.3f')}")
+              f"{r['no_path_frames']:>15} {r['reached_m']:>10.1f} {num(r['omega_jerk_radps2'], '>13.3f')}"
+              f"  {'':20} {num(r.get('lateral_gain'), '>9.2f')} {num(r.get('lateral_resid_m'), '>7.3f')} "
+              f"{num(r.get('heading_gain'), '>10.2f')}")
     if png:
         plot_tracks(runs, png)
         print(f"plot: {png}")

@@ -99,12 +99,28 @@ async def serve(name: str, main: Callable[[Bus], Awaitable[None]], bus: Bus) -> 
             loop.remove_signal_handler(sig)
 
 
+def set_niceness(value: str | None) -> int | None:
+    """``VINENAV_NICE=N``: run this service N steps below normal CPU priority (a recorder or
+    perception yields to the control path on a busy computer). Raises ValueError for a value
+    that is not an integer from 0 to 19; a raise above normal priority needs privileges."""
+    if value is None or value == "":
+        return None
+    try:
+        n = int(value)
+    except ValueError:
+        raise ValueError(f"VINENAV_NICE must be an integer from 0 to 19, got {value!r}") from None
+    if not 0 <= n <= 19:
+        raise ValueError(f"VINENAV_NICE must be an integer from 0 to 19, got {value!r}")
+    return os.nice(n)
+
+
 def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | None = None,
                 zenoh: ZenohOptions | None = None) -> int:
     """Process entry point. Returns the exit code: 0 when stopped by a signal or done, 1 on error."""
     setup_logging()
     name = os.environ.get("VINENAV_SERVICE_NAME", name)
     try:
+        set_niceness(os.environ.get("VINENAV_NICE"))
         clk = make_clock(clock or os.environ.get("VINENAV_CLOCK", "monotonic"))
         session = open_session(zenoh)
     except (ValueError, ZenohConfigError) as e:
