@@ -207,3 +207,34 @@ def test_track_lane_measures_perception_against_the_truth():
     assert fit["lateral_gain"] == pytest.approx(0.6, abs=0.02) and fit["lateral_resid_m"] == pytest.approx(0.02, abs=0.004)
     assert fit["heading_gain"] == pytest.approx(0.7, abs=0.01) and fit["heading_bias_deg"] == pytest.approx(0.5, abs=0.01)
     assert TrackResult("crt", "truth", "L1").perception_fit() == {}  # no perception, no figures
+
+
+def test_back_camera_line_measured_where_it_is_seen_does_not_turn_heading_bias_into_offset():
+    """A back camera that sees the lane turned by 1.5 deg: its line, right where the camera sees
+    it (5 m behind), is correct; extended to the robot it is 0.13 m off. Measured at its points,
+    with the camera's heading bias in the filter's state, the offset stays right: the offsets
+    seen while driving, with the odometry, show the heading is not what the camera says."""
+    import numpy as np
+
+    from vinenav.control import LineFilter
+
+    bias, at_x = math.radians(1.5), -5.0
+    psi_meas = bias  # the robot drives exactly along the line; the camera sees it turned by bias
+    c_meas = -at_x * math.tan(bias)  # and right at its points: y(at_x) = c + at_x tan(psi) = 0
+    extended, measured = LineFilter(), LineFilter()
+    for _ in range(15 * 25):  # 25 s at 0.8 m/s, 15 Hz
+        for f in (extended, measured):
+            f.predict(0.8, 0.0, 1 / 15)
+        extended.update(psi_meas, c_meas, 0.9, "back")
+        measured.update(psi_meas, c_meas, 0.9, "back", at_x=at_x)
+    assert abs(extended.x[0]) > 0.1  # the paper's extension: the bias becomes 0.13 m at the robot
+    assert abs(measured.x[0]) < 0.03
+    assert abs(measured.x[1]) < 0.3 * bias  # the heading comes from the offsets' trend, not the camera
+    assert measured.heading_bias == pytest.approx(-bias, abs=0.3 * bias)
+    # the front camera's line is still taken at the robot: same estimate with or without at_x
+    a, b = LineFilter(), LineFilter()
+    for f, kw in ((a, {}), (b, {"at_x": 4.0})):
+        f.update(0.02, 0.3, 0.9, "front", **kw)
+        f.predict(0.8, 0.01, 1 / 15)
+        f.update(0.01, 0.28, 0.9, "front", **kw)
+    assert np.allclose(a.x, b.x) and np.allclose(a.P, b.P) and a.heading_bias is None

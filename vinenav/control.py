@@ -112,7 +112,11 @@ class FilterParams:
     q_heading: float = math.radians(1.0) ** 2  # rad^2/s
     r_lateral_front: float = 0.03**2  # m^2 at confidence 1: measurement noise of the front camera
     r_heading_front: float = math.radians(0.6) ** 2
-    back_scale: float = 6.0  # the back camera's line is extended past the robot: its offset is worse
+    back_scale: float = 6.0  # a back-camera line without its points, extended to the robot: offset worse
+    r_lateral_back: float = 0.08**2  # m^2: the back camera's line where it sees it (its points' centre)
+    r_heading_back: float = math.radians(1.0) ** 2  # its heading's noise, around its bias
+    bias_back: float = math.radians(1.0) ** 2  # prior of the back camera's heading bias (0: none)
+    q_bias_back: float = math.radians(0.05) ** 2  # rad^2/s: how fast that bias may change
     gate_sigma: float = 4.0  # a measurement this many sigmas off is not used
     back_reset_scale: int = 3  # refused back-camera lines must agree this many times longer to reset the estimate
     confidence_power: float = 2.0  # measurement noise grows as 1 / confidence**power
@@ -142,49 +146,95 @@ class LineFilter:
         self.reset_after = 8  # ones the filter starts again from the paths
         self.consistent = (0.15, math.radians(3.0))  # m, rad: how close those paths must agree
 
+    @property
+    def heading_bias(self) -> float | None:
+        """The back camera's heading bias (rad) once its lines are measured where seen."""
+        return None if self.x is None or len(self.x) < 3 else float(self.x[2])
+
     def predict(self, v: float, omega: float, dt: float) -> None:
         if self.x is None:
             return
-        ey, ep = self.x
-        F = np.array([[1.0, v * dt * math.cos(ep)], [0.0, 1.0]])
-        self.x = np.array([ey + v * dt * math.sin(ep), ep + omega * dt])
-        self.P = F @ self.P @ F.T + np.diag([self.p.q_lateral * dt, self.p.q_heading * dt])
+        ey, ep = self.x[:2]
+        if len(self.x) == 2:
+            F = np.array([[1.0, v * dt * math.cos(ep)], [0.0, 1.0]])
+            self.x = np.array([ey + v * dt * math.sin(ep), ep + omega * dt])
+            self.P = F @ self.P @ F.T + np.diag([self.p.q_lateral * dt, self.p.q_heading * dt])
+            return
+        F = np.array([[1.0, v * dt * math.cos(ep), 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+        self.x = np.array([ey + v * dt * math.sin(ep), ep + omega * dt, self.x[2]])
+        self.P = F @ self.P @ F.T + np.diag([self.p.q_lateral * dt, self.p.q_heading * dt, self.p.q_bias_back * dt])
 
-    def update(self, psi: float, c: float, confidence: float, camera: str = "front") -> bool:
-        """Correct with one camera's line (heading psi, offset c in base_link)."""
-        z = np.array([-c * math.cos(psi), -psi])
-        scale = (self.p.back_scale if camera == "back" else 1.0) / max(confidence, 0.05) ** self.p.confidence_power
-        R = np.diag([self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)])
+    def update(self, psi: float, c: float, confidence: float, camera: str = "front",
+               at_x: float | None = None) -> bool:
+        """Correct with one camera's line (heading psi, offset c in base_link).
+
+        A back-camera line with ``at_x`` (the forward distance, negative, of the centre of the
+        points it was fitted to) is measured where the camera sees it: the lateral position of
+        the line at ``at_x`` and its heading. Its offset at the robot is not measured but
+        follows through the model, y(at_x) = -e_y / cos(e_psi) - at_x tan(e_psi), so a heading
+        error is not extended past the robot as an offset error. Such a line's heading is taken
+        as e_psi + b: the first one adds the back camera's heading bias b to the state, which
+        the robot's motion makes observable (the offsets at the camera change as v sin(e_psi),
+        and the odometry says how). Without ``at_x`` (or from the front camera) the line is
+        taken at the robot (e_y, e_psi)."""
+        scale_c = 1 / max(confidence, 0.05) ** self.p.confidence_power
+        z0 = np.array([-c * math.cos(psi), -psi])  # the line as (e_y, e_psi): for a (re)start
+        if camera == "back" and at_x is not None:
+            z = np.array([c + at_x * math.tan(psi), -psi])
+            R = np.diag([self.p.r_lateral_back * scale_c, self.p.r_heading_back * scale_c])
+            if self.x is not None and len(self.x) == 2 and self.p.bias_back > 0:  # add the bias to the state
+                self.x = np.append(self.x, 0.0)
+                self.P = np.block([[self.P, np.zeros((2, 1))], [np.zeros((1, 2)), np.array([[self.p.bias_back]])]])
+
+            def h(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                ey, ep = x[:2]
+                b = x[2] if len(x) > 2 else 0.0
+                cp = math.cos(ep)
+                H = np.array([[-1 / cp, -(ey * math.sin(ep) + at_x) / cp**2, 0.0], [0.0, 1.0, 1.0]])
+                return np.array([-ey / cp - at_x * math.tan(ep), ep + b]), H[:, :len(x)]
+
+            J = np.array([[-1.0, -at_x], [0.0, 1.0]])  # d(e_y, e_psi) / d(y(at_x), -psi) near the line
+            P0 = J @ R @ J.T
+        else:
+            z = z0
+            scale = (self.p.back_scale if camera == "back" else 1.0) * scale_c
+            R = np.diag([self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)])
+
+            def h(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                return x[:2], np.eye(2, len(x))
+
+            P0 = R
         if self.x is None:
-            self.x, self.P = z, R
+            self.x, self.P = z0, P0
             return True
-        S = self.P + R
-        y = z - self.x
+        hx, H = h(self.x)
+        S = H @ self.P @ H.T + R
+        y = z - hx
         if float(y @ np.linalg.solve(S, y)) > self.p.gate_sigma**2:
             self.rejected += 1
             if confidence < self.p.reset_min_confidence:
                 return False  # a doubtful path: neither used nor a reason to doubt the estimate
             # the back camera sees the lane 1.5-12 m behind: its line must disagree longer
             need = self.reset_after * (self.p.back_reset_scale if camera == "back" else 1)
-            self._refused = (self._refused + [z])[-need:]
+            self._refused = (self._refused + [z0])[-need:]
             if len(self._refused) >= need:
                 zs = np.array(self._refused)
                 spread = np.abs(zs - np.median(zs, axis=0)).max(axis=0)
                 if spread[0] <= self.consistent[0] and spread[1] <= self.consistent[1]:
                     # the paths agree with each other, not with the estimate: the estimate is wrong
-                    self.x, self.P, self._refused = np.median(zs, axis=0), R, []
+                    self.x, self.P, self._refused = np.median(zs, axis=0), P0, []
                     return True
             return False
         self._refused = []
-        K = self.P @ np.linalg.inv(S)
+        K = self.P @ H.T @ np.linalg.inv(S)
         self.x = self.x + K @ y
-        self.P = (np.eye(2) - K) @ self.P
+        self.P = (np.eye(len(self.x)) - K @ H) @ self.P
         return True
 
     def line(self) -> tuple[float, float] | None:
         """The filtered line as (psi, c) in base_link."""
         if self.x is None:
             return None
-        ey, ep = self.x
+        ey, ep = self.x[:2]
         psi = -ep
         return psi, -ey / math.cos(psi)

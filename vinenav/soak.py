@@ -62,6 +62,10 @@ def control_figures(ticks, cmds) -> dict:
                         f"{name}_max_ms": _ms(g.max())})
     g = np.diff(cmds)
     out.update(over_bound=int((g > GAP_BOUND_S).sum()), over_watchdog=int((g > WATCHDOG_S).sum()))
+    for name, ts in (("largest_gaps", cmds), ("largest_tick_gaps", ticks)):
+        g = np.diff(ts)
+        top = np.argsort(g)[::-1][:5]
+        out[name] = [[round(float(ts[i] - ts[0]), 2), _ms(g[i])] for i in top]  # [s from the first, ms]
     return out
 
 

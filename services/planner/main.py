@@ -73,7 +73,8 @@ class LaneTracker:
                 continue
             used = True
             if self.filter is not None:
-                used = self.filter.update(path.heading_rad, path.offset_m, path.confidence, path.camera)
+                at_x = float(np.mean(path.bev_x_m)) if path.bev_x_m else None  # where the camera sees the line
+                used = self.filter.update(path.heading_rad, path.offset_m, path.confidence, path.camera, at_x)
             if used:
                 if not got or path.camera == "front":
                     self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
