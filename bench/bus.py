@@ -19,7 +19,6 @@ import argparse
 import asyncio
 import json
 import os
-import socket
 import struct
 import subprocess
 import sys
@@ -28,7 +27,7 @@ import time
 import numpy as np
 import zenoh
 
-from ..runtime import ZenohBus, ZenohOptions, open_session, run_loop
+from ..runtime import ZenohBus, ZenohOptions, free_local_endpoint, open_session, run_loop
 from ..schemas import RGBD, RGBD_TOPIC, Image, Intrinsics
 
 RAW_KEY = "bench/raw"  # not a vinenav topic: the bare-Zenoh baseline
@@ -38,12 +37,6 @@ PHASE_LAT, PHASE_TPUT = 1, 2
 # the baseline uses the QoS the registry gives camera frames, so only the runtime differs
 _RAW_QOS = dict(congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.DATA,
                 reliability=zenoh.Reliability.BEST_EFFORT)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _frame(i: int) -> RGBD:
@@ -203,7 +196,7 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
 
 
 def main(frames: int = 300, rate_hz: float = 30.0, seconds: float = 3.0) -> int:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = free_local_endpoint()
     print(f"bench bus: {frames} frames per path at {rate_hz:g} Hz, then {seconds:g} s back to back per path "
           f"({W}x{H} RGB-D, {(W * H * 5) / 1e6:.2f} MB)", file=sys.stderr, flush=True)
     result = run_loop(_receive(endpoint, frames, rate_hz, seconds))

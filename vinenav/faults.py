@@ -106,7 +106,7 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
     for p in (out / "run.mcap", out / "planner-state.json"):
         if p.exists():
             p.unlink()
-    hub = f"tcp/127.0.0.1:{_free_port()}"
+    hub = free_local_endpoint()
     env = dict(os.environ, FAULT_OUT=str(out), FAULT_SECONDS=f"{seconds + 15:.0f}", FAULT_SIM=f.sim,
                FAULT_PERCEPTION=f.perception, VINENAV_ZENOH_HUB=hub, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "vinenav", "up", str(find_compose("faults.yaml"))], env=env,
@@ -209,14 +209,6 @@ def stop_launch(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
             os.killpg(proc.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def table(rows: list[dict]) -> str:

@@ -60,12 +60,10 @@ def control_figures(ticks, cmds) -> dict:
         if len(g):
             out.update({f"{name}_p50_ms": _ms(np.percentile(g, 50)), f"{name}_p99_ms": _ms(np.percentile(g, 99)),
                         f"{name}_max_ms": _ms(g.max())})
-    g = np.diff(cmds)
-    out.update(over_bound=int((g > GAP_BOUND_S).sum()), over_watchdog=int((g > WATCHDOG_S).sum()))
-    for name, ts in (("largest_gaps", cmds), ("largest_tick_gaps", ticks)):
-        g = np.diff(ts)
         top = np.argsort(g)[::-1][:5]
-        out[name] = [[round(float(ts[i] - ts[0]), 2), _ms(g[i])] for i in top]  # [s from the first, ms]
+        out[f"largest_{name}s"] = [[round(float(ts[i] - ts[0]), 2), _ms(g[i])] for i in top]  # [s from the first, ms]
+        if name == "gap":
+            out.update(over_bound=int((g > GAP_BOUND_S).sum()), over_watchdog=int((g > WATCHDOG_S).sum()))
     return out
 
 
@@ -74,13 +72,13 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     import psutil
 
     from .demo import find_compose
-    from .faults import _free_port, stop_launch
-    from .runtime import ZenohOptions, open_session
+    from .faults import stop_launch
+    from .runtime import ZenohOptions, free_local_endpoint, open_session
     from .schemas import CLOCK, CMD_VEL
 
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    hub = f"tcp/127.0.0.1:{_free_port()}"
+    hub = free_local_endpoint()
     seconds = minutes * 60
     env = dict(os.environ, SOAK_OUT=str(root), SOAK_SECONDS=f"{seconds + 30:.0f}", SOAK_SIZE=size,
                VINENAV_ZENOH_HUB=hub, PYTHONUNBUFFERED="1")

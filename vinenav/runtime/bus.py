@@ -239,7 +239,6 @@ class ServiceWatch:
     def __init__(self, clock: Clock):
         self.clock = clock
         self.alive: set[str] = set()
-        self.seen: set[str] = set()
         self.lost_at: dict[str, int] = {}
         self._lock = threading.Lock()
 
@@ -247,7 +246,6 @@ class ServiceWatch:
         with self._lock:
             if alive:
                 self.alive.add(service)
-                self.seen.add(service)
                 self.lost_at.pop(service, None)
             elif service in self.alive:
                 self.alive.discard(service)
@@ -309,11 +307,10 @@ class Bus(ABC):
         if depth is None:
             # keep-newest means one slot per key: a wildcard over N cameras keeps N
             depth = topic.depth * (1 if "*" not in keyexpr else len(topic.keys()))
-        inbox: Inbox[Sample] = Inbox(asyncio.get_running_loop(), depth)
-        undeclares: list[Callable[[], None]] = []
-        sub: Subscription = Subscription(topic, keyexpr, inbox, self.clock, lambda: [u() for u in undeclares] and None)
-        undeclares.append(self._declare_subscriber(keyexpr, sub.push))
-        self._closers.append(undeclares[0])
+        sub: Subscription = Subscription(topic, keyexpr, Inbox(asyncio.get_running_loop(), depth), self.clock,
+                                         undeclare=lambda: None)
+        sub._undeclare = self._declare_subscriber(keyexpr, sub.push)  # sub.push decodes into its inbox
+        self._closers.append(sub._undeclare)
         return sub
 
     def subscribe_raw(self, keyexprs: list[str], depth: int = 64) -> RawSubscription:

@@ -127,3 +127,13 @@ def open_session(opts: ZenohOptions | None = None) -> zenoh.Session:
     except zenoh.ZError:
         pass  # someone already holds the hub port: join it
     return zenoh.open(build_config(opts, [EPHEMERAL], [opts.hub]))
+
+
+def free_local_endpoint() -> str:
+    """A loopback TCP endpoint on a port free right now: a private hub for a launch of its own
+    (faults, soak, benchmarks, tests) beside whatever else runs on the default hub."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
