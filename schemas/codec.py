@@ -11,12 +11,14 @@ Every failure raises ``DecodeError`` naming the topic and what is wrong.
 
 from __future__ import annotations
 
+import copy
 import functools
 from typing import Any, TypeVar
 
 import msgpack
 import msgspec
 from pydantic import BaseModel, ValidationError
+from pydantic_core import PydanticUndefined
 
 from .messages import Message, _as_buffer
 from .validation import field_problems
@@ -70,16 +72,39 @@ def encode(msg: Message) -> bytes:
 class FrameEncoder:
     """``encode`` into one reused buffer: a publisher of same-sized frames writes each frame
     into warm memory instead of allocating 1.5 MB per frame. The returned buffer is valid until
-    the next call (Zenoh copies it synchronously on put)."""
+    the next call (Zenoh copies it synchronously on put).
+
+    ``parts`` gives the same bytes as a few contiguous pieces (the small fields merged, every big
+    byte field by reference), for a transport that writes them into its own buffer itself."""
 
     def __init__(self) -> None:
         self._buf = bytearray()
         self._packer = msgpack.Packer(use_bin_type=True)
 
-    def encode(self, msg: Message) -> bytes | bytearray:
-        parts: list = []
-        _pack_into(msg.model_dump(mode="python"), parts, self._packer)
-        total = sum(memoryview(p).nbytes for p in parts)
+    def parts(self, msg: Message) -> tuple[list, int]:
+        """(pieces, total bytes): joined in order they are ``encode(msg)``."""
+        raw: list = []
+        _pack_into(msg.model_dump(mode="python"), raw, self._packer)
+        out: list = []
+        small: list = []
+        total = 0
+        for p in raw:
+            n = memoryview(p).nbytes
+            total += n
+            if n >= _BIG:
+                if small:
+                    out.append(b"".join(small))
+                    small = []
+                out.append(p)
+            else:
+                small.append(p)
+        if small:
+            out.append(b"".join(small))
+        return out, total
+
+    def join(self, parts: list, total: int) -> bytes | bytearray:
+        if len(parts) == 1 and isinstance(parts[0], bytes):
+            return parts[0]
         if total < _BIG:
             return b"".join(parts)
         if len(self._buf) != total:
@@ -92,11 +117,27 @@ class FrameEncoder:
             pos += n
         return self._buf
 
+    def encode(self, msg: Message) -> bytes | bytearray:
+        return self.join(*self.parts(msg))
+
+
+def _wire_default(info: Any) -> Any:
+    """The pydantic field's default as a msgspec field default (NODEFAULT: required)."""
+    if info.default_factory is not None:
+        return msgspec.field(default_factory=info.default_factory)
+    d = info.default
+    if d is PydanticUndefined:
+        return msgspec.NODEFAULT
+    if isinstance(d, (list, dict, set, BaseModel)):
+        return msgspec.field(default_factory=lambda d=d: copy.deepcopy(d))
+    return d
+
 
 @functools.cache
 def _skeleton(model: type[BaseModel]) -> type[msgspec.Struct]:
-    """msgspec struct mirroring ``model``'s field names: Buffer fields as memoryview, nested
-    models as nested skeletons, everything else ``Any`` (pydantic validates it afterwards)."""
+    """msgspec struct mirroring ``model``'s fields and defaults: Buffer fields as memoryview,
+    nested models as nested skeletons, everything else ``Any`` (pydantic validates it from the
+    struct's attributes afterwards, nested structs included, without building dicts first)."""
     fields = []
     for name, info in model.model_fields.items():
         ann: Any = Any
@@ -104,18 +145,9 @@ def _skeleton(model: type[BaseModel]) -> type[msgspec.Struct]:
             ann = memoryview
         elif isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel):
             ann = _skeleton(info.annotation)
-        fields.append((name, ann, msgspec.UNSET))
-    return msgspec.defstruct(f"_{model.__name__}Wire", fields, forbid_unknown_fields=True)
-
-
-def _to_dict(s: msgspec.Struct) -> dict:
-    out = {}
-    for f in s.__struct_fields__:
-        v = getattr(s, f)
-        if v is msgspec.UNSET:
-            continue
-        out[f] = _to_dict(v) if isinstance(v, msgspec.Struct) else v
-    return out
+        default = _wire_default(info)
+        fields.append((name, ann) if default is msgspec.NODEFAULT else (name, ann, default))
+    return msgspec.defstruct(f"_{model.__name__}Wire", fields, forbid_unknown_fields=True, kw_only=True)
 
 
 def decode_as(model: type[M], payload: bytes | bytearray | memoryview, topic: str = "") -> M:
@@ -127,7 +159,7 @@ def decode_as(model: type[M], payload: bytes | bytearray | memoryview, topic: st
     except msgspec.DecodeError as e:
         raise DecodeError(name, f"not a msgpack payload ({e})") from None
     try:
-        return model.model_validate(_to_dict(wire))
+        return model.model_validate(wire, from_attributes=True)
     except ValidationError as e:
         raise DecodeError(name, "; ".join(field_problems(e, limit=5))) from None
 

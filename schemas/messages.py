@@ -60,6 +60,8 @@ ENCODINGS: dict[str, tuple[str, int]] = {
     "16UC1": ("<u2", 1),  # depth in millimetres, 0 = invalid
     "32FC1": ("<f4", 1),
 }
+#: encoding -> bytes per pixel (checked on every received frame, so not recomputed each time)
+_PIXEL_BYTES: dict[str, int] = {e: ch * np.dtype(dt).itemsize for e, (dt, ch) in ENCODINGS.items()}
 
 
 class Image(BaseModel):
@@ -74,14 +76,13 @@ class Image(BaseModel):
 
     @model_validator(mode="after")
     def _check_size(self) -> Image:
-        if self.encoding not in ENCODINGS:
+        pixel = _PIXEL_BYTES.get(self.encoding)
+        if pixel is None:
             raise ValueError(f"unknown image encoding {self.encoding!r}; expected one of {sorted(ENCODINGS)}")
-        dtype, ch = ENCODINGS[self.encoding]
-        expected = self.width * self.height * ch * np.dtype(dtype).itemsize
-        if memoryview(self.data).nbytes != expected:
-            raise ValueError(
-                f"image data is {memoryview(self.data).nbytes} bytes but {self.width}x{self.height} {self.encoding} needs {expected}"
-            )
+        expected = self.width * self.height * pixel
+        n = len(self.data) if type(self.data) is bytes else memoryview(self.data).nbytes
+        if n != expected:
+            raise ValueError(f"image data is {n} bytes but {self.width}x{self.height} {self.encoding} needs {expected}")
         return self
 
     def array(self) -> np.ndarray:

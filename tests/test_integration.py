@@ -236,3 +236,49 @@ def test_a_full_disk_stops_the_recorder_cleanly_and_nothing_else(spawn, tmp_path
     listen = subprocess.run(vinenav_cmd("listen", "cams/front/rgbd", "--count", "5"), capture_output=True, text=True,
                             timeout=30)
     assert listen.returncode == 0, listen.stderr[-1000:]
+
+
+def test_large_frames_go_through_shared_memory_and_still_reach_a_peer_without_it(zenoh_env, tmp_path):
+    """A publisher writes big frames into Zenoh shared memory itself; a peer with shared memory
+    off (as one on another machine) gets the same bytes."""
+    import numpy as np
+    from _examples import small_rgbd
+
+    from vinenav.runtime import ZenohOptions, shm
+
+    no_shm = tmp_path / "no_shm.json5"
+    no_shm.write_text('{mode: "peer", scouting: {multicast: {enabled: false}}, transport: {shared_memory: {enabled: false}}}')
+    hub = zenoh_env["VINENAV_ZENOH_HUB"]
+
+    async def main():
+        pub_bus = ZenohBus(open_session(ZenohOptions(listen=[hub])))
+        with_shm = ZenohBus(open_session(ZenohOptions(connect=[hub])))
+        without = ZenohBus(open_session(ZenohOptions(connect=[hub], config_file=str(no_shm))))
+        try:
+            subs = [b.subscribe(RGBD_TOPIC, cam="front", depth=8) for b in (with_shm, without)]
+            pub = pub_bus.publisher(RGBD_TOPIC, cam="front")
+            for _ in range(100):
+                if pub.matching:
+                    break
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(0.5)  # the second peer's subscription too
+
+            pool = shm.frames()
+            before = pool.sent
+            sent = []
+            for seed in range(4):
+                frame = small_rgbd(w=320, h=240, seed=seed)  # 384 KB: big enough for shared memory
+                sent.append(frame.rgb.array().copy())
+                pub.publish(frame)
+                await asyncio.sleep(0.1)
+            got = [[(await asyncio.wait_for(s.recv(), 10)) for _ in range(4)] for s in subs]
+            return pool.sent - before, sent, got
+        finally:
+            for b in (pub_bus, with_shm, without):
+                b.close()
+
+    through_shm, sent, got = asyncio.run(main())
+    assert through_shm == 4
+    for frames in got:
+        assert [f.seq for f in frames] == [1, 2, 3, 4]
+        assert all(np.array_equal(f.rgb.array(), s) for f, s in zip(frames, sent))

@@ -236,3 +236,33 @@ def test_vinenav_nice_lowers_a_services_priority_and_rejects_bad_values():
     for bad in ("-5", "twenty", "40"):
         with pytest.raises(ValueError, match="VINENAV_NICE must be an integer from 0 to 19"):
             set_niceness(bad)
+
+
+def test_shared_memory_frames_fall_back_when_the_pool_is_full_or_missing(monkeypatch):
+    import os
+
+    from vinenav.runtime import shm
+    from vinenav.schemas import FrameEncoder
+
+    frame = small_rgbd(w=320, h=240)
+    enc = FrameEncoder()
+    parts, total = enc.parts(frame)
+    assert bytes(enc.join(parts, total)) == encode(frame)  # the pieces are the standard encoding
+
+    pool = shm.ShmFrames(4 << 20)  # room for ten such frames
+    held = [pool.payload(parts, total) for _ in range(20)]  # a subscriber that never lets go
+    assert held[0] is not None and held[0].to_bytes() == encode(frame)
+    assert None in held and pool.fallbacks > 0 and pool.sent == sum(p is not None for p in held)
+    del held
+    assert pool.payload(parts, total) is not None  # buffers are reused once released
+
+    assert shm.ShmFrames(0).payload(parts, total) is None  # VINENAV_SHM_MB=0: off
+    monkeypatch.setattr(os, "statvfs", lambda p: os.statvfs_result((4096, 4096, 100, 10, 10, 0, 0, 0, 0, 255)))
+    small = shm.ShmFrames(4 << 20)  # /dev/shm with 40 KB free (a container's default is often 64 MB)
+    assert small.payload(parts, total) is None and small.payload(parts, total) is None and small.sent == 0
+
+    assert shm.pool_bytes_from_env({}) == shm.DEFAULT_POOL_MB << 20
+    assert shm.pool_bytes_from_env({"VINENAV_SHM_MB": "0"}) == 0
+    for bad in ("lots", "-1", "99999"):
+        with pytest.raises(ValueError, match="VINENAV_SHM_MB"):
+            shm.pool_bytes_from_env({"VINENAV_SHM_MB": bad})

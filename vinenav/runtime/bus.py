@@ -43,6 +43,7 @@ from ..schemas import (
 from .alloc import tune_allocator
 from .clock import Clock, MonotonicClock
 from .inbox import Inbox
+from . import shm
 
 log = logging.getLogger("vinenav.bus")
 
@@ -50,6 +51,8 @@ M = TypeVar("M", bound=Message)
 
 #: (key, payload, received_ns) as it travels through an inbox
 RawItem = tuple[str, bytes, int]
+#: put(pieces, total bytes) -> False when the transport wants the joined payload instead
+PutParts = Callable[[list, int], bool]
 
 
 @dataclass(frozen=True)
@@ -192,10 +195,11 @@ class Publisher(Generic[M]):
     message was given one explicitly (0 included: simulation time starts at 0)."""
 
     def __init__(self, topic: Topic, key: str, put: Callable[[bytes], None], matching: Callable[[], bool],
-                 clock: Clock, undeclare: Callable[[], None]):
+                 clock: Clock, undeclare: Callable[[], None], put_parts: PutParts | None = None):
         self.topic = topic
         self.key = key
         self._put = put
+        self._put_parts = put_parts
         self._matching = matching
         self._clock = clock
         self._undeclare = undeclare
@@ -209,7 +213,9 @@ class Publisher(Generic[M]):
         msg.seq = self._seq
         if "stamp_ns" not in msg.model_fields_set:
             msg.stamp_ns = self._clock.now_ns()
-        self._put(self._encoder.encode(msg))
+        parts, total = self._encoder.parts(msg)
+        if self._put_parts is None or not self._put_parts(parts, total):
+            self._put(self._encoder.join(parts, total))
         return msg
 
     @property
@@ -268,6 +274,10 @@ class Bus(ABC):
     def _declare_publisher(self, key: str, topic: Topic | None) -> tuple[Callable[[bytes], None], Callable[[], bool], Callable[[], None]]:
         """-> (put(payload), matching(), undeclare())"""
 
+    def _parts_sender(self, put: Callable[[bytes], None]) -> PutParts | None:
+        """A transport that writes an encoded message's pieces into its own buffer itself."""
+        return None
+
     @abstractmethod
     def _declare_subscriber(self, keyexpr: str, push: Callable[[RawItem], None]) -> Callable[[], None]:
         """Deliver every sample on ``keyexpr`` to ``push`` (from any thread); -> undeclare()"""
@@ -300,7 +310,7 @@ class Bus(ABC):
         key = topic.key(**params)
         put, matching, undeclare = self._declare_publisher(key, topic)
         self._closers.append(undeclare)
-        return Publisher(topic, key, put, matching, self.clock, undeclare)
+        return Publisher(topic, key, put, matching, self.clock, undeclare, self._parts_sender(put))
 
     def subscribe(self, topic: Topic, depth: int | None = None, **params: str) -> Subscription:
         keyexpr = _key_for(topic, params)
@@ -363,6 +373,8 @@ _CONGESTION = {Congestion.DROP: zenoh.CongestionControl.DROP, Congestion.BLOCK: 
 _PRIORITY = {p: getattr(zenoh.Priority, p.name) for p in Priority}
 _RELIABILITY = {Reliability.RELIABLE: zenoh.Reliability.RELIABLE, Reliability.BEST_EFFORT: zenoh.Reliability.BEST_EFFORT}
 _ENCODING = zenoh.Encoding("application/" + WIRE_ENCODING)
+#: messages at least this large are written into shared memory by the publisher itself
+_SHM_MIN = 64 * 1024
 
 
 def _once(fn: Callable[[], None]) -> Callable[[], None]:
@@ -381,6 +393,7 @@ class ZenohBus(Bus):
     def __init__(self, session: zenoh.Session, clock: Clock | None = None):
         super().__init__(clock)
         tune_allocator()
+        self._shm = shm.frames()  # a bad VINENAV_SHM_MB fails here, when the service starts
         self.session = session
         self._tokens: list[zenoh.LivelinessToken] = []
 
@@ -395,6 +408,20 @@ class ZenohBus(Bus):
             )
         pub = self.session.declare_publisher(key, encoding=_ENCODING, **kw)
         return pub.put, lambda: pub.matching_status.matching, _once(pub.undeclare)
+
+    def _parts_sender(self, put):
+        pool = self._shm
+
+        def put_parts(parts: list, total: int) -> bool:
+            if total < _SHM_MIN:
+                return False
+            payload = pool.payload(parts, total)
+            if payload is None:
+                return False
+            put(payload)
+            return True
+
+        return put_parts
 
     def _declare_subscriber(self, keyexpr, push):
         now = self.clock.now_ns

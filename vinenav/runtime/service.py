@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 
 from ..schemas import CLOCK
 from .alloc import trim
+from . import shm
 from .bus import Bus, ZenohBus
 from .clock import Clock, MonotonicClock, SteppedClock
 from .config import ZenohConfigError, ZenohOptions, open_session
@@ -121,6 +122,7 @@ def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | 
     name = os.environ.get("VINENAV_SERVICE_NAME", name)
     try:
         set_niceness(os.environ.get("VINENAV_NICE"))
+        shm.frames()  # VINENAV_SHM_MB
         clk = make_clock(clock or os.environ.get("VINENAV_CLOCK", "monotonic"))
         session = open_session(zenoh)
     except (ValueError, ZenohConfigError) as e:
