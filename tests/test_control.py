@@ -238,3 +238,34 @@ def test_back_camera_line_measured_where_it_is_seen_does_not_turn_heading_bias_i
         f.predict(0.8, 0.01, 1 / 15)
         f.update(0.01, 0.28, 0.9, "front", **kw)
     assert np.allclose(a.x, b.x) and np.allclose(a.P, b.P) and a.heading_bias is None
+
+
+def test_front_then_back_hands_over_twelve_metres_before_the_lane_end(tmp_path):
+    """``track-lane --camera front+back`` (the paper's state 1 alone): the front camera until
+    12 m before the lane's end, then the back camera to the end, and the deviation over that
+    last stretch."""
+    import numpy as np
+    import yaml
+
+    from vinenav.model.path import Path
+    from vinenav.tracking import STATE1_M
+
+    class StraightAhead:  # sees the lane straight and centred, where each camera looks
+        def detect(self, rgb, depth, cam):
+            side = 1.0 if cam.t_bc[0] > 0 else -1.0
+            xs = side * np.linspace(2.0, 8.0, 7)
+            return Path(found=True, bev=np.column_stack([xs, np.zeros(7)]), confidence=0.9), None
+
+    spec = tmp_path / "short.yaml"
+    spec.write_text(yaml.safe_dump({"preset": "crt", "line_length_m": 30, "vine_lines": 3, "ditches": []}))
+    r = track_lane(str(spec), "perception", model=StraightAhead(), size=(32, 24), camera="front+back")
+    along = np.array(r.along)
+    cams = np.array(r.cams)
+    assert set(cams[along < 30 - STATE1_M - 1]) == {"front"} and set(cams[along > 30 - STATE1_M + 1]) == {"back"}
+    assert along.max() >= 29.5  # driven to the end on the back camera (this blind model drifts off, is put back)
+    ex = r.exit_figures(30.0)
+    last = np.abs(np.array(r.pos_dev))[along > 30 - STATE1_M]
+    assert ex["exit_mean_pos_dev_m"] == pytest.approx(last.mean(), abs=1e-4)
+    assert ex["exit_max_pos_dev_m"] == pytest.approx(last.max(), abs=1e-4)
+    with pytest.raises(ValueError, match="front, back or front\\+back"):
+        track_lane(str(spec), "perception", model=StraightAhead(), camera="left")

@@ -189,7 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
     s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
     s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
-    s.add_argument("--camera", choices=["front", "back"], default="front", help="the camera perception tracks with")
+    s.add_argument("--camera", choices=["front", "back", "front+back"], default="front",
+                   help="the camera perception tracks with; front+back: the front until 12 m before the lane's end, "
+                        "then the back (the paper's state 1)")
     s.add_argument("--fuse", choices=["on", "off", "both"], default="on",
                    help="Kalman filter of the line with odometry (on), raw paths (off), or both side by side")
     s.add_argument("--plot", help="PNG of the lateral deviation along the lane")

@@ -7,6 +7,10 @@ command -> physics step k):
 Deviation (the paper's measures): positional = signed distance of the robot from the lane's
 centre line, heading = robot heading minus the lane direction, from the simulator's true pose
 downsampled to 1 Hz, while *tracking*: farther than 12 m from both lane end points.
+
+``camera="front+back"`` is the paper's state 1 in isolation: the front camera until 12 m before
+the lane's end, then the back camera to the end, one tracker throughout (the planner's handover);
+``exit_*`` are the deviations over that last stretch, every tick.
 """
 
 from __future__ import annotations
@@ -20,6 +24,9 @@ import numpy as np
 
 from .control import ControlParams
 from .geo import wrap_angle
+
+#: the paper's state 1: the back camera over the last 12 m of a lane
+STATE1_M = 12.0
 
 
 def truth_path(field_, lane: int, e: float, n: float, yaw: float, forward: bool = True) -> tuple[float, float]:
@@ -51,6 +58,8 @@ class TrackResult:
     #: perception against the truth, per frame with a path: (lateral position of the line at the
     #: centre of its points measured, and true; heading measured, and true), base_link
     seen: list = field(default_factory=list)
+    #: the camera that gave each tick's path
+    cams: list = field(default_factory=list)
 
     def perception_fit(self) -> dict:
         """How the perceived line follows the true one: slope of measured on true lateral
@@ -63,6 +72,18 @@ class TrackResult:
         gp = np.polyfit(p_t, p_m, 1)
         return {"lateral_gain": round(float(gy[0]), 3), "lateral_resid_m": round(float(np.std(y_m - np.polyval(gy, y_t))), 3),
                 "heading_gain": round(float(gp[0]), 3), "heading_bias_deg": round(math.degrees(float(gp[1])), 2)}
+
+    def exit_figures(self, length_m: float, stretch_m: float = STATE1_M) -> dict:
+        """Deviation over the lane's last ``stretch_m`` (the paper's state 1), every tick."""
+        along = np.array(self.along)
+        last = along > length_m - stretch_m
+        if last.sum() < 2:
+            return {}
+        pd = np.abs(np.array(self.pos_dev))[last]
+        w = np.array(self.omega)[last]
+        return {"exit_mean_pos_dev_m": round(float(pd.mean()), 4), "exit_max_pos_dev_m": round(float(pd.max()), 4),
+                "exit_mean_head_dev_deg": round(float(np.degrees(np.abs(np.array(self.head_dev))[last]).mean()), 3),
+                "exit_omega_jerk_radps2": round(float(np.mean(np.abs(np.diff(w)))) * 15, 4)}
 
     def summary(self, end_radius_m: float = 12.0, length_m: float = 0.0) -> dict:
         t = np.array(self.t)
@@ -82,7 +103,7 @@ class TrackResult:
                 "interventions": len(self.interventions), "no_path_frames": self.no_path_frames,
                 "omega_jerk_radps2": round(float(np.mean(np.abs(np.diff(self.omega)))) * 15, 4) if len(self.omega) > 1 else None,
                 "frames": self.frames, "reached_m": round(max(self.along), 2) if self.along else 0.0,
-                **self.perception_fit()}
+                **self.perception_fit(), **self.exit_figures(length_m)}
 
 
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
@@ -96,8 +117,10 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     k = spec.lanes // 2 if lane is None else lane
     p = params or ControlParams()
     render = reference == "perception"
+    if camera not in ("front", "back", "front+back"):
+        raise ValueError(f"camera must be front, back or front+back, not {camera!r}")
     # the back camera needs lane behind it: its run starts 15 m in (as state 1 begins 12 m before an end)
-    start = 1.0 if camera == "front" else 15.0
+    start = 15.0 if camera == "back" else 1.0
     sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=start), render=render)
     sim.nav_lane = k
     f = sim.field
@@ -109,7 +132,7 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     tracker = LaneTracker(p, fuse=fuse)  # the planner's controller, with its memory, filter and limits
     res = TrackResult(spec.name, reference + ("" if camera == "front" else f" ({camera})") + ("" if fuse else ", raw"),
                       f"L{k + 1}")
-    cam = None
+    cams: dict = {}
     try:
         while sim.now_ns / 1e9 < max_s:
             s = sim.base.state
@@ -117,11 +140,13 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
             if float(x) >= L:
                 break
             if render:
-                (fr,) = sim.frames([camera])
-                if cam is None:
-                    cam = CameraModel.of(fr.intrinsics, sim.robot.cameras[camera])
-                path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cam)
-                msg = path_message(camera, fr, path)
+                active = camera if camera != "front+back" else ("back" if float(x) > L - STATE1_M else "front")
+                (fr,) = sim.frames([active])
+                if active not in cams:
+                    cams[active] = CameraModel.of(fr.intrinsics, sim.robot.cameras[active])
+                path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cams[active])
+                msg = path_message(active, fr, path)
+                res.cams.append(active)
                 res.no_path_frames += not path.found
                 if path.found and len(msg.bev_x_m):
                     at = float(np.mean(msg.bev_x_m))  # where the camera sees the line
@@ -133,7 +158,7 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
                 msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
             res.frames += 1
             v, w, status = tracker.step(msg, sim.now_ns, (s.v, s.omega))  # odometry: what the base achieved
-            if float(x) > L - 6.0 and status.startswith("no path"):
+            if float(x) > L - 6.0 and status.startswith("no path") and camera != "front+back":
                 break  # the lane ends in front of the camera: the planner has stopped at its end
             res.omega.append(w)
             before = len(sim.interventions)
@@ -204,7 +229,8 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
         return 2
     print(f"{'vineyard':<9} {'reference':<24} {'lane':<5} {'mean |pos| m':>13} {'max |pos| m':>12} "
           f"{'mean |head| deg':>16} {'interventions':>14} {'no-path frames':>15} {'reached m':>10} {'|d omega/dt|':>13}"
-          f"  perception vs truth: {'lat. gain':>9} {'resid m':>7} {'head. gain':>10}")
+          f"  perception vs truth: {'lat. gain':>9} {'resid m':>7} {'head. gain':>10}"
+          f"  last 12 m: {'mean |pos| m':>12} {'max |pos| m':>11} {'|d omega/dt|':>12}")
     for r in rows:
         def num(x, fmt):
             return "-" if x is None else format(x, fmt)
@@ -213,7 +239,9 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
               f"{num(r['max_pos_dev_m'], '>12.3f')} {num(r['mean_head_dev_deg'], '>16.2f')} {r['interventions']:>14} "
               f"{r['no_path_frames']:>15} {r['reached_m']:>10.1f} {num(r['omega_jerk_radps2'], '>13.3f')}"
               f"  {'':20} {num(r.get('lateral_gain'), '>9.2f')} {num(r.get('lateral_resid_m'), '>7.3f')} "
-              f"{num(r.get('heading_gain'), '>10.2f')}")
+              f"{num(r.get('heading_gain'), '>10.2f')}"
+              f"  {'':10} {num(r.get('exit_mean_pos_dev_m'), '>12.3f')} {num(r.get('exit_max_pos_dev_m'), '>11.3f')} "
+              f"{num(r.get('exit_omega_jerk_radps2'), '>12.3f')}")
     if png:
         plot_tracks(runs, png)
         print(f"plot: {png}")
