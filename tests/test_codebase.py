@@ -65,3 +65,14 @@ def test_readme_lists_every_command_and_the_two_setup_commands():
 def test_help_runs():
     out = subprocess.run(vinenav_cmd("--help"), capture_output=True, text=True, timeout=30)
     assert out.returncode == 0 and "record" in out.stdout and "replay" in out.stdout
+
+
+def test_no_undefined_or_dead_names():
+    """Names used but never defined (a missing import, an exception variable read after its
+    block) fail only when that line runs: on a robot, in a fault. ruff's pyflakes rules find them."""
+    import sys
+
+    dirs = [str(ROOT / d) for d in ("vinenav", "services", "schemas", "bench", "tests")]
+    r = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "--select", "F821,F822,F823,F841",
+                        "--output-format", "concise", *dirs], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr

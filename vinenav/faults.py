@@ -36,6 +36,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .runtime.config import free_local_endpoint
+
 
 @dataclass
 class Fault:

@@ -127,8 +127,8 @@ async def publish_realsense(bus, streams: list[Stream], timeout_ms: int = 1000) 
                     loop.call_soon_threadsafe(pubs[s.camera].publish, msg)
         except Exception as e:  # noqa: BLE001 - a camera that stops: the service stops and says which
             if not stop.is_set():
-                loop.call_soon_threadsafe(lambda: failed.done() or failed.set_exception(
-                    CameraError(f"camera {s.camera}: {e}")))
+                err = CameraError(f"camera {s.camera}: {e}")  # built now: `e` is gone after this block
+                loop.call_soon_threadsafe(lambda: failed.done() or failed.set_exception(err))
 
     threads = [threading.Thread(target=reader, args=(s,), name=f"rs-{s.camera}", daemon=True) for s in streams]
     for t in threads:
