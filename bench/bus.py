@@ -2,8 +2,8 @@
 
 Two paths run side by side in the same pair of processes, interleaved frame by frame so both
 see the same machine load:
-- **runtime**: ``RGBD`` message -> typed publisher (msgpack) -> Zenoh -> bridge into asyncio ->
-  decode -> numpy view; latency = receive time - header ``stamp_ns`` (set at publish, so encoding
+- **runtime**: ``RGBD`` message -> typed publisher (msgpack, written into a shared-memory buffer of
+  its pool, ``runtime/shm.py``) -> Zenoh -> bridge into asyncio -> decode -> numpy view; latency = receive time - header ``stamp_ns`` (set at publish, so encoding
   is included);
 - **raw**: the same number of bytes -> ``zenoh.Publisher.put`` -> subscriber callback ->
   ``payload.to_bytes()``; latency from an 8-byte send time at the start of the payload.
@@ -27,7 +27,7 @@ import time
 import numpy as np
 import zenoh
 
-from ..runtime import ZenohBus, ZenohOptions, free_local_endpoint, open_session, run_loop
+from ..runtime import ZenohBus, ZenohOptions, free_local_endpoint, open_session, run_loop, shm
 from ..schemas import RGBD, RGBD_TOPIC, Image, Intrinsics
 
 RAW_KEY = "bench/raw"  # not a vinenav topic: the bare-Zenoh baseline
@@ -88,7 +88,8 @@ async def _send(endpoint: str, frames: int, rate_hz: float, seconds: float) -> N
         put_raw(PHASE_TPUT)
         await asyncio.sleep(0)
     await asyncio.sleep(0.3)
-    ctl.put(b"done")
+    pool = shm.frames()
+    ctl.put(f"done {pool.sent} {pool.fallbacks}".encode())
     await asyncio.sleep(0.3)
     raw.undeclare()
     ctl.undeclare()
@@ -104,6 +105,7 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
     lat: list[int] = []
     tput: list[int] = []
     phase = {"typed": PHASE_LAT}
+    sender_pool: dict[str, int] = {}
     loop = asyncio.get_running_loop()
 
     async def consume() -> None:
@@ -135,7 +137,9 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
         word = sample.payload.to_bytes()
         if word == b"tput":
             phase["typed"] = PHASE_TPUT
-        elif word == b"done" and consumer is not None:
+        elif word.startswith(b"done") and consumer is not None:
+            sent, fallbacks = (int(x) for x in word.split()[1:3])
+            sender_pool.update(shm_frames=sent, shm_fallbacks=fallbacks)
             loop.call_soon_threadsafe(consumer.cancel)
 
     raw_sub = bus.session.declare_subscriber(RAW_KEY, on_raw)
@@ -192,6 +196,9 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
         "send_to_callback_p50_ms": round(float(np.percentile(split_ms[:, 0], 50)), 3) if len(split_ms) else None,
         "callback_to_app_p50_ms": round(float(np.percentile(split_ms[:, 1], 50)), 3) if len(split_ms) else None,
         "rate_hz": rate_hz,
+        # frames the runtime's publisher wrote into shared memory, and those it sent the ordinary
+        # way because its pool was full (VINENAV_SHM_MB)
+        **sender_pool,
     }
 
 

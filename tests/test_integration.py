@@ -163,6 +163,7 @@ def test_bus_benchmark_runs_and_reports(zenoh_env):
     assert {"bench", "p50_ms", "p99_ms", "fps", "raw_p50_ms", "ratio_p50"} <= set(result)
     assert result["bench"] == "bus" and result["frames_received"] == 20 and result["raw_frames_received"] == 20
     assert result["frame_bytes"] == 640 * 480 * 5
+    assert result["shm_frames"] >= 20  # the runtime's frames went through its shared-memory pool
 
 
 def test_rtk_reference_trial_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
