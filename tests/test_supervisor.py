@@ -225,3 +225,26 @@ def test_transit_holds_the_heading_the_side_camera_squares_and_turn_in_stops_at_
     m6, a6 = step(mem, Inputs(**{**BASE, "front": PathObs(False, age_s=3.5), "odom_yaw_rad": math.radians(180)}),
                   P, PLAN)
     assert m6.state == H and a6.mode == "stop"
+
+
+def test_back_camera_state_keeps_the_front_camera_while_it_still_sees_the_lane():
+    """State 1 (TRACK_BACK): over its first metres the front camera still sees the lane ahead,
+    and its paths are fused with the back camera's; once it has lost the lane, or after
+    ``front_support_m``, the back camera (with the turn side's) goes on alone."""
+    from dataclasses import replace
+
+    stale = replace(GOOD, age_s=1.5)
+    mem = Memory(state=S.TRACK_BACK, lane=0, entry_dist=10.0)
+    side = "left"  # PLAN turns left after L1
+    cases = [  # (odometry distance, front path) -> active cameras
+        (11.0, GOOD, ("front", "back", side)),
+        (21.9, GOOD, ("front", "back", side)),
+        (22.1, GOOD, ("back", side)),  # 12 m into the state: past the lane's end, the headland ahead
+        (12.0, stale, ("back", side)),  # the front camera has lost the lane
+        (12.0, None, ("back", side)),
+    ]
+    for dist, front, cams in cases:
+        new, act = step(mem, Inputs(**{**BASE, "odom_dist_m": dist, "front": front}), P, PLAN)
+        assert new.state == S.TRACK_BACK and act.camera == "back" and act.active_cameras == cams, (dist, front)
+    _, act = step(mem, Inputs(**{**BASE, "odom_dist_m": 11.0}), replace(P, front_support_m=0.0), PLAN)
+    assert act.active_cameras == ("back", side)  # the paper's state 1

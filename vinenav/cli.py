@@ -192,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--camera", choices=["front", "back", "front+back"], default="front",
                    help="the camera perception tracks with; front+back: the front until 12 m before the lane's end, "
                         "then the back (the paper's state 1)")
+    s.add_argument("--front-support", type=float, default=None, metavar="M",
+                   help="front+back: the front camera's paths fused too over the back camera's first M metres, "
+                        "as the planner does (default 12; 0: the back camera alone, as in the paper)")
     s.add_argument("--fuse", choices=["on", "off", "both"], default="on",
                    help="Kalman filter of the line with odometry (on), raw paths (off), or both side by side")
     s.add_argument("--plot", help="PNG of the lateral deviation along the lane")
@@ -496,7 +499,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--reference is truth, perception or both, comma-separated")
         fuse = {"on": (True,), "off": (False,), "both": (False, True)}[args.fuse]
         return track_lane([v.strip() for v in args.vineyard.split(",") if v.strip()], refs, args.weights,
-                          args.backend, args.offset, args.plot, args.json, args.camera, fuse)
+                          args.backend, args.offset, args.plot, args.json, args.camera, fuse, args.front_support)
     if args.cmd == "up":
         from .launcher.up import up
 

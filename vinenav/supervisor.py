@@ -70,6 +70,8 @@ class Params:
     turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
     support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
     support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
+    front_support_m: float = 12.0  # TRACK_BACK: the front camera's paths are fused too over the state's
+    # first metres, while it still sees the lane (0: the back camera alone, as in the paper)
 
 
 @dataclass(frozen=True)
@@ -179,13 +181,18 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         if moved > prm.max_back_track_m:
             mem = _enter(mem, LaneState.HELP, inp, f"no turning point within {prm.max_back_track_m:g} m")
             return mem, Action("stop", reason=mem.reason)
-        help_ = _track(mem, inp.back, "back", ("back", side), prm, inp)
+        cams = ("back", side)
+        front_sees = inp.front is not None and inp.front.age_s <= prm.slow_after_s
+        if moved < prm.front_support_m and front_sees:
+            cams = ("front", "back", side)  # the lane ahead is still in view: both lines, fused
+        help_ = _track(mem, inp.back, "back", cams, prm, inp)
         if help_:
             return help_
         slow = inp.back is None or inp.back.age_s > prm.slow_after_s
+        why = "back path lost: slowing down" if slow else (
+            "tracking with the back camera (the front one helps)" if "front" in cams else "tracking with the back camera")
         return mem, Action("track", "back", speed_scale=prm.slow_scale if slow else prm.back_speed_scale,
-                           active_cameras=("back", side),
-                           reason="back path lost: slowing down" if slow else "tracking with the back camera")
+                           active_cameras=cams, reason=why)
 
     if s == LaneState.TURN_OUT:
         if turned > math.radians(prm.max_turn_deg):

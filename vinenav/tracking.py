@@ -9,7 +9,9 @@ centre line, heading = robot heading minus the lane direction, from the simulato
 downsampled to 1 Hz, while *tracking*: farther than 12 m from both lane end points.
 
 ``camera="front+back"`` is the paper's state 1 in isolation: the front camera until 12 m before
-the lane's end, then the back camera to the end, one tracker throughout (the planner's handover);
+the lane's end, then the back camera to the end, one tracker throughout (the planner's handover).
+As in the planner, the front camera's paths are fused too over the state's first
+``front_support_m`` while it still sees the lane (0: the back camera alone, as in the paper).
 ``exit_*`` are the deviations over that last stretch, every tick.
 """
 
@@ -108,7 +110,7 @@ class TrackResult:
 
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
                params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0, camera: str = "front",
-               fuse: bool = True) -> TrackResult:
+               fuse: bool = True, front_support_m: float | None = None) -> TrackResult:
     from .camera import CameraModel
     from .services.sim.core import SimOptions, Simulator
     from .services.sim.spec import load_spec
@@ -128,9 +130,16 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     from .schemas import DetectedPath
     from .services.perception.main import path_message
     from .services.planner.main import LaneTracker
+    from .supervisor import Params
+
+    sp = Params()
+    support_m = sp.front_support_m if front_support_m is None else front_support_m
+    handover_x: float | None = None
+    front_seen_ns: int | None = None  # the front camera's last path
 
     tracker = LaneTracker(p, fuse=fuse)  # the planner's controller, with its memory, filter and limits
-    res = TrackResult(spec.name, reference + ("" if camera == "front" else f" ({camera})") + ("" if fuse else ", raw"),
+    label = camera + (", back alone" if camera == "front+back" and support_m <= 0 else "")
+    res = TrackResult(spec.name, reference + ("" if camera == "front" else f" ({label})") + ("" if fuse else ", raw"),
                       f"L{k + 1}")
     cams: dict = {}
     try:
@@ -146,7 +155,19 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
                     cams[active] = CameraModel.of(fr.intrinsics, sim.robot.cameras[active])
                 path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cams[active])
                 msg = path_message(active, fr, path)
+                step_in = msg
                 res.cams.append(active)
+                if active == "front" and path.found:
+                    front_seen_ns = sim.now_ns
+                if active == "back" and camera == "front+back":
+                    handover_x = float(x) if handover_x is None else handover_x
+                    recent = front_seen_ns is not None and (sim.now_ns - front_seen_ns) / 1e9 <= sp.slow_after_s
+                    if float(x) - handover_x < support_m and recent:  # the planner keeps the front camera too
+                        (ff,) = sim.frames(["front"])
+                        fpath, _ = model.detect(ff.rgb.array(), ff.depth.array(), cams["front"])
+                        if fpath.found:
+                            front_seen_ns = sim.now_ns
+                        step_in = [path_message("front", ff, fpath), msg]
                 res.no_path_frames += not path.found
                 if path.found and len(msg.bev_x_m):
                     at = float(np.mean(msg.bev_x_m))  # where the camera sees the line
@@ -155,9 +176,9 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
                                      msg.heading_rad, psi_t))
             else:
                 psi, c = truth_path(f, k, s.e, s.n, s.yaw)
-                msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
+                msg = step_in = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
             res.frames += 1
-            v, w, status = tracker.step(msg, sim.now_ns, (s.v, s.omega))  # odometry: what the base achieved
+            v, w, status = tracker.step(step_in, sim.now_ns, (s.v, s.omega))  # odometry: what the base achieved
             if float(x) > L - 6.0 and status.startswith("no path") and camera != "front+back":
                 break  # the lane ends in front of the camera: the planner has stopped at its end
             res.omega.append(w)
@@ -206,7 +227,8 @@ def plot_tracks(results: list[TrackResult], png: str) -> None:
 
 
 def main(vineyards: list[str], references: list[str], weights: str | None, backend: str, offset_m: float,
-         png: str | None, as_json: bool, camera: str = "front", fuse_modes: tuple[bool, ...] = (True,)) -> int:
+         png: str | None, as_json: bool, camera: str = "front", fuse_modes: tuple[bool, ...] = (True,),
+         front_support_m: float | None = None) -> int:
     from .services.sim.spec import SpecError, load_spec
 
     model = None
@@ -221,7 +243,8 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
                 for fuse in fuse_modes if ref == "perception" else (True,):
                     print(f"track-lane: {v} with {ref}{'' if fuse else ' (raw paths)'} ...", file=sys.stderr, flush=True)
                     r = track_lane(v, ref, model=model, params=ControlParams(offset_setpoint_m=offset_m),
-                                   camera=camera if ref == "perception" else "front", fuse=fuse)
+                                   camera=camera if ref == "perception" else "front", fuse=fuse,
+                                   front_support_m=front_support_m)
                     runs.append(r)
                     rows.append(r.summary(length_m=load_spec(v).line_length_m))
     except (SpecError, FileNotFoundError, ValueError) as e:
