@@ -85,12 +85,9 @@ def test_lane_end_hands_over_to_the_back_and_side_cameras_after_a_warm_up():
     t = 3 * TICK_NS
     assert sorted(nav.wanted(t)) == ["back", "front", "left"]
     _, _, st = nav.step(t, {c: _path(c, t) for c in ("front", "back", "left")})
-    assert st.active_cameras == ["front", "back", "left"]  # the front camera still sees the lane: fused too
-    t = 20 * TICK_NS  # 1.1 s later, without a front path: the lane ahead has ended
-    _, _, st = nav.step(t, {c: _path(c, t) for c in ("back", "left")})
     assert st.active_cameras == ["back", "left"]  # handed over: the front camera is off
     # the side camera's depth rises past the last vines: after rise_frames open frames, the turn
-    for k in range(21, 21 + nav.p.rise_frames):
+    for k in range(4, 4 + nav.p.rise_frames):
         t = k * TICK_NS
         v, w, st = nav.step(t, {c: _path(c, t, near=0.0) for c in ("back", "left")})
     assert st.state == LaneState.TURN_OUT and st.lane_id == "L2"  # heading for the next lane now

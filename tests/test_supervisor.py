@@ -228,12 +228,13 @@ def test_transit_holds_the_heading_the_side_camera_squares_and_turn_in_stops_at_
 
 
 def test_back_camera_state_keeps_the_front_camera_while_it_still_sees_the_lane():
-    """State 1 (TRACK_BACK): over its first metres the front camera still sees the lane ahead,
-    and its paths are fused with the back camera's; once it has lost the lane, or after
-    ``front_support_m``, the back camera (with the turn side's) goes on alone."""
+    """State 1 (TRACK_BACK) with ``front_support_m``: over its first metres the front camera
+    still sees the lane ahead, and its paths are fused with the back camera's; once it has lost
+    the lane, or after ``front_support_m``, the back camera (with the turn side's) goes on alone."""
     from dataclasses import replace
 
     stale = replace(GOOD, age_s=1.5)
+    prm = replace(P, front_support_m=12.0)
     mem = Memory(state=S.TRACK_BACK, lane=0, entry_dist=10.0)
     side = "left"  # PLAN turns left after L1
     cases = [  # (odometry distance, front path) -> active cameras
@@ -244,7 +245,7 @@ def test_back_camera_state_keeps_the_front_camera_while_it_still_sees_the_lane()
         (12.0, None, ("back", side)),
     ]
     for dist, front, cams in cases:
-        new, act = step(mem, Inputs(**{**BASE, "odom_dist_m": dist, "front": front}), P, PLAN)
+        new, act = step(mem, Inputs(**{**BASE, "odom_dist_m": dist, "front": front}), prm, PLAN)
         assert new.state == S.TRACK_BACK and act.camera == "back" and act.active_cameras == cams, (dist, front)
-    _, act = step(mem, Inputs(**{**BASE, "odom_dist_m": 11.0}), replace(P, front_support_m=0.0), PLAN)
-    assert act.active_cameras == ("back", side)  # the paper's state 1
+    _, act = step(mem, Inputs(**{**BASE, "odom_dist_m": 11.0}), P, PLAN)
+    assert P.front_support_m == 0 and act.active_cameras == ("back", side)  # the default: the paper's state 1

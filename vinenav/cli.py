@@ -193,8 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the camera perception tracks with; front+back: the front until 12 m before the lane's end, "
                         "then the back (the paper's state 1)")
     s.add_argument("--front-support", type=float, default=None, metavar="M",
-                   help="front+back: the front camera's paths fused too over the back camera's first M metres, "
-                        "as the planner does (default 12; 0: the back camera alone, as in the paper)")
+                   help="front+back: the front camera's paths fused too over the back camera's first M metres "
+                        "while it sees the lane (default: the planner's, 0: the back camera alone, as in the paper)")
     s.add_argument("--fuse", choices=["on", "off", "both"], default="on",
                    help="Kalman filter of the line with odometry (on), raw paths (off), or both side by side")
     s.add_argument("--plot", help="PNG of the lateral deviation along the lane")

@@ -70,8 +70,9 @@ class Params:
     turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
     support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
     support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
-    front_support_m: float = 12.0  # TRACK_BACK: the front camera's paths are fused too over the state's
-    # first metres, while it still sees the lane (0: the back camera alone, as in the paper)
+    front_support_m: float = 0.0  # TRACK_BACK: the front camera's paths are fused too over the state's
+    # first metres while it still sees the lane (0: the back camera alone, as in the paper; see
+    # docs/control.md for what 12 m does)
 
 
 @dataclass(frozen=True)
