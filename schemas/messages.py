@@ -273,6 +273,8 @@ class NavState(Message):
     lane_id: str = ""
     active_cameras: list[Camera] = Field(default_factory=lambda: ["front"])
     reason: str = ""
+    lane_forward: bool | None = Field(None, description="the lane is driven from its surveyed start to its end "
+                                                        "(False: the other way; None: not said)")
 
 
 class CmdVel(Message):

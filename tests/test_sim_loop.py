@@ -208,3 +208,21 @@ def test_field_map_errors_name_the_problem():
     bad["features"][0]["geometry"] = {"type": "LineString", "coordinates": [[0, 0], [0, 0.001]]}
     with pytest.raises(FieldMapError, match="properties 'id' and 'order' are required"):
         parse_field_map(bad, "f.geojson")
+
+
+def test_put_back_facing_the_way_nav_state_says_the_lane_is_driven():
+    """A robot that has turned away from its lane (a bad lane entry) is put back facing the way
+    ``nav/state`` says the lane is driven; without it, the way the robot was facing."""
+    for forward, expected in ((True, 0.0), (None, math.pi)):
+        sim = sim_for("rn")
+        f = sim.field
+        sim.base.place(*map(float, f.to_enu(30.0, f.lane_center_y(0))), f.yaw + math.pi)  # facing back along the lane
+        sim.nav_lane, sim.nav_forward = 0, forward
+        events = []
+        for _ in range(15 * 20):
+            events += [m for t, _, m in sim.tick(0.6, 0.25) if t is SIM_EVENT]
+            if events:
+                break
+        assert events and events[0].kind == "intervention"
+        turned = (sim.base.state.yaw - f.yaw + math.pi) % (2 * math.pi) - math.pi
+        assert abs(abs(turned) - expected) < 1e-6, (forward, turned)

@@ -109,12 +109,16 @@ class Navigator:
     def state(self) -> LaneState:
         return self.mem.state
 
-    def lane_id(self, mem: Memory | None = None) -> str:
-        """The lane the robot is in or heading for (the next one from the turn out on)."""
+    def lane_step(self, mem: Memory | None = None) -> int:
+        """Index into the plan of the lane the robot is in or heading for (the next one from the
+        turn out on)."""
         mem = mem or self.mem
         if mem.state == LaneState.HELP:
-            return self.plan.lane_id(self.help_lane)
-        return self.plan.lane_id(mem.lane + (1 if mem.state in SWITCHING else 0))
+            return self.help_lane
+        return mem.lane + (1 if mem.state in SWITCHING else 0)
+
+    def lane_id(self, mem: Memory | None = None) -> str:
+        return self.plan.lane_id(self.lane_step(mem))
 
     def _obs(self, cam: str, paths: dict, now_ns: int) -> PathObs | None:
         if cam not in self.active:
@@ -168,7 +172,8 @@ class Navigator:
         self._set_active(act.active_cameras, now_ns)
         v, w = self._command(act, paths, now_ns)
         nav = NavState(state=mem.state, lane_index=self.fm.lane_index(self.lane_id()), lane_id=self.lane_id(),
-                       active_cameras=list(self.active), reason=act.reason or mem.reason)
+                       active_cameras=list(self.active), reason=act.reason or mem.reason,
+                       lane_forward=self.lane_step() % 2 == 0)  # the lanes are driven back and forth
         return v, w, nav
 
     def _set_active(self, cams: tuple[str, ...], now_ns: int) -> None:

@@ -78,6 +78,7 @@ class Simulator:
         self._latest: dict[str, int] = {}  # key -> stamp of the newest sample published
         self.substep = 0
         self.nav_lane: int | None = None
+        self.nav_forward: bool | None = None  # the way nav/state says that lane is driven
         self.interventions: list[SimEvent] = []
         self._model = self._data = self._renderer = None
         self._depth_noise = None
@@ -168,7 +169,7 @@ class Simulator:
                 out.append((BASE_STATUS, {}, BaseStatus(stamp_ns=t, battery_v=25.8, battery_pct=90.0)))
         self.k += 1
         s = self.base.state
-        ev = self.monitor.check(s, self.now_ns, self.nav_lane)
+        ev = self.monitor.check(s, self.now_ns, self.nav_lane, self.nav_forward)
         if ev is not None:
             msg = SimEvent(stamp_ns=self.now_ns, frame_id="enu", kind="intervention",
                            detail=f"{ev.kind}: {ev.detail}", x_m=ev.e, y_m=ev.n)

@@ -105,6 +105,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
         if nav is not None:
             active = set(nav.active_cameras) | set(always_cams)
             sim.nav_lane = lane_index(nav.lane_id)
+            sim.nav_forward = nav.lane_forward
         cams = [c for c in CAMERAS if c in active or frames[c].matching] if sim.renders else []
         t_s = sim.now_ns / 1e9
         if cams and _faulty(faults, "frames-stop", t_s):

@@ -7,7 +7,8 @@
 - wrong lane: the robot enters a lane other than the one ``nav/state`` says it is heading for.
 
 After an intervention the robot stands on the centre of the lane it should be in, where it
-was along it, facing the way it was going, stopped.
+was along it, stopped, facing the way that lane is driven when ``nav/state`` says so
+(``lane_forward``), else the way the robot was facing.
 """
 
 from __future__ import annotations
@@ -54,14 +55,16 @@ class Monitor:
         k = int(self.field.lane_at(x, y))
         return k if k >= 0 else None
 
-    def _reset_pose(self, lane: int, x: float, yaw: float) -> tuple[float, float, float]:
+    def _reset_pose(self, lane: int, x: float, yaw: float, forward: bool | None = None) -> tuple[float, float, float]:
         f = self.field
         x = float(np.clip(x, 0.8, f.spec.line_length_m - 0.8))
         e, n = f.to_enu(x, f.lane_center_y(lane))
-        forward = math.cos(yaw - f.yaw) >= 0
+        if forward is None:
+            forward = math.cos(yaw - f.yaw) >= 0
         return float(e), float(n), f.yaw if forward else (f.yaw + math.pi + math.pi) % (2 * math.pi) - math.pi
 
-    def check(self, s: BaseState, t_ns: int, nav_lane: int | None = None) -> Intervention | None:
+    def check(self, s: BaseState, t_ns: int, nav_lane: int | None = None, nav_forward: bool | None = None
+              ) -> Intervention | None:
         f, r = self.field, self.robot
         x, y = (float(v) for v in f.to_field(s.e, s.n))
         yaw_f = s.yaw - f.yaw
@@ -73,7 +76,7 @@ class Monitor:
             self.count += 1
             self._trail.clear()
             self._lane_inside = None
-            return Intervention(kind, detail, s.e, s.n, self._reset_pose(target, x, s.yaw))
+            return Intervention(kind, detail, s.e, s.n, self._reset_pose(target, x, s.yaw, nav_forward))
 
         # collision: obstacles in the robot frame against the footprint rectangle
         dx, dy = self._obs[:, 0] - x, self._obs[:, 1] - y
