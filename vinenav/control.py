@@ -154,15 +154,24 @@ class LineFilter:
     def predict(self, v: float, omega: float, dt: float) -> None:
         if self.x is None:
             return
+        n = len(self.x)  # 3 once a back-camera line added its heading bias (a constant)
         ey, ep = self.x[:2]
-        if len(self.x) == 2:
-            F = np.array([[1.0, v * dt * math.cos(ep)], [0.0, 1.0]])
-            self.x = np.array([ey + v * dt * math.sin(ep), ep + omega * dt])
-            self.P = F @ self.P @ F.T + np.diag([self.p.q_lateral * dt, self.p.q_heading * dt])
-            return
-        F = np.array([[1.0, v * dt * math.cos(ep), 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-        self.x = np.array([ey + v * dt * math.sin(ep), ep + omega * dt, self.x[2]])
-        self.P = F @ self.P @ F.T + np.diag([self.p.q_lateral * dt, self.p.q_heading * dt, self.p.q_bias_back * dt])
+        F = np.eye(n)
+        F[0, 1] = v * dt * math.cos(ep)
+        self.x = self.x.copy()
+        self.x[:2] = ey + v * dt * math.sin(ep), ep + omega * dt
+        q = [self.p.q_lateral * dt, self.p.q_heading * dt, self.p.q_bias_back * dt][:n]
+        self.P = F @ self.P @ F.T + np.diag(q)
+
+    @staticmethod
+    def _seen_at(x: np.ndarray, at_x: float) -> tuple[np.ndarray, np.ndarray]:
+        """A back-camera line as the state predicts it where the camera sees it, (y(at_x),
+        heading + bias), and its Jacobian."""
+        ey, ep = x[:2]
+        b = x[2] if len(x) > 2 else 0.0
+        cp = math.cos(ep)
+        H = np.array([[-1 / cp, -(ey * math.sin(ep) + at_x) / cp**2, 0.0], [0.0, 1.0, 1.0]])
+        return np.array([-ey / cp - at_x * math.tan(ep), ep + b]), H[:, :len(x)]
 
     def update(self, psi: float, c: float, confidence: float, camera: str = "front",
                at_x: float | None = None) -> bool:
@@ -179,35 +188,23 @@ class LineFilter:
         taken at the robot (e_y, e_psi)."""
         scale_c = 1 / max(confidence, 0.05) ** self.p.confidence_power
         z0 = np.array([-c * math.cos(psi), -psi])  # the line as (e_y, e_psi): for a (re)start
-        if camera == "back" and at_x is not None:
+        seen = camera == "back" and at_x is not None
+        if seen:
             z = np.array([c + at_x * math.tan(psi), -psi])
             R = np.diag([self.p.r_lateral_back * scale_c, self.p.r_heading_back * scale_c])
-            if self.x is not None and len(self.x) == 2 and self.p.bias_back > 0:  # add the bias to the state
-                self.x = np.append(self.x, 0.0)
-                self.P = np.block([[self.P, np.zeros((2, 1))], [np.zeros((1, 2)), np.array([[self.p.bias_back]])]])
-
-            def h(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                ey, ep = x[:2]
-                b = x[2] if len(x) > 2 else 0.0
-                cp = math.cos(ep)
-                H = np.array([[-1 / cp, -(ey * math.sin(ep) + at_x) / cp**2, 0.0], [0.0, 1.0, 1.0]])
-                return np.array([-ey / cp - at_x * math.tan(ep), ep + b]), H[:, :len(x)]
-
             J = np.array([[-1.0, -at_x], [0.0, 1.0]])  # d(e_y, e_psi) / d(y(at_x), -psi) near the line
             P0 = J @ R @ J.T
         else:
             z = z0
             scale = (self.p.back_scale if camera == "back" else 1.0) * scale_c
-            R = np.diag([self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)])
-
-            def h(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                return x[:2], np.eye(2, len(x))
-
-            P0 = R
+            R = P0 = np.diag([self.p.r_lateral_front * scale, self.p.r_heading_front * max(1.0, scale / 2)])
         if self.x is None:
             self.x, self.P = z0, P0
             return True
-        hx, H = h(self.x)
+        if seen and len(self.x) == 2 and self.p.bias_back > 0:  # add the back camera's bias to the state
+            self.x = np.append(self.x, 0.0)
+            self.P = np.block([[self.P, np.zeros((2, 1))], [np.zeros((1, 2)), np.array([[self.p.bias_back]])]])
+        hx, H = self._seen_at(self.x, at_x) if seen else (self.x[:2], np.eye(2, len(self.x)))
         S = H @ self.P @ H.T + R
         y = z - hx
         if float(y @ np.linalg.solve(S, y)) > self.p.gate_sigma**2:
