@@ -129,6 +129,17 @@ def open_session(opts: ZenohOptions | None = None) -> zenoh.Session:
     return zenoh.open(build_config(opts, [EPHEMERAL], [opts.hub]))
 
 
+def env_int(name: str, value: str, lo: int, hi: int) -> int:
+    """``value`` of the setting ``name`` as an integer in [lo, hi]; ValueError naming it otherwise."""
+    try:
+        n = int(value)
+    except ValueError:
+        n = None
+    if n is None or not lo <= n <= hi:
+        raise ValueError(f"{name} must be an integer from {lo} to {hi}, got {value!r}")
+    return n
+
+
 def free_local_endpoint() -> str:
     """A loopback TCP endpoint on a port free right now: a private hub for a launch of its own
     (faults, soak, benchmarks, tests) beside whatever else runs on the default hub."""

@@ -21,7 +21,7 @@ from .alloc import trim
 from . import shm
 from .bus import Bus, ZenohBus
 from .clock import Clock, MonotonicClock, SteppedClock
-from .config import ZenohConfigError, ZenohOptions, open_session
+from .config import ZenohConfigError, ZenohOptions, env_int, open_session
 
 log = logging.getLogger("vinenav")
 
@@ -106,13 +106,7 @@ def set_niceness(value: str | None) -> int | None:
     that is not an integer from 0 to 19; a raise above normal priority needs privileges."""
     if value is None or value == "":
         return None
-    try:
-        n = int(value)
-    except ValueError:
-        raise ValueError(f"VINENAV_NICE must be an integer from 0 to 19, got {value!r}") from None
-    if not 0 <= n <= 19:
-        raise ValueError(f"VINENAV_NICE must be an integer from 0 to 19, got {value!r}")
-    return os.nice(n)
+    return os.nice(env_int("VINENAV_NICE", value, 0, 19))
 
 
 def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | None = None,

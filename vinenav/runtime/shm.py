@@ -25,6 +25,8 @@ import threading
 
 import zenoh
 
+from .config import env_int
+
 log = logging.getLogger("vinenav.shm")
 
 DEFAULT_POOL_MB = 16
@@ -32,14 +34,7 @@ DEFAULT_POOL_MB = 16
 
 def pool_bytes_from_env(env: dict[str, str] | None = None) -> int:
     env = os.environ if env is None else env
-    raw = env.get("VINENAV_SHM_MB", str(DEFAULT_POOL_MB))
-    try:
-        mb = int(raw)
-    except ValueError:
-        raise ValueError(f"VINENAV_SHM_MB: {raw!r} is not a whole number of megabytes") from None
-    if not 0 <= mb <= 4096:
-        raise ValueError(f"VINENAV_SHM_MB: {mb} is outside 0-4096")
-    return mb << 20
+    return env_int("VINENAV_SHM_MB", env.get("VINENAV_SHM_MB", str(DEFAULT_POOL_MB)), 0, 4096) << 20
 
 
 class ShmFrames:
@@ -85,10 +80,10 @@ class ShmFrames:
                 return None
         pos = 0
         for p in parts:
-            n = len(p) if isinstance(p, (bytes, bytearray)) else memoryview(p).nbytes
-            # the buffer takes bytes or bytearray only: a view of an array is copied once more
-            buf[pos:pos + n] = p if isinstance(p, (bytes, bytearray)) else memoryview(p).tobytes()
-            pos += n
+            if not isinstance(p, (bytes, bytearray)):
+                p = memoryview(p).tobytes()  # the buffer takes bytes or bytearray only: a view is copied once more
+            buf[pos:pos + len(p)] = p
+            pos += len(p)
         self.sent += 1
         return zenoh.ZBytes(buf)
 
