@@ -150,7 +150,7 @@ class Navigator:
             rise = False
         dist = None
         if self.dgps_en is not None and mem0.state == LaneState.TRACK_FRONT:
-            dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), mem0.lane % 2 == 0, *self.dgps_en)
+            dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *self.dgps_en)
         inp = Inputs(dist_to_end_m=dist, front=self._obs("front", paths, now_ns), back=self._obs("back", paths, now_ns),
                      side=self._obs(side, paths, now_ns), side_depth_rise=rise, odom_yaw_rad=self.yaw,
                      odom_dist_m=self.dist)
@@ -173,7 +173,7 @@ class Navigator:
         v, w = self._command(act, paths, now_ns)
         nav = NavState(state=mem.state, lane_index=self.fm.lane_index(self.lane_id()), lane_id=self.lane_id(),
                        active_cameras=list(self.active), reason=act.reason or mem.reason,
-                       lane_forward=self.lane_step() % 2 == 0)  # the lanes are driven back and forth
+                       lane_forward=Plan.forward(self.lane_step()))
         return v, w, nav
 
     def _set_active(self, cams: tuple[str, ...], now_ns: int) -> None:

@@ -89,6 +89,12 @@ class Plan:
     def lane_id(self, i: int) -> str:
         return self.lanes[min(i, len(self.lanes) - 1)]
 
+    @staticmethod
+    def forward(i: int) -> bool:
+        """The i-th lane is driven from its surveyed start to its end (serpentine: every other
+        one the other way)."""
+        return i % 2 == 0
+
 
 @dataclass(frozen=True)
 class Memory:
@@ -126,6 +132,12 @@ def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, **kw) -> Mem
 
 def _side(plan: Plan, lane: int) -> str:
     return "left" if plan.turn_left[min(lane, len(plan.turn_left) - 1)] else "right"
+
+
+def front_helps_back(moved_m: float, front: PathObs | None, prm: Params) -> bool:
+    """TRACK_BACK, ``moved_m`` into it: the front camera still sees the lane ahead and its paths
+    are fused with the back camera's (``front_support_m``)."""
+    return moved_m < prm.front_support_m and front is not None and front.age_s <= prm.slow_after_s
 
 
 def _track(mem: Memory, p: PathObs | None, cam: str, active: tuple[str, ...], prm: Params, inp: Inputs
@@ -182,10 +194,7 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         if moved > prm.max_back_track_m:
             mem = _enter(mem, LaneState.HELP, inp, f"no turning point within {prm.max_back_track_m:g} m")
             return mem, Action("stop", reason=mem.reason)
-        cams = ("back", side)
-        front_sees = inp.front is not None and inp.front.age_s <= prm.slow_after_s
-        if moved < prm.front_support_m and front_sees:
-            cams = ("front", "back", side)  # the lane ahead is still in view: both lines, fused
+        cams = ("front", "back", side) if front_helps_back(moved, inp.front, prm) else ("back", side)
         help_ = _track(mem, inp.back, "back", cams, prm, inp)
         if help_:
             return help_
@@ -270,11 +279,12 @@ def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = No
         raise ValueError("no lanes to drive")
     turn_left, transit, spacing = [], [], []
     for j, lane in enumerate(picked):
-        d = lane.direction if j % 2 == 0 else -lane.direction  # serpentine: every other lane backwards
+        fwd = Plan.forward(j)
+        d = lane.direction if fwd else -lane.direction
         if j + 1 < len(picked):
             nxt = picked[j + 1]
-            end = lane.end if j % 2 == 0 else lane.start
-            nxt_entry = nxt.end if j % 2 == 0 else nxt.start
+            end = lane.end if fwd else lane.start
+            nxt_entry = nxt.end if fwd else nxt.start
             rel = nxt_entry - end
             turn_left.append(bool(d[0] * rel[1] - d[1] * rel[0] > 0))
             transit.append(float(np.linalg.norm(rel)) * 1.5 + 2.0)
@@ -287,7 +297,8 @@ def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = No
                 tuple(spacing))
 
 
-__all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred", "plan_sequence", "step"]
+__all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred", "front_helps_back", "plan_sequence",
+           "step"]
 
 
 # ---------------------------------------------------------------------------- inputs from sensors

@@ -130,11 +130,10 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     from .schemas import DetectedPath
     from .services.perception.main import path_message
     from .services.planner.main import LaneTracker
-    from .supervisor import Params
+    from .supervisor import Params, PathObs, front_helps_back
 
-    sp = Params()
-    support_m = sp.front_support_m if front_support_m is None else front_support_m
-    handover_x: float | None = None
+    sp = Params() if front_support_m is None else Params(front_support_m=front_support_m)
+    support_m = sp.front_support_m
     front_seen_ns: int | None = None  # the front camera's last path
 
     tracker = LaneTracker(p, fuse=fuse)  # the planner's controller, with its memory, filter and limits
@@ -160,9 +159,8 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
                 if active == "front" and path.found:
                     front_seen_ns = sim.now_ns
                 if active == "back" and camera == "front+back":
-                    handover_x = float(x) if handover_x is None else handover_x
-                    recent = front_seen_ns is not None and (sim.now_ns - front_seen_ns) / 1e9 <= sp.slow_after_s
-                    if float(x) - handover_x < support_m and recent:  # the planner keeps the front camera too
+                    front = None if front_seen_ns is None else PathObs(True, age_s=(sim.now_ns - front_seen_ns) / 1e9)
+                    if front_helps_back(float(x) - (L - STATE1_M), front, sp):  # the planner keeps the front camera too
                         (ff,) = sim.frames(["front"])
                         fpath, _ = model.detect(ff.rgb.array(), ff.depth.array(), cams["front"])
                         if fpath.found:
