@@ -181,7 +181,7 @@ class GnssFix(Message):
 
     lat_deg: float = Field(..., ge=-90, le=90)
     lon_deg: float = Field(..., ge=-180, le=180)
-    alt_m: float = 0.0
+    alt_m: float | None = Field(None, description="GGA altitude above mean sea level; None when the receiver leaves it empty")
     quality: int = Field(0, ge=0, le=9, description="GGA fix quality: 0 none, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float")
     num_sats: int = Field(0, ge=0)
     hdop: float = Field(0.0, ge=0)

@@ -316,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("gnss", help="GNSS service: NovAtel SPAN (OEM7 ASCII) -> gps/rtk, Swift Duro (NMEA) -> gps/dgps")
     s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
     s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
+    s.add_argument("--check", nargs="+", metavar="LOG", help="decode receiver log files offline and count every line by outcome")
+    s.add_argument("--json", action="store_true", help="with --check: one JSON line with every file's counts")
 
     s = sub.add_parser("base-driver", help="Husky A200 base driver: cmd_vel -> the MCU's serial protocol; odom, base/status")
     s.add_argument("--port", required=True, help="serial device of the MCU, e.g. /dev/husky (udev) or /dev/ttyUSB0")
@@ -464,6 +466,10 @@ def main(argv: list[str] | None = None) -> int:
 
         return process_replay(args.record, args.update, args.segment_dir)
     if args.cmd == "gnss":
+        if args.check:
+            from .services.gnss.check import main as check
+
+            return check(args.check, args.json)
         from .services.gnss.main import main as gnss
 
         return gnss(args.rtk, args.dgps)

@@ -1,15 +1,17 @@
 """``vinenav gnss [--rtk SOURCE] [--dgps SOURCE]``: the receivers as a service.
 
-Inputs: a NovAtel SPAN receiver (OEM7 ASCII ``#INSPVAA``, ``#BESTPOSA``, ``#INSSTDEVA``) and a
-Swift Duro (NMEA GGA, RMC, VTG, HDT), each from a serial port or a TCP stream.
-Outputs: ``gps/rtk`` (one per INSPVA), ``gps/dgps`` (one per GGA), stamped on arrival with the
-injected clock.
+Inputs: a NovAtel SPAN receiver (OEM7 ASCII ``#INSPVAA``, ``#INSPVAXA``, ``#BESTPOSA``,
+``#BESTGNSSPOSA``, ``#INSSTDEVA``) and a Swift Duro (NMEA GGA, RMC, VTG, HDT, THS), each from a
+serial port or a TCP stream. Outputs: ``gps/rtk`` (one per INSPVA / INSPVAX, or per BESTPOS
+without an INS), ``gps/dgps`` (one per GGA), stamped on arrival with the injected clock.
 
 SOURCE is ``/dev/ttyUSB0`` or ``serial:/dev/ttyUSB0@115200`` (pyserial, 8N1), ``tcp:HOST:PORT``
 (a receiver's or an NTRIP caster's port). A source that fails or goes away is opened again with
-a backoff; lines with a bad checksum or CRC, wrong fields or garbage are counted, the first of
-each kind logged, and a summary logged every 10 s: nothing is lost silently and nothing crashes
-the service.
+a backoff; every line is counted by what it became (fix, no fix, kept, ignored, unknown, bad
+checksum, bad field, out of range, garbage; ``counts.OUTCOMES``), the first of each refused kind
+logged, and a summary per source logged every 10 s (up or down and why, lines, fixes, counts; a
+warning when lines arrive but no position comes of them). Nothing is lost silently, and a dead
+or misbehaving source never takes the other down.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import dataclass
 
 from ...runtime import Bus, run_service
 from ...schemas import DGPS, RTK
+from .counts import BAD
 from .nmea import DuroDecoder
 from .novatel import NovatelDecoder
 
@@ -62,12 +65,17 @@ def parse_source(text: str) -> Source:
 
 
 class LineSplitter:
-    """Bytes in any chunks -> complete text lines; over-long lines and undecodable bytes are counted."""
+    """Bytes in any chunks -> complete text lines; over-long lines and undecodable bytes are counted.
+
+    An over-long line is dropped whole: its bytes are skipped up to the next newline, so the line
+    after it arrives intact.
+    """
 
     def __init__(self, max_line: int = MAX_LINE):
         self.buf = bytearray()
         self.max_line = max_line
         self.dropped = 0
+        self._skipping = False
 
     def feed(self, data: bytes) -> list[str]:
         self.buf += data
@@ -75,12 +83,17 @@ class LineSplitter:
         while True:
             i = self.buf.find(b"\n")
             if i < 0:
-                if len(self.buf) > self.max_line:  # no end in sight: drop it
+                if len(self.buf) > self.max_line:  # no end in sight: drop it, and the rest of it when it comes
                     self.buf.clear()
-                    self.dropped += 1
+                    if not self._skipping:
+                        self.dropped += 1
+                    self._skipping = True
                 return out
             raw = bytes(self.buf[:i]).rstrip(b"\r")
             del self.buf[: i + 1]
+            if self._skipping:
+                self._skipping = False
+                continue
             if len(raw) > self.max_line:
                 self.dropped += 1
                 continue
@@ -131,34 +144,75 @@ async def _chunks(src: Source, stop: asyncio.Event):
         port.close()
 
 
-async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event, backoff_max_s: float = 5.0) -> None:
-    """Decode one source into ``topic`` until ``stop``; reopen it with a backoff when it fails."""
+class SourceHealth:
+    """What one source is doing, for the summary: up or down (and why), lines, fixes, counts."""
+
+    def __init__(self, src: Source, topic, decoder, splitter: LineSplitter):
+        self.src, self.topic, self.decoder, self.split = src, topic, decoder, splitter
+        self.up = False
+        self.why_down = "not opened yet"
+        self.down_since_ns: int | None = None
+        self.lines = 0
+        self.fixes = 0
+
+    def line(self) -> str:
+        state = "up" if self.up else f"DOWN ({self.why_down})"
+        return (f"{self.src} -> {self.topic.key()}: {state}; {self.lines} lines, {self.fixes} published; "
+                f"{self.decoder.summary()}; {self.split.dropped} over-long")
+
+
+async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event, backoff_max_s: float = 5.0,
+                      health: SourceHealth | None = None, report_s: float = 10.0) -> None:
+    """Decode one source into ``topic`` until ``stop``; reopen it with a backoff when it fails.
+
+    Never raises (but for cancellation): a source that fails in any way is logged, marked down
+    and opened again, so the other source of the service keeps running.
+    """
     pub = bus.publisher(topic)
-    split = LineSplitter()
+    split = health.split if health else LineSplitter()
+    h = health or SourceHealth(src, topic, decoder, split)
     backoff = 0.5
     last_report = bus.clock.now_ns()
-    reported_bad = 0
+    warned: set[str] = set()
+    fixes_at_report = 0
     while not stop.is_set():
         try:
             async for data in _chunks(src, stop):
-                backoff = 0.5
+                if not h.up:
+                    log.info("%s: up", src)
+                h.up, h.down_since_ns, backoff = True, None, 0.5
                 now = bus.clock.now_ns()
                 for line in split.feed(data):
-                    before = decoder.bad
-                    msg = decoder.feed(line, now)
-                    if decoder.bad > before and reported_bad < 3:
-                        reported_bad += 1
-                        log.warning("%s: dropped a line: %s", src, decoder.last_error)
-                    if msg is not None:
-                        pub.publish(msg)
-                if now - last_report >= 10_000_000_000:
+                    h.lines += 1
+                    for fix in decoder.feed(line, now):
+                        pub.publish(fix)
+                        h.fixes += 1
+                    for outcome in decoder.line_outcomes:
+                        if outcome in BAD or outcome == "unknown":
+                            key = outcome if outcome != "unknown" else decoder.last_error
+                            if key not in warned and len(warned) < 20:
+                                warned.add(key)
+                                log.warning("%s: %s (first of its kind; counted from now on)", src,
+                                            decoder.last_error)
+                if now - last_report >= report_s * 1e9:
                     last_report = now
-                    log.info("%s: %s good, %d bad lines, %d over-long", src,
-                             getattr(decoder, "sentences", getattr(decoder, "logs", 0)), decoder.bad, split.dropped)
-        except (OSError, ImportError) as e:
+                    log.info("%s", h.line())
+                    if h.lines and h.fixes == fixes_at_report:
+                        log.warning("%s: no position published in the last %.0f s although lines arrive; "
+                                    "types seen: %s", src, report_s, dict(decoder.types.most_common(8)))
+                    fixes_at_report = h.fixes
+        except asyncio.CancelledError:
+            raise
+        except Exception as e:  # noqa: BLE001 - a source must never take the service down
             if stop.is_set():
                 break
-            log.warning("%s: %s; opening it again in %.1f s", src, e, backoff)
+            now = bus.clock.now_ns()
+            if h.up or h.down_since_ns is None:
+                h.down_since_ns = now
+            h.up, h.why_down = False, f"{type(e).__name__}: {e}"[:200]
+            down_s = (now - h.down_since_ns) * 1e-9
+            log.warning("%s -> %s is DOWN for %.0f s: %s; opening it again in %.1f s", src, topic.key(), down_s,
+                        h.why_down, backoff)
             await bus.clock.sleep(backoff)
             backoff = min(backoff_max_s, backoff * 2)
 

@@ -65,7 +65,7 @@ def _zero_depth(f):
 
 def _jumped(msg, sim, east_m: float = 10.0):
     enu = sim.dgps.enu
-    e, n, u = enu.to_enu(msg.lat_deg, msg.lon_deg, msg.alt_m)
+    e, n, u = enu.to_enu(msg.lat_deg, msg.lon_deg, msg.alt_m or 0.0)
     lat, lon, _ = enu.to_geodetic(e + east_m, n, u)
     return msg.model_copy(update={"lat_deg": float(lat), "lon_deg": float(lon)})
 
