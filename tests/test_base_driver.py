@@ -3,6 +3,7 @@ corrupted frames, missing acknowledgements, the watchdog, unplug / replug; fuzze
 
 from __future__ import annotations
 
+import math
 import struct
 import time
 
@@ -151,14 +152,91 @@ def test_fuzz_frame_reader_never_raises(chunks):
             assert hz.decode(f.encode()) == f
 
 
+DECODERS = {hz.DATA_ENCODER: hz.encoders, hz.DATA_SYSTEM_STATUS: hz.system_status,
+            hz.DATA_POWER_SYSTEM: hz.power_system, hz.DATA_SAFETY_SYSTEM: hz.safety_flags,
+            hz.SET_DIFF_WHEEL_SPEEDS: hz.wheel_speeds, hz.SET_MAX_SPEED: hz.limits, hz.SET_MAX_ACCEL: hz.limits,
+            hz.REQUEST_ENCODER: hz.request_frequency, hz.REQUEST_SYSTEM_STATUS: hz.request_frequency}
+
+
 @FUZZ
-@given(st.sampled_from([hz.DATA_ENCODER, hz.DATA_SYSTEM_STATUS, hz.DATA_POWER_SYSTEM, hz.DATA_SAFETY_SYSTEM]),
-       st.binary(max_size=80))
-def test_fuzz_data_decoders_raise_only_frame_errors(kind, payload):
-    f = hz.Frame(kind, payload)
-    parse = {hz.DATA_ENCODER: hz.encoders, hz.DATA_SYSTEM_STATUS: hz.system_status,
-             hz.DATA_POWER_SYSTEM: hz.power_system, hz.DATA_SAFETY_SYSTEM: hz.safety_flags}[kind]
+@given(st.sampled_from(sorted(DECODERS)), st.binary(max_size=80))
+def test_fuzz_every_decoder_raises_only_frame_errors(kind, payload):
     try:
-        parse(f)
+        DECODERS[kind](hz.Frame(kind, payload))
     except hz.FrameError:
         pass
+
+
+# ------------------------------------------------------------------ byte for byte, from the protocol's definition
+
+
+def ccitt_false(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE bit by bit (poly 0x1021, init 0xFFFF): the frame's checksum by definition."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def reference_frame(kind: int, values: list[float], scale: float) -> bytes:
+    """What Clearpath's husky_base sends: each value as ftob(2 bytes, value, scale), i.e. the double
+    product converted to int64 (toward zero) and its low two bytes little-endian; the horizon header
+    (SOH, length, ~length, version 0, timestamp 0, flags 0, type, STX) and the CRC-16 after it."""
+    payload = b"".join((math.trunc(v * scale) & 0xFFFF).to_bytes(2, "little") for v in values)
+    length = 12 + len(payload) + 2 - 3
+    head = bytes([0xAA, length, 0xFF ^ length, 0]) + bytes(4) + bytes([0]) + kind.to_bytes(2, "little") + b"\x55"
+    return head + payload + ccitt_false(head + payload).to_bytes(2, "little")
+
+
+def test_wheel_speed_frames_equal_the_reference_bytes_on_a_fine_grid():
+    assert hz.set_wheel_speeds(0.29, 0.29, 0.0, 0.0).encode()[12:14] == b"\x1c\x00"  # 0.29 * 100 = 28.999...
+    assert hz.set_wheel_speeds(-0.29, 0.0, 0.0, 0.0).encode()[12:14] == (-28 & 0xFFFF).to_bytes(2, "little")
+    grid = [k / 1000 for k in range(-3000, 3001)]  # -3..3 m/s in 1 mm/s steps, beyond the Husky's 1.0 m/s
+    differ = 0
+    for v in grid:
+        want = reference_frame(hz.SET_DIFF_WHEEL_SPEEDS, [v, -v, 0.5, 3.0], 100)
+        got = hz.set_wheel_speeds(v, -v, 0.5, 3.0).encode()
+        differ += got != want
+    assert differ == 0
+    for v in [k / 100 for k in range(0, 501)]:
+        assert hz.set_max_speed(v, v / 2).encode() == reference_frame(hz.SET_MAX_SPEED, [v, v / 2], 100)
+        assert hz.set_max_accel(v, v).encode() == reference_frame(hz.SET_MAX_ACCEL, [v, v], 100)
+
+
+def test_the_reference_wraps_beyond_the_field_and_we_saturate():
+    """The one deliberate difference (docs/hardware.md): 400 m/s wraps to a negative int16 in the
+    reference; here it is the largest speed the field holds."""
+    ref = reference_frame(hz.SET_MAX_SPEED, [400.0, -400.0], 100)
+    assert struct.unpack_from("<hh", ref, 12) == (40000 - 65536, 65536 - 40000)
+    assert struct.unpack_from("<hh", hz.set_max_speed(400.0, -400.0).encode(), 12) == (32767, -32768)
+    with pytest.raises(hz.FrameError):
+        hz.set_max_speed(float("nan"), 0.0)
+
+
+def test_the_emulator_nacks_bad_payloads_and_keeps_running(link):
+    import os
+
+    with HuskyEmulator(link) as emu:
+        fd = os.open(str(link), os.O_RDWR | os.O_NOCTTY)
+        try:
+            reader = hz.FrameReader()
+
+            def ask(frame: hz.Frame) -> hz.Frame:
+                os.write(fd, frame.encode())
+                t0 = time.monotonic()
+                while time.monotonic() - t0 < 2.0:
+                    for f in reader.feed(os.read(fd, 4096)):
+                        if f.type == frame.type:
+                            return f
+                raise AssertionError("no answer")
+
+            for short in (hz.Frame(hz.SET_DIFF_WHEEL_SPEEDS, b"\x01\x02\x03"), hz.Frame(hz.SET_MAX_SPEED, b"\x01"),
+                          hz.Frame(hz.SET_MAX_ACCEL, b""), hz.Frame(hz.REQUEST_ENCODER, b"\x01\x02\x03")):
+                assert ask(short).ack_result() == 4  # bad message format
+            assert ask(hz.set_max_speed(1.0, 1.0)).ack_result() == 0  # and it still answers
+            assert ask(hz.set_wheel_speeds(0.2, 0.2, 1.0, 1.0)).ack_result() == 0
+            assert emu.counts["nacked"] == 4 and emu.is_alive()
+        finally:
+            os.close(fd)

@@ -1,8 +1,8 @@
 """A Husky A200 MCU on a pseudo-terminal, written from the horizon protocol (``horizon.py``), so
 the base driver is tested, and tried out, without a robot.
 
-It acknowledges commands and requests (result 0, or a range error for a speed beyond its
-maximum), answers data requests once or at the requested rate, drives two wheels towards the
+It acknowledges commands and requests (result 0, a range error for a speed beyond its
+maximum, a format error for a payload of the wrong size: it NACKs and keeps running), answers data requests once or at the requested rate, drives two wheels towards the
 commanded speeds within the commanded acceleration, integrates their travel, and stops them
 when no wheel-speed command came for ``timeout_s`` (the MCU's own timeout flag). Faults on
 demand: corrupt every n-th frame it sends, leave every n-th acknowledgement out, and unplug /
@@ -49,7 +49,7 @@ class HuskyEmulator:
         self.travel = [0.0, 0.0]
         self.estop = False
         self.battery = 0.87
-        self.counts = {"rx": 0, "tx": 0, "acks_dropped": 0, "frames_corrupted": 0, "bad_rx": 0}
+        self.counts = {"rx": 0, "tx": 0, "acks_dropped": 0, "frames_corrupted": 0, "bad_rx": 0, "nacked": 0}
         self._last_cmd = time.monotonic()
         self._subs: dict[int, tuple[float, float]] = {}  # data type -> (period, next due)
         self._fd: int | None = None
@@ -99,6 +99,10 @@ class HuskyEmulator:
                     except OSError:
                         pass
             self._fd = self._slave = None
+
+    def is_alive(self) -> bool:
+        """The emulator's thread is still answering."""
+        return self._thread is not None and self._thread.is_alive()
 
     def unplug(self) -> None:
         """The cable is pulled: the pty goes away (the driver's port fails)."""
@@ -166,6 +170,14 @@ class HuskyEmulator:
     def _handle(self, f: hz.Frame) -> None:
         self.counts["rx"] += 1
         name = NAMES.get(f.type, hex(f.type))
+        try:
+            self._command(f, name)
+        except hz.FrameError as e:  # a payload of the wrong size or contents: NACK, as the MCU does
+            self.counts["nacked"] += 1
+            self._say(f"rx {name}: {e}: bad message format")
+            self._ack(f, 4)
+
+    def _command(self, f: hz.Frame, name: str) -> None:
         if f.type == hz.SET_DIFF_WHEEL_SPEEDS:
             l, r, la, ra = hz.wheel_speeds(f)
             if max(abs(l), abs(r)) > max(self.max_speed) + 1e-9:
@@ -178,9 +190,7 @@ class HuskyEmulator:
                 self._say(f"rx {name} {l:+.2f}/{r:+.2f} m/s, accel {la:.2f}/{ra:.2f}")
             self._ack(f)
         elif f.type in (hz.SET_MAX_SPEED, hz.SET_MAX_ACCEL):
-            import struct
-
-            a, b = (v / 100 for v in struct.unpack_from("<hh", f.payload))
+            a, b = hz.limits(f)
             if f.type == hz.SET_MAX_SPEED:
                 self.max_speed = (a, b)
             else:
@@ -188,9 +198,7 @@ class HuskyEmulator:
             self._say(f"rx {name} {a:.2f}/{b:.2f}")
             self._ack(f)
         elif f.type in DATA_OF:
-            import struct
-
-            freq = struct.unpack_from("<H", f.payload)[0] if len(f.payload) >= 2 else 0
+            freq = hz.request_frequency(f)
             if self.log_frames and f.type != hz.REQUEST_ENCODER:
                 self._say(f"rx {name} at {freq} Hz")
             self._ack(f)

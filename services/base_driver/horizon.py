@@ -11,6 +11,12 @@ and above data; the MCU acknowledges a command or request with a frame of the sa
 payload starts with a u16 result code (0 = accepted). Speeds and accelerations travel as int16
 scaled by 100 (m/s, m/s^2); encoder travel as int32 scaled by 1000 (m), encoder speed as int16
 scaled by 1000 (m/s).
+
+Scaling is Clearpath's ``ftob``: ``int64_t(src * scale)`` in double precision, truncated toward
+zero (0.29 m/s -> 28 -> ``1C 00``), so the bytes equal the reference driver's. One deliberate
+difference: the reference writes the low bytes of that integer, so a value beyond the field wraps
+around (327.68 m/s becomes -327.68); here it saturates at the field's limit. Every decoder raises
+only ``FrameError``, naming the message and what is wrong.
 """
 
 from __future__ import annotations
@@ -92,6 +98,7 @@ class Frame:
         return 0x8000 <= self.type < 0xC000
 
     def ack_result(self) -> int:
+        """The result code of an acknowledgement (0 accepted); 0xFFFF when the payload has none."""
         return struct.unpack_from("<H", self.payload)[0] if len(self.payload) >= 2 else 0xFFFF
 
 
@@ -151,8 +158,31 @@ class FrameReader:
 # ------------------------------------------------------------------ messages
 
 
+def _scaled(x: float, scale: float, lo: int, hi: int) -> int:
+    """Clearpath's ftob: the double product truncated toward zero; saturated (not wrapped) to [lo, hi]."""
+    v = x * scale
+    if v != v:  # NaN: nothing sensible to send
+        raise FrameError(f"cannot encode {x!r}")
+    if v >= hi:
+        return hi
+    if v <= lo:
+        return lo
+    return int(v)  # toward zero, as C's conversion of a double to an integer
+
+
 def _i16(x: float, scale: float) -> int:
-    return max(-32768, min(32767, round(x * scale)))
+    return _scaled(x, scale, -32768, 32767)
+
+
+def _i32(x: float, scale: float) -> int:
+    return _scaled(x, scale, -(2**31), 2**31 - 1)
+
+
+def _unpack(fmt: str, f: Frame, what: str) -> tuple:
+    """The payload as ``fmt``, exactly; FrameError naming the message otherwise."""
+    if len(f.payload) != struct.calcsize(fmt):
+        raise FrameError(f"{what}: {len(f.payload)} bytes, expected {struct.calcsize(fmt)}")
+    return struct.unpack(fmt, f.payload)
 
 
 def set_wheel_speeds(left_mps: float, right_mps: float, left_accel: float, right_accel: float) -> Frame:
@@ -178,8 +208,22 @@ def ack(of: Frame, result: int = 0) -> Frame:
 
 
 def wheel_speeds(f: Frame) -> tuple[float, float, float, float]:
-    l, r, la, ra = struct.unpack_from("<hhhh", f.payload)
+    """SET_DIFF_WHEEL_SPEEDS: left, right speed (m/s), left, right acceleration (m/s^2)."""
+    l, r, la, ra = _unpack("<hhhh", f, "wheel speeds")
     return l / 100, r / 100, la / 100, ra / 100
+
+
+def limits(f: Frame) -> tuple[float, float]:
+    """SET_MAX_SPEED / SET_MAX_ACCEL: forward, reverse (m/s or m/s^2)."""
+    a, b = _unpack("<hh", f, "max speed" if f.type == SET_MAX_SPEED else "max acceleration")
+    return a / 100, b / 100
+
+
+def request_frequency(f: Frame) -> int:
+    """A request's frequency (Hz; 0 = once). An empty payload is a single request."""
+    if not f.payload:
+        return 0
+    return _unpack("<H", f, "request")[0]
 
 
 def encoders(f: Frame) -> tuple[list[float], list[float]]:
@@ -190,14 +234,14 @@ def encoders(f: Frame) -> tuple[list[float], list[float]]:
     n = p[0]
     if len(p) != 1 + 6 * n:
         raise FrameError(f"encoder data: {len(p)} bytes for {n} encoders")
-    travels = [t / 1000 for t in struct.unpack_from(f"<{n}i", p, 1)]
+    travels = [t / 1000 for t in struct.unpack_from(f"<{n}i", p, 1)]  # length checked above
     speeds = [s / 1000 for s in struct.unpack_from(f"<{n}h", p, 1 + 4 * n)]
     return travels, speeds
 
 
 def encoder_data(travels: list[float], speeds: list[float]) -> Frame:
     n = len(travels)
-    return Frame(DATA_ENCODER, struct.pack(f"<B{n}i{n}h", n, *[round(t * 1000) for t in travels],
+    return Frame(DATA_ENCODER, struct.pack(f"<B{n}i{n}h", n, *[_i32(t, 1000) for t in travels],
                                            *[_i16(s, 1000) for s in speeds]))
 
 
@@ -248,9 +292,7 @@ def power_system_data(charges: list[float], capacity_wh: int = 400) -> Frame:
 
 
 def safety_flags(f: Frame) -> int:
-    if len(f.payload) != 2:
-        raise FrameError(f"safety system: {len(f.payload)} bytes")
-    return struct.unpack("<H", f.payload)[0]
+    return _unpack("<H", f, "safety system")[0]
 
 
 def safety_data(flags: int) -> Frame:
