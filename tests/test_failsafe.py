@@ -5,6 +5,7 @@ gone, a restarted planner picks its sequence up, the simulator's fault flags."""
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import signal
 import subprocess
@@ -160,9 +161,11 @@ def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
 def test_sim_fault_flags_say_what_is_wrong():
     from vinenav.services.sim.main import parse_faults
 
-    assert parse_faults(["frames-stop@15:2", "gnss-jump@20.5:10"]) == [("frames-stop", 15.0, 17.0),
-                                                                        ("gnss-jump", 20.5, 30.5)]
-    for bad in ("frames-stop", "lightning@1:2", "depth-zero@x:1", "dgps-loss@5:0"):
+    got = parse_faults(["frames-stop@15:2", "gnss-jump@20.5:10", "dgps-loss@end-25m:40"])
+    assert [(f.kind, f.start_s, f.end_s, f.before_end_m) for f in got] == [
+        ("frames-stop", 15.0, 17.0, None), ("gnss-jump", 20.5, 30.5, None), ("dgps-loss", math.inf, math.inf, 25.0)]
+    for bad in ("frames-stop", "lightning@1:2", "depth-zero@x:1", "dgps-loss@5:0", "gnss-jump@end-x:3",
+                "gnss-jump@end-0:3"):
         with pytest.raises(ValueError, match="KIND@START:SECONDS"):
             parse_faults([bad])
     r = subprocess.run([sys.executable, "-m", "vinenav", "sim", "run", "--fault", "nope@1:1"], capture_output=True,

@@ -259,10 +259,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT")
     t.add_argument("--duration", type=float, help="stop after this much sim time, seconds")
     t.add_argument("--start-lane", type=int, default=1, help="lane (1-based) the robot starts in")
+    t.add_argument("--start-x", type=float, default=1.0, metavar="M", help="metres along that lane from its start")
     t.add_argument("--always-render", type=_cams, default=[], help="cameras to render even if nobody listens")
     t.add_argument("--seed", type=int, help="sensor noise seed (default: the vineyard's)")
     t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
-                   help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START for SECONDS (sim time)")
+                   help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START (sim seconds, "
+                   "or end-M: M metres before a lane end) for SECONDS")
     t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="snap.png")
@@ -569,7 +571,7 @@ def main(argv: list[str] | None = None) -> int:
             return simtools.make_vineyard(args.spec, args.output)
         if args.sim_cmd == "run":
             return simtools.run(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
-                                tuple(args.always_render), args.seed, args.fault)
+                                tuple(args.always_render), args.seed, args.fault, args.start_x)
         return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
     if args.cmd == "rtk-nav":
         from .services.rtk_nav.main import main as rtk_nav

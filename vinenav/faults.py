@@ -2,7 +2,9 @@
 
 Each fault runs in its own launch of ``compose/faults.yaml`` (simulator in real time, perception
 and the planner restarted by the launcher when they die, the planner keeping where the
-sequence stands). The robot drives lane 1 of crt; 15 s in, mid-lane, the fault strikes:
+sequence stands). The robot drives lane 1 of crt; 15 s in, mid-lane, the fault strikes (the two
+lane-end faults start the robot 50 m before the end of lane 1 and strike at a distance from it,
+so that the row switch into lane 2 happens under the fault):
 
 | fault | expected |
 |---|---|
@@ -13,6 +15,8 @@ sequence stands). The robot drives lane 1 of crt; 15 s in, mid-lane, the fault s
 | a 10 m GNSS jump | it carries on; at worst it slows down for the lane end early |
 | depth all zeros for 5 s | it slows down or stops, then carries on |
 | perception starved to 2 Hz | it slows down or stops |
+| a 10 m DGPS jump 15 m before the lane end, for 30 s | the jump is refused against odometry: it switches rows with 0 interventions |
+| DGPS lost from 25 m before the lane end, for 45 s | the lane end comes on odometry: it switches rows with 0 interventions |
 
 and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
 intervention, a robot that stood 20 s asking for help and was put back, is reported but is not a
@@ -47,9 +51,12 @@ class Fault:
     sim: str = ""  # vinenav sim run --fault ...
     perception: str = ""  # vinenav perception options
     stop_within_ms: float | None = None
+    seconds: float | None = None  # how long the run lasts (default: main's)
+    switch: bool = False  # it must switch into lane 2 with no intervention at all
 
 
 AT_S = 15.0
+NEAR_END = "--start-x 70"  # 50 m before the end of crt's 120 m lane 1
 FAULTS = [
     Fault("kill -9 planner", "stops within 200 ms, planner restarted, carries on", kill="planner", stop_within_ms=200),
     Fault("kill -9 perception", "stops within 200 ms, perception restarted, carries on or asks for help",
@@ -59,6 +66,10 @@ FAULTS = [
     Fault("10 m GNSS jump", "carries on", sim=f"--fault gnss-jump@{AT_S}:20"),
     Fault("depth all zeros 5 s", "slows down or stops, carries on", sim=f"--fault depth-zero@{AT_S}:5"),
     Fault("perception starved to 2 Hz", "slows down or stops", perception="--max-hz 2"),
+    Fault("10 m DGPS jump 15 m before the lane end", "switches rows, 0 interventions",
+          sim=f"{NEAR_END} --fault gnss-jump@end-15:30", seconds=120, switch=True),
+    Fault("DGPS lost across the lane end", "switches rows, 0 interventions",
+          sim=f"{NEAR_END} --fault dgps-loss@end-25:45", seconds=120, switch=True),
 ]
 
 
@@ -93,8 +104,8 @@ def _listen(session, w: Watch):
             elif key == SIM_EVENT.key():
                 w.events.append((now, m.kind, m.detail))
             elif key == NAV_STATE.key():
-                if not w.states or w.states[-1][1:] != (m.state.name, m.reason):
-                    w.states.append((now, m.state.name, m.reason))
+                if not w.states or w.states[-1][1:] != (m.state.name, m.reason, m.lane_id):
+                    w.states.append((now, m.state.name, m.reason, m.lane_id))
 
     return [session.declare_subscriber(k, cb) for k in (SIM_TRUTH.key(), CMD_VEL.key(), SIM_EVENT.key(),
                                                           NAV_STATE.key())]
@@ -170,7 +181,9 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     v_min = min((v for _, v in after[: max(1, len(after) // 2)]), default=None)
     v_end = [v for t, v in after if t >= after[-1][0] - 3] if after else []
     moving_end = bool(v_end) and sum(v_end) / len(v_end) > 0.2
-    helped = [r for t, s, r in states if t >= t_fault and s == "HELP"]
+    helped = [r for t, s, r, _ in states if t >= t_fault and s == "HELP"]
+    names = [(s, lane) for t, s, _, lane in states]
+    switched = any(a == ("TURN_IN", "L2") and b[0] == "TRACK_FRONT" for a, b in zip(names, names[1:]))
     parts = []
     if v_before:
         parts.append(f"{sum(v_before) / len(v_before):.2f} m/s before")
@@ -185,10 +198,17 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     parts.append(f"{len(bad)} collisions or lane departures" + (f": {bad[0]}" if bad else ""))
     if stood:
         parts.append("stood asking for help 20 s: put back by the safety driver")
+    if f.switch:
+        parts.append("switched into lane 2" if switched else "did NOT switch into lane 2")
+        early = [r for t, s, r, lane in states if s == "TRACK_BACK" and lane == "L1"]
+        if early:
+            parts.append(f"back camera from: {early[0]}")
     ok = not bad
     if f.stop_within_ms is not None:
         ok = ok and latency is not None and latency <= f.stop_within_ms
-    if f.kill:
+    if f.switch:
+        ok = ok and switched and not touched and not helped
+    elif f.kill:
         ok = ok and (moving_end or bool(helped)) and f"{f.kill} restarted" in parts
     elif "carries on" in f.expected:
         ok = ok and moving_end
@@ -233,7 +253,7 @@ def main(out: str = "runs/faults", only: list[str] | None = None, seconds: float
     rows = []
     for k, f in enumerate(chosen, 1):
         print(f"[{k}/{len(chosen)}] {f.name} (expected: {f.expected})", flush=True)
-        r = run_fault(f, root / re.sub(r"[^a-z0-9]+", "-", f.name.lower()).strip("-"), seconds)
+        r = run_fault(f, root / re.sub(r"[^a-z0-9]+", "-", f.name.lower()).strip("-"), f.seconds or seconds)
         rows.append(r)
         print(f"  -> {'ok' if r.get('ok') else 'NOT as expected'}: {r.get('observed')}"
               + (f", stop latency {r['stop_latency_ms']} ms" if r.get("stop_latency_ms") is not None else ""),

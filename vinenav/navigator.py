@@ -5,7 +5,8 @@ Every control tick the caller hands in what arrived: each active camera's ``path
 newest ``odom`` and ``gps/dgps``; ``step`` returns the command and the ``nav/state``.
 
 - **Inputs of the state machine** are measured here: per camera the age of its last usable path
-  (found, confident); the low-cost GPS distance to the surveyed end of the lane; odometry yaw
+  (found, confident); the distance to the surveyed end of the lane from the low-cost GPS, checked
+  against odometry and carried on it through a loss (``dgps_gate``); odometry yaw
   (unwrapped) and distance travelled; the turn-side camera's near-depth share
   (``DetectedPath.near_fraction``) through ``DepthRise``.
 - **Modes**: ``track`` steers with ``LaneTracker`` (the PD + feedback-linearization controller
@@ -28,6 +29,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from .control import ControlParams
+from .dgps_gate import DgpsGate, GateParams
 from .fieldmap import FieldMap
 from .geo import wrap_angle
 from .schemas import LaneState, NavState
@@ -50,6 +52,8 @@ class NavParams:
     min_confidence: float = 0.1  # a found path below this is not usable
     full_rate_interval_s: float = 0.135  # paths at least this often (7.5 Hz): full speed
     slow_rate_interval_s: float = 0.4  # this seldom (2.5 Hz) or less: 30 % of the top speed
+    gate: GateParams = field(default_factory=GateParams)  # DGPS checked against odometry (dgps_gate.py)
+    heading_learn_rad: float = 0.05  # the front path this straight (and centred): the robot faces along the lane
     rise_open_below: float = 0.003
     rise_frames: int = 8
     resume_s: float = 1.0
@@ -72,7 +76,7 @@ class Navigator:
         self.dist = 0.0  # odometry distance travelled
         self._odom: tuple[float, float, float] | None = None  # yaw, left, right travel of the last sample
         self.odom_vw: tuple[float, float] | None = None
-        self.dgps_en: tuple[float, float] | None = None
+        self.gate = DgpsGate(self.p.gate)  # the position the lane end is measured from
         self.near: float | None = None
         self._resume_since: int | None = None
         self.help_lane = 0  # the lane nav/state named when help was asked for
@@ -86,15 +90,33 @@ class Navigator:
     def on_odom(self, odom) -> None:
         if self._odom is not None:
             y0, l0, r0 = self._odom
+            dl, dr = odom.left_travel_m - l0, odom.right_travel_m - r0
+            mid = self.yaw + 0.5 * float(wrap_angle(odom.yaw_rad - y0))
             self.yaw += float(wrap_angle(odom.yaw_rad - y0))
-            self.dist += (abs(odom.left_travel_m - l0) + abs(odom.right_travel_m - r0)) / 2
+            self.dist += (abs(dl) + abs(dr)) / 2
+            self.gate.move((dl + dr) / 2, mid)
         self._odom = (odom.yaw_rad, odom.left_travel_m, odom.right_travel_m)
         self.odom_vw = (odom.linear_mps, odom.angular_radps)
 
     def on_dgps(self, fix) -> None:
+        """A low-cost GPS fix: used for the lane end only when odometry agrees (``dgps_gate``)."""
         if fix.valid and fix.quality > 0:
             e, n, _ = self.fm.enu.to_enu(fix.lat_deg, fix.lon_deg)
-            self.dgps_en = (float(e), float(n))
+            self.gate.fix(float(e), float(n))
+
+    @property
+    def dgps_en(self) -> tuple[float, float] | None:
+        """Where the lane end is measured from: the newest accepted fix, moved on by odometry."""
+        return self.gate.position
+
+    def _learn_heading(self, front: PathObs | None) -> None:
+        """Tracking a lane, centred and straight: the robot faces along the lane as driven."""
+        if (self.mem.state == LaneState.TRACK_FRONT and front is not None and front.found and front.age_s == 0.0
+                and abs(front.heading_rad) <= self.p.heading_learn_rad
+                and abs(front.offset_m) <= self.p.supervisor.centred_offset_m):
+            d = self.fm.lane(self.plan.lane_id(self.mem.lane)).direction
+            lane_yaw = math.atan2(d[1], d[0]) + (0.0 if Plan.forward(self.mem.lane) else math.pi)
+            self.gate.observe_heading(self.yaw, lane_yaw - front.heading_rad)
 
     def ready(self, cam: str, now_ns: int) -> bool:
         """An active camera whose frames surely flow: the planner may wait for its paths."""
@@ -154,6 +176,7 @@ class Navigator:
         inp = Inputs(dist_to_end_m=dist, front=self._obs("front", paths, now_ns), back=self._obs("back", paths, now_ns),
                      side=self._obs(side, paths, now_ns), side_depth_rise=rise, odom_yaw_rad=self.yaw,
                      odom_dist_m=self.dist)
+        self._learn_heading(inp.front)
         if mem0.state == LaneState.HELP:
             self._maybe_resume(inp, now_ns)
             mem0 = self.mem

@@ -13,13 +13,17 @@ token going away (a killed planner: the base stops at the next tick, as the Husk
 
 Faults on purpose (``--fault KIND@START:SECONDS``, sim time; ``vinenav faults`` uses them):
 ``frames-stop`` (no camera frames), ``depth-zero`` (depth images all zeros), ``dgps-loss`` (no
-``gps/dgps``), ``gnss-jump`` (``gps/dgps`` 10 m east of the truth).
+``gps/dgps``), ``gnss-jump`` (``gps/dgps`` 10 m east of the truth). START is seconds of sim time,
+or ``end-M``: the first moment the robot, in a lane, is M metres from the end it drives toward
+(``gnss-jump@end-15:30``: a jump 15 m before the lane end, for 30 s).
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import math
+from dataclasses import dataclass
 
 from ...runtime import Bus, MonotonicClock, run_service
 from ...schemas import CAMERAS, CLOCK, CMD_VEL, DGPS, NAV_STATE, RGBD_TOPIC, SIM_EVENT, CmdVel, SimEvent
@@ -34,24 +38,63 @@ CMD_TIMEOUT_S = 0.5
 FAULTS = ("frames-stop", "depth-zero", "dgps-loss", "gnss-jump")
 
 
-def parse_faults(items: list[str] | None) -> list[tuple[str, float, float]]:
-    """``["frames-stop@20:2"]`` -> [(kind, start_s, end_s)]; ValueError naming a bad item."""
+@dataclass
+class ScheduledFault:
+    kind: str
+    start_s: float  # sim time; inf until a lane-end trigger fires
+    end_s: float
+    before_end_m: float | None = None  # triggered this far before a lane end instead of at a time
+    seconds: float = 0.0
+
+
+def parse_faults(items: list[str] | None) -> list[ScheduledFault]:
+    """``["frames-stop@20:2", "gnss-jump@end-15:30"]`` -> faults; ValueError naming a bad item."""
     out = []
     for it in items or []:
         kind, _, when = it.partition("@")
         start, _, dur = when.partition(":")
+        before = None
         try:
-            t0, d = float(start), float(dur)
+            d = float(dur)
+            if start.startswith("end-"):
+                before, t0 = float(start[4:].rstrip("m")), math.inf
+            else:
+                t0 = float(start)
         except ValueError:
             t0 = d = -1.0
-        if kind not in FAULTS or t0 < 0 or d <= 0:
-            raise ValueError(f"--fault {it!r}: expected KIND@START:SECONDS with KIND one of {', '.join(FAULTS)}")
-        out.append((kind, t0, t0 + d))
+        if kind not in FAULTS or t0 < 0 or d <= 0 or (before is not None and before <= 0):
+            raise ValueError(f"--fault {it!r}: expected KIND@START:SECONDS with KIND one of {', '.join(FAULTS)} "
+                             "and START seconds or end-METRES (before a lane end)")
+        out.append(ScheduledFault(kind, t0, t0 + d, before, d))
     return out
 
 
-def _faulty(faults, kind: str, t_s: float) -> bool:
-    return any(k == kind and a <= t_s < b for k, a, b in faults)
+def _faulty(faults: list[ScheduledFault], kind: str, t_s: float) -> bool:
+    return any(f.kind == kind and f.start_s <= t_s < f.end_s for f in faults)
+
+
+def to_lane_end_m(sim: Simulator) -> float | None:
+    """The robot's true distance to the end of its lane it faces; None outside the lanes."""
+    st = sim.base.state
+    x, y = sim.field.to_field(st.e, st.n)
+    if int(sim.field.lane_at(x, y)) < 0:
+        return None
+    forward = math.cos(st.yaw - sim.field.yaw) > 0
+    return float(sim.spec.line_length_m - x if forward else x)
+
+
+def _arm(faults: list[ScheduledFault], sim: Simulator, publish) -> None:
+    """Start the lane-end faults whose distance has come."""
+    for f in faults:
+        if f.before_end_m is None or f.start_s != math.inf:
+            continue
+        d = to_lane_end_m(sim)
+        if d is not None and d <= f.before_end_m:
+            f.start_s, f.end_s = sim.now_ns / 1e9, sim.now_ns / 1e9 + f.seconds
+            log.info("fault %s from t=%.1f s for %.0f s (%.1f m before the lane end)", f.kind, f.start_s, f.seconds, d)
+            publish(SIM_EVENT, {}, SimEvent(stamp_ns=sim.now_ns, frame_id="enu", kind="note",
+                                            detail=f"fault {f.kind} {d:.1f} m before the lane end",
+                                            x_m=sim.base.state.e, y_m=sim.base.state.n))
 
 
 def _zero_depth(f):
@@ -71,7 +114,7 @@ def _jumped(msg, sim, east_m: float = 10.0):
 
 
 async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: float | None = None,
-                  always_cams: tuple[str, ...] = (), faults: list[tuple[str, float, float]] | None = None) -> Simulator:
+                  always_cams: tuple[str, ...] = (), faults: list[ScheduledFault] | None = None) -> Simulator:
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
     faults = faults or []
@@ -150,6 +193,8 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
                 publish(SIM_EVENT, {}, SimEvent(stamp_ns=sim.now_ns, frame_id="enu", kind="note",
                                                 detail="planner gone: base stopped" if gone else "planner back",
                                                 x_m=sim.base.state.e, y_m=sim.base.state.n))
+        if faults:
+            _arm(faults, sim, publish)
         for topic, params, msg in sim.tick(v, w, lockstep=mode == "lockstep"):
             if topic is DGPS and faults:
                 if _faulty(faults, "dgps-loss", msg.stamp_ns / 1e9):
@@ -165,7 +210,8 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
 
 
 def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
-         always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None) -> int:
+         always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None,
+         start_x_m: float = 1.0) -> int:
     try:
         planned = parse_faults(faults)
     except ValueError as e:
@@ -173,7 +219,8 @@ def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: flo
         return 2
 
     async def run(bus: Bus) -> None:
-        sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane, seed=seed))
+        sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane, seed=seed,
+                                              start_x_m=start_x_m))
         try:
             await run_sim(bus, sim, mode, duration_s, always_cams, planned)
         finally:

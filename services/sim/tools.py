@@ -95,14 +95,17 @@ def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640,
 
 
 def run(spec_arg: str, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
-        always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None) -> int:
+        always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None,
+        start_x_m: float = 1.0) -> int:
     try:
         spec = load_spec(spec_arg)
         if not 0 <= start_lane < spec.lanes:
             raise SpecError(f"--start-lane {start_lane + 1}: the vineyard has lanes 1..{spec.lanes}")
+        if not 0 <= start_x_m <= spec.line_length_m:
+            raise SpecError(f"--start-x {start_x_m:g}: the lanes are {spec.line_length_m:g} m long")
     except SpecError as e:
         print(f"vinenav sim run: {e}", file=sys.stderr)
         return 2
     from .main import main
 
-    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults)
+    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults, start_x_m)
