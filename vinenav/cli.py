@@ -248,6 +248,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
 
+    s = sub.add_parser("field", help="field maps made on site: survey a drive, from points, show, check")
+    fsub = s.add_subparsers(dest="field_cmd", metavar="FIELDCOMMAND", required=True)
+    t = fsub.add_parser("survey", help="a field map from an RTK recording of a drive or walk down every lane")
+    t.add_argument("runs", nargs="+", metavar="RUN.mcap")
+    t.add_argument("-o", "--output", required=True, help="field.geojson")
+    t.add_argument("--robot", help="robot description YAML, for the INS lever arm (default: the packaged Husky)")
+    t.add_argument("--no-lever", action="store_true", help="the fixes are of the point surveyed (a receiver on a pole)")
+    t.add_argument("--overrun", type=float, default=1.5, metavar="M", help="taken off each end of a lane's passes")
+    t.add_argument("--min-pass", type=float, default=20.0, metavar="M", help="shortest pass that counts as a lane")
+    t.add_argument("--truth", metavar="FIELD.geojson", help="a known map to measure the survey against")
+    t = fsub.add_parser("from-points", help="a field map from surveyed vine-line points (CSV line,lat,lon or GeoJSON)")
+    t.add_argument("points", metavar="POINTS.csv|geojson")
+    t.add_argument("-o", "--output", required=True, help="field.geojson")
+    t = fsub.add_parser("show", help="the map with lane names and recorded trajectories over it, as a PNG")
+    t.add_argument("field", metavar="FIELD.geojson")
+    t.add_argument("runs", nargs="*", metavar="RUN.mcap")
+    t.add_argument("-o", "--output", required=True, help="map.png")
+    t.add_argument("--robot", help="robot description YAML, for the INS lever arm")
+    t.add_argument("--no-lever", action="store_true", help="draw the fixes as reported")
+    t = fsub.add_parser("check", help="validate a field map: widths, parallelism, overlaps")
+    t.add_argument("field", metavar="FIELD.geojson")
+
     s = sub.add_parser("sim", help="the simulated vineyard")
     simsub = s.add_subparsers(dest="sim_cmd", metavar="SIMCOMMAND", required=True)
     t = simsub.add_parser("make-vineyard", help="build a vineyard world and its field map from a spec")
@@ -265,6 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
                    help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START (sim seconds, "
                    "or end-M: M metres before a lane end) for SECONDS")
+    t = simsub.add_parser("survey-drive", help="a teleoperated RTK drive down every lane, recorded (no cameras)")
+    t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("-o", "--output", required=True, help="run.mcap (field-truth.geojson is written beside it)")
+    t.add_argument("--seed", type=int, default=0, help="the driver's weave and overrun")
+    t.add_argument("--wobble", type=float, default=0.15, metavar="M", help="the driver's sway about the lane centre")
     t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="snap.png")
@@ -564,11 +591,24 @@ def main(argv: list[str] | None = None) -> int:
         from .bench.bus import main as bench_bus
 
         return bench_bus(args.frames, args.rate, args.seconds)
+    if args.cmd == "field":
+        from . import fieldsurvey as fs
+
+        if args.field_cmd == "survey":
+            return fs.main_survey(args.runs, args.output, args.robot, args.no_lever, args.overrun, args.min_pass,
+                                  args.truth)
+        if args.field_cmd == "from-points":
+            return fs.main_from_points(args.points, args.output)
+        if args.field_cmd == "show":
+            return fs.main_show(args.field, args.runs, args.output, args.robot, args.no_lever)
+        return fs.main_check(args.field)
     if args.cmd == "sim":
         from .services.sim import tools as simtools
 
         if args.sim_cmd == "make-vineyard":
             return simtools.make_vineyard(args.spec, args.output)
+        if args.sim_cmd == "survey-drive":
+            return simtools.survey_drive(args.spec, args.output, args.seed, args.wobble)
         if args.sim_cmd == "run":
             return simtools.run(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
                                 tuple(args.always_render), args.seed, args.fault, args.start_x)

@@ -1,7 +1,8 @@
 """Field maps: the surveyed lanes of a vineyard (GeoJSON, WGS84), in local ENU.
 
 Each lane is a LineString from its start point to its end point with ``id`` and ``order``
-properties. The ENU datum is the collection's ``properties.datum`` ([lon, lat, height]) when
+properties. Features of another ``kind`` (``vine_line``, written by ``vinenav field``, or any a
+GIS adds) are kept out of the lanes. The ENU datum is the collection's ``properties.datum`` ([lon, lat, height]) when
 present, else the first point of the first lane.
 """
 
@@ -63,6 +64,8 @@ def parse_field_map(doc: dict, where: str = "<field map>") -> FieldMap:
     for i, f in enumerate(feats):
         geom = (f or {}).get("geometry") or {}
         props = (f or {}).get("properties") or {}
+        if props.get("kind", "lane") != "lane":
+            continue
         coords = geom.get("coordinates")
         if geom.get("type") != "LineString" or not isinstance(coords, list) or len(coords) < 2:
             raise FieldMapError(f"{where}: feature {i}: geometry must be a LineString with a start and an end point")
@@ -80,6 +83,8 @@ def parse_field_map(doc: dict, where: str = "<field map>") -> FieldMap:
         except (TypeError, ValueError):
             raise FieldMapError(f"{where}: feature {i}: property 'order' must be an integer") from None
         raw.append((str(props["id"]), order, pts, props.get("width_m")))
+    if not raw:
+        raise FieldMapError(f"{where}: no lanes (features of kind 'lane')")
     datum = (doc.get("properties") or {}).get("datum")
     if datum is not None:
         lon0, lat0, h0 = (list(datum) + [0.0])[:3]

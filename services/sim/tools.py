@@ -109,3 +109,21 @@ def run(spec_arg: str, mode: str, width: int, height: int, duration_s: float | N
     from .main import main
 
     return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults, start_x_m)
+
+
+def survey_drive(spec_arg: str, out: str, seed: int = 0, wobble_m: float = 0.15) -> int:
+    """``vinenav sim survey-drive``: a teleoperated RTK drive of every lane, recorded."""
+    try:
+        spec = load_spec(spec_arg)
+    except SpecError as e:
+        print(f"vinenav sim survey-drive: {e}", file=sys.stderr)
+        return 2
+    from .offline import survey_drive as drive
+
+    print(f"driving every lane of {spec.name} ({spec.lanes} lanes of {spec.line_length_m:g} m), weaving "
+          f"{wobble_m:g} m ...", flush=True)
+    r = drive(spec, out, seed=seed, wobble_m=wobble_m, say=lambda s: print(s, flush=True))
+    print(f"wrote {r['recording']} ({r['rtk_fixes']} RTK fixes, {r['sim_s']:.0f} s of driving, overrun "
+          f"{r['overrun_m']:.1f} m) and {r['truth']}; next: vinenav field survey {r['recording']} -o field.geojson "
+          f"--truth {r['truth']}")
+    return 0 if r["done"] else 1
