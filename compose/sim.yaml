@@ -7,6 +7,7 @@
 # (or: NAV_OUT=runs/sim VINEYARD=crt NAV_LANES=1-3 vinenav up compose/sim.yaml --abort-on-exit)
 # Front camera frames are recorded one per NAV_FRAME_EVERY_S seconds (for the report), everything
 # the navigation used in full. NAV_LOG_DATA=WARNING quiets perception's and the recorder's logs.
+# NAV_FIELD_NAME: the planner drives on another map in the vineyard folder (navigate --field).
 services:
   prepare:
     command: vinenav sim make-vineyard ${VINEYARD:-crt} -o ${NAV_OUT:-runs/sim}/vineyard
@@ -29,7 +30,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${NAV_OUT:-runs/sim}/vineyard/field.geojson --lanes ${NAV_LANES:-all} --skip ${NAV_SKIP:-0} --exit-when-done
+    command: vinenav planner --field ${NAV_OUT:-runs/sim}/vineyard/${NAV_FIELD_NAME:-field.geojson} --lanes ${NAV_LANES:-all} --skip ${NAV_SKIP:-0} --exit-when-done
     environment:
       VINENAV_CLOCK: sim
     depends_on:

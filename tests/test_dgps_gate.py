@@ -75,7 +75,6 @@ def _drive_lane(nav, s0, s1, fix=None, step=0.8 / 15):
     """Drive L1 from s0 to s1 m (odometry and a front path every tick); ``fix(s)`` -> GnssFix or None.
     Returns the metres to the lane end at which the back camera took over (None: it did not)."""
     lane = FM.lane("L1")
-    d = lane.direction
     yaw0 = 0.7  # the odometry frame is not ENU
     s, k = s0, 0
     nav.on_odom(_odom(yaw0, s0))

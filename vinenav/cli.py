@@ -309,6 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-s", type=float, default=0.0, help="sim-time limit of a trial (default: from the lanes)")
     s.add_argument("--json", action="store_true", help="print the results as one JSON line last")
     s.add_argument("--rtk", action="store_true", help="the RTK reference trial: the RTK waypoint navigator instead of the cameras")
+    s.add_argument("--field", metavar="FIELD.geojson", help="the planner drives on this map (a surveyed one) instead of "
+                   "the vineyard's; the trial is measured against the vineyard's own")
 
     s = sub.add_parser("evaluate", help="trajectory analysis of recordings (gps/rtk, field map, interventions) in the paper's Table 2 layout")
     s.add_argument("recordings", nargs="+", metavar="RUN.mcap", help="trial recordings; LABEL=RUN.mcap names a row")
@@ -477,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             parser.error(str(e))
         return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
-                        args.max_s, args.json, args.rtk)
+                        args.max_s, args.json, args.rtk, args.field)
     if args.cmd == "evaluate":
         from .evaluate import main as evaluate_runs
 

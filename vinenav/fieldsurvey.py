@@ -219,6 +219,7 @@ def find_passes(t: np.ndarray, en: np.ndarray, prm: SurveyParams) -> tuple[list[
         while j < len(label) and label[j] == label[k] and not gap[j]:
             j += 1
         if label[k] != 0:
+            k, j = _extend(pts, k, j, label[k] * ua, prm.max_dev_deg)  # the window's heading cuts a pass short at each end
             seg = pts[k:j]
             u, v = seg @ ua, seg @ va
             length = float(u.max() - u.min()) if len(u) else 0.0
@@ -236,6 +237,27 @@ def find_passes(t: np.ndarray, en: np.ndarray, prm: SurveyParams) -> tuple[list[
                                        float(u.max()), float(v.mean()), bool(label[k] > 0), rms))
         k = j
     return passes, refused, axis
+
+
+def _extend(pts: np.ndarray, k: int, j: int, along: np.ndarray, max_dev_deg: float,
+            tol_m: float = 0.3) -> tuple[int, int]:
+    """Grow the pass pts[k:j] at both ends, step by step, while the path stays within ``tol_m`` of
+    its line and each step goes the pass's way within ``max_dev_deg``."""
+    if j - k < 3:
+        return k, j
+    c, d, _ = tls_line(pts[k:j])
+    nrm = np.array([-d[1], d[0]])
+    cos_max = math.cos(math.radians(max_dev_deg))
+
+    def ok(i: int, step: np.ndarray) -> bool:
+        n = float(np.linalg.norm(step))
+        return abs(float((pts[i] - c) @ nrm)) <= tol_m and n > 0 and float(step @ along) >= cos_max * n
+
+    while k > 0 and ok(k - 1, pts[k] - pts[k - 1]):
+        k -= 1
+    while j < len(pts) and ok(j, pts[j] - pts[j - 1]):
+        j += 1
+    return k, j
 
 
 def lanes_from_passes(passes: list[Pass], axis: float, prm: SurveyParams) -> list[SurveyedLane]:
@@ -260,6 +282,13 @@ def lanes_from_passes(passes: list[Pass], axis: float, prm: SurveyParams) -> lis
         c, d, rms = tls_line(pts)
         if d @ direction < 0:
             d = -d
+        for p in g:  # passes taken for one lane must lie along one line
+            _, dp, _ = tls_line(p.points)
+            off = float(np.abs((p.points - c) @ np.array([-d[1], d[0]])).mean())
+            apart = math.degrees(math.acos(min(1.0, abs(float(dp @ d)))))
+            if len(g) > 1 and (apart > prm.max_lane_deg or off > prm.merge_m):
+                raise FieldSurveyError(f"lanes crossing: pass {p.index + 1} runs {apart:.1f} deg across the other "
+                                       f"passes of the lane at {c[0]:.1f}, {c[1]:.1f} m ({off:.2f} m off their line)")
         angle = math.degrees(math.acos(min(1.0, abs(float(d @ ua)))))
         if angle > prm.max_lane_deg:
             raise FieldSurveyError(f"lanes crossing: the lane at {c[0]:.1f}, {c[1]:.1f} m (passes "
