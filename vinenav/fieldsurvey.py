@@ -660,6 +660,21 @@ def _say_lanes(s: Survey) -> None:
         print(f"  not used: {r}")
 
 
+def _report(s: Survey, out: str | Path, head: str) -> list[str]:
+    """Write the map, say its lanes, what was not used and what the check finds; the errors."""
+    path = _write(s, out)
+    print(head)
+    _say_lanes(s)
+    errors, warnings = check(s.geojson())
+    for w in warnings:
+        print(f"  warning: {w}")
+    for e in errors:
+        print(f"  check: {e}")
+    print(f"wrote {path} ({len(s.lanes)} lanes, {len(s.vine_lines)} vine lines); `vinenav field show {path} "
+          "[RUN.mcap ...] -o map.png` draws it")
+    return errors
+
+
 def main_survey(runs: list[str], out: str, robot: str | None = None, no_lever: bool = False,
                 overrun_m: float = 1.5, min_pass_m: float = 20.0, truth: str | None = None) -> int:
     try:
@@ -667,21 +682,11 @@ def main_survey(runs: list[str], out: str, robot: str | None = None, no_lever: b
     except (FieldSurveyError, ValueError) as e:
         print(f"vinenav field survey: {e}")
         return 2
-    path = _write(s, out)
-    print(f"{len(s.passes)} passes along {s.axis_deg:.1f} deg (ENU), {len(s.lanes)} lanes:")
-    _say_lanes(s)
-    errors, warnings = check(s.geojson())
-    for w in warnings:
-        print(f"  warning: {w}")
-    for e in errors:
-        print(f"  check: {e}")
+    errors = _report(s, out, f"{len(s.passes)} passes along {s.axis_deg:.1f} deg (ENU), {len(s.lanes)} lanes:")
     if truth:
         from .fieldmap import load_field_map
 
-        rows = accuracy(parse_field_map(s.geojson()), load_field_map(truth))
-        print(format_accuracy(rows))
-    print(f"wrote {path} ({len(s.lanes)} lanes, {len(s.vine_lines)} vine lines); `vinenav field show {path} "
-          f"{' '.join(runs)} -o map.png` draws it")
+        print(format_accuracy(accuracy(parse_field_map(s.geojson()), load_field_map(truth))))
     return 0 if not errors else 1
 
 
@@ -707,13 +712,7 @@ def main_from_points(points: str, out: str) -> int:
     except FieldSurveyError as e:
         print(f"vinenav field from-points: {e}")
         return 2
-    path = _write(s, out)
-    print(f"{len(s.vine_lines)} vine lines, {len(s.lanes)} lanes between them:")
-    _say_lanes(s)
-    errors, _ = check(s.geojson())
-    for e in errors:
-        print(f"  check: {e}")
-    print(f"wrote {path}")
+    errors = _report(s, out, f"{len(s.vine_lines)} vine lines, {len(s.lanes)} lanes between them:")
     return 0 if not errors else 1
 
 

@@ -73,30 +73,27 @@ def parse(line: str) -> pynmea2.NMEASentence:
         raise NmeaError(f"cannot parse {text[:60]!r}: {e}") from None
 
 
-def latitude(value: str, hemi: str) -> float:
-    m = _LAT.match(value)
+def _coordinate(value: str, hemi: str, pattern: re.Pattern, name: str, form: str, hemis: str, limit: float) -> float:
+    m = pattern.match(value)
     if not m:
-        raise FieldError(f"latitude {value[:16]!r} is not ddmm.mmmm")
-    if hemi not in ("N", "S"):
-        raise FieldError(f"latitude hemisphere {hemi[:4]!r} is not N or S")
-    deg, minutes = int(m.group(1)), float(m.group(2))
-    v = deg + minutes / 60.0
-    if minutes >= 60.0 or v > 90.0:
-        raise FieldError(f"latitude {value} out of range", "out_of_range")
-    return -v if hemi == "S" else v
+        raise FieldError(f"{name} {value[:16]!r} is not {form}")
+    if hemi not in (hemis[0], hemis[1]):
+        raise FieldError(f"{name} hemisphere {hemi[:4]!r} is not {hemis[0]} or {hemis[1]}")
+    minutes = float(m.group(2))
+    v = int(m.group(1)) + minutes / 60.0
+    if minutes >= 60.0 or v > limit:
+        raise FieldError(f"{name} {value} out of range", "out_of_range")
+    return -v if hemi == hemis[1] else v
+
+
+def latitude(value: str, hemi: str) -> float:
+    """``ddmm.mmmm`` and ``N``/``S`` -> degrees; FieldError naming what is wrong."""
+    return _coordinate(value, hemi, _LAT, "latitude", "ddmm.mmmm", "NS", 90.0)
 
 
 def longitude(value: str, hemi: str) -> float:
-    m = _LON.match(value)
-    if not m:
-        raise FieldError(f"longitude {value[:16]!r} is not dddmm.mmmm")
-    if hemi not in ("E", "W"):
-        raise FieldError(f"longitude hemisphere {hemi[:4]!r} is not E or W")
-    deg, minutes = int(m.group(1)), float(m.group(2))
-    v = deg + minutes / 60.0
-    if minutes >= 60.0 or v > 180.0:
-        raise FieldError(f"longitude {value} out of range", "out_of_range")
-    return -v if hemi == "W" else v
+    """``dddmm.mmmm`` and ``E``/``W`` -> degrees; FieldError naming what is wrong."""
+    return _coordinate(value, hemi, _LON, "longitude", "dddmm.mmmm", "EW", 180.0)
 
 
 def utc_seconds(value: str) -> float | None:
