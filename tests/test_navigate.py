@@ -167,3 +167,28 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     dev = res.deviations(fm)["position_m"]
     assert dev["exiting"]["samples"] > 5 and dev["entering"]["samples"] > 5
     assert dev["exiting"]["mean"] < 0.2 and dev["entering"]["mean"] < 0.2
+
+
+def test_a_failed_trial_still_reports_and_says_what_could_not_be_measured():
+    """A trial that stood still and never left its first lane: no crash, every gap named."""
+    from vinenav.evaluate import format_table, not_measured
+    from vinenav.navigate import TrialResult, format_trial
+
+    r = TrialResult("stuck", "crt", ("L1", "L2"), 1)
+    lane = FM.lane("L1")
+    for k in range(30):  # 30 s standing 40 m into L1
+        e, n, yaw = _along(lane, 40.0, 0.0)
+        r.t.append(float(k))
+        r.e.append(e)
+        r.n.append(n)
+        r.yaw.append(yaw)
+    s = r.summary(FM)
+    s["heading_deg"]["tracking"] = {"mean": None, "std": None, "max": None, "samples": 0}  # gps heading: standing
+    text = format_trial(s)
+    assert "NOT completed (no nav/state recorded)" in text and "heading not measured (standing still)" in text
+    assert "exiting   - (not measured: no sample within 12 m of the end" in text
+    table = format_table([s])
+    why = not_measured(s)
+    assert len(why) == 3 and all(f"  - stuck: {w}" in table for w in why)
+    empty = TrialResult("nothing", "crt", ("L1",), 1).summary(FM)  # no samples at all
+    assert len(not_measured(empty)) == 3 and "Row tracking not measured" in format_table([empty])

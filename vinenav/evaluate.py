@@ -211,7 +211,29 @@ def format_table(trials: list[dict], title: str = "") -> str:
     lines.append(f"{'':<{w0}}{'#Int.':>6}  " + "".join(f"{c:<{w}}" for c, w in zip(cols * 2, widths)))
     for t, row in zip(trials, cells):
         lines.append(f"{t['name']:<{w0}}{t['interventions']:>6}  " + "".join(f"{c:<{w}}" for c, w in zip(row, widths)))
+    lines += [f"  - {t['name']}: {why}" for t in trials for why in not_measured(t)]
     return "\n".join(lines)
+
+
+WHY_NO_SAMPLES = {
+    "tracking": "no 1 Hz sample in a lane farther than 12 m from both its ends",
+    "exiting": "no sample within 12 m of the end of a lane being left",
+    "entering": "no sample within 12 m of the start of a lane being entered",
+}
+
+
+def not_measured(t: dict) -> list[str]:
+    """What a trial's table row could not measure, and why ("-" cells)."""
+    out = []
+    if t.get("error"):
+        out.append(f"not evaluated: {t['error']}")
+    for part, col in zip(PARTS, ("Row tracking", "Exiting", "Entering")):
+        p, h = t["position_m"][part], t["heading_deg"][part]
+        if p["mean"] is None:
+            out.append(f"{col} not measured: {WHY_NO_SAMPLES.get(part, 'no samples')}")
+        elif h["mean"] is None:
+            out.append(f"{col} heading not measured: the robot stood still there (no heading from the track)")
+    return out
 
 
 # ------------------------------------------------------------------------------ the plot

@@ -165,19 +165,24 @@ def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
 
 
 def format_trial(s: dict) -> str:
+    from .evaluate import WHY_NO_SAMPLES
+
     def f(part: str) -> str:
         p, h = s["position_m"][part], s["heading_deg"][part]
         if p["mean"] is None:
-            return f"{part:<9} -"
-        return (f"{part:<9} {p['mean']:.3f} +- {p['std']:.3f} m (max {p['max']:+.2f}), "
-                f"{h['mean']:.2f} +- {h['std']:.2f} deg (max {h['max']:+.1f}), {p['samples']} s")
+            return f"{part:<9} - (not measured: {WHY_NO_SAMPLES[part]})"
+        head = ("heading not measured (standing still)" if h["mean"] is None else
+                f"{h['mean']:.2f} +- {h['std']:.2f} deg (max {h['max']:+.1f})")
+        return f"{part:<9} {p['mean']:.3f} +- {p['std']:.3f} m (max {p['max']:+.2f}), {head}, {p['samples']} s"
 
-    head = (f"{s['name']}: {'completed' if s['completed'] else 'NOT completed (' + s['end_state'] + ')'} "
+    head = (f"{s['name']}: {'completed' if s['completed'] else 'NOT completed (' + (s['end_state'] or 'no nav/state recorded') + ')'} "
             f"{'-'.join(s['lanes'])} in {s['sim_s']:.0f} s sim ({s['wall_s']:.0f} s wall), "
             f"{s['interventions']} interventions, {s['help_requests']} help requests")
     lines = [head] + [f"  {f(p)}" for p in ("tracking", "exiting", "entering")]
     lines += [f"  intervention at t={w['t_s']:.1f} s (e={w['e_m']:.1f}, n={w['n_m']:.1f}): {w['what']}" for w in s["where"]]
     lines += [f"  help asked at t={h['t_s']:.1f} s: {h['why']}" for h in s["help"]]
+    if s.get("error"):
+        lines.append(f"  not evaluated from gps/rtk: {s['error']}")
     return "\n".join(lines)
 
 
@@ -189,7 +194,7 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
     from pathlib import Path
 
     from .demo import run_compose
-    from .evaluate import evaluate_run, format_table, plot, read_run, robot_lever, track_of
+    from .evaluate import evaluate_run, format_table, not_measured, plot, read_run, robot_lever, track_of
     from .fieldmap import load_field_map
     from .services.sim.spec import SpecError, load_spec
     from .supervisor import plan_sequence
@@ -251,15 +256,21 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         res.wall_s = wall
         summ = res.summary(fm)
         # the deviations as the paper measures them (and a real robot's recording allows): gps/rtk
-        run = read_run(mcap, name)
-        run.reference = rtk
-        ev = evaluate_run(run, fm, lever_m=lever)
-        summ.update({"position_m": ev["position_m"], "heading_deg": ev["heading_deg"],
-                     "measured_from": "gps/rtk at base_link, 1 Hz", "max_tracking_deviation_at": ev["max_tracking_deviation_at"]})
+        try:
+            run = read_run(mcap, name)
+            run.reference = rtk
+            ev = evaluate_run(run, fm, lever_m=lever)
+            summ.update({"position_m": ev["position_m"], "heading_deg": ev["heading_deg"],
+                         "measured_from": "gps/rtk at base_link, 1 Hz",
+                         "max_tracking_deviation_at": ev["max_tracking_deviation_at"]})
+            tracks.append((name, track_of(run, fm, lever_m=lever), ev))
+        except Exception as e:  # noqa: BLE001 - a trial that cannot be evaluated still reports what it has
+            summ.update({"measured_from": "sim/truth (gps/rtk could not be evaluated)", "error": f"{type(e).__name__}: {e}"})
+        summ["not_measured"] = not_measured(summ)
         results.append(summ)
-        tracks.append((name, track_of(run, fm, lever_m=lever), ev))
         (tdir / "result.json").write_text(json.dumps(summ, indent=1))
-        plot(fm, tracks[-1:], tdir / "trajectory.png")
+        if tracks and tracks[-1][0] == name:
+            plot(fm, tracks[-1:], tdir / "trajectory.png")
         print(format_trial(summ), flush=True)
         print(f"  recording {mcap}, trajectory {tdir / 'trajectory.png'}", flush=True)
     total = sum(r["interventions"] for r in results)
@@ -269,7 +280,7 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
               "completed": done}
     tag = f"{spec.name}{'-rtk' if rtk else ''}"
     (root / f"{tag}-results.json").write_text(json.dumps(report, indent=1))
-    if fm is not None:
+    if fm is not None and tracks:
         plot(fm, tracks, root / f"{tag}-trajectories.png")
     print()
     print(format_table(results, f"{spec.name}: {'RTK reference' if rtk else 'camera-only'} trials"))
