@@ -238,6 +238,7 @@ def test_bad_recordings_are_refused_or_counted(drive, tmp_path):
         annotate(str(src), str(drive / "field.geojson"), str(tmp_path / "b"))
 
 
+@pytest.mark.slow
 def test_collect_annotate_and_info_commands(tmp_path, zenoh_env):
     """The user's path: vinenav collect (compose, lockstep, recorder), annotate, dataset info."""
     spec = tmp_path / "small.yaml"

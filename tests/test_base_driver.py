@@ -143,6 +143,7 @@ def test_unplug_and_replug(link):
 FUZZ = settings(max_examples=10_000, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.lists(st.binary(max_size=64), max_size=8))
 def test_fuzz_frame_reader_never_raises(chunks):
@@ -158,6 +159,7 @@ DECODERS = {hz.DATA_ENCODER: hz.encoders, hz.DATA_SYSTEM_STATUS: hz.system_statu
             hz.REQUEST_ENCODER: hz.request_frequency, hz.REQUEST_SYSTEM_STATUS: hz.request_frequency}
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.sampled_from(sorted(DECODERS)), st.binary(max_size=80))
 def test_fuzz_every_decoder_raises_only_frame_errors(kind, payload):

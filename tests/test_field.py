@@ -36,6 +36,7 @@ def drive_of(name: str, tmp_path_factory):
     return _DRIVES[name]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["crt", "vg3", "rn"])
 def test_a_teleop_drive_of_every_lane_gives_every_lane_within_5cm(name, tmp_path_factory):
     run, truth = drive_of(name, tmp_path_factory)
@@ -53,6 +54,7 @@ def test_a_teleop_drive_of_every_lane_gives_every_lane_within_5cm(name, tmp_path
     assert fs.check(s.geojson()) == ([], [])
 
 
+@pytest.mark.slow
 def test_without_the_lever_arm_a_slope_moves_the_lanes(tmp_path_factory):
     """crt's 10 deg cross slope with the INS 0.75 m up: 0.13 m downhill if the lever is ignored."""
     run, truth = drive_of("crt", tmp_path_factory)
@@ -191,6 +193,7 @@ def test_check_names_what_is_wrong():
     assert errs and "no lanes" in errs[0]
 
 
+@pytest.mark.slow
 def test_a_survey_map_is_a_field_map_qgis_and_the_stack_read(tmp_path, tmp_path_factory):
     run, _ = drive_of("vg3", tmp_path_factory)
     out = tmp_path / "field.geojson"

@@ -478,6 +478,7 @@ def both(line: str) -> None:
     assert sum(n.counts.values()) == len(n.line_outcomes) and sum(d.counts.values()) == len(d.line_outcomes)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.text(alphabet=st.characters(min_codepoint=1, max_codepoint=255), max_size=300))
 def test_fuzz_decoders_never_raise_on_any_line(line):
@@ -497,6 +498,7 @@ NMEA_TYPES = st.sampled_from(["GPGGA", "GNGGA", "GPRMC", "GNRMC", "GPVTG", "GPHD
                               "PDTINFO", "PGRME", "GPXYZ", "XXGGA", "GGA", "P"])
 
 
+@pytest.mark.slow
 @FUZZ
 @given(NMEA_TYPES, st.lists(TOKENS, max_size=16))
 def test_fuzz_checksum_valid_nmea_with_random_fields_never_raises_nor_publishes_nonsense(kind, fields):
@@ -511,6 +513,7 @@ def test_fuzz_checksum_valid_nmea_with_random_fields_never_raises_nor_publishes_
 NOVATEL_BODIES = [ln[1:].rpartition("*")[0] for ln in NOVATEL if ln.startswith("#")] + [INSPVAX, BESTGNSSPOS]
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.sampled_from(NOVATEL_BODIES), st.lists(st.tuples(st.integers(0, 40), TOKENS), min_size=1, max_size=6))
 def test_fuzz_crc_valid_novatel_logs_with_random_fields_never_raise_nor_publish_nonsense(body, changes):
@@ -529,6 +532,7 @@ def test_fuzz_crc_valid_novatel_logs_with_random_fields_never_raise_nor_publish_
     assert fix.valid
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.sampled_from(NMEA_VALID), st.lists(st.tuples(st.integers(0, 200), st.characters(min_codepoint=32,
        max_codepoint=126, exclude_characters="*$")), min_size=1, max_size=4))
@@ -541,6 +545,7 @@ def test_fuzz_mutated_real_sentences_with_their_checksum_made_again_stay_sane(li
     assert sum(dec.counts.values()) == 1
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.sampled_from(VALID), st.integers(0, 400), st.characters(min_codepoint=32, max_codepoint=126))
 def test_fuzz_one_changed_character_is_caught_by_the_checksum(line, pos, ch):
@@ -555,6 +560,7 @@ def test_fuzz_one_changed_character_is_caught_by_the_checksum(line, pos, ch):
             assert (n.bad if line[0] in "#%" else d.bad) == 1
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.lists(st.binary(max_size=200), max_size=12))
 def test_fuzz_byte_streams_frame_without_error(chunks):

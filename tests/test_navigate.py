@@ -144,6 +144,7 @@ def test_lane_range_of_the_command_line():
 SMALL = {"preset": "crt", "vine_lines": 5, "line_length_m": 30.0, "ditches": []}
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     """Short lanes of crt, from lane 1 to lane 3 skipping lane 2 (as a sprayer does), cameras

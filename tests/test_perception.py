@@ -132,6 +132,7 @@ def _cfg(dataset, out, **kw):
     return TrainConfig(**base)
 
 
+@pytest.mark.slow
 def test_training_logs_checkpoints_resumes_and_is_deterministic(dataset, tmp_path):
     r1 = train(_cfg(dataset, tmp_path / "a", epochs=2))
     r2 = train(_cfg(dataset, tmp_path / "b", epochs=2))
@@ -150,6 +151,7 @@ def test_training_logs_checkpoints_resumes_and_is_deterministic(dataset, tmp_pat
     assert r4["history"][0]["train_loss"] < r1["history"][0]["train_loss"]
 
 
+@pytest.mark.slow
 def test_training_with_ddp_on_two_cpu_processes(dataset, tmp_path):
     out = tmp_path / "ddp"
     env = dict(os.environ, OMP_NUM_THREADS="1")
@@ -231,6 +233,7 @@ def test_packaged_weights_meet_table_1_on_the_training_vineyard(tmp_path, monkey
     assert min(r["found"][1:4]) >= 0.8, r
 
 
+@pytest.mark.slow
 def test_perception_benchmark_reports(tmp_path):
     env = dict(os.environ, VINENAV_CACHE=str(tmp_path / "cache"))
     r = subprocess.run([sys.executable, "-m", "vinenav", "bench", "perception", "--frames", "20"], capture_output=True,

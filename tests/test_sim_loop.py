@@ -124,6 +124,7 @@ def test_interventions_collision_departure_stall_wrong_lane():
     assert len(sim3.interventions) >= 1
 
 
+@pytest.mark.slow
 def test_rtk_waypoint_run_through_every_lane_without_interventions():
     sim = sim_for("rn")
     fm = parse_field_map(sim.field.field_map())
