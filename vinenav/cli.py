@@ -20,6 +20,19 @@ def _cams(text: str) -> list[str]:
     return cams
 
 
+def _seeds(text: str) -> list[int]:
+    """``1-12`` or ``3,5,9`` -> seeds; ValueError naming the problem."""
+    try:
+        if "-" in text and "," not in text:
+            a, b = (int(v) for v in text.split("-"))
+            if b < a:
+                raise ValueError
+            return list(range(a, b + 1))
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--seeds {text!r}: expected A-B or a comma list of integers") from None
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(x) for x in text.lower().split("x"))
@@ -169,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--worst", type=int, default=0, metavar="N", help="write overlays of the N worst frames to -o")
     s.add_argument("-o", "--output", help="folder for the worst-case overlays")
     s.add_argument("--json", action="store_true", help="also print the results as JSON (last line)")
+    s.add_argument("--zero-depth", action="store_true", help="give the network depth all zeros (depth lost outdoors)")
 
     s = sub.add_parser("planner", help="planner service: lane state machine + BEV controller on path/<cam> -> cmd_vel, nav/state")
     s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
@@ -248,6 +262,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
 
+    s = sub.add_parser("benchmark", help="benchmarks of the whole system: generalization to vineyards never seen")
+    bsub = s.add_subparsers(dest="benchmark_cmd", metavar="BENCHMARK", required=True)
+    t = bsub.add_parser("generalization", help="Table 1 and a three-lane trial on random vineyards from the "
+                        "evaluation seeds")
+    t.add_argument("--vineyards", type=int, default=10, metavar="K", help="how many (seeds 900000, 900001, ...)")
+    t.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for Table 1 (default: the packaged weights)")
+    t.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    t.add_argument("--size", type=_size, default=(320, 240), help="camera WIDTHxHEIGHT of the trials")
+    t.add_argument("--no-navigate", action="store_true", help="Table 1 only")
+    t.add_argument("-o", "--output", default="runs/benchmark", help="folder for the results and the trials")
+    t.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+
     s = sub.add_parser("field", help="field maps made on site: survey a drive, from points, show, check")
     fsub = s.add_subparsers(dest="field_cmd", metavar="FIELDCOMMAND", required=True)
     t = fsub.add_parser("survey", help="a field map from an RTK recording of a drive or walk down every lane")
@@ -287,6 +313,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
                    help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START (sim seconds, "
                    "or end-M: M metres before a lane end) for SECONDS")
+    t = simsub.add_parser("random-vineyard", help="a vineyard drawn at random from wide distributions, built")
+    t.add_argument("--seed", type=int, required=True, help="which one (900000-900999 are reserved for evaluation)")
+    t.add_argument("-o", "--output", required=True, help="folder for world.xml, field.geojson, spec.yaml")
+    t = simsub.add_parser("random-grid", help="the front camera of several random vineyards, tiled, as a PNG")
+    t.add_argument("--seeds", default="1-12", help="A-B or a comma list")
+    t.add_argument("-o", "--output", required=True, help="grid.png")
     t = simsub.add_parser("survey-drive", help="a teleoperated RTK drive down every lane, recorded (no cameras)")
     t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
     t.add_argument("-o", "--output", required=True, help="run.mcap (field-truth.geojson is written beside it)")
@@ -458,7 +490,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.worst and not args.output:
             parser.error("--worst needs -o FOLDER")
         return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
-                        args.json, args.worst, args.output, args.rate)
+                        args.json, args.worst, args.output, args.rate, args.zero_depth)
     if args.cmd == "planner":
         from .services.planner.main import main as planner
         from .services.planner.main import main_navigate
@@ -593,6 +625,11 @@ def main(argv: list[str] | None = None) -> int:
         from .bench.bus import main as bench_bus
 
         return bench_bus(args.frames, args.rate, args.seconds)
+    if args.cmd == "benchmark":
+        from .benchmark import main as generalization
+
+        return generalization(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
+                              not args.no_navigate, args.json)
     if args.cmd == "field":
         from . import fieldsurvey as fs
 
@@ -609,6 +646,14 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.sim_cmd == "make-vineyard":
             return simtools.make_vineyard(args.spec, args.output)
+        if args.sim_cmd == "random-vineyard":
+            return simtools.random_vineyard(args.seed, args.output)
+        if args.sim_cmd == "random-grid":
+            try:
+                seeds = _seeds(args.seeds)
+            except ValueError as e:
+                parser.error(str(e))
+            return simtools.random_grid(seeds, args.output)
         if args.sim_cmd == "survey-drive":
             return simtools.survey_drive(args.spec, args.output, args.seed, args.wobble)
         if args.sim_cmd == "run":

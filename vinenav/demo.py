@@ -77,7 +77,8 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     run = out / "run.mcap"
     if run.exists():
         run.unlink()
-    spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") else str(Path(vineyard).resolve())
+    spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
+        Path(vineyard).resolve())
     limit = count * (spec.line_length_m / 0.5 + 60.0) + 60.0
     env = {"VINEYARD": spec_arg, "NAV_OUT": str(out), "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a),
            "NAV_SEED": str(seed), "NAV_MAX_S": f"{limit:.0f}", "NAV_LANES": f"{a}-{b}", "NAV_SKIP": "0",

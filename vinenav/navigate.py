@@ -232,7 +232,8 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         mcap = tdir / "run.mcap"
         if mcap.exists():
             mcap.unlink()
-        spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") else str(Path(vineyard).resolve())
+        spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
+            Path(vineyard).resolve())
         extra = {}
         if field:  # the planner drives on this map; the trial is measured against the vineyard's own
             (tdir / "vineyard").mkdir(exist_ok=True)

@@ -1,6 +1,7 @@
 """Vineyard specs: every parameter the simulator builds a vineyard from, validated.
 
-A spec is YAML or JSON (or a preset name: ``crt``, ``vg3``, ``rn``). A wrong field fails with
+A spec is YAML or JSON (or a preset name: ``crt``, ``vg3``, ``rn``, or ``random:N``: vineyard N
+drawn at random, ``randomize.py``). A wrong field fails with
 its name: ``vineyard.yaml: field 'lane_width_m': Input should be less than or equal to 3.5``.
 
 Field frame: x along the lanes (from their surveyed start), y across them (to the left looking
@@ -130,6 +131,14 @@ def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
     if not isinstance(data, dict):
         raise SpecError(f"{where}: a vineyard spec is a mapping of fields")
     base = {}
+    if "random" in data:  # a vineyard drawn at random (randomize.py), the other fields override it
+        from .randomize import random_fields
+
+        seed = data["random"]
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise SpecError(f"{where}: field 'random': {seed!r} is not a seed (an integer >= 0)")
+        base = random_fields(seed)
+        data = {k: v for k, v in data.items() if k != "random"}
     preset = data.get("preset")
     if preset is not None:
         if not isinstance(preset, str) or preset not in PRESETS:
@@ -143,10 +152,16 @@ def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
 
 
 def load_spec(spec: str | Path) -> VineyardSpec:
-    """A preset name, or a YAML/JSON file (which may say ``preset: crt`` and override fields)."""
+    """A preset name, ``random:N`` (vineyard N drawn at random), or a YAML/JSON file (which may
+    say ``preset: crt`` or ``random: N`` and override fields)."""
     text = str(spec)
     if text in PRESETS:
         return VineyardSpec.model_validate(PRESETS[text])
+    if text.startswith("random:"):
+        seed = text[7:]
+        if not seed.isdigit():
+            raise SpecError(f"{text}: random:N needs a seed N (an integer >= 0)")
+        return parse_spec({"random": int(seed)}, text)
     path = Path(text)
     if not path.is_file():
         raise SpecError(f"{text}: neither a preset ({', '.join(PRESETS)}) nor a spec file")

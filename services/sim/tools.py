@@ -127,3 +127,60 @@ def survey_drive(spec_arg: str, out: str, seed: int = 0, wobble_m: float = 0.15)
           f"{r['overrun_m']:.1f} m) and {r['truth']}; next: vinenav field survey {r['recording']} -o field.geojson "
           f"--truth {r['truth']}")
     return 0 if r["done"] else 1
+
+
+def random_vineyard(seed: int, out_dir: str) -> int:
+    """``vinenav sim random-vineyard --seed N -o DIR``: vineyard N drawn at random, built."""
+    from .randomize import EVAL_SEEDS
+
+    if seed < 0:
+        print(f"vinenav sim random-vineyard: --seed {seed}: must be >= 0", file=sys.stderr)
+        return 2
+    if seed in EVAL_SEEDS:
+        print(f"note: seed {seed} is reserved for evaluation ({EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1}): "
+              "do not train on it", flush=True)
+    return make_vineyard(f"random:{seed}", out_dir)
+
+
+def random_grid(seeds: list[int], out: str, cols: int = 4, width: int = 320, height: int = 240) -> int:
+    """``vinenav sim random-grid --seeds A-B -o grid.png``: the front camera 3 m into the first lane
+    of each random vineyard, tiled, with its seed and what was drawn."""
+    import cv2
+    import mujoco
+
+    from .pose import quat_from_rpy, terrain_pose
+    from .randomize import random_spec
+    from .render import RGBDRenderer
+
+    robot = load_robot()
+    tiles = []
+    for k, seed in enumerate(seeds, 1):
+        spec = random_spec(seed)
+        field = Field(spec)
+        e, n, yaw = _parse_pose(None, field)
+        model = mujoco.MjModel.from_xml_string(build_mjcf(field, robot, width, height))
+        data = mujoco.MjData(model)
+        z, roll, pitch = terrain_pose(field, e, n, yaw, robot)
+        data.mocap_pos[0] = [e, n, z]
+        data.mocap_quat[0] = quat_from_rpy(roll, pitch, yaw)
+        mujoco.mj_forward(model, data)
+        renderer = RGBDRenderer(model, width, height)
+        rgb, _ = renderer.render(data, "front")
+        renderer.close()
+        tile = np.ascontiguousarray(rgb[:, :, ::-1])
+        label = [f"random:{seed}", f"{spec.canopy} {spec.canopy_density:.1f}, {spec.vine_age}",
+                 f"{spec.lane_width_m:.1f} m, grass {spec.grass_height_m:.2f} m",
+                 f"sun {spec.sun.azimuth_deg:.0f}/{spec.sun.elevation_deg:.0f} deg"]
+        for i, text in enumerate(label):
+            cv2.putText(tile, text, (6, 16 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 3)
+            cv2.putText(tile, text, (6, 16 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1)
+        tiles.append(tile)
+        print(f"  [{k}/{len(seeds)}] random:{seed}: {spec.lanes} lanes of {spec.line_length_m:g} m, {spec.canopy}",
+              flush=True)
+    while len(tiles) % cols:
+        tiles.append(np.zeros_like(tiles[0]))
+    grid = np.vstack([np.hstack(tiles[r:r + cols]) for r in range(0, len(tiles), cols)])
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(out, grid)
+    print(f"wrote {out} ({len(seeds)} random vineyards, front camera 3 m into lane 1)")
+    return 0

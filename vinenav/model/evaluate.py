@@ -29,7 +29,9 @@ def _bin(h_deg: float) -> int:
 
 
 def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = None, size=(640, 480),
-             worst: int = 0, out_dir: str | None = None) -> dict:
+             worst: int = 0, out_dir: str | None = None, zero_depth: bool = False) -> dict:
+    """Table 1 on one vineyard; ``zero_depth``: the network is given depth all zeros (a D435 that
+    lost depth in the sun)."""
     from ..camera import CameraModel
     from ..geo import wrap_angle
     from ..services.sim.core import SimOptions, Simulator
@@ -56,7 +58,8 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
                 rel = float(wrap_angle(rel + math.pi))
             h = math.degrees(rel)
             if _bin(h) >= 0:
-                path, heat = model.detect(f.rgb.array(), f.depth.array(), cam)
+                depth = f.depth.array()
+                path, heat = model.detect(f.rgb.array(), np.zeros_like(depth) if zero_depth else depth, cam)
                 det = -math.degrees(path.heading_rad) if path.found else float("nan")
                 rows.append((h, det, path.found, path.confidence))
                 if worst and path.found:
@@ -71,7 +74,8 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
         sim.close()
     arr = np.array([(h, d, fnd, c) for h, d, fnd, c in rows], dtype=float) if rows else np.zeros((0, 4))
     out = {"vineyard": spec.name, "lane": f"L{k + 1}", "bins": BIN_NAMES, "mean_abs_dev_deg": [], "frames": [],
-           "found": [], "input": getattr(model, "input", ""), "backend": getattr(model, "backend", "")}
+           "found": [], "input": getattr(model, "input", ""), "backend": getattr(model, "backend", ""),
+           "depth": "zeroed" if zero_depth else "as rendered"}
     for b in range(len(BINS)):
         sel = np.array([_bin(h) == b for h in arr[:, 0]], bool) if len(arr) else np.zeros(0, bool)
         found = sel & (arr[:, 2] > 0) if len(arr) else sel
@@ -117,7 +121,7 @@ def render(results: list[dict]) -> str:
 
 
 def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool, worst: int = 0,
-         out_dir: str | None = None, rate: float = 0.25) -> int:
+         out_dir: str | None = None, rate: float = 0.25, zero_depth: bool = False) -> int:
     from ..services.sim.spec import SpecError
     from .infer import PathModel
 
@@ -126,11 +130,11 @@ def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool,
         results = []
         for v in vineyards:
             print(f"evaluate-detection: {v} ...", file=sys.stderr, flush=True)
-            results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir))
+            results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir, zero_depth=zero_depth))
     except (SpecError, FileNotFoundError, ValueError) as e:
         print(f"vinenav evaluate-detection: {e}", file=sys.stderr)
         return 2
-    print(render(results))
+    print(render(results) + ("\n(depth zeroed)" if zero_depth else ""))
     for r in results:
         for f in r.get("worst", []):
             print(f"  worst case: {f}")

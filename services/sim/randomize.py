@@ -1,0 +1,109 @@
+"""Vineyards drawn at random: ``vinenav sim random-vineyard --seed N -o DIR``, or ``random: N`` in a
+spec (its other fields override what was drawn).
+
+Every spec field that a real vineyard varies is drawn from a distribution wider than the three
+presets span (table in docs/sim.md, ``DISTRIBUTIONS`` below). One seed gives one vineyard, the
+same on every machine (numpy's PCG64 from the seed).
+
+**Seeds reserved for evaluation.** ``EVAL_SEEDS`` (900000-900999) are never used for training;
+``vinenav sim random-vineyard`` says so when one is built. Training data comes from
+``TRAIN_SEEDS`` (1-899999).
+"""
+
+from __future__ import annotations
+
+import colorsys
+
+import numpy as np
+
+from .spec import Colors, VineyardSpec
+
+EVAL_SEEDS = range(900_000, 901_000)
+TRAIN_SEEDS = range(1, 900_000)
+
+#: field -> how it is drawn (documented in docs/sim.md); the presets span less than each of these
+DISTRIBUTIONS: dict[str, str] = {
+    "vine_lines": "integer 4..9 (3 to 8 lanes)",
+    "lane_width_m": "uniform 2.4..3.5 m",
+    "line_length_m": "uniform 40..150 m",
+    "post_spacing_m": "uniform 4..9 m",
+    "vine_spacing_m": "uniform 0.8..2.2 m",
+    "trellis_height_m": "uniform 0.7..1.4 m",
+    "headland_m": "uniform 5..14 m",
+    "slope_along_deg": "uniform -6..6 deg",
+    "slope_across_deg": "uniform -10.5..10.5 deg, clipped to the spec's -10..10",
+    "roughness_m": "uniform 0..0.06 m",
+    "ruts_depth_m": "none in 40 %, else uniform 0.01..0.12 m",
+    "ditches": "0 (60 %), 1 (30 %) or 2 across the lanes, 0.8..2.0 m wide, 0.05..0.3 m deep",
+    "vine_age": "young 35 %, mature 65 %",
+    "canopy": "winter, budbreak or leafy, one third each",
+    "canopy_density": "uniform 0.1..1.0",
+    "dead_vine_rate": "0..0.05 in 60 %, else up to 0.25 (gaps of several vines)",
+    "weed_density_per_m2": "uniform 0..2.5",
+    "grass_height_m": "bare soil 20 %, else uniform 0.02..0.5 m",
+    "soil": "loam, sand or clay",
+    "ground_texture": "on in 50 %",
+    "colors": "each base colour's hue +-0.06, saturation x0.6..1.4, value x0.6..1.4",
+    "sun": "azimuth 0..360 deg, elevation 8..75 deg, strength 0.5..1.3",
+    "lane_heading_deg": "uniform 0..360 deg",
+    "datum": "latitude 30..52 deg north or south, longitude -180..180 deg",
+}
+
+
+def _jitter(rgb: tuple[float, float, float], rng: np.random.Generator) -> tuple[float, float, float]:
+    h, s, v = colorsys.rgb_to_hsv(*rgb)
+    h = (h + rng.uniform(-0.06, 0.06)) % 1.0
+    s = float(np.clip(s * rng.uniform(0.6, 1.4), 0.0, 1.0))
+    v = float(np.clip(v * rng.uniform(0.6, 1.4), 0.02, 1.0))
+    return tuple(round(c, 4) for c in colorsys.hsv_to_rgb(h, s, v))
+
+
+def random_fields(seed: int) -> dict:
+    """The drawn fields of vineyard ``seed`` (a dict a spec validates)."""
+    if seed < 0:
+        raise ValueError(f"random vineyard seed {seed}: must be >= 0")
+    rng = np.random.default_rng([seed, 0x56494E45])  # "VINE": a stream of its own
+    u = rng.uniform
+    length = round(float(u(40, 150)), 1)
+    ditches = []
+    for _ in range(int(rng.choice([0, 1, 2], p=[0.6, 0.3, 0.1]))):
+        ditches.append({"at_m": round(float(u(8, length - 8)), 1), "width_m": round(float(u(0.8, 2.0)), 2),
+                        "depth_m": round(float(u(0.05, 0.3)), 2)})
+    base = Colors()
+    lat = float(u(30, 52)) * (1 if rng.random() < 0.7 else -1)
+    return {
+        "name": f"random-{seed}",
+        "seed": int(seed),
+        "datum_lat_deg": round(lat, 5),
+        "datum_lon_deg": round(float(u(-180, 180)), 5),
+        "datum_height_m": round(float(u(0, 900)), 1),
+        "lane_heading_deg": round(float(u(0, 360)) % 359.99, 2),
+        "vine_lines": int(rng.integers(4, 10)),
+        "lane_width_m": round(float(u(2.4, 3.5)), 3),
+        "line_length_m": length,
+        "post_spacing_m": round(float(u(4, 9)), 2),
+        "vine_spacing_m": round(float(u(0.8, 2.2)), 2),
+        "trellis_height_m": round(float(u(0.7, 1.4)), 2),
+        "headland_m": round(float(u(5, 14)), 1),
+        "slope_along_deg": round(float(u(-6, 6)), 2),
+        "slope_across_deg": round(float(np.clip(u(-10.5, 10.5), -10, 10)), 2),  # the spec's limit, reached
+        "roughness_m": round(float(u(0, 0.06)), 3),
+        "ruts_depth_m": 0.0 if rng.random() < 0.4 else round(float(u(0.01, 0.12)), 3),
+        "ditches": ditches,
+        "vine_age": "young" if rng.random() < 0.35 else "mature",
+        "canopy": str(rng.choice(["winter", "budbreak", "leafy"])),
+        "canopy_density": round(float(u(0.1, 1.0)), 2),
+        "dead_vine_rate": round(float(u(0, 0.05) if rng.random() < 0.6 else u(0.05, 0.25)), 3),
+        "weed_density_per_m2": round(float(u(0, 2.5)), 2),
+        "grass_height_m": 0.0 if rng.random() < 0.2 else round(float(u(0.02, 0.5)), 3),
+        "soil": str(rng.choice(["loam", "sand", "clay"])),
+        "ground_texture": bool(rng.random() < 0.5),
+        "colors": {k: _jitter(getattr(base, k), rng) for k in ("soil", "grass", "wood", "post", "leaf", "sky")},
+        "sun": {"azimuth_deg": round(float(u(0, 360)) % 359.99, 1), "elevation_deg": round(float(u(8, 75)), 1),
+                "strength": round(float(u(0.5, 1.3)), 2)},
+    }
+
+
+def random_spec(seed: int, **override) -> VineyardSpec:
+    """Vineyard ``seed`` drawn at random; ``override`` fields replace what was drawn."""
+    return VineyardSpec.model_validate({**random_fields(seed), **override})
