@@ -52,12 +52,26 @@ def _parse_pose(text: str | None, field: Field) -> tuple[float, float, float]:
     return float(e), float(n), field.yaw
 
 
-def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640, height: int = 480) -> int:
-    import cv2
+def _posed_renderer(field: Field, robot, e: float, n: float, yaw: float, width: int, height: int):
+    """(renderer, MjData, (roll, pitch)): the vineyard's world with the robot at (e, n, yaw) on its ground."""
     import mujoco
 
     from .pose import quat_from_rpy, terrain_pose
-    from .render import RGBDRenderer, depth_to_mm
+    from .render import RGBDRenderer
+
+    model = mujoco.MjModel.from_xml_string(build_mjcf(field, robot, width, height))
+    data = mujoco.MjData(model)
+    z, roll, pitch = terrain_pose(field, e, n, yaw, robot)
+    data.mocap_pos[0] = [e, n, z]
+    data.mocap_quat[0] = quat_from_rpy(roll, pitch, yaw)
+    mujoco.mj_forward(model, data)
+    return RGBDRenderer(model, width, height), data, (roll, pitch)
+
+
+def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640, height: int = 480) -> int:
+    import cv2
+
+    from .render import depth_to_mm
 
     try:
         spec = load_spec(spec_arg)
@@ -67,13 +81,7 @@ def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640,
         print(f"vinenav sim snapshot: {err}", file=sys.stderr)
         return 2
     robot = load_robot()
-    model = mujoco.MjModel.from_xml_string(build_mjcf(field, robot, width, height))
-    data = mujoco.MjData(model)
-    z, roll, pitch = terrain_pose(field, e, n, yaw, robot)
-    data.mocap_pos[0] = [e, n, z]
-    data.mocap_quat[0] = quat_from_rpy(roll, pitch, yaw)
-    mujoco.mj_forward(model, data)
-    renderer = RGBDRenderer(model, width, height)
+    renderer, data, (roll, pitch) = _posed_renderer(field, robot, e, n, yaw, width, height)
     rng = np.random.default_rng(spec.seed)
     rows = []
     for cam in ("front", "back", "left", "right"):
@@ -146,11 +154,8 @@ def random_grid(seeds: list[int], out: str, cols: int = 4, width: int = 320, hei
     """``vinenav sim random-grid --seeds A-B -o grid.png``: the front camera 3 m into the first lane
     of each random vineyard, tiled, with its seed and what was drawn."""
     import cv2
-    import mujoco
 
-    from .pose import quat_from_rpy, terrain_pose
     from .randomize import random_spec
-    from .render import RGBDRenderer
 
     robot = load_robot()
     tiles = []
@@ -158,13 +163,7 @@ def random_grid(seeds: list[int], out: str, cols: int = 4, width: int = 320, hei
         spec = random_spec(seed)
         field = Field(spec)
         e, n, yaw = _parse_pose(None, field)
-        model = mujoco.MjModel.from_xml_string(build_mjcf(field, robot, width, height))
-        data = mujoco.MjData(model)
-        z, roll, pitch = terrain_pose(field, e, n, yaw, robot)
-        data.mocap_pos[0] = [e, n, z]
-        data.mocap_quat[0] = quat_from_rpy(roll, pitch, yaw)
-        mujoco.mj_forward(model, data)
-        renderer = RGBDRenderer(model, width, height)
+        renderer, data, _ = _posed_renderer(field, robot, e, n, yaw, width, height)
         rgb, _ = renderer.render(data, "front")
         renderer.close()
         tile = np.ascontiguousarray(rgb[:, :, ::-1])
