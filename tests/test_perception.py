@@ -269,3 +269,26 @@ def test_path_of_back_and_side_cameras(camera, heading, offset):
     assert p.frame == ("base_link" if camera == "back" else f"{camera}_ground")
     assert math.degrees(p.heading_rad) == pytest.approx(heading, abs=1.5)
     assert p.offset_m == pytest.approx(offset, abs=0.1)
+
+
+def test_training_drops_depth_in_whole_or_in_part():
+    """A fifth of the training frames lose depth entirely, about a third lose blocks of it: the
+    network must find the lane from colour alone when a D435 loses depth outdoors."""
+    from vinenav.model.data import DEPTH_ALL_P, DEPTH_PART_P, augment, drop_depth
+
+    rng = np.random.default_rng(0)
+    kinds = {"all": 0, "part": 0, "none": 0}
+    for _ in range(2000):
+        d = np.full((60, 80), 3000.0, np.float32)
+        k = drop_depth(d, rng)
+        kinds[k] += 1
+        zero = float((d == 0).mean())
+        assert (k == "all") == (zero == 1.0) and (k == "none") == (zero == 0.0)
+        if k == "part":
+            assert 0.05 < zero < 1.0
+    assert abs(kinds["all"] / 2000 - DEPTH_ALL_P) < 0.03 and abs(kinds["part"] / 2000 - DEPTH_PART_P) < 0.03
+    rgb = np.full((120, 160, 3), 128, np.uint8)
+    depth = np.full((120, 160), 2500, np.uint16)
+    label = np.zeros((60, 80), np.uint8)
+    outs = [augment(rgb, depth, label, np.random.default_rng(s))[1] for s in range(200)]
+    assert sum((o == 0).all() for o in outs) > 20 and sum((o > 0).all() for o in outs) < 200

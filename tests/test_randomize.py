@@ -84,3 +84,12 @@ def test_the_generalization_summary_and_table():
     text = render(rows, s)
     assert "random:900001" in text and "NOT completed, 2 interventions" in text
     assert "no result: the trial wrote no results" in text and "1/3 completed with 0 interventions" in text
+
+
+def test_collect_random_refuses_the_evaluation_seeds(tmp_path, capsys):
+    from vinenav.collect import collect_random
+
+    assert collect_random(str(tmp_path), 3, first_seed=899_999) == 2
+    assert "reserved for evaluation (900000-900999)" in capsys.readouterr().err
+    assert collect_random(str(tmp_path), 1, first_seed=0) == 2  # seed 0 is not a training seed either
+    assert collect_random(str(tmp_path / "x.mcap"), 1) == 2

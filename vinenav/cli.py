@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cameras", type=_cams, default=["front"], help="cameras to record (default front; e.g. front,back)")
     s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers (compose/collect_robot.yaml)")
     s.add_argument("--field", help="FIELD.geojson (required with --robot)")
+    s.add_argument("--random", type=int, metavar="N", help="N random vineyards (training seeds from --random-from), "
+                   "each recorded to OUT/random-<seed>/run.mcap; -o is then a folder")
+    s.add_argument("--random-from", type=int, default=1, metavar="SEED", help="the first random vineyard's seed")
 
     s = sub.add_parser("annotate", help="label every front frame of an RTK drive with its lane (heatmap dataset)")
     s.add_argument("recording", help="RUN.mcap from vinenav collect")
@@ -451,6 +454,12 @@ def main(argv: list[str] | None = None) -> int:
 
         if not 0 <= args.excursion_deg <= 30:
             parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
+        if args.random is not None:
+            from .collect import collect_random
+
+            return collect_random(args.output, args.random, args.random_from, args.lanes, args.size,
+                                  args.excursion_every_m, args.excursion_deg, args.excursion_s, args.seed,
+                                  tuple(args.cameras))
         return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
                        args.excursion_s, args.seed, args.robot, args.field, tuple(args.cameras))
     if args.cmd == "annotate":

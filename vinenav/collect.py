@@ -92,3 +92,37 @@ def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, siz
     print(summarize_collection(mcap))
     print(f"\nnext: vinenav annotate {mcap} --field {field_path} -o {mcap.parent / 'dataset'} --preview 8", flush=True)
     return code
+
+
+def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] | None = None,
+                   size: tuple[int, int] = (640, 480), every_m: float = 30.0, amp_deg: float = 30.0,
+                   exc_s: float = 10.0, seed: int = 0, cameras: tuple[str, ...] = ("front",)) -> int:
+    """``vinenav collect --random N -o DIR``: the RTK collection drive in N random vineyards
+    (seeds ``first_seed`` on, never the ones reserved for evaluation), one recording each."""
+    from .services.sim.randomize import EVAL_SEEDS, TRAIN_SEEDS
+
+    seeds = list(range(first_seed, first_seed + count))
+    bad = [s for s in seeds if s not in TRAIN_SEEDS]
+    if count < 1 or bad:
+        reserved = [s for s in bad if s in EVAL_SEEDS]
+        why = (f"seeds {reserved[0]}.. are reserved for evaluation ({EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1})"
+               if reserved else f"training seeds are {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1}")
+        print(f"vinenav collect --random {count} --random-from {first_seed}: {why}", file=sys.stderr)
+        return 2
+    root = Path(out)
+    if root.suffix == ".mcap":
+        print(f"vinenav collect --random: -o {out}: a folder (each vineyard gets random-<seed>/run.mcap)",
+              file=sys.stderr)
+        return 2
+    done, codes = [], {}
+    for k, s in enumerate(seeds, 1):
+        print(f"[{k}/{count}] random:{s}", flush=True)
+        mcap = root / f"random-{s}" / "run.mcap"
+        codes[s] = collect(str(mcap), f"random:{s}", lanes, size, every_m, amp_deg, exc_s, seed, cameras=cameras)
+        if mcap.is_file():
+            done.append(mcap)
+    print(f"\n{len(done)}/{count} random vineyards recorded under {root}/; then, for each:")
+    print(f"  vinenav annotate {root}/random-S/run.mcap --field {root}/random-S/vineyard/field.geojson "
+          f"-o {root}/random-S/dataset")
+    print(f"  vinenav train {root}/random-*/dataset -o runs/pathnet-random   # one model on all of them")
+    return 0 if len(done) == count and not any(codes.values()) else 1

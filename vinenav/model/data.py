@@ -6,7 +6,8 @@ in memory, augmentations that stay valid for heatmaps.
   compact arrays: at 160x120 a frame is 95 kB, so a few thousand frames fit easily.
 - Augmentations (training only): colour (brightness, contrast, saturation, a small hue shift
   of the channels' gains), depth noise growing with the square of the distance and random
-  dropouts to 0 as a D435 gives, and a horizontal flip of image, depth and label together (the
+  dropouts to 0 as a D435 gives, depth dropped whole or in blocks (``drop_depth``: the network
+  must find the lane from colour alone when depth is lost outdoors), and a horizontal flip of image, depth and label together (the
   lane's centre flips with the image, so the label stays true).
 """
 
@@ -63,6 +64,28 @@ class FrameCache:
         return out
 
 
+DEPTH_ALL_P = 0.2  # share of training frames whose depth is dropped whole (a D435 blinded by the sun)
+DEPTH_PART_P = 0.3  # share with blocks of it dropped (sunlit patches, foliage edges, thin structures)
+
+
+def drop_depth(d: np.ndarray, rng: np.random.Generator) -> str:
+    """Drop depth in whole or in part, in place, so that the network does not lean on it alone:
+    all of it in ``DEPTH_ALL_P`` of the frames, 1-4 rectangles covering 10-60 % of the image in
+    ``DEPTH_PART_P``. Returns what was done (``all``, ``part``, ``none``)."""
+    r = rng.random()
+    if r < DEPTH_ALL_P:
+        d[:] = 0
+        return "all"
+    if r < DEPTH_ALL_P + DEPTH_PART_P:
+        h, w = d.shape
+        for _ in range(int(rng.integers(1, 5))):
+            bh, bw = int(h * rng.uniform(0.3, 0.8)), int(w * rng.uniform(0.3, 0.8))
+            y, x = int(rng.integers(0, h - bh + 1)), int(rng.integers(0, w - bw + 1))
+            d[y:y + bh, x:x + bw] = 0
+        return "part"
+    return "none"
+
+
 def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator):
     """One training sample's augmentation (numpy, uint8/uint16 in and out)."""
     x = rgb.astype(np.float32)
@@ -80,6 +103,7 @@ def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.ra
     d = d + rng.standard_normal(d.shape).astype(np.float32) * sigma
     d[rng.random(d.shape) < rng.uniform(0.0, 0.05)] = 0
     d[depth_mm == 0] = 0
+    drop_depth(d, rng)
     depth = np.clip(d, 0, 65535).astype(np.uint16)
     if rng.random() < 0.5:
         rgb, depth, label = rgb[:, ::-1], depth[:, ::-1], label[:, ::-1]
