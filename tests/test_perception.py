@@ -233,6 +233,19 @@ def test_packaged_weights_meet_table_1_on_the_training_vineyard(tmp_path, monkey
     assert min(r["found"][1:4]) >= 0.8, r
 
 
+def test_packaged_weights_find_the_lane_without_depth(tmp_path, monkeypatch):
+    """Depth all zeros (a D435 in direct sun): the default weights, trained with depth dropped,
+    still find the lane within 3 deg in the central bins on crt."""
+    from vinenav.model.evaluate import evaluate
+    from vinenav.model.infer import PathModel
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    r = evaluate("crt", PathModel(None, "onnx"), rate_radps=0.5, zero_depth=True)
+    assert r["depth"] == "zeroed"
+    assert all(d is not None and d <= 3.0 for d in r["mean_abs_dev_deg"][1:4]), r
+    assert min(r["found"][1:4]) >= 0.8, r
+
+
 @pytest.mark.slow
 def test_perception_benchmark_reports(tmp_path):
     env = dict(os.environ, VINENAV_CACHE=str(tmp_path / "cache"))

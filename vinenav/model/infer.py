@@ -21,7 +21,7 @@ from ..camera import CameraModel
 from .net import normalize
 from .path import Path, PathParams, extract_path
 
-DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_crt.pt"
+DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
 
 def cache_dir() -> FsPath:
