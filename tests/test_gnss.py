@@ -388,7 +388,7 @@ def test_gnss_service_with_every_kind_of_line_publishes_exactly_the_good_fixes_a
     """The DGPS receiver sends every kind of line of the field; the RTK receiver is not there at all."""
     from vinenav.runtime import MemoryBus
     from vinenav.schemas import DGPS, RTK
-    from vinenav.services.gnss.main import LineSplitter, Source, SourceHealth, read_source
+    from vinenav.services.gnss.main import Source, SourceHealth, read_source
 
     good = [gga(lat=f"48{m:02d}.500", t=f"1235{m:02d}.00") for m in range(10, 20)]
     bad = [gga(lat="4807"), gga(ns="n"), gga(lat="4860.0"), gga(q="6"), gga(q="8"), gga(sats="00"), gga(alt="nan"),
@@ -416,7 +416,7 @@ def test_gnss_service_with_every_kind_of_line_publishes_exactly_the_good_fixes_a
         stop = asyncio.Event()
         dgps_dec, rtk_dec = nmea.DuroDecoder(), novatel.NovatelDecoder()
         rtk_src = Source("tcp", "127.0.0.1", dead_port)
-        rtk_health = SourceHealth(rtk_src, RTK, rtk_dec, LineSplitter())
+        rtk_health = SourceHealth(rtk_src, RTK, rtk_dec)
         tasks = asyncio.gather(read_source(bus, Source("tcp", "127.0.0.1", port), dgps_dec, DGPS, stop, 0.2),
                                read_source(bus, rtk_src, rtk_dec, RTK, stop, 0.2, health=rtk_health))
         for _ in range(100):

@@ -597,11 +597,9 @@ def show(field_path: str | Path, runs: list[str | Path], out: str | Path, lever_
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .fieldmap import load_field_map
-
     field_path = Path(field_path)
     doc = json.loads(field_path.read_text())
-    fm = load_field_map(field_path)
+    fm = parse_field_map(doc, str(field_path))
     pts = np.array([p for ln in fm.lanes for p in (ln.start, ln.end)])
     dx, dy = np.ptp(pts[:, 0]) + 10, np.ptp(pts[:, 1]) + 10
     w = 11.0

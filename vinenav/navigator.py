@@ -104,11 +104,6 @@ class Navigator:
             e, n, _ = self.fm.enu.to_enu(fix.lat_deg, fix.lon_deg)
             self.gate.fix(float(e), float(n))
 
-    @property
-    def dgps_en(self) -> tuple[float, float] | None:
-        """Where the lane end is measured from: the newest accepted fix, moved on by odometry."""
-        return self.gate.position
-
     def _learn_heading(self, front: PathObs | None) -> None:
         """Tracking a lane, centred and straight: the robot faces along the lane as driven."""
         if (self.mem.state == LaneState.TRACK_FRONT and front is not None and front.found and front.age_s == 0.0
@@ -171,8 +166,9 @@ class Navigator:
         else:
             rise = False
         dist = None
-        if self.dgps_en is not None and mem0.state == LaneState.TRACK_FRONT:
-            dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *self.dgps_en)
+        at = self.gate.position  # the newest accepted fix, moved on by odometry
+        if at is not None and mem0.state == LaneState.TRACK_FRONT:
+            dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *at)
         inp = Inputs(dist_to_end_m=dist, front=self._obs("front", paths, now_ns), back=self._obs("back", paths, now_ns),
                      side=self._obs(side, paths, now_ns), side_depth_rise=rise, odom_yaw_rad=self.yaw,
                      odom_dist_m=self.dist)

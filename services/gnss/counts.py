@@ -75,10 +75,6 @@ class Outcomes:
     def bad(self) -> int:
         return sum(self.counts[k] for k in BAD)
 
-    @property
-    def good(self) -> int:
-        return sum(self.counts.values()) - self.bad
-
     def summary(self) -> str:
         """``fix 120, aux 240, ignored 30, bad_checksum 1`` (outcomes that happened, in order)."""
         return ", ".join(f"{k} {self.counts[k]}" for k in OUTCOMES if self.counts[k]) or "nothing yet"

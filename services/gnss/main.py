@@ -147,8 +147,9 @@ async def _chunks(src: Source, stop: asyncio.Event):
 class SourceHealth:
     """What one source is doing, for the summary: up or down (and why), lines, fixes, counts."""
 
-    def __init__(self, src: Source, topic, decoder, splitter: LineSplitter):
-        self.src, self.topic, self.decoder, self.split = src, topic, decoder, splitter
+    def __init__(self, src: Source, topic, decoder):
+        self.src, self.topic, self.decoder = src, topic, decoder
+        self.split = LineSplitter()
         self.up = False
         self.why_down = "not opened yet"
         self.down_since_ns: int | None = None
@@ -169,8 +170,8 @@ async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event
     and opened again, so the other source of the service keeps running.
     """
     pub = bus.publisher(topic)
-    split = health.split if health else LineSplitter()
-    h = health or SourceHealth(src, topic, decoder, split)
+    h = health or SourceHealth(src, topic, decoder)
+    split = h.split
     backoff = 0.5
     last_report = bus.clock.now_ns()
     warned: set[str] = set()

@@ -143,10 +143,6 @@ class DuroDecoder(Outcomes):
         super().__init__()
         self.speed, self.course, self.heading = _Aux(), _Aux(), _Aux()
 
-    @property
-    def sentences(self) -> int:
-        return self.good
-
     def feed(self, line: str, now_ns: int) -> list[GnssFix]:
         """Every sentence in ``line``; the fixes (valid or not) its GGAs gave. Never raises."""
         self.line_outcomes = []

@@ -218,10 +218,6 @@ class NovatelDecoder(Outcomes):
         self.ins_std_s = 0.0
         self.ins_logs = 0  # INSPVA / INSPVAX seen: BESTPOS no longer published on its own
 
-    @property
-    def logs(self) -> int:
-        return self.good
-
     def feed(self, line: str, now_ns: int) -> list[RtkFix]:
         """Every log in ``line``; the fixes it gave. Never raises."""
         self.line_outcomes = []
