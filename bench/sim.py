@@ -24,13 +24,34 @@ from ..runtime import MemoryBus, SteppedClock, serve
 from ..schemas import CLOCK, CMD_VEL, CmdVel
 
 
-def _renders_per_s(width: int, height: int, frames: int) -> tuple[float, float]:
+#: each option of the look (spec fields ``look``, ``camera_effects``, ``depth_effects``) alone on crt
+OPTIONS: dict[str, dict] = {
+    "look.textures": {"look": {"textures": True}},
+    "look.shadows": {"look": {"shadows": True}},
+    "look.background": {"look": {"background": True}},
+    "look.objects=12": {"look": {"objects": 12}},
+    "look.fog_m=150": {"look": {"fog_m": 150.0}},
+    "camera_effects (all)": {"camera_effects": {"exposure_ev": 0.3, "auto_exposure_s": 1.0, "white_balance": (1.1, 1.0, 0.9),
+                                                "noise_std": 4.0, "motion_blur_ms": 10.0, "vignetting": 0.3,
+                                                "jpeg_quality": 70}},
+    "camera_effects.jpeg_quality=70": {"camera_effects": {"jpeg_quality": 70}},
+    "camera_effects.noise_std=4": {"camera_effects": {"noise_std": 4.0}},
+    "depth_effects (all)": {"depth_effects": {"edge_holes_px": 2, "sun_dropout": 0.3, "flying_pixels": 0.2}},
+}
+
+
+def _spec(extra: dict | None = None):
+    from ..services.sim.spec import PRESETS, VineyardSpec
+
+    return VineyardSpec.model_validate({**PRESETS["crt"], **(extra or {})})
+
+
+def _renders_per_s(width: int, height: int, frames: int, spec=None) -> tuple[float, float]:
     """(renders/s as the simulator renders a tick: the four cameras in one call, renders/s one
     camera per call); each the median of three batches, as this machine's speed wanders."""
     from ..services.sim.core import SimOptions, Simulator
-    from ..services.sim.spec import load_spec
 
-    sim = Simulator(load_spec("crt"), SimOptions(width=width, height=height, start_lane=2, start_x_m=30.0))
+    sim = Simulator(spec or _spec(), SimOptions(width=width, height=height, start_lane=2, start_x_m=30.0))
     cams = ["front", "back", "left", "right"]
     sim.frames(cams)  # warm up
     batch, single = [], []
@@ -74,7 +95,28 @@ def _lockstep_factor(seconds: float, width: int, height: int) -> float:
     return asyncio.run(main())
 
 
-def main(frames: int = 120, seconds: float = 10.0) -> int:
+def _option_costs(frames: int) -> dict[str, dict]:
+    """Each look option alone on crt at 640x480, four cameras a call, beside the default look
+    measured again in turn (the machine's speed wanders): renders/s and the share of frames lost."""
+    out = {}
+    for name, extra in OPTIONS.items():
+        base, _ = _renders_per_s(640, 480, frames, _spec())
+        with_, _ = _renders_per_s(640, 480, frames, _spec(extra))
+        out[name] = {"renders_per_s": round(with_, 1), "default_renders_per_s": round(base, 1),
+                     "cost_pct": round(100 * (1 - with_ / base), 1)}
+        print(f"  {name:32s} {with_:6.1f} renders/s (default beside it {base:.1f}): costs {out[name]['cost_pct']:.0f} %",
+              file=sys.stderr, flush=True)
+    full = {"look": {"textures": True, "shadows": True, "background": True, "objects": 12, "fog_m": 150.0},
+            **OPTIONS["camera_effects (all)"], **OPTIONS["depth_effects (all)"]}
+    base, _ = _renders_per_s(640, 480, frames, _spec())
+    rnd, _ = _renders_per_s(640, 480, frames, _spec(full))
+    out["everything"] = {"renders_per_s": round(rnd, 1), "default_renders_per_s": round(base, 1),
+                         "cost_pct": round(100 * (1 - rnd / base), 1)}
+    print(f"  {'everything':32s} {rnd:6.1f} renders/s (default beside it {base:.1f})", file=sys.stderr, flush=True)
+    return out
+
+
+def main(frames: int = 120, seconds: float = 10.0, options: bool = True) -> int:
     print(f"bench sim: {frames} renders at 640x480 and at 320x240, then {seconds:g} s of lockstep with four "
           "cameras at 640x480", file=sys.stderr, flush=True)
     r640, s640 = _renders_per_s(640, 480, frames)
@@ -83,8 +125,12 @@ def main(frames: int = 120, seconds: float = 10.0) -> int:
     print(f"  {r320:.1f} renders/s at 320x240 (four cameras a call; {s320:.1f} one camera a call)", file=sys.stderr, flush=True)
     factor = _lockstep_factor(seconds, 640, 480)
     print(f"  lockstep: {factor:.2f}x real time", file=sys.stderr, flush=True)
-    print(json.dumps({"bench": "sim", "preset": "crt", "renders_per_s_640": round(r640, 1),
+    costs = {}
+    if options:
+        print("  the look's options, each alone on crt at 640x480 (four cameras a call):", file=sys.stderr, flush=True)
+        costs = _option_costs(max(frames // 3, 24))
+    print(json.dumps({"bench": "sim", "preset": "crt", "look": "default", "renders_per_s_640": round(r640, 1),
                       "renders_per_s_320": round(r320, 1), "renders_per_s_640_single": round(s640, 1),
                       "renders_per_s_320_single": round(s320, 1), "lockstep_realtime_factor": round(factor, 3),
-                      "lockstep_cameras": 4, "lockstep_seconds": seconds}), flush=True)
+                      "lockstep_cameras": 4, "lockstep_seconds": seconds, "options": costs}), flush=True)
     return 0

@@ -264,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase (bus, perception)")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
+    s.add_argument("--no-options", action="store_true", help="sim: leave out the cost of each option of the look")
 
     s = sub.add_parser("benchmark", help="benchmarks of the whole system: generalization to vineyards never seen")
     bsub = s.add_subparsers(dest="benchmark_cmd", metavar="BENCHMARK", required=True)
@@ -618,7 +619,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.name == "sim":
             from .bench.sim import main as bench_sim
 
-            return bench_sim()
+            return bench_sim(options=not args.no_options)
         if args.name == "bev":
             from .bench.bev import main as bench_bev
 

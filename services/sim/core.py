@@ -84,6 +84,9 @@ class Simulator:
         self._depth_noise = None
         self._noise_seed = seed + 7004
         self._post = None
+        self._look = None  # camera effects (effects.py), made with the first frame
+        self._fx_rng = np.random.default_rng(seed + 7005)
+        self._last_frame_ns: dict[str, int] = {}
         if render:
             self._build_world()
         self.intrinsics = sim_intrinsics(self.robot, self.opts.width, self.opts.height)
@@ -111,7 +114,7 @@ class Simulator:
         """RGB-D of the given cameras at the current tick's time."""
         if self._renderer is None:
             raise RuntimeError("this simulator was built without rendering")
-        from .render import DepthNoise, depth_to_mm  # loads the GL stack: only when rendering
+        from .render import DepthNoise  # loads the GL stack: only when rendering
 
         if self._depth_noise is None and self.opts.depth_noise:
             self._depth_noise = DepthNoise((self.opts.height, self.opts.width), np.random.default_rng(self._noise_seed))
@@ -121,15 +124,40 @@ class Simulator:
 
             # depth post-processing (numpy, GIL released) of one camera overlaps the next render
             self._post = ThreadPoolExecutor(max_workers=1, thread_name_prefix="depth")
+        cfx, dfx = self.spec.camera_effects, self.spec.depth_effects
+        if self._look is None and cfx.active:
+            from .effects import CameraLook
+
+            self._look = CameraLook(cfx, (self.opts.height, self.opts.width), self.intrinsics.fy, self._fx_rng)
+        s = self.base.state
         pending = []
         for cam in cams:
             rgb, z = self._renderer.render(self._data, cam)
             noise = self._depth_noise.sample() if self._depth_noise is not None else None  # drawn here: same order
-            pending.append((cam, rgb, self._post.submit(depth_to_mm, z, noise, self.robot.depth_max_m)))
-        return [RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
-                     rgb=Image.from_array(rgb, "rgb8", copy=False),
-                     depth=Image.from_array(fut.result(), "16UC1", copy=False), intrinsics=self.intrinsics)
-                for cam, rgb, fut in pending]
+            dt = (self.now_ns - self._last_frame_ns.get(cam, self.now_ns - self.tick_ns(1))) / 1e9
+            self._last_frame_ns[cam] = self.now_ns
+            pending.append((cam, self._post.submit(self._post_process, cam, rgb, z, noise, dt, s.omega, abs(s.v),
+                                                   cfx.active, dfx)))
+        out = []
+        for cam, fut in pending:
+            rgb, depth = fut.result()
+            out.append(RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
+                            rgb=Image.from_array(rgb, "rgb8", copy=False),
+                            depth=Image.from_array(depth, "16UC1", copy=False), intrinsics=self.intrinsics))
+        return out
+
+    def _post_process(self, cam, rgb, z, noise, dt, omega, speed, colour_fx, dfx):
+        """Depth to the driver's millimetres and the spec's camera and depth effects (worker
+        thread, in submission order: deterministic)."""
+        from .effects import depth_artefacts
+        from .render import depth_to_mm
+
+        depth = depth_to_mm(z, noise, self.robot.depth_max_m, noise_k=dfx.noise_k)
+        if dfx.active:
+            depth_artefacts(depth, rgb, dfx, self._fx_rng)
+        if colour_fx:
+            rgb = self._look.apply(cam, rgb, dt, omega, speed)
+        return rgb, depth
 
     # ------------------------------------------------------------ time
     @staticmethod

@@ -47,6 +47,22 @@ DISTRIBUTIONS: dict[str, str] = {
     "sun": "azimuth 0..360 deg, elevation 8..75 deg, strength 0.5..1.3",
     "lane_heading_deg": "uniform 0..360 deg",
     "datum": "latitude 30..52 deg north or south, longitude -180..180 deg",
+    "look.textures": "on in 60 % (bark, posts, leaves, weeds)",
+    "look.shadows": "on in 25 %",
+    "look.background": "on in 85 %: per side a treeline, buildings, hills, a neighbouring block or open ground",
+    "look.objects": "none in 30 %, else 2..16 people, tractors and bins",
+    "look.fog_m": "none in 50 %, else uniform 60..300 m",
+    "camera_effects.exposure_ev": "uniform -0.8..0.8",
+    "camera_effects.auto_exposure_s": "fixed exposure in 30 %, else a time constant uniform 0.5..4 s",
+    "camera_effects.white_balance": "red and blue gains uniform 0.85..1.15",
+    "camera_effects.noise_std": "uniform 0..6 levels",
+    "camera_effects.motion_blur_ms": "none in 40 %, else uniform 2..20 ms",
+    "camera_effects.vignetting": "uniform 0..0.45",
+    "camera_effects.jpeg_quality": "none in 50 %, else 35..95",
+    "depth_effects.edge_holes_px": "integer 0..3",
+    "depth_effects.sun_dropout": "none in 40 %, else uniform 0.1..0.6",
+    "depth_effects.flying_pixels": "uniform 0..0.3",
+    "depth_effects.noise_k": "uniform 0.001..0.006",
 }
 
 
@@ -101,6 +117,28 @@ def random_fields(seed: int) -> dict:
         "colors": {k: _jitter(getattr(base, k), rng) for k in ("soil", "grass", "wood", "post", "leaf", "sky")},
         "sun": {"azimuth_deg": round(float(u(0, 360)) % 359.99, 1), "elevation_deg": round(float(u(8, 75)), 1),
                 "strength": round(float(u(0.5, 1.3)), 2)},
+        **_appearance(np.random.default_rng([seed, 0x4C4F4F4B])),  # "LOOK": drawn apart, so the shapes above stay
+    }
+
+
+def _appearance(rng: np.random.Generator) -> dict:
+    """The renderer's look, the camera's and the depth's effects of one random vineyard."""
+    u = rng.uniform
+    return {
+        "look": {"textures": bool(rng.random() < 0.6), "shadows": bool(rng.random() < 0.25),
+                 "background": bool(rng.random() < 0.85),
+                 "objects": 0 if rng.random() < 0.3 else int(rng.integers(2, 17)),
+                 "fog_m": 0.0 if rng.random() < 0.5 else round(float(u(60, 300)), 1)},
+        "camera_effects": {"exposure_ev": round(float(u(-0.8, 0.8)), 2),
+                           "auto_exposure_s": 0.0 if rng.random() < 0.3 else round(float(u(0.5, 4)), 2),
+                           "white_balance": (round(float(u(0.85, 1.15)), 3), 1.0, round(float(u(0.85, 1.15)), 3)),
+                           "noise_std": round(float(u(0, 6)), 2),
+                           "motion_blur_ms": 0.0 if rng.random() < 0.4 else round(float(u(2, 20)), 1),
+                           "vignetting": round(float(u(0, 0.45)), 2),
+                           "jpeg_quality": 0 if rng.random() < 0.5 else int(rng.integers(35, 96))},
+        "depth_effects": {"edge_holes_px": int(rng.integers(0, 4)),
+                          "sun_dropout": 0.0 if rng.random() < 0.4 else round(float(u(0.1, 0.6)), 2),
+                          "flying_pixels": round(float(u(0, 0.3)), 2), "noise_k": round(float(u(0.001, 0.006)), 4)},
     }
 
 

@@ -34,6 +34,8 @@ class RGBDRenderer:
         # the skybox costs llvmpipe ~6 ms a frame; the sky is painted into the pixels with no
         # return instead: the world's haze colour at the horizon, a little deeper above
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        # haze (look.fog_m): the world says so with a numeric "fog"
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "fog") >= 0)
         haze = np.asarray(model.vis.rgba.haze[:3], dtype=np.float64)
         rows = np.linspace(0.82, 1.0, height)[:, None] * haze[None, :]
         self._sky = np.ascontiguousarray(np.broadcast_to((np.clip(rows, 0, 1) * 255).astype(np.uint8)[:, None, :],

@@ -53,6 +53,50 @@ class Colors(BaseModel):
     sky: tuple[float, float, float] = (0.62, 0.74, 0.90)
 
 
+class Look(BaseModel):
+    """What the renderer adds beyond the vineyard's shapes. Each option costs frames: measured by
+    ``vinenav bench sim`` (table in docs/sim.md); all off in the presets."""
+
+    model_config = ConfigDict(extra="forbid")
+    textures: bool = Field(False, description="procedural textures on posts, trunks, canes, leaves and weeds")
+    shadows: bool = Field(False, description="the sun casts shadows (a shadow map)")
+    background: bool = Field(False, description="treelines, buildings, hills and other blocks beyond the headlands")
+    objects: int = Field(0, ge=0, le=40, description="people, vehicles and bins in the headlands and beside the vine lines")
+    fog_m: float = Field(0.0, ge=0, le=400, description="haze: distance at which the view fades into the sky (0: none)")
+
+
+class CameraEffects(BaseModel):
+    """The colour camera's image as a real one gives it outdoors (applied after rendering)."""
+
+    model_config = ConfigDict(extra="forbid")
+    exposure_ev: float = Field(0.0, ge=-2, le=2, description="exposure offset, stops")
+    auto_exposure_s: float = Field(0.0, ge=0, le=10, description="slow auto-exposure: its time constant (0: fixed exposure)")
+    white_balance: tuple[float, float, float] = Field((1.0, 1.0, 1.0), description="per-channel gains")
+    noise_std: float = Field(0.0, ge=0, le=20, description="sensor noise, std in 8-bit levels")
+    motion_blur_ms: float = Field(0.0, ge=0, le=30, description="exposure time that blurs with the camera's motion")
+    vignetting: float = Field(0.0, ge=0, le=0.8, description="light lost in the image corners")
+    jpeg_quality: int = Field(0, ge=0, le=100, description="JPEG compression (0: none)")
+
+    @property
+    def active(self) -> bool:
+        return (self.exposure_ev != 0 or self.auto_exposure_s > 0 or self.white_balance != (1.0, 1.0, 1.0)
+                or self.noise_std > 0 or self.motion_blur_ms > 0 or self.vignetting > 0 or self.jpeg_quality > 0)
+
+
+class DepthEffects(BaseModel):
+    """Depth as a D435 gives it outdoors (beyond its range noise and grazing-angle holes)."""
+
+    model_config = ConfigDict(extra="forbid")
+    edge_holes_px: int = Field(0, ge=0, le=6, description="holes this wide around depth edges: thin posts, wires and foliage edges vanish")
+    sun_dropout: float = Field(0.0, ge=0, le=1, description="share of the brightly lit surfaces whose depth is lost in patches")
+    flying_pixels: float = Field(0.0, ge=0, le=1, description="share of edge pixels given a depth between foreground and background")
+    noise_k: float = Field(0.0025, ge=0, le=0.02, description="range noise: std = noise_k * z^2 (m)")
+
+    @property
+    def active(self) -> bool:
+        return self.edge_holes_px > 0 or self.sun_dropout > 0 or self.flying_pixels > 0
+
+
 class VineyardSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -88,6 +132,9 @@ class VineyardSpec(BaseModel):
     ground_texture: bool = Field(False, description="noise texture on the ground (about 20 % slower to render)")
     colors: Colors = Field(default_factory=Colors)
     sun: Sun = Field(default_factory=Sun)
+    look: Look = Field(default_factory=Look)
+    camera_effects: CameraEffects = Field(default_factory=CameraEffects)
+    depth_effects: DepthEffects = Field(default_factory=DepthEffects)
     survey_noise_m: float = Field(0.0, ge=0, le=1.0, description="std of the surveyed lane end points")
 
     @model_validator(mode="after")

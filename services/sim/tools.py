@@ -157,19 +157,23 @@ def random_grid(seeds: list[int], out: str, cols: int = 4, width: int = 320, hei
 
     from .randomize import random_spec
 
-    robot = load_robot()
+    from .core import SimOptions, Simulator
+
     tiles = []
     for k, seed in enumerate(seeds, 1):
         spec = random_spec(seed)
-        field = Field(spec)
-        e, n, yaw = _parse_pose(None, field)
-        renderer, data, _ = _posed_renderer(field, robot, e, n, yaw, width, height)
-        rgb, _ = renderer.render(data, "front")
-        renderer.close()
+        # the simulator's own cameras: the look, the camera's effects and all (one frame, so a slow
+        # auto-exposure shows where it starts)
+        sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=0, start_x_m=3.0))
+        rgb = sim.frames(["front"])[0].rgb.array()
+        sim.close()
         tile = np.ascontiguousarray(rgb[:, :, ::-1])
+        look = spec.look
         label = [f"random:{seed}", f"{spec.canopy} {spec.canopy_density:.1f}, {spec.vine_age}",
                  f"{spec.lane_width_m:.1f} m, grass {spec.grass_height_m:.2f} m",
-                 f"sun {spec.sun.azimuth_deg:.0f}/{spec.sun.elevation_deg:.0f} deg"]
+                 f"sun {spec.sun.azimuth_deg:.0f}/{spec.sun.elevation_deg:.0f} deg",
+                 " ".join(w for w, on in (("tex", look.textures), ("shadow", look.shadows), ("bg", look.background),
+                                          (f"obj{look.objects}", look.objects), (f"fog{look.fog_m:.0f}", look.fog_m)) if on)]
         for i, text in enumerate(label):
             cv2.putText(tile, text, (6, 16 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 3)
             cv2.putText(tile, text, (6, 16 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1)

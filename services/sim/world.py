@@ -16,8 +16,11 @@ from ...robot import RobotDescription
 from ...schemas import Intrinsics
 from .field import GRID_M, Field
 from .mesh import MeshBuilder
+from .scenery import background, objects
 
 CHUNK_M = 12.0
+SHADOW_MAP = 2048  # texels of the sun's shadow map (look.shadows)
+SHADOW_M = 30.0  # ... covering this far around the robot
 TILE_M = 12.0  # terrain tiles, square
 COARSE_STRIDE = 4  # far tiles: every 4th sample (1 m)
 
@@ -28,6 +31,23 @@ def _rgb(c) -> str:
 
 def _jitter(rng, c, amount=0.08):
     return np.clip(np.asarray(c) * rng.uniform(1 - amount, 1 + amount, 3), 0, 1)
+
+
+#: textured materials (``look.textures``): texels per metre over a part's surface, the share of
+#: marked texels and how their colour differs from the base (bark furrows, lichen on posts,
+#: light and dark leaves, dry grass)
+TEXTURES = {"wood": (12.0, 0.45, (0.55, 0.5, 0.45)), "post": (6.0, 0.35, (0.7, 0.72, 0.6)),
+            "leaf": (3.0, 0.5, (1.35, 1.3, 0.8)), "weed": (4.0, 0.4, (1.4, 1.25, 0.7))}
+
+
+def _texture(kind: str, c, rng) -> list[str]:
+    per_m, share, mark = TEXTURES[kind]
+    second = np.clip(np.asarray(c) * rng.uniform(0.75, 0.95), 0, 1)
+    markc = np.clip(np.asarray(c) * np.asarray(mark) * rng.uniform(0.85, 1.15, 3), 0, 1)
+    return [f'<texture name="{kind}" type="2d" builtin="gradient" width="32" height="32" rgb1="{_rgb(c)}" '
+            f'rgb2="{_rgb(second)}" mark="random" random="{share * rng.uniform(0.8, 1.2):.3f}" markrgb="{_rgb(markc)}"/>',
+            f'<material name="{kind}" texture="{kind}" texrepeat="{per_m / 32 * 32:.2f} {per_m:.2f}" '
+            f'specular="0.05" shininess="0.1"/>']
 
 
 def camera_xyaxes(mount) -> str:
@@ -179,8 +199,13 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         "post": (post, 0.05), "wire": ((0.55, 0.55, 0.55), 0.3), "wood": (wood, 0.05),
         "leaf": (leaf, 0.1), "weed": (_jitter(rng, grass, 0.15), 0.05),
     }
+    look = spec.look
+    trng = np.random.default_rng(spec.seed + 9000)
     for kind, (c, spec_) in materials.items():
-        assets.append(f'<material name="{kind}" rgba="{_rgb(c)} 1" specular="{spec_}" shininess="0.1"/>')
+        if look.textures and kind in TEXTURES:
+            assets += _texture(kind, c, trng)
+        else:
+            assets.append(f'<material name="{kind}" rgba="{_rgb(c)} 1" specular="{spec_}" shininess="0.1"/>')
     lod_kinds = {"leaf", "wood", "weed"}  # these have a far version (weeds: none, they vanish)
     for (line, ci, kind), mb in sorted(chunks.items()):
         if mb.empty:
@@ -188,8 +213,20 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         base, _, coarse = kind.partition("_")
         lod = "_coarse" if coarse else ("_fine" if base in lod_kinds else "")
         name = f"{base}{lod}_{line}_{ci}"
-        assets.append(mb.mjcf(name))
+        assets.append(mb.mjcf(name, texcoord=look.textures and base in TEXTURES))
         geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{base}" contype="0" conaffinity="0" group="1"/>')
+    # what surrounds the vineyard and what stands in it (scenery.py)
+    extra = {}
+    if look.background:
+        extra.update(background(field, grass, np.random.default_rng(spec.seed + 9100)))
+    if look.objects:
+        extra.update(objects(field, look.objects, np.random.default_rng(spec.seed + 9200)))
+    for name, (c, mb) in sorted(extra.items()):
+        if mb.empty:
+            continue
+        assets.append(f'<material name="{name}" rgba="{_rgb(c)} 1" specular="0.05" shininess="0.1"/>')
+        assets.append(mb.mjcf(name))
+        geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{name}" contype="0" conaffinity="0" group="1"/>')
 
     # ---------------------------------------------------------------- light and sky
     # the spec's sun, varied per seed (a model must not learn one light)
@@ -199,6 +236,13 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
     to_sun = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])  # ENU
     s = spec.sun.strength * lrng.uniform(0.9, 1.1)
     sky = _jitter(rng, col.sky, 0.05)
+
+    # the sun; with shadows it rides with the robot (its direction fixed in the world: mode
+    # "track") so that the shadow map covers the ground around the cameras wherever they are
+    track = ' mode="track" pos="0 0 30"' if look.shadows else ""
+    sun = (f'<light name="sun" directional="true" castshadow="{"true" if look.shadows else "false"}" '
+           f'dir="{-to_sun[0]:.4f} {-to_sun[1]:.4f} {-to_sun[2]:.4f}" diffuse="{0.75 * s:.3f} {0.72 * s:.3f} {0.66 * s:.3f}" '
+           f'specular="0.1 0.1 0.1"{track}/>')
 
     # ---------------------------------------------------------------- robot
     L, W = robot.length_m, robot.width_m
@@ -213,26 +257,33 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
       <geom name="mast" type="cylinder" size="0.03 0.45" pos="0 0 0.55" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0" group="3"/>
       {"".join(f'<geom type="cylinder" size="{wr} 0.06" pos="{sx * robot.wheelbase_m / 2:.3f} {sy * robot.track_m / 2:.3f} {wr}" euler="90 0 0" rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="3"/>' for sx in (-1, 1) for sy in (-1, 1))}
       {"".join(cams)}
+      {sun if look.shadows else ""}
     </body>"""
 
     extent = max(field.extent[1] - field.extent[0], field.extent[3] - field.extent[2])
+    fog = ""
+    if look.shadows:  # the shadow map covers SHADOW_M around the sun's light, which rides with the robot
+        fog += f' shadowclip="{SHADOW_M / extent:.4f}" shadowscale="1"'
+    if look.fog_m > 0:  # fog from a tenth of its distance, full at it (the renderer turns it on)
+        fog += f' fogstart="{0.1 * look.fog_m / extent:.4f}" fogend="{look.fog_m / extent:.4f}"'
     return f"""<mujoco model="vineyard_{spec.name}_{spec.seed}">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.01" gravity="0 0 -9.81"/>
   <statistic extent="{extent:.1f}" center="0 0 0"/>
   <visual>
-    <quality shadowsize="0" offsamples="0" numslices="6" numstacks="3" numquads="1"/>
+    <quality shadowsize="{SHADOW_MAP if look.shadows else 0}" offsamples="0" numslices="6" numstacks="3" numquads="1"/>
     <global offwidth="{max(width, 640)}" offheight="{max(height, 480)}" fovy="42"/>
-    <map znear="{0.08 / extent:.6f}" zfar="{60.0 / extent:.4f}" haze="0.2"/>
+    <map znear="{0.08 / extent:.6f}" zfar="{60.0 / extent:.4f}" haze="0.2"{fog}/>
     <headlight ambient="{0.35 * s:.3f} {0.35 * s:.3f} {0.35 * s:.3f}" diffuse="0.1 0.1 0.1" specular="0 0 0"/>
     <rgba haze="{_rgb(sky)} 1" fog="{_rgb(sky)} 1"/>
   </visual>
+  {'<custom><numeric name="fog" data="1"/></custom>' if look.fog_m > 0 else ""}
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="{_rgb(sky)}" rgb2="{_rgb(sky * 0.8)}" width="16" height="16"/>
     {chr(10).join("    " + a for a in assets)}
   </asset>
   <worldbody>
-    <light name="sun" directional="true" castshadow="false" dir="{-to_sun[0]:.4f} {-to_sun[1]:.4f} {-to_sun[2]:.4f}" diffuse="{0.75 * s:.3f} {0.72 * s:.3f} {0.66 * s:.3f}" specular="0.1 0.1 0.1"/>
+    {"" if look.shadows else sun}
     {chr(10).join("    " + g for g in geoms)}
     {robot_xml}
   </worldbody>

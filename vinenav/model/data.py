@@ -7,8 +7,11 @@ in memory, augmentations that stay valid for heatmaps.
 - Augmentations (training only): colour (brightness, contrast, saturation, a small hue shift
   of the channels' gains), depth noise growing with the square of the distance and random
   dropouts to 0 as a D435 gives, depth dropped whole or in blocks (``drop_depth``: the network
-  must find the lane from colour alone when depth is lost outdoors), and a horizontal flip of image, depth and label together (the
-  lane's centre flips with the image, so the label stays true).
+  must find the lane from colour alone when depth is lost outdoors), another camera pose and
+  field of view (pitch, roll and focal length: an exact homography of image, depth and label,
+  ``camera_homography``), a cheaper camera's blur, noise and JPEG (``degrade``), and a
+  horizontal flip of image, depth and label together (the lane's centre flips with the image, so
+  the label stays true).
 """
 
 from __future__ import annotations
@@ -86,8 +89,67 @@ def drop_depth(d: np.ndarray, rng: np.random.Generator) -> str:
     return "none"
 
 
+GEOMETRY_P = 0.5  # share of training frames seen through another camera pose and field of view
+PITCH_DEG, ROLL_DEG, ZOOM = 6.0, 5.0, (0.88, 1.25)  # camera rotation (uniform +-) and focal length scale
+
+
+def camera_homography(w: int, h: int, pitch_deg: float, roll_deg: float, zoom: float) -> np.ndarray:
+    """The image of a camera turned by ``pitch`` (about its x axis, positive down) and ``roll``
+    (about its optical axis) with its focal length scaled by ``zoom``, from the image of ours: a
+    rotation about the centre of projection maps images exactly by H = K' R K^-1 (a taller or
+    shorter mount is not a homography, and is not simulated here). The principal point is the
+    image centre and the focal length that of a 69 deg horizontal field of view (the D435's
+    colour camera)."""
+    f = (w / 2) / math.tan(math.radians(69.0) / 2)
+    K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
+    K2 = K.copy()
+    K2[0, 0] = K2[1, 1] = f * zoom
+    p, r = math.radians(pitch_deg), math.radians(roll_deg)
+    Rx = np.array([[1, 0, 0], [0, math.cos(p), -math.sin(p)], [0, math.sin(p), math.cos(p)]])
+    Rz = np.array([[math.cos(r), -math.sin(r), 0], [math.sin(r), math.cos(r), 0], [0, 0, 1]])
+    return K2 @ Rz @ Rx @ np.linalg.inv(K)
+
+
+def warp_sample(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray, H: np.ndarray):
+    """Image, depth and label through the same homography (the label at its own scale): colour
+    and label interpolated, depth nearest (no invented ranges), the border repeated outward."""
+    h, w = rgb.shape[:2]
+    lh, lw = label.shape
+    S = np.diag([lw / w, lh / h, 1.0])
+    rgb = cv2.warpPerspective(rgb, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    depth = cv2.warpPerspective(depth, H, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    label = cv2.warpPerspective(label, S @ H @ np.linalg.inv(S), (lw, lh), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return rgb, depth, label
+
+
+def degrade(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A cheaper camera: blur (focus or motion) in 25 % of frames, sensor noise in 30 %, JPEG
+    (quality 30-90) in 25 %."""
+    if rng.random() < 0.25:
+        if rng.random() < 0.5:
+            rgb = cv2.GaussianBlur(rgb, (0, 0), float(rng.uniform(0.4, 1.2)))
+        else:
+            n = int(rng.integers(2, 6))
+            k = np.full((1, n), 1.0 / n, np.float32)
+            rgb = cv2.filter2D(rgb, -1, k if rng.random() < 0.7 else k.T)
+    if rng.random() < 0.3:
+        noisy = rgb.astype(np.float32) + rng.standard_normal(rgb.shape, dtype=np.float32) * float(rng.uniform(1, 7))
+        rgb = np.clip(noisy, 0, 255).astype(np.uint8)
+    if rng.random() < 0.25:
+        ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb), [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(30, 91))])
+        if ok:
+            rgb = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    return rgb
+
+
 def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator):
     """One training sample's augmentation (numpy, uint8/uint16 in and out)."""
+    if rng.random() < GEOMETRY_P:
+        h, w = rgb.shape[:2]
+        H = camera_homography(w, h, rng.uniform(-PITCH_DEG, PITCH_DEG), rng.uniform(-ROLL_DEG, ROLL_DEG),
+                              rng.uniform(*ZOOM))
+        rgb, depth_mm, label = warp_sample(rgb, depth_mm, label, H)
     x = rgb.astype(np.float32)
     # colour: brightness, contrast, saturation, per-channel gain (a white-balance / hue shift)
     x = x * rng.uniform(0.7, 1.3)
@@ -96,7 +158,7 @@ def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.ra
     grey = x.mean(axis=2, keepdims=True)
     x = grey + (x - grey) * rng.uniform(0.6, 1.4)
     x = x * rng.uniform(0.92, 1.08, 3)
-    rgb = np.clip(x, 0, 255).astype(np.uint8)
+    rgb = degrade(np.clip(x, 0, 255).astype(np.uint8), rng)
     # depth: noise ~ d^2 and dropouts
     d = depth_mm.astype(np.float32)
     sigma = rng.uniform(0.0, 0.004) * (d / 1000.0) ** 2 * 1000.0  # mm
