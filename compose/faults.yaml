@@ -21,6 +21,7 @@ services:
   perception:
     command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx} ${FAULT_PERCEPTION:-}
     environment:
+      VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: sim
       VINENAV_LOG: WARNING
     restart: always

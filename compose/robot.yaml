@@ -3,6 +3,7 @@
 # field map from the environment:
 #   CAM_SERIALS=front=123622270001,back=123622270002,left=123622270003,right=123622270004 \
 #   FIELD=fields/crt.geojson LANES=1-4 vinenav up compose/robot.yaml
+# PERCEPTION_WEIGHTS=adapted.pt runs other weights than the packaged ones (vinenav train).
 # Nothing here talks to a simulator; the base stops by itself (driver watchdog, MCU timeout)
 # when the planner or the link dies.
 services:
@@ -24,6 +25,7 @@ services:
   perception:
     command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
     environment:
+      VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: monotonic
       VINENAV_NICE: "5"  # on a busy computer the planner and the base driver come first
     restart: always

@@ -8,6 +8,7 @@
 # Front camera frames are recorded one per NAV_FRAME_EVERY_S seconds (for the report), everything
 # the navigation used in full. NAV_LOG_DATA=WARNING quiets perception's and the recorder's logs.
 # NAV_FIELD_NAME: the planner drives on another map in the vineyard folder (navigate --field).
+# PERCEPTION_WEIGHTS: the weights perception runs (navigate/demo --weights; default: the packaged ones).
 services:
   prepare:
     command: vinenav sim make-vineyard ${VINEYARD:-crt} -o ${NAV_OUT:-runs/sim}/vineyard
@@ -25,6 +26,7 @@ services:
   perception:
     command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
     environment:
+      VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: sim
       VINENAV_LOG: ${NAV_LOG_DATA:-INFO}
     depends_on:

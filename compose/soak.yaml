@@ -21,6 +21,7 @@ services:
   perception:
     command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
     environment:
+      VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: sim
       VINENAV_LOG: WARNING
       VINENAV_NICE: "5"  # a starved perception slows the robot; a starved planner would not stop it in time

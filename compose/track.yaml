@@ -16,6 +16,7 @@ services:
   perception:
     command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
     environment:
+      VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: sim
     depends_on:
       sim: {condition: service_healthy}

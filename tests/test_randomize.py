@@ -93,3 +93,30 @@ def test_collect_random_refuses_the_evaluation_seeds(tmp_path, capsys):
     assert "reserved for evaluation (900000-900999)" in capsys.readouterr().err
     assert collect_random(str(tmp_path), 1, first_seed=0) == 2  # seed 0 is not a training seed either
     assert collect_random(str(tmp_path / "x.mcap"), 1) == 2
+
+
+def test_the_benchmark_resumes_where_it_stopped(tmp_path, monkeypatch):
+    import json
+
+    import vinenav.benchmark as bm
+
+    ran = []
+
+    def fake_run_one(seed, model, out, size, lanes, nav, say=print, weights=None):
+        ran.append(seed)
+        if len(ran) == 2 and not resumed:
+            raise KeyboardInterrupt  # stopped part way
+        return _row(seed, [1.0, 0.5, 0.2, 0.5, 1.0], [1, 1, 1, 1, 1])
+
+    monkeypatch.setattr(bm, "run_one", fake_run_one)
+    monkeypatch.setattr("vinenav.model.infer.PathModel", lambda *a: object())
+    resumed = False
+    with pytest.raises(KeyboardInterrupt):
+        bm.main(3, out=str(tmp_path))
+    assert len(json.loads((tmp_path / "generalization.json").read_text())["rows"]) == 1
+    resumed = True
+    ran.clear()
+    assert bm.main(3, out=str(tmp_path), resume=True) == 0
+    assert ran == [900_001, 900_002]  # the first was kept
+    rows = json.loads((tmp_path / "generalization.json").read_text())["rows"]
+    assert [r["seed"] for r in rows] == [900_000, 900_001, 900_002]

@@ -24,7 +24,8 @@ import numpy as np
 CENTRAL = (1, 2, 3)  # bins -15..-5, -5..5, 5..15 deg
 
 
-def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav: bool, say=print) -> dict:
+def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav: bool, say=print,
+            weights: str | None = None) -> dict:
     from .model.evaluate import evaluate
     from .navigate import navigate
 
@@ -35,7 +36,7 @@ def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav:
     if nav:
         say(f"[{name}] navigate lanes 1-{lanes} at {size[0]}x{size[1]} ...")
         vdir = out / f"random-{seed}"
-        code = navigate(name, 1, 1, "L1", lanes, 0, str(vdir), size)
+        code = navigate(name, 1, 1, "L1", lanes, 0, str(vdir), size, weights=weights)
         res = vdir / f"random-{seed}-results.json"
         if res.is_file():
             rep = json.loads(res.read_text())
@@ -97,7 +98,7 @@ def render(rows: list[dict], summ: dict) -> str:
 
 def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx", out: str = "runs/benchmark",
          size: tuple[int, int] = (320, 240), lanes: int = 3, nav: bool = True, as_json: bool = False,
-         first: int = 0) -> int:
+         first: int = 0, resume: bool = False) -> int:
     from .model.infer import PathModel
     from .services.sim.randomize import EVAL_SEEDS
 
@@ -112,10 +113,23 @@ def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx",
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     rows = []
+    done: dict[int, dict] = {}
+    if resume and (root / "generalization.json").is_file():  # a run stopped part way goes on where it was
+        try:
+            done = {r["seed"]: r for r in json.loads((root / "generalization.json").read_text())["rows"]
+                    if nav == ("navigate" in r)}
+        except (ValueError, KeyError, TypeError) as e:
+            print(f"vinenav benchmark generalization --resume: {root / 'generalization.json'} unreadable ({e}): "
+                  "starting again", file=sys.stderr)
     for k in range(vineyards):
         seed = EVAL_SEEDS[first + k]
+        if seed in done:
+            print(f"vineyard {k + 1}/{vineyards}: random:{seed}: done before (--resume)", flush=True)
+            rows.append(done[seed])
+            continue
         print(f"vineyard {k + 1}/{vineyards}: random:{seed}", flush=True)
-        rows.append(run_one(seed, model, root, size, lanes, nav, say=lambda s: print("  " + s, flush=True)))
+        rows.append(run_one(seed, model, root, size, lanes, nav, say=lambda s: print("  " + s, flush=True),
+                            weights=weights))
         (root / "generalization.json").write_text(json.dumps({"rows": rows, "summary": summarize(rows)}, indent=1))
     summ = summarize(rows)
     print()

@@ -102,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "paper's trial of five lanes and four switches)")
     s.add_argument("--size", type=_size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
     s.add_argument("--seed", type=int, default=1, help="sensor noise seed")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for perception (default: the packaged weights)")
 
     s = sub.add_parser("collect", help="drive lanes with RTK waypoint navigation and heading excursions, recording for annotation")
     s.add_argument("-o", "--output", required=True, help="FILE.mcap (in sim, the vineyard is built beside it)")
@@ -271,12 +272,13 @@ def build_parser() -> argparse.ArgumentParser:
     t = bsub.add_parser("generalization", help="Table 1 and a three-lane trial on random vineyards from the "
                         "evaluation seeds")
     t.add_argument("--vineyards", type=int, default=10, metavar="K", help="how many (seeds 900000, 900001, ...)")
-    t.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for Table 1 (default: the packaged weights)")
+    t.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for Table 1 and the trials (default: the packaged weights)")
     t.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
     t.add_argument("--size", type=_size, default=(320, 240), help="camera WIDTHxHEIGHT of the trials")
     t.add_argument("--no-navigate", action="store_true", help="Table 1 only")
     t.add_argument("-o", "--output", default="runs/benchmark", help="folder for the results and the trials")
     t.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+    t.add_argument("--resume", action="store_true", help="keep the vineyards already measured under -o, run the rest")
 
     s = sub.add_parser("field", help="field maps made on site: survey a drive, from points, show, check")
     fsub = s.add_subparsers(dest="field_cmd", metavar="FIELDCOMMAND", required=True)
@@ -344,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(640, 480), help="camera WIDTHxHEIGHT")
     s.add_argument("--max-s", type=float, default=0.0, help="sim-time limit of a trial (default: from the lanes)")
     s.add_argument("--json", action="store_true", help="print the results as one JSON line last")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for perception (default: the packaged weights)")
     s.add_argument("--rtk", action="store_true", help="the RTK reference trial: the RTK waypoint navigator instead of the cameras")
     s.add_argument("--field", metavar="FIELD.geojson", help="the planner drives on this map (a surveyed one) instead of "
                    "the vineyard's; the trial is measured against the vineyard's own")
@@ -449,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from .demo import demo
 
-        return demo(args.output, args.vineyard, args.lanes, args.size, args.seed)
+        return demo(args.output, args.vineyard, args.lanes, args.size, args.seed, args.weights)
     if args.cmd == "collect":
         from .collect import collect
 
@@ -521,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             parser.error(str(e))
         return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
-                        args.max_s, args.json, args.rtk, args.field)
+                        args.max_s, args.json, args.rtk, args.field, args.weights)
     if args.cmd == "evaluate":
         from .evaluate import main as evaluate_runs
 
@@ -639,7 +642,7 @@ def main(argv: list[str] | None = None) -> int:
         from .benchmark import main as generalization
 
         return generalization(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
-                              not args.no_navigate, args.json)
+                              not args.no_navigate, args.json, resume=args.resume)
     if args.cmd == "field":
         from . import fieldsurvey as fs
 

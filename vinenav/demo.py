@@ -50,7 +50,7 @@ DEMO_LANES = 5  # the paper's trial: five lanes, four switches
 
 
 def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = None, size=(320, 240),
-         seed: int = 1) -> int:
+         seed: int = 1, weights: str | None = None) -> int:
     """Build the vineyard, navigate it on cameras alone (``compose/sim.yaml``), then evaluate the
     recording, write the report and say where everything is."""
     import time
@@ -59,9 +59,12 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     from .report import report
     from .services.sim.spec import SpecError, load_spec
 
+    from .model.infer import weights_path
+
     try:
         spec = load_spec(vineyard)
-    except SpecError as e:
+        wpath = weights_path(weights)
+    except (SpecError, ValueError) as e:
         print(f"vinenav demo: {e}", file=sys.stderr)
         return 2
     if lanes is None:
@@ -80,7 +83,7 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
         Path(vineyard).resolve())
     limit = count * (spec.line_length_m / 0.5 + 60.0) + 60.0
-    env = {"VINEYARD": spec_arg, "NAV_OUT": str(out), "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a),
+    env = {"PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(out), "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a),
            "NAV_SEED": str(seed), "NAV_MAX_S": f"{limit:.0f}", "NAV_LANES": f"{a}-{b}", "NAV_SKIP": "0",
            "NAV_LOG_DATA": os.environ.get("NAV_LOG_DATA", "WARNING")}
     t0 = time.monotonic()

@@ -188,7 +188,7 @@ def format_trial(s: dict) -> str:
 
 def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
              size=(640, 480), max_s: float = 0.0, as_json: bool = False, rtk: bool = False,
-             field: str | None = None) -> int:
+             field: str | None = None, weights: str | None = None) -> int:
     import json
     import time
     from pathlib import Path
@@ -212,6 +212,13 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         except FieldMapError as e:
             print(f"vinenav navigate: --field {e}", file=sys.stderr)
             return 2
+    from .model.infer import weights_path
+
+    try:
+        wpath = weights_path(weights)
+    except ValueError as e:
+        print(f"vinenav navigate: --{e}", file=sys.stderr)
+        return 2
     first = first or "L1"
     a = int(first[1:])
     count = count or len(range(a, spec.lanes + 1, skip + 1))
@@ -239,7 +246,7 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
             (tdir / "vineyard").mkdir(exist_ok=True)
             (tdir / "vineyard" / "planner-field.geojson").write_text(Path(field).read_text())
             extra["NAV_FIELD_NAME"] = "planner-field.geojson"
-        env = {**extra, "VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
+        env = {**extra, "PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
                "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
                "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip),
                "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, skip + 1))}

@@ -15,6 +15,8 @@ on it.
 
 from __future__ import annotations
 
+import os
+
 import asyncio
 import logging
 from concurrent.futures import ThreadPoolExecutor
@@ -131,6 +133,10 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
 
 def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: int = 0, stale_s: float = 0.3,
          robot_path: str | None = None, max_hz: float | None = None) -> int:
+    # the weights to run: --weights, else VINENAV_WEIGHTS (what navigate, demo and the compose
+    # files set), else the packaged default
+    weights = weights or os.environ.get("VINENAV_WEIGHTS") or None
+
     async def run(bus: Bus) -> None:
         model = PathModel(weights, backend, threads)
         log.info("path network %s on %s, input %s", model.weights.name, backend, model.input)

@@ -24,6 +24,19 @@ from .path import Path, PathParams, extract_path
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
 
+def weights_path(weights: str | os.PathLike | None) -> FsPath:
+    """The weights file to run: ``None`` or empty is the packaged default; otherwise an existing
+    ``.pt`` (weights of ``vinenav train``) or ``.onnx`` file, absolute, or a ValueError naming it."""
+    if not weights:
+        return DEFAULT_WEIGHTS
+    p = FsPath(weights).expanduser()
+    if not p.is_file():
+        raise ValueError(f"weights {weights}: no such file")
+    if p.suffix not in (".pt", ".onnx"):
+        raise ValueError(f"weights {weights}: neither .pt (from vinenav train) nor .onnx")
+    return p.resolve()
+
+
 def cache_dir() -> FsPath:
     return FsPath(os.environ.get("VINENAV_CACHE", FsPath.home() / ".cache" / "vinenav")) / "onnx"
 
