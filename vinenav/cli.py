@@ -162,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--init", metavar="WEIGHTS", help="start from these weights (fine-tuning on a new collection)")
     s.add_argument("--resume", metavar="LAST.pt", help="continue a run from its last.pt")
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
-    s.add_argument("--max-train-frames", type=int, help="use at most this many training frames (evenly spread)")
+    s.add_argument("--max-train-frames", type=int, help="use at most this many training frames of each dataset (evenly spread)")
 
     s = sub.add_parser("export-onnx", help="the path network's weights as an ONNX file (fixed input size)")
     s.add_argument("weights", help="WEIGHTS.pt from vinenav train")
