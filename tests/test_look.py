@@ -175,7 +175,7 @@ def test_camera_homography_moves_image_and_label_together():
     # pitching down moves the horizon up
     H = camera_homography(w, h, 5.0, 0.0, 1.0)
     p = H @ np.array([80, 60, 1.0])
-    assert p[1] / p[2] < 60 - 0.8 * (w / 2) / math.tan(math.radians(34.5)) * math.tan(math.radians(5))
+    assert p[1] / p[2] < 60 - 0.8 * (605.6 / 640 * w) * math.tan(math.radians(5))
 
 
 def test_augment_and_degrade_keep_shapes_and_types():

@@ -91,6 +91,7 @@ def drop_depth(d: np.ndarray, rng: np.random.Generator) -> str:
 
 GEOMETRY_P = 0.5  # share of training frames seen through another camera pose and field of view
 PITCH_DEG, ROLL_DEG, ZOOM = 6.0, 5.0, (0.88, 1.25)  # camera rotation (uniform +-) and focal length scale
+FOCAL_PER_WIDTH = 605.6 / 640  # the simulated and packaged camera's focal length over image width
 
 
 def camera_homography(w: int, h: int, pitch_deg: float, roll_deg: float, zoom: float) -> np.ndarray:
@@ -98,9 +99,9 @@ def camera_homography(w: int, h: int, pitch_deg: float, roll_deg: float, zoom: f
     (about its optical axis) with its focal length scaled by ``zoom``, from the image of ours: a
     rotation about the centre of projection maps images exactly by H = K' R K^-1 (a taller or
     shorter mount is not a homography, and is not simulated here). The principal point is the
-    image centre and the focal length that of a 69 deg horizontal field of view (the D435's
-    colour camera)."""
-    f = (w / 2) / math.tan(math.radians(69.0) / 2)
+    image centre and the focal length the robot description's camera's (605.6 px at 640 px
+    width: a 56 deg horizontal field of view)."""
+    f = FOCAL_PER_WIDTH * w
     K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
     K2 = K.copy()
     K2[0, 0] = K2[1, 1] = f * zoom
