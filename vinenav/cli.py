@@ -178,6 +178,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
     s.add_argument("--max-hz", type=float, help="answer at most this many frames a second per camera (fault tests)")
 
+    s = sub.add_parser("evaluate-images", help="the path network on hand-marked frames of other cameras (real vineyards)")
+    s.add_argument("frames", help="DIR with frames.json (or the frames.json itself)")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--floor", type=float, help="acceptance floor (default: the navigator's)")
+    s.add_argument("--level", action="store_true", help="also turn each frame to the packaged camera's pitch")
+    s.add_argument("-o", "--output", default="runs/evaluate-images", help="folder for overlays.png and scores.json")
+    s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+
     s = sub.add_parser("evaluate-detection", help="the paper's Table 1 in sim: detected vs true heading in a 360 deg turn")
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
@@ -497,6 +506,10 @@ def main(argv: list[str] | None = None) -> int:
 
         return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
                           args.max_hz)
+    if args.cmd == "evaluate-images":
+        from .evaluate_images import main as evaluate_images
+
+        return evaluate_images(args)
     if args.cmd == "evaluate-detection":
         from .model.evaluate import main as evaluate
 

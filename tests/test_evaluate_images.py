@@ -1,0 +1,97 @@
+"""``vinenav evaluate-images``: hand-marked frames of other cameras scored as the navigator
+would take them (follows / off / no path, false paths, wrong paths accepted)."""
+
+import json
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from vinenav.evaluate_images import ImagesError, delivery, load_frames, score_frame, summarize
+
+K = np.array([[605.6, 0, 319.5], [0, 605.6, 239.5], [0, 0, 1.0]])
+CAM = {"fx": 528.5, "fy": 528.5, "cx": 476.1, "cy": 276.8, "pitch_deg": 2.0}
+
+
+def _path(found=True, conf=0.5, a=0.0, b=319.5):
+    v = np.arange(100, 480, 20, dtype=float)
+    return SimpleNamespace(found=found, confidence=conf, image_slope=a, u_px=a * v + b, v_px=v, reason="")
+
+
+def _lane_frame(vp, bottom):
+    return {"id": "f", "status": "lane", "lane_centre": {"vanishing_point": vp, "bottom": bottom}}
+
+
+def test_the_delivered_view_maps_the_principal_point_and_keeps_angles():
+    H = delivery(CAM, K, 12.0, level=False)
+    p = H @ np.array([476.1, 276.8, 1.0])
+    assert np.allclose(p[:2] / p[2], [319.5, 239.5])
+    q = H @ np.array([476.1 + 528.5 * math.tan(math.radians(10)), 276.8, 1.0])  # 10 deg to the right
+    assert math.degrees(math.atan((q[0] / q[2] - 319.5) / 605.6)) == pytest.approx(10.0, abs=1e-6)
+    # levelled: the source's horizon (2 deg above its centre ... ) moves to where ours is, 12 deg up
+    L = delivery(CAM, K, 12.0, level=True)
+    h = L @ np.array([476.1, 276.8 - 528.5 * math.tan(math.radians(2.0)), 1.0])
+    assert (h[1] / h[2] - 239.5) / 605.6 == pytest.approx(-math.tan(math.radians(12.0)), abs=1e-6)
+
+
+def test_score_follows_off_and_no_path():
+    H = np.eye(3)
+    f = _lane_frame([319.5, 150.0], [319.5, 479.0])
+    assert score_frame(f, _path(), H, K, (640, 480), 0.1).outcome == "follows"
+    off = score_frame(f, _path(a=0.5, b=319.5 - 75), H, K, (640, 480), 0.1)  # points 0 deg far, 30 % off at the bottom
+    assert off.outcome == "off" and off.bottom_err_frac > 0.1
+    turned = score_frame(f, _path(b=319.5 + 605.6 * math.tan(math.radians(8))), H, K, (640, 480), 0.1)
+    assert turned.outcome == "off" and turned.heading_err_deg == pytest.approx(8.0, abs=0.01)
+    assert score_frame(f, _path(conf=0.05), H, K, (640, 480), 0.1).outcome == "no_path"  # below the floor
+    assert score_frame(f, _path(found=False, conf=0.0), H, K, (640, 480), 0.1).outcome == "no_path"
+    none = {"id": "n", "status": "none"}
+    assert score_frame(none, _path(), H, K, (640, 480), 0.1).outcome == "false_path"
+    assert score_frame(none, _path(conf=0.05), H, K, (640, 480), 0.1).outcome == "no_path"
+    s = summarize([score_frame(f, _path(), H, K, (640, 480), 0.1), off, score_frame(none, _path(conf=0.3), H, K, (640, 480), 0.1)], 0.1)
+    assert (s["lane_frames"], s["follows"], s["off"], s["false_paths"], s["wrong_accepted"]) == (2, 1, 1, 1, 2)
+    assert s["wrong_confidences"] == [0.3, 0.5]
+
+
+def test_a_bad_index_is_named(tmp_path):
+    with pytest.raises(ImagesError, match="no frames.json"):
+        load_frames(tmp_path)
+    (tmp_path / "frames.json").write_text(json.dumps({"frames": [{"id": "a", "image": "a.jpg", "status": "lane",
+                                                                   "camera": CAM}]}))
+    with pytest.raises(ImagesError, match="needs 'lane_centre'"):
+        load_frames(tmp_path)
+    (tmp_path / "frames.json").write_text(json.dumps({"frames": [{"id": "a", "image": "a.jpg", "status": "road",
+                                                                   "camera": CAM}]}))
+    with pytest.raises(ImagesError, match="field 'status'"):
+        load_frames(tmp_path)
+
+
+def test_frames_are_scored_end_to_end(tmp_path, capsys):
+    """A simulated frame with its lane centre marked from the truth, delivered through the
+    frames.json format as another camera's frame would be: found and followed."""
+    import cv2
+
+    from vinenav.camera import CameraModel
+    from vinenav.cli import main
+    from vinenav.services.sim.core import SimOptions, Simulator
+    from vinenav.services.sim.spec import load_spec
+
+    sim = Simulator(load_spec("crt"), SimOptions(width=640, height=480, start_lane=2, start_x_m=30.0))
+    rgb = sim.frames(["front"])[0].rgb.array()
+    cam = CameraModel.of(sim.intrinsics, sim.robot.cameras["front"])
+    sim.close()
+    # the lane centre straight ahead on flat ground: base_link (x, 0, 0); the vanishing point far out
+    far = cam.project((np.array([[400.0, 0.0, 0.0]]) - cam.t_bc) @ cam.R_bc)[0]
+    near = cam.project((np.array([[3.0, 0.0, 0.0]]) - cam.t_bc) @ cam.R_bc)[0]
+    t = (479 - far[1]) / (near[1] - far[1])
+    bottom = far + t * (near - far)
+    cv2.imwrite(str(tmp_path / "sim.jpg"), rgb[:, :, ::-1])
+    K = sim.intrinsics
+    (tmp_path / "frames.json").write_text(json.dumps({"frames": [
+        {"id": "sim", "image": "sim.jpg", "status": "lane", "camera": {"fx": K.fx, "fy": K.fy, "cx": K.cx, "cy": K.cy},
+         "lane_centre": {"vanishing_point": far.tolist(), "bottom": bottom.tolist()}}]}))
+    assert main(["evaluate-images", str(tmp_path), "-o", str(tmp_path / "out"), "--json"]) == 0
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (last["lane_frames"], last["follows"], last["wrong_accepted"]) == (1, 1, 0)
+    assert (tmp_path / "out" / "overlays.png").is_file()
+    assert json.loads((tmp_path / "out" / "scores.json").read_text())["frames"][0]["heading_err_deg"] < 3.0
