@@ -90,7 +90,9 @@ def drop_depth(d: np.ndarray, rng: np.random.Generator) -> str:
 
 
 GEOMETRY_P = 0.5  # share of training frames seen through another camera pose and field of view
-PITCH_DEG, ROLL_DEG, ZOOM = 6.0, 5.0, (0.88, 1.25)  # camera rotation (uniform +-) and focal length scale
+# another camera: pitch (down positive; cameras mounted more level than ours, 12 deg down, are
+# common), roll (uniform +-) and focal length scale
+PITCH_DEG, ROLL_DEG, ZOOM = (-10.0, 8.0), 5.0, (0.88, 1.25)
 FOCAL_PER_WIDTH = 605.6 / 640  # the simulated and packaged camera's focal length over image width
 
 
@@ -148,7 +150,7 @@ def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.ra
     """One training sample's augmentation (numpy, uint8/uint16 in and out)."""
     if rng.random() < GEOMETRY_P:
         h, w = rgb.shape[:2]
-        H = camera_homography(w, h, rng.uniform(-PITCH_DEG, PITCH_DEG), rng.uniform(-ROLL_DEG, ROLL_DEG),
+        H = camera_homography(w, h, rng.uniform(*PITCH_DEG), rng.uniform(-ROLL_DEG, ROLL_DEG),
                               rng.uniform(*ZOOM))
         rgb, depth_mm, label = warp_sample(rgb, depth_mm, label, H)
     x = rgb.astype(np.float32)
