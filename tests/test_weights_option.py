@@ -68,3 +68,26 @@ def test_perception_reads_the_weights_from_the_environment(monkeypatch):
     with pytest.raises(Stop):
         pm.main(None, "onnx", ("front",))
     assert seen["weights"] is None
+
+
+def test_package_weights_halves_and_keeps_what_the_card_needs(tmp_path):
+    import hashlib
+
+    import torch
+
+    from vinenav.model.net import PathNet
+    from vinenav.model.train import TrainConfig, load_weights, package_weights, save_weights
+
+    src = tmp_path / "best.pt"
+    save_weights(PathNet(), src, TrainConfig(dataset="x", out=str(tmp_path)), {"epoch": 3})
+    info = package_weights(src, tmp_path / "shipped.pt")
+    data = (tmp_path / "shipped.pt").read_bytes()
+    assert info["sha256"] == hashlib.sha256(data).hexdigest() and info["bytes"] == len(data) < src.stat().st_size * 0.6
+    assert info["epoch"] == 3 and info["input"] == [160, 120] and info["parameters"] > 1e6
+    ck = torch.load(tmp_path / "shipped.pt", weights_only=True)
+    assert all(v.dtype == torch.float16 for v in ck["state_dict"].values() if v.is_floating_point())
+    load_weights(tmp_path / "shipped.pt")  # loads as the network
+    with pytest.raises(ValueError, match="not vinenav path network weights"):
+        (tmp_path / "junk.pt").write_bytes(b"")
+        torch.save({"x": 1}, tmp_path / "junk.pt")
+        package_weights(tmp_path / "junk.pt", tmp_path / "o.pt")

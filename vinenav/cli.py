@@ -164,6 +164,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
     s.add_argument("--max-train-frames", type=int, help="use at most this many training frames of each dataset (evenly spread)")
 
+    s = sub.add_parser("package-weights", help="a training run's weights as shipped: fp16, with size and sha256 for the model card")
+    s.add_argument("weights", help="BEST.pt from vinenav train")
+    s.add_argument("-o", "--output", required=True, help="OUT.pt")
+
     s = sub.add_parser("export-onnx", help="the path network's weights as an ONNX file (fixed input size)")
     s.add_argument("weights", help="WEIGHTS.pt from vinenav train")
     s.add_argument("-o", "--output", required=True, help="MODEL.onnx")
@@ -491,6 +495,17 @@ def main(argv: list[str] | None = None) -> int:
         from .model.train import main as train
 
         return train(args)
+    if args.cmd == "package-weights":
+        from .model.train import package_weights
+
+        try:
+            info = package_weights(args.weights, args.output)
+        except (ValueError, FileNotFoundError, OSError) as e:
+            print(f"vinenav package-weights: {e}", file=sys.stderr)
+            return 2
+        print(f"{info['file']}: {info['bytes'] / 1e6:.1f} MB, sha256 {info['sha256']}, {info['parameters'] / 1e6:.1f} M "
+              f"parameters, input {info['input']}, epoch {info['epoch']}")
+        return 0
     if args.cmd == "export-onnx":
         from .model.infer import export_onnx
 

@@ -65,6 +65,26 @@ def save_weights(model: nn.Module, path: Path, cfg: TrainConfig, extra: dict | N
                 "config": asdict(cfg), **extra}, path)
 
 
+def package_weights(src: str | os.PathLike, out: str | os.PathLike) -> dict:
+    """``vinenav package-weights BEST.pt -o OUT.pt``: the weights of a training run as the
+    project ships them (fp16 state dict, the run's config and metrics kept); returns what a
+    model card states about the file."""
+    import hashlib
+
+    ck = torch.load(src, map_location="cpu", weights_only=True)
+    if not isinstance(ck, dict) or ck.get("format") != "vinenav-pathnet/1":
+        raise ValueError(f"{src}: not vinenav path network weights")
+    ck = dict(ck)
+    ck["state_dict"] = {k: (v.half() if v.is_floating_point() else v) for k, v in ck["state_dict"].items()}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(ck, out)
+    data = out.read_bytes()
+    params = sum(v.numel() for v in ck["state_dict"].values() if v.is_floating_point())
+    return {"file": str(out), "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(), "parameters": params,
+            "input": ck.get("input"), "epoch": ck.get("epoch")}
+
+
 def load_weights(path: str | os.PathLike, map_location: str = "cpu") -> tuple[PathNet, dict]:
     ck = torch.load(path, map_location=map_location, weights_only=True)
     if not isinstance(ck, dict) or ck.get("format") != "vinenav-pathnet/1":
