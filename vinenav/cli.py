@@ -164,6 +164,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
     s.add_argument("--max-train-frames", type=int, help="use at most this many training frames of each dataset (evenly spread)")
 
+    s = sub.add_parser("adapt", help="one RTK drive of a new field -> weights fine-tuned for it, with their card")
+    s.add_argument("-o", "--output", required=True, help="folder for the drive, the datasets, the training and adapted.pt")
+    s.add_argument("--vineyard", default="crt", help="preset, random:N or a spec file (simulation)")
+    s.add_argument("--lanes", type=_lanes, default=["L1", "L2", "L3"], help="lanes to drive: 1-3 (default)")
+    s.add_argument("--epochs", type=int, default=4)
+    s.add_argument("--init", metavar="WEIGHTS", help="the weights to start from (default: the packaged ones)")
+    s.add_argument("--size", type=_size, default=(320, 240), help="camera WIDTHxHEIGHT of the drive (simulation)")
+    s.add_argument("--cameras", type=_cams, default=["front", "back"], help="cameras to record and train on")
+    s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers")
+    s.add_argument("--field", help="FIELD.geojson (required with --robot)")
+    s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+
     s = sub.add_parser("package-weights", help="a training run's weights as shipped: fp16, with size and sha256 for the model card")
     s.add_argument("weights", help="BEST.pt from vinenav train")
     s.add_argument("-o", "--output", required=True, help="OUT.pt")
@@ -495,6 +507,10 @@ def main(argv: list[str] | None = None) -> int:
         from .model.train import main as train
 
         return train(args)
+    if args.cmd == "adapt":
+        from .adapt import main as adapt
+
+        return adapt(args)
     if args.cmd == "package-weights":
         from .model.train import package_weights
 

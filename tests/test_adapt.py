@@ -1,0 +1,68 @@
+"""``vinenav adapt``: collect, annotate, fine-tune and package in one command, resumable, with
+the adapted model's card beside it (the steps are the tested commands; here their wiring)."""
+
+import json
+
+import pytest
+
+import vinenav.adapt as ad
+
+
+@pytest.fixture
+def fake_steps(monkeypatch, tmp_path):
+    calls = []
+
+    def collect(mcap, vineyard, lanes, size, robot=False, field=None, cameras=("front",)):
+        calls.append(("collect", vineyard, tuple(lanes), tuple(cameras)))
+        from pathlib import Path
+
+        Path(mcap).write_bytes(b"mcap")
+        return 0
+
+    def annotate(mcap, field, out, camera="front", stride=1):
+        calls.append(("annotate", camera, stride))
+        from pathlib import Path
+
+        Path(out).mkdir(parents=True)
+        (Path(out) / "dataset.json").write_text(json.dumps({"frames": 321}))
+
+    def train(cfg):
+        calls.append(("train", cfg.dataset, cfg.init, cfg.epochs, cfg.resume))
+        from pathlib import Path
+
+        from vinenav.model.net import PathNet
+        from vinenav.model.train import save_weights
+
+        Path(cfg.out).mkdir(parents=True, exist_ok=True)
+        save_weights(PathNet(), Path(cfg.out) / "best.pt", cfg, {"epoch": cfg.epochs})
+        (Path(cfg.out) / "last.pt").write_bytes(b"x")
+        hist = [{"epoch": e + 1, "train_loss": 0.1, "val_loss": 0.09, "val_col_err_px": 1.0, "val_found": 0.95}
+                for e in range(cfg.epochs)]
+        return {"history": hist, "best_val_loss": 0.09, "out": cfg.out}
+
+    monkeypatch.setattr("vinenav.collect.collect", collect)
+    monkeypatch.setattr("vinenav.annotate.annotate", annotate)
+    monkeypatch.setattr("vinenav.model.train.train", train)
+    return calls
+
+
+def test_adapt_runs_the_four_steps_and_writes_the_card(tmp_path, fake_steps, capsys):
+    out = tmp_path / "adapt"
+    assert ad.adapt("random:17", str(out), epochs=2) == 0
+    kinds = [c[0] for c in fake_steps]
+    assert kinds == ["collect", "annotate", "annotate", "train"]
+    assert fake_steps[0] == ("collect", "random:17", ("L1", "L2", "L3"), ("front", "back"))
+    assert fake_steps[3][1] == f"{out}/dataset-front,{out}/dataset-back" and fake_steps[3][2].endswith("pathnet_random.pt")
+    card = (out / "adapted.md").read_text()
+    assert "random:17" in card and "sha256" in card and "front 321, back 321" in card and "| 2 |" in card
+    assert (out / "adapted.pt").is_file() and json.loads((out / "adapted.json").read_text())["lanes"] == ["L1", "L2", "L3"]
+    assert "--weights" in capsys.readouterr().out
+    # again: the drive and the labels are kept, the training resumes
+    fake_steps.clear()
+    assert ad.adapt("random:17", str(out), epochs=3) == 0
+    assert [c[0] for c in fake_steps] == ["train"] and fake_steps[0][4].endswith("last.pt")
+
+
+def test_adapt_refuses_missing_base_weights(tmp_path, fake_steps, capsys):
+    assert ad.adapt("crt", str(tmp_path), init=str(tmp_path / "none.pt")) == 2
+    assert "none.pt: no such file" in capsys.readouterr().err and not fake_steps
