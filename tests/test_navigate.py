@@ -72,7 +72,7 @@ def test_lane_end_hands_over_to_the_back_and_side_cameras_after_a_warm_up():
     plan = plan_sequence(FM, "L1", 2)
     nav = Navigator(FM, plan, NavParams(handover_ticks=3))
     lane = FM.lane("L1")
-    e, n = lane.end - lane.direction * 10.0  # 10 m before the end of L1
+    e, n = lane.end - lane.direction * 4.0  # 4 m before the end of L1
     lat, lon, _ = FM.enu.to_geodetic(e, n)
     nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
     assert nav.wanted(0) == ["front"]
@@ -93,6 +93,22 @@ def test_lane_end_hands_over_to_the_back_and_side_cameras_after_a_warm_up():
     assert st.state == LaneState.TURN_OUT and st.lane_id == "L2"  # heading for the next lane now
     v, w, st = nav.step(t + TICK_NS, {"left": _path("left", t + TICK_NS, near=0.0)})
     assert w > 0 and st.active_cameras == ["left"]  # turning left, in place, toward L2
+
+
+def test_a_depth_rise_far_from_the_lane_end_is_not_the_turning_point():
+    """A D435 that loses the vines' depth (sun, thin trunks) "rises" too: 10 m before the
+    surveyed end it is not the turning point; the open frames must come within
+    ``rise_max_dist_m`` of it."""
+    plan = plan_sequence(FM, "L1", 2)
+    nav = Navigator(FM, plan, NavParams(handover_ticks=1))
+    lane = FM.lane("L1")
+    e, n = lane.end - lane.direction * 10.0
+    lat, lon, _ = FM.enu.to_geodetic(e, n)
+    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+    for k in range(0, 4 + 3 * nav.p.rise_frames):
+        t = k * TICK_NS
+        _, _, st = nav.step(t, {c: _path(c, t, near=0.0) for c in ("front", "back", "left")})
+    assert st.state == LaneState.TRACK_BACK and st.lane_id == "L1"
 
 
 def test_planner_service_runs_the_state_machine_in_lockstep():

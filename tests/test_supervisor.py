@@ -23,7 +23,8 @@ BASE = dict(dist_to_end_m=50.0, front=GOOD, back=GOOD, side=OFF, side_depth_rise
 EVENTS = {
     "nothing": {},
     "end_near": {"dist_to_end_m": 11.0},
-    "depth_rise": {"side_depth_rise": True},
+    "depth_rise": {"side_depth_rise": True},  # 50 m from the lane end: not the turning point
+    "depth_rise_at_end": {"side_depth_rise": True, "dist_to_end_m": 2.0},
     "side_centred_after_turn": {"side": GOOD, "odom_yaw_rad": math.radians(90)},
     "side_centred_too_early": {"side": GOOD, "odom_yaw_rad": math.radians(20)},
     "front_centred_after_turn": {"odom_yaw_rad": math.radians(90)},
@@ -35,21 +36,24 @@ EVENTS = {
 H, D = S.HELP, S.DONE
 # expected next state for state (rows) x event (columns), lane 0 of three
 EXPECT = {
-    S.TRACK_FRONT: dict(nothing=S.TRACK_FRONT, end_near=S.TRACK_BACK, depth_rise=S.TRACK_FRONT,
+    S.TRACK_FRONT: dict(nothing=S.TRACK_FRONT, end_near=S.TRACK_BACK, depth_rise=S.TRACK_FRONT, depth_rise_at_end=S.TRACK_BACK,
                         side_centred_after_turn=S.TRACK_FRONT, side_centred_too_early=S.TRACK_FRONT,
                         front_centred_after_turn=S.TRACK_FRONT, over_turned=S.TRACK_FRONT, paths_stale_2s=S.TRACK_FRONT,
                         paths_stale_4s=H, moved_far=S.TRACK_FRONT),
-    S.TRACK_BACK: dict(nothing=S.TRACK_BACK, end_near=S.TRACK_BACK, depth_rise=S.TURN_OUT,
+    S.TRACK_BACK: dict(nothing=S.TRACK_BACK, end_near=S.TRACK_BACK, depth_rise=S.TRACK_BACK, depth_rise_at_end=S.TURN_OUT,
                        side_centred_after_turn=S.TRACK_BACK, side_centred_too_early=S.TRACK_BACK,
                        front_centred_after_turn=S.TRACK_BACK, over_turned=S.TRACK_BACK, paths_stale_2s=S.TRACK_BACK,
                        paths_stale_4s=H, moved_far=H),
-    S.TURN_OUT: dict(nothing=S.TURN_OUT, end_near=S.TURN_OUT, depth_rise=S.TURN_OUT, side_centred_after_turn=S.TRANSIT,
+    S.TURN_OUT: dict(nothing=S.TURN_OUT, end_near=S.TURN_OUT, depth_rise=S.TURN_OUT, depth_rise_at_end=S.TURN_OUT,
+                     side_centred_after_turn=S.TRANSIT,
                      side_centred_too_early=S.TURN_OUT, front_centred_after_turn=S.TURN_OUT, over_turned=H,
                      paths_stale_2s=S.TURN_OUT, paths_stale_4s=S.TURN_OUT, moved_far=S.TURN_OUT),
-    S.TRANSIT: dict(nothing=S.TRANSIT, end_near=S.TRANSIT, depth_rise=S.TRANSIT, side_centred_after_turn=S.TURN_IN,
+    S.TRANSIT: dict(nothing=S.TRANSIT, end_near=S.TRANSIT, depth_rise=S.TRANSIT, depth_rise_at_end=S.TRANSIT,
+                    side_centred_after_turn=S.TURN_IN,
                     side_centred_too_early=S.TURN_IN, front_centred_after_turn=S.TRANSIT, over_turned=S.TRANSIT,
                     paths_stale_2s=S.TRANSIT, paths_stale_4s=S.TRANSIT, moved_far=H),
-    S.TURN_IN: dict(nothing=S.TURN_IN, end_near=S.TURN_IN, depth_rise=S.TURN_IN, side_centred_after_turn=S.TRACK_FRONT,
+    S.TURN_IN: dict(nothing=S.TURN_IN, end_near=S.TURN_IN, depth_rise=S.TURN_IN, depth_rise_at_end=S.TURN_IN,
+                    side_centred_after_turn=S.TRACK_FRONT,
                     side_centred_too_early=S.TURN_IN, front_centred_after_turn=S.TRACK_FRONT, over_turned=H,
                     paths_stale_2s=S.TURN_IN, paths_stale_4s=S.TURN_IN, moved_far=S.TURN_IN),
     S.DONE: {e: D for e in EVENTS},
@@ -95,7 +99,8 @@ def test_back_camera_helps_while_the_front_one_sees_no_lane():
 
 
 def test_last_lane_ends_at_the_turning_point():
-    new, act = step(Memory(state=S.TRACK_BACK, lane=2), Inputs(**{**BASE, "side_depth_rise": True}), P, PLAN)
+    new, act = step(Memory(state=S.TRACK_BACK, lane=2), Inputs(**{**BASE, "side_depth_rise": True, "dist_to_end_m": 1.0}),
+                    P, PLAN)
     assert new.state == S.DONE and act.mode == "stop"
 
 
@@ -249,3 +254,34 @@ def test_back_camera_state_keeps_the_front_camera_while_it_still_sees_the_lane()
         assert new.state == S.TRACK_BACK and act.camera == "back" and act.active_cameras == cams, (dist, front)
     _, act = step(mem, Inputs(**{**BASE, "odom_dist_m": 11.0}), P, PLAN)
     assert P.front_support_m == 0 and act.active_cameras == ("back", side)  # the default: the paper's state 1
+
+
+def test_transit_counts_a_lane_only_where_the_map_has_it():
+    """Seen from the headland, a vine line looked along can pass for a lane centred: with the
+    map's spacing (3.4 m) a centred view 1 m early does not count; at the spacing it does; none
+    there is a question."""
+    plan = Plan(("L1", "L2"), (True, True), (1, 1), (20.0, 0.0), (3.4, 3.4))
+    mem = Memory(state=S.TRANSIT)
+    for side, dist in [(GOOD, 0.0), (OFF, 1.0), (GOOD, 2.4)]:  # the vine line at 2.4 m: not a lane
+        mem, act = step(mem, Inputs(**{**BASE, "side": side, "odom_dist_m": dist}), P, plan)
+        assert mem.state == S.TRANSIT and act.mode == "straight", dist
+    mem, _ = step(mem, Inputs(**{**BASE, "side": GOOD, "odom_dist_m": 3.3}), P, plan)
+    assert mem.state == S.TURN_IN
+    # nothing centred within the tolerance: stop and ask, never a guess
+    mem = Memory(state=S.TRANSIT)
+    for dist in (0.0, 2.0, 3.4, 3.8):
+        mem, _ = step(mem, Inputs(**{**BASE, "side": OFF, "odom_dist_m": dist}), P, plan)
+    assert mem.state == S.TRANSIT
+    mem, act = step(mem, Inputs(**{**BASE, "side": OFF, "odom_dist_m": 4.0}), P, plan)
+    assert mem.state == S.HELP and act.mode == "stop" and "where the map has lane L2" in mem.reason
+
+
+def test_transit_with_the_map_counts_an_unseen_skipped_lane_by_its_spacing():
+    plan = Plan(("L1", "L3"), (True, True), (2, 2), (20.0, 0.0), (2.8, 2.8))
+    mem = Memory(state=S.TRANSIT)
+    # L2 is never seen centred; L3 is, 5.6 m on
+    for dist in (0.0, 1.5, 2.8, 3.5, 4.5):
+        mem, _ = step(mem, Inputs(**{**BASE, "side": OFF, "odom_dist_m": dist}), P, plan)
+        assert mem.state == S.TRANSIT, dist
+    mem, _ = step(mem, Inputs(**{**BASE, "side": GOOD, "odom_dist_m": 5.5}), P, plan)
+    assert mem.state == S.TURN_IN and mem.passed == 2

@@ -33,7 +33,8 @@ from .dgps_gate import DgpsGate, GateParams
 from .fieldmap import FieldMap
 from .geo import wrap_angle
 from .schemas import LaneState, NavState
-from .supervisor import Action, DepthRise, Inputs, Memory, Params, PathObs, Plan, centred, distance_to_lane_end, step
+from .supervisor import (Action, DepthRise, Inputs, Memory, Params, PathObs, Plan, centred, distance_to_lane_end,
+                         remaining_m, step)
 
 TICK_NS = round(1e9 / 15)
 SWITCHING = (LaneState.TURN_OUT, LaneState.TRANSIT, LaneState.TURN_IN)
@@ -160,15 +161,19 @@ class Navigator:
             self.t0 = now_ns
         mem0 = self.mem
         side = "left" if self.plan.turn_left[min(mem0.lane, len(self.plan.turn_left) - 1)] else "right"
+        dist = None
+        at = self.gate.position  # the newest accepted fix, moved on by odometry
+        if at is not None and mem0.state in (LaneState.TRACK_FRONT, LaneState.TRACK_BACK):
+            dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *at)
         if mem0.state == LaneState.TRACK_BACK and side in paths and self.ready(side, now_ns):
             self.near = paths[side].near_fraction
             rise = self.rise(self.near)
+            probe = Inputs(dist_to_end_m=dist, odom_dist_m=self.dist)
+            if remaining_m(mem0, probe, self.p.supervisor) > self.p.supervisor.rise_max_dist_m:
+                self.rise.reset()  # the open frames must come near the end: one run there is the rise
+                rise = False
         else:
             rise = False
-        dist = None
-        at = self.gate.position  # the newest accepted fix, moved on by odometry
-        if at is not None and mem0.state == LaneState.TRACK_FRONT:
-            dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *at)
         inp = Inputs(dist_to_end_m=dist, front=self._obs("front", paths, now_ns), back=self._obs("back", paths, now_ns),
                      side=self._obs(side, paths, now_ns), side_depth_rise=rise, odom_yaw_rad=self.yaw,
                      odom_dist_m=self.dist)

@@ -62,8 +62,17 @@ class Params:
     slow_scale: float = 0.3
     max_back_track_m: float = 30.0  # no turning point within this: HELP
     min_lane_spacing_m: float = 1.5  # a lane counts in TRANSIT only this far from the last one counted
-    spacing_fraction: float = 0.7  # ... and at least this share of the plan's lane spacing
+    spacing_fraction: float = 0.7  # ... and at least this share of the plan's lane spacing (no map spacing)
+    # with the map's lane spacing: a lane counts only where the map puts it, within this much of
+    # the spacing from the last one counted (odometry over a few metres is good to centimetres):
+    # looked along from the headland a vine line can pass for a lane centred
+    spacing_tol_m: float = 0.4
+    spacing_tol_fraction: float = 0.15
     back_speed_scale: float = 0.5  # the lane's last metres on the back camera, slower: the turn comes
+    # a depth rise is the turning point only this near the lane's surveyed end (by the gated GPS
+    # position): a D435 that loses the vines' depth in the sun or at thin trunks "rises" too, and
+    # a turn 7-13 m early goes into the vine line (measured on random vineyards with D435 depth)
+    rise_max_dist_m: float = 5.0
     heading_gain: float = 0.1  # TRANSIT: how much each side-camera view corrects the headland heading
     heading_min_confidence: float = 0.4
     heading_max_offset_m: float = 0.3
@@ -119,6 +128,14 @@ class Action:
     active_cameras: tuple[str, ...] = ("front",)
     reason: str = ""
     yaw_target: float | None = None  # "straight": the heading to hold; "turn": the heading to stop at
+
+
+def remaining_m(mem: Memory, inp: Inputs, prm: Params) -> float:
+    """TRACK_BACK: how far the lane's surveyed end still is, by the (odometry-gated) GPS
+    position, or without one by the odometry since the state began ``end_radius_m`` from it."""
+    if inp.dist_to_end_m is not None:
+        return inp.dist_to_end_m
+    return prm.end_radius_m - (inp.odom_dist_m - mem.entry_dist)
 
 
 def centred(p: PathObs | None, prm: Params) -> bool:
@@ -185,7 +202,7 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
                            reason=why)
 
     if s == LaneState.TRACK_BACK:
-        if inp.side_depth_rise:
+        if inp.side_depth_rise and remaining_m(mem, inp, prm) <= prm.rise_max_dist_m:
             if last:
                 mem = _enter(mem, LaneState.DONE, inp, "last lane done")
                 return mem, Action("stop", reason=mem.reason)
@@ -221,10 +238,27 @@ def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Act
         need = plan.passes[min(mem.lane, len(plan.passes) - 1)]
         now = centred(inp.side, prm)
         spacing = plan.lane_spacing_m[min(mem.lane, len(plan.lane_spacing_m) - 1)] if plan.lane_spacing_m else 0.0
-        gap = max(prm.min_lane_spacing_m, prm.spacing_fraction * spacing)
-        # a lane counts when seen centred far enough from the last one counted (or the transit's
-        # start): the distance, not a change of view, keeps one lane from counting twice
-        new_lane = now and inp.odom_dist_m - mem.counted_at >= gap
+        since = inp.odom_dist_m - mem.counted_at
+        if spacing > 0:
+            # a lane counts when seen centred where the map has it: within the tolerance of one
+            # lane spacing from the last one counted (or the transit's start). Centred anywhere
+            # else is not a lane (a vine line looked along), and no lane there is a question
+            tol = max(prm.spacing_tol_m, prm.spacing_tol_fraction * spacing)
+            new_lane = now and abs(since - spacing) <= tol
+            if not new_lane and since > spacing + tol and mem.passed + 1 < need:
+                # a lane passed on the way (skipped) that the side camera did not see: the map's
+                # spacing counts it; the lane to turn into must be seen
+                mem = replace(mem, passed=mem.passed + 1, counted_at=mem.counted_at + spacing)
+                since = inp.odom_dist_m - mem.counted_at
+                new_lane = now and abs(since - spacing) <= tol
+            if not new_lane and since > spacing + tol:
+                mem = _enter(mem, LaneState.HELP, inp, f"no lane centred within {tol:.2f} m of where the map has "
+                             f"lane {plan.lanes[min(mem.lane + 1, len(plan.lanes) - 1)]} ({spacing:.2f} m on)")
+                return mem, Action("stop", reason=mem.reason)
+        else:
+            # no spacing known: far enough from the last one counted (the distance, not a change
+            # of view, keeps one lane from counting twice)
+            new_lane = now and since >= max(prm.min_lane_spacing_m, prm.spacing_fraction * spacing)
         passed = mem.passed + new_lane
         ref = inp.odom_yaw_rad if mem.yaw_ref is None else mem.yaw_ref
         sd = inp.side
