@@ -243,6 +243,11 @@ class DetectedPath(Message):
     curvature_1pm: float = Field(0.0, description="curvature of the BEV path, 1/m, left positive")
     near_fraction: float = Field(0.0, ge=0, le=1, description="share of the upper 60 % of the depth image nearer "
                                  "than 2.5 m: beside a vine line it is high, past its end it drops (the turning point)")
+    p_right: float | None = Field(None, ge=0, le=1, description="calibrated probability that the path is right "
+                                  "(heading within 3 deg, offset within 0.15 m); None: weights without a calibration")
+    floor: float = Field(0.0, ge=0, le=1, description="the calibration's acceptance floor: a path with p_right "
+                         "below it is refused (no path)")
+    slow_below: float = Field(0.0, ge=0, le=1, description="the calibration's slow-down: below it the base goes slower")
 
     @model_validator(mode="after")
     def _check_lengths(self) -> DetectedPath:

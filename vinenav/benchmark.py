@@ -10,7 +10,10 @@ trial's own result says what could not be measured).
 
 The bar it is held to (issue 19): Table 1 mean at most 2.0 deg in the three central bins and
 3.0 deg in every bin, the path found in at least 95 % of central-bin frames; navigation with 0
-interventions on at least 9 of 10 vineyards and at most 2 in all.
+interventions on at least 9 of 10 vineyards and at most 2 in all. And (issue 20), as the
+navigator takes the paths (at or above its acceptance floor: the calibration's): no wrong path
+(over 5 deg or 0.25 m) accepted in any Table 1 frame, the path accepted in at least 90 % of the
+central-bin frames.
 """
 
 from __future__ import annotations
@@ -63,6 +66,14 @@ def summarize(rows: list[dict]) -> dict:
         found_central.append(sum(fr[b] * fo[b] for b in CENTRAL) / max(n, 1))
     out = {"vineyards": len(rows), "bins": bins, "table1_mean_deg": per_bin,
            "central_found": round(float(np.mean(found_central)), 3) if rows else None}
+    judged = [r["table1"] for r in rows if "accepted" in r["table1"]]
+    if judged:  # as the navigator takes the paths: at or above the floor
+        acc = [sum(t["frames"][b] * t["accepted"][b] for b in CENTRAL) / max(sum(t["frames"][b] for b in CENTRAL), 1)
+               for t in judged]
+        out["central_accepted"] = round(float(np.mean(acc)), 3)
+        out["wrong_accepted"] = int(sum(sum(t["wrong_accepted"]) for t in judged))
+        out["floor"] = judged[0]["floor"]
+        out["calibrated"] = judged[0]["calibrated"]
     navs = [r["navigate"] for r in rows if "navigate" in r]
     if navs:
         out["nav_zero_interventions"] = sum(1 for n in navs if n["interventions"] == 0 and n["completed"])
@@ -90,6 +101,10 @@ def render(rows: list[dict], summ: dict) -> str:
     mean = [f"{'-' if v is None else f'{v:.2f}'}" for v in summ["table1_mean_deg"]]
     lines.append(f"{'mean':<16}" + "".join(f"{c:>15}" for c in mean)
                  + f"   path found in {100 * (summ['central_found'] or 0):.1f} % of central-bin frames")
+    if "wrong_accepted" in summ:
+        lines.append(f"at the {'calibrated' if summ['calibrated'] else 'constant'} acceptance floor {summ['floor']:g}: "
+                     f"path accepted in {100 * summ['central_accepted']:.1f} % of central-bin frames, "
+                     f"{summ['wrong_accepted']} wrong paths accepted in all Table 1 frames")
     if "nav_zero_interventions" in summ:
         lines.append(f"navigation: {summ['nav_zero_interventions']}/{summ['vineyards']} completed with 0 "
                      f"interventions, {summ['nav_interventions']} interventions in all")

@@ -198,9 +198,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("frames", help="DIR with frames.json (or the frames.json itself)")
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
     s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
-    s.add_argument("--floor", type=float, help="acceptance floor (default: the navigator's)")
+    s.add_argument("--floor", type=float, help="acceptance floor (default: the navigator's: the calibration's)")
+    s.add_argument("--calibration", help="a calibration file for the weights (default: the one beside them)")
     s.add_argument("--level", action="store_true", help="also turn each frame to the packaged camera's pitch")
     s.add_argument("-o", "--output", default="runs/evaluate-images", help="folder for overlays.png and scores.json")
+    s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+
+    s = sub.add_parser("calibrate", help="fit the calibrated path confidence, its acceptance floor and slow-down on "
+                       "held-out simulated vineyards (calibration seeds 800000 on)")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--vineyards", type=int, default=12, metavar="K", help="how many (seeds 800000, 800001, ...; "
+                   "two thirds fit, one third held out)")
+    s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
+    s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
 
     s = sub.add_parser("evaluate-detection", help="the paper's Table 1 in sim: detected vs true heading in a 360 deg turn")
@@ -537,6 +548,10 @@ def main(argv: list[str] | None = None) -> int:
 
         return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
                           args.max_hz)
+    if args.cmd == "calibrate":
+        from .calibrate import main as calibrate
+
+        return calibrate(args)
     if args.cmd == "evaluate-images":
         from .evaluate_images import main as evaluate_images
 

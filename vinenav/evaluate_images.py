@@ -11,6 +11,10 @@ go through the same map. There is no depth: the network sees zeros, as when a D4
 
 Per frame with a lane (``status: lane``):
 
+Confidence is the calibrated ``p_right`` where the weights have a calibration (model/quality.py)
+and the floor the calibration's, as the navigator takes them; for uncalibrated weights the raw
+confidence and the navigator's constant floor.
+
 - **follows**: a path at or above the navigator's acceptance floor whose image line points to the
   marked vanishing point within 5 deg of heading (the angle between the two horizon points seen
   from the camera) and crosses the bottom row within 10 % of the image width of the marked centre
@@ -101,13 +105,14 @@ def _apply(H: np.ndarray, pts) -> np.ndarray:
 
 def score_frame(f: dict, path, H: np.ndarray, K: np.ndarray, size: tuple[int, int], floor: float) -> FrameScore:
     w, h = size
-    accepted = bool(path.found and path.confidence >= floor)
+    conf = path.confidence if path.p_right is None else path.p_right  # calibrated where the weights are
+    accepted = bool(path.found and conf >= floor)
     line = []
     if path.found and len(path.u_px):
         a = float(path.image_slope)
         b = float(np.median(path.u_px - a * path.v_px))
         line = [a, b]
-    s = FrameScore(f["id"], f["status"], "no_path", bool(path.found), round(float(path.confidence), 3),
+    s = FrameScore(f["id"], f["status"], "no_path", bool(path.found), round(float(conf), 3),
                    reason=getattr(path, "reason", "") or "", line=line)
     if f["status"] == "none":
         s.outcome = "false_path" if accepted else "no_path"
@@ -175,7 +180,8 @@ def overlay_grid(images: list[np.ndarray], scores: list[FrameScore], marks: list
 
 
 def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx", floor: float | None = None,
-                    level: bool = False, out: str = "runs/evaluate-images", say=print) -> dict:
+                    level: bool = False, out: str = "runs/evaluate-images", say=print,
+                    calibration: str | None = None) -> dict:
     import cv2
 
     from .camera import CameraModel
@@ -185,14 +191,16 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
     from .services.sim.world import sim_intrinsics
 
     root, frames = load_frames(where)
-    floor = NavParams().min_confidence if floor is None else float(floor)
     robot = load_robot()
     intr = sim_intrinsics(robot, 640, 480)  # the packaged camera as the simulator and the network know it
     cam = CameraModel.of(intr, robot.cameras["front"])
     K = cam.K
     size = (intr.width, intr.height)
     pitch = math.degrees(math.asin(float(np.clip(-robot.cameras["front"].rotation()[2, 2], -1, 1))))
-    model = PathModel(weights, backend)
+    model = PathModel(weights, backend, calibration=calibration)
+    if floor is None:  # the navigator's: the calibration's floor, or its constant for uncalibrated weights
+        floor = model.calibration.floor if model.calibration is not None else NavParams().min_confidence
+    floor = float(floor)
     scores, images, marks = [], [], []
     for k, f in enumerate(frames, 1):
         img_path = root / f["image"]
@@ -214,6 +222,7 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
     o = Path(out)
     o.mkdir(parents=True, exist_ok=True)
     png = overlay_grid(images, scores, marks, o / "overlays.png")
+    summ["calibrated"] = model.calibration is not None
     (o / "scores.json").write_text(json.dumps({"summary": summ, "frames": [asdict(s) for s in scores],
                                                "weights": str(model.weights), "level": level}, indent=1))
     summ["overlays"] = str(png)
@@ -223,7 +232,8 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
 
 def main(args) -> int:
     try:
-        summ = evaluate_images(args.frames, args.weights, args.backend, args.floor, args.level, args.output)
+        summ = evaluate_images(args.frames, args.weights, args.backend, args.floor, args.level, args.output,
+                               calibration=args.calibration)
     except (ImagesError, FileNotFoundError, ValueError) as e:
         print(f"vinenav evaluate-images: {e}", file=sys.stderr)
         return 2

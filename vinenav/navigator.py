@@ -32,6 +32,7 @@ from .control import ControlParams
 from .dgps_gate import DgpsGate, GateParams
 from .fieldmap import FieldMap
 from .geo import wrap_angle
+from .model.quality import accepted
 from .schemas import LaneState, NavState
 from .supervisor import (Action, DepthRise, Inputs, Memory, Params, PathObs, Plan, centred, distance_to_lane_end,
                          remaining_m, step)
@@ -149,7 +150,7 @@ class Navigator:
                 prev = self.path_interval_s.get(cam, dt)
                 self.path_interval_s[cam] = prev + 0.3 * (dt - prev)
             self._last_ref[cam] = max(p.ref_stamp_ns, last or 0)
-        if p is not None and p.valid and p.found and p.confidence >= self.p.min_confidence:
+        if p is not None and p.valid and p.found and p.confidence >= self.p.min_confidence and accepted(p):
             self.last_good[cam] = now_ns
             return PathObs(True, p.heading_rad, p.offset_m, p.confidence, 0.0)
         ref = max(self.last_good.get(cam, -(10**18)), self.since.get(cam, now_ns), self.t0)

@@ -44,7 +44,9 @@ def path_message(cam: str, frame, path, depth: np.ndarray | None = None) -> Dete
                         bev_y_m=np.round(path.bev[:, 1], 4).tolist() if path.found else [],
                         heading_rad=float(path.heading_rad), offset_m=float(path.offset_m),
                         confidence=float(np.clip(path.confidence, 0, 1)), found=bool(path.found), valid=True,
-                        curvature_1pm=float(path.curvature))
+                        curvature_1pm=float(path.curvature),
+                        p_right=None if path.p_right is None else float(np.clip(path.p_right, 0, 1)),
+                        floor=float(path.floor), slow_below=float(path.slow_below))
 
 
 async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,
@@ -119,9 +121,9 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None))
                 processed += 1
                 if processed % 150 == 0:
-                    log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f", processed, cam,
+                    log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", processed, cam,
                              "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
-                             path.confidence)
+                             path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
     finally:
         for t in [nav_task, *tasks.values()]:
             t.cancel()
@@ -140,6 +142,12 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
     async def run(bus: Bus) -> None:
         model = PathModel(weights, backend, threads)
         log.info("path network %s on %s, input %s", model.weights.name, backend, model.input)
+        cal = model.calibration
+        if cal is None:
+            log.warning("%s has no calibration (vinenav calibrate): paths are accepted on the navigator's constant "
+                        "floor, not on a measured one", model.weights.name)
+        else:
+            log.info("calibrated: paths refused below p_right %.2f, slower below %.2f", cal.floor, cal.slow_below)
         await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz)
 
     return run_service("perception", run)

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from ...control import ControlParams, LineFilter, RateLimiter, track
+from ...model.quality import accepted, unsure
 from ...runtime import Bus, SteppedClock, run_service
 from ...schemas import CAMERAS, CLOCK, CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, CmdVel, LaneState, NavState
 
@@ -38,6 +39,7 @@ class LaneTracker:
         self.line: tuple[float, float, float] | None = None  # psi, c, curvature
         self.conf = 0.0
         self.slow_scale = 0.3
+        self.unsure_scale = 0.5
         self.last_good_ns: int | None = None
         self.last_ns: int | None = None
 
@@ -68,9 +70,11 @@ class LaneTracker:
         if self.filter is not None:
             self.filter.predict(*(odom if odom is not None else (self.lim.v, self.lim.w)), dt)
         got = 0
+        unsure_seen = False
         for path in path if isinstance(path, (list, tuple)) else [path]:
-            if path is None or not path.valid or not path.found:
-                continue
+            if path is None or not path.valid or not path.found or not accepted(path):
+                continue  # a path its calibration refuses is no path
+            unsure_seen = unsure_seen or unsure(path)
             used = True
             if self.filter is not None:
                 at_x = float(np.mean(path.bev_x_m)) if path.bev_x_m else None  # where the camera sees the line
@@ -92,6 +96,8 @@ class LaneTracker:
         v, w = track(self.line[0], self.line[1], self.line[2], conf, self.p)
         if since > self.slow_after_s:
             v = min(v, self.slow_scale * self.p.v_max_mps)  # slow down on the last line
+        elif unsure_seen:
+            v = min(v, self.unsure_scale * self.p.v_max_mps)  # below the calibration's slow-down
         v, w = self.lim(v, w, dt)
         return v, w, "tracking" if since <= self.slow_after_s else "path lost: slowing down"
 

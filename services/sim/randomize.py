@@ -6,8 +6,9 @@ presets span (table in docs/sim.md, ``DISTRIBUTIONS`` below). One seed gives one
 same on every machine (numpy's PCG64 from the seed).
 
 **Seeds reserved for evaluation.** ``EVAL_SEEDS`` (900000-900999) are never used for training;
-``vinenav sim random-vineyard`` says so when one is built. Training data comes from
-``TRAIN_SEEDS`` (1-899999).
+``vinenav sim random-vineyard`` says so when one is built. ``CALIBRATION_SEEDS`` (800000-899999)
+are the held-out vineyards ``vinenav calibrate`` fits the path confidence on: not for training
+either. Training data comes from ``TRAIN_SEEDS`` (1-799999).
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import numpy as np
 from .spec import Colors, VineyardSpec
 
 EVAL_SEEDS = range(900_000, 901_000)
-TRAIN_SEEDS = range(1, 900_000)
+CALIBRATION_SEEDS = range(800_000, 900_000)
+TRAIN_SEEDS = range(1, 800_000)
 
 #: field -> how it is drawn (documented in docs/sim.md); the presets span less than each of these
 DISTRIBUTIONS: dict[str, str] = {

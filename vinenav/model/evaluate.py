@@ -19,6 +19,7 @@ import numpy as np
 
 BINS = [(-25, -15), (-15, -5), (-5, 5), (5, 15), (15, 25)]
 BIN_NAMES = ["[-25,-15)", "[-15,-5)", "[-5,5)", "[5,15)", "[15,25]"]
+WRONG_DEG, WRONG_M = 5.0, 0.25  # a path accepted this far off is a wrong path the robot would drive
 
 
 def _bin(h_deg: float) -> int:
@@ -34,6 +35,7 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     lost depth in the sun)."""
     from ..camera import CameraModel
     from ..geo import wrap_angle
+    from ..navigator import NavParams
     from ..services.sim.core import SimOptions, Simulator
     from ..services.sim.spec import load_spec
 
@@ -44,6 +46,9 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     yaw0 = sim.base.state.yaw
     cam = None
     rows: list[tuple[float, float, bool, float]] = []
+    judged: list[tuple[bool, bool]] = []
+    cal = getattr(model, "calibration", None)
+    floor = cal.floor if cal is not None else NavParams().min_confidence
     keep: list[tuple[float, int, np.ndarray, np.ndarray, object, float]] = []
     turned = 0.0
     last = yaw0
@@ -62,6 +67,13 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
                 path, heat = model.detect(f.rgb.array(), np.zeros_like(depth) if zero_depth else depth, cam)
                 det = -math.degrees(path.heading_rad) if path.found else float("nan")
                 rows.append((h, det, path.found, path.confidence))
+                # as the navigator takes it: at or above the floor; wrong: 5 deg or 0.25 m off
+                xf, yf = (float(v) for v in sim.field.to_field(s.e, s.n))
+                psi = float(wrap_angle(s.yaw - lane_yaw))
+                true_off = (sim.field.lane_center_y(k) - yf) / math.cos(psi)
+                acc = bool(path.found and (path.confidence if path.p_right is None else path.p_right) >= floor)
+                bad = acc and (abs(det - h) > WRONG_DEG or abs(path.offset_m - true_off) > WRONG_M)
+                judged.append((acc, bad))
                 if worst and path.found:
                     dev = abs(det - h)
                     keep.append((dev, len(rows) - 1, f.rgb.array().copy(), heat, path, h))
@@ -75,7 +87,9 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     arr = np.array([(h, d, fnd, c) for h, d, fnd, c in rows], dtype=float) if rows else np.zeros((0, 4))
     out = {"vineyard": spec.name, "lane": f"L{k + 1}", "bins": BIN_NAMES, "mean_abs_dev_deg": [], "frames": [],
            "found": [], "input": getattr(model, "input", ""), "backend": getattr(model, "backend", ""),
-           "depth": "zeroed" if zero_depth else "as rendered"}
+           "depth": "zeroed" if zero_depth else "as rendered", "floor": round(float(floor), 3),
+           "calibrated": cal is not None, "accepted": [], "wrong_accepted": []}
+    jj = np.array(judged, dtype=bool).reshape(-1, 2)
     for b in range(len(BINS)):
         sel = np.array([_bin(h) == b for h in arr[:, 0]], bool) if len(arr) else np.zeros(0, bool)
         found = sel & (arr[:, 2] > 0) if len(arr) else sel
@@ -83,6 +97,8 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
         out["mean_abs_dev_deg"].append(round(float(np.nanmean(dev)), 2) if found.any() else None)
         out["frames"].append(int(sel.sum()))
         out["found"].append(round(float(found.sum() / max(sel.sum(), 1)), 3))
+        out["accepted"].append(round(float(jj[sel, 0].sum() / max(sel.sum(), 1)), 3) if len(jj) else 0.0)
+        out["wrong_accepted"].append(int(jj[sel, 1].sum()) if len(jj) else 0)
     if worst and out_dir:
         out["worst"] = _write_worst(keep, Path(out_dir), spec.name)
     return out
@@ -117,6 +133,12 @@ def render(results: list[dict]) -> str:
     for r in results:
         cells = [f"{'-' if v is None else f'{v:.2f}'} ({100 * fnd:.0f}%)" for v, fnd in zip(r["mean_abs_dev_deg"], r["found"])]
         lines.append(f"{r['vineyard']:<9}" + "".join(f"{c:>16}" for c in cells))
+    for r in results:
+        if "accepted" in r:
+            lines.append(f"{r['vineyard']}: accepted at the {'calibrated' if r['calibrated'] else 'constant'} floor "
+                         f"{r['floor']:g} in " + ", ".join(f"{100 * a:.0f}%" for a in r["accepted"])
+                         + f" of each bin's frames; wrong paths accepted (over {WRONG_DEG:g} deg or {WRONG_M:g} m): "
+                         + str(sum(r["wrong_accepted"])))
     return "\n".join(lines)
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from ..camera import CameraModel
 from .net import normalize
 from .path import Path, PathParams, extract_path
+from .quality import Calibration, features, load_for, sha256_of
 
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
@@ -66,7 +67,8 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
 
 class PathModel:
     def __init__(self, weights: str | os.PathLike | None = None, backend: str = "onnx", threads: int = 0,
-                 size: tuple[int, int] | None = None, params: PathParams | None = None):
+                 size: tuple[int, int] | None = None, params: PathParams | None = None, calibrated: bool = True,
+                 calibration: str | os.PathLike | None = None):
         if backend not in ("onnx", "torch"):
             raise ValueError(f"backend must be onnx or torch, got {backend!r}")
         self.backend = backend
@@ -75,6 +77,11 @@ class PathModel:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no such weights file")
         self.weights = path
+        self.calibration = load_for(path) if calibrated else None
+        if calibration:  # a calibration file named outright (made for these weights)
+            self.calibration = Calibration.load(calibration)
+            if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
+                raise ValueError(f"calibration {calibration} was made for other weights than {path.name}")
         if path.suffix == ".onnx":
             if backend != "onnx":
                 raise ValueError(f"{path}: an ONNX file runs on the onnx backend")
@@ -146,6 +153,19 @@ class PathModel:
         small = cam.scaled(*self.size) if cam is not None else None
         depth_m = small_depth.astype(np.float32) / 1000.0 if self.params.bev == "depth" else None
         path = extract_path(heat, small, self.params, depth_m)
+        cal = self.calibration
+        if cal is not None:
+            path.floor, path.slow_below = cal.floor, cal.slow_below
+            path.p_right = 0.0
+            if path.found:
+                # the mirrored frame: a lane seen is mirrored with the image, a guess is not
+                heat_f = np.ascontiguousarray(self._probabilities(np.ascontiguousarray(small_rgb[:, ::-1]),
+                                                                  np.ascontiguousarray(small_depth[:, ::-1]))[:, ::-1])
+                path_f = extract_path(heat_f, small, self.params, depth_m)
+                path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px)
+                path.p_right = cal.probability(path.features)
+                if path.p_right < cal.floor:
+                    path.reason = f"refused: p_right {path.p_right:.2f} below the calibrated floor {cal.floor:.2f}"
         sx, sy = w / self.size[0], h / self.size[1]
         path.u_px = (path.u_px + 0.5) * sx - 0.5
         path.v_px = (path.v_px + 0.5) * sy - 0.5

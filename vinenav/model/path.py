@@ -59,6 +59,12 @@ class Path:
     frame: str = "base_link"  # of heading/offset: base_link (front, back) or <cam>_ground (left, right)
     confidence: float = 0.0
     reason: str = ""
+    # calibrated (quality.py): the probability that the path is right, the floor below which the
+    # navigator refuses it and the level below which it slows down; None when uncalibrated
+    p_right: float | None = None
+    floor: float = 0.0
+    slow_below: float = 0.0
+    features: dict = field(default_factory=dict)
 
 
 def robust_line(x: np.ndarray, y: np.ndarray, iters: int = 6, k: float | None = None) -> tuple[float, float, np.ndarray]:

@@ -1,0 +1,153 @@
+"""The calibrated path confidence (model/quality.py, calibrate.py): features, the mirrored pass,
+the calibration file, the truth it is fitted to, the floor and slow-down derived from it, and
+the planner refusing and slowing by them."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from vinenav.calibrate import _levels, judge, lanes_in_view
+from vinenav.model.path import extract_path
+from vinenav.model.quality import FEATURES, Calibration, accepted, features, unsure
+from vinenav.schemas import DetectedPath
+
+
+def _ridge(h=60, w=80, col=lambda r: 40.0, sigma=1.5) -> np.ndarray:
+    jj = np.arange(w)[None, :]
+    c = np.array([col(r) for r in range(h)])[:, None]
+    return np.exp(-0.5 * ((jj - c) / sigma) ** 2) * 0.9
+
+
+def _cal(**kw) -> Calibration:
+    n = len(FEATURES)
+    d = dict(features=list(FEATURES), mean=[0.0] * n, scale=[1.0] * n, coef=[0.0] * n, intercept=0.0,
+             floor=0.6, slow_below=0.8)
+    d.update(kw)
+    return Calibration(**d)
+
+
+def test_a_mirror_symmetric_heatmap_agrees_with_its_flip_and_a_lopsided_one_does_not():
+    heat = _ridge(col=lambda r: 39.5)  # symmetric about the image centre
+    p = extract_path(heat)
+    flip = np.ascontiguousarray(heat[:, ::-1])
+    f = features(p, heat, extract_path(flip), flip, None)
+    assert f["flip_heading_deg"] < 0.5 and f["flip_corr"] > 0.95
+    assert 0.0 < f["spread"] <= 1.0 and f["residual"] < 0.01 and f["depth_valid"] == 0.0
+    # a slanted line, mirrored, slants the other way: the mirrored pass disagrees
+    slant = _ridge(col=lambda r: 10.0 + r)
+    p = extract_path(slant)
+    sflip = np.ascontiguousarray(slant[:, ::-1])
+    g = features(p, slant, extract_path(sflip), sflip, np.ones((120, 160)))
+    assert g["flip_corr"] < 0.5 and g["depth_valid"] == 1.0
+    assert set(g) == set(FEATURES)
+
+
+def test_the_mirrored_pass_missing_counts_as_full_disagreement():
+    heat = _ridge()
+    p = extract_path(heat)
+    f = features(p, heat, None, heat, None)
+    assert f["flip_heading_deg"] == 30.0 and f["flip_offset_m"] == 1.0
+
+
+def test_calibration_probability_round_trips_and_bad_files_name_the_field(tmp_path):
+    cal = _cal(coef=[1.0] + [0.0] * (len(FEATURES) - 1), intercept=-0.5)
+    f = dict.fromkeys(FEATURES, 0.0) | {"confidence": 0.5}
+    assert cal.probability(f) == pytest.approx(0.5)
+    p = cal.save(tmp_path / "w.calibration.json")
+    assert Calibration.load(p).probability(f | {"confidence": 2.0}) == pytest.approx(1 / (1 + math.exp(-1.5)))
+    d = json.loads(p.read_text())
+    for key, value, word in (("floor", 1.5, "floor"), ("features", ["confidence", "moon"], "features"),
+                             ("format", "x", "format")):
+        bad = dict(d, **{key: value})
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        with pytest.raises(ValueError, match=word):
+            Calibration.load(tmp_path / "bad.json")
+    del d["coef"]
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="coef"):
+        Calibration.load(tmp_path / "bad.json")
+
+
+def test_lanes_in_view_and_the_judgement_of_a_path():
+    from vinenav.services.sim.field import Field
+    from vinenav.services.sim.spec import load_spec
+
+    spec = load_spec("crt")
+    fld = Field(spec)
+    y1 = fld.lane_center_y(1)
+    hfov = math.radians(70)
+    views = lanes_in_view(fld, spec, 50.0, y1, 0.0, hfov)
+    assert (0.0, 0.0) in [(round(h, 6), round(o, 6)) for h, o in views]  # its own lane, straight ahead
+    assert all(abs(h) < 1e-9 for h, _ in views)
+    # across the rows: no lane to follow
+    assert lanes_in_view(fld, spec, 50.0, y1, math.radians(90), hfov) == []
+    # turned 10 deg left: the lane appears 10 deg to the right
+    (h, o), *_ = sorted(lanes_in_view(fld, spec, 50.0, y1, math.radians(10), hfov), key=lambda t: abs(t[1]))
+    assert math.degrees(h) == pytest.approx(-10.0) and o == pytest.approx(0.0, abs=1e-9)
+    right, wrong, dh, do = judge(math.radians(-9.0), 0.05, [(h, o)])
+    assert right and not wrong and dh == pytest.approx(1.0)
+    right, wrong, *_ = judge(math.radians(-14.5), 0.05, [(h, o)])
+    assert not right and not wrong  # between right (3 deg) and wrong (5 deg)
+    right, wrong, *_ = judge(math.radians(-10.0), 0.6, [(h, o)])
+    assert wrong
+    assert judge(0.0, 0.0, [])[1]  # a path where no lane is in view is wrong
+
+
+def test_floor_is_the_lowest_level_with_few_wrong_paths_above_it():
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0, 1, 5000)
+    wrong = rng.uniform(0, 1, 5000) > p  # P(wrong | p) = 1 - p
+    t = _levels(p, wrong, 0.05)
+    above = p >= t
+    assert wrong[above].mean() <= 0.05
+    assert 0.85 < t < 0.95
+    assert _levels(p, np.zeros(5000, bool), 0.01) == 0.2  # never wrong: the lowest floor allowed
+    assert _levels(p, np.ones(5000, bool), 0.01) == 0.95  # always wrong: the highest
+
+
+def test_paths_below_the_floor_are_refused_and_below_the_slow_down_slow_the_base():
+    from test_navigate import FM
+
+    from vinenav.navigator import Navigator
+    from vinenav.services.planner.main import LaneTracker
+    from vinenav.supervisor import plan_sequence
+
+    def msg(t, p_right):
+        return DetectedPath(stamp_ns=t, camera="front", ref_stamp_ns=t, found=True, confidence=0.9, heading_rad=0.0,
+                            offset_m=0.0, u_px=[1.0], v_px=[1.0], score=[0.9], bev_x_m=[1.0, 5.0],
+                            bev_y_m=[0.0, 0.0], p_right=p_right, floor=0.6, slow_below=0.8)
+
+    assert accepted(msg(0, 0.7)) and not accepted(msg(0, 0.5)) and accepted(_uncal())
+    assert unsure(msg(0, 0.7)) and not unsure(msg(0, 0.9))
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+    nav.t0 = 0
+    assert nav._obs("front", {"front": msg(0, 0.9)}, 0).found
+    assert not nav._obs("front", {"front": msg(1, 0.5)}, 1).found  # refused: no path
+
+    def speed(p_right):
+        tr = LaneTracker()
+        v = 0.0
+        for k in range(60):
+            t = int(k / 15 * 1e9)
+            v, _, _ = tr.step(msg(t, p_right), t)
+        return v
+
+    sure, slow, refused = speed(0.95), speed(0.7), speed(0.3)
+    assert sure > 0.7 and slow == pytest.approx(0.5 * 0.8, abs=0.02)
+    assert refused == 0.0  # no accepted path at all: waiting, not driving
+
+
+def _uncal() -> DetectedPath:
+    return DetectedPath(camera="front", found=True, confidence=0.5)
+
+
+def test_a_calibration_for_other_weights_is_refused(tmp_path):
+    from vinenav.model.infer import DEFAULT_WEIGHTS, PathModel
+
+    p = _cal(weights_sha256="0" * 64).save(tmp_path / "c.json")
+    with pytest.raises(ValueError, match="other weights"):
+        PathModel(DEFAULT_WEIGHTS, "torch", calibration=p)

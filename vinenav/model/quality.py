@@ -1,0 +1,173 @@
+"""Is the path right? A calibrated probability, and the gates that turn strange frames into "no path".
+
+The network's own confidence (path.py: the mean row peak, the rows kept, the share of points on
+the line) says how strongly it sees *a* path, not whether the path is the lane's: on real frames
+of a headland or a road it draws a confident straight line ahead. Here each found path gets
+features that tell a lane the network knows from a frame unlike anything it was trained on:
+
+- ``confidence``, ``rows`` (share of heatmap rows kept), ``peak`` (their mean peak value);
+- **flip agreement**: the network run again on the left-right mirrored frame, its heatmap
+  mirrored back and its path extracted the same way. A lane seen is mirrored with the image; a
+  guess is not (``flip_heading_deg``, ``flip_offset_m``, ``flip_corr`` of the two heatmaps);
+- ``spread``: how much of each row's heatmap mass lies near its peak (one sharp ridge or a haze);
+- ``residual``: how far the row peaks lie from the image line, per image width;
+- ``extent``: how far along the ground the path reaches (of 12 m);
+- ``depth_valid``: the share of the frame with depth (none on a D435 in the sun, none on a
+  colour-only camera): the calibration learns how far colour alone is to be trusted;
+- ``abs_heading_deg``, ``abs_offset_m``: where the path lies (a lane seen steeply from a
+  headland is harder than the one the robot stands in).
+
+A logistic model of these features, fitted by ``vinenav calibrate`` on simulated vineyards held
+out from training (calibration seeds 800000-800999), gives ``p_right``: the probability that the
+path is right, heading within 3 deg and offset within 0.15 m of a lane in view. The same run
+derives the acceptance floor (the lowest ``p_right`` above which at most 1 % of the accepted
+paths on the held-out vineyards are wrong: heading off by more than 5 deg or offset by more than
+0.25 m, or no lane there at all) and the slow-down (the lowest ``p_right`` above which at most
+5 % are not right). Both travel with every path message, so the planner refuses and slows by the
+calibration of the weights that made the path. The calibration lives beside the weights as
+``<weights>.calibration.json`` and names the weights' sha256: weights retrained without a new
+calibration run uncalibrated (the navigator's constant floor, a warning at start).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path as FsPath
+
+import numpy as np
+
+log = logging.getLogger("vinenav.quality")
+
+FEATURES = ("confidence", "rows", "peak", "flip_heading_deg", "flip_offset_m", "flip_corr", "spread", "residual",
+            "extent", "depth_valid", "abs_heading_deg", "abs_offset_m")
+RIGHT = {"heading_deg": 3.0, "offset_m": 0.15}  # what p_right is the probability of
+WRONG = {"heading_deg": 5.0, "offset_m": 0.25}  # a path this far off (or with no lane there) is wrong
+FLIP_MISSING_DEG, FLIP_MISSING_M = 30.0, 1.0  # the mirrored frame found no path
+
+
+def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
+             split_gap_px: int = 6) -> dict[str, float]:
+    """The features of one found ``path`` (in the heatmap's input pixels) and its mirrored twin."""
+    h, w = heat.shape
+    if path_flip is not None and path_flip.found:
+        dh = abs(math.degrees(path.heading_rad - path_flip.heading_rad))
+        dh = min(dh, 180.0 - dh)
+        do = abs(path.offset_m - path_flip.offset_m)
+    else:
+        dh, do = FLIP_MISSING_DEG, FLIP_MISSING_M
+    a, b = float(np.std(heat)), float(np.std(heat_flip))
+    corr = float(np.corrcoef(heat.ravel(), heat_flip.ravel())[0, 1]) if a > 1e-9 and b > 1e-9 else 0.0
+    rows = np.clip(np.round((np.asarray(path.v_px) + 0.5) / 2 - 0.5).astype(int), 0, h - 1)
+    cols = np.clip(np.round((np.asarray(path.u_px) + 0.5) / 2 - 0.5).astype(int), 0, w - 1)
+    g = max(2, round(split_gap_px * w / 80))
+    if len(rows):
+        jj = np.arange(w)[None, :]
+        r = heat[rows]
+        near = np.where(np.abs(jj - cols[:, None]) <= g, r, 0.0).sum(axis=1)
+        spread = float(np.mean(near / np.maximum(r.sum(axis=1), 1e-9)))
+        u, v = np.asarray(path.u_px, float), np.asarray(path.v_px, float)
+        resid = float(np.median(np.abs(u - (path.image_slope * v + np.median(u - path.image_slope * v))))) / (2 * w)
+    else:
+        spread, resid = 0.0, 1.0
+    bev = np.asarray(path.bev)
+    extent = float(np.ptp(bev[:, 0])) / 12.0 if len(bev) >= 2 else 0.0
+    dv = float(np.mean(np.asarray(depth_mm) > 0)) if depth_mm is not None and np.size(depth_mm) else 0.0
+    return {"confidence": float(path.confidence), "rows": float(len(rows) / h), "peak": float(np.mean(path.score)) if len(path.score) else 0.0,
+            "flip_heading_deg": float(min(dh, FLIP_MISSING_DEG)), "flip_offset_m": float(min(do, FLIP_MISSING_M)),
+            "flip_corr": corr, "spread": spread, "residual": min(resid, 1.0), "extent": min(extent, 1.0), "depth_valid": dv,
+            "abs_heading_deg": abs(math.degrees(path.heading_rad)), "abs_offset_m": min(abs(path.offset_m), 5.0)}
+
+
+def vector(f: dict[str, float], names=FEATURES) -> np.ndarray:
+    return np.array([f[n] for n in names], dtype=np.float64)
+
+
+def sha256_of(path: str | FsPath) -> str:
+    return hashlib.sha256(FsPath(path).read_bytes()).hexdigest()
+
+
+def calibration_path(weights: str | FsPath) -> FsPath:
+    w = FsPath(weights)
+    return w.with_name(w.stem + ".calibration.json")
+
+
+@dataclass
+class Calibration:
+    """A fitted logistic model of the features, and the floor and slow-down derived from it."""
+
+    features: list[str]
+    mean: list[float]
+    scale: list[float]
+    coef: list[float]
+    intercept: float
+    floor: float
+    slow_below: float
+    weights_sha256: str = ""
+    right: dict = field(default_factory=lambda: dict(RIGHT))
+    wrong: dict = field(default_factory=lambda: dict(WRONG))
+    fitted_on: dict = field(default_factory=dict)
+    validation: dict = field(default_factory=dict)
+    format: str = "vinenav-calibration/1"
+
+    def probability(self, f: dict[str, float]) -> float:
+        x = (vector(f, self.features) - np.asarray(self.mean)) / np.asarray(self.scale)
+        z = float(np.dot(self.coef, x) + self.intercept)
+        return float(1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z)))))
+
+    def save(self, path: str | FsPath) -> FsPath:
+        p = FsPath(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(asdict(self), indent=1) + "\n")
+        return p
+
+    @classmethod
+    def load(cls, path: str | FsPath) -> Calibration:
+        try:
+            d = json.loads(FsPath(path).read_text())
+        except (OSError, ValueError) as e:
+            raise ValueError(f"{path}: not a calibration file ({e})") from None
+        if d.get("format") != "vinenav-calibration/1":
+            raise ValueError(f"{path}: field 'format' is not vinenav-calibration/1")
+        for k in ("features", "mean", "scale", "coef", "intercept", "floor", "slow_below"):
+            if k not in d:
+                raise ValueError(f"{path}: field '{k}' missing")
+        unknown = set(d["features"]) - set(FEATURES)
+        if unknown:
+            raise ValueError(f"{path}: field 'features': unknown {sorted(unknown)}")
+        if not (len(d["features"]) == len(d["mean"]) == len(d["scale"]) == len(d["coef"])):
+            raise ValueError(f"{path}: features, mean, scale and coef differ in length")
+        for k in ("floor", "slow_below"):
+            if not 0.0 <= float(d[k]) <= 1.0:
+                raise ValueError(f"{path}: field '{k}' = {d[k]} is not within 0..1")
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+
+
+def load_for(weights: str | FsPath) -> Calibration | None:
+    """The calibration beside ``weights`` when it was made for them (sha256), else None (with a
+    warning when one exists for other weights)."""
+    p = calibration_path(weights)
+    if not p.is_file():
+        return None
+    cal = Calibration.load(p)
+    if cal.weights_sha256 and cal.weights_sha256 != sha256_of(weights):
+        log.warning("%s was made for other weights (sha256 %s...): %s runs uncalibrated", p.name,
+                    cal.weights_sha256[:12], FsPath(weights).name)
+        return None
+    return cal
+
+
+def accepted(msg) -> bool:
+    """A found path the calibration of its weights does not refuse (``DetectedPath`` or ``Path``);
+    uncalibrated paths (``p_right`` None) are left to the navigator's constant floor."""
+    p = getattr(msg, "p_right", None)
+    return p is None or p >= getattr(msg, "floor", 0.0)
+
+
+def unsure(msg) -> bool:
+    """Accepted, but below the calibration's slow-down: the robot goes slower on it."""
+    p = getattr(msg, "p_right", None)
+    return p is not None and p < getattr(msg, "slow_below", 0.0)
