@@ -59,6 +59,19 @@ def test_calibration_probability_round_trips_and_bad_files_name_the_field(tmp_pa
     assert cal.probability(f) == pytest.approx(0.5)
     p = cal.save(tmp_path / "w.calibration.json")
     assert Calibration.load(p).probability(f | {"confidence": 2.0}) == pytest.approx(1 / (1 + math.exp(-1.5)))
+    # the mirrored pass disagreeing like a wrong path: refused outright, whatever the model says
+    assert cal.probability(f | {"confidence": 9.0, "flip_heading_deg": 6.0}) == 0.0
+    assert cal.probability(f | {"confidence": 9.0, "flip_offset_m": 0.3}) == 0.0
+    # beyond the fitted range a feature is clipped to it: no extrapolation
+    n = len(FEATURES)
+    clipped = _cal(coef=[1.0] + [0.0] * (n - 1), intercept=0.0, lo=[0.0] * n, hi=[1.0] * n)
+    assert clipped.probability(f | {"confidence": 50.0}) == clipped.probability(f | {"confidence": 1.0})
+    # second-order terms: products of standardized features
+    from vinenav.model.quality import expand, quadratic_terms
+
+    terms = quadratic_terms(3)
+    assert len(terms) == 3 + 6 and [0, 1] in terms and [2, 2] in terms
+    assert expand(np.array([2.0, 3.0, 5.0]), terms)[0].tolist() == [2, 3, 5, 4, 6, 10, 9, 15, 25]
     d = json.loads(p.read_text())
     for key, value, word in (("floor", 1.5, "floor"), ("features", ["confidence", "moon"], "features"),
                              ("format", "x", "format")):

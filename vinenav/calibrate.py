@@ -9,7 +9,10 @@ sun, a colour-only camera), and every found path is compared with the lanes in v
 when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wrong** when none is
 within 5 deg and 0.25 m (or no lane is in view at all). The first two thirds of the vineyards fit
 a logistic model of the path's features to "right"; the last third, held out, gives the
-reliability diagram and the navigator's two levels:
+reliability diagram and the navigator's two levels. The model: logistic regression on the
+standardized features and their pairwise products (scikit-learn, L2 with C = 0.3); a linear one
+accepted 87 % of the central Table 1 frames at its floor on the same held-out vineyards where
+this one accepts 98 %, both with at most 1 % of accepted paths wrong.
 
 - the **acceptance floor**: the lowest p_right from which on at most 1 % of the accepted paths
   are wrong;
@@ -29,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .model.quality import FEATURES, RIGHT, WRONG, Calibration, calibration_path, sha256_of, vector
+from .model.quality import (FEATURES, RIGHT, WRONG, Calibration, calibration_path, expand, quadratic_terms, sha256_of,
+                            vector)
 
 WRONG_SHARE = 0.01  # at most this share of the accepted paths wrong, from the floor on
 NOT_RIGHT_SHARE = 0.05  # at most this share not right, from the slow-down on
@@ -186,11 +190,16 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int) -> tuple[Calibration, dic
 
     dfit, ffit = stack(data[:n_fit])
     dval, fval = stack(data[n_fit:])
+    # the model is fitted where it applies: past the mirrored-pass gate (quality.Calibration)
+    fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
+    ffit = ffit & (np.nan_to_num(dfit["x"][:, fh], nan=99) <= WRONG["heading_deg"]) \
+        & (np.nan_to_num(dfit["x"][:, fo], nan=99) <= WRONG["offset_m"])
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
     mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
-    lr = LogisticRegression(C=1.0, max_iter=2000).fit((X - mean) / scale, y)
+    terms = quadratic_terms(len(FEATURES))
+    lr = LogisticRegression(C=0.3, max_iter=5000).fit(expand((X - mean) / scale, terms), y)
     cal = Calibration(list(FEATURES), mean.tolist(), scale.tolist(), lr.coef_[0].tolist(), float(lr.intercept_[0]),
-                      floor=0.5, slow_below=0.5)
+                      floor=0.5, slow_below=0.5, terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
     pv = np.array([cal.probability(dict(zip(FEATURES, x))) for x in dval["x"][fval]])
     rv, wv = dval["right"][fval].astype(bool), dval["wrong"][fval].astype(bool)
     cal.floor = _levels(pv, wv, WRONG_SHARE)

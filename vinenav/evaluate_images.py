@@ -105,7 +105,8 @@ def _apply(H: np.ndarray, pts) -> np.ndarray:
 
 def score_frame(f: dict, path, H: np.ndarray, K: np.ndarray, size: tuple[int, int], floor: float) -> FrameScore:
     w, h = size
-    conf = path.confidence if path.p_right is None else path.p_right  # calibrated where the weights are
+    p_right = getattr(path, "p_right", None)
+    conf = path.confidence if p_right is None else p_right  # calibrated where the weights are
     accepted = bool(path.found and conf >= floor)
     line = []
     if path.found and len(path.u_px):

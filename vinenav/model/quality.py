@@ -8,7 +8,9 @@ features that tell a lane the network knows from a frame unlike anything it was 
 - ``confidence``, ``rows`` (share of heatmap rows kept), ``peak`` (their mean peak value);
 - **flip agreement**: the network run again on the left-right mirrored frame, its heatmap
   mirrored back and its path extracted the same way. A lane seen is mirrored with the image; a
-  guess is not (``flip_heading_deg``, ``flip_offset_m``, ``flip_corr`` of the two heatmaps);
+  guess is not (``flip_heading_deg``, ``flip_offset_m``, ``flip_corr`` of the two heatmaps).
+  Disagreeing by more than a wrong path is off (5 deg, 0.25 m) is a refusal outright: one of
+  the two is wrong;
 - ``spread``: how much of each row's heatmap mass lies near its peak (one sharp ridge or a haze);
 - ``residual``: how far the row peaks lie from the image line, per image width;
 - ``extent``: how far along the ground the path reaches (of 12 m);
@@ -17,7 +19,7 @@ features that tell a lane the network knows from a frame unlike anything it was 
 - ``abs_heading_deg``, ``abs_offset_m``: where the path lies (a lane seen steeply from a
   headland is harder than the one the robot stands in).
 
-A logistic model of these features, fitted by ``vinenav calibrate`` on simulated vineyards held
+A logistic model of these features and their pairwise products, fitted by ``vinenav calibrate`` on simulated vineyards held
 out from training (calibration seeds 800000-800999), gives ``p_right``: the probability that the
 path is right, heading within 3 deg and offset within 0.15 m of a lane in view. The same run
 derives the acceptance floor (the lowest ``p_right`` above which at most 1 % of the accepted
@@ -95,9 +97,24 @@ def calibration_path(weights: str | FsPath) -> FsPath:
     return w.with_name(w.stem + ".calibration.json")
 
 
+def quadratic_terms(n: int) -> list[list[int]]:
+    """The terms of a second-order model of n standardized features: each one, then every
+    product of two (squares included)."""
+    from itertools import combinations_with_replacement
+
+    return [[i] for i in range(n)] + [list(t) for t in combinations_with_replacement(range(n), 2)]
+
+
+def expand(z: np.ndarray, terms: list[list[int]]) -> np.ndarray:
+    """The design matrix of ``terms`` for standardized features ``z`` (rows: samples)."""
+    z = np.atleast_2d(z)
+    return np.column_stack([np.prod(z[:, t], axis=1) for t in terms])
+
+
 @dataclass
 class Calibration:
-    """A fitted logistic model of the features, and the floor and slow-down derived from it."""
+    """A fitted logistic model of the features (standardized, then the ``terms``: single features
+    and products of two), and the floor and slow-down derived from it."""
 
     features: list[str]
     mean: list[float]
@@ -106,6 +123,9 @@ class Calibration:
     intercept: float
     floor: float
     slow_below: float
+    terms: list[list[int]] = field(default_factory=list)  # empty: one linear term per feature
+    lo: list[float] = field(default_factory=list)  # the range each feature had in the fit: a frame
+    hi: list[float] = field(default_factory=list)  # beyond it is clipped to it (no extrapolation)
     weights_sha256: str = ""
     right: dict = field(default_factory=lambda: dict(RIGHT))
     wrong: dict = field(default_factory=lambda: dict(WRONG))
@@ -114,7 +134,17 @@ class Calibration:
     format: str = "vinenav-calibration/1"
 
     def probability(self, f: dict[str, float]) -> float:
-        x = (vector(f, self.features) - np.asarray(self.mean)) / np.asarray(self.scale)
+        """p_right of a found path's features: 0 when the mirrored pass disagrees by more than
+        what counts as a wrong path (one of the two is wrong); the model's output otherwise, each
+        feature clipped to the range it had in the fit (a quadratic model must not extrapolate)."""
+        if f.get("flip_heading_deg", 0.0) > WRONG["heading_deg"] or f.get("flip_offset_m", 0.0) > WRONG["offset_m"]:
+            return 0.0
+        v = vector(f, self.features)
+        if self.lo and self.hi:
+            v = np.clip(v, self.lo, self.hi)
+        x = (v - np.asarray(self.mean)) / np.asarray(self.scale)
+        if self.terms:
+            x = expand(x, self.terms)[0]
         z = float(np.dot(self.coef, x) + self.intercept)
         return float(1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z)))))
 
@@ -138,8 +168,14 @@ class Calibration:
         unknown = set(d["features"]) - set(FEATURES)
         if unknown:
             raise ValueError(f"{path}: field 'features': unknown {sorted(unknown)}")
-        if not (len(d["features"]) == len(d["mean"]) == len(d["scale"]) == len(d["coef"])):
-            raise ValueError(f"{path}: features, mean, scale and coef differ in length")
+        n = len(d["features"])
+        terms = d.get("terms") or []
+        if not (n == len(d["mean"]) == len(d["scale"])) or len(d["coef"]) != (len(terms) if terms else n):
+            raise ValueError(f"{path}: features, mean, scale, terms and coef differ in length")
+        if any(len(d.get(k) or [0] * n) != n for k in ("lo", "hi")):
+            raise ValueError(f"{path}: fields 'lo' and 'hi' need one value per feature")
+        if any(not t or any(not isinstance(i, int) or not 0 <= i < n for i in t) for t in terms):
+            raise ValueError(f"{path}: field 'terms': each term lists feature indices 0..{n - 1}")
         for k in ("floor", "slow_below"):
             if not 0.0 <= float(d[k]) <= 1.0:
                 raise ValueError(f"{path}: field '{k}' = {d[k]} is not within 0..1")
