@@ -116,7 +116,9 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 rgb, depth = frame.rgb.array(), frame.depth.array()
                 if frame.rgb.encoding == "bgr8":
                     rgb = rgb[:, :, ::-1]
-                path, _ = await loop.run_in_executor(pool, model.detect, rgb, depth, cm)
+                # the calibration is of cameras looking along a lane (front, back): a side
+                # camera's path is judged by the lane state machine, not by it
+                path, _ = await loop.run_in_executor(pool, model.detect, rgb, depth, cm, cam not in SIDE_CAMERAS)
                 # the near-depth share is the turning-point cue of the side cameras only
                 pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None))
                 processed += 1

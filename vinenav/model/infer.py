@@ -145,15 +145,17 @@ class PathModel:
     def heatmap(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
         return self._probabilities(*self.resize(rgb, depth_mm))
 
-    def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None) -> tuple[Path, np.ndarray]:
-        """(path in the pixels of the *given* image and in base_link, heatmap)."""
+    def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None,
+               assess: bool = True) -> tuple[Path, np.ndarray]:
+        """(path in the pixels of the *given* image and in base_link, heatmap). With a calibration
+        and ``assess`` the path gets its ``p_right`` (a second, mirrored pass of the network)."""
         small_rgb, small_depth = self.resize(rgb, depth_mm)
         heat = self._probabilities(small_rgb, small_depth)
         h, w = rgb.shape[:2]
         small = cam.scaled(*self.size) if cam is not None else None
         depth_m = small_depth.astype(np.float32) / 1000.0 if self.params.bev == "depth" else None
         path = extract_path(heat, small, self.params, depth_m)
-        cal = self.calibration
+        cal = self.calibration if assess else None
         if cal is not None:
             path.floor, path.slow_below = cal.floor, cal.slow_below
             path.p_right = 0.0
