@@ -54,7 +54,10 @@ def test_random_in_a_spec_and_as_a_name(tmp_path):
 
 
 def test_evaluation_seeds_are_apart_from_training_seeds():
+    from vinenav.services.sim.randomize import CALIBRATION_SEEDS
+
     assert not set(EVAL_SEEDS) & set(TRAIN_SEEDS) and len(EVAL_SEEDS) == 1000
+    assert not set(CALIBRATION_SEEDS) & (set(TRAIN_SEEDS) | set(EVAL_SEEDS))
 
 
 def _row(seed, devs, found, interventions=0, completed=True):
@@ -81,7 +84,14 @@ def test_the_generalization_summary_and_table():
     assert s["table1_mean_deg"] == [2.0, 1.0, 0.4, 0.83, 1.33]  # a bin with no path found is left out
     assert s["central_found"] == pytest.approx((1.0 + 1.9 / 3 + 1.0) / 3, abs=1e-3)
     assert (s["nav_zero_interventions"], s["nav_interventions"], s["nav_failed_to_report"]) == (1, 2, 1)
+    assert "wrong_accepted" not in s  # Table 1 without the navigator's judgement (older results)
+    for r, acc, bad in zip(rows, ([1, 1, 1, 1, 1], [0.5, 0.0, 0.9, 0.8, 0.8], [1, 1, 1, 1, 1]), ([0] * 5, [0, 0, 1, 2, 0], [0] * 5)):
+        r["table1"].update(accepted=acc, wrong_accepted=bad, floor=0.95, calibrated=True)
+    s = summarize(rows)
+    assert s["wrong_accepted"] == 3 and s["floor"] == 0.95 and s["calibrated"]
+    assert s["central_accepted"] == pytest.approx((1.0 + 1.7 / 3 + 1.0) / 3, abs=1e-3)
     text = render(rows, s)
+    assert "3 wrong paths accepted" in text and "calibrated acceptance floor 0.95" in text
     assert "random:900001" in text and "NOT completed, 2 interventions" in text
     assert "no result: the trial wrote no results" in text and "1/3 completed with 0 interventions" in text
 
@@ -92,6 +102,8 @@ def test_collect_random_refuses_the_evaluation_seeds(tmp_path, capsys):
     assert collect_random(str(tmp_path), 3, first_seed=899_999) == 2
     assert "reserved for evaluation (900000-900999)" in capsys.readouterr().err
     assert collect_random(str(tmp_path), 1, first_seed=0) == 2  # seed 0 is not a training seed either
+    assert collect_random(str(tmp_path), 1, first_seed=800_123) == 2  # held out for calibrating the confidence
+    assert "reserved for calibration (800000-899999)" in capsys.readouterr().err
     assert collect_random(str(tmp_path / "x.mcap"), 1) == 2
 
 

@@ -99,14 +99,17 @@ def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] |
                    exc_s: float = 10.0, seed: int = 0, cameras: tuple[str, ...] = ("front",)) -> int:
     """``vinenav collect --random N -o DIR``: the RTK collection drive in N random vineyards
     (seeds ``first_seed`` on, never the ones reserved for evaluation), one recording each."""
-    from .services.sim.randomize import EVAL_SEEDS, TRAIN_SEEDS
+    from .services.sim.randomize import CALIBRATION_SEEDS, EVAL_SEEDS, TRAIN_SEEDS
 
     seeds = list(range(first_seed, first_seed + count))
     bad = [s for s in seeds if s not in TRAIN_SEEDS]
     if count < 1 or bad:
         reserved = [s for s in bad if s in EVAL_SEEDS]
+        held = [s for s in bad if s in CALIBRATION_SEEDS]
         why = (f"seeds {reserved[0]}.. are reserved for evaluation ({EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1})"
-               if reserved else f"training seeds are {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1}")
+               if reserved else
+               f"seeds {held[0]}.. are reserved for calibration ({CALIBRATION_SEEDS.start}-{CALIBRATION_SEEDS.stop - 1})"
+               if held else f"training seeds are {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1}")
         print(f"vinenav collect --random {count} --random-from {first_seed}: {why}", file=sys.stderr)
         return 2
     root = Path(out)
