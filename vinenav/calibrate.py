@@ -10,9 +10,10 @@ when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wro
 within 5 deg and 0.25 m (or no lane is in view at all). The first two thirds of the vineyards fit
 a logistic model of the path's features to "right"; the last third, held out, gives the
 reliability diagram and the navigator's two levels. The model: logistic regression on the
-standardized features and their pairwise products (scikit-learn, L2 with C = 0.3); a linear one
-accepted 87 % of the central Table 1 frames at its floor on the same held-out vineyards where
-this one accepts 98 %, both with at most 1 % of accepted paths wrong.
+standardized features and their pairwise products (scikit-learn, L2 with C = 0.3); on the first
+five calibration vineyards (three fitted, two held out) a linear one accepted 87 % of the
+central Table 1 frames at its floor where this one accepted 98 %, both with at most 1 % of the
+accepted paths wrong.
 
 - the **acceptance floor**: the lowest p_right from which on at most 1 % of the accepted paths
   are wrong;
