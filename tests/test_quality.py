@@ -164,3 +164,35 @@ def test_a_calibration_for_other_weights_is_refused(tmp_path):
     p = _cal(weights_sha256="0" * 64).save(tmp_path / "c.json")
     with pytest.raises(ValueError, match="other weights"):
         PathModel(DEFAULT_WEIGHTS, "torch", calibration=p)
+
+
+def test_the_model_scores_a_simulated_lane_and_leaves_unassessed_paths_alone(tmp_path, monkeypatch):
+    """On a crt frame mid-lane: the features of the mirrored pass without a calibration (what
+    ``vinenav calibrate`` collects), p_right with one, nothing when not assessed (side cameras)."""
+    from vinenav.camera import CameraModel
+    from vinenav.model.infer import PathModel
+    from vinenav.services.sim.core import SimOptions, Simulator
+    from vinenav.services.sim.spec import load_spec
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    spec = load_spec("crt")
+    sim = Simulator(spec, SimOptions(width=320, height=240, start_lane=1, start_x_m=spec.line_length_m / 2))
+    try:
+        (f,) = sim.frames(["front"])
+        cam = CameraModel.of(f.intrinsics, sim.robot.cameras["front"])
+    finally:
+        sim.close()
+    rgb, depth = f.rgb.array(), f.depth.array()
+    m = PathModel(None, "torch", calibrated=False)
+    plain, _ = m.detect(rgb, depth, cam)
+    assert plain.found and plain.features == {} and plain.p_right is None
+    m.features = True
+    p, _ = m.detect(rgb, depth, cam)
+    assert p.found and set(p.features) == set(FEATURES) and p.p_right is None
+    assert p.features["flip_heading_deg"] < 3.0 and p.features["flip_corr"] > 0.5  # a lane seen mirrors
+    m.calibration = _cal(coef=[4.0] + [0.0] * (len(FEATURES) - 1), intercept=0.0)
+    q, _ = m.detect(rgb, depth, cam)
+    assert q.p_right > 0.9 and (q.floor, q.slow_below) == (0.6, 0.8)
+    side, _ = m.detect(rgb, depth, cam, assess=False)
+    assert side.p_right is None and side.features == {}
+    assert (side.heading_rad, side.offset_m) == (q.heading_rad, q.offset_m)  # the path itself is the same

@@ -33,8 +33,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .model.quality import (FEATURES, RIGHT, WRONG, Calibration, calibration_path, expand, quadratic_terms, sha256_of,
-                            vector)
+from .model.quality import (
+    FEATURES,
+    RIGHT,
+    WRONG,
+    Calibration,
+    calibration_path,
+    expand,
+    mirror_refuses,
+    quadratic_terms,
+    sha256_of,
+    vector,
+)
 
 WRONG_SHARE = 0.01  # at most this share of the accepted paths wrong, from the floor on
 NOT_RIGHT_SHARE = 0.05  # at most this share not right, from the slow-down on
@@ -193,8 +203,7 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int) -> tuple[Calibration, dic
     dval, fval = stack(data[n_fit:])
     # the model is fitted where it applies: past the mirrored-pass gate (quality.Calibration)
     fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
-    ffit = ffit & (np.nan_to_num(dfit["x"][:, fh], nan=99) <= WRONG["heading_deg"]) \
-        & (np.nan_to_num(dfit["x"][:, fo], nan=99) <= WRONG["offset_m"])
+    ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
     mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
     terms = quadratic_terms(len(FEATURES))
@@ -234,9 +243,7 @@ def main(args) -> int:
     except (FileNotFoundError, ValueError) as e:
         print(f"vinenav calibrate: {e}", file=sys.stderr)
         return 2
-    # the features need the mirrored pass even without a calibration: an identity one turns it on
-    model.calibration = Calibration(list(FEATURES), [0.0] * len(FEATURES), [1.0] * len(FEATURES),
-                                    [0.0] * len(FEATURES), 0.0, floor=0.0, slow_below=0.0)
+    model.features = True  # the mirrored pass and the features of every found path, uncalibrated
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     seeds = [CALIBRATION_SEEDS.start + i for i in range(k)]

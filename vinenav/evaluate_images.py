@@ -9,11 +9,11 @@ crop and resize with no rotation; ``--level`` also turns the view by the differe
 exact homography for a rotation; the mount's height cannot be changed after the fact). The marks
 go through the same map. There is no depth: the network sees zeros, as when a D435 loses it.
 
-Per frame with a lane (``status: lane``):
-
 Confidence is the calibrated ``p_right`` where the weights have a calibration (model/quality.py)
 and the floor the calibration's, as the navigator takes them; for uncalibrated weights the raw
 confidence and the navigator's constant floor.
+
+Per frame with a lane (``status: lane``):
 
 - **follows**: a path at or above the navigator's acceptance floor whose image line points to the
   marked vanishing point within 5 deg of heading (the angle between the two horizon points seen
@@ -36,6 +36,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .model.quality import acceptance_floor, taken_confidence
 
 HEADING_TOL_DEG = 5.0
 BOTTOM_TOL = 0.10  # of the image width
@@ -105,8 +107,7 @@ def _apply(H: np.ndarray, pts) -> np.ndarray:
 
 def score_frame(f: dict, path, H: np.ndarray, K: np.ndarray, size: tuple[int, int], floor: float) -> FrameScore:
     w, h = size
-    p_right = getattr(path, "p_right", None)
-    conf = path.confidence if p_right is None else p_right  # calibrated where the weights are
+    conf = taken_confidence(path)  # calibrated where the weights are
     accepted = bool(path.found and conf >= floor)
     line = []
     if path.found and len(path.u_px):
@@ -187,7 +188,6 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
 
     from .camera import CameraModel
     from .model.infer import PathModel
-    from .navigator import NavParams
     from .robot import load_robot
     from .services.sim.world import sim_intrinsics
 
@@ -199,9 +199,7 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
     size = (intr.width, intr.height)
     pitch = math.degrees(math.asin(float(np.clip(-robot.cameras["front"].rotation()[2, 2], -1, 1))))
     model = PathModel(weights, backend, calibration=calibration)
-    if floor is None:  # the navigator's: the calibration's floor, or its constant for uncalibrated weights
-        floor = model.calibration.floor if model.calibration is not None else NavParams().min_confidence
-    floor = float(floor)
+    floor = acceptance_floor(model.calibration) if floor is None else float(floor)  # the navigator's by default
     scores, images, marks = [], [], []
     for k, f in enumerate(frames, 1):
         img_path = root / f["image"]

@@ -15,10 +15,9 @@ on it.
 
 from __future__ import annotations
 
-import os
-
 import asyncio
 import logging
+import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np

@@ -35,9 +35,9 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     lost depth in the sun)."""
     from ..camera import CameraModel
     from ..geo import wrap_angle
-    from ..navigator import NavParams
     from ..services.sim.core import SimOptions, Simulator
     from ..services.sim.spec import load_spec
+    from .quality import acceptance_floor, taken_confidence
 
     spec = load_spec(spec_arg)
     k = lane if lane is not None else spec.lanes // 2
@@ -48,7 +48,7 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     rows: list[tuple[float, float, bool, float]] = []
     judged: list[tuple[bool, bool]] = []
     cal = getattr(model, "calibration", None)
-    floor = cal.floor if cal is not None else NavParams().min_confidence
+    floor = acceptance_floor(cal)
     keep: list[tuple[float, int, np.ndarray, np.ndarray, object, float]] = []
     turned = 0.0
     last = yaw0
@@ -71,7 +71,7 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
                 xf, yf = (float(v) for v in sim.field.to_field(s.e, s.n))
                 psi = float(wrap_angle(s.yaw - lane_yaw))
                 true_off = (sim.field.lane_center_y(k) - yf) / math.cos(psi)
-                acc = bool(path.found and (path.confidence if path.p_right is None else path.p_right) >= floor)
+                acc = bool(path.found and taken_confidence(path) >= floor)
                 bad = acc and (abs(det - h) > WRONG_DEG or abs(path.offset_m - true_off) > WRONG_M)
                 judged.append((acc, bad))
                 if worst and path.found:

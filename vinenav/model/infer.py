@@ -78,6 +78,7 @@ class PathModel:
             raise FileNotFoundError(f"{path}: no such weights file")
         self.weights = path
         self.calibration = load_for(path) if calibrated else None
+        self.features = False  # the features of each found path even without a calibration (vinenav calibrate)
         if calibration:  # a calibration file named outright (made for these weights)
             self.calibration = Calibration.load(calibration)
             if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
@@ -159,12 +160,13 @@ class PathModel:
         if cal is not None:
             path.floor, path.slow_below = cal.floor, cal.slow_below
             path.p_right = 0.0
-            if path.found:
-                # the mirrored frame: a lane seen is mirrored with the image, a guess is not
-                heat_f = np.ascontiguousarray(self._probabilities(np.ascontiguousarray(small_rgb[:, ::-1]),
-                                                                  np.ascontiguousarray(small_depth[:, ::-1]))[:, ::-1])
-                path_f = extract_path(heat_f, small, self.params, depth_m)
-                path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px)
+        if (cal is not None or (assess and self.features)) and path.found:
+            # the mirrored frame: a lane seen is mirrored with the image, a guess is not
+            heat_f = np.ascontiguousarray(self._probabilities(np.ascontiguousarray(small_rgb[:, ::-1]),
+                                                              np.ascontiguousarray(small_depth[:, ::-1]))[:, ::-1])
+            path_f = extract_path(heat_f, small, self.params, depth_m)
+            path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px)
+            if cal is not None:
                 path.p_right = cal.probability(path.features)
                 if path.p_right < cal.floor:
                     path.reason = f"refused: p_right {path.p_right:.2f} below the calibrated floor {cal.floor:.2f}"

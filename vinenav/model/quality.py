@@ -137,7 +137,7 @@ class Calibration:
         """p_right of a found path's features: 0 when the mirrored pass disagrees by more than
         what counts as a wrong path (one of the two is wrong); the model's output otherwise, each
         feature clipped to the range it had in the fit (a quadratic model must not extrapolate)."""
-        if f.get("flip_heading_deg", 0.0) > WRONG["heading_deg"] or f.get("flip_offset_m", 0.0) > WRONG["offset_m"]:
+        if mirror_refuses(f.get("flip_heading_deg", 0.0), f.get("flip_offset_m", 0.0)):
             return 0.0
         v = vector(f, self.features)
         if self.lo and self.hi:
@@ -194,6 +194,29 @@ def load_for(weights: str | FsPath) -> Calibration | None:
                     cal.weights_sha256[:12], FsPath(weights).name)
         return None
     return cal
+
+
+def mirror_refuses(flip_heading_deg, flip_offset_m):
+    """The mirrored pass disagrees by more than a wrong path is off: one of the two is wrong.
+    Scalars or arrays."""
+    return (np.asarray(flip_heading_deg) > WRONG["heading_deg"]) | (np.asarray(flip_offset_m) > WRONG["offset_m"])
+
+
+def taken_confidence(path) -> float:
+    """The confidence the navigator judges a path by: ``p_right`` where its weights are
+    calibrated, the network's own otherwise."""
+    p = getattr(path, "p_right", None)
+    return float(path.confidence if p is None else p)
+
+
+def acceptance_floor(cal: Calibration | None) -> float:
+    """The floor the navigator accepts paths from: the calibration's, or for uncalibrated weights
+    its constant ``NavParams.min_confidence``."""
+    if cal is not None:
+        return float(cal.floor)
+    from ..navigator import NavParams
+
+    return float(NavParams().min_confidence)
 
 
 def accepted(msg) -> bool:
