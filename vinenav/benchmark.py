@@ -54,23 +54,24 @@ def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav:
     return row
 
 
+def _central_share(t1: dict, key: str) -> float:
+    """The share ``key`` (per bin) of one vineyard's Table 1 over its three central bins' frames."""
+    n = sum(t1["frames"][b] for b in CENTRAL)
+    return sum(t1["frames"][b] * t1[key][b] for b in CENTRAL) / max(n, 1)
+
+
 def summarize(rows: list[dict]) -> dict:
     bins = rows[0]["table1"]["bins"] if rows else []
-    per_bin, found_central = [], []
+    per_bin = []
     for b in range(len(bins)):
         vals = [r["table1"]["mean_abs_dev_deg"][b] for r in rows if r["table1"]["mean_abs_dev_deg"][b] is not None]
         per_bin.append(round(float(np.mean(vals)), 2) if vals else None)
-    for r in rows:
-        fr, fo = r["table1"]["frames"], r["table1"]["found"]
-        n = sum(fr[b] for b in CENTRAL)
-        found_central.append(sum(fr[b] * fo[b] for b in CENTRAL) / max(n, 1))
     out = {"vineyards": len(rows), "bins": bins, "table1_mean_deg": per_bin,
-           "central_found": round(float(np.mean(found_central)), 3) if rows else None}
+           "central_found": round(float(np.mean([_central_share(r["table1"], "found") for r in rows])), 3)
+           if rows else None}
     judged = [r["table1"] for r in rows if "accepted" in r["table1"]]
     if judged:  # as the navigator takes the paths: at or above the floor
-        acc = [sum(t["frames"][b] * t["accepted"][b] for b in CENTRAL) / max(sum(t["frames"][b] for b in CENTRAL), 1)
-               for t in judged]
-        out["central_accepted"] = round(float(np.mean(acc)), 3)
+        out["central_accepted"] = round(float(np.mean([_central_share(t, "accepted") for t in judged])), 3)
         out["wrong_accepted"] = int(sum(sum(t["wrong_accepted"]) for t in judged))
         out["floor"] = judged[0]["floor"]
         out["calibrated"] = judged[0]["calibrated"]
