@@ -21,8 +21,8 @@ from pathlib import Path
 
 
 def _read(path: Path) -> float:
-    from ..schemas import RGBD_TOPIC, decode
-    from ..services.recorder.mcapio import read_messages
+    from schemas import RGBD_TOPIC, decode
+    from services.recorder.mcapio import read_messages
 
     key = RGBD_TOPIC.key(cam="front")
     t0 = time.perf_counter()
@@ -37,15 +37,23 @@ def _read(path: Path) -> float:
 
 
 def main(seconds: float = 30.0) -> int:
-    from ..annotate import HeatmapRenderer, LabelParams, PoseTrack, SplitRule, annotate, build_lanes, label_frame
-    from ..camera import CameraModel
-    from ..fieldmap import load_field_map
-    from ..robot import load_robot
-    from ..schemas import RTK, decode
-    from ..services.recorder.mcapio import read_messages
-    from ..services.rtk_nav.follower import FollowerParams
-    from ..services.sim.offline import drive_and_record
-    from ..services.sim.spec import load_spec
+    from schemas import RTK, decode
+    from services.recorder.mcapio import read_messages
+    from services.rtk_nav.follower import FollowerParams
+    from services.sim.offline import drive_and_record
+    from services.sim.spec import load_spec
+    from vinenav.annotate import (
+        HeatmapRenderer,
+        LabelParams,
+        PoseTrack,
+        SplitRule,
+        annotate,
+        build_lanes,
+        label_frame,
+    )
+    from vinenav.camera import CameraModel
+    from vinenav.fieldmap import load_field_map
+    from vinenav.robot import load_robot
 
     tmp = Path(tempfile.mkdtemp(prefix="vinenav-bench-annotate-"))
     try:
@@ -70,7 +78,7 @@ def main(seconds: float = 30.0) -> int:
         p = LabelParams()
         track = PoseTrack.from_fixes(fixes, fm.enu, robot.ins.position, p.max_gap_s, p.max_std_m, p.smooth_s)
         lanes = build_lanes(fm, track)
-        from ..services.sim.world import sim_intrinsics
+        from services.sim.world import sim_intrinsics
 
         cam = CameraModel.of(sim_intrinsics(robot, 640, 480), robot.cameras["front"])
         heat = HeatmapRenderer(320, 240, p.sigma_for(320), 640, 480)

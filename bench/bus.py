@@ -27,8 +27,15 @@ import time
 import numpy as np
 import zenoh
 
-from ..runtime import ZenohBus, ZenohOptions, free_local_endpoint, open_session, run_loop, shm
-from ..schemas import RGBD, RGBD_TOPIC, Image, Intrinsics
+from schemas import RGBD, RGBD_TOPIC, Image, Intrinsics
+from vinenav.runtime import (
+    ZenohBus,
+    ZenohOptions,
+    free_local_endpoint,
+    open_session,
+    run_loop,
+    shm,
+)
 
 RAW_KEY = "bench/raw"  # not a vinenav topic: the bare-Zenoh baseline
 CTL_KEY = "bench/ctl"
@@ -145,7 +152,7 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
     raw_sub = bus.session.declare_subscriber(RAW_KEY, on_raw)
     ctl_sub = bus.session.declare_subscriber(CTL_KEY, on_ctl)
     sub = bus.subscribe(RGBD_TOPIC, cam="front")
-    child = subprocess.Popen([sys.executable, "-m", "vinenav.bench.bus", "--role", "send", "--endpoint", endpoint,
+    child = subprocess.Popen([sys.executable, "-m", "bench.bus", "--role", "send", "--endpoint", endpoint,
                               "--frames", str(frames), "--rate", str(rate_hz), "--seconds", str(seconds)])
     consumer = asyncio.create_task(consume())
 

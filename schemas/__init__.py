@@ -1,7 +1,14 @@
 """Typed messages, the topic registry and the wire codec of vinenav."""
 
-from .codec import DecodeError, FrameEncoder, decode, decode_as, encode, peek_header
-from .messages import (
+from schemas.codec import (
+    DecodeError,
+    FrameEncoder,
+    decode,
+    decode_as,
+    encode,
+    peek_header,
+)
+from schemas.messages import (
     CAMERAS,
     RGBD,
     BaseStatus,
@@ -20,7 +27,7 @@ from .messages import (
     SimEvent,
     SimTruth,
 )
-from .registry import (
+from schemas.registry import (
     BASE_STATUS,
     CLOCK,
     CMD_VEL,
@@ -45,7 +52,7 @@ from .registry import (
     UnknownTopic,
     health_key,
     lookup,
-    topic_of,
     recorded_keyexprs,
     schema_fingerprint,
+    topic_of,
 )

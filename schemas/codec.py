@@ -20,9 +20,9 @@ import msgspec
 from pydantic import BaseModel, ValidationError
 from pydantic_core import PydanticUndefined
 
-from .messages import Message, _as_buffer
-from .validation import field_problems
-from .registry import Topic, UnknownTopic, lookup
+from schemas.messages import Message, _as_buffer
+from schemas.registry import Topic, UnknownTopic, lookup
+from schemas.validation import field_problems
 
 M = TypeVar("M", bound=Message)
 

@@ -12,7 +12,7 @@ import re
 from dataclasses import dataclass, field
 from enum import Enum
 
-from .messages import (
+from schemas.messages import (
     CAMERAS,
     RGBD,
     BaseStatus,

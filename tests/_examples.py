@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vinenav.schemas import (
+from schemas import (
     RGBD,
     TOPICS,
     BaseStatus,

@@ -11,10 +11,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vinenav.runtime import MonotonicClock
-from vinenav.services.base_driver import horizon as hz
+from services.base_driver import horizon as hz
+from services.base_driver.main import BaseParams, HuskyDriver, wheel_speeds
 from vinenav.husky_emulator import HuskyEmulator
-from vinenav.services.base_driver.main import BaseParams, HuskyDriver, wheel_speeds
+from vinenav.runtime import MonotonicClock
 
 
 def test_crc_is_ccitt_false_and_frames_round_trip():

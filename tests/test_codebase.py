@@ -7,8 +7,8 @@ from pathlib import Path
 
 from conftest import ROOT, vinenav_cmd
 
+from schemas import TOPICS
 from vinenav.cli import build_parser
-from vinenav.schemas import TOPICS
 
 SOURCES = [p for d in ("vinenav", "services", "bench") for p in (ROOT / d).rglob("*.py")]
 
@@ -39,16 +39,20 @@ def test_services_take_time_from_the_injected_clock():
 
 
 def test_every_package_is_installed():
+    """Every folder of code is a package (an ``__init__.py``: no folder that imports only by
+    accident) and the install finds it under the name a checkout imports it by."""
     import tomllib
 
-    declared = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
-    mapping = {"vinenav": "vinenav", "schemas": "vinenav.schemas", "services": "vinenav.services", "bench": "vinenav.bench"}
-    found = set()
-    for top, pkg in mapping.items():
-        for init in (ROOT / top).rglob("__init__.py"):
-            rel = init.parent.relative_to(ROOT / top)
-            found.add(".".join([pkg, *rel.parts]) if rel.parts else pkg)
-    assert found == declared
+    from setuptools import find_packages
+
+    include = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]["include"]
+    installed = set(find_packages(str(ROOT), include=include))
+    folders = set()
+    for top in ("vinenav", "schemas", "services", "bench"):
+        for py in (ROOT / top).rglob("*.py"):
+            folders.add(".".join(py.parent.relative_to(ROOT).parts))
+    assert folders <= installed, f"folders of code that are no package: {sorted(folders - installed)}"
+    assert {p.split(".")[0] for p in installed} == {"vinenav", "schemas", "services", "bench"}
 
 
 def test_readme_lists_every_command_and_the_two_setup_commands():

@@ -5,8 +5,14 @@ import socket
 import pytest
 from conftest import free_port
 
-from vinenav.runtime import ZenohBus, ZenohConfigError, ZenohOptions, build_config, open_session
-from vinenav.schemas import CMD_VEL, CmdVel
+from schemas import CMD_VEL, CmdVel
+from vinenav.runtime import (
+    ZenohBus,
+    ZenohConfigError,
+    ZenohOptions,
+    build_config,
+    open_session,
+)
 
 
 def test_default_config_is_loopback_peer_without_multicast():

@@ -4,7 +4,14 @@ import math
 
 import pytest
 
-from vinenav.control import ControlParams, RateLimiter, errors, pd_feedback_linearized, speed_for, track
+from vinenav.control import (
+    ControlParams,
+    RateLimiter,
+    errors,
+    pd_feedback_linearized,
+    speed_for,
+    track,
+)
 from vinenav.tracking import track_lane, truth_path
 
 P = ControlParams()
@@ -60,8 +67,8 @@ def test_rate_limiter_bounds_speed_and_acceleration():
 
 
 def test_truth_path_in_base_link():
-    from vinenav.services.sim.field import Field
-    from vinenav.services.sim.spec import load_spec
+    from services.sim.field import Field
+    from services.sim.spec import load_spec
 
     f = Field(load_spec("crt"))
     e, n = f.to_enu(50.0, f.lane_center_y(2) - 0.3)  # 0.3 m right of the centre line
@@ -91,8 +98,8 @@ def test_camera_only_tracking_over_zenoh(tmp_path, zenoh_env):
     import yaml
     from conftest import ROOT, vinenav_cmd
 
-    from vinenav.schemas import CMD_VEL, PATH, SIM_EVENT, SIM_TRUTH, decode
-    from vinenav.services.recorder.mcapio import read_messages
+    from schemas import CMD_VEL, PATH, SIM_EVENT, SIM_TRUTH, decode
+    from services.recorder.mcapio import read_messages
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump({"preset": "crt", "line_length_m": 40, "vine_lines": 3, "ditches": []}))
@@ -165,9 +172,9 @@ def test_planner_answers_each_tick_with_the_path_of_its_frame():
     """The planner service on the in-memory bus: lockstep, no Zenoh."""
     import asyncio
 
+    from schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, DetectedPath, SimClock
+    from services.planner.main import plan
     from vinenav.runtime import MemoryBus, SteppedClock
-    from vinenav.schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, DetectedPath, SimClock
-    from vinenav.services.planner.main import plan
 
     bus = MemoryBus(SteppedClock())
     feed = bus.peer(SteppedClock())

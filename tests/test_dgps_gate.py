@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
-
 from test_navigate import FM, _odom, _path
+
+from schemas import GnssFix, LaneState
 from vinenav.dgps_gate import DgpsGate, GateParams
 from vinenav.navigator import TICK_NS, Navigator
-from vinenav.schemas import GnssFix, LaneState
 from vinenav.supervisor import plan_sequence
 
 

@@ -19,11 +19,24 @@ import math
 import numpy as np
 import pytest
 
+from schemas import (
+    ESTOP,
+    PATH,
+    RGBD_TOPIC,
+    RTK,
+    SIM_EVENT,
+    DetectedPath,
+    EStop,
+    Image,
+    Intrinsics,
+    RtkFix,
+    SimEvent,
+    encode,
+)
+from schemas import RGBD as RgbdMsg
+from services.recorder.mcapio import RecordingWriter
 from vinenav.frames import ins_from_base, rpy_matrix
 from vinenav.geo import EnuFrame
-from vinenav.schemas import ESTOP, PATH, RGBD_TOPIC, RTK, SIM_EVENT, DetectedPath, EStop, Image, Intrinsics, RtkFix, SimEvent, encode
-from vinenav.schemas import RGBD as RgbdMsg
-from vinenav.services.recorder.mcapio import RecordingWriter
 
 LAT0, LON0 = 42.8735, -77.0286
 LEVER = np.array([-0.20, 0.0, 0.75])

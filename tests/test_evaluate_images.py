@@ -8,7 +8,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vinenav.evaluate_images import ImagesError, delivery, load_frames, score_frame, summarize
+from vinenav.evaluate_images import (
+    ImagesError,
+    delivery,
+    load_frames,
+    score_frame,
+    summarize,
+)
 
 K = np.array([[605.6, 0, 319.5], [0, 605.6, 239.5], [0, 0, 1.0]])
 CAM = {"fx": 528.5, "fy": 528.5, "cx": 476.1, "cy": 276.8, "pitch_deg": 2.0}
@@ -71,10 +77,10 @@ def test_frames_are_scored_end_to_end(tmp_path, capsys):
     frames.json format as another camera's frame would be: found and followed."""
     import cv2
 
+    from services.sim.core import SimOptions, Simulator
+    from services.sim.spec import load_spec
     from vinenav.camera import CameraModel
     from vinenav.cli import main
-    from vinenav.services.sim.core import SimOptions, Simulator
-    from vinenav.services.sim.spec import load_spec
 
     sim = Simulator(load_spec("crt"), SimOptions(width=640, height=480, start_lane=2, start_x_m=30.0))
     rgb = sim.frames(["front"])[0].rgb.array()

@@ -13,10 +13,10 @@ import sys
 import time
 
 import pytest
-
 from conftest import vinenav_cmd
+
+from schemas import CMD_VEL, NAV_STATE, PATH, CmdVel, DetectedPath, LaneState
 from vinenav.runtime import MemoryBus, MonotonicClock, ZenohBus, open_session
-from vinenav.schemas import CMD_VEL, NAV_STATE, PATH, CmdVel, DetectedPath, LaneState
 
 
 def test_a_killed_process_loses_its_token_at_once(zenoh_env):
@@ -56,8 +56,8 @@ def _path(t: int) -> DetectedPath:
 def test_planner_stops_the_base_when_perception_dies_and_carries_on_when_it_is_back():
     from test_navigate import FM
 
+    from services.planner.main import supervise
     from vinenav.navigator import Navigator
-    from vinenav.services.planner.main import supervise
     from vinenav.supervisor import plan_sequence
 
     clock = MonotonicClock()
@@ -102,8 +102,8 @@ def test_planner_stops_the_base_when_perception_dies_and_carries_on_when_it_is_b
 def test_a_restarted_planner_picks_the_sequence_up(tmp_path):
     from test_navigate import FM
 
+    from services.planner.main import resume_state, save_state
     from vinenav.navigator import Navigator
-    from vinenav.services.planner.main import resume_state, save_state
     from vinenav.supervisor import plan_sequence
 
     f = str(tmp_path / "state.json")
@@ -125,8 +125,8 @@ def test_a_restarted_planner_picks_the_sequence_up(tmp_path):
 
 
 def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
+    from services.base_driver.main import BaseParams, drive
     from vinenav.husky_emulator import HuskyEmulator
-    from vinenav.services.base_driver.main import BaseParams, drive
 
     link = tmp_path / "husky"
     clock = MonotonicClock()
@@ -153,13 +153,13 @@ def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
         moving, dt = asyncio.run(scenario())
     assert moving == [0.4, 0.4]
     assert dt < 0.2, dt  # well before the 0.5 s watchdog
-    from vinenav.schemas import BASE_STATUS, ODOM
+    from schemas import BASE_STATUS, ODOM
 
     assert bus.messages(ODOM) and bus.messages(BASE_STATUS)[-1].connected  # drive() publishes the base's side
 
 
 def test_sim_fault_flags_say_what_is_wrong():
-    from vinenav.services.sim.main import parse_faults
+    from services.sim.main import parse_faults
 
     got = parse_faults(["frames-stop@15:2", "gnss-jump@20.5:10", "dgps-loss@end-25m:40"])
     assert [(f.kind, f.start_s, f.end_s, f.before_end_m) for f in got] == [

@@ -12,16 +12,15 @@ import sys
 import numpy as np
 import pytest
 
+from schemas import RTK, RtkFix, encode
+from services.recorder.mcapio import RecordingWriter
+from services.sim.field import Field
+from services.sim.offline import survey_drive
+from services.sim.spec import load_spec
 from vinenav import fieldsurvey as fs
 from vinenav.evaluate import robot_lever
 from vinenav.fieldmap import load_field_map, parse_field_map
 from vinenav.geo import EnuFrame
-from vinenav.schemas import RTK, RtkFix, encode
-from vinenav.services.recorder.mcapio import RecordingWriter
-from vinenav.services.sim.field import Field
-from vinenav.services.sim.offline import survey_drive
-from vinenav.services.sim.spec import load_spec
-
 
 _DRIVES: dict = {}
 

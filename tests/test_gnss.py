@@ -14,8 +14,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vinenav.services.gnss import nmea, novatel
-from vinenav.services.gnss.main import LineSplitter, SourceError, parse_source
+from services.gnss import nmea, novatel
+from services.gnss.main import LineSplitter, SourceError, parse_source
 
 DATA = Path(__file__).with_name("data") / "gnss"
 NOVATEL = (DATA / "novatel-ascii-logs.txt").read_text().splitlines()
@@ -346,9 +346,9 @@ def test_sources_parse_or_say_what_is_expected():
 
 def test_gnss_service_reads_a_tcp_stream_and_survives_garbage_and_reconnects():
     """A receiver on TCP that sends real logs with garbage between, closes, and comes back."""
+    from schemas import DGPS
+    from services.gnss.main import Source, read_source
     from vinenav.runtime import MemoryBus
-    from vinenav.schemas import DGPS
-    from vinenav.services.gnss.main import Source, read_source
 
     nmea_lines = [ln for ln in (DATA / "gpsd-nmea-rtk.log").read_text().splitlines() if ln.startswith("$")][:20]
     payload = ("\r\n".join(nmea_lines[:10]) + "\r\n\x00\xffgarbage,*ZZ\r\n$GPGGA,bad*00\r\n").encode("latin-1")
@@ -386,9 +386,9 @@ def test_gnss_service_reads_a_tcp_stream_and_survives_garbage_and_reconnects():
 
 def test_gnss_service_with_every_kind_of_line_publishes_exactly_the_good_fixes_and_survives_a_dead_source():
     """The DGPS receiver sends every kind of line of the field; the RTK receiver is not there at all."""
+    from schemas import DGPS, RTK
+    from services.gnss.main import Source, SourceHealth, read_source
     from vinenav.runtime import MemoryBus
-    from vinenav.schemas import DGPS, RTK
-    from vinenav.services.gnss.main import Source, SourceHealth, read_source
 
     good = [gga(lat=f"48{m:02d}.500", t=f"1235{m:02d}.00") for m in range(10, 20)]
     bad = [gga(lat="4807"), gga(ns="n"), gga(lat="4860.0"), gga(q="6"), gga(q="8"), gga(sats="00"), gga(alt="nan"),

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, Lines, vinenav_cmd
 
+from schemas import RGBD_TOPIC, CmdVel, decode
+from services.recorder.mcapio import read_messages, recording_info
 from vinenav.runtime import ZenohBus, open_session
-from vinenav.schemas import RGBD_TOPIC, CmdVel, decode
-from vinenav.services.recorder.mcapio import read_messages, recording_info
 
 pytestmark = pytest.mark.integration
 
@@ -90,7 +90,7 @@ def test_record_then_replay_with_timing_and_filters(spawn, tmp_path, zenoh_env):
 
     async def publish_cmds():
         bus = ZenohBus(open_session())
-        pub = bus.publisher(__import__("vinenav.schemas", fromlist=["CMD_VEL"]).CMD_VEL)
+        pub = bus.publisher(__import__("schemas", fromlist=["CMD_VEL"]).CMD_VEL)
         try:
             for i in range(60):
                 pub.publish(CmdVel(linear_mps=i / 100))
@@ -169,7 +169,7 @@ def test_bus_benchmark_runs_and_reports(zenoh_env):
 def test_rtk_reference_trial_runs_lockstep_reproducibly_across_processes(tmp_path, zenoh_env):
     """`vinenav navigate --rtk` end to end (sim, RTK navigator, recorder as processes), twice:
     the same trajectory bit for bit, whatever the scheduling."""
-    from vinenav.schemas import SIM_TRUTH, decode
+    from schemas import SIM_TRUTH, decode
 
     runs = []
     for i in range(2):

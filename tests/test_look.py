@@ -8,14 +8,21 @@ import cv2
 import numpy as np
 import pytest
 
+from services.sim.effects import CameraLook, depth_artefacts
+from services.sim.field import Field
+from services.sim.randomize import random_spec
+from services.sim.scenery import background, objects
+from services.sim.spec import (
+    PRESETS,
+    CameraEffects,
+    DepthEffects,
+    SpecError,
+    VineyardSpec,
+    parse_spec,
+)
+from services.sim.world import build_mjcf
 from vinenav.model.data import augment, camera_homography, degrade, warp_sample
 from vinenav.robot import load_robot
-from vinenav.services.sim.effects import CameraLook, depth_artefacts
-from vinenav.services.sim.field import Field
-from vinenav.services.sim.randomize import random_spec
-from vinenav.services.sim.scenery import background, objects
-from vinenav.services.sim.spec import PRESETS, CameraEffects, DepthEffects, SpecError, VineyardSpec, parse_spec
-from vinenav.services.sim.world import build_mjcf
 
 
 def _spec(**extra) -> VineyardSpec:

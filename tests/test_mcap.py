@@ -4,8 +4,8 @@ import pytest
 from _examples import examples, small_rgbd
 from mcap.reader import make_reader
 
-from vinenav.schemas import REGISTRY_VERSION, CmdVel, decode, encode
-from vinenav.services.recorder.mcapio import RecordingWriter, read_messages, recording_info
+from schemas import REGISTRY_VERSION, CmdVel, decode, encode
+from services.recorder.mcapio import RecordingWriter, read_messages, recording_info
 
 
 def write_sample(path, n=50, compression="lz4"):
@@ -87,7 +87,7 @@ def test_writer_rejects_unknown_compression(tmp_path):
 def test_all_examples_survive_recording(tmp_path):
     path = tmp_path / "all.mcap"
     w = RecordingWriter(path)
-    from vinenav.schemas import TOPICS
+    from schemas import TOPICS
 
     ex = examples()
     for i, t in enumerate(TOPICS):
@@ -98,7 +98,7 @@ def test_all_examples_survive_recording(tmp_path):
 
 
 def test_recording_keys_from_the_summary_or_by_reading_through(tmp_path):
-    from vinenav.services.recorder.mcapio import recording_keys
+    from services.recorder.mcapio import recording_keys
 
     path = tmp_path / "a.mcap"
     write_sample(path).close()
@@ -110,7 +110,7 @@ def test_recording_keys_from_the_summary_or_by_reading_through(tmp_path):
 
 
 def test_recorder_keeps_one_frame_per_period_of_the_keys_matched():
-    from vinenav.services.recorder.main import Throttle, parse_every
+    from services.recorder.main import Throttle, parse_every
 
     th = Throttle(parse_every(["cams/*/rgbd=2"]))
     kept = [t for t in range(0, 10_000_000_000, 66_666_667) if th.keep("cams/front/rgbd", t)]

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from schemas import ODOM, CmdVel, DetectedPath, GnssFix, LaneState, Odometry
+from services.sim.field import Field
+from services.sim.spec import load_spec
 from vinenav.fieldmap import parse_field_map
-from vinenav.navigator import TICK_NS, NavParams, Navigator
-from vinenav.schemas import ODOM, CmdVel, DetectedPath, GnssFix, LaneState, Odometry
-from vinenav.services.sim.field import Field
-from vinenav.services.sim.spec import load_spec
+from vinenav.navigator import TICK_NS, Navigator, NavParams
 from vinenav.supervisor import plan_sequence
 from vinenav.trajectory import deviation_table, downsample_1hz, split
 
@@ -114,9 +114,9 @@ def test_a_depth_rise_far_from_the_lane_end_is_not_the_turning_point():
 def test_planner_service_runs_the_state_machine_in_lockstep():
     """``supervise`` on the in-memory bus: it waits for this tick's odometry and path, answers
     every tick, and says its state and active cameras on nav/state."""
+    from schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, SimClock
+    from services.planner.main import supervise
     from vinenav.runtime import MemoryBus, SteppedClock
-    from vinenav.schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, SimClock
-    from vinenav.services.planner.main import supervise
 
     bus = MemoryBus(SteppedClock())
     feed = bus.peer(SteppedClock())

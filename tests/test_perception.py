@@ -11,6 +11,11 @@ import numpy as np
 import pytest
 import torch
 
+from schemas import PATH, RGBD, RGBD_TOPIC, Image, NavState
+from services.rtk_nav.follower import FollowerParams
+from services.sim.offline import drive_and_record
+from services.sim.spec import load_spec
+from services.sim.world import sim_intrinsics
 from vinenav.annotate import HeatmapRenderer, SplitRule, annotate
 from vinenav.camera import CameraModel
 from vinenav.model.net import PathNet, count_parameters, normalize
@@ -18,11 +23,6 @@ from vinenav.model.path import extract_path
 from vinenav.model.train import TrainConfig, load_weights, save_weights, train
 from vinenav.robot import load_robot
 from vinenav.runtime import MemoryBus, SteppedClock
-from vinenav.schemas import PATH, RGBD, RGBD_TOPIC, Image, NavState
-from vinenav.services.rtk_nav.follower import FollowerParams
-from vinenav.services.sim.offline import drive_and_record
-from vinenav.services.sim.spec import load_spec
-from vinenav.services.sim.world import sim_intrinsics
 
 ROBOT = load_robot()
 
@@ -180,9 +180,9 @@ def _frame(stamp_ns, cam="front", valid=True, w=320, h=240):
 
 
 def test_perception_service_follows_the_active_cameras_and_marks_stale_input(tmp_path, monkeypatch):
+    from schemas import NAV_STATE
+    from services.perception.main import perceive
     from vinenav.model.infer import PathModel
-    from vinenav.schemas import NAV_STATE
-    from vinenav.services.perception.main import perceive
 
     monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
     model = PathModel(_save_random(tmp_path), "onnx")

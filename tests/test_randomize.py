@@ -3,10 +3,16 @@ valid spec that builds, wider than the presets, the evaluation seeds kept apart.
 
 import pytest
 
-from vinenav.services.sim.field import Field
-from vinenav.services.sim.randomize import DISTRIBUTIONS, EVAL_SEEDS, TRAIN_SEEDS, random_fields, random_spec
-from vinenav.services.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
-from vinenav.services.sim.world import build_mjcf
+from services.sim.field import Field
+from services.sim.randomize import (
+    DISTRIBUTIONS,
+    EVAL_SEEDS,
+    TRAIN_SEEDS,
+    random_fields,
+    random_spec,
+)
+from services.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
+from services.sim.world import build_mjcf
 from vinenav.robot import load_robot
 
 
@@ -54,7 +60,7 @@ def test_random_in_a_spec_and_as_a_name(tmp_path):
 
 
 def test_evaluation_seeds_are_apart_from_training_seeds():
-    from vinenav.services.sim.randomize import CALIBRATION_SEEDS
+    from services.sim.randomize import CALIBRATION_SEEDS
 
     assert not set(EVAL_SEEDS) & set(TRAIN_SEEDS) and len(EVAL_SEEDS) == 1000
     assert not set(CALIBRATION_SEEDS) & (set(TRAIN_SEEDS) | set(EVAL_SEEDS))

@@ -8,7 +8,13 @@ import types
 import numpy as np
 import pytest
 
-from vinenav.services.camera.realsense import CameraError, frame_message, import_realsense, open_cameras, parse_assignment
+from services.camera.realsense import (
+    CameraError,
+    frame_message,
+    import_realsense,
+    open_cameras,
+    parse_assignment,
+)
 
 
 def fake_rs(connected: list[str], depth_scale: float = 0.001):

@@ -6,8 +6,19 @@ import msgpack
 import pytest
 from _examples import small_rgbd
 
+from schemas import (
+    CLOCK,
+    CMD_VEL,
+    ESTOP,
+    PATH,
+    RGBD_TOPIC,
+    CmdVel,
+    DetectedPath,
+    EStop,
+    SimClock,
+    encode,
+)
 from vinenav.runtime import Inbox, MemoryBus, SteppedClock, serve
-from vinenav.schemas import CLOCK, CMD_VEL, ESTOP, PATH, RGBD_TOPIC, CmdVel, DetectedPath, EStop, SimClock, encode
 
 
 def run(coro):
@@ -241,8 +252,8 @@ def test_vinenav_nice_lowers_a_services_priority_and_rejects_bad_values():
 def test_shared_memory_frames_fall_back_when_the_pool_is_full_or_missing(monkeypatch):
     import os
 
+    from schemas import FrameEncoder
     from vinenav.runtime import shm
-    from vinenav.schemas import FrameEncoder
 
     frame = small_rgbd(w=320, h=240)
     enc = FrameEncoder()

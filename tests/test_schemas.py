@@ -7,7 +7,7 @@ import pytest
 from _examples import examples, small_rgbd
 from pydantic import ValidationError
 
-from vinenav.schemas import (
+from schemas import (
     CAMERAS,
     RGBD,
     RGBD_TOPIC,
@@ -23,7 +23,7 @@ from vinenav.schemas import (
     lookup,
     peek_header,
 )
-from vinenav.schemas.registry import UnknownTopic, health_key, schema_fingerprint
+from schemas.registry import UnknownTopic, health_key, schema_fingerprint
 
 GOLDEN = Path(__file__).with_name("golden") / "v1_payloads.json"
 

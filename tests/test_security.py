@@ -9,10 +9,17 @@ import time
 
 import pytest
 import zenoh
-
 from conftest import free_port
-from vinenav.schemas import CMD_VEL, ESTOP, RGBD_TOPIC
-from vinenav.security import CertError, certs, client_profile, make_ca, make_identity, robot_profile
+
+from schemas import CMD_VEL, ESTOP, RGBD_TOPIC
+from vinenav.security import (
+    CertError,
+    certs,
+    client_profile,
+    make_ca,
+    make_identity,
+    robot_profile,
+)
 
 CAM = RGBD_TOPIC.key(cam="front")
 

@@ -9,15 +9,15 @@ import pytest
 import yaml
 from conftest import vinenav_cmd
 
+from services.sim.field import Field
+from services.sim.pose import terrain_pose
+from services.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
 from vinenav.geo import EnuFrame, heading_to_yaw, yaw_to_heading
 from vinenav.robot import load_robot
-from vinenav.services.sim.field import Field
-from vinenav.services.sim.pose import terrain_pose
-from vinenav.services.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
 
 mujoco = pytest.importorskip("mujoco")
-from vinenav.services.sim.render import RGBDRenderer, depth_to_mm  # noqa: E402
-from vinenav.services.sim.world import build_mjcf, camera_xyaxes, sim_intrinsics  # noqa: E402
+from services.sim.render import RGBDRenderer, depth_to_mm  # noqa: E402
+from services.sim.world import build_mjcf, camera_xyaxes, sim_intrinsics  # noqa: E402
 
 
 @pytest.mark.parametrize("name", PRESETS)

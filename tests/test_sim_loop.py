@@ -6,17 +6,17 @@ import math
 import numpy as np
 import pytest
 
+from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, RTK, SIM_EVENT, SIM_TRUTH, CmdVel
+from services.rtk_nav.follower import Follower, plan_route
+from services.rtk_nav.main import navigate
+from services.sim.core import SimOptions, Simulator, lane_index
+from services.sim.main import run_sim
+from services.sim.spec import load_spec
 from vinenav.fieldmap import FieldMapError, parse_field_map
 from vinenav.frames import rpy_matrix, rtk_base_pose
 from vinenav.geo import heading_to_yaw
 from vinenav.robot import load_robot
 from vinenav.runtime import MemoryBus, SteppedClock, serve
-from vinenav.schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, RTK, SIM_EVENT, SIM_TRUTH, CmdVel
-from vinenav.services.rtk_nav.follower import Follower, plan_route
-from vinenav.services.rtk_nav.main import navigate
-from vinenav.services.sim.core import Simulator, SimOptions, lane_index
-from vinenav.services.sim.main import run_sim
-from vinenav.services.sim.spec import load_spec
 
 
 def sim_for(name="rn", **kw):

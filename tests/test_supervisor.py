@@ -5,11 +5,19 @@ from dataclasses import replace
 
 import pytest
 
+from schemas import LaneState as S
+from services.sim.field import Field
+from services.sim.spec import load_spec
 from vinenav.fieldmap import parse_field_map
-from vinenav.schemas import LaneState as S
-from vinenav.services.sim.field import Field
-from vinenav.services.sim.spec import load_spec
-from vinenav.supervisor import Inputs, Memory, Params, PathObs, Plan, plan_sequence, step
+from vinenav.supervisor import (
+    Inputs,
+    Memory,
+    Params,
+    PathObs,
+    Plan,
+    plan_sequence,
+    step,
+)
 
 P = Params()
 PLAN = Plan(("L1", "L2", "L3"), (True, False, True), (1, 1, 1), (6.0, 6.0, 0.0))
@@ -148,7 +156,7 @@ def test_plan_from_the_field_map():
 def test_side_depth_rises_past_the_last_vines(name):
     """In each simulated vineyard: beside the vine line the left camera sees near returns; a
     metre past its end none; the detector needs a run of open frames."""
-    from vinenav.services.sim.core import SimOptions, Simulator
+    from services.sim.core import SimOptions, Simulator
     from vinenav.supervisor import DepthRise, side_near_fraction
 
     spec = load_spec(name)
@@ -172,7 +180,7 @@ def test_a_gap_in_young_vines_is_not_the_end_of_the_line():
     camera sees only the trellis wire there, nothing a metre past the end post."""
     import math
 
-    from vinenav.services.sim.core import SimOptions, Simulator
+    from services.sim.core import SimOptions, Simulator
     from vinenav.supervisor import DepthRise, side_near_fraction
 
     spec = load_spec("vg3")

@@ -44,7 +44,7 @@ def test_navigate_and_demo_refuse_missing_weights(capsys):
 
 
 def test_perception_reads_the_weights_from_the_environment(monkeypatch):
-    import vinenav.services.perception.main as pm
+    import services.perception.main as pm
 
     seen = {}
 
@@ -76,7 +76,12 @@ def test_package_weights_halves_and_keeps_what_the_card_needs(tmp_path):
     import torch
 
     from vinenav.model.net import PathNet
-    from vinenav.model.train import TrainConfig, load_weights, package_weights, save_weights
+    from vinenav.model.train import (
+        TrainConfig,
+        load_weights,
+        package_weights,
+        save_weights,
+    )
 
     src = tmp_path / "best.pt"
     save_weights(PathNet(), src, TrainConfig(dataset="x", out=str(tmp_path)), {"epoch": 3})

@@ -26,10 +26,10 @@ from pathlib import Path
 def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
           size: tuple[int, int] = (320, 240), cameras: tuple[str, ...] = ("front", "back"), lr: float = 3e-4,
           robot: bool = False, field: str | None = None, threads: int = 0, say=print) -> int:
-    from .annotate import annotate
-    from .collect import collect
-    from .model.infer import weights_path
-    from .model.train import TrainConfig, package_weights, train
+    from vinenav.annotate import annotate
+    from vinenav.collect import collect
+    from vinenav.model.infer import weights_path
+    from vinenav.model.train import TrainConfig, package_weights, train
 
     try:
         base = weights_path(init)

@@ -37,10 +37,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .camera import CameraModel, clip_near, clip_to_image, polyline_length
-from .fieldmap import FieldMap, Lane
-from .frames import base_from_ins, rpy_matrix
-from .geo import heading_to_yaw, wrap_angle
+from vinenav.camera import CameraModel, clip_near, clip_to_image, polyline_length
+from vinenav.fieldmap import FieldMap, Lane
+from vinenav.frames import base_from_ins, rpy_matrix
+from vinenav.geo import heading_to_yaw, wrap_angle
 
 
 class AnnotateError(ValueError):
@@ -368,8 +368,8 @@ class AnnotateReport:
 
 def read_drive(mcap, camera: str = "front"):
     """Pass 1 over a recording: the RTK fixes (decoded) and the stamps of the camera's frames."""
-    from .schemas import RGBD_TOPIC, RTK, DecodeError, decode, peek_header
-    from .services.recorder.mcapio import Recording, read_messages
+    from schemas import RGBD_TOPIC, RTK, DecodeError, decode, peek_header
+    from services.recorder.mcapio import Recording, read_messages
 
     key = RGBD_TOPIC.key(cam=camera)
     fixes, stamps, bad = [], [], 0
@@ -395,14 +395,13 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
     import json as _json
     from pathlib import Path
 
-    from .dataset import FORMAT, ShardWriter
-    from .fieldmap import load_field_map
-    from .robot import load_robot
-    from .runtime import MonotonicClock
-    from .schemas import RGBD_TOPIC, DecodeError, decode, peek_header
-    from .services.recorder.mcapio import read_messages
-
-    from .runtime.alloc import tune_allocator
+    from schemas import RGBD_TOPIC, DecodeError, decode, peek_header
+    from services.recorder.mcapio import read_messages
+    from vinenav.dataset import FORMAT, ShardWriter
+    from vinenav.fieldmap import load_field_map
+    from vinenav.robot import load_robot
+    from vinenav.runtime import MonotonicClock
+    from vinenav.runtime.alloc import tune_allocator
 
     tune_allocator()  # frame-sized buffers reused instead of fresh pages for every chunk and frame
     params = params or LabelParams()
@@ -602,8 +601,8 @@ def run_annotate(args) -> int:
     import os
     import sys
 
-    from .fieldmap import FieldMapError
-    from .runtime import MonotonicClock
+    from vinenav.fieldmap import FieldMapError
+    from vinenav.runtime import MonotonicClock
 
     clock = MonotonicClock()
 
@@ -633,7 +632,7 @@ def run_annotate(args) -> int:
         print("skipped: " + ", ".join(f"{v} {k}" for k, v in rep.skipped.items()))
     if rep.preview:
         print(f"preview: {len(rep.preview)} overlays in {os.path.dirname(rep.preview[0])}")
-    from .dataset import Dataset
+    from vinenav.dataset import Dataset
 
     print(Dataset(rep.out).summary())
     return 0

@@ -29,8 +29,8 @@ CENTRAL = (1, 2, 3)  # bins -15..-5, -5..5, 5..15 deg
 
 def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav: bool, say=print,
             weights: str | None = None) -> dict:
-    from .model.evaluate import evaluate
-    from .navigate import navigate
+    from vinenav.model.evaluate import evaluate
+    from vinenav.navigate import navigate
 
     name = f"random:{seed}"
     say(f"[{name}] Table 1 ...")
@@ -115,8 +115,8 @@ def render(rows: list[dict], summ: dict) -> str:
 def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx", out: str = "runs/benchmark",
          size: tuple[int, int] = (320, 240), lanes: int = 3, nav: bool = True, as_json: bool = False,
          first: int = 0, resume: bool = False) -> int:
-    from .model.infer import PathModel
-    from .services.sim.randomize import EVAL_SEEDS
+    from services.sim.randomize import EVAL_SEEDS
+    from vinenav.model.infer import PathModel
 
     if not 1 <= vineyards <= len(EVAL_SEEDS) - first:
         print(f"vinenav benchmark generalization: --vineyards must be 1..{len(EVAL_SEEDS) - first}", file=sys.stderr)

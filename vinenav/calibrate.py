@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model.quality import (
+from vinenav.model.quality import (
     FEATURES,
     RIGHT,
     WRONG,
@@ -89,10 +89,10 @@ def judge(heading: float, offset: float, truths: list[tuple[float, float]]) -> t
 
 def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5, say=print) -> dict[str, np.ndarray]:
     """Features and judgements of every found path in the three in-place turns of one vineyard."""
-    from .camera import CameraModel
-    from .geo import wrap_angle
-    from .services.sim.core import SimOptions, Simulator
-    from .services.sim.spec import load_spec
+    from services.sim.core import SimOptions, Simulator
+    from services.sim.spec import load_spec
+    from vinenav.camera import CameraModel
+    from vinenav.geo import wrap_angle
 
     spec = load_spec(f"random:{seed}")
     L = spec.line_length_m
@@ -231,8 +231,8 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int) -> tuple[Calibration, dic
 
 
 def main(args) -> int:
-    from .model.infer import PathModel
-    from .services.sim.randomize import CALIBRATION_SEEDS
+    from services.sim.randomize import CALIBRATION_SEEDS
+    from vinenav.model.infer import PathModel
 
     k = int(args.vineyards)
     if not 3 <= k <= 300:

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import CameraMount
-from .schemas import Intrinsics
+from schemas import Intrinsics
+from vinenav.robot import CameraMount
 
 
 @dataclass(frozen=True)

@@ -7,11 +7,11 @@ import json
 import os
 import sys
 
-from . import __version__
+from vinenav import __version__
 
 
 def _cams(text: str) -> list[str]:
-    from .schemas import CAMERAS
+    from schemas import CAMERAS
 
     cams = [c.strip() for c in text.split(",") if c.strip()]
     bad = [c for c in cams if c not in CAMERAS]
@@ -486,16 +486,16 @@ def main(argv: list[str] | None = None) -> int:
     _apply_zenoh_args(args)
 
     if args.cmd == "demo":
-        from .demo import demo
+        from vinenav.demo import demo
 
         return demo(args.output, args.vineyard, args.lanes, args.size, args.seed, args.weights)
     if args.cmd == "collect":
-        from .collect import collect
+        from vinenav.collect import collect
 
         if not 0 <= args.excursion_deg <= 30:
             parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
         if args.random is not None:
-            from .collect import collect_random
+            from vinenav.collect import collect_random
 
             return collect_random(args.output, args.random, args.random_from, args.lanes, args.size,
                                   args.excursion_every_m, args.excursion_deg, args.excursion_s, args.seed,
@@ -503,27 +503,27 @@ def main(argv: list[str] | None = None) -> int:
         return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
                        args.excursion_s, args.seed, args.robot, args.field, tuple(args.cameras))
     if args.cmd == "annotate":
-        from .annotate import run_annotate
+        from vinenav.annotate import run_annotate
 
         return run_annotate(args)
     if args.cmd == "label-quality":
-        from .labelcheck import main as label_quality
+        from vinenav.labelcheck import main as label_quality
 
         return label_quality(args.recording, args.vineyard, args.stride, args.json)
     if args.cmd == "dataset":
-        from .dataset import info
+        from vinenav.dataset import info
 
         return info(args.dataset, args.json)
     if args.cmd == "train":
-        from .model.train import main as train
+        from vinenav.model.train import main as train
 
         return train(args)
     if args.cmd == "adapt":
-        from .adapt import main as adapt
+        from vinenav.adapt import main as adapt
 
         return adapt(args)
     if args.cmd == "package-weights":
-        from .model.train import package_weights
+        from vinenav.model.train import package_weights
 
         try:
             info = package_weights(args.weights, args.output)
@@ -534,7 +534,7 @@ def main(argv: list[str] | None = None) -> int:
               f"parameters, input {info['input']}, epoch {info['epoch']}")
         return 0
     if args.cmd == "export-onnx":
-        from .model.infer import export_onnx
+        from vinenav.model.infer import export_onnx
 
         try:
             out = export_onnx(args.weights, args.output, args.input)
@@ -544,28 +544,28 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB)")
         return 0
     if args.cmd == "perception":
-        from .services.perception.main import main as perception
+        from services.perception.main import main as perception
 
         return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
                           args.max_hz)
     if args.cmd == "calibrate":
-        from .calibrate import main as calibrate
+        from vinenav.calibrate import main as calibrate
 
         return calibrate(args)
     if args.cmd == "evaluate-images":
-        from .evaluate_images import main as evaluate_images
+        from vinenav.evaluate_images import main as evaluate_images
 
         return evaluate_images(args)
     if args.cmd == "evaluate-detection":
-        from .model.evaluate import main as evaluate
+        from vinenav.model.evaluate import main as evaluate
 
         if args.worst and not args.output:
             parser.error("--worst needs -o FOLDER")
         return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
                         args.json, args.worst, args.output, args.rate, args.zero_depth)
     if args.cmd == "planner":
-        from .services.planner.main import main as planner
-        from .services.planner.main import main_navigate
+        from services.planner.main import main as planner
+        from services.planner.main import main_navigate
 
         if args.field:
             try:
@@ -576,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
                                  tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file)
         return planner(args.offset, args.v_max)
     if args.cmd == "navigate":
-        from .navigate import navigate
+        from vinenav.navigate import navigate
 
         try:
             first, count = _lane_range(args.lanes, args.skip)
@@ -585,55 +585,55 @@ def main(argv: list[str] | None = None) -> int:
         return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
                         args.max_s, args.json, args.rtk, args.field, args.weights)
     if args.cmd == "evaluate":
-        from .evaluate import main as evaluate_runs
+        from vinenav.evaluate import main as evaluate_runs
 
         return evaluate_runs(args)
     if args.cmd == "report":
-        from .report import main as report
+        from vinenav.report import main as report
 
         return report(args)
     if args.cmd == "export":
-        from .export import main as export
+        from vinenav.export import main as export
 
         return export(args)
     if args.cmd == "process-replay":
-        from .process_replay import main as process_replay
+        from vinenav.process_replay import main as process_replay
 
         return process_replay(args.record, args.update, args.segment_dir)
     if args.cmd == "gnss":
         if args.check:
-            from .services.gnss.check import main as check
+            from services.gnss.check import main as check
 
             return check(args.check, args.json)
-        from .services.gnss.main import main as gnss
+        from services.gnss.main import main as gnss
 
         return gnss(args.rtk, args.dgps)
     if args.cmd == "base-driver":
-        from .services.base_driver.main import main as base_driver
+        from services.base_driver.main import main as base_driver
 
         return base_driver(args.port, args.baud, args.robot)
     if args.cmd == "husky-emulator":
-        from .husky_emulator import main as emulator
+        from vinenav.husky_emulator import main as emulator
 
         return emulator(args.link, args.corrupt_every, args.drop_ack_every)
     if args.cmd == "faults":
-        from .faults import main as faults
+        from vinenav.faults import main as faults
 
         return faults(args.output, args.only, args.seconds)
     if args.cmd == "soak":
-        from .soak import main as soak
+        from vinenav.soak import main as soak
 
         return soak(args.minutes, args.output, args.size, args.keep)
     if args.cmd == "certs":
-        from .security import main_certs
+        from vinenav.security import main_certs
 
         return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite)
     if args.cmd == "gateway":
-        from .security import main_gateway
+        from vinenav.security import main_gateway
 
         return main_gateway(args.profile)
     if args.cmd == "track-lane":
-        from .tracking import main as track_lane
+        from vinenav.tracking import main as track_lane
 
         refs = [r.strip() for r in args.reference.split(",") if r.strip()]
         if not refs or set(refs) - {"truth", "perception"}:
@@ -642,23 +642,23 @@ def main(argv: list[str] | None = None) -> int:
         return track_lane([v.strip() for v in args.vineyard.split(",") if v.strip()], refs, args.weights,
                           args.backend, args.offset, args.plot, args.json, args.camera, fuse, args.front_support)
     if args.cmd == "up":
-        from .launcher.up import up
+        from vinenav.launcher.up import up
 
         return up(args.compose, args.abort_on_exit)
     if args.cmd == "status":
-        from .tools import status
+        from vinenav.tools import status
 
         return status(args.timeout, args.json)
     if args.cmd == "record":
-        from .services.recorder.main import main as record
+        from services.recorder.main import main as record
 
         return record(args.output, args.keyexprs, args.compression, args.duration, args.every)
     if args.cmd == "replay":
-        from .services.replay.main import main as replay
+        from services.replay.main import main as replay
 
         return replay(args.file, args.speed, args.loop, args.only, args.skip)
     if args.cmd == "info":
-        from .services.recorder.mcapio import recording_info
+        from services.recorder.mcapio import recording_info
 
         if not os.path.isfile(args.file):
             print(f"vinenav info: no such file: {args.file}", file=sys.stderr)
@@ -667,43 +667,43 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(info.to_json()) if args.json else info.render())
         return 0
     if args.cmd == "listen":
-        from .tools import listen
+        from vinenav.tools import listen
 
         return listen(args.keyexpr, args.echo, args.count, args.duration)
     if args.cmd == "camera":
-        from .services.camera.main import main as camera
-        from .services.camera.main import main_realsense
+        from services.camera.main import main as camera
+        from services.camera.main import main_realsense
 
         if args.source == "realsense":
             return main_realsense(args.serials, args.bag, *args.size, int(args.rate))
         return camera(args.cams, args.rate, *args.size)
     if args.cmd == "bench":
         if args.name == "sim":
-            from .bench.sim import main as bench_sim
+            from bench.sim import main as bench_sim
 
             return bench_sim(options=not args.no_options)
         if args.name == "bev":
-            from .bench.bev import main as bench_bev
+            from bench.bev import main as bench_bev
 
             return bench_bev()
         if args.name == "perception":
-            from .bench.perception import main as bench_perception
+            from bench.perception import main as bench_perception
 
             return bench_perception(args.weights, args.frames)
         if args.name == "annotate":
-            from .bench.annotate import main as bench_annotate
+            from bench.annotate import main as bench_annotate
 
             return bench_annotate()
-        from .bench.bus import main as bench_bus
+        from bench.bus import main as bench_bus
 
         return bench_bus(args.frames, args.rate, args.seconds)
     if args.cmd == "benchmark":
-        from .benchmark import main as generalization
+        from vinenav.benchmark import main as generalization
 
         return generalization(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
                               not args.no_navigate, args.json, resume=args.resume)
     if args.cmd == "field":
-        from . import fieldsurvey as fs
+        from vinenav import fieldsurvey as fs
 
         if args.field_cmd == "survey":
             return fs.main_survey(args.runs, args.output, args.robot, args.no_lever, args.overrun, args.min_pass,
@@ -714,7 +714,7 @@ def main(argv: list[str] | None = None) -> int:
             return fs.main_show(args.field, args.runs, args.output, args.robot, args.no_lever)
         return fs.main_check(args.field)
     if args.cmd == "sim":
-        from .services.sim import tools as simtools
+        from services.sim import tools as simtools
 
         if args.sim_cmd == "make-vineyard":
             return simtools.make_vineyard(args.spec, args.output)
@@ -733,9 +733,8 @@ def main(argv: list[str] | None = None) -> int:
                                 tuple(args.always_render), args.seed, args.fault, args.start_x)
         return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
     if args.cmd == "rtk-nav":
-        from .services.rtk_nav.main import main as rtk_nav
-
-        from .services.rtk_nav.follower import FollowerParams
+        from services.rtk_nav.follower import FollowerParams
+        from services.rtk_nav.main import main as rtk_nav
 
         lanes = _lanes(args.lanes or "all")
         cams = () if args.cameras == "none" else tuple(_cams(args.cameras))
@@ -746,7 +745,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(str(e))
         return rtk_nav(args.field, lanes, args.exit_when_done, cams, params, args.robot)
     if args.cmd == "topics":
-        from .tools import topics
+        from vinenav.tools import topics
 
         return topics(args.json)
     parser.error(f"unknown command {args.cmd}")

@@ -13,8 +13,16 @@ from pathlib import Path
 
 
 def summarize_collection(mcap: Path) -> str:
-    from .schemas import CLOCK, NAV_STATE, RGBD_TOPIC, RTK, SIM_EVENT, decode, peek_header
-    from .services.recorder.mcapio import Recording, read_messages
+    from schemas import (
+        CLOCK,
+        NAV_STATE,
+        RGBD_TOPIC,
+        RTK,
+        SIM_EVENT,
+        decode,
+        peek_header,
+    )
+    from services.recorder.mcapio import Recording, read_messages
 
     front = RGBD_TOPIC.key(cam="front")
     counts = {front: 0, RTK.key(): 0, CLOCK.key(): 0}
@@ -55,8 +63,8 @@ def summarize_collection(mcap: Path) -> str:
 def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, size: tuple[int, int] = (640, 480),
             every_m: float = 30.0, amp_deg: float = 30.0, exc_s: float = 10.0, seed: int = 0,
             robot: bool = False, field: str | None = None, cameras: tuple[str, ...] = ("front",)) -> int:
-    from .demo import run_compose
-    from .schemas import RGBD_TOPIC
+    from schemas import RGBD_TOPIC
+    from vinenav.demo import run_compose
 
     mcap = Path(out)
     if mcap.suffix != ".mcap":
@@ -99,7 +107,7 @@ def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] |
                    exc_s: float = 10.0, seed: int = 0, cameras: tuple[str, ...] = ("front",)) -> int:
     """``vinenav collect --random N -o DIR``: the RTK collection drive in N random vineyards
     (seeds ``first_seed`` on, never the ones reserved for evaluation), one recording each."""
-    from .services.sim.randomize import CALIBRATION_SEEDS, EVAL_SEEDS, TRAIN_SEEDS
+    from services.sim.randomize import CALIBRATION_SEEDS, EVAL_SEEDS, TRAIN_SEEDS
 
     seeds = list(range(first_seed, first_seed + count))
     bad = [s for s in seeds if s not in TRAIN_SEEDS]

@@ -18,8 +18,8 @@ import os
 import sys
 from pathlib import Path
 
-from .launcher.compose import ComposeError, load_compose
-from .launcher.up import Launcher
+from vinenav.launcher.compose import ComposeError, load_compose
+from vinenav.launcher.up import Launcher
 
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,11 +55,10 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     recording, write the report and say where everything is."""
     import time
 
-    from .evaluate import EvaluateError, evaluate
-    from .report import report
-    from .services.sim.spec import SpecError, load_spec
-
-    from .model.infer import weights_path
+    from services.sim.spec import SpecError, load_spec
+    from vinenav.evaluate import EvaluateError, evaluate
+    from vinenav.model.infer import weights_path
+    from vinenav.report import report
 
     try:
         spec = load_spec(vineyard)
@@ -102,7 +101,7 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     except EvaluateError as e:
         print(f"vinenav demo: {e}", file=sys.stderr)
         return 1
-    from .navigate import read_trial
+    from vinenav.navigate import read_trial
 
     res = read_trial(run, "demo", spec.name, [f"L{k}" for k in range(a, b + 1)], seed)
     done = res.end_state == "DONE"

@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .fieldmap import FieldMap, FieldMapError, load_field_map
-from .trajectory import PARTS, deviation_table, downsample_1hz, split
+from vinenav.fieldmap import FieldMap, FieldMapError, load_field_map
+from vinenav.trajectory import PARTS, deviation_table, downsample_1hz, split
 
 HUMAN_SOURCES = ("operator", "joystick", "intervention")
 
@@ -64,9 +64,9 @@ class Run:
 
 def read_run(path: str | Path, name: str | None = None) -> Run:
     """The ``gps/rtk`` track, ``sim/event`` interventions and operator ``estop``s of a recording."""
-    from .schemas import ESTOP, RTK, SIM_EVENT, decode
-    from .schemas.codec import DecodeError
-    from .services.recorder.mcapio import Recording, read_messages
+    from schemas import ESTOP, RTK, SIM_EVENT, decode
+    from schemas.codec import DecodeError
+    from services.recorder.mcapio import Recording, read_messages
 
     path = Path(path)
     if not path.is_file():
@@ -143,7 +143,7 @@ def track_of(run: Run, fm: FieldMap, radius_m: float = 12.0, min_move_m: float =
     """``lever_m``: the INS output point in base_link (the robot description's ``ins``): each fix
     is moved to base_link's origin with its attitude. On a 10 deg cross slope an INS 0.75 m up
     reports a point 0.13 m downhill of the wheels' track. None: the fixes as reported."""
-    from .frames import base_from_ins, rpy_matrix
+    from vinenav.frames import base_from_ins, rpy_matrix
 
     i = downsample_1hz(run.t_s)
     e, n, u = fm.enu.to_enu(run.lat[i], run.lon[i], run.height_m[i])
@@ -181,7 +181,7 @@ def evaluate_run(run: Run, fm: FieldMap, radius_m: float = 12.0, lever_m: np.nda
 
 def robot_lever(robot: str | None = None) -> np.ndarray:
     """The INS output point in base_link, from the robot description (default: the packaged Husky)."""
-    from .robot import load_robot
+    from vinenav.robot import load_robot
 
     ins = load_robot(robot).ins
     return np.array([ins.x_m, ins.y_m, ins.z_m])

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model.quality import acceptance_floor, taken_confidence
+from vinenav.model.quality import acceptance_floor, taken_confidence
 
 HEADING_TOL_DEG = 5.0
 BOTTOM_TOL = 0.10  # of the image width
@@ -186,10 +186,10 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
                     calibration: str | None = None) -> dict:
     import cv2
 
-    from .camera import CameraModel
-    from .model.infer import PathModel
-    from .robot import load_robot
-    from .services.sim.world import sim_intrinsics
+    from services.sim.world import sim_intrinsics
+    from vinenav.camera import CameraModel
+    from vinenav.model.infer import PathModel
+    from vinenav.robot import load_robot
 
     root, frames = load_frames(where)
     robot = load_robot()

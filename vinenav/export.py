@@ -90,13 +90,23 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
     from foxglove import channels as ch
     from foxglove import messages as fm_
 
-    from .fieldmap import load_field_map
-    from .frames import base_from_ins, rpy_matrix
-    from .geo import EnuFrame, heading_to_yaw
-    from .robot import load_robot
-    from .schemas import DGPS, NAV_STATE, ODOM, PATH, RGBD_TOPIC, RTK, SIM_TRUTH, decode, topic_of
-    from .schemas.codec import DecodeError
-    from .services.recorder.mcapio import Recording, read_messages
+    from schemas import (
+        DGPS,
+        NAV_STATE,
+        ODOM,
+        PATH,
+        RGBD_TOPIC,
+        RTK,
+        SIM_TRUTH,
+        decode,
+        topic_of,
+    )
+    from schemas.codec import DecodeError
+    from services.recorder.mcapio import Recording, read_messages
+    from vinenav.fieldmap import load_field_map
+    from vinenav.frames import base_from_ins, rpy_matrix
+    from vinenav.geo import EnuFrame, heading_to_yaw
+    from vinenav.robot import load_robot
 
     src, out = Path(src), Path(out)
     if not src.is_file():
@@ -255,7 +265,7 @@ def _annotate(log, ch, fm_, topic: str, p, t: int) -> None:
 
 
 def main(args) -> int:
-    from .fieldmap import FieldMapError
+    from vinenav.fieldmap import FieldMapError
 
     if not args.foxglove:
         print("vinenav export: say which format: --foxglove", file=sys.stderr)

@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .runtime.config import free_local_endpoint
+from vinenav.runtime.config import free_local_endpoint
 
 
 @dataclass
@@ -87,7 +87,7 @@ class Watch:
 
 
 def _listen(session, w: Watch):
-    from .schemas import CMD_VEL, NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
+    from schemas import CMD_VEL, NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
 
     def cb(sample):
         key, now = str(sample.key_expr), time.monotonic()
@@ -112,8 +112,8 @@ def _listen(session, w: Watch):
 
 
 def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
-    from .demo import find_compose
-    from .runtime import ZenohOptions, open_session
+    from vinenav.demo import find_compose
+    from vinenav.runtime import ZenohOptions, open_session
 
     out.mkdir(parents=True, exist_ok=True)
     for p in (out / "run.mcap", out / "planner-state.json"):

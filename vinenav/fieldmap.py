@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geo import EnuFrame
+from vinenav.geo import EnuFrame
 
 
 class FieldMapError(ValueError):

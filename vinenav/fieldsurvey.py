@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .fieldmap import FieldMap, FieldMapError, parse_field_map
-from .geo import EnuFrame, heading_to_yaw
+from vinenav.fieldmap import FieldMap, FieldMapError, parse_field_map
+from vinenav.geo import EnuFrame, heading_to_yaw
 
 #: solution types of gps/rtk that are an RTK fixed (integer ambiguity) solution
 RTK_FIXED = frozenset({"NARROW_INT", "WIDE_INT", "L1_INT", "INS_RTKFIXED", "RTK_DIRECT_INS"})
@@ -114,10 +114,10 @@ class Survey:
 def read_rtk_track(paths: list[str | Path], lever_m: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, EnuFrame,
                                                                                   dict]:
     """(t_s, en (N, 2), ENU frame, counts) of the RTK fixed fixes of recordings, at base_link."""
-    from .frames import base_from_ins, rpy_matrix
-    from .schemas import RTK, decode
-    from .schemas.codec import DecodeError
-    from .services.recorder.mcapio import Recording, read_messages
+    from schemas import RTK, decode
+    from schemas.codec import DecodeError
+    from services.recorder.mcapio import Recording, read_messages
+    from vinenav.frames import base_from_ins, rpy_matrix
 
     rows, types = [], {}
     counts = {"fixes": 0, "rtk_fixed": 0, "not_valid": 0, "not_fixed": 0, "malformed": 0}
@@ -637,7 +637,7 @@ def show(field_path: str | Path, runs: list[str | Path], out: str | Path, lever_
 def _lever(robot: str | None, no_lever: bool) -> np.ndarray | None:
     if no_lever:
         return None
-    from .evaluate import robot_lever
+    from vinenav.evaluate import robot_lever
 
     return robot_lever(robot)
 
@@ -682,7 +682,7 @@ def main_survey(runs: list[str], out: str, robot: str | None = None, no_lever: b
         return 2
     errors = _report(s, out, f"{len(s.passes)} passes along {s.axis_deg:.1f} deg (ENU), {len(s.lanes)} lanes:")
     if truth:
-        from .fieldmap import load_field_map
+        from vinenav.fieldmap import load_field_map
 
         print(format_accuracy(accuracy(parse_field_map(s.geojson()), load_field_map(truth))))
     return 0 if not errors else 1

@@ -36,7 +36,7 @@ def ins_from_base(base_w, R_wb, lever_b) -> np.ndarray:
 
 def rtk_base_pose(fix, enu, lever_b) -> tuple[np.ndarray, np.ndarray]:
     """(base_link origin in ENU (3,), R_wb (3, 3)) of one ``gps/rtk`` fix."""
-    from .geo import heading_to_yaw
+    from vinenav.geo import heading_to_yaw
 
     R = rpy_matrix(np.radians(fix.roll_deg), np.radians(fix.pitch_deg), heading_to_yaw(fix.azimuth_deg))
     p = np.array(enu.to_enu(fix.lat_deg, fix.lon_deg, fix.height_m), float)

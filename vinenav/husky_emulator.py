@@ -21,7 +21,7 @@ import time
 import tty
 from pathlib import Path
 
-from .services.base_driver import horizon as hz
+from services.base_driver import horizon as hz
 
 NAMES = {hz.SET_DIFF_WHEEL_SPEEDS: "SET_DIFF_WHEEL_SPEEDS", hz.SET_MAX_SPEED: "SET_MAX_SPEED",
          hz.SET_MAX_ACCEL: "SET_MAX_ACCEL", hz.REQUEST_ENCODER: "REQUEST_ENCODER",

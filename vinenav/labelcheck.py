@@ -19,9 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .annotate import LabelParams, LaneGeometry, PoseTrack, build_lanes, label_frame, project_lane
-from .camera import CameraModel
-from .frames import rpy_matrix
+from vinenav.annotate import (
+    LabelParams,
+    LaneGeometry,
+    PoseTrack,
+    build_lanes,
+    label_frame,
+    project_lane,
+)
+from vinenav.camera import CameraModel
+from vinenav.frames import rpy_matrix
 
 
 def sample_polyline(pieces: list[np.ndarray], step_px: float = 1.0) -> np.ndarray:
@@ -68,13 +75,13 @@ MOUNT_ERRORS = [("x +2 cm", "x_m", 0.02), ("y +2 cm", "y_m", 0.02), ("z +2 cm", 
 
 
 def measure(mcap: str, vineyard: str, stride: int = 5, params: LabelParams | None = None, camera: str = "front") -> dict:
-    from .annotate import AnnotateError
-    from .fieldmap import load_field_map
-    from .robot import load_robot
-    from .schemas import RGBD_TOPIC, RTK, SIM_TRUTH, decode
-    from .services.recorder.mcapio import read_messages
-    from .services.sim.field import Field
-    from .services.sim.spec import load_spec
+    from schemas import RGBD_TOPIC, RTK, SIM_TRUTH, decode
+    from services.recorder.mcapio import read_messages
+    from services.sim.field import Field
+    from services.sim.spec import load_spec
+    from vinenav.annotate import AnnotateError
+    from vinenav.fieldmap import load_field_map
+    from vinenav.robot import load_robot
 
     params = params or LabelParams()
     vdir = Path(vineyard)
@@ -158,9 +165,9 @@ def render(r: dict) -> str:
 
 
 def main(mcap: str, vineyard: str, stride: int = 5, as_json: bool = False) -> int:
-    from .annotate import AnnotateError
-    from .fieldmap import FieldMapError
-    from .services.sim.spec import SpecError
+    from services.sim.spec import SpecError
+    from vinenav.annotate import AnnotateError
+    from vinenav.fieldmap import FieldMapError
 
     try:
         r = measure(mcap, vineyard, stride)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .schemas import LaneState
+from schemas import LaneState
 
 
 @dataclass
@@ -41,7 +41,7 @@ class TrialResult:
     recording: str = ""
 
     def deviations(self, fm) -> dict:
-        from .trajectory import deviation_table, downsample_1hz, split
+        from vinenav.trajectory import deviation_table, downsample_1hz, split
 
         t = np.asarray(self.t)
         i = downsample_1hz(t)
@@ -64,15 +64,15 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
                     start_lane: int | None = None) -> TrialResult:
     import time
 
-    from .camera import CameraModel
-    from .fieldmap import parse_field_map
-    from .model.infer import PathModel
-    from .navigator import Navigator, NavParams
-    from .schemas import DGPS, ODOM
-    from .services.perception.main import SIDE_CAMERAS, path_message
-    from .services.sim.core import SimOptions, Simulator, lane_index
-    from .services.sim.spec import load_spec
-    from .supervisor import plan_sequence
+    from schemas import DGPS, ODOM
+    from services.perception.main import SIDE_CAMERAS, path_message
+    from services.sim.core import SimOptions, Simulator, lane_index
+    from services.sim.spec import load_spec
+    from vinenav.camera import CameraModel
+    from vinenav.fieldmap import parse_field_map
+    from vinenav.model.infer import PathModel
+    from vinenav.navigator import Navigator, NavParams
+    from vinenav.supervisor import plan_sequence
 
     spec = load_spec(spec_arg)
     t_wall = time.monotonic()
@@ -136,8 +136,8 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
 
 def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
     """A trial's result from its recording: true pose, interventions, state transitions."""
-    from .schemas import NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
-    from .services.recorder.mcapio import read_messages
+    from schemas import NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
+    from services.recorder.mcapio import read_messages
 
     res = TrialResult(name, vineyard, tuple(lanes), seed, recording=str(mcap))
     last = None
@@ -165,7 +165,7 @@ def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
 
 
 def format_trial(s: dict) -> str:
-    from .evaluate import WHY_NO_SAMPLES
+    from vinenav.evaluate import WHY_NO_SAMPLES
 
     def f(part: str) -> str:
         p, h = s["position_m"][part], s["heading_deg"][part]
@@ -193,11 +193,19 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
     import time
     from pathlib import Path
 
-    from .demo import run_compose
-    from .evaluate import evaluate_run, format_table, not_measured, plot, read_run, robot_lever, track_of
-    from .fieldmap import load_field_map
-    from .services.sim.spec import SpecError, load_spec
-    from .supervisor import plan_sequence
+    from services.sim.spec import SpecError, load_spec
+    from vinenav.demo import run_compose
+    from vinenav.evaluate import (
+        evaluate_run,
+        format_table,
+        not_measured,
+        plot,
+        read_run,
+        robot_lever,
+        track_of,
+    )
+    from vinenav.fieldmap import load_field_map
+    from vinenav.supervisor import plan_sequence
 
     try:
         spec = load_spec(vineyard)
@@ -205,14 +213,14 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         print(f"vinenav navigate: {e}", file=sys.stderr)
         return 2
     if field:
-        from .fieldmap import FieldMapError
+        from vinenav.fieldmap import FieldMapError
 
         try:
             load_field_map(field)
         except FieldMapError as e:
             print(f"vinenav navigate: --field {e}", file=sys.stderr)
             return 2
-    from .model.infer import weights_path
+    from vinenav.model.infer import weights_path
 
     try:
         wpath = weights_path(weights)

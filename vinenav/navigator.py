@@ -28,14 +28,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from .control import ControlParams
-from .dgps_gate import DgpsGate, GateParams
-from .fieldmap import FieldMap
-from .geo import wrap_angle
-from .model.quality import accepted
-from .schemas import LaneState, NavState
-from .supervisor import (Action, DepthRise, Inputs, Memory, Params, PathObs, Plan, centred, distance_to_lane_end,
-                         remaining_m, step)
+from schemas import LaneState, NavState
+from vinenav.control import ControlParams
+from vinenav.dgps_gate import DgpsGate, GateParams
+from vinenav.fieldmap import FieldMap
+from vinenav.geo import wrap_angle
+from vinenav.model.quality import accepted
+from vinenav.supervisor import (
+    Action,
+    DepthRise,
+    Inputs,
+    Memory,
+    Params,
+    PathObs,
+    Plan,
+    centred,
+    distance_to_lane_end,
+    remaining_m,
+    step,
+)
 
 TICK_NS = round(1e9 / 15)
 SWITCHING = (LaneState.TURN_OUT, LaneState.TRANSIT, LaneState.TURN_IN)
@@ -63,7 +74,7 @@ class NavParams:
 
 class Navigator:
     def __init__(self, fm: FieldMap, plan: Plan, params: NavParams | None = None):
-        from .services.planner.main import LaneTracker  # the controller with its memory
+        from services.planner.main import LaneTracker  # the controller with its memory
 
         self.fm, self.plan = fm, plan
         self.p = params or NavParams()

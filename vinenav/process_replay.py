@@ -48,8 +48,8 @@ class RecordedSim:
     """The simulator's part (``frames``, ``tick``, ``clock_msg``) played from a recording."""
 
     def __init__(self, path: str | Path):
-        from .schemas import CLOCK, RGBD_TOPIC, decode, lookup
-        from .services.recorder.mcapio import read_messages
+        from schemas import CLOCK, RGBD_TOPIC, decode, lookup
+        from services.recorder.mcapio import read_messages
 
         self.first_clock = None
         self.frames_at: dict[int, list] = {}
@@ -125,19 +125,19 @@ class _TapSim:
             setattr(self._sim, name, value)
 
     def _write(self, key: str, msg) -> None:
-        from .schemas import encode
+        from schemas import encode
 
         self._w.write(key, encode(msg), msg.stamp_ns, msg.stamp_ns)
 
     def clock_msg(self, lockstep: bool = False):
-        from .schemas import CLOCK
+        from schemas import CLOCK
 
         m = self._sim.clock_msg(lockstep)
         self._write(CLOCK.key(), m)
         return m
 
     def frames(self, cams):
-        from .schemas import RGBD_TOPIC
+        from schemas import RGBD_TOPIC
 
         fs = self._sim.frames(cams)
         for f in fs:
@@ -153,16 +153,16 @@ class _TapSim:
 
 async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: int = 1, nav_params=None) -> dict:
     """Simulator (or its recording) + perception + planner on the in-memory bus, in lockstep."""
-    from .fieldmap import load_field_map
-    from .model.infer import PathModel
-    from .navigator import Navigator
-    from .runtime import MemoryBus, SteppedClock
-    from .runtime.service import _follow_sim_clock
-    from .schemas import CMD_VEL, NAV_STATE, PATH
-    from .services.perception.main import perceive
-    from .services.planner.main import supervise
-    from .services.sim.main import run_sim
-    from .supervisor import plan_sequence
+    from schemas import CMD_VEL, NAV_STATE, PATH
+    from services.perception.main import perceive
+    from services.planner.main import supervise
+    from services.sim.main import run_sim
+    from vinenav.fieldmap import load_field_map
+    from vinenav.model.infer import PathModel
+    from vinenav.navigator import Navigator
+    from vinenav.runtime import MemoryBus, SteppedClock
+    from vinenav.runtime.service import _follow_sim_clock
+    from vinenav.supervisor import plan_sequence
 
     sim_bus = MemoryBus(SteppedClock())
     perc_bus, plan_bus = sim_bus.peer(SteppedClock()), sim_bus.peer(SteppedClock())
@@ -180,7 +180,7 @@ async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: i
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-    from .schemas import CAMERAS
+    from schemas import CAMERAS
 
     return {"paths": [m for c in CAMERAS for m in sim_bus.messages(PATH, cam=c)],
             "commands": sim_bus.messages(CMD_VEL), "states": sim_bus.messages(NAV_STATE)}
@@ -224,9 +224,9 @@ def record_segment(out_dir: str | Path, vineyard: str = "crt", seconds: float = 
     """Drive lane 1 of ``vineyard`` for ``seconds`` with the live stack; record what the
     simulator published, the field map beside it, and what the live perception and planner
     published (``live.json``: a replay must reproduce the live run)."""
-    from .services.recorder.mcapio import RecordingWriter
-    from .services.sim.core import SimOptions, Simulator
-    from .services.sim.spec import load_spec
+    from services.recorder.mcapio import RecordingWriter
+    from services.sim.core import SimOptions, Simulator
+    from services.sim.spec import load_spec
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import PARTS, EvaluateError, evaluate
-from .fieldmap import FieldMapError
+from vinenav.evaluate import PARTS, EvaluateError, evaluate
+from vinenav.fieldmap import FieldMapError
 
 
 def _b64(data: bytes, mime: str) -> str:
@@ -49,9 +49,9 @@ def draw_path(rgb: np.ndarray, path, caption: str) -> np.ndarray:
 
 def pick_frames(recording: str | Path, count: int = 6) -> list[tuple[float, str, np.ndarray, object, object]]:
     """Up to ``count`` camera frames spread over the run: (t_s, camera, rgb, path, nav state)."""
-    from .schemas import CLOCK, NAV_STATE, PATH, RGBD_TOPIC, decode, topic_of
-    from .schemas.codec import DecodeError
-    from .services.recorder.mcapio import read_messages
+    from schemas import CLOCK, NAV_STATE, PATH, RGBD_TOPIC, decode, topic_of
+    from schemas.codec import DecodeError
+    from services.recorder.mcapio import read_messages
 
     stamps: list[tuple[int, str]] = []
     with_path: set[tuple[int, str]] = set()
@@ -111,9 +111,9 @@ def _table_html(trials: list[dict]) -> str:
 
 
 def transitions(recording: str | Path) -> list[tuple[float, str, str, str]]:
-    from .schemas import CLOCK, NAV_STATE, decode
-    from .schemas.codec import DecodeError
-    from .services.recorder.mcapio import read_messages
+    from schemas import CLOCK, NAV_STATE, decode
+    from schemas.codec import DecodeError
+    from services.recorder.mcapio import read_messages
 
     out, last, t0 = [], None, None
     for m in read_messages(recording):

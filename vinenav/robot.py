@@ -9,8 +9,8 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .schemas import CAMERAS, Intrinsics
-from .schemas.validation import field_problems
+from schemas import CAMERAS, Intrinsics
+from schemas.validation import field_problems
 
 DEFAULT = Path(__file__).with_name("data") / "husky_d435.yaml"
 

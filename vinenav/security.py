@@ -33,7 +33,18 @@ import json
 import sys
 from pathlib import Path
 
-from .schemas import BASE_STATUS, CLOCK, DGPS, ESTOP, HEALTH_KEYEXPR, NAV_STATE, ODOM, PATH, RGBD_TOPIC, RTK
+from schemas import (
+    BASE_STATUS,
+    CLOCK,
+    DGPS,
+    ESTOP,
+    HEALTH_KEYEXPR,
+    NAV_STATE,
+    ODOM,
+    PATH,
+    RGBD_TOPIC,
+    RTK,
+)
 
 ROBOT_TLS = "tls/0.0.0.0:7448"
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
@@ -195,7 +206,7 @@ def main_gateway(profile: str) -> int:
     import asyncio
     import os
 
-    from .runtime import Bus, run_service
+    from vinenav.runtime import Bus, run_service
 
     if not Path(profile).is_file():
         print(f"vinenav gateway: {profile}: no such profile (make one with vinenav certs)", file=sys.stderr)

@@ -71,10 +71,10 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     import numpy as np
     import psutil
 
-    from .demo import find_compose
-    from .faults import stop_launch
-    from .runtime import ZenohOptions, free_local_endpoint, open_session
-    from .schemas import CLOCK, CMD_VEL
+    from schemas import CLOCK, CMD_VEL
+    from vinenav.demo import find_compose
+    from vinenav.faults import stop_launch
+    from vinenav.runtime import ZenohOptions, free_local_endpoint, open_session
 
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)

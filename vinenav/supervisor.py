@@ -26,8 +26,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .fieldmap import FieldMap
-from .schemas import LaneState
+from schemas import LaneState
+from vinenav.fieldmap import FieldMap
 
 
 @dataclass(frozen=True)

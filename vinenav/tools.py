@@ -6,8 +6,8 @@ import asyncio
 import json
 import sys
 
-from .runtime import Bus, ZenohBus, open_session, run_service
-from .schemas import TOPICS, DecodeError, Image, decode
+from schemas import TOPICS, DecodeError, Image, decode
+from vinenav.runtime import Bus, ZenohBus, open_session, run_service
 
 
 def status(timeout_s: float = 1.0, as_json: bool = False) -> int:

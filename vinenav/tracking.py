@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import ControlParams
-from .geo import wrap_angle
+from vinenav.control import ControlParams
+from vinenav.geo import wrap_angle
 
 #: the paper's state 1: the back camera over the last 12 m of a lane
 STATE1_M = 12.0
@@ -111,9 +111,9 @@ class TrackResult:
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
                params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0, camera: str = "front",
                fuse: bool = True, front_support_m: float | None = None) -> TrackResult:
-    from .camera import CameraModel
-    from .services.sim.core import SimOptions, Simulator
-    from .services.sim.spec import load_spec
+    from services.sim.core import SimOptions, Simulator
+    from services.sim.spec import load_spec
+    from vinenav.camera import CameraModel
 
     spec = load_spec(spec_arg)
     k = spec.lanes // 2 if lane is None else lane
@@ -127,10 +127,10 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     sim.nav_lane = k
     f = sim.field
     L = spec.line_length_m
-    from .schemas import DetectedPath
-    from .services.perception.main import path_message
-    from .services.planner.main import LaneTracker
-    from .supervisor import Params, PathObs, front_helps_back
+    from schemas import DetectedPath
+    from services.perception.main import path_message
+    from services.planner.main import LaneTracker
+    from vinenav.supervisor import Params, PathObs, front_helps_back
 
     sp = Params() if front_support_m is None else Params(front_support_m=front_support_m)
     support_m = sp.front_support_m
@@ -227,11 +227,11 @@ def plot_tracks(results: list[TrackResult], png: str) -> None:
 def main(vineyards: list[str], references: list[str], weights: str | None, backend: str, offset_m: float,
          png: str | None, as_json: bool, camera: str = "front", fuse_modes: tuple[bool, ...] = (True,),
          front_support_m: float | None = None) -> int:
-    from .services.sim.spec import SpecError, load_spec
+    from services.sim.spec import SpecError, load_spec
 
     model = None
     if "perception" in references:
-        from .model.infer import PathModel
+        from vinenav.model.infer import PathModel
 
         model = PathModel(weights, backend)
     rows, runs = [], []

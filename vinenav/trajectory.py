@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fieldmap import FieldMap
-from .geo import wrap_angle
+from vinenav.fieldmap import FieldMap
+from vinenav.geo import wrap_angle
 
 PARTS = ("tracking", "exiting", "entering")
 

@@ -26,10 +26,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from ...robot import load_robot
-from ...runtime import Bus, run_service
-from ...schemas import BASE_STATUS, CMD_VEL, ODOM, BaseStatus, Odometry
-from . import horizon as hz
+from schemas import BASE_STATUS, CMD_VEL, ODOM, BaseStatus, Odometry
+from services.base_driver import horizon as hz
+from vinenav.robot import load_robot
+from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.base_driver")
 
@@ -74,7 +74,7 @@ class HuskyLink:
     def __init__(self, port: str, baud: int = 115200, params: BaseParams | None = None, clock=None):
         import serial
 
-        from ...runtime import MonotonicClock
+        from vinenav.runtime import MonotonicClock
 
         self.clock = clock or MonotonicClock()
         self.p = params or BaseParams()

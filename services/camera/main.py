@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import logging
 
-from ...runtime import Bus, run_service
-from ...schemas import CAMERAS, RGBD_TOPIC
-from .testpattern import TestPattern
+from schemas import CAMERAS, RGBD_TOPIC
+from services.camera.testpattern import TestPattern
+from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.camera")
 
@@ -48,7 +48,12 @@ def main(cams: list[str], rate_hz: float, width: int, height: int) -> int:
 
 
 def main_realsense(serials: str | None, bags: str | None, width: int = 640, height: int = 480, fps: int = 15) -> int:
-    from .realsense import CameraError, open_cameras, parse_assignment, publish_realsense
+    from services.camera.realsense import (
+        CameraError,
+        open_cameras,
+        parse_assignment,
+        publish_realsense,
+    )
 
     try:
         if bool(serials) == bool(bags):

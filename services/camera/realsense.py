@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...schemas import CAMERAS, RGBD, RGBD_TOPIC, Image, Intrinsics
+from schemas import CAMERAS, RGBD, RGBD_TOPIC, Image, Intrinsics
 
 log = logging.getLogger("vinenav.camera")
 

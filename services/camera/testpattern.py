@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...schemas import RGBD, Image, Intrinsics
+from schemas import RGBD, Image, Intrinsics
 
 
 class TestPattern:

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .main import LineSplitter
-from .nmea import DuroDecoder
-from .novatel import NovatelDecoder
+from services.gnss.main import LineSplitter
+from services.gnss.nmea import DuroDecoder
+from services.gnss.novatel import NovatelDecoder
 
 
 def check_file(path: str | Path) -> dict:

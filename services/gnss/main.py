@@ -21,11 +21,11 @@ import logging
 import threading
 from dataclasses import dataclass
 
-from ...runtime import Bus, run_service
-from ...schemas import DGPS, RTK
-from .counts import BAD
-from .nmea import DuroDecoder
-from .novatel import NovatelDecoder
+from schemas import DGPS, RTK
+from services.gnss.counts import BAD
+from services.gnss.nmea import DuroDecoder
+from services.gnss.novatel import NovatelDecoder
+from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.gnss")
 

@@ -22,12 +22,12 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ...camera import CameraModel
-from ...model.infer import PathModel
-from ...robot import load_robot
-from ...runtime import Bus, run_service
-from ...schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
-from ...supervisor import side_near_fraction
+from schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
+from vinenav.camera import CameraModel
+from vinenav.model.infer import PathModel
+from vinenav.robot import load_robot
+from vinenav.runtime import Bus, run_service
+from vinenav.supervisor import side_near_fraction
 
 log = logging.getLogger("vinenav.perception")
 

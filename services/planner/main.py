@@ -19,10 +19,21 @@ import math
 
 import numpy as np
 
-from ...control import ControlParams, LineFilter, RateLimiter, track
-from ...model.quality import accepted, unsure
-from ...runtime import Bus, SteppedClock, run_service
-from ...schemas import CAMERAS, CLOCK, CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, CmdVel, LaneState, NavState
+from schemas import (
+    CAMERAS,
+    CLOCK,
+    CMD_VEL,
+    DGPS,
+    NAV_STATE,
+    ODOM,
+    PATH,
+    CmdVel,
+    LaneState,
+    NavState,
+)
+from vinenav.control import ControlParams, LineFilter, RateLimiter, track
+from vinenav.model.quality import accepted, unsure
+from vinenav.runtime import Bus, SteppedClock, run_service
 
 log = logging.getLogger("vinenav.planner")
 
@@ -263,9 +274,9 @@ def resume_state(path: str, nav) -> str | None:
 def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,
                   offset_m: float = 0.0, v_max: float = 0.8, require: tuple[str, ...] = (),
                   state_file: str | None = None) -> int:
-    from ...fieldmap import load_field_map
-    from ...navigator import NavParams, Navigator
-    from ...supervisor import plan_sequence
+    from vinenav.fieldmap import load_field_map
+    from vinenav.navigator import Navigator, NavParams
+    from vinenav.supervisor import plan_sequence
 
     fm = load_field_map(field_path)
     plan = plan_sequence(fm, first, count, skip)

@@ -17,9 +17,9 @@ import os
 import sys
 from pathlib import Path
 
-from ...runtime import Bus, run_service
-from ...schemas import peek_header, recorded_keyexprs
-from .mcapio import RecordingWriter
+from schemas import peek_header, recorded_keyexprs
+from services.recorder.mcapio import RecordingWriter
+from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.recorder")
 

@@ -22,14 +22,20 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from ...schemas import REGISTRY_VERSION, WIRE_ENCODING, UnknownTopic, lookup, schema_fingerprint
+from schemas import (
+    REGISTRY_VERSION,
+    WIRE_ENCODING,
+    UnknownTopic,
+    lookup,
+    schema_fingerprint,
+)
 
 COMPRESSIONS = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD}
 METADATA_NAME = "vinenav"
 
 
 def recording_metadata(extra: dict[str, str] | None = None) -> dict[str, str]:
-    from ... import __version__
+    from vinenav import __version__
 
     meta = {
         "registry_version": REGISTRY_VERSION,
@@ -56,7 +62,7 @@ class RecordingWriter:
         self.path = Path(path)
         self._file = open(self.path, "wb")
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
-        from ... import __version__
+        from vinenav import __version__
 
         self._writer.start(profile="", library=f"vinenav {__version__}")
         self._writer.add_metadata(METADATA_NAME, recording_metadata(metadata))

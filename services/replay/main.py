@@ -15,8 +15,8 @@ from pathlib import Path
 
 import zenoh
 
-from ...runtime import Bus, run_service
-from ..recorder.mcapio import Recording, read_messages, recording_keys
+from services.recorder.mcapio import Recording, read_messages, recording_keys
+from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.replay")
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...fieldmap import FieldMap
-from ...geo import wrap_angle
+from vinenav.fieldmap import FieldMap
+from vinenav.geo import wrap_angle
 
 
 @dataclass(frozen=True)

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import logging
 
-from ...fieldmap import load_field_map
-from ...frames import rtk_base_pose
-from ...geo import heading_to_yaw
-from ...robot import load_robot
-from ...runtime import Bus, SteppedClock, run_service
-from ...schemas import CLOCK, CMD_VEL, NAV_STATE, RTK, CmdVel, LaneState, NavState
-from .follower import Follower, FollowerParams, plan_route
+from schemas import CLOCK, CMD_VEL, NAV_STATE, RTK, CmdVel, LaneState, NavState
+from services.rtk_nav.follower import Follower, FollowerParams, plan_route
+from vinenav.fieldmap import load_field_map
+from vinenav.frames import rtk_base_pose
+from vinenav.geo import heading_to_yaw
+from vinenav.robot import load_robot
+from vinenav.runtime import Bus, SteppedClock, run_service
 
 log = logging.getLogger("vinenav.rtk_nav")
 STALE_S = 0.5

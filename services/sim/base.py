@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...robot import RobotDescription
-from .field import Field
-from .pose import terrain_pose
+from services.sim.field import Field
+from services.sim.pose import terrain_pose
+from vinenav.robot import RobotDescription
 
 
 @dataclass

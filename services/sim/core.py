@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ...robot import RobotDescription, load_robot
-from ...schemas import (
+from schemas import (
     BASE_STATUS,
     CLOCK,
     DGPS,
@@ -31,13 +30,14 @@ from ...schemas import (
     SimTruth,
     Topic,
 )
-from .base import DiffDriveBase
-from .field import Field
-from .gnss import DgpsReceiver, RtkReceiver
-from .monitor import Monitor
-from .pose import quat_from_rpy
-from .spec import VineyardSpec
-from .world import build_mjcf, sim_intrinsics
+from services.sim.base import DiffDriveBase
+from services.sim.field import Field
+from services.sim.gnss import DgpsReceiver, RtkReceiver
+from services.sim.monitor import Monitor
+from services.sim.pose import quat_from_rpy
+from services.sim.spec import VineyardSpec
+from services.sim.world import build_mjcf, sim_intrinsics
+from vinenav.robot import RobotDescription, load_robot
 
 CAMERA_HZ = 15
 SUBSTEPS = 10  # 150 Hz base integration
@@ -93,7 +93,7 @@ class Simulator:
 
     # ------------------------------------------------------------ world and cameras
     def _build_world(self) -> None:
-        from .render import RGBDRenderer
+        from services.sim.render import RGBDRenderer
 
         self._model = mujoco.MjModel.from_xml_string(build_mjcf(self.field, self.robot, self.opts.width, self.opts.height))
         self._data = mujoco.MjData(self._model)
@@ -114,7 +114,9 @@ class Simulator:
         """RGB-D of the given cameras at the current tick's time."""
         if self._renderer is None:
             raise RuntimeError("this simulator was built without rendering")
-        from .render import DepthNoise  # loads the GL stack: only when rendering
+        from services.sim.render import (
+            DepthNoise,  # loads the GL stack: only when rendering
+        )
 
         if self._depth_noise is None and self.opts.depth_noise:
             self._depth_noise = DepthNoise((self.opts.height, self.opts.width), np.random.default_rng(self._noise_seed))
@@ -126,7 +128,7 @@ class Simulator:
             self._post = ThreadPoolExecutor(max_workers=1, thread_name_prefix="depth")
         cfx, dfx = self.spec.camera_effects, self.spec.depth_effects
         if self._look is None and cfx.active:
-            from .effects import CameraLook
+            from services.sim.effects import CameraLook
 
             self._look = CameraLook(cfx, (self.opts.height, self.opts.width), self.intrinsics.fy, self._fx_rng)
         s = self.base.state
@@ -149,8 +151,8 @@ class Simulator:
     def _post_process(self, cam, rgb, z, noise, dt, omega, speed, colour_fx, dfx):
         """Depth to the driver's millimetres and the spec's camera and depth effects (worker
         thread, in submission order: deterministic)."""
-        from .effects import depth_artefacts
-        from .render import depth_to_mm
+        from services.sim.effects import depth_artefacts
+        from services.sim.render import depth_to_mm
 
         depth = depth_to_mm(z, noise, self.robot.depth_max_m, noise_k=dfx.noise_k)
         if dfx.active:

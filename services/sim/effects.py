@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .spec import CameraEffects, DepthEffects
+from services.sim.spec import CameraEffects, DepthEffects
 
 AE_TARGET = 0.36  # mean brightness the auto-exposure steers to (an 8-bit mean of ~92)
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...geo import EnuFrame, heading_to_yaw
-from .spec import VineyardSpec
+from services.sim.spec import VineyardSpec
+from vinenav.geo import EnuFrame, heading_to_yaw
 
 GRID_M = 0.25  # terrain sample spacing
 TRACK_M = 0.555  # Husky wheel track: where the ruts are

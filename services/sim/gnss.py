@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from ...frames import ins_from_base, rpy_matrix
-from ...geo import EnuFrame, yaw_to_heading
-from ...schemas import GnssFix, RtkFix
-from .base import BaseState
+from schemas import GnssFix, RtkFix
+from services.sim.base import BaseState
+from vinenav.frames import ins_from_base, rpy_matrix
+from vinenav.geo import EnuFrame, yaw_to_heading
 
 
 class RtkReceiver:

@@ -25,10 +25,20 @@ import logging
 import math
 from dataclasses import dataclass
 
-from ...runtime import Bus, MonotonicClock, run_service
-from ...schemas import CAMERAS, CLOCK, CMD_VEL, DGPS, NAV_STATE, RGBD_TOPIC, SIM_EVENT, CmdVel, SimEvent
-from .core import SimOptions, Simulator, lane_index
-from .spec import VineyardSpec
+from schemas import (
+    CAMERAS,
+    CLOCK,
+    CMD_VEL,
+    DGPS,
+    NAV_STATE,
+    RGBD_TOPIC,
+    SIM_EVENT,
+    CmdVel,
+    SimEvent,
+)
+from services.sim.core import SimOptions, Simulator, lane_index
+from services.sim.spec import VineyardSpec
+from vinenav.runtime import Bus, MonotonicClock, run_service
 
 log = logging.getLogger("vinenav.sim")
 
@@ -100,7 +110,7 @@ def _arm(faults: list[ScheduledFault], sim: Simulator, publish) -> None:
 def _zero_depth(f):
     import numpy as np
 
-    from ...schemas import Image
+    from schemas import Image
 
     z = np.zeros((f.depth.height, f.depth.width), np.uint16)
     return f.model_copy(update={"depth": Image.from_array(z, "16UC1")})

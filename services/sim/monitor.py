@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...robot import RobotDescription
-from .base import BaseState
-from .field import Field
+from services.sim.base import BaseState
+from services.sim.field import Field
+from vinenav.robot import RobotDescription
 
 POST_R = 0.06
 TRUNK_R = 0.05

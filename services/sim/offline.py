@@ -8,14 +8,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ...fieldmap import parse_field_map
-from ...frames import rtk_base_pose
-from ...geo import heading_to_yaw
-from ...schemas import CLOCK, RGBD_TOPIC, RTK, SIM_TRUTH, encode
-from ..recorder.mcapio import RecordingWriter
-from ..rtk_nav.follower import Follower, FollowerParams, plan_route
-from .core import SimOptions, Simulator, lane_index
-from .spec import VineyardSpec
+from schemas import CLOCK, RGBD_TOPIC, RTK, SIM_TRUTH, encode
+from services.recorder.mcapio import RecordingWriter
+from services.rtk_nav.follower import Follower, FollowerParams, plan_route
+from services.sim.core import SimOptions, Simulator, lane_index
+from services.sim.spec import VineyardSpec
+from vinenav.fieldmap import parse_field_map
+from vinenav.frames import rtk_base_pose
+from vinenav.geo import heading_to_yaw
 
 
 def drive_and_record(spec: VineyardSpec, out: str | Path, seconds: float, lanes: list[str] | None = None,

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from ...robot import RobotDescription
-from .field import Field
+from services.sim.field import Field
+from vinenav.robot import RobotDescription
 
 
 def terrain_pose(field: Field, e: float, n: float, yaw: float, robot: RobotDescription) -> tuple[float, float, float]:

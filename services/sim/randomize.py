@@ -17,7 +17,7 @@ import colorsys
 
 import numpy as np
 
-from .spec import Colors, VineyardSpec
+from services.sim.spec import Colors, VineyardSpec
 
 EVAL_SEEDS = range(900_000, 901_000)
 CALIBRATION_SEEDS = range(800_000, 900_000)

@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from .field import Field
-from .mesh import MeshBuilder
+from services.sim.field import Field
+from services.sim.mesh import MeshBuilder
 
 Parts = dict[str, tuple[tuple[float, float, float], MeshBuilder]]
 

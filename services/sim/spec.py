@@ -18,7 +18,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ...schemas.validation import field_problems
+from schemas.validation import field_problems
 
 
 class SpecError(ValueError):
@@ -179,7 +179,7 @@ def parse_spec(data: dict, where: str = "<spec>") -> VineyardSpec:
         raise SpecError(f"{where}: a vineyard spec is a mapping of fields")
     base = {}
     if "random" in data:  # a vineyard drawn at random (randomize.py), the other fields override it
-        from .randomize import random_fields
+        from services.sim.randomize import random_fields
 
         seed = data["random"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

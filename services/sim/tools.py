@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ...robot import load_robot
-from ...runtime import MonotonicClock
-from .field import Field
-from .spec import SpecError, load_spec
-from .world import build_mjcf
+from services.sim.field import Field
+from services.sim.spec import SpecError, load_spec
+from services.sim.world import build_mjcf
+from vinenav.robot import load_robot
+from vinenav.runtime import MonotonicClock
 
 
 def make_vineyard(spec_arg: str, out_dir: str) -> int:
@@ -56,8 +56,8 @@ def _posed_renderer(field: Field, robot, e: float, n: float, yaw: float, width: 
     """(renderer, MjData, (roll, pitch)): the vineyard's world with the robot at (e, n, yaw) on its ground."""
     import mujoco
 
-    from .pose import quat_from_rpy, terrain_pose
-    from .render import RGBDRenderer
+    from services.sim.pose import quat_from_rpy, terrain_pose
+    from services.sim.render import RGBDRenderer
 
     model = mujoco.MjModel.from_xml_string(build_mjcf(field, robot, width, height))
     data = mujoco.MjData(model)
@@ -71,7 +71,7 @@ def _posed_renderer(field: Field, robot, e: float, n: float, yaw: float, width: 
 def snapshot(spec_arg: str, out: str, pose: str | None = None, width: int = 640, height: int = 480) -> int:
     import cv2
 
-    from .render import depth_to_mm
+    from services.sim.render import depth_to_mm
 
     try:
         spec = load_spec(spec_arg)
@@ -114,7 +114,7 @@ def run(spec_arg: str, mode: str, width: int, height: int, duration_s: float | N
     except SpecError as e:
         print(f"vinenav sim run: {e}", file=sys.stderr)
         return 2
-    from .main import main
+    from services.sim.main import main
 
     return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults, start_x_m)
 
@@ -126,7 +126,7 @@ def survey_drive(spec_arg: str, out: str, seed: int = 0, wobble_m: float = 0.15)
     except SpecError as e:
         print(f"vinenav sim survey-drive: {e}", file=sys.stderr)
         return 2
-    from .offline import survey_drive as drive
+    from services.sim.offline import survey_drive as drive
 
     print(f"driving every lane of {spec.name} ({spec.lanes} lanes of {spec.line_length_m:g} m), weaving "
           f"{wobble_m:g} m ...", flush=True)
@@ -139,7 +139,7 @@ def survey_drive(spec_arg: str, out: str, seed: int = 0, wobble_m: float = 0.15)
 
 def random_vineyard(seed: int, out_dir: str) -> int:
     """``vinenav sim random-vineyard --seed N -o DIR``: vineyard N drawn at random, built."""
-    from .randomize import EVAL_SEEDS
+    from services.sim.randomize import EVAL_SEEDS
 
     if seed < 0:
         print(f"vinenav sim random-vineyard: --seed {seed}: must be >= 0", file=sys.stderr)
@@ -155,9 +155,8 @@ def random_grid(seeds: list[int], out: str, cols: int = 4, width: int = 320, hei
     of each random vineyard, tiled, with its seed and what was drawn."""
     import cv2
 
-    from .randomize import random_spec
-
-    from .core import SimOptions, Simulator
+    from services.sim.core import SimOptions, Simulator
+    from services.sim.randomize import random_spec
 
     tiles = []
     for k, seed in enumerate(seeds, 1):

@@ -12,11 +12,11 @@ import math
 
 import numpy as np
 
-from ...robot import RobotDescription
-from ...schemas import Intrinsics
-from .field import GRID_M, Field
-from .mesh import MeshBuilder
-from .scenery import background, objects
+from schemas import Intrinsics
+from services.sim.field import GRID_M, Field
+from services.sim.mesh import MeshBuilder
+from services.sim.scenery import background, objects
+from vinenav.robot import RobotDescription
 
 CHUNK_M = 12.0
 SHADOW_MAP = 2048  # texels of the sun's shadow map (look.shadows)

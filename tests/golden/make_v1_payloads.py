@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _examples import examples  # noqa: E402
 
-from vinenav.schemas import TOPICS, encode  # noqa: E402
+from schemas import TOPICS, encode  # noqa: E402
 
 out = {}
 ex = examples()

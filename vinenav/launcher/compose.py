@@ -16,9 +16,16 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from ..schemas.validation import problems
+from schemas.validation import problems
 
 #: accepted for docker compose, no meaning for ``vinenav up``
 CONTAINER_ONLY_KEYS = frozenset({

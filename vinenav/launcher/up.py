@@ -24,8 +24,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..runtime import ZenohBus, ZenohOptions, open_session
-from .compose import ComposeFile, ServiceSpec
+from vinenav.launcher.compose import ComposeFile, ServiceSpec
+from vinenav.runtime import ZenohBus, ZenohOptions, open_session
 
 log = logging.getLogger("vinenav.up")
 
@@ -234,7 +234,7 @@ class Launcher:
 
 
 def up(path: str, abort_on_exit: bool = False) -> int:
-    from .compose import ComposeError, load_compose
+    from vinenav.launcher.compose import ComposeError, load_compose
 
     try:
         compose = load_compose(path)

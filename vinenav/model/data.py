@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 import torch
 
-from ..dataset import Dataset
+from vinenav.dataset import Dataset
 
 
 class FrameCache:
@@ -177,7 +177,7 @@ def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.ra
 
 def to_batch(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray | None = None):
     """uint8 (N, h, w, 3), uint16 (N, h, w), uint8 labels -> normalized input and targets."""
-    from .net import normalize_batch
+    from vinenav.model.net import normalize_batch
 
     r = torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div_(255.0)
     d = torch.from_numpy(depth.astype(np.float32)).unsqueeze(1).div_(1000.0)

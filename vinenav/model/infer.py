@@ -17,10 +17,10 @@ from pathlib import Path as FsPath
 import cv2
 import numpy as np
 
-from ..camera import CameraModel
-from .net import normalize
-from .path import Path, PathParams, extract_path
-from .quality import Calibration, features, load_for, sha256_of
+from vinenav.camera import CameraModel
+from vinenav.model.net import normalize
+from vinenav.model.path import Path, PathParams, extract_path
+from vinenav.model.quality import Calibration, features, load_for, sha256_of
 
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
@@ -47,7 +47,7 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
     (1, 1, H/2, W/2) output of logits named ``logits``."""
     import torch
 
-    from .train import load_weights
+    from vinenav.model.train import load_weights
 
     model, ck = load_weights(weights)
     w, h = size or tuple(ck.get("input", (160, 120)))
@@ -91,7 +91,7 @@ class PathModel:
         if backend == "torch":
             import torch
 
-            from .train import load_weights
+            from vinenav.model.train import load_weights
 
             self._model, ck = load_weights(path)
             self._model.eval()
@@ -100,7 +100,7 @@ class PathModel:
                 torch.set_num_threads(threads)
             self._torch = torch
         else:
-            from .train import load_weights
+            from vinenav.model.train import load_weights
 
             _, ck = load_weights(path)
             self.size = tuple(size or ck.get("input", (160, 120)))

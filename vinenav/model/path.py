@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera import CameraModel, pixels_to_base_by_depth, pixels_to_ground
+from vinenav.camera import CameraModel, pixels_to_base_by_depth, pixels_to_ground
 
 
 @dataclass

@@ -214,7 +214,7 @@ def acceptance_floor(cal: Calibration | None) -> float:
     its constant ``NavParams.min_confidence``."""
     if cal is not None:
         return float(cal.floor)
-    from ..navigator import NavParams
+    from vinenav.navigator import NavParams
 
     return float(NavParams().min_confidence)
 

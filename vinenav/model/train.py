@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .net import PathNet
+from vinenav.model.net import PathNet
 
 RECIPES = {
     "scratch": dict(lr=1e-3, weight_decay=1e-4, batch=32, schedule="cosine", warmup_epochs=1.0),
@@ -106,7 +106,7 @@ def _lr_at(cfg: TrainConfig, step: int, steps_per_epoch: int) -> float:
 
 
 def validate(model: nn.Module, batches, loss_fn) -> dict:
-    from .path import extract_path
+    from vinenav.model.path import extract_path
 
     model.eval()
     tot, n, col_err, found, frames, vis = 0.0, 0, [], 0, 0, 0
@@ -169,8 +169,8 @@ def plot_losses(rows: list[dict], png: Path) -> None:
 def train(cfg: TrainConfig) -> dict:
     from tqdm import tqdm
 
-    from ..dataset import Dataset
-    from .data import Batches, FrameCache
+    from vinenav.dataset import Dataset
+    from vinenav.model.data import Batches, FrameCache
 
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
@@ -287,7 +287,7 @@ def main(args) -> int:
                       warmup_epochs=rec["warmup_epochs"], width=args.input[0], height=args.input[1], seed=args.seed,
                       init=args.init, resume=args.resume, threads=args.threads,
                       max_train_frames=args.max_train_frames)
-    from ..dataset import DatasetError
+    from vinenav.dataset import DatasetError
 
     try:
         r = train(cfg)

@@ -26,24 +26,24 @@ from typing import Generic, TypeVar
 
 import zenoh
 
-from ..schemas import (
+from schemas import (
     HEALTH_KEYEXPR,
     WIRE_ENCODING,
     Congestion,
     DecodeError,
+    FrameEncoder,
     Message,
     Priority,
     Reliability,
     Topic,
-    FrameEncoder,
     decode_as,
     health_key,
     lookup,
 )
-from .alloc import tune_allocator
-from .clock import Clock, MonotonicClock
-from .inbox import Inbox
-from . import shm
+from vinenav.runtime import shm
+from vinenav.runtime.alloc import tune_allocator
+from vinenav.runtime.clock import Clock, MonotonicClock
+from vinenav.runtime.inbox import Inbox
 
 log = logging.getLogger("vinenav.bus")
 

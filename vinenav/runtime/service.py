@@ -16,12 +16,12 @@ import sys
 from collections.abc import Awaitable, Callable, Coroutine
 from typing import Any, TypeVar
 
-from ..schemas import CLOCK
-from .alloc import trim
-from . import shm
-from .bus import Bus, ZenohBus
-from .clock import Clock, MonotonicClock, SteppedClock
-from .config import ZenohConfigError, ZenohOptions, env_int, open_session
+from schemas import CLOCK
+from vinenav.runtime import shm
+from vinenav.runtime.alloc import trim
+from vinenav.runtime.bus import Bus, ZenohBus
+from vinenav.runtime.clock import Clock, MonotonicClock, SteppedClock
+from vinenav.runtime.config import ZenohConfigError, ZenohOptions, env_int, open_session
 
 log = logging.getLogger("vinenav")
 

@@ -25,7 +25,7 @@ import threading
 
 import zenoh
 
-from .config import env_int
+from vinenav.runtime.config import env_int
 
 log = logging.getLogger("vinenav.shm")
 
