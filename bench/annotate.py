@@ -22,7 +22,7 @@ from pathlib import Path
 
 def _read(path: Path) -> float:
     from schemas import RGBD_TOPIC, decode
-    from services.recorder.mcapio import read_messages
+    from vinenav.recording.mcapio import read_messages
 
     key = RGBD_TOPIC.key(cam="front")
     t0 = time.perf_counter()
@@ -38,11 +38,10 @@ def _read(path: Path) -> float:
 
 def main(seconds: float = 30.0) -> int:
     from schemas import RTK, decode
-    from services.recorder.mcapio import read_messages
-    from services.rtk_nav.follower import FollowerParams
-    from services.sim.offline import drive_and_record
-    from services.sim.spec import load_spec
-    from vinenav.annotate import (
+    from vinenav.autonomy.rtk_follower import FollowerParams
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.hardware.robot import load_robot
+    from vinenav.learning.annotate import (
         HeatmapRenderer,
         LabelParams,
         PoseTrack,
@@ -51,9 +50,10 @@ def main(seconds: float = 30.0) -> int:
         build_lanes,
         label_frame,
     )
-    from vinenav.camera import CameraModel
-    from vinenav.fieldmap import load_field_map
-    from vinenav.robot import load_robot
+    from vinenav.mapping.fieldmap import load_field_map
+    from vinenav.recording.mcapio import read_messages
+    from vinenav.sim.offline import drive_and_record
+    from vinenav.sim.spec import load_spec
 
     tmp = Path(tempfile.mkdtemp(prefix="vinenav-bench-annotate-"))
     try:
@@ -78,7 +78,7 @@ def main(seconds: float = 30.0) -> int:
         p = LabelParams()
         track = PoseTrack.from_fixes(fixes, fm.enu, robot.ins.position, p.max_gap_s, p.max_std_m, p.smooth_s)
         lanes = build_lanes(fm, track)
-        from services.sim.world import sim_intrinsics
+        from vinenav.sim.world import sim_intrinsics
 
         cam = CameraModel.of(sim_intrinsics(robot, 640, 480), robot.cameras["front"])
         heat = HeatmapRenderer(320, 240, p.sigma_for(320), 640, 480)

@@ -21,19 +21,19 @@ import numpy as np
 
 
 def main() -> int:
-    from services.sim.core import SimOptions, Simulator
-    from services.sim.spec import load_spec
-    from vinenav.camera import (
+    from vinenav.experiments.tracking import truth_path
+    from vinenav.geometry.camera_model import (
         CameraModel,
         clip_near,
         clip_to_image,
         pixels_to_base_by_depth,
         pixels_to_ground,
     )
-    from vinenav.frames import rpy_matrix
-    from vinenav.labelcheck import sample_polyline
+    from vinenav.geometry.frames import rpy_matrix
+    from vinenav.learning.labelcheck import sample_polyline
     from vinenav.model.path import robust_line
-    from vinenav.tracking import truth_path
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
 
     spec = load_spec("crt")
     sim = Simulator(spec, SimOptions(start_lane=2, start_x_m=40.0))

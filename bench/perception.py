@@ -29,10 +29,10 @@ def _run(model, rgb, depth, cam, n: int) -> np.ndarray:
 
 
 def main(weights: str | None = None, frames: int = 200) -> int:
-    from services.sim.core import SimOptions, Simulator
-    from services.sim.spec import load_spec
-    from vinenav.camera import CameraModel
+    from vinenav.geometry.camera_model import CameraModel
     from vinenav.model.infer import PathModel
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
 
     sim = Simulator(load_spec("crt"), SimOptions(start_lane=2, start_x_m=40.0))
     (f,) = sim.frames(["front"])

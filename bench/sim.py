@@ -40,7 +40,7 @@ OPTIONS: dict[str, dict] = {
 
 
 def _spec(extra: dict | None = None):
-    from services.sim.spec import PRESETS, VineyardSpec
+    from vinenav.sim.spec import PRESETS, VineyardSpec
 
     return VineyardSpec.model_validate({**PRESETS["crt"], **(extra or {})})
 
@@ -48,7 +48,7 @@ def _spec(extra: dict | None = None):
 def _renders_per_s(width: int, height: int, frames: int, spec=None) -> tuple[float, float]:
     """(renders/s as the simulator renders a tick: the four cameras in one call, renders/s one
     camera per call); each the median of three batches, as this machine's speed wanders."""
-    from services.sim.core import SimOptions, Simulator
+    from vinenav.sim.core import SimOptions, Simulator
 
     sim = Simulator(spec or _spec(), SimOptions(width=width, height=height, start_lane=2, start_x_m=30.0))
     cams = ["front", "back", "left", "right"]
@@ -68,9 +68,9 @@ def _renders_per_s(width: int, height: int, frames: int, spec=None) -> tuple[flo
 
 
 def _lockstep_factor(seconds: float, width: int, height: int) -> float:
-    from services.sim.core import SimOptions, Simulator
     from services.sim.main import run_sim
-    from services.sim.spec import load_spec
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
 
     async def controller(bus) -> None:
         ticks = bus.subscribe(CLOCK, depth=4)

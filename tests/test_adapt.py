@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-import vinenav.adapt as ad
+import vinenav.learning.adapt as ad
 
 
 @pytest.fixture
@@ -40,8 +40,8 @@ def fake_steps(monkeypatch, tmp_path):
                 for e in range(cfg.epochs)]
         return {"history": hist, "best_val_loss": 0.09, "out": cfg.out}
 
-    monkeypatch.setattr("vinenav.collect.collect", collect)
-    monkeypatch.setattr("vinenav.annotate.annotate", annotate)
+    monkeypatch.setattr("vinenav.learning.collect.collect", collect)
+    monkeypatch.setattr("vinenav.learning.annotate.annotate", annotate)
     monkeypatch.setattr("vinenav.model.train.train", train)
     return calls
 

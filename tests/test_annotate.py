@@ -9,11 +9,11 @@ import pytest
 from conftest import vinenav_cmd
 
 from schemas import RtkFix
-from services.rtk_nav.follower import Follower, FollowerParams, Leg
-from services.sim.field import Field
-from services.sim.offline import drive_and_record
-from services.sim.spec import load_spec, parse_spec
-from vinenav.annotate import (
+from vinenav.autonomy.rtk_follower import Follower, FollowerParams, Leg
+from vinenav.geometry.camera_model import CameraModel, clip_near, clip_to_image
+from vinenav.geometry.frames import rpy_matrix
+from vinenav.hardware.robot import load_robot
+from vinenav.learning.annotate import (
     AnnotateError,
     HeatmapRenderer,
     LabelParams,
@@ -24,11 +24,11 @@ from vinenav.annotate import (
     build_lanes,
     label_frame,
 )
-from vinenav.camera import CameraModel, clip_near, clip_to_image
-from vinenav.dataset import Dataset, npy_header
-from vinenav.fieldmap import parse_field_map
-from vinenav.frames import rpy_matrix
-from vinenav.robot import load_robot
+from vinenav.learning.dataset import Dataset, npy_header
+from vinenav.mapping.fieldmap import parse_field_map
+from vinenav.sim.field import Field
+from vinenav.sim.offline import drive_and_record
+from vinenav.sim.spec import load_spec, parse_spec
 
 SMALL = {"preset": "crt", "line_length_m": 40, "vine_lines": 3, "headland_m": 5, "ditches": [{"at_m": 25.0}]}
 
@@ -68,7 +68,7 @@ def test_heatmap_is_a_gaussian_around_the_path():
 def test_rendered_ground_back_projects_onto_the_terrain():
     """The whole chain the labels use (base pose on a slope, mount, intrinsics) against MuJoCo:
     ground pixels of the front camera, lifted with their depth, lie on the terrain."""
-    from services.sim.core import SimOptions, Simulator
+    from vinenav.sim.core import SimOptions, Simulator
 
     sim = Simulator(load_spec("crt"), SimOptions(width=320, height=240, start_lane=1, start_x_m=68.0, depth_noise=False))
     sim.base.place(*map(float, sim.field.to_enu(68.5, sim.field.lane_center_y(1) + 0.3)), sim.field.yaw + 0.3)
@@ -130,7 +130,7 @@ def test_lane_out_of_view_gives_an_empty_label():
     field = Field(spec)
     fm = parse_field_map(field.field_map())
     robot = load_robot()
-    from services.sim.world import sim_intrinsics
+    from vinenav.sim.world import sim_intrinsics
 
     cam = CameraModel.of(sim_intrinsics(robot, 640, 480), robot.cameras["front"])
     e, n = field.to_enu(50.0, field.lane_center_y(1))
@@ -207,7 +207,7 @@ def test_annotate_writes_a_dataset_whose_labels_sit_on_the_path(drive, tmp_path)
 
 
 def test_label_quality_meets_the_bar(drive):
-    from vinenav.labelcheck import measure
+    from vinenav.learning.labelcheck import measure
 
     r = measure(str(drive / "run.mcap"), str(drive), stride=3)
     assert r["frames"] > 80 and r["width"] == 640
@@ -219,7 +219,7 @@ def test_label_quality_meets_the_bar(drive):
 
 def test_bad_recordings_are_refused_or_counted(drive, tmp_path):
     from schemas import RTK
-    from services.recorder.mcapio import RecordingWriter, read_messages
+    from vinenav.recording.mcapio import RecordingWriter, read_messages
 
     src = drive / "run.mcap"
     no_rtk, gappy = tmp_path / "no_rtk.mcap", tmp_path / "gappy.mcap"

@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from schemas import RGBD_TOPIC, TOPICS, DecodeError, decode, encode
-from services.sim.spec import SpecError, parse_spec
-from vinenav.fieldmap import FieldMapError, parse_field_map
 from vinenav.launcher.compose import ComposeError, parse_compose
+from vinenav.mapping.fieldmap import FieldMapError, parse_field_map
+from vinenav.sim.spec import SpecError, parse_spec
 
 FUZZ = settings(max_examples=600, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 KEYS = [t.keys()[0] for t in TOPICS]

@@ -11,9 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from services.base_driver import horizon as hz
 from services.base_driver.main import BaseParams, HuskyDriver, wheel_speeds
-from vinenav.husky_emulator import HuskyEmulator
+from vinenav.hardware import horizon as hz
+from vinenav.hardware.husky_emulator import HuskyEmulator
 from vinenav.runtime import MonotonicClock
 
 

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from vinenav.control import (
+from vinenav.autonomy.control import (
     ControlParams,
     RateLimiter,
     errors,
@@ -12,7 +12,7 @@ from vinenav.control import (
     speed_for,
     track,
 )
-from vinenav.tracking import track_lane, truth_path
+from vinenav.experiments.tracking import track_lane, truth_path
 
 P = ControlParams()
 
@@ -67,8 +67,8 @@ def test_rate_limiter_bounds_speed_and_acceleration():
 
 
 def test_truth_path_in_base_link():
-    from services.sim.field import Field
-    from services.sim.spec import load_spec
+    from vinenav.sim.field import Field
+    from vinenav.sim.spec import load_spec
 
     f = Field(load_spec("crt"))
     e, n = f.to_enu(50.0, f.lane_center_y(2) - 0.3)  # 0.3 m right of the centre line
@@ -99,7 +99,7 @@ def test_camera_only_tracking_over_zenoh(tmp_path, zenoh_env):
     from conftest import ROOT, vinenav_cmd
 
     from schemas import CMD_VEL, PATH, SIM_EVENT, SIM_TRUTH, decode
-    from services.recorder.mcapio import read_messages
+    from vinenav.recording.mcapio import read_messages
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump({"preset": "crt", "line_length_m": 40, "vine_lines": 3, "ditches": []}))
@@ -130,7 +130,7 @@ def test_camera_only_tracking_over_zenoh(tmp_path, zenoh_env):
 def test_line_filter_averages_noise_follows_motion_and_refuses_outliers():
     import numpy as np
 
-    from vinenav.control import LineFilter
+    from vinenav.autonomy.control import LineFilter
 
     rng = np.random.default_rng(0)
     f = LineFilter()
@@ -205,7 +205,7 @@ def test_track_lane_measures_perception_against_the_truth():
     its points) on the true one, the residual about it, and the heading's slope and bias."""
     import numpy as np
 
-    from vinenav.tracking import TrackResult
+    from vinenav.experiments.tracking import TrackResult
 
     rng = np.random.default_rng(1)
     r = TrackResult("rn", "perception (back)", "L3")
@@ -224,7 +224,7 @@ def test_back_camera_line_measured_where_it_is_seen_does_not_turn_heading_bias_i
     seen while driving, with the odometry, show the heading is not what the camera says."""
     import numpy as np
 
-    from vinenav.control import LineFilter
+    from vinenav.autonomy.control import LineFilter
 
     bias, at_x = math.radians(1.5), -5.0
     psi_meas = bias  # the robot drives exactly along the line; the camera sees it turned by bias
@@ -255,8 +255,8 @@ def test_front_then_back_hands_over_twelve_metres_before_the_lane_end(tmp_path):
     import numpy as np
     import yaml
 
+    from vinenav.experiments.tracking import STATE1_M
     from vinenav.model.path import Path
-    from vinenav.tracking import STATE1_M
 
     class StraightAhead:  # sees the lane straight and centred, where each camera looks
         def detect(self, rgb, depth, cam):

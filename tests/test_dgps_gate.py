@@ -1,4 +1,4 @@
-"""The low-cost GPS checked against odometry (vinenav/dgps_gate.py): a jump is refused, a loss is
+"""The low-cost GPS checked against odometry (vinenav/autonomy/dgps_gate.py): a jump is refused, a loss is
 carried on odometry, a wrong estimate is relocked; and in the navigator, the lane end comes at
 the right place through both."""
 
@@ -9,9 +9,9 @@ import pytest
 from test_navigate import FM, _odom, _path
 
 from schemas import GnssFix, LaneState
-from vinenav.dgps_gate import DgpsGate, GateParams
-from vinenav.navigator import TICK_NS, Navigator
-from vinenav.supervisor import plan_sequence
+from vinenav.autonomy.dgps_gate import DgpsGate, GateParams
+from vinenav.autonomy.navigator import TICK_NS, Navigator
+from vinenav.autonomy.supervisor import plan_sequence
 
 
 def drive(gate, rng, metres, heading=0.3, step=0.1, fix_every=1, jump=(0.0, 0.0), start=(0.0, 0.0), noise=0.5):

@@ -34,9 +34,9 @@ from schemas import (
     encode,
 )
 from schemas import RGBD as RgbdMsg
-from services.recorder.mcapio import RecordingWriter
-from vinenav.frames import ins_from_base, rpy_matrix
-from vinenav.geo import EnuFrame
+from vinenav.geometry.frames import ins_from_base, rpy_matrix
+from vinenav.mapping.geo import EnuFrame
+from vinenav.recording.mcapio import RecordingWriter
 
 LAT0, LON0 = 42.8735, -77.0286
 LEVER = np.array([-0.20, 0.0, 0.75])
@@ -114,7 +114,7 @@ def expected(values) -> dict:
 
 
 def test_deviations_of_a_known_drive_are_exact(run_dir):
-    from vinenav.evaluate import evaluate
+    from vinenav.experiments.metrics import evaluate
 
     code, rep = evaluate([f"synthetic={run_dir / 'run.mcap'}"], json_out=str(run_dir / "ev.json"),
                          plot_out=str(run_dir / "ev.png"), quiet=True)
@@ -143,7 +143,7 @@ def test_deviations_of_a_known_drive_are_exact(run_dir):
 
 def test_the_lever_arm_matters_on_a_slope(run_dir):
     """Measured at the INS point as reported, the 10 deg roll moves every sample 0.13 m sideways."""
-    from vinenav.evaluate import evaluate
+    from vinenav.experiments.metrics import evaluate
 
     _, at_base = evaluate([str(run_dir / "run.mcap")], quiet=True)
     _, at_ins = evaluate([str(run_dir / "run.mcap")], at_ins=True, quiet=True)
@@ -154,7 +154,7 @@ def test_the_lever_arm_matters_on_a_slope(run_dir):
 
 
 def test_table_layout_and_reference_row(run_dir):
-    from vinenav.evaluate import evaluate, format_table
+    from vinenav.experiments.metrics import evaluate, format_table
 
     _, rep = evaluate([f"Trial1={run_dir / 'run.mcap'}"], reference=str(run_dir / "run.mcap"), quiet=True)
     names = [t["name"] for t in rep["trials"]]
@@ -184,7 +184,7 @@ def test_evaluate_command_and_clear_errors(run_dir, tmp_path_factory):
 
 
 def test_report_page_has_the_table_plot_and_frames(run_dir):
-    from vinenav.report import report
+    from vinenav.experiments.report import report
 
     page = report([str(run_dir / "run.mcap")], str(run_dir / "report.html"), frames=3)
     text = page.read_text()
@@ -196,7 +196,7 @@ def test_report_page_has_the_table_plot_and_frames(run_dir):
 def test_foxglove_export_uses_foxglove_schemas(run_dir):
     from mcap.reader import make_reader
 
-    from vinenav.export import export_foxglove
+    from vinenav.recording.export import export_foxglove
 
     res = export_foxglove(run_dir / "run.mcap", run_dir / "view.mcap", progress=False)
     assert res["undecodable"] == 0

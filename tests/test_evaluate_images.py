@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vinenav.evaluate_images import (
+from vinenav.experiments.evaluate_images import (
     ImagesError,
     delivery,
     load_frames,
@@ -77,10 +77,10 @@ def test_frames_are_scored_end_to_end(tmp_path, capsys):
     frames.json format as another camera's frame would be: found and followed."""
     import cv2
 
-    from services.sim.core import SimOptions, Simulator
-    from services.sim.spec import load_spec
-    from vinenav.camera import CameraModel
     from vinenav.cli import main
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
 
     sim = Simulator(load_spec("crt"), SimOptions(width=640, height=480, start_lane=2, start_x_m=30.0))
     rgb = sim.frames(["front"])[0].rgb.array()

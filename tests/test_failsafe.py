@@ -57,8 +57,8 @@ def test_planner_stops_the_base_when_perception_dies_and_carries_on_when_it_is_b
     from test_navigate import FM
 
     from services.planner.main import supervise
-    from vinenav.navigator import Navigator
-    from vinenav.supervisor import plan_sequence
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.supervisor import plan_sequence
 
     clock = MonotonicClock()
     bus = MemoryBus(clock)
@@ -102,9 +102,9 @@ def test_planner_stops_the_base_when_perception_dies_and_carries_on_when_it_is_b
 def test_a_restarted_planner_picks_the_sequence_up(tmp_path):
     from test_navigate import FM
 
-    from services.planner.main import resume_state, save_state
-    from vinenav.navigator import Navigator
-    from vinenav.supervisor import plan_sequence
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.persistence import resume_state, save_state
+    from vinenav.autonomy.supervisor import plan_sequence
 
     f = str(tmp_path / "state.json")
     plan = plan_sequence(FM, "L1", 3)
@@ -126,7 +126,7 @@ def test_a_restarted_planner_picks_the_sequence_up(tmp_path):
 
 def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
     from services.base_driver.main import BaseParams, drive
-    from vinenav.husky_emulator import HuskyEmulator
+    from vinenav.hardware.husky_emulator import HuskyEmulator
 
     link = tmp_path / "husky"
     clock = MonotonicClock()
@@ -176,8 +176,8 @@ def test_sim_fault_flags_say_what_is_wrong():
 def test_a_starved_perception_slows_the_robot():
     from test_navigate import FM
 
-    from vinenav.navigator import Navigator
-    from vinenav.supervisor import plan_sequence
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.supervisor import plan_sequence
 
     def cap_after(interval_s):
         nav = Navigator(FM, plan_sequence(FM, "L1", 2))
@@ -194,7 +194,7 @@ def test_a_starved_perception_slows_the_robot():
 def test_soak_control_figures_count_missed_ticks_and_gaps():
     """`vinenav soak`'s control figures from arrival times: a tick is missed when no command
     follows within 100 ms; command gaps are counted against 200 ms and the 500 ms watchdog."""
-    from vinenav.soak import control_figures
+    from vinenav.experiments.soak import control_figures
 
     period = 1 / 15
     ticks = [k * period for k in range(30)]

@@ -1,4 +1,4 @@
-"""Field maps made on site (vinenav/fieldsurvey.py): a survey of a teleoperated RTK drive of every
+"""Field maps made on site (vinenav/mapping/survey.py): a survey of a teleoperated RTK drive of every
 lane of the simulator's vineyards against the vineyard's own lanes, a walk with a receiver on a
 pole, vine-line points with surveying noise, what a survey refuses, the checks, the picture."""
 
@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from schemas import RTK, RtkFix, encode
-from services.recorder.mcapio import RecordingWriter
-from services.sim.field import Field
-from services.sim.offline import survey_drive
-from services.sim.spec import load_spec
-from vinenav import fieldsurvey as fs
-from vinenav.evaluate import robot_lever
-from vinenav.fieldmap import load_field_map, parse_field_map
-from vinenav.geo import EnuFrame
+from vinenav.experiments.metrics import robot_lever
+from vinenav.mapping import survey as fs
+from vinenav.mapping.fieldmap import load_field_map, parse_field_map
+from vinenav.mapping.geo import EnuFrame
+from vinenav.recording.mcapio import RecordingWriter
+from vinenav.sim.field import Field
+from vinenav.sim.offline import survey_drive
+from vinenav.sim.spec import load_spec
 
 _DRIVES: dict = {}
 

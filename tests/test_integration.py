@@ -12,7 +12,7 @@ import pytest
 from conftest import ROOT, Lines, vinenav_cmd
 
 from schemas import RGBD_TOPIC, CmdVel, decode
-from services.recorder.mcapio import read_messages, recording_info
+from vinenav.recording.mcapio import read_messages, recording_info
 from vinenav.runtime import ZenohBus, open_session
 
 pytestmark = pytest.mark.integration

@@ -8,21 +8,21 @@ import cv2
 import numpy as np
 import pytest
 
-from services.sim.effects import CameraLook, depth_artefacts
-from services.sim.field import Field
-from services.sim.randomize import random_spec
-from services.sim.scenery import background, objects
-from services.sim.spec import (
+from vinenav.hardware.robot import load_robot
+from vinenav.model.data import augment, camera_homography, degrade, warp_sample
+from vinenav.sim.effects import CameraLook, depth_artefacts
+from vinenav.sim.field import Field
+from vinenav.sim.scenery import background, objects
+from vinenav.sim.spec import (
     PRESETS,
     CameraEffects,
     DepthEffects,
     SpecError,
     VineyardSpec,
     parse_spec,
+    random_spec,
 )
-from services.sim.world import build_mjcf
-from vinenav.model.data import augment, camera_homography, degrade, warp_sample
-from vinenav.robot import load_robot
+from vinenav.sim.world import build_mjcf
 
 
 def _spec(**extra) -> VineyardSpec:

@@ -5,7 +5,7 @@ from _examples import examples, small_rgbd
 from mcap.reader import make_reader
 
 from schemas import REGISTRY_VERSION, CmdVel, decode, encode
-from services.recorder.mcapio import RecordingWriter, read_messages, recording_info
+from vinenav.recording.mcapio import RecordingWriter, read_messages, recording_info
 
 
 def write_sample(path, n=50, compression="lz4"):
@@ -98,7 +98,7 @@ def test_all_examples_survive_recording(tmp_path):
 
 
 def test_recording_keys_from_the_summary_or_by_reading_through(tmp_path):
-    from services.recorder.mcapio import recording_keys
+    from vinenav.recording.mcapio import recording_keys
 
     path = tmp_path / "a.mcap"
     write_sample(path).close()

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from schemas import ODOM, CmdVel, DetectedPath, GnssFix, LaneState, Odometry
-from services.sim.field import Field
-from services.sim.spec import load_spec
-from vinenav.fieldmap import parse_field_map
-from vinenav.navigator import TICK_NS, Navigator, NavParams
-from vinenav.supervisor import plan_sequence
-from vinenav.trajectory import deviation_table, downsample_1hz, split
+from vinenav.autonomy.navigator import TICK_NS, Navigator, NavParams
+from vinenav.autonomy.supervisor import plan_sequence
+from vinenav.geometry.trajectory import deviation_table, downsample_1hz, split
+from vinenav.mapping.fieldmap import parse_field_map
+from vinenav.sim.field import Field
+from vinenav.sim.spec import load_spec
 
 FM = parse_field_map(Field(load_spec("crt")).field_map())
 
@@ -168,7 +168,7 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     intervention, close to the lane centre on the way out and in."""
     import yaml
 
-    from vinenav.navigate import drive_inprocess
+    from vinenav.experiments.trials import drive_inprocess
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump(SMALL))
@@ -188,8 +188,8 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
 
 def test_a_failed_trial_still_reports_and_says_what_could_not_be_measured():
     """A trial that stood still and never left its first lane: no crash, every gap named."""
-    from vinenav.evaluate import format_table, not_measured
-    from vinenav.navigate import TrialResult, format_trial
+    from vinenav.experiments.metrics import format_table, not_measured
+    from vinenav.experiments.trials import TrialResult, format_trial
 
     r = TrialResult("stuck", "crt", ("L1", "L2"), 1)
     lane = FM.lane("L1")

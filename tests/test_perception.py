@@ -12,17 +12,17 @@ import pytest
 import torch
 
 from schemas import PATH, RGBD, RGBD_TOPIC, Image, NavState
-from services.rtk_nav.follower import FollowerParams
-from services.sim.offline import drive_and_record
-from services.sim.spec import load_spec
-from services.sim.world import sim_intrinsics
-from vinenav.annotate import HeatmapRenderer, SplitRule, annotate
-from vinenav.camera import CameraModel
+from vinenav.autonomy.rtk_follower import FollowerParams
+from vinenav.geometry.camera_model import CameraModel
+from vinenav.hardware.robot import load_robot
+from vinenav.learning.annotate import HeatmapRenderer, SplitRule, annotate
 from vinenav.model.net import PathNet, count_parameters, normalize
 from vinenav.model.path import extract_path
 from vinenav.model.train import TrainConfig, load_weights, save_weights, train
-from vinenav.robot import load_robot
 from vinenav.runtime import MemoryBus, SteppedClock
+from vinenav.sim.offline import drive_and_record
+from vinenav.sim.spec import load_spec
+from vinenav.sim.world import sim_intrinsics
 
 ROBOT = load_robot()
 
@@ -55,7 +55,7 @@ def _ground_line_heatmap(heading_deg: float, offset_m: float, w=160, h=120):
     xs = np.linspace(0.5, 30, 200)
     pts = np.column_stack([xs, offset_m + xs * math.tan(math.radians(heading_deg)), np.zeros_like(xs)])
     pc = cam.world_to_camera(pts, np.zeros(3), np.eye(3))
-    from vinenav.camera import clip_near, clip_to_image
+    from vinenav.geometry.camera_model import clip_near, clip_to_image
 
     pieces = [q for p in clip_near(pc, 0.3) for q in clip_to_image(cam.project(p), w, h)]
     heat = HeatmapRenderer(w // 2, h // 2, 15 * (w // 2) / 640, w, h).render(pieces).astype(np.float32) / 255
@@ -261,7 +261,7 @@ def test_perception_benchmark_reports(tmp_path):
                                                    ("right", -6.0, -0.25)])
 def test_path_of_back_and_side_cameras(camera, heading, offset):
     """The back camera's line comes out in base_link; a side camera's in its own ground frame."""
-    from vinenav.camera import clip_near, clip_to_image
+    from vinenav.geometry.camera_model import clip_near, clip_to_image
 
     w, h = 160, 120
     cam = CameraModel.of(sim_intrinsics(ROBOT, 640, 480), ROBOT.cameras[camera]).scaled(w, h)

@@ -15,7 +15,14 @@ from dataclasses import replace
 
 import pytest
 
-from vinenav.process_replay import DATA, LIVE, REFERENCE, compare, record_segment, replay_segment
+from vinenav.experiments.process_replay import (
+    DATA,
+    LIVE,
+    REFERENCE,
+    compare,
+    record_segment,
+    replay_segment,
+)
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +52,8 @@ def test_replay_reproduces_the_references(segment, replayed, request):
 
 def test_a_changed_controller_shows_up(segment, replayed):
     """A softer lateral gain changes the commands beyond the tolerances; the paths stay."""
-    from vinenav.control import ControlParams
-    from vinenav.navigator import NavParams
+    from vinenav.autonomy.control import ControlParams
+    from vinenav.autonomy.navigator import NavParams
 
     soft = replay_segment(segment, nav_params=NavParams(control=replace(ControlParams(), natural_freq=0.4)))
     diffs = compare(soft, replayed)

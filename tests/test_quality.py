@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from schemas import DetectedPath
-from vinenav.calibrate import _levels, judge, lanes_in_view
+from vinenav.learning.calibrate import _levels, judge, lanes_in_view
 from vinenav.model.path import extract_path
 from vinenav.model.quality import FEATURES, Calibration, accepted, features, unsure
 
@@ -86,8 +86,8 @@ def test_calibration_probability_round_trips_and_bad_files_name_the_field(tmp_pa
 
 
 def test_lanes_in_view_and_the_judgement_of_a_path():
-    from services.sim.field import Field
-    from services.sim.spec import load_spec
+    from vinenav.sim.field import Field
+    from vinenav.sim.spec import load_spec
 
     spec = load_spec("crt")
     fld = Field(spec)
@@ -125,9 +125,9 @@ def test_floor_is_the_lowest_level_with_few_wrong_paths_above_it():
 def test_paths_below_the_floor_are_refused_and_below_the_slow_down_slow_the_base():
     from test_navigate import FM
 
-    from services.planner.main import LaneTracker
-    from vinenav.navigator import Navigator
-    from vinenav.supervisor import plan_sequence
+    from vinenav.autonomy.lane_tracker import LaneTracker
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.supervisor import plan_sequence
 
     def msg(t, p_right):
         return DetectedPath(stamp_ns=t, camera="front", ref_stamp_ns=t, found=True, confidence=0.9, heading_rad=0.0,
@@ -169,10 +169,10 @@ def test_a_calibration_for_other_weights_is_refused(tmp_path):
 def test_the_model_scores_a_simulated_lane_and_leaves_unassessed_paths_alone(tmp_path, monkeypatch):
     """On a crt frame mid-lane: the features of the mirrored pass without a calibration (what
     ``vinenav calibrate`` collects), p_right with one, nothing when not assessed (side cameras)."""
-    from services.sim.core import SimOptions, Simulator
-    from services.sim.spec import load_spec
-    from vinenav.camera import CameraModel
+    from vinenav.geometry.camera_model import CameraModel
     from vinenav.model.infer import PathModel
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
 
     monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
     spec = load_spec("crt")

@@ -1,19 +1,25 @@
-"""Vineyards drawn at random (services/sim/randomize.py): one seed one vineyard, every draw a
+"""Vineyards drawn at random (vinenav/sim/randomize.py): one seed one vineyard, every draw a
 valid spec that builds, wider than the presets, the evaluation seeds kept apart."""
 
 import pytest
 
-from services.sim.field import Field
-from services.sim.randomize import (
+from vinenav.hardware.robot import load_robot
+from vinenav.sim.field import Field
+from vinenav.sim.randomize import (
     DISTRIBUTIONS,
     EVAL_SEEDS,
     TRAIN_SEEDS,
     random_fields,
+)
+from vinenav.sim.spec import (
+    PRESETS,
+    SpecError,
+    VineyardSpec,
+    load_spec,
+    parse_spec,
     random_spec,
 )
-from services.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
-from services.sim.world import build_mjcf
-from vinenav.robot import load_robot
+from vinenav.sim.world import build_mjcf
 
 
 def test_one_seed_one_vineyard_and_every_draw_is_a_valid_spec():
@@ -60,7 +66,7 @@ def test_random_in_a_spec_and_as_a_name(tmp_path):
 
 
 def test_evaluation_seeds_are_apart_from_training_seeds():
-    from services.sim.randomize import CALIBRATION_SEEDS
+    from vinenav.sim.randomize import CALIBRATION_SEEDS
 
     assert not set(EVAL_SEEDS) & set(TRAIN_SEEDS) and len(EVAL_SEEDS) == 1000
     assert not set(CALIBRATION_SEEDS) & (set(TRAIN_SEEDS) | set(EVAL_SEEDS))
@@ -81,7 +87,7 @@ def _row(seed, devs, found, interventions=0, completed=True):
 
 
 def test_the_generalization_summary_and_table():
-    from vinenav.benchmark import render, summarize
+    from vinenav.experiments.benchmark import render, summarize
 
     rows = [_row(900_000, [1.0, 0.5, 0.2, 0.5, 1.0], [1, 1, 1, 1, 1]),
             _row(900_001, [3.0, None, 0.4, 1.5, 2.0], [0.5, 0.0, 1.0, 0.9, 0.8], interventions=2, completed=False),
@@ -103,7 +109,7 @@ def test_the_generalization_summary_and_table():
 
 
 def test_collect_random_refuses_the_evaluation_seeds(tmp_path, capsys):
-    from vinenav.collect import collect_random
+    from vinenav.learning.collect import collect_random
 
     assert collect_random(str(tmp_path), 3, first_seed=899_999) == 2
     assert "reserved for evaluation (900000-900999)" in capsys.readouterr().err
@@ -116,7 +122,7 @@ def test_collect_random_refuses_the_evaluation_seeds(tmp_path, capsys):
 def test_the_benchmark_resumes_where_it_stopped(tmp_path, monkeypatch):
     import json
 
-    import vinenav.benchmark as bm
+    import vinenav.experiments.benchmark as bm
 
     ran = []
 

@@ -12,7 +12,7 @@ import zenoh
 from conftest import free_port
 
 from schemas import CMD_VEL, ESTOP, RGBD_TOPIC
-from vinenav.security import (
+from vinenav.runtime.security import (
     CertError,
     certs,
     client_profile,

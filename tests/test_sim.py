@@ -9,15 +9,15 @@ import pytest
 import yaml
 from conftest import vinenav_cmd
 
-from services.sim.field import Field
-from services.sim.pose import terrain_pose
-from services.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
-from vinenav.geo import EnuFrame, heading_to_yaw, yaw_to_heading
-from vinenav.robot import load_robot
+from vinenav.hardware.robot import load_robot
+from vinenav.mapping.geo import EnuFrame, heading_to_yaw, yaw_to_heading
+from vinenav.sim.field import Field
+from vinenav.sim.pose import terrain_pose
+from vinenav.sim.spec import PRESETS, SpecError, VineyardSpec, load_spec, parse_spec
 
 mujoco = pytest.importorskip("mujoco")
-from services.sim.render import RGBDRenderer, depth_to_mm  # noqa: E402
-from services.sim.world import build_mjcf, camera_xyaxes, sim_intrinsics  # noqa: E402
+from vinenav.sim.render import RGBDRenderer, depth_to_mm  # noqa: E402
+from vinenav.sim.world import build_mjcf, camera_xyaxes, sim_intrinsics  # noqa: E402
 
 
 @pytest.mark.parametrize("name", PRESETS)
@@ -210,7 +210,7 @@ def test_ground_texture_is_an_option():
 
 
 def test_bad_robot_description_names_every_field(tmp_path):
-    from vinenav.robot import DEFAULT
+    from vinenav.hardware.robot import DEFAULT
 
     d = yaml.safe_load(DEFAULT.read_text())
     d["max_speed_mps"] = -1

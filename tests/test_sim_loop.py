@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 
 from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, RTK, SIM_EVENT, SIM_TRUTH, CmdVel
-from services.rtk_nav.follower import Follower, plan_route
 from services.rtk_nav.main import navigate
-from services.sim.core import SimOptions, Simulator, lane_index
 from services.sim.main import run_sim
-from services.sim.spec import load_spec
-from vinenav.fieldmap import FieldMapError, parse_field_map
-from vinenav.frames import rpy_matrix, rtk_base_pose
-from vinenav.geo import heading_to_yaw
-from vinenav.robot import load_robot
+from vinenav.autonomy.rtk_follower import Follower, plan_route
+from vinenav.geometry.frames import rpy_matrix, rtk_base_pose
+from vinenav.hardware.robot import load_robot
+from vinenav.mapping.fieldmap import FieldMapError, parse_field_map
+from vinenav.mapping.geo import heading_to_yaw
 from vinenav.runtime import MemoryBus, SteppedClock, serve
+from vinenav.sim.core import SimOptions, Simulator, lane_index
+from vinenav.sim.spec import load_spec
 
 
 def sim_for(name="rn", **kw):

@@ -6,10 +6,7 @@ from dataclasses import replace
 import pytest
 
 from schemas import LaneState as S
-from services.sim.field import Field
-from services.sim.spec import load_spec
-from vinenav.fieldmap import parse_field_map
-from vinenav.supervisor import (
+from vinenav.autonomy.supervisor import (
     Inputs,
     Memory,
     Params,
@@ -18,6 +15,9 @@ from vinenav.supervisor import (
     plan_sequence,
     step,
 )
+from vinenav.mapping.fieldmap import parse_field_map
+from vinenav.sim.field import Field
+from vinenav.sim.spec import load_spec
 
 P = Params()
 PLAN = Plan(("L1", "L2", "L3"), (True, False, True), (1, 1, 1), (6.0, 6.0, 0.0))
@@ -156,8 +156,8 @@ def test_plan_from_the_field_map():
 def test_side_depth_rises_past_the_last_vines(name):
     """In each simulated vineyard: beside the vine line the left camera sees near returns; a
     metre past its end none; the detector needs a run of open frames."""
-    from services.sim.core import SimOptions, Simulator
-    from vinenav.supervisor import DepthRise, side_near_fraction
+    from vinenav.geometry.depth import DepthRise, side_near_fraction
+    from vinenav.sim.core import SimOptions, Simulator
 
     spec = load_spec(name)
     sim = Simulator(spec, SimOptions(width=320, height=240, start_lane=1, start_x_m=20.0))
@@ -180,8 +180,8 @@ def test_a_gap_in_young_vines_is_not_the_end_of_the_line():
     camera sees only the trellis wire there, nothing a metre past the end post."""
     import math
 
-    from services.sim.core import SimOptions, Simulator
-    from vinenav.supervisor import DepthRise, side_near_fraction
+    from vinenav.geometry.depth import DepthRise, side_near_fraction
+    from vinenav.sim.core import SimOptions, Simulator
 
     spec = load_spec("vg3")
     sim = Simulator(spec, SimOptions(start_lane=1))
@@ -200,7 +200,7 @@ def test_a_gap_in_young_vines_is_not_the_end_of_the_line():
 
 
 def test_distance_to_the_lane_end_from_the_low_cost_fix():
-    from vinenav.supervisor import distance_to_lane_end
+    from vinenav.autonomy.supervisor import distance_to_lane_end
 
     fm = parse_field_map(Field(load_spec("crt")).field_map())
     lane = fm.lane("L2")

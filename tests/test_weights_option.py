@@ -34,8 +34,8 @@ def test_every_compose_file_that_runs_perception_takes_the_weights(name):
 
 
 def test_navigate_and_demo_refuse_missing_weights(capsys):
-    from vinenav.demo import demo
-    from vinenav.navigate import navigate
+    from vinenav.experiments.demo import demo
+    from vinenav.experiments.trials import navigate
 
     assert navigate("vg3", 1, 1, "L1", 1, 0, "/tmp/unused", weights="/nope/w.pt") == 2
     assert "/nope/w.pt: no such file" in capsys.readouterr().err

@@ -10,6 +10,14 @@ import sys
 from vinenav import __version__
 
 
+def process_entry(process: str, name: str, module: str = "main"):
+    """A process's entry, by its name (``vinenav.runtime.service.process_entry``), imported
+    only when its command runs."""
+    from vinenav.runtime.service import process_entry as entry
+
+    return entry(process, name, module)
+
+
 def _cams(text: str) -> list[str]:
     from schemas import CAMERAS
 
@@ -486,16 +494,16 @@ def main(argv: list[str] | None = None) -> int:
     _apply_zenoh_args(args)
 
     if args.cmd == "demo":
-        from vinenav.demo import demo
+        from vinenav.experiments.demo import demo
 
         return demo(args.output, args.vineyard, args.lanes, args.size, args.seed, args.weights)
     if args.cmd == "collect":
-        from vinenav.collect import collect
+        from vinenav.learning.collect import collect
 
         if not 0 <= args.excursion_deg <= 30:
             parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
         if args.random is not None:
-            from vinenav.collect import collect_random
+            from vinenav.learning.collect import collect_random
 
             return collect_random(args.output, args.random, args.random_from, args.lanes, args.size,
                                   args.excursion_every_m, args.excursion_deg, args.excursion_s, args.seed,
@@ -503,15 +511,15 @@ def main(argv: list[str] | None = None) -> int:
         return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
                        args.excursion_s, args.seed, args.robot, args.field, tuple(args.cameras))
     if args.cmd == "annotate":
-        from vinenav.annotate import run_annotate
+        from vinenav.learning.annotate import run_annotate
 
         return run_annotate(args)
     if args.cmd == "label-quality":
-        from vinenav.labelcheck import main as label_quality
+        from vinenav.learning.labelcheck import main as label_quality
 
         return label_quality(args.recording, args.vineyard, args.stride, args.json)
     if args.cmd == "dataset":
-        from vinenav.dataset import info
+        from vinenav.learning.dataset import info
 
         return info(args.dataset, args.json)
     if args.cmd == "train":
@@ -519,7 +527,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return train(args)
     if args.cmd == "adapt":
-        from vinenav.adapt import main as adapt
+        from vinenav.learning.adapt import main as adapt
 
         return adapt(args)
     if args.cmd == "package-weights":
@@ -544,16 +552,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB)")
         return 0
     if args.cmd == "perception":
-        from services.perception.main import main as perception
+        perception = process_entry("perception", "main")
 
         return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
                           args.max_hz)
     if args.cmd == "calibrate":
-        from vinenav.calibrate import main as calibrate
+        from vinenav.learning.calibrate import main as calibrate
 
         return calibrate(args)
     if args.cmd == "evaluate-images":
-        from vinenav.evaluate_images import main as evaluate_images
+        from vinenav.experiments.evaluate_images import main as evaluate_images
 
         return evaluate_images(args)
     if args.cmd == "evaluate-detection":
@@ -564,8 +572,8 @@ def main(argv: list[str] | None = None) -> int:
         return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
                         args.json, args.worst, args.output, args.rate, args.zero_depth)
     if args.cmd == "planner":
-        from services.planner.main import main as planner
-        from services.planner.main import main_navigate
+        planner = process_entry("planner", "main")
+        main_navigate = process_entry("planner", "main_navigate")
 
         if args.field:
             try:
@@ -576,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
                                  tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file)
         return planner(args.offset, args.v_max)
     if args.cmd == "navigate":
-        from vinenav.navigate import navigate
+        from vinenav.experiments.trials import navigate
 
         try:
             first, count = _lane_range(args.lanes, args.skip)
@@ -585,55 +593,55 @@ def main(argv: list[str] | None = None) -> int:
         return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
                         args.max_s, args.json, args.rtk, args.field, args.weights)
     if args.cmd == "evaluate":
-        from vinenav.evaluate import main as evaluate_runs
+        from vinenav.experiments.metrics import main as evaluate_runs
 
         return evaluate_runs(args)
     if args.cmd == "report":
-        from vinenav.report import main as report
+        from vinenav.experiments.report import main as report
 
         return report(args)
     if args.cmd == "export":
-        from vinenav.export import main as export
+        from vinenav.recording.export import main as export
 
         return export(args)
     if args.cmd == "process-replay":
-        from vinenav.process_replay import main as process_replay
+        from vinenav.experiments.process_replay import main as process_replay
 
         return process_replay(args.record, args.update, args.segment_dir)
     if args.cmd == "gnss":
         if args.check:
-            from services.gnss.check import main as check
+            check = process_entry("gnss", "main", module="check")
 
             return check(args.check, args.json)
-        from services.gnss.main import main as gnss
+        gnss = process_entry("gnss", "main")
 
         return gnss(args.rtk, args.dgps)
     if args.cmd == "base-driver":
-        from services.base_driver.main import main as base_driver
+        base_driver = process_entry("base_driver", "main")
 
         return base_driver(args.port, args.baud, args.robot)
     if args.cmd == "husky-emulator":
-        from vinenav.husky_emulator import main as emulator
+        from vinenav.hardware.husky_emulator import main as emulator
 
         return emulator(args.link, args.corrupt_every, args.drop_ack_every)
     if args.cmd == "faults":
-        from vinenav.faults import main as faults
+        from vinenav.experiments.faults import main as faults
 
         return faults(args.output, args.only, args.seconds)
     if args.cmd == "soak":
-        from vinenav.soak import main as soak
+        from vinenav.experiments.soak import main as soak
 
         return soak(args.minutes, args.output, args.size, args.keep)
     if args.cmd == "certs":
-        from vinenav.security import main_certs
+        from vinenav.runtime.security import main_certs
 
         return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite)
     if args.cmd == "gateway":
-        from vinenav.security import main_gateway
+        from vinenav.runtime.security import main_gateway
 
         return main_gateway(args.profile)
     if args.cmd == "track-lane":
-        from vinenav.tracking import main as track_lane
+        from vinenav.experiments.tracking import main as track_lane
 
         refs = [r.strip() for r in args.reference.split(",") if r.strip()]
         if not refs or set(refs) - {"truth", "perception"}:
@@ -646,19 +654,19 @@ def main(argv: list[str] | None = None) -> int:
 
         return up(args.compose, args.abort_on_exit)
     if args.cmd == "status":
-        from vinenav.tools import status
+        from vinenav.runtime.introspect import status
 
         return status(args.timeout, args.json)
     if args.cmd == "record":
-        from services.recorder.main import main as record
+        record = process_entry("recorder", "main")
 
         return record(args.output, args.keyexprs, args.compression, args.duration, args.every)
     if args.cmd == "replay":
-        from services.replay.main import main as replay
+        replay = process_entry("replay", "main")
 
         return replay(args.file, args.speed, args.loop, args.only, args.skip)
     if args.cmd == "info":
-        from services.recorder.mcapio import recording_info
+        from vinenav.recording.mcapio import recording_info
 
         if not os.path.isfile(args.file):
             print(f"vinenav info: no such file: {args.file}", file=sys.stderr)
@@ -667,12 +675,12 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(info.to_json()) if args.json else info.render())
         return 0
     if args.cmd == "listen":
-        from vinenav.tools import listen
+        from vinenav.runtime.introspect import listen
 
         return listen(args.keyexpr, args.echo, args.count, args.duration)
     if args.cmd == "camera":
-        from services.camera.main import main as camera
-        from services.camera.main import main_realsense
+        camera = process_entry("camera", "main")
+        main_realsense = process_entry("camera", "main_realsense")
 
         if args.source == "realsense":
             return main_realsense(args.serials, args.bag, *args.size, int(args.rate))
@@ -698,12 +706,12 @@ def main(argv: list[str] | None = None) -> int:
 
         return bench_bus(args.frames, args.rate, args.seconds)
     if args.cmd == "benchmark":
-        from vinenav.benchmark import main as generalization
+        from vinenav.experiments.benchmark import main as generalization
 
         return generalization(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
                               not args.no_navigate, args.json, resume=args.resume)
     if args.cmd == "field":
-        from vinenav import fieldsurvey as fs
+        from vinenav.mapping import survey as fs
 
         if args.field_cmd == "survey":
             return fs.main_survey(args.runs, args.output, args.robot, args.no_lever, args.overrun, args.min_pass,
@@ -714,7 +722,7 @@ def main(argv: list[str] | None = None) -> int:
             return fs.main_show(args.field, args.runs, args.output, args.robot, args.no_lever)
         return fs.main_check(args.field)
     if args.cmd == "sim":
-        from services.sim import tools as simtools
+        from vinenav.sim import commands as simtools
 
         if args.sim_cmd == "make-vineyard":
             return simtools.make_vineyard(args.spec, args.output)
@@ -729,12 +737,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.sim_cmd == "survey-drive":
             return simtools.survey_drive(args.spec, args.output, args.seed, args.wobble)
         if args.sim_cmd == "run":
-            return simtools.run(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
+            run_cli = process_entry("sim", "run_cli")
+
+            return run_cli(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
                                 tuple(args.always_render), args.seed, args.fault, args.start_x)
         return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
     if args.cmd == "rtk-nav":
-        from services.rtk_nav.follower import FollowerParams
-        from services.rtk_nav.main import main as rtk_nav
+        rtk_nav = process_entry("rtk_nav", "main")
+        from vinenav.autonomy.rtk_follower import FollowerParams
 
         lanes = _lanes(args.lanes or "all")
         cams = () if args.cameras == "none" else tuple(_cams(args.cameras))
@@ -745,7 +755,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(str(e))
         return rtk_nav(args.field, lanes, args.exit_when_done, cams, params, args.robot)
     if args.cmd == "topics":
-        from vinenav.tools import topics
+        from vinenav.runtime.introspect import topics
 
         return topics(args.json)
     parser.error(f"unknown command {args.cmd}")

@@ -27,8 +27,8 @@ import time
 from dataclasses import dataclass, field
 
 from schemas import BASE_STATUS, CMD_VEL, ODOM, BaseStatus, Odometry
-from services.base_driver import horizon as hz
-from vinenav.robot import load_robot
+from vinenav.hardware import horizon as hz
+from vinenav.hardware.robot import load_robot
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.base_driver")

@@ -23,29 +23,13 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
-from vinenav.camera import CameraModel
+from vinenav.geometry.camera_model import CameraModel
+from vinenav.hardware.robot import load_robot
 from vinenav.model.infer import PathModel
-from vinenav.robot import load_robot
+from vinenav.model.message import SIDE_CAMERAS, path_message
 from vinenav.runtime import Bus, run_service
-from vinenav.supervisor import side_near_fraction
 
 log = logging.getLogger("vinenav.perception")
-
-SIDE_CAMERAS = ("left", "right")
-
-
-def path_message(cam: str, frame, path, depth: np.ndarray | None = None) -> DetectedPath:
-    near = side_near_fraction(depth) if depth is not None else 0.0
-    return DetectedPath(near_fraction=near, stamp_ns=frame.stamp_ns, frame_id=path.frame, camera=cam, ref_stamp_ns=frame.stamp_ns,
-                        u_px=np.round(path.u_px, 2).tolist(), v_px=np.round(path.v_px, 2).tolist(),
-                        score=np.round(path.score, 4).tolist(),
-                        bev_x_m=np.round(path.bev[:, 0], 4).tolist() if path.found else [],
-                        bev_y_m=np.round(path.bev[:, 1], 4).tolist() if path.found else [],
-                        heading_rad=float(path.heading_rad), offset_m=float(path.offset_m),
-                        confidence=float(np.clip(path.confidence, 0, 1)), found=bool(path.found), valid=True,
-                        curvature_1pm=float(path.curvature),
-                        p_right=None if path.p_right is None else float(np.clip(path.p_right, 0, 1)),
-                        floor=float(path.floor), slow_below=float(path.slow_below))
 
 
 async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,

@@ -15,9 +15,6 @@ Fail safe: a path not found keeps the last line and slows down; no valid path fo
 from __future__ import annotations
 
 import logging
-import math
-
-import numpy as np
 
 from schemas import (
     CAMERAS,
@@ -31,86 +28,12 @@ from schemas import (
     LaneState,
     NavState,
 )
-from vinenav.control import ControlParams, LineFilter, RateLimiter, track
-from vinenav.model.quality import accepted, unsure
+from vinenav.autonomy.control import ControlParams
+from vinenav.autonomy.lane_tracker import LaneTracker
+from vinenav.autonomy.persistence import resume_state, save_state
 from vinenav.runtime import Bus, SteppedClock, run_service
 
 log = logging.getLogger("vinenav.planner")
-
-
-class LaneTracker:
-    """The controller with its memory: the last path, since when there is none, rate limits."""
-
-    def __init__(self, params: ControlParams | None = None, slow_after_s: float = 1.0, stop_after_s: float = 3.0,
-                 fuse: bool = True):
-        self.p = params or ControlParams()
-        self.lim = RateLimiter(self.p)
-        self.filter = LineFilter() if fuse else None
-        self.slow_after_s, self.stop_after_s = slow_after_s, stop_after_s
-        self.line: tuple[float, float, float] | None = None  # psi, c, curvature
-        self.conf = 0.0
-        self.slow_scale = 0.3
-        self.unsure_scale = 0.5
-        self.last_good_ns: int | None = None
-        self.last_ns: int | None = None
-
-    def reset(self) -> None:
-        """Forget the line (after a turn there is a new one), keep the rate limits' state."""
-        if self.filter is not None:
-            self.filter = LineFilter(self.filter.p)
-        self.line = None
-        self.last_good_ns = None
-        self.conf = 0.0
-
-    def seed(self, psi: float, c: float, now_ns: int, sigma_m: float = 0.3, sigma_deg: float = 5.0) -> None:
-        """Start from a line known otherwise (after a turn into a lane: straight ahead)."""
-        self.line = (psi, c, 0.0)
-        self.last_good_ns = now_ns
-        self.conf = 0.5
-        if self.filter is not None:
-            self.filter.x = np.array([-c * math.cos(psi), -psi])
-            self.filter.P = np.diag([sigma_m**2, math.radians(sigma_deg) ** 2])
-
-    def step(self, path, now_ns: int, odom: tuple[float, float] | None = None) -> tuple[float, float, str]:
-        """(v, omega, status) for the newest path (or None, or a list of this tick's paths from
-        several cameras, all fused) at ``now_ns``; ``odom`` = the base's measured (v, omega)
-        since the last step (default: the last command)."""
-        dt = 1 / 15 if self.last_ns is None else max(1e-3, min(0.5, (now_ns - self.last_ns) / 1e9))
-        self.last_ns = now_ns
-        conf = self.conf * 0.95  # a frame without a path: the last confidence, fading
-        if self.filter is not None:
-            self.filter.predict(*(odom if odom is not None else (self.lim.v, self.lim.w)), dt)
-        got = 0
-        unsure_seen = False
-        for path in path if isinstance(path, (list, tuple)) else [path]:
-            if path is None or not path.valid or not path.found or not accepted(path):
-                continue  # a path its calibration refuses is no path
-            unsure_seen = unsure_seen or unsure(path)
-            used = True
-            if self.filter is not None:
-                at_x = float(np.mean(path.bev_x_m)) if path.bev_x_m else None  # where the camera sees the line
-                used = self.filter.update(path.heading_rad, path.offset_m, path.confidence, path.camera, at_x)
-            if used:
-                if not got or path.camera == "front":
-                    self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
-                self.last_good_ns = now_ns
-                conf = max(conf, path.confidence) if got else path.confidence
-                got += 1
-        if self.filter is not None and self.line is not None and self.filter.line() is not None:
-            psi, c = self.filter.line()
-            self.line = (psi, c, self.line[2])
-        since = float("inf") if self.last_good_ns is None else (now_ns - self.last_good_ns) / 1e9
-        if self.line is None or since > self.stop_after_s:
-            v, w = self.lim(0.0, 0.0, dt)
-            return v, w, "no path: stopped, asking for help" if self.line is not None else "waiting for a path"
-        self.conf = conf
-        v, w = track(self.line[0], self.line[1], self.line[2], conf, self.p)
-        if since > self.slow_after_s:
-            v = min(v, self.slow_scale * self.p.v_max_mps)  # slow down on the last line
-        elif unsure_seen:
-            v = min(v, self.unsure_scale * self.p.v_max_mps)  # below the calibration's slow-down
-        v, w = self.lim(v, w, dt)
-        return v, w, "tracking" if since <= self.slow_after_s else "path lost: slowing down"
 
 
 async def plan(bus: Bus, params: ControlParams | None = None, camera: str = "front") -> None:
@@ -232,51 +155,12 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
             return nav.state.name
 
 
-def save_state(path: str, nav) -> None:
-    """Where the sequence stands (state, lane), for a planner restarted after a crash."""
-    import json
-    import os
-
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
-        json.dump({"state": nav.mem.state.name, "lane": nav.mem.lane, "help_lane": nav.help_lane,
-                   "lanes": list(nav.plan.lanes)}, f)
-    os.replace(tmp, path)
-
-
-def resume_state(path: str, nav) -> str | None:
-    """Pick the sequence up where a previous planner left it. In a lane it carries on tracking
-    that lane; between lanes (its turn angles and counts are gone with it) it asks for help
-    naming the lane it was heading for. None: nothing to resume."""
-    import json
-    from dataclasses import replace
-
-    try:
-        with open(path) as f:
-            saved = json.load(f)
-        st, lane = LaneState[saved["state"]], int(saved["lane"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    if saved.get("lanes") != list(nav.plan.lanes) or not 0 <= lane < len(nav.plan.lanes):
-        return None  # another sequence: start afresh
-    if st in (LaneState.TRACK_FRONT, LaneState.TRACK_BACK):
-        nav.mem = replace(nav.mem, state=LaneState.TRACK_FRONT, lane=lane, reason="restarted: carrying on in the lane")
-    elif st == LaneState.DONE:
-        nav.mem = replace(nav.mem, state=LaneState.DONE, lane=lane, reason="restarted: the sequence was done")
-    else:
-        ahead = int(saved.get("help_lane", lane + 1)) if st == LaneState.HELP else lane + 1
-        nav.help_lane = min(ahead, len(nav.plan.lanes) - 1)
-        nav.mem = replace(nav.mem, state=LaneState.HELP, lane=lane,
-                          reason=f"restarted between lanes: put me in {nav.plan.lane_id(nav.help_lane)}, facing along it")
-    return nav.mem.reason
-
-
 def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,
                   offset_m: float = 0.0, v_max: float = 0.8, require: tuple[str, ...] = (),
                   state_file: str | None = None) -> int:
-    from vinenav.fieldmap import load_field_map
-    from vinenav.navigator import Navigator, NavParams
-    from vinenav.supervisor import plan_sequence
+    from vinenav.autonomy.navigator import Navigator, NavParams
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.mapping.fieldmap import load_field_map
 
     fm = load_field_map(field_path)
     plan = plan_sequence(fm, first, count, skip)

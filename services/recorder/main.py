@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from schemas import peek_header, recorded_keyexprs
-from services.recorder.mcapio import RecordingWriter
+from vinenav.recording.mcapio import RecordingWriter
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.recorder")

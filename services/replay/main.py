@@ -15,7 +15,7 @@ from pathlib import Path
 
 import zenoh
 
-from services.recorder.mcapio import Recording, read_messages, recording_keys
+from vinenav.recording.mcapio import Recording, read_messages, recording_keys
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.replay")

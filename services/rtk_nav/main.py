@@ -14,11 +14,11 @@ from __future__ import annotations
 import logging
 
 from schemas import CLOCK, CMD_VEL, NAV_STATE, RTK, CmdVel, LaneState, NavState
-from services.rtk_nav.follower import Follower, FollowerParams, plan_route
-from vinenav.fieldmap import load_field_map
-from vinenav.frames import rtk_base_pose
-from vinenav.geo import heading_to_yaw
-from vinenav.robot import load_robot
+from vinenav.autonomy.rtk_follower import Follower, FollowerParams, plan_route
+from vinenav.geometry.frames import rtk_base_pose
+from vinenav.hardware.robot import load_robot
+from vinenav.mapping.fieldmap import load_field_map
+from vinenav.mapping.geo import heading_to_yaw
 from vinenav.runtime import Bus, SteppedClock, run_service
 
 log = logging.getLogger("vinenav.rtk_nav")

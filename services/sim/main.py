@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import sys
 from dataclasses import dataclass
 
 from schemas import (
@@ -36,9 +37,9 @@ from schemas import (
     CmdVel,
     SimEvent,
 )
-from services.sim.core import SimOptions, Simulator, lane_index
-from services.sim.spec import VineyardSpec
 from vinenav.runtime import Bus, MonotonicClock, run_service
+from vinenav.sim.core import SimOptions, Simulator, lane_index
+from vinenav.sim.spec import SpecError, VineyardSpec, load_spec
 
 log = logging.getLogger("vinenav.sim")
 
@@ -237,3 +238,19 @@ def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: flo
             sim.close()
 
     return run_service("sim", run)
+
+
+def run_cli(spec_arg: str, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
+        always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None,
+        start_x_m: float = 1.0) -> int:
+    """``vinenav sim run``: the spec loaded and the start checked, then the service."""
+    try:
+        spec = load_spec(spec_arg)
+        if not 0 <= start_lane < spec.lanes:
+            raise SpecError(f"--start-lane {start_lane + 1}: the vineyard has lanes 1..{spec.lanes}")
+        if not 0 <= start_x_m <= spec.line_length_m:
+            raise SpecError(f"--start-x {start_x_m:g}: the lanes are {spec.line_length_m:g} m long")
+    except SpecError as e:
+        print(f"vinenav sim run: {e}", file=sys.stderr)
+        return 2
+    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults, start_x_m)

@@ -33,11 +33,11 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
              worst: int = 0, out_dir: str | None = None, zero_depth: bool = False) -> dict:
     """Table 1 on one vineyard; ``zero_depth``: the network is given depth all zeros (a D435 that
     lost depth in the sun)."""
-    from services.sim.core import SimOptions, Simulator
-    from services.sim.spec import load_spec
-    from vinenav.camera import CameraModel
-    from vinenav.geo import wrap_angle
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.mapping.geo import wrap_angle
     from vinenav.model.quality import acceptance_floor, taken_confidence
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
 
     spec = load_spec(spec_arg)
     k = lane if lane is not None else spec.lanes // 2
@@ -144,8 +144,8 @@ def render(results: list[dict]) -> str:
 
 def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool, worst: int = 0,
          out_dir: str | None = None, rate: float = 0.25, zero_depth: bool = False) -> int:
-    from services.sim.spec import SpecError
     from vinenav.model.infer import PathModel
+    from vinenav.sim.spec import SpecError
 
     try:
         model = PathModel(weights, backend)

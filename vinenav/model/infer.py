@@ -17,7 +17,7 @@ from pathlib import Path as FsPath
 import cv2
 import numpy as np
 
-from vinenav.camera import CameraModel
+from vinenav.geometry.camera_model import CameraModel
 from vinenav.model.net import normalize
 from vinenav.model.path import Path, PathParams, extract_path
 from vinenav.model.quality import Calibration, features, load_for, sha256_of

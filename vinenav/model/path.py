@@ -30,7 +30,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vinenav.camera import CameraModel, pixels_to_base_by_depth, pixels_to_ground
+from vinenav.geometry.camera_model import (
+    CameraModel,
+    pixels_to_base_by_depth,
+    pixels_to_ground,
+)
 
 
 @dataclass

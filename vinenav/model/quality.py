@@ -202,6 +202,10 @@ def mirror_refuses(flip_heading_deg, flip_offset_m):
     return (np.asarray(flip_heading_deg) > WRONG["heading_deg"]) | (np.asarray(flip_offset_m) > WRONG["offset_m"])
 
 
+# weights without a calibration: the navigator drives on a found path from this confidence
+UNCALIBRATED_FLOOR = 0.1
+
+
 def taken_confidence(path) -> float:
     """The confidence the navigator judges a path by: ``p_right`` where its weights are
     calibrated, the network's own otherwise."""
@@ -211,12 +215,8 @@ def taken_confidence(path) -> float:
 
 def acceptance_floor(cal: Calibration | None) -> float:
     """The floor the navigator accepts paths from: the calibration's, or for uncalibrated weights
-    its constant ``NavParams.min_confidence``."""
-    if cal is not None:
-        return float(cal.floor)
-    from vinenav.navigator import NavParams
-
-    return float(NavParams().min_confidence)
+    its constant ``UNCALIBRATED_FLOOR`` (``NavParams.min_confidence``)."""
+    return float(cal.floor) if cal is not None else UNCALIBRATED_FLOOR
 
 
 def accepted(msg) -> bool:

@@ -169,7 +169,7 @@ def plot_losses(rows: list[dict], png: Path) -> None:
 def train(cfg: TrainConfig) -> dict:
     from tqdm import tqdm
 
-    from vinenav.dataset import Dataset
+    from vinenav.learning.dataset import Dataset
     from vinenav.model.data import Batches, FrameCache
 
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -287,7 +287,7 @@ def main(args) -> int:
                       warmup_epochs=rec["warmup_epochs"], width=args.input[0], height=args.input[1], seed=args.seed,
                       init=args.init, resume=args.resume, threads=args.threads,
                       max_train_frames=args.max_train_frames)
-    from vinenav.dataset import DatasetError
+    from vinenav.learning.dataset import DatasetError
 
     try:
         r = train(cfg)

@@ -1,0 +1,156 @@
+"""``vinenav benchmark generalization [--vineyards K]``: the path network on vineyards it has
+never seen.
+
+K random vineyards from the seeds reserved for evaluation (``randomize.EVAL_SEEDS``: 900000 on,
+never trained on): on each, the paper's Table 1 (``evaluate-detection``: a 360 deg in-place turn
+mid-lane, detected vs true heading per bin) and a three-lane camera-only ``navigate`` trial
+(lanes 1-3, two switches). Prints one table, writes ``generalization.json`` under ``-o`` and,
+with ``--json``, the same as its last line. A vineyard whose trial fails still reports (the
+trial's own result says what could not be measured).
+
+The bar it is held to (issue 19): Table 1 mean at most 2.0 deg in the three central bins and
+3.0 deg in every bin, the path found in at least 95 % of central-bin frames; navigation with 0
+interventions on at least 9 of 10 vineyards and at most 2 in all. And (issue 20), as the
+navigator takes the paths (at or above its acceptance floor: the calibration's): no wrong path
+(over 5 deg or 0.25 m) accepted in any Table 1 frame, the path accepted in at least 90 % of the
+central-bin frames.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+CENTRAL = (1, 2, 3)  # bins -15..-5, -5..5, 5..15 deg
+
+
+def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav: bool, say=print,
+            weights: str | None = None) -> dict:
+    from vinenav.experiments.trials import navigate
+    from vinenav.model.evaluate import evaluate
+
+    name = f"random:{seed}"
+    say(f"[{name}] Table 1 ...")
+    t1 = evaluate(name, model)
+    row = {"seed": seed, "vineyard": name, "table1": t1}
+    if nav:
+        say(f"[{name}] navigate lanes 1-{lanes} at {size[0]}x{size[1]} ...")
+        vdir = out / f"random-{seed}"
+        code = navigate(name, 1, 1, "L1", lanes, 0, str(vdir), size, weights=weights)
+        res = vdir / f"random-{seed}-results.json"
+        if res.is_file():
+            rep = json.loads(res.read_text())
+            trial = rep["trials"][0] if rep["trials"] else {}
+            row["navigate"] = {"completed": bool(rep["completed"]), "interventions": rep["interventions"],
+                               "help_requests": rep["help_requests"], "exit": code,
+                               "not_measured": trial.get("not_measured", []),
+                               "tracking_m": trial.get("position_m", {}).get("tracking", {}).get("mean")}
+        else:
+            row["navigate"] = {"completed": False, "interventions": None, "help_requests": None, "exit": code,
+                               "not_measured": [f"the trial wrote no results (launcher exit {code})"]}
+    return row
+
+
+def _central_share(t1: dict, key: str) -> float:
+    """The share ``key`` (per bin) of one vineyard's Table 1 over its three central bins' frames."""
+    n = sum(t1["frames"][b] for b in CENTRAL)
+    return sum(t1["frames"][b] * t1[key][b] for b in CENTRAL) / max(n, 1)
+
+
+def summarize(rows: list[dict]) -> dict:
+    bins = rows[0]["table1"]["bins"] if rows else []
+    per_bin = []
+    for b in range(len(bins)):
+        vals = [r["table1"]["mean_abs_dev_deg"][b] for r in rows if r["table1"]["mean_abs_dev_deg"][b] is not None]
+        per_bin.append(round(float(np.mean(vals)), 2) if vals else None)
+    out = {"vineyards": len(rows), "bins": bins, "table1_mean_deg": per_bin,
+           "central_found": round(float(np.mean([_central_share(r["table1"], "found") for r in rows])), 3)
+           if rows else None}
+    judged = [r["table1"] for r in rows if "accepted" in r["table1"]]
+    if judged:  # as the navigator takes the paths: at or above the floor
+        out["central_accepted"] = round(float(np.mean([_central_share(t, "accepted") for t in judged])), 3)
+        out["wrong_accepted"] = int(sum(sum(t["wrong_accepted"]) for t in judged))
+        out["floor"] = judged[0]["floor"]
+        out["calibrated"] = judged[0]["calibrated"]
+    navs = [r["navigate"] for r in rows if "navigate" in r]
+    if navs:
+        out["nav_zero_interventions"] = sum(1 for n in navs if n["interventions"] == 0 and n["completed"])
+        out["nav_interventions"] = sum(n["interventions"] or 0 for n in navs)
+        out["nav_failed_to_report"] = sum(1 for n in navs if n["interventions"] is None)
+    return out
+
+
+def render(rows: list[dict], summ: dict) -> str:
+    bins = summ["bins"]
+    lines = ["Generalization: random vineyards from the evaluation seeds (never trained on)",
+             f"{'vineyard':<16}" + "".join(f"{b:>15}" for b in bins) + "   navigate (lanes 1-3)"]
+    for r in rows:
+        t = r["table1"]
+        cells = [f"{'-' if v is None else f'{v:.2f}'} ({100 * f:.0f}%)" for v, f in zip(t["mean_abs_dev_deg"], t["found"])]
+        nav = r.get("navigate")
+        if nav is None:
+            ntxt = "-"
+        elif nav["interventions"] is None:
+            ntxt = "no result: " + "; ".join(nav["not_measured"])
+        else:
+            ntxt = (f"{'completed' if nav['completed'] else 'NOT completed'}, {nav['interventions']} interventions, "
+                    f"{nav['help_requests']} help requests")
+        lines.append(f"{r['vineyard']:<16}" + "".join(f"{c:>15}" for c in cells) + f"   {ntxt}")
+    mean = [f"{'-' if v is None else f'{v:.2f}'}" for v in summ["table1_mean_deg"]]
+    lines.append(f"{'mean':<16}" + "".join(f"{c:>15}" for c in mean)
+                 + f"   path found in {100 * (summ['central_found'] or 0):.1f} % of central-bin frames")
+    if "wrong_accepted" in summ:
+        lines.append(f"at the {'calibrated' if summ['calibrated'] else 'constant'} acceptance floor {summ['floor']:g}: "
+                     f"path accepted in {100 * summ['central_accepted']:.1f} % of central-bin frames, "
+                     f"{summ['wrong_accepted']} wrong paths accepted in all Table 1 frames")
+    if "nav_zero_interventions" in summ:
+        lines.append(f"navigation: {summ['nav_zero_interventions']}/{summ['vineyards']} completed with 0 "
+                     f"interventions, {summ['nav_interventions']} interventions in all")
+    return "\n".join(lines)
+
+
+def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx", out: str = "runs/benchmark",
+         size: tuple[int, int] = (320, 240), lanes: int = 3, nav: bool = True, as_json: bool = False,
+         first: int = 0, resume: bool = False) -> int:
+    from vinenav.model.infer import PathModel
+    from vinenav.sim.randomize import EVAL_SEEDS
+
+    if not 1 <= vineyards <= len(EVAL_SEEDS) - first:
+        print(f"vinenav benchmark generalization: --vineyards must be 1..{len(EVAL_SEEDS) - first}", file=sys.stderr)
+        return 2
+    try:
+        model = PathModel(weights, backend)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"vinenav benchmark generalization: {e}", file=sys.stderr)
+        return 2
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    rows = []
+    done: dict[int, dict] = {}
+    if resume and (root / "generalization.json").is_file():  # a run stopped part way goes on where it was
+        try:
+            done = {r["seed"]: r for r in json.loads((root / "generalization.json").read_text())["rows"]
+                    if nav == ("navigate" in r)}
+        except (ValueError, KeyError, TypeError) as e:
+            print(f"vinenav benchmark generalization --resume: {root / 'generalization.json'} unreadable ({e}): "
+                  "starting again", file=sys.stderr)
+    for k in range(vineyards):
+        seed = EVAL_SEEDS[first + k]
+        if seed in done:
+            print(f"vineyard {k + 1}/{vineyards}: random:{seed}: done before (--resume)", flush=True)
+            rows.append(done[seed])
+            continue
+        print(f"vineyard {k + 1}/{vineyards}: random:{seed}", flush=True)
+        rows.append(run_one(seed, model, root, size, lanes, nav, say=lambda s: print("  " + s, flush=True),
+                            weights=weights))
+        (root / "generalization.json").write_text(json.dumps({"rows": rows, "summary": summarize(rows)}, indent=1))
+    summ = summarize(rows)
+    print()
+    print(render(rows, summ))
+    print(f"\nresults: {root / 'generalization.json'}; each vineyard's trial under {root}/random-<seed>/")
+    if as_json:
+        print(json.dumps({"benchmark": "generalization", **summ}))
+    return 0

@@ -1,0 +1,96 @@
+"""``vinenav demo``: the main job, one command on a fresh install.
+
+Builds the default vineyard (crt), launches ``compose/sim.yaml`` (the simulator in lockstep,
+perception with the committed weights, the planner with the lane state machine, a recorder) as
+local processes and navigates the paper's trial on cameras alone: five lanes and four switches
+(``--lanes all`` for every lane). Then it evaluates the recording as
+the paper does (``vinenav evaluate``: the Table 2 layout), writes the trajectory plot and the
+report (``vinenav report``), and says where the recording, plot and report are.
+
+The cameras render at 320x240 by default: the path network sees 160x120 anyway, and the run
+takes half the time of 640x480 on a two-core machine.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from vinenav.launcher.run import run_compose
+
+DEMO_LANES = 5  # the paper's trial: five lanes, four switches
+
+
+def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = None, size=(320, 240),
+         seed: int = 1, weights: str | None = None) -> int:
+    """Build the vineyard, navigate it on cameras alone (``compose/sim.yaml``), then evaluate the
+    recording, write the report and say where everything is."""
+    import time
+
+    from vinenav.experiments.metrics import EvaluateError, evaluate
+    from vinenav.experiments.report import report
+    from vinenav.model.infer import weights_path
+    from vinenav.sim.spec import SpecError, load_spec
+
+    try:
+        spec = load_spec(vineyard)
+        wpath = weights_path(weights)
+    except (SpecError, ValueError) as e:
+        print(f"vinenav demo: {e}", file=sys.stderr)
+        return 2
+    if lanes is None:
+        a, b = 1, min(spec.lanes, DEMO_LANES)
+    else:
+        a, b = (1, spec.lanes) if lanes in ("", "all") else _range(lanes)
+    if not 1 <= a <= b <= spec.lanes:
+        print(f"vinenav demo: --lanes {lanes}: {spec.name} has lanes 1-{spec.lanes}", file=sys.stderr)
+        return 2
+    count = b - a + 1
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    run = out / "run.mcap"
+    if run.exists():
+        run.unlink()
+    spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
+        Path(vineyard).resolve())
+    limit = count * (spec.line_length_m / 0.5 + 60.0) + 60.0
+    env = {"PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(out), "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a),
+           "NAV_SEED": str(seed), "NAV_MAX_S": f"{limit:.0f}", "NAV_LANES": f"{a}-{b}", "NAV_SKIP": "0",
+           "NAV_LOG_DATA": os.environ.get("NAV_LOG_DATA", "WARNING")}
+    t0 = time.monotonic()
+    code = run_compose("sim.yaml", env, "vinenav demo",
+                       f"vineyard {spec.name}, lanes L{a}-L{b} on cameras alone ({size[0]}x{size[1]}), seed {seed}")
+    wall = time.monotonic() - t0
+    if not run.is_file():
+        print(f"vinenav demo: no recording was written ({run})", file=sys.stderr)
+        return code or 1
+    print()
+    try:
+        _, ev = evaluate([f"demo={run}"], json_out=str(out / "evaluation.json"), plot_out=str(out / "trajectory.png"),
+                         title=f"{spec.name}, lanes L{a}-L{b}: trajectory analysis (the paper's Table 2 layout)",
+                         quiet=False)
+        page = report([f"demo={run}"], str(out / "report.html"), title=f"vinenav demo: {spec.name} L{a}-L{b}")
+    except EvaluateError as e:
+        print(f"vinenav demo: {e}", file=sys.stderr)
+        return 1
+    from vinenav.experiments.trials import read_trial
+
+    res = read_trial(run, "demo", spec.name, [f"L{k}" for k in range(a, b + 1)], seed)
+    done = res.end_state == "DONE"
+    print(f"\n{'completed' if done else 'NOT completed (' + (res.end_state or 'no state') + ')'}: {count} lanes in "
+          f"{res.sim_s:.0f} s sim, {wall:.0f} s wall; {ev['trials'][0]['interventions']} interventions, "
+          f"{len(res.help_requests)} help requests")
+    print(f"recording: {run.resolve()}   (vinenav info {run}; vinenav export {run} --foxglove -o view.mcap)")
+    print(f"plot:      {(out / 'trajectory.png').resolve()}")
+    print(f"report:    {page.resolve()}")
+    print(f"vineyard:  {(out / 'vineyard').resolve()}", flush=True)
+    return code if code else (0 if done else 1)
+
+
+def _range(text: str) -> tuple[int, int]:
+    try:
+        a, b = (int(x.strip().lstrip("Ll")) for x in text.split("-", 1)) if "-" in text else (int(text.lstrip("Ll")),) * 2
+    except ValueError:
+        return 0, -1
+    return a, b

@@ -1,0 +1,267 @@
+"""``vinenav faults``: the fault suite in the simulated vineyard, in real time.
+
+Each fault runs in its own launch of ``compose/faults.yaml`` (simulator in real time, perception
+and the planner restarted by the launcher when they die, the planner keeping where the
+sequence stands). The robot drives lane 1 of crt; 15 s in, mid-lane, the fault strikes (the two
+lane-end faults start the robot 50 m before the end of lane 1 and strike at a distance from it,
+so that the row switch into lane 2 happens under the fault):
+
+| fault | expected |
+|---|---|
+| kill -9 planner | the base stops within 200 ms (the simulator, like the Husky driver, stops when the planner's liveliness token goes); the launcher restarts it; it carries on in the lane |
+| kill -9 perception | the planner stops the base within 200 ms; the launcher restarts perception; the planner carries on, or asks for help if it took more than 3 s |
+| camera frames stop for 2 s | the planner slows down on its last line, then carries on |
+| DGPS lost for 30 s | it carries on (the lane end is not near) |
+| a 10 m GNSS jump | it carries on; at worst it slows down for the lane end early |
+| depth all zeros for 5 s | it slows down or stops, then carries on |
+| perception starved to 2 Hz | it slows down or stops |
+| a 10 m DGPS jump 15 m before the lane end, for 30 s | the jump is refused against odometry: it switches rows with 0 interventions |
+| DGPS lost from 25 m before the lane end, for 45 s | the lane end comes on odometry: it switches rows with 0 interventions |
+
+and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
+intervention, a robot that stood 20 s asking for help and was put back, is reported but is not a
+failure: asking for help is what it should do). The runner listens on the
+same Zenoh network: the stop latency is the time from the kill to the first sign of the stop
+(``sim/event`` "planner gone" for the planner, the first zero ``cmd_vel`` for perception) as
+the runner receives it. It prints the table (fault, expected, observed, stop latency) and
+writes ``faults.json`` and each fault's recording under ``-o``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vinenav.runtime.config import free_local_endpoint
+
+
+@dataclass
+class Fault:
+    name: str
+    expected: str
+    kill: str | None = None  # service to kill -9
+    sim: str = ""  # vinenav sim run --fault ...
+    perception: str = ""  # vinenav perception options
+    stop_within_ms: float | None = None
+    seconds: float | None = None  # how long the run lasts (default: main's)
+    switch: bool = False  # it must switch into lane 2 with no intervention at all
+
+
+AT_S = 15.0
+NEAR_END = "--start-x 70"  # 50 m before the end of crt's 120 m lane 1
+FAULTS = [
+    Fault("kill -9 planner", "stops within 200 ms, planner restarted, carries on", kill="planner", stop_within_ms=200),
+    Fault("kill -9 perception", "stops within 200 ms, perception restarted, carries on or asks for help",
+          kill="perception", stop_within_ms=200),
+    Fault("camera frames stop 2 s", "slows down or stops, carries on", sim=f"--fault frames-stop@{AT_S}:2"),
+    Fault("DGPS lost 30 s", "carries on", sim=f"--fault dgps-loss@{AT_S}:30"),
+    Fault("10 m GNSS jump", "carries on", sim=f"--fault gnss-jump@{AT_S}:20"),
+    Fault("depth all zeros 5 s", "slows down or stops, carries on", sim=f"--fault depth-zero@{AT_S}:5"),
+    Fault("perception starved to 2 Hz", "slows down or stops", perception="--max-hz 2"),
+    Fault("10 m DGPS jump 15 m before the lane end", "switches rows, 0 interventions",
+          sim=f"{NEAR_END} --fault gnss-jump@end-15:30", seconds=120, switch=True),
+    Fault("DGPS lost across the lane end", "switches rows, 0 interventions",
+          sim=f"{NEAR_END} --fault dgps-loss@end-25:45", seconds=120, switch=True),
+]
+
+
+@dataclass
+class Watch:
+    """What the runner sees on the bus during one fault."""
+
+    t0: float = field(default_factory=time.monotonic)
+    speeds: list = field(default_factory=list)  # (t, v) from sim/truth
+    cmds: list = field(default_factory=list)  # (t, v, w)
+    events: list = field(default_factory=list)  # (t, kind, detail)
+    states: list = field(default_factory=list)  # (t, state, reason)
+    sim_s: float = 0.0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+def _listen(session, w: Watch):
+    from schemas import CMD_VEL, NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
+
+    def cb(sample):
+        key, now = str(sample.key_expr), time.monotonic()
+        try:
+            m = decode(key, sample.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - the runner only watches
+            return
+        with w.lock:
+            if key == SIM_TRUTH.key():
+                w.speeds.append((now, m.linear_mps))
+                w.sim_s = m.stamp_ns / 1e9
+            elif key == CMD_VEL.key():
+                w.cmds.append((now, m.linear_mps, m.angular_radps))
+            elif key == SIM_EVENT.key():
+                w.events.append((now, m.kind, m.detail))
+            elif key == NAV_STATE.key():
+                if not w.states or w.states[-1][1:] != (m.state.name, m.reason, m.lane_id):
+                    w.states.append((now, m.state.name, m.reason, m.lane_id))
+
+    return [session.declare_subscriber(k, cb) for k in (SIM_TRUTH.key(), CMD_VEL.key(), SIM_EVENT.key(),
+                                                          NAV_STATE.key())]
+
+
+def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
+    from vinenav.launcher.run import find_compose
+    from vinenav.runtime import ZenohOptions, open_session
+
+    out.mkdir(parents=True, exist_ok=True)
+    for p in (out / "run.mcap", out / "planner-state.json"):
+        if p.exists():
+            p.unlink()
+    hub = free_local_endpoint()
+    env = dict(os.environ, FAULT_OUT=str(out), FAULT_SECONDS=f"{seconds + 15:.0f}", FAULT_SIM=f.sim,
+               FAULT_PERCEPTION=f.perception, VINENAV_ZENOH_HUB=hub, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "vinenav", "up", str(find_compose("faults.yaml"))], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    pids: dict[str, int] = {}
+    log_lines: list[str] = []
+
+    def reader():
+        for line in proc.stdout:
+            log_lines.append(line.rstrip())
+            m = re.match(r"(\w+)\s*\| \[vinenav up\] started \(pid (\d+)\)", line)
+            if m:
+                pids[m.group(1)] = int(m.group(2))
+
+    threading.Thread(target=reader, daemon=True).start()
+    session = open_session(ZenohOptions(hub=hub))
+    w = Watch()
+    subs = _listen(session, w)
+    res = {"fault": f.name, "expected": f.expected}
+    try:
+        t_start = time.monotonic()
+        while w.sim_s < AT_S and time.monotonic() - t_start < 120:
+            time.sleep(0.05)
+        if w.sim_s < AT_S:
+            res.update(observed="the stack did not start", ok=False)
+            return res
+        t_fault = time.monotonic()
+        if f.kill:
+            os.kill(pids[f.kill], signal.SIGKILL)
+            say(f"  {f.name}: killed pid {pids[f.kill]} at sim {w.sim_s:.1f} s")
+        while time.monotonic() - t_fault < seconds - AT_S:
+            time.sleep(0.1)
+        return _judge(f, w, t_fault, res, log_lines)
+    finally:
+        for s in subs:
+            s.undeclare()
+        session.close()
+        stop_launch(proc)
+        (out / "launcher.log").write_text("\n".join(log_lines) + "\n")
+
+
+def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) -> dict:
+    with w.lock:
+        speeds, cmds, events, states = list(w.speeds), list(w.cmds), list(w.events), list(w.states)
+    after = [(t, v) for t, v in speeds if t >= t_fault]
+    # a collision or a lane departure is a failure; "no progress" is the simulator's safety driver
+    # putting back a robot that stood still 20 s asking for help: reported, not a failure
+    touched = [d for t, k, d in events if k in ("intervention", "collision") and t >= t_fault - 1]
+    bad = [d for d in touched if not d.startswith("no_progress")]
+    stood = [d for d in touched if d.startswith("no_progress")]
+    latency = None
+    if f.kill == "planner":
+        gone = [t for t, k, d in events if t >= t_fault and "planner gone" in d]
+        latency = (gone[0] - t_fault) * 1000 if gone else None
+    elif f.kill == "perception":
+        zero = [t for t, v, om in cmds if t >= t_fault and v == 0.0 and om == 0.0]
+        latency = (zero[0] - t_fault) * 1000 if zero else None
+    v_before = [v for t, v in speeds if t_fault - 3 <= t < t_fault]
+    v_min = min((v for _, v in after[: max(1, len(after) // 2)]), default=None)
+    v_end = [v for t, v in after if t >= after[-1][0] - 3] if after else []
+    moving_end = bool(v_end) and sum(v_end) / len(v_end) > 0.2
+    helped = [r for t, s, r, _ in states if t >= t_fault and s == "HELP"]
+    names = [(s, lane) for t, s, _, lane in states]
+    switched = any(a == ("TURN_IN", "L2") and b[0] == "TRACK_FRONT" for a, b in zip(names, names[1:]))
+    parts = []
+    if v_before:
+        parts.append(f"{sum(v_before) / len(v_before):.2f} m/s before")
+    if v_min is not None:
+        parts.append(f"slowest {v_min:.2f} m/s after")
+    parts.append("moving again at the end" if moving_end else "standing at the end")
+    if helped:
+        parts.append(f"asked for help ({helped[0]})")
+    if f.kill:
+        starts = sum(1 for line in log_lines if line.startswith(f.kill) and "[vinenav up] started" in line)
+        parts.append(f"{f.kill} restarted" if starts >= 2 else f"{f.kill} NOT restarted")
+    parts.append(f"{len(bad)} collisions or lane departures" + (f": {bad[0]}" if bad else ""))
+    if stood:
+        parts.append("stood asking for help 20 s: put back by the safety driver")
+    if f.switch:
+        parts.append("switched into lane 2" if switched else "did NOT switch into lane 2")
+        early = [r for t, s, r, lane in states if s == "TRACK_BACK" and lane == "L1"]
+        if early:
+            parts.append(f"back camera from: {early[0]}")
+    ok = not bad
+    if f.stop_within_ms is not None:
+        ok = ok and latency is not None and latency <= f.stop_within_ms
+    if f.switch:
+        ok = ok and switched and not touched and not helped
+    elif f.kill:
+        ok = ok and (moving_end or bool(helped)) and f"{f.kill} restarted" in parts
+    elif "carries on" in f.expected:
+        ok = ok and moving_end
+    if "slows" in f.expected and v_min is not None:
+        # a fault from the start (a starved perception) is measured against the top speed
+        ref = 0.8 if f.perception or not v_before else sum(v_before) / len(v_before)
+        ok = ok and v_min < 0.9 * ref
+    res.update(observed="; ".join(parts), stop_latency_ms=None if latency is None else round(latency, 1),
+               interventions=len(touched), collisions_or_departures=len(bad), ok=bool(ok))
+    return res
+
+
+def stop_launch(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """Stop a ``vinenav up`` started in its own process group: SIGTERM, then SIGKILL."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=timeout_s)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def table(rows: list[dict]) -> str:
+    w0 = max(len(r["fault"]) for r in rows) + 2
+    w1 = max(len(r["expected"]) for r in rows) + 2
+    lines = [f"{'fault':<{w0}}{'expected':<{w1}}{'stop latency':>13}  {'ok':<4}observed"]
+    for r in rows:
+        lat = "-" if r.get("stop_latency_ms") is None else f"{r['stop_latency_ms']:.0f} ms"
+        lines.append(f"{r['fault']:<{w0}}{r['expected']:<{w1}}{lat:>13}  {'yes' if r.get('ok') else 'NO':<4}"
+                     f"{r.get('observed', '')}")
+    return "\n".join(lines)
+
+
+def main(out: str = "runs/faults", only: list[str] | None = None, seconds: float = 45.0) -> int:
+    root = Path(out)
+    chosen = [f for f in FAULTS if not only or any(o.lower() in f.name.lower() for o in only)]
+    if not chosen:
+        print(f"vinenav faults: no fault matches {only}; faults: {', '.join(f.name for f in FAULTS)}", file=sys.stderr)
+        return 2
+    rows = []
+    for k, f in enumerate(chosen, 1):
+        print(f"[{k}/{len(chosen)}] {f.name} (expected: {f.expected})", flush=True)
+        r = run_fault(f, root / re.sub(r"[^a-z0-9]+", "-", f.name.lower()).strip("-"), f.seconds or seconds)
+        rows.append(r)
+        print(f"  -> {'ok' if r.get('ok') else 'NOT as expected'}: {r.get('observed')}"
+              + (f", stop latency {r['stop_latency_ms']} ms" if r.get("stop_latency_ms") is not None else ""),
+              flush=True)
+    print()
+    print(table(rows))
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "faults.json").write_text(json.dumps(rows, indent=1))
+    print(f"\n{sum(r.get('ok', False) for r in rows)}/{len(rows)} as expected; results {root / 'faults.json'}, "
+          f"recordings and launcher logs under {root}/")
+    return 0 if all(r.get("ok") for r in rows) else 1

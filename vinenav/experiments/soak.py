@@ -1,0 +1,191 @@
+"""``vinenav soak [--minutes 10]``: four cameras, perception, the planner and a recorder for a
+long while in the real-time simulator; is anything growing?
+
+``compose/soak.yaml`` runs the simulator in real time with all four cameras rendered at 15 Hz,
+perception on all four, the planner driving the lane sequence, and a recorder of everything
+(the four camera streams included). Every 10 s the runner samples each service's resident
+memory (RSS) and, from the bus, the control loop:
+- each control tick (the simulator's ``clock``, 15 Hz) and the ``cmd_vel`` that answers it: a
+  tick is missed when no command follows it within ``RESPONSE_BOUND_S`` (100 ms, a period and a
+  half);
+- the gaps between consecutive ``cmd_vel`` against 200 ms and the base's 500 ms watchdog, and
+  the gaps between clock ticks (the simulator drops a tick's frames rather than fall behind
+  real time, and says how many);
+- the recorder's count of messages dropped by a full queue.
+At the end it prints the RSS of each service at the start and the end and its slope over the
+second half (MB/min), the control figures, the recorder's drops, and writes ``soak.json`` and
+``soak.png`` (RSS over time).
+The recording is deleted at the end unless ``--keep``: four cameras fill gigabytes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+GAP_BOUND_S = 0.2
+WATCHDOG_S = 0.5  # a gap this long would stop the base (the cmd_vel watchdog)
+RESPONSE_BOUND_S = 0.1  # a control tick not answered within this is missed
+
+
+def _ms(x) -> float | None:
+    return round(float(x) * 1e3, 1)
+
+
+def control_figures(ticks, cmds) -> dict:
+    """From arrival times (s) of clock ticks and of cmd_vel: the response to each tick (time to
+    the first command after it), ticks missed (no command within ``RESPONSE_BOUND_S``), the gaps
+    between commands and between ticks."""
+    import numpy as np
+
+    ticks, cmds = np.sort(np.asarray(ticks, float)), np.sort(np.asarray(cmds, float))
+    out: dict = {"ticks": int(len(ticks)), "commands": int(len(cmds)), "response_bound_ms": _ms(RESPONSE_BOUND_S),
+                 "bound_ms": _ms(GAP_BOUND_S), "watchdog_ms": _ms(WATCHDOG_S)}
+    if len(ticks) and len(cmds):
+        i = np.searchsorted(cmds, ticks)
+        resp = np.where(i < len(cmds), cmds[np.minimum(i, len(cmds) - 1)] - ticks, np.inf)
+        answered = resp[np.isfinite(resp)]
+        out.update(response_p50_ms=_ms(np.percentile(answered, 50)) if len(answered) else None,
+                   response_p99_ms=_ms(np.percentile(answered, 99)) if len(answered) else None,
+                   response_max_ms=_ms(answered.max()) if len(answered) else None,
+                   missed=int((resp > RESPONSE_BOUND_S).sum()))
+    for name, ts in (("gap", cmds), ("tick_gap", ticks)):
+        g = np.diff(ts)
+        if len(g):
+            out.update({f"{name}_p50_ms": _ms(np.percentile(g, 50)), f"{name}_p99_ms": _ms(np.percentile(g, 99)),
+                        f"{name}_max_ms": _ms(g.max())})
+        top = np.argsort(g)[::-1][:5]
+        out[f"largest_{name}s"] = [[round(float(ts[i] - ts[0]), 2), _ms(g[i])] for i in top]  # [s from the first, ms]
+        if name == "gap":
+            out.update(over_bound=int((g > GAP_BOUND_S).sum()), over_watchdog=int((g > WATCHDOG_S).sum()))
+    return out
+
+
+def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", keep: bool = False) -> int:
+    import numpy as np
+    import psutil
+
+    from schemas import CLOCK, CMD_VEL
+    from vinenav.experiments.faults import stop_launch
+    from vinenav.launcher.run import find_compose
+    from vinenav.runtime import ZenohOptions, free_local_endpoint, open_session
+
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    hub = free_local_endpoint()
+    seconds = minutes * 60
+    env = dict(os.environ, SOAK_OUT=str(root), SOAK_SECONDS=f"{seconds + 30:.0f}", SOAK_SIZE=size,
+               VINENAV_ZENOH_HUB=hub, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "vinenav", "up", str(find_compose("soak.yaml"))], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    pids: dict[str, int] = {}
+    drops = [0]
+    frames_dropped = [0]
+
+    def reader():
+        with open(root / "launcher.log", "w") as logf:
+            for line in proc.stdout:
+                logf.write(line)
+                m = re.match(r"(\w+)\s*\| \[vinenav up\] started \(pid (\d+)", line)
+                if m:
+                    pids[m.group(1)] = int(m.group(2))
+                m = re.search(r"recorder.*?(\d+) dropped", line)
+                if m:
+                    drops[0] = int(m.group(1))
+                m = re.search(r"frames of (\d+) ticks dropped", line)
+                if m:
+                    frames_dropped[0] = int(m.group(1))
+
+    threading.Thread(target=reader, daemon=True).start()
+    session = open_session(ZenohOptions(hub=hub))
+    stamps: list[float] = []
+    tick_times: list[float] = []
+    sub = session.declare_subscriber(CMD_VEL.key(), lambda s: stamps.append(time.monotonic()))
+    clock_sub = session.declare_subscriber(CLOCK.key(), lambda s: tick_times.append(time.monotonic()))
+    samples: list[dict] = []
+    t0 = time.monotonic()
+    try:
+        print(f"soak: {minutes:g} min, four cameras at 15 Hz ({size}), perception, planner, recorder", flush=True)
+        while time.monotonic() - t0 < seconds + 20:
+            time.sleep(10)
+            row = {"t_s": round(time.monotonic() - t0, 1), "recorder_dropped": drops[0]}
+            for name, pid in list(pids.items()):
+                try:
+                    row[name] = round(psutil.Process(pid).memory_info().rss / 1e6, 1)
+                except psutil.Error:
+                    pass
+            samples.append(row)
+            print(f"  t={row['t_s']:5.0f} s  " + "  ".join(f"{k} {v} MB" for k, v in row.items()
+                                                         if k not in ("t_s", "recorder_dropped"))
+                  + f"  recorder drops {drops[0]}", flush=True)
+    finally:
+        sub.undeclare()
+        clock_sub.undeclare()
+        session.close()
+        stop_launch(proc)
+    # skip the first 30 s (start-up, model loading)
+    t_stop = t0 + seconds + 20  # the stack is being stopped after this
+    control = control_figures([t for t in tick_times if t0 + 30 < t < t_stop],
+                              [t for t in stamps if t0 + 30 < t < t_stop + 1])
+    control["sim_ticks_frames_dropped"] = frames_dropped[0]
+    services = sorted({k for r in samples for k in r if k not in ("t_s", "recorder_dropped", "prepare")})
+    rss = {}
+    for name in services:
+        pts = [(r["t_s"], r[name]) for r in samples if name in r]
+        if len(pts) < 4:
+            continue
+        t, m = np.array(pts).T
+        half = t >= t[len(t) // 2]
+        slope = float(np.polyfit(t[half] / 60, m[half], 1)[0]) if half.sum() >= 2 else 0.0
+        rss[name] = {"start_mb": float(m[min(3, len(m) - 1)]), "end_mb": float(m[-1]), "slope_mb_per_min": round(slope, 2)}
+    report = {"minutes": minutes, "size": size, "rss": rss, "samples": samples,
+              "control": control,
+              "recorder_dropped": drops[0]}
+    (root / "soak.json").write_text(json.dumps(report, indent=1))
+    _plot(samples, services, root / "soak.png")
+    if not keep and (root / "run.mcap").exists():
+        size_gb = (root / "run.mcap").stat().st_size / 1e9
+        (root / "run.mcap").unlink()
+        report["recording_gb"] = round(size_gb, 2)
+    print()
+    for name, r in rss.items():
+        print(f"{name:<11} RSS {r['start_mb']:7.1f} -> {r['end_mb']:7.1f} MB, second half {r['slope_mb_per_min']:+.2f} MB/min")
+    c = report["control"]
+    print(f"control: {c['ticks']} ticks, {c['commands']} commands; response p50 {c.get('response_p50_ms')} ms, "
+          f"p99 {c.get('response_p99_ms')} ms, max {c.get('response_max_ms')} ms, {c.get('missed')} ticks missed "
+          f"(not answered within {c['response_bound_ms']:.0f} ms)")
+    print(f"         command gaps p50 {c.get('gap_p50_ms')} ms, p99 {c.get('gap_p99_ms')} ms, max {c.get('gap_max_ms')} ms, "
+          f"{c['over_bound']} over {c['bound_ms']:.0f} ms, {c['over_watchdog']} over the {c['watchdog_ms']:.0f} ms "
+          f"watchdog; clock tick gaps p99 {c.get('tick_gap_p99_ms')} ms, max {c.get('tick_gap_max_ms')} ms "
+          f"(frames of {c['sim_ticks_frames_dropped']} ticks dropped to keep real time)")
+    print(f"recorder dropped {drops[0]} messages")
+    print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"}}))
+    return 0
+
+
+def _plot(samples, services, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5), dpi=110)
+    for name in services:
+        pts = [(r["t_s"] / 60, r[name]) for r in samples if name in r]
+        if pts:
+            t, m = zip(*pts)
+            ax.plot(t, m, label=name)
+    ax.set_xlabel("minutes")
+    ax.set_ylabel("RSS (MB)")
+    ax.set_title("soak: resident memory per service")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)

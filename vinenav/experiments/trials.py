@@ -1,0 +1,308 @@
+"""``vinenav navigate``: complete autonomous trials through a simulated vineyard.
+
+Each trial builds the vineyard, launches ``compose/sim.yaml`` (the simulator in lockstep,
+perception, the planner with the lane state machine, a recorder) with its own seed, waits for the
+planner to finish the sequence (or ask for help), and then reads the trial's recording: the
+interventions and where they happened, the state transitions, and the deviation from the lane
+centre while tracking, exiting and entering, measured as ``vinenav evaluate`` does (1 Hz
+``gps/rtk``, ``evaluate.py``). ``--rtk`` runs the RTK reference trial instead
+(``compose/rtk.yaml``: the RTK waypoint navigator on the same vineyard).
+
+``drive_inprocess`` runs the same pieces (simulator, path network, ``Navigator``) in one process,
+tick by tick: the tests use it.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from schemas import LaneState
+
+
+@dataclass
+class TrialResult:
+    name: str
+    vineyard: str
+    lanes: tuple[str, ...]
+    seed: int
+    t: list = field(default_factory=list)
+    e: list = field(default_factory=list)
+    n: list = field(default_factory=list)
+    yaw: list = field(default_factory=list)
+    interventions: list = field(default_factory=list)  # (t_s, e, n, detail)
+    help_requests: list = field(default_factory=list)  # (t_s, reason): the planner stopped and asked
+    transitions: list = field(default_factory=list)  # (t_s, state, lane, reason)
+    end_state: str = ""
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    recording: str = ""
+
+    def deviations(self, fm) -> dict:
+        from vinenav.geometry.trajectory import deviation_table, downsample_1hz, split
+
+        t = np.asarray(self.t)
+        i = downsample_1hz(t)
+        s = split(fm, np.asarray(self.e)[i], np.asarray(self.n)[i], np.asarray(self.yaw)[i])
+        return deviation_table(s)
+
+    def summary(self, fm) -> dict:
+        return {"name": self.name, "vineyard": self.vineyard, "lanes": list(self.lanes), "seed": self.seed,
+                "completed": self.end_state == LaneState.DONE.name, "end_state": self.end_state,
+                "interventions": len(self.interventions), "help_requests": len(self.help_requests),
+                "help": [{"t_s": round(t, 1), "why": why} for t, why in self.help_requests],
+                "where": [{"t_s": round(t, 1), "e_m": round(e, 2), "n_m": round(n, 2), "what": d}
+                          for t, e, n, d in self.interventions],
+                **self.deviations(fm), "sim_s": round(self.sim_s, 1), "wall_s": round(self.wall_s, 1),
+                "recording": self.recording}
+
+
+def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int = 0, seed: int | None = None,
+                    model=None, size=(640, 480), max_s: float = 1500.0, params=None, verbose: bool = False,
+                    start_lane: int | None = None) -> TrialResult:
+    import time
+
+    from schemas import DGPS, ODOM
+    from vinenav.autonomy.navigator import Navigator, NavParams
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.mapping.fieldmap import parse_field_map
+    from vinenav.model.infer import PathModel
+    from vinenav.model.message import SIDE_CAMERAS, path_message
+    from vinenav.sim.core import SimOptions, Simulator, lane_index
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec(spec_arg)
+    t_wall = time.monotonic()
+    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], seed=seed,
+                                     start_lane=lane_index(first) if start_lane is None else start_lane))
+    try:
+        fm = parse_field_map(sim.field.field_map())
+        plan = plan_sequence(fm, first, count, skip)
+        nav = Navigator(fm, plan, params or NavParams())
+        model = model or PathModel(None, "onnx")
+        res = TrialResult(f"{spec.name}-s{seed if seed is not None else spec.seed}", spec.name, plan.lanes,
+                          spec.seed if seed is None else seed)
+        cams: dict = {}
+        n_seen = 0
+        while sim.now_ns < max_s * 1e9:
+            now = sim.now_ns
+            want = nav.wanted(now)
+            paths = {}
+            for f in sim.frames(list(nav.active)) if nav.active else []:
+                if f.camera not in want:
+                    continue
+                cm = cams.get(f.camera)
+                if cm is None:
+                    cm = cams[f.camera] = CameraModel.of(f.intrinsics, sim.robot.cameras[f.camera])
+                depth = f.depth.array()
+                p, _ = model.detect(f.rgb.array(), depth, cm)
+                paths[f.camera] = path_message(f.camera, f, p, depth if f.camera in SIDE_CAMERAS else None)
+            v, w, state = nav.step(now, paths)
+            sim.nav_lane = lane_index(state.lane_id)
+            for topic, _, msg in sim.tick(v, w, lockstep=True):
+                if topic is ODOM:
+                    nav.on_odom(msg)
+                elif topic is DGPS:
+                    nav.on_dgps(msg)
+            s = sim.base.state
+            res.t.append(sim.now_ns / 1e9)
+            res.e.append(s.e)
+            res.n.append(s.n)
+            res.yaw.append(s.yaw)
+            for ev in sim.interventions[n_seen:]:
+                res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
+                if verbose:
+                    print(f"  t={ev.stamp_ns / 1e9:6.1f} s INTERVENTION {ev.detail}", file=sys.stderr, flush=True)
+            n_seen = len(sim.interventions)
+            while len(res.transitions) < len(nav.transitions):
+                ts, st, ln, why = nav.transitions[len(res.transitions)]
+                res.transitions.append((ts / 1e9, st.name, ln, why))
+                if st == LaneState.HELP:
+                    res.help_requests.append((ts / 1e9, why))
+                if verbose:
+                    print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
+            if nav.state == LaneState.DONE:
+                break
+        res.end_state = nav.state.name
+        res.sim_s = sim.now_ns / 1e9
+        res.wall_s = time.monotonic() - t_wall
+        return res
+    finally:
+        sim.close()
+
+
+def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
+    """A trial's result from its recording: true pose, interventions, state transitions."""
+    from schemas import NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
+    from vinenav.recording.mcapio import read_messages
+
+    res = TrialResult(name, vineyard, tuple(lanes), seed, recording=str(mcap))
+    last = None
+    for m in read_messages(mcap):
+        if m.key == SIM_TRUTH.key():
+            t = decode(m.key, m.payload)
+            res.t.append(t.stamp_ns / 1e9)
+            res.e.append(t.x_m)
+            res.n.append(t.y_m)
+            res.yaw.append(t.yaw_rad)
+        elif m.key == SIM_EVENT.key():
+            ev = decode(m.key, m.payload)
+            if ev.kind == "intervention":
+                res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
+        elif m.key == NAV_STATE.key():
+            st = decode(m.key, m.payload)
+            if (st.state, st.lane_id) != last:
+                if st.state == LaneState.HELP and (last is None or last[0] != LaneState.HELP):
+                    res.help_requests.append((st.stamp_ns / 1e9, st.reason))
+                last = (st.state, st.lane_id)
+                res.transitions.append((st.stamp_ns / 1e9, st.state.name, st.lane_id, st.reason))
+                res.end_state = st.state.name
+    res.sim_s = res.t[-1] if res.t else 0.0
+    return res
+
+
+def format_trial(s: dict) -> str:
+    from vinenav.experiments.metrics import WHY_NO_SAMPLES
+
+    def f(part: str) -> str:
+        p, h = s["position_m"][part], s["heading_deg"][part]
+        if p["mean"] is None:
+            return f"{part:<9} - (not measured: {WHY_NO_SAMPLES[part]})"
+        head = ("heading not measured (standing still)" if h["mean"] is None else
+                f"{h['mean']:.2f} +- {h['std']:.2f} deg (max {h['max']:+.1f})")
+        return f"{part:<9} {p['mean']:.3f} +- {p['std']:.3f} m (max {p['max']:+.2f}), {head}, {p['samples']} s"
+
+    head = (f"{s['name']}: {'completed' if s['completed'] else 'NOT completed (' + (s['end_state'] or 'no nav/state recorded') + ')'} "
+            f"{'-'.join(s['lanes'])} in {s['sim_s']:.0f} s sim ({s['wall_s']:.0f} s wall), "
+            f"{s['interventions']} interventions, {s['help_requests']} help requests")
+    lines = [head] + [f"  {f(p)}" for p in ("tracking", "exiting", "entering")]
+    lines += [f"  intervention at t={w['t_s']:.1f} s (e={w['e_m']:.1f}, n={w['n_m']:.1f}): {w['what']}" for w in s["where"]]
+    lines += [f"  help asked at t={h['t_s']:.1f} s: {h['why']}" for h in s["help"]]
+    if s.get("error"):
+        lines.append(f"  not evaluated from gps/rtk: {s['error']}")
+    return "\n".join(lines)
+
+
+def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
+             size=(640, 480), max_s: float = 0.0, as_json: bool = False, rtk: bool = False,
+             field: str | None = None, weights: str | None = None) -> int:
+    import json
+    import time
+    from pathlib import Path
+
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.experiments.metrics import (
+        evaluate_run,
+        format_table,
+        not_measured,
+        plot,
+        read_run,
+        robot_lever,
+        track_of,
+    )
+    from vinenav.launcher.run import run_compose
+    from vinenav.mapping.fieldmap import load_field_map
+    from vinenav.sim.spec import SpecError, load_spec
+
+    try:
+        spec = load_spec(vineyard)
+    except SpecError as e:
+        print(f"vinenav navigate: {e}", file=sys.stderr)
+        return 2
+    if field:
+        from vinenav.mapping.fieldmap import FieldMapError
+
+        try:
+            load_field_map(field)
+        except FieldMapError as e:
+            print(f"vinenav navigate: --field {e}", file=sys.stderr)
+            return 2
+    from vinenav.model.infer import weights_path
+
+    try:
+        wpath = weights_path(weights)
+    except ValueError as e:
+        print(f"vinenav navigate: --{e}", file=sys.stderr)
+        return 2
+    first = first or "L1"
+    a = int(first[1:])
+    count = count or len(range(a, spec.lanes + 1, skip + 1))
+    last = a + (count - 1) * (skip + 1)
+    if trials < 1 or a > spec.lanes or last > spec.lanes:
+        print(f"vinenav navigate: lanes {first}..L{last} (skip {skip}) are not all in {spec.name}'s "
+              f"{spec.lanes} lanes, or --trials < 1", file=sys.stderr)
+        return 2
+    limit = max_s or (count * (spec.line_length_m / 0.5 + 60.0) + 60.0)
+    root = Path(out)
+    results, tracks, lever = [], [], robot_lever()
+    fm = None
+    for k in range(trials):
+        s_k = seed + k
+        name = f"{spec.name}-{'rtk-' if rtk else ''}{first}x{count}{'-skip' + str(skip) if skip else ''}-seed{s_k}"
+        tdir = root / name
+        tdir.mkdir(parents=True, exist_ok=True)
+        mcap = tdir / "run.mcap"
+        if mcap.exists():
+            mcap.unlink()
+        spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
+            Path(vineyard).resolve())
+        extra = {}
+        if field:  # the planner drives on this map; the trial is measured against the vineyard's own
+            (tdir / "vineyard").mkdir(exist_ok=True)
+            (tdir / "vineyard" / "planner-field.geojson").write_text(Path(field).read_text())
+            extra["NAV_FIELD_NAME"] = "planner-field.geojson"
+        env = {**extra, "PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
+               "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
+               "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip),
+               "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, skip + 1))}
+        t0 = time.monotonic()
+        code = run_compose("rtk.yaml" if rtk else "sim.yaml", env, "vinenav navigate",
+                           f"trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "
+                           f"at most {limit:.0f} s sim")
+        wall = time.monotonic() - t0
+        if not mcap.is_file():
+            print(f"vinenav navigate: trial {name} wrote no recording (launcher exit {code})", file=sys.stderr)
+            return code or 1
+        fm = load_field_map(tdir / "vineyard" / "field.geojson")
+        plan = plan_sequence(fm, first, count, skip)
+        res = read_trial(mcap, name, spec.name, plan.lanes, s_k)
+        res.wall_s = wall
+        summ = res.summary(fm)
+        # the deviations as the paper measures them (and a real robot's recording allows): gps/rtk
+        try:
+            run = read_run(mcap, name)
+            run.reference = rtk
+            ev = evaluate_run(run, fm, lever_m=lever)
+            summ.update({"position_m": ev["position_m"], "heading_deg": ev["heading_deg"],
+                         "measured_from": "gps/rtk at base_link, 1 Hz",
+                         "max_tracking_deviation_at": ev["max_tracking_deviation_at"]})
+            tracks.append((name, track_of(run, fm, lever_m=lever), ev))
+        except Exception as e:  # noqa: BLE001 - a trial that cannot be evaluated still reports what it has
+            summ.update({"measured_from": "sim/truth (gps/rtk could not be evaluated)", "error": f"{type(e).__name__}: {e}"})
+        summ["not_measured"] = not_measured(summ)
+        results.append(summ)
+        (tdir / "result.json").write_text(json.dumps(summ, indent=1))
+        if tracks and tracks[-1][0] == name:
+            plot(fm, tracks[-1:], tdir / "trajectory.png")
+        print(format_trial(summ), flush=True)
+        print(f"  recording {mcap}, trajectory {tdir / 'trajectory.png'}", flush=True)
+    total = sum(r["interventions"] for r in results)
+    helps = sum(r["help_requests"] for r in results)
+    done = sum(r["completed"] for r in results)
+    report = {"vineyard": spec.name, "trials": results, "interventions": total, "help_requests": helps,
+              "completed": done}
+    tag = f"{spec.name}{'-rtk' if rtk else ''}"
+    (root / f"{tag}-results.json").write_text(json.dumps(report, indent=1))
+    if fm is not None and tracks:
+        plot(fm, tracks, root / f"{tag}-trajectories.png")
+    print()
+    print(format_table(results, f"{spec.name}: {'RTK reference' if rtk else 'camera-only'} trials"))
+    print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions and {helps} help requests "
+          f"in total; "
+          f"recordings and results under {root}/, all trajectories in {root / (tag + '-trajectories.png')}", flush=True)
+    if as_json:
+        print(json.dumps(report))
+    return 0 if done == len(results) else 1

@@ -1,0 +1,130 @@
+"""``vinenav adapt --vineyard SPEC -o runs/adapt/NAME``: the paper's promise, one RTK drive per
+new field, in one command.
+
+1. **collect**: the RTK collection drive down ``--lanes`` (default 1-3) with heading excursions,
+   the front and back cameras recorded (``vinenav collect``; ``--robot --field F`` on the robot);
+2. **annotate** each camera's frames from the RTK track and the field map (``vinenav annotate``);
+3. **fine-tune** the weights now in use (``--init``, default the packaged ones) on those frames
+   for ``--epochs`` (``vinenav train``; resumable: a second run with the same ``-o`` continues
+   the training where it stopped and skips the steps already done);
+4. **package** the best epoch as ``adapted.pt`` (fp16) with its model card ``adapted.md`` beside
+   it: the base weights, the drive, the frames, the training, the validation figures and the wall
+   time of each step.
+
+Then ``vinenav navigate --vineyard SPEC --weights OUT/adapted.pt`` (or ``demo``, or
+``PERCEPTION_WEIGHTS=OUT/adapted.pt`` for a compose file) drives on it.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
+          size: tuple[int, int] = (320, 240), cameras: tuple[str, ...] = ("front", "back"), lr: float = 3e-4,
+          robot: bool = False, field: str | None = None, threads: int = 0, say=print) -> int:
+    from vinenav.learning.annotate import annotate
+    from vinenav.learning.collect import collect
+    from vinenav.model.infer import weights_path
+    from vinenav.model.train import TrainConfig, package_weights, train
+
+    try:
+        base = weights_path(init)
+    except ValueError as e:
+        print(f"vinenav adapt: --init {e}", file=sys.stderr)
+        return 2
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    lanes = lanes or ["L1", "L2", "L3"]
+    mcap = root / "run.mcap"
+    field_path = Path(field) if robot else root / "vineyard" / "field.geojson"
+    walls: dict[str, float] = {}
+    t_all = time.monotonic()
+    # 1. the RTK drive
+    t0 = time.monotonic()
+    datasets = {cam: root / f"dataset-{cam}" for cam in cameras}
+    if all((d / "dataset.json").is_file() for d in datasets.values()):
+        say(f"[1/4] collect: done before ({', '.join(str(d) for d in datasets.values())})")
+    else:
+        say(f"[1/4] collect: the RTK drive of {vineyard}, lanes {','.join(lanes)}, cameras {','.join(cameras)}")
+        code = collect(str(mcap), vineyard, lanes, size, robot=robot, field=field, cameras=cameras)
+        if not mcap.is_file():
+            print(f"vinenav adapt: the collection wrote no recording (exit {code})", file=sys.stderr)
+            return code or 1
+        walls["collect"] = time.monotonic() - t0
+        # 2. labels from the RTK track
+        t0 = time.monotonic()
+        for cam, d in datasets.items():
+            say(f"[2/4] annotate: {cam} camera -> {d}")
+            if d.exists():
+                import shutil
+
+                shutil.rmtree(d)
+            annotate(str(mcap), str(field_path), str(d), camera=cam, stride=2)
+        walls["annotate"] = time.monotonic() - t0
+    # 3. fine-tuning
+    t0 = time.monotonic()
+    tdir = root / "train"
+    cfg = TrainConfig(dataset=",".join(str(d) for d in datasets.values()), out=str(tdir), epochs=epochs, lr=lr,
+                      init=str(base), resume=str(tdir / "last.pt") if (tdir / "last.pt").is_file() else None,
+                      threads=threads)
+    say(f"[3/4] train: {epochs} epochs from {base.name}" + (" (resuming)" if cfg.resume else ""))
+    r = train(cfg)
+    walls["train"] = time.monotonic() - t0
+    # 4. the weights and their card
+    info = package_weights(tdir / "best.pt", root / "adapted.pt")
+    hist = r["history"]
+    card = _card(vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets, robot, field)
+    (root / "adapted.md").write_text(card)
+    (root / "adapted.json").write_text(json.dumps({"weights": info, "base": str(base), "vineyard": vineyard,
+                                                   "lanes": lanes, "history": hist, "wall_s": walls}, indent=1))
+    total = time.monotonic() - t_all
+    say(f"[4/4] {info['file']} ({info['bytes'] / 1e6:.1f} MB) and its card {root / 'adapted.md'}; "
+        f"{total / 60:.1f} min in all")
+    say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
+    return 0
+
+
+def _card(vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets, robot, field) -> str:
+    import json as _json
+
+    frames = {}
+    for cam, d in datasets.items():
+        try:
+            meta = _json.loads((d / "dataset.json").read_text())
+            frames[cam] = meta.get("frames", meta.get("count", "?"))
+        except (OSError, ValueError):
+            frames[cam] = "?"
+    rows = "\n".join(f"| {h['epoch']} | {h['train_loss']:.4f} | {h['val_loss']:.4f} | {h['val_col_err_px']:.2f} | "
+                     f"{100 * h['val_found']:.0f} % |" for h in hist)
+    where = f"the robot (field map {field})" if robot else f"the simulated vineyard {vineyard}"
+    wall = ", ".join(f"{k} {v / 60:.1f} min" for k, v in walls.items())
+    return f"""# Model card: `{Path(info['file']).name}` (adapted)
+
+The path network fine-tuned on one RTK drive of {where} by `vinenav adapt`.
+
+- **File**: fp16 state dict, {info['bytes'] / 1e6:.1f} MB, `sha256 {info['sha256']}`, {info['parameters'] / 1e6:.1f} M
+  parameters, input {info['input'][0]}x{info['input'][1]}; best epoch {info['epoch']}.
+- **Base weights**: `{base}`.
+- **Data**: lanes {', '.join(lanes)}, cameras {', '.join(cameras)} at {size[0]}x{size[1]}; frames annotated
+  (stride 2): {', '.join(f'{c} {n}' for c, n in frames.items())}. Validation frames come from the same drive
+  (blocks of it held out): they say the training worked, not how the model does elsewhere.
+- **Training**: {cfg.epochs} epochs, lr {cfg.lr:g} (one warm-up epoch, then cosine), batch {cfg.batch}, the
+  augmentations of `vinenav/model/data.py`, seed {cfg.seed}.
+
+| epoch | train loss | val loss | column error px | path found (val) |
+|---|---|---|---|---|
+{rows}
+
+- **Wall time**: {wall}.
+- **Use**: `vinenav navigate --vineyard {vineyard} --weights {info['file']}`, `vinenav demo --weights ...`, or
+  `PERCEPTION_WEIGHTS={info['file']}` in a compose file.
+"""
+
+
+def main(args) -> int:
+    return adapt(args.vineyard, args.output, args.lanes, args.epochs, args.init, args.size, tuple(args.cameras),
+                 robot=args.robot, field=args.field, threads=args.threads)

@@ -1,0 +1,286 @@
+"""``vinenav calibrate [--weights W] [--vineyards K] -o runs/calibrate``: the path confidence made
+to mean something (model/quality.py).
+
+On K simulated vineyards drawn from the calibration seeds (800000 on: never trained on, never
+benchmarked) the robot turns 360 deg in place at three places: mid-lane in the middle lane, 4 m
+before that lane's end (the headland fills the view) and in the outer lane (the field's edge).
+Every front frame is run twice, with depth as rendered and with depth all zeros (a D435 in the
+sun, a colour-only camera), and every found path is compared with the lanes in view: **right**
+when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wrong** when none is
+within 5 deg and 0.25 m (or no lane is in view at all). The first two thirds of the vineyards fit
+a logistic model of the path's features to "right"; the last third, held out, gives the
+reliability diagram and the navigator's two levels. The model: logistic regression on the
+standardized features and their pairwise products (scikit-learn, L2 with C = 0.3); on the first
+five calibration vineyards (three fitted, two held out) a linear one accepted 87 % of the
+central Table 1 frames at its floor where this one accepted 98 %, both with at most 1 % of the
+accepted paths wrong.
+
+- the **acceptance floor**: the lowest p_right from which on at most 1 % of the accepted paths
+  are wrong;
+- the **slow-down**: the lowest p_right from which on at most 5 % are not right.
+
+Writes ``<weights>.calibration.json`` beside the weights (or ``--out``), the features of every
+frame (``frames.npz``, per vineyard: a stopped run resumes) and ``reliability.png`` under ``-o``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vinenav.model.quality import (
+    FEATURES,
+    RIGHT,
+    WRONG,
+    Calibration,
+    calibration_path,
+    expand,
+    mirror_refuses,
+    quadratic_terms,
+    sha256_of,
+    vector,
+)
+
+WRONG_SHARE = 0.01  # at most this share of the accepted paths wrong, from the floor on
+NOT_RIGHT_SHARE = 0.05  # at most this share not right, from the slow-down on
+FLOOR_RANGE = (0.2, 0.95)
+
+
+def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float,
+                  min_visible_m: float = 2.0) -> list[tuple[float, float]]:
+    """(heading, offset) in base_link of every lane centre line the front camera sees at least
+    ``min_visible_m`` of (1-12 m ahead, inside the field of view) from field pose (xf, yf, psi).
+    A lane's line is taken on past its end by 3 m: into the headland, the path along the lane
+    is still the lane's."""
+    out = []
+    c, s = math.cos(psi), math.sin(psi)
+    if abs(c) < math.cos(math.radians(60)):
+        return out  # the lanes run across the view: no path along one
+    theta = (-psi + math.pi / 2) % math.pi - math.pi / 2
+    xs = np.arange(-3.0, spec.line_length_m + 3.01, 0.5)
+    for j in range(spec.lanes):
+        yc = field.lane_center_y(j)
+        dx, dy = xs - xf, yc - yf
+        xr, yr = c * dx + s * dy, -s * dx + c * dy
+        vis = (xr > 1.0) & (xr < 12.0) & (np.abs(np.arctan2(yr, xr)) < hfov_rad / 2)
+        if vis.sum() * 0.5 >= min_visible_m:
+            out.append((theta, (yc - yf) / c))
+    return out
+
+
+def judge(heading: float, offset: float, truths: list[tuple[float, float]]) -> tuple[bool, bool, float, float]:
+    """(right, wrong, heading error deg, offset error m) of a found path against the lanes in view."""
+    best = (math.inf, math.inf)
+    for th, off in truths:
+        dh = abs(math.degrees((heading - th + math.pi / 2) % math.pi - math.pi / 2))
+        do = abs(offset - off)
+        if dh / WRONG["heading_deg"] + do / WRONG["offset_m"] < best[0] / WRONG["heading_deg"] + best[1] / WRONG["offset_m"]:
+            best = (dh, do)
+    dh, do = best
+    right = dh <= RIGHT["heading_deg"] and do <= RIGHT["offset_m"]
+    wrong = not (dh <= WRONG["heading_deg"] and do <= WRONG["offset_m"])
+    return right, wrong, dh, do
+
+
+def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5, say=print) -> dict[str, np.ndarray]:
+    """Features and judgements of every found path in the three in-place turns of one vineyard."""
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.mapping.geo import wrap_angle
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec(f"random:{seed}")
+    L = spec.line_length_m
+    mid = spec.lanes // 2
+    places = [("mid", mid, L / 2), ("end", mid, L - 4.0), ("outer", 0, L * 0.3)]
+    rows: dict[str, list] = {"x": [], "right": [], "wrong": [], "found": [], "herr": [], "oerr": [], "rel_deg": [],
+                             "place": [], "zero_depth": [], "in_view": []}
+    for pi, (name, lane, x0) in enumerate(places):
+        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=lane, start_x_m=x0))
+        try:
+            cam = None
+            turned, last = 0.0, sim.base.state.yaw
+            while turned < 2 * math.pi:
+                (f,) = sim.frames(["front"])
+                st = sim.base.state
+                if cam is None:
+                    cam = CameraModel.of(f.intrinsics, sim.robot.cameras["front"])
+                    hfov = 2 * math.atan(f.intrinsics.width / 2 / f.intrinsics.fx)
+                xf, yf = (float(v) for v in sim.field.to_field(st.e, st.n))
+                psi = float(wrap_angle(st.yaw - sim.field.yaw))
+                truths = lanes_in_view(sim.field, spec, xf, yf, psi, hfov)
+                rgb, depth = f.rgb.array(), f.depth.array()
+                for zero in (False, True):
+                    path, _ = model.detect(rgb, np.zeros_like(depth) if zero else depth, cam)
+                    rows["found"].append(path.found)
+                    rows["place"].append(pi)
+                    rows["zero_depth"].append(zero)
+                    rows["rel_deg"].append(math.degrees(psi))  # robot heading to the lane, -180..180
+                    rows["in_view"].append(len(truths))
+                    if path.found:
+                        r, w, dh, do = judge(path.heading_rad, path.offset_m, truths)
+                        rows["x"].append(vector(path.features))
+                    else:
+                        r, w, dh, do = False, False, math.nan, math.nan
+                        rows["x"].append(np.full(len(FEATURES), np.nan))
+                    rows["right"].append(r)
+                    rows["wrong"].append(w)
+                    rows["herr"].append(dh)
+                    rows["oerr"].append(do)
+                sim.tick(0.0, rate_radps)
+                turned += abs(float(wrap_angle(sim.base.state.yaw - last)))
+                last = sim.base.state.yaw
+        finally:
+            sim.close()
+    out = {k: np.asarray(v) for k, v in rows.items()}
+    fnd = out["found"].astype(bool)
+    say(f"  random:{seed}: {len(fnd)} frames, {fnd.sum()} paths found, {out['right'][fnd].sum()} right, "
+        f"{out['wrong'][fnd].sum()} wrong")
+    return out
+
+
+def _levels(p: np.ndarray, bad: np.ndarray, share: float) -> float:
+    """The lowest threshold t (one of the p values) such that for every t' >= t the share of
+    ``bad`` among the paths with p >= t' is at most ``share``."""
+    order = np.argsort(-p)
+    ps, b = p[order], bad[order].astype(float)
+    cum = np.cumsum(b) / np.arange(1, len(b) + 1)
+    ok = cum <= share
+    if not ok.any():
+        return FLOOR_RANGE[1]
+    # the longest prefix (highest p first) that stays within the share at every step
+    k = len(ok) if ok.all() else int(np.argmin(ok))
+    t = float(ps[k - 1]) if k else FLOOR_RANGE[1]
+    return float(np.clip(t, *FLOOR_RANGE))
+
+
+def reliability_png(p: np.ndarray, right: np.ndarray, floor: float, slow: float, out: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    edges = np.linspace(0, 1, 11)
+    idx = np.clip(np.digitize(p, edges) - 1, 0, 9)
+    mp = [p[idx == k].mean() if (idx == k).any() else np.nan for k in range(10)]
+    fr = [right[idx == k].mean() if (idx == k).any() else np.nan for k in range(10)]
+    n = [int((idx == k).sum()) for k in range(10)]
+    ece = float(np.nansum([abs(a - b) * c for a, b, c in zip(mp, fr, n)]) / max(sum(n), 1))
+    fig, (ax, axh) = plt.subplots(2, 1, figsize=(6, 7), gridspec_kw={"height_ratios": [3, 1]}, sharex=True)
+    ax.plot([0, 1], [0, 1], "--", color="grey", lw=1, label="perfectly calibrated")
+    ax.plot(mp, fr, "o-", color="C0", label=f"held-out vineyards (ECE {ece:.3f})")
+    ax.axvline(floor, color="C3", lw=1.5, label=f"acceptance floor {floor:.2f}")
+    ax.axvline(slow, color="C1", lw=1.5, ls=":", label=f"slow-down below {slow:.2f}")
+    ax.set_ylabel("share of paths right (3 deg, 0.15 m)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_ylim(0, 1)
+    axh.bar((edges[:-1] + edges[1:]) / 2, n, width=0.09, color="C0")
+    axh.set_yscale("log")
+    axh.set_xlabel("calibrated p_right")
+    axh.set_ylabel("paths")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def fit(data: list[dict[str, np.ndarray]], n_fit: int) -> tuple[Calibration, dict]:
+    from sklearn.linear_model import LogisticRegression
+
+    def stack(parts):
+        d = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        f = d["found"].astype(bool)
+        return d, f
+
+    dfit, ffit = stack(data[:n_fit])
+    dval, fval = stack(data[n_fit:])
+    # the model is fitted where it applies: past the mirrored-pass gate (quality.Calibration)
+    fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
+    ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
+    X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
+    mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
+    terms = quadratic_terms(len(FEATURES))
+    lr = LogisticRegression(C=0.3, max_iter=5000).fit(expand((X - mean) / scale, terms), y)
+    cal = Calibration(list(FEATURES), mean.tolist(), scale.tolist(), lr.coef_[0].tolist(), float(lr.intercept_[0]),
+                      floor=0.5, slow_below=0.5, terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
+    pv = np.array([cal.probability(dict(zip(FEATURES, x))) for x in dval["x"][fval]])
+    rv, wv = dval["right"][fval].astype(bool), dval["wrong"][fval].astype(bool)
+    cal.floor = _levels(pv, wv, WRONG_SHARE)
+    cal.slow_below = max(cal.floor, _levels(pv, ~rv, NOT_RIGHT_SHARE))
+    acc = pv >= cal.floor
+    def central_of(rel, place):  # Table 1's central bin: mid-lane, facing along the lane either way
+        a = np.abs((rel + 90.0) % 180.0 - 90.0)
+        return (a < 5) & (place == 0)
+
+    central = central_of(dval["rel_deg"][fval], dval["place"][fval])
+    central_all = central_of(dval["rel_deg"], dval["place"])
+    val = {"paths": int(fval.sum()), "right": int(rv.sum()), "wrong": int(wv.sum()),
+           "accepted": int(acc.sum()), "wrong_accepted": int((acc & wv).sum()),
+           "wrong_accepted_share": round(float((acc & wv).sum() / max(acc.sum(), 1)), 4),
+           "right_refused": int((~acc & rv).sum()),
+           "central_frames": int(central_all.sum()), "central_accepted": int((acc & central).sum()),
+           "wrong_accepted_raw_0.1": int(((dval["x"][fval][:, 0] >= 0.1) & wv).sum())}
+    return cal, {"validation": val, "p": pv, "right": rv, "wrong": wv}
+
+
+def main(args) -> int:
+    from vinenav.model.infer import PathModel
+    from vinenav.sim.randomize import CALIBRATION_SEEDS
+
+    k = int(args.vineyards)
+    if not 3 <= k <= 300:
+        print("vinenav calibrate: --vineyards must be 3..300", file=sys.stderr)
+        return 2
+    try:
+        model = PathModel(args.weights, args.backend, calibrated=False)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"vinenav calibrate: {e}", file=sys.stderr)
+        return 2
+    model.features = True  # the mirrored pass and the features of every found path, uncalibrated
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = [CALIBRATION_SEEDS.start + i for i in range(k)]
+    t0 = time.time()
+    digest = sha256_of(model.weights)
+    data = []
+    for i, seed in enumerate(seeds, 1):
+        cache = out / f"frames-{seed}.npz"
+        if cache.is_file():
+            z = np.load(cache)
+            if str(z["weights_sha256"]) == digest and list(z["features"]) == list(FEATURES):
+                data.append({kk: z[kk] for kk in z.files if kk not in ("weights_sha256", "features")})
+                print(f"[{i}/{k}] random:{seed}: kept from {cache}", flush=True)
+                continue
+        print(f"[{i}/{k}] random:{seed} ...", flush=True)
+        d = collect_vineyard(seed, model)
+        np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), **d)
+        data.append(d)
+    n_fit = max(1, round(k * 2 / 3))
+    cal, res = fit(data, n_fit)
+    cal.weights_sha256 = digest
+    cal.fitted_on = {"seeds": f"{seeds[0]}-{seeds[n_fit - 1]}", "validated_on": f"{seeds[n_fit]}-{seeds[-1]}",
+                     "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240",
+                     "places": "mid-lane, 4 m before the lane end, outer lane; 360 deg in place; depth as rendered and zeroed"}
+    cal.validation = res["validation"]
+    dest = Path(args.out) if args.out else calibration_path(model.weights)
+    cal.save(dest)
+    png = reliability_png(res["p"], res["right"], cal.floor, cal.slow_below, out / "reliability.png",
+                          f"{model.weights.name}: p_right on held-out vineyards {cal.fitted_on['validated_on']}")
+    v = cal.validation
+    print(f"\ncalibrated {model.weights.name} on {k} vineyards ({cal.fitted_on['frames']} frames, {time.time() - t0:.0f} s):"
+          f" floor {cal.floor:.2f}, slow-down below {cal.slow_below:.2f}")
+    print(f"held out ({cal.fitted_on['validated_on']}): {v['paths']} paths, {v['right']} right, {v['wrong']} wrong; "
+          f"accepted {v['accepted']}, of them wrong {v['wrong_accepted']} ({100 * v['wrong_accepted_share']:.1f} %); "
+          f"central frames accepted {v['central_accepted']}/{v['central_frames']}; wrong at the old constant floor 0.1: "
+          f"{v['wrong_accepted_raw_0.1']}")
+    print(f"calibration: {dest}; reliability diagram: {png}")
+    if args.json:
+        print(json.dumps({"calibrate": str(dest), "floor": cal.floor, "slow_below": cal.slow_below, **v}))
+    return 0

@@ -1,0 +1,139 @@
+"""``vinenav collect``: the one RTK drive per field whose recording ``vinenav annotate`` labels.
+
+In simulation (default) it builds the vineyard, launches ``compose/collect.yaml`` (simulator in
+lockstep, RTK waypoint navigation with heading excursions, a recorder) and drives the chosen
+lanes; with ``--robot`` it launches ``compose/collect_robot.yaml`` beside the real drivers.
+It ends with what was recorded and the command that annotates it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def summarize_collection(mcap: Path) -> str:
+    from schemas import (
+        CLOCK,
+        NAV_STATE,
+        RGBD_TOPIC,
+        RTK,
+        SIM_EVENT,
+        decode,
+        peek_header,
+    )
+    from vinenav.recording.mcapio import Recording, read_messages
+
+    front = RGBD_TOPIC.key(cam="front")
+    counts = {front: 0, RTK.key(): 0, CLOCK.key(): 0}
+    interventions: list[str] = []
+    excursions = 0
+    in_excursion = False
+    first = last = None
+    rec = Recording(mcap)
+    for m in read_messages(mcap, rec):
+        if m.key in counts:
+            counts[m.key] += 1
+        if m.key == front:
+            stamp = peek_header(m.payload)[0]
+            first = stamp if first is None else first
+            last = stamp
+        elif m.key == NAV_STATE.key():
+            now = "excursion" in decode(m.key, m.payload).reason
+            excursions += now and not in_excursion
+            in_excursion = now
+        elif m.key == SIM_EVENT.key():
+            ev = decode(m.key, m.payload)
+            if ev.kind == "intervention":
+                interventions.append(f"t={ev.stamp_ns / 1e9:.1f} s {ev.detail}")
+    lines = [f"recording: {mcap} ({mcap.stat().st_size / 1e9:.2f} GB{'' if rec.complete else ', NOT closed cleanly: ' + rec.problem})",
+             f"  front frames: {counts[front]}"
+             + (f" over {(last - first) / 1e9:.0f} s" if first is not None and last is not None else ""),
+             f"  gps/rtk fixes: {counts[RTK.key()]}",
+             f"  heading excursions: {excursions}"]
+    ticks = counts[CLOCK.key()]
+    if ticks:
+        lost = ticks - counts[front]
+        lines.append(f"  sim ticks: {ticks}; interventions: {len(interventions)}"
+                     + (f"; WARNING: {lost} ticks have no front frame in the recording" if lost > 2 else ""))
+        lines += [f"    {i}" for i in interventions]
+    return "\n".join(lines)
+
+
+def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, size: tuple[int, int] = (640, 480),
+            every_m: float = 30.0, amp_deg: float = 30.0, exc_s: float = 10.0, seed: int = 0,
+            robot: bool = False, field: str | None = None, cameras: tuple[str, ...] = ("front",)) -> int:
+    from schemas import RGBD_TOPIC
+    from vinenav.launcher.run import run_compose
+
+    mcap = Path(out)
+    if mcap.suffix != ".mcap":
+        print(f"vinenav collect: -o {out}: the recording is an .mcap file", file=sys.stderr)
+        return 2
+    mcap.parent.mkdir(parents=True, exist_ok=True)
+    if mcap.exists():
+        mcap.unlink()
+    lane_arg = ",".join(lanes) if lanes else "all"
+    env = {"COLLECT_MCAP": str(mcap), "COLLECT_LANES": lane_arg, "COLLECT_CAMERAS": ",".join(cameras),
+           "COLLECT_RECORD_CAMS": " ".join(RGBD_TOPIC.key(cam=c) for c in cameras), "EXCURSION_EVERY_M": f"{every_m:g}",
+           "EXCURSION_DEG": f"{amp_deg:g}", "EXCURSION_S": f"{exc_s:g}", "COLLECT_SEED": str(seed)}
+    if robot:
+        if not field or not Path(field).is_file():
+            print(f"vinenav collect --robot: --field FIELD.geojson is required ({field or 'not given'})", file=sys.stderr)
+            return 2
+        env["COLLECT_FIELD"] = field
+        name = "collect_robot.yaml"
+        field_path = Path(field)
+    else:
+        first = lanes[0][1:] if lanes and lanes[0][1:].isdigit() else "1"
+        env.update({"COLLECT_DIR": str(mcap.parent), "VINEYARD": vineyard, "COLLECT_SIZE": f"{size[0]}x{size[1]}",
+                    "COLLECT_START_LANE": first})
+        name = "collect.yaml"
+        field_path = mcap.parent / "vineyard" / "field.geojson"  # compose/collect.yaml builds it there
+    where = "the robot" if robot else f"vineyard {vineyard}"
+    code = run_compose(name, env, "vinenav collect",
+                       f"{where}, lanes {lane_arg}, excursions every {every_m:g} m up to {amp_deg:g} deg")
+    if not mcap.is_file():
+        print(f"vinenav collect: no recording was written ({mcap})", file=sys.stderr)
+        return code or 1
+    print()
+    print(summarize_collection(mcap))
+    print(f"\nnext: vinenav annotate {mcap} --field {field_path} -o {mcap.parent / 'dataset'} --preview 8", flush=True)
+    return code
+
+
+def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] | None = None,
+                   size: tuple[int, int] = (640, 480), every_m: float = 30.0, amp_deg: float = 30.0,
+                   exc_s: float = 10.0, seed: int = 0, cameras: tuple[str, ...] = ("front",)) -> int:
+    """``vinenav collect --random N -o DIR``: the RTK collection drive in N random vineyards
+    (seeds ``first_seed`` on, never the ones reserved for evaluation), one recording each."""
+    from vinenav.sim.randomize import CALIBRATION_SEEDS, EVAL_SEEDS, TRAIN_SEEDS
+
+    seeds = list(range(first_seed, first_seed + count))
+    bad = [s for s in seeds if s not in TRAIN_SEEDS]
+    if count < 1 or bad:
+        reserved = [s for s in bad if s in EVAL_SEEDS]
+        held = [s for s in bad if s in CALIBRATION_SEEDS]
+        why = (f"seeds {reserved[0]}.. are reserved for evaluation ({EVAL_SEEDS.start}-{EVAL_SEEDS.stop - 1})"
+               if reserved else
+               f"seeds {held[0]}.. are reserved for calibration ({CALIBRATION_SEEDS.start}-{CALIBRATION_SEEDS.stop - 1})"
+               if held else f"training seeds are {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1}")
+        print(f"vinenav collect --random {count} --random-from {first_seed}: {why}", file=sys.stderr)
+        return 2
+    root = Path(out)
+    if root.suffix == ".mcap":
+        print(f"vinenav collect --random: -o {out}: a folder (each vineyard gets random-<seed>/run.mcap)",
+              file=sys.stderr)
+        return 2
+    done, codes = [], {}
+    for k, s in enumerate(seeds, 1):
+        print(f"[{k}/{count}] random:{s}", flush=True)
+        mcap = root / f"random-{s}" / "run.mcap"
+        codes[s] = collect(str(mcap), f"random:{s}", lanes, size, every_m, amp_deg, exc_s, seed, cameras=cameras)
+        if mcap.is_file():
+            done.append(mcap)
+    print(f"\n{len(done)}/{count} random vineyards recorded under {root}/; then, for each:")
+    print(f"  vinenav annotate {root}/random-S/run.mcap --field {root}/random-S/vineyard/field.geojson "
+          f"-o {root}/random-S/dataset")
+    print(f"  vinenav train {root}/random-*/dataset -o runs/pathnet-random   # one model on all of them")
+    return 0 if len(done) == count and not any(codes.values()) else 1

@@ -1,0 +1,283 @@
+"""``vinenav export RUN.mcap --foxglove -o VIEW.mcap``: a recording in Foxglove's schemas.
+
+vinenav records its own msgpack messages; Foxglove shows its own schemas. The export rewrites a
+recording with the Foxglove SDK (``foxglove-sdk``), keeping every message's stamp as log time:
+
+- ``cams/<cam>/rgbd`` -> ``/cams/<cam>/rgb`` and ``/cams/<cam>/depth`` (RawImage rgb8 / 16UC1),
+  ``/cams/<cam>/calibration`` (CameraCalibration), and with the path found in that frame
+  ``/cams/<cam>/path`` (ImageAnnotations: the per-row peaks, a line through the confident ones);
+  ``--jpeg`` writes the colour as CompressedImage instead (a fraction of the size).
+- ``gps/rtk``, ``gps/dgps`` -> LocationFix (the Map panel), heading clockwise from north.
+- ``gps/rtk`` -> FrameTransform ``map`` -> ``base_link`` (the INS lever arm taken off with the
+  fix's attitude; ``map`` is the field map's ENU frame, or the first fix's) and the cameras'
+  static transforms ``base_link`` -> ``<cam>`` from the robot description: the 3D panel.
+- ``path/<cam>`` -> ``/path/<cam>/bev`` SceneUpdate (the BEV polyline in base_link).
+- ``sim/truth`` -> ``/sim/truth`` PoseInFrame in ``map``; ``odom`` -> ``/odom`` PoseInFrame in
+  ``odom``; ``nav/state`` -> ``/nav/state`` Log (state, lane, reason).
+- the field map (``--field``, or ``vineyard/field.geojson`` beside the recording) -> ``/field``
+  GeoJson, once.
+- every other topic: JSON (its fields as recorded), plotted as they are.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+class ExportError(ValueError):
+    pass
+
+
+def _quat_from_matrix(R: np.ndarray):
+    from foxglove.messages import Quaternion
+
+    # Shepperd's method, robust for every rotation
+    m = R
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+
+def _yaw_quat(yaw: float):
+    from foxglove.messages import Quaternion
+
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+
+
+def _ts(ns: int):
+    from foxglove.messages import Timestamp
+
+    return Timestamp(sec=int(ns // 1_000_000_000), nsec=int(ns % 1_000_000_000))
+
+
+def _jsonable(msg) -> dict:
+    d = msg.model_dump(mode="python")
+
+    def clean(v):
+        if isinstance(v, (bytes, bytearray, memoryview)):
+            return f"<{len(v)} bytes>"
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        return v.name if hasattr(v, "name") and not isinstance(v, (int, float, str)) else v
+
+    return clean(d)
+
+
+def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = None, robot: str | None = None,
+                    jpeg: bool = False, progress: bool = True) -> dict:
+    """Rewrite ``src`` as ``out`` in Foxglove schemas; returns message counts per output topic."""
+    import foxglove
+    from foxglove import channels as ch
+    from foxglove import messages as fm_
+
+    from schemas import (
+        DGPS,
+        NAV_STATE,
+        ODOM,
+        PATH,
+        RGBD_TOPIC,
+        RTK,
+        SIM_TRUTH,
+        decode,
+        topic_of,
+    )
+    from schemas.codec import DecodeError
+    from vinenav.geometry.frames import base_from_ins, rpy_matrix
+    from vinenav.hardware.robot import load_robot
+    from vinenav.mapping.fieldmap import load_field_map
+    from vinenav.mapping.geo import EnuFrame, heading_to_yaw
+    from vinenav.recording.mcapio import Recording, read_messages
+
+    src, out = Path(src), Path(out)
+    if not src.is_file():
+        raise ExportError(f"{src}: no such recording")
+    if out.resolve() == src.resolve():
+        raise ExportError(f"{out}: the export must not overwrite its source")
+    field_path = Path(field_map) if field_map else next(
+        (p for p in (src.parent / "vineyard" / "field.geojson", src.parent / "field.geojson") if p.is_file()), None)
+    fmap = load_field_map(field_path) if field_path else None
+    enu: EnuFrame | None = fmap.enu if fmap else None
+    rob = load_robot(robot)
+    lever = np.array([rob.ins.x_m, rob.ins.y_m, rob.ins.z_m])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ctx = foxglove.Context()
+    counts: dict[str, int] = {}
+    chans: dict[str, object] = {}
+    paths_by_frame: dict[tuple[str, int], object] = {}
+
+    def chan(topic: str, kind, model=None):
+        c = chans.get(topic)
+        if c is None:
+            if kind is foxglove.Channel:  # JSON, with the message's JSON schema
+                c = kind(topic, schema=model.model_json_schema(), context=ctx)
+            else:
+                c = kind(topic, context=ctx)
+            chans[topic] = c
+        return c
+
+    def log(topic: str, kind, msg, t: int, model=None) -> None:
+        chan(topic, kind, model).log(msg, log_time=int(t))
+        counts[topic] = counts.get(topic, 0) + 1
+
+    rec = Recording(src)
+    n = bad = 0
+    static_done = False
+    with foxglove.open_mcap(str(out), allow_overwrite=True, context=ctx):
+        if fmap is not None and field_path is not None:
+            log("/field", ch.GeoJsonChannel, fm_.GeoJson(geojson=field_path.read_text()), 0)
+        for m in read_messages(src, rec):
+            n += 1
+            if progress and n % 20000 == 0:
+                print(f"  {n} messages", file=sys.stderr, flush=True)
+            try:
+                msg = decode(m.key, m.payload)
+            except (DecodeError, KeyError):
+                bad += 1
+                continue
+            t = m.publish_time_ns or m.log_time_ns
+            if not static_done:
+                static_done = True
+                for cam, mount in rob.cameras.items():
+                    p = mount.position
+                    log("/tf_static", ch.FrameTransformChannel, fm_.FrameTransform(
+                        timestamp=_ts(t), parent_frame_id="base_link", child_frame_id=cam,
+                        translation=fm_.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                        rotation=_quat_from_matrix(mount.rotation())), t)
+            topic = topic_of(m.key)
+            if topic is RGBD_TOPIC:
+                cam = msg.camera
+                rgb, depth, k = msg.rgb, msg.depth, msg.intrinsics
+                if jpeg:
+                    import cv2
+
+                    arr = rgb.array()
+                    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_RGB2BGR),
+                                           [cv2.IMWRITE_JPEG_QUALITY, 85])
+                    log(f"/cams/{cam}/rgb", ch.CompressedImageChannel, fm_.CompressedImage(
+                        timestamp=_ts(t), frame_id=cam, data=buf.tobytes(), format="jpeg"), t)
+                else:
+                    log(f"/cams/{cam}/rgb", ch.RawImageChannel, fm_.RawImage(
+                        timestamp=_ts(t), frame_id=cam, width=rgb.width, height=rgb.height, encoding=rgb.encoding,
+                        step=rgb.width * 3, data=bytes(rgb.data)), t)
+                log(f"/cams/{cam}/depth", ch.RawImageChannel, fm_.RawImage(
+                    timestamp=_ts(t), frame_id=cam, width=depth.width, height=depth.height, encoding="16UC1",
+                    step=depth.width * 2, data=bytes(depth.data)), t)
+                log(f"/cams/{cam}/calibration", ch.CameraCalibrationChannel, fm_.CameraCalibration(
+                    timestamp=_ts(t), frame_id=cam, width=k.width, height=k.height, distortion_model="plumb_bob",
+                    D=[0.0] * 5, K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+                    R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), t)
+                p = paths_by_frame.pop((cam, msg.stamp_ns), None)
+                if p is not None:
+                    _annotate(log, ch, fm_, f"/cams/{cam}/path", p, t)
+            elif topic is PATH:
+                paths_by_frame[(msg.camera, msg.ref_stamp_ns)] = msg
+                if len(paths_by_frame) > 256:
+                    paths_by_frame.pop(next(iter(paths_by_frame)))
+                pts = [fm_.Point3(x=float(x), y=float(y), z=0.02) for x, y in zip(msg.bev_x_m, msg.bev_y_m)]
+                ents = []
+                if msg.found and len(pts) >= 2:
+                    ents.append(fm_.SceneEntity(
+                        timestamp=_ts(t), frame_id="base_link", id=f"path_{msg.camera}", lifetime=None,
+                        lines=[fm_.LinePrimitive(type=fm_.LinePrimitiveLineType.LineStrip, thickness=0.05,
+                                                 scale_invariant=False, points=pts,
+                                                 color=fm_.Color(r=0.1, g=0.9, b=0.2, a=min(1.0, 0.3 + msg.confidence)))]))
+                deletions = [] if ents else [fm_.SceneEntityDeletion(timestamp=_ts(t), type=fm_.SceneEntityDeletionType.MatchingId,
+                                                                     id=f"path_{msg.camera}")]
+                log(f"/path/{msg.camera}/bev", ch.SceneUpdateChannel, fm_.SceneUpdate(deletions=deletions, entities=ents), t)
+                log(f"/path/{msg.camera}", foxglove.Channel, _jsonable(msg), t, type(msg))
+            elif m.key in (RTK.key(), DGPS.key()):
+                if not msg.valid:
+                    continue
+                rtk = m.key == RTK.key()
+                if rtk:
+                    head = math.radians(msg.azimuth_deg)
+                    cov = [msg.lon_std_m**2, 0, 0, 0, msg.lat_std_m**2, 0, 0, 0, msg.height_std_m**2]
+                    fix = fm_.LocationFix(timestamp=_ts(t), frame_id="base_link", latitude=msg.lat_deg,
+                                          longitude=msg.lon_deg, altitude=msg.height_m, position_covariance=cov,
+                                          position_covariance_type=fm_.LocationFixPositionCovarianceType.DiagonalKnown,
+                                          heading=head)
+                    if enu is None:
+                        enu = EnuFrame(msg.lat_deg, msg.lon_deg, msg.height_m)
+                    R = rpy_matrix(math.radians(msg.roll_deg), math.radians(msg.pitch_deg), heading_to_yaw(msg.azimuth_deg))
+                    e, nn, u = enu.to_enu(msg.lat_deg, msg.lon_deg, msg.height_m)
+                    b = base_from_ins(np.array([e, nn, u]), R, lever)
+                    log("/tf", ch.FrameTransformChannel, fm_.FrameTransform(
+                        timestamp=_ts(t), parent_frame_id="map", child_frame_id="base_link",
+                        translation=fm_.Vector3(x=float(b[0]), y=float(b[1]), z=float(b[2])),
+                        rotation=_quat_from_matrix(R)), t)
+                else:
+                    hdop = max(msg.hdop, 0.5) * 2.0
+                    fix = fm_.LocationFix(timestamp=_ts(t), frame_id="base_link", latitude=msg.lat_deg,
+                                          longitude=msg.lon_deg, altitude=msg.alt_m,
+                                          position_covariance=[hdop**2, 0, 0, 0, hdop**2, 0, 0, 0, (2 * hdop) ** 2],
+                                          position_covariance_type=fm_.LocationFixPositionCovarianceType.Approximated)
+                log(f"/{m.key}", ch.LocationFixChannel, fix, t)
+            elif m.key == SIM_TRUTH.key():
+                log("/sim/truth", ch.PoseInFrameChannel, fm_.PoseInFrame(
+                    timestamp=_ts(t), frame_id="map", pose=fm_.Pose(
+                        position=fm_.Vector3(x=msg.x_m, y=msg.y_m, z=getattr(msg, "z_m", 0.0)),
+                        orientation=_yaw_quat(msg.yaw_rad))), t)
+            elif m.key == ODOM.key():
+                log("/odom", ch.PoseInFrameChannel, fm_.PoseInFrame(
+                    timestamp=_ts(t), frame_id="odom", pose=fm_.Pose(
+                        position=fm_.Vector3(x=msg.x_m, y=msg.y_m, z=0.0), orientation=_yaw_quat(msg.yaw_rad))), t)
+                log("/odom/data", foxglove.Channel, _jsonable(msg), t, type(msg))
+            elif m.key == NAV_STATE.key():
+                level = fm_.LogLevel.Warning if msg.state.name == "HELP" else fm_.LogLevel.Info
+                log("/nav/state", ch.LogChannel, fm_.Log(
+                    timestamp=_ts(t), level=level, name="planner",
+                    message=f"{msg.state.name} {msg.lane_id} [{','.join(msg.active_cameras)}]: {msg.reason}"), t)
+            else:
+                log(f"/{m.key}", foxglove.Channel, _jsonable(msg), t, type(msg))
+    return {"messages_in": n, "undecodable": bad, "complete": rec.complete, "topics": counts}
+
+
+def _annotate(log, ch, fm_, topic: str, p, t: int) -> None:
+    pts = [fm_.Point2(x=float(u), y=float(v)) for u, v in zip(p.u_px, p.v_px)]
+    cols = [fm_.Color(r=float(1 - s), g=float(s), b=0.0, a=1.0) for s in p.score]
+    anns = [fm_.PointsAnnotation(timestamp=_ts(t), type=fm_.PointsAnnotationType.Points, points=pts,
+                                 outline_colors=cols, thickness=5.0)]
+    good = [q for q, s in zip(pts, p.score) if s >= 0.3]
+    if p.found and len(good) >= 2:
+        anns.append(fm_.PointsAnnotation(timestamp=_ts(t), type=fm_.PointsAnnotationType.LineStrip, points=good,
+                                         outline_color=fm_.Color(r=1.0, g=1.0, b=1.0, a=0.9), thickness=2.0))
+    log(topic, ch.ImageAnnotationsChannel, fm_.ImageAnnotations(points=anns), t)
+
+
+def main(args) -> int:
+    from vinenav.mapping.fieldmap import FieldMapError
+
+    if not args.foxglove:
+        print("vinenav export: say which format: --foxglove", file=sys.stderr)
+        return 2
+    try:
+        res = export_foxglove(args.recording, args.output, args.field, args.robot, args.jpeg)
+    except (ExportError, FieldMapError) as e:
+        print(f"vinenav export: {e}", file=sys.stderr)
+        return 2
+    size = Path(args.output).stat().st_size / 1e6
+    print(json.dumps(res["topics"], indent=1))
+    print(f"wrote {args.output}: {sum(res['topics'].values())} messages on {len(res['topics'])} topics, {size:.1f} MB "
+          f"from {res['messages_in']} recorded ({res['undecodable']} undecodable"
+          f"{'' if res['complete'] else ', source cut short'}); open it in Foxglove")
+    return 0
