@@ -1,6 +1,6 @@
 """Message models for every topic of the registry.
 
-Rules (see docs/messages.md):
+Rules (docs/backbone.md, "Messages"; ``tests/golden/v1_payloads.json`` holds older payloads):
 - every message starts with the common header: ``stamp_ns``, ``seq``, ``frame_id``, ``valid``;
 - units are SI or named in the field (``_m``, ``_mps``, ``_rad``, ``_deg``, ``_mm``);
 - fields are only ever added, always with a default, so payloads from older versions decode;

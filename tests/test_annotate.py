@@ -65,6 +65,7 @@ def test_heatmap_is_a_gaussian_around_the_path():
     assert half[150].argmax() in (99, 100)  # the same path at half resolution
 
 
+@pytest.mark.integration
 def test_rendered_ground_back_projects_onto_the_terrain():
     """The whole chain the labels use (base pose on a slope, mount, intrinsics) against MuJoCo:
     ground pixels of the front camera, lifted with their depth, lie on the terrain."""
@@ -184,6 +185,7 @@ def drive(tmp_path_factory):
     return d
 
 
+@pytest.mark.integration
 def test_annotate_writes_a_dataset_whose_labels_sit_on_the_path(drive, tmp_path):
     out = tmp_path / "ds"
     rep = annotate(str(drive / "run.mcap"), str(drive / "field.geojson"), str(out), preview=3, stride=1,
@@ -206,6 +208,7 @@ def test_annotate_writes_a_dataset_whose_labels_sit_on_the_path(drive, tmp_path)
     assert sum(sh["count"] for sh in ds.info["shards"]) == len(ds)
 
 
+@pytest.mark.integration
 def test_label_quality_meets_the_bar(drive):
     from vinenav.learning.labelcheck import measure
 
@@ -217,6 +220,7 @@ def test_label_quality_meets_the_bar(drive):
     assert me["y +2 cm"]["mean_px"] > 3 * me["z +2 cm"]["mean_px"] and me["yaw +0.2 deg"]["mean_px"] > 1.0
 
 
+@pytest.mark.integration
 def test_bad_recordings_are_refused_or_counted(drive, tmp_path):
     from schemas import RTK
     from vinenav.recording.mcapio import RecordingWriter, read_messages
@@ -246,6 +250,7 @@ def test_bad_recordings_are_refused_or_counted(drive, tmp_path):
         annotate(str(src), str(drive / "field.geojson"), str(tmp_path / "b"))
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_collect_annotate_and_info_commands(tmp_path, zenoh_env):
     """The user's path: vinenav collect (compose, lockstep, recorder), annotate, dataset info."""

@@ -5,6 +5,7 @@ import re
 import subprocess
 from pathlib import Path
 
+import pytest
 from conftest import ROOT, vinenav_cmd
 
 from schemas import TOPICS
@@ -66,6 +67,7 @@ def test_readme_lists_every_command_and_the_two_setup_commands():
     assert re.search(r"<!-- demo-command -->\n```bash\n(.+?)\n```", readme, re.S)
 
 
+@pytest.mark.integration
 def test_help_runs():
     out = subprocess.run(vinenav_cmd("--help"), capture_output=True, text=True, timeout=30)
     assert out.returncode == 0 and "record" in out.stdout and "replay" in out.stdout

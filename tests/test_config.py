@@ -31,6 +31,7 @@ def test_options_from_environment():
     assert not ZenohOptions.from_env({}).explicit
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("opts, message", [
     (ZenohOptions(connect=["127.0.0.1:7447"]), "connect: '127.0.0.1:7447' is not a Zenoh endpoint"),
     (ZenohOptions(listen=["tcp"]), "listen: 'tcp' is not a Zenoh endpoint"),
@@ -42,6 +43,7 @@ def test_bad_zenoh_options_name_the_problem(opts, message):
         open_session(opts)
 
 
+@pytest.mark.integration
 def test_config_file_is_used(tmp_path):
     port = free_port()
     f = tmp_path / "z.json5"
@@ -54,6 +56,7 @@ def test_config_file_is_used(tmp_path):
         s.close()
 
 
+@pytest.mark.integration
 def test_hub_is_taken_over_when_its_holder_exits():
     """First session holds the well-known port; when it closes the others keep talking, and the
     next session to open takes the port over and joins them."""
@@ -86,6 +89,7 @@ def test_hub_is_taken_over_when_its_holder_exits():
     asyncio.run(asyncio.wait_for(main(), 60))
 
 
+@pytest.mark.integration
 def test_publisher_matching_follows_remote_subscribers():
     hub = f"tcp/127.0.0.1:{free_port()}"
 

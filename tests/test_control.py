@@ -89,6 +89,7 @@ def test_lateral_setpoint_keeps_a_constant_distance():
     assert sum(late) / len(late) == pytest.approx(0.4, abs=0.05)
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_camera_only_tracking_over_zenoh(tmp_path, zenoh_env):
     """compose/track.yaml as a user runs it: sim (lockstep) -> perception -> planner -> cmd_vel."""

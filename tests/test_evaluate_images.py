@@ -72,6 +72,7 @@ def test_a_bad_index_is_named(tmp_path):
         load_frames(tmp_path)
 
 
+@pytest.mark.integration
 def test_frames_are_scored_end_to_end(tmp_path, capsys):
     """A simulated frame with its lane centre marked from the truth, delivered through the
     frames.json format as another camera's frame would be: found and followed."""

@@ -19,6 +19,7 @@ from schemas import CMD_VEL, NAV_STATE, PATH, CmdVel, DetectedPath, LaneState
 from vinenav.runtime import MemoryBus, MonotonicClock, ZenohBus, open_session
 
 
+@pytest.mark.integration
 def test_a_killed_process_loses_its_token_at_once(zenoh_env):
     """kill -9: the session's link drops and every watcher sees the service gone."""
     proc = subprocess.Popen(vinenav_cmd("camera", "--cams", "front", "--size", "64x48", "--rate", "5"), env=zenoh_env,
@@ -158,6 +159,7 @@ def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
     assert bus.messages(ODOM) and bus.messages(BASE_STATUS)[-1].connected  # drive() publishes the base's side
 
 
+@pytest.mark.integration
 def test_sim_fault_flags_say_what_is_wrong():
     from services.sim.main import parse_faults
 

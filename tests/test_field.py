@@ -35,6 +35,7 @@ def drive_of(name: str, tmp_path_factory):
     return _DRIVES[name]
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["crt", "vg3", "rn"])
 def test_a_teleop_drive_of_every_lane_gives_every_lane_within_5cm(name, tmp_path_factory):
@@ -53,6 +54,7 @@ def test_a_teleop_drive_of_every_lane_gives_every_lane_within_5cm(name, tmp_path
     assert fs.check(s.geojson()) == ([], [])
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_without_the_lever_arm_a_slope_moves_the_lanes(tmp_path_factory):
     """crt's 10 deg cross slope with the INS 0.75 m up: 0.13 m downhill if the lever is ignored."""
@@ -113,6 +115,7 @@ def test_a_walk_with_a_pole_receiver_gives_the_lanes_named_from_the_first(tmp_pa
     assert d[0] > 0.99
 
 
+@pytest.mark.integration
 def test_what_a_survey_cannot_use_is_said(tmp_path):
     en = walk([0.0, 3.0])
     run = tmp_path / "single.mcap"
@@ -192,6 +195,7 @@ def test_check_names_what_is_wrong():
     assert errs and "no lanes" in errs[0]
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_a_survey_map_is_a_field_map_qgis_and_the_stack_read(tmp_path, tmp_path_factory):
     run, _ = drive_of("vg3", tmp_path_factory)

@@ -160,6 +160,7 @@ def test_lane_range_of_the_command_line():
 SMALL = {"preset": "crt", "vine_lines": 5, "line_length_m": 30.0, "ditches": []}
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):

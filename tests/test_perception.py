@@ -95,6 +95,7 @@ def _save_random(tmp_path, size=(160, 120)):
     return p
 
 
+@pytest.mark.integration
 def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
     from vinenav.model.infer import PathModel
 
@@ -132,6 +133,7 @@ def _cfg(dataset, out, **kw):
     return TrainConfig(**base)
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_training_logs_checkpoints_resumes_and_is_deterministic(dataset, tmp_path):
     r1 = train(_cfg(dataset, tmp_path / "a", epochs=2))
@@ -151,6 +153,7 @@ def test_training_logs_checkpoints_resumes_and_is_deterministic(dataset, tmp_pat
     assert r4["history"][0]["train_loss"] < r1["history"][0]["train_loss"]
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_training_with_ddp_on_two_cpu_processes(dataset, tmp_path):
     out = tmp_path / "ddp"
@@ -163,6 +166,7 @@ def test_training_with_ddp_on_two_cpu_processes(dataset, tmp_path):
     assert (out / "best.pt").is_file() and len((out / "metrics.jsonl").read_text().splitlines()) == 1
 
 
+@pytest.mark.integration
 def test_train_refuses_a_missing_dataset(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vinenav", "train", str(tmp_path / "nope"), "-o", str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=60)
@@ -246,6 +250,7 @@ def test_packaged_weights_find_the_lane_without_depth(tmp_path, monkeypatch):
     assert min(r["found"][1:4]) >= 0.8, r
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_perception_benchmark_reports(tmp_path):
     env = dict(os.environ, VINENAV_CACHE=str(tmp_path / "cache"))

@@ -37,6 +37,7 @@ def replayed(segment):
     return replay_segment(segment)
 
 
+@pytest.mark.integration
 def test_replay_reproduces_the_references(segment, replayed, request):
     ref_path = DATA / REFERENCE
     if request.config.getoption("--update-references"):
@@ -50,6 +51,7 @@ def test_replay_reproduces_the_references(segment, replayed, request):
     assert not diffs, "\n".join(diffs[:20]) + "\n(accept with: pytest tests/test_process_replay.py --update-references)"
 
 
+@pytest.mark.integration
 def test_a_changed_controller_shows_up(segment, replayed):
     """A softer lateral gain changes the commands beyond the tolerances; the paths stay."""
     from vinenav.autonomy.control import ControlParams
@@ -61,6 +63,7 @@ def test_a_changed_controller_shows_up(segment, replayed):
     assert not [d for d in diffs if d.startswith("paths")]
 
 
+@pytest.mark.integration
 def test_compare_names_the_field_and_the_tolerance(replayed):
     bent = copy.deepcopy(replayed)
     bent["paths"][7]["heading_rad"] += 0.01

@@ -166,6 +166,7 @@ def test_a_calibration_for_other_weights_is_refused(tmp_path):
         PathModel(DEFAULT_WEIGHTS, "torch", calibration=p)
 
 
+@pytest.mark.integration
 def test_the_model_scores_a_simulated_lane_and_leaves_unassessed_paths_alone(tmp_path, monkeypatch):
     """On a crt frame mid-lane: the features of the mirrored pass without a calibration (what
     ``vinenav calibrate`` collects), p_right with one, nothing when not assessed (side cameras)."""

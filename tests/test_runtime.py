@@ -206,8 +206,17 @@ def test_publisher_stamps_big_frames_through_reused_buffer():
     run(main())
 
 
-def test_encode_of_example_is_stable():
-    assert encode(CmdVel(linear_mps=1.0)) == encode(CmdVel(linear_mps=1.0))
+def test_encode_is_standard_msgpack_of_the_fields_in_declaration_order():
+    """The wire format: a map of every field, the header first, that a plain msgpack reader
+    decodes to the values sent (ints stay ints, floats stay floats, names as declared)."""
+    msg = CmdVel(stamp_ns=1_700_000_000_123_456_789, seq=7, frame_id="base_link", linear_mps=0.25,
+                 angular_radps=-0.5, ref_stamp_ns=42)
+    got = msgpack.unpackb(encode(msg), raw=False)
+    assert list(got) == ["stamp_ns", "seq", "frame_id", "valid", "linear_mps", "angular_radps", "ref_stamp_ns"]
+    assert got == {"stamp_ns": 1_700_000_000_123_456_789, "seq": 7, "frame_id": "base_link", "valid": True,
+                   "linear_mps": 0.25, "angular_radps": -0.5, "ref_stamp_ns": 42}
+    assert isinstance(got["stamp_ns"], int) and isinstance(got["linear_mps"], float)
+    assert encode(msg) == msgpack.packb(got, use_bin_type=True)
 
 
 def test_recv_covering_waits_for_the_sample_a_tick_announces():
@@ -232,6 +241,7 @@ def test_recv_covering_waits_for_the_sample_a_tick_announces():
     run(main())
 
 
+@pytest.mark.integration
 def test_vinenav_nice_lowers_a_services_priority_and_rejects_bad_values():
     import subprocess
     import sys

@@ -77,16 +77,19 @@ def ep(robot) -> str:
     return f"tls/127.0.0.1:{robot[1]}"
 
 
+@pytest.mark.integration
 def test_the_planner_identity_may_move_the_robot(robot):
     r = probe(robot, client_profile(robot[0], "planner", ep(robot)))
     assert r == {"connected": True, "cmd_vel": 10, "estop": 10, "frames": 10}
 
 
+@pytest.mark.integration
 def test_the_base_station_watches_and_may_stop_but_cannot_move_the_robot(robot):
     r = probe(robot, client_profile(robot[0], "basestation", ep(robot)))
     assert r == {"connected": True, "cmd_vel": 0, "estop": 10, "frames": 10}
 
 
+@pytest.mark.integration
 def test_a_certificate_with_another_identity_gets_nothing(robot):
     d = robot[0]
     from cryptography import x509
@@ -99,6 +102,7 @@ def test_a_certificate_with_another_identity_gets_nothing(robot):
     assert r["cmd_vel"] == 0 and r["estop"] == 0 and r["frames"] == 0
 
 
+@pytest.mark.integration
 def test_no_certificate_or_a_foreign_ca_cannot_connect(robot, tmp_path):
     d = robot[0]
     bare = {"mode": "client", "scouting": {"multicast": {"enabled": False}},
@@ -115,6 +119,7 @@ def test_no_certificate_or_a_foreign_ca_cannot_connect(robot, tmp_path):
     assert not r["connected"] and r["cmd_vel"] == 0
 
 
+@pytest.mark.integration
 def test_certs_refuse_to_replace_a_ca_and_the_hub_stays_on_loopback(robot, tmp_path):
     with pytest.raises(CertError, match="exists"):
         certs(str(robot[0]), ["127.0.0.1"])

@@ -181,6 +181,7 @@ def test_depth_like_a_d435():
     assert (depth_to_mm(ramp, None)[:, 152:] == 0).all()
 
 
+@pytest.mark.integration
 def test_make_vineyard_and_snapshot_commands(tmp_path):
     out = tmp_path / "vy"
     r = subprocess.run(vinenav_cmd("sim", "make-vineyard", "rn", "-o", str(out)), capture_output=True, text=True, timeout=120)

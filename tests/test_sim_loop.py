@@ -23,6 +23,7 @@ def sim_for(name="rn", **kw):
     return Simulator(load_spec(name), SimOptions(**kw), render=False)
 
 
+@pytest.mark.integration
 def test_rates_of_what_the_sim_publishes():
     sim = sim_for()
     counts: dict[str, int] = {}
@@ -34,6 +35,7 @@ def test_rates_of_what_the_sim_publishes():
     assert sim.now_ns == 10_000_000_000
 
 
+@pytest.mark.integration
 def test_base_limits_and_odometry():
     sim = sim_for()
     r = load_robot()
@@ -49,6 +51,7 @@ def test_base_limits_and_odometry():
     assert s.odom_x == pytest.approx(travelled, rel=0.05)  # wheel odometry with slip
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("target_deg", [90, -90, 180])
 def test_in_place_turns(target_deg):
     """Commanded vs achieved angle of an open-loop in-place turn at 0.5 rad/s."""
@@ -67,6 +70,7 @@ def test_in_place_turns(target_deg):
     assert math.hypot(sim.base.state.e - e0, sim.base.state.n - n0) < 0.05  # on the spot
 
 
+@pytest.mark.integration
 def test_receivers():
     sim = sim_for("crt")
     rtk, dgps, truth = [], [], []
@@ -95,6 +99,7 @@ def test_receivers():
     assert all(m.pos_type == "INS_RTKFIXED" for m in rtk)
 
 
+@pytest.mark.integration
 def test_interventions_collision_departure_stall_wrong_lane():
     sim = sim_for("rn", stall_s=5.0)
     # steer into the right vine line: lane departure first, then put back on the centre
@@ -124,6 +129,7 @@ def test_interventions_collision_departure_stall_wrong_lane():
     assert len(sim3.interventions) >= 1
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_rtk_waypoint_run_through_every_lane_without_interventions():
     sim = sim_for("rn")
@@ -165,6 +171,7 @@ def _run_lockstep(seconds: float):
     return asyncio.run(main())
 
 
+@pytest.mark.integration
 def test_lockstep_is_reproducible_and_every_tick_is_covered():
     a, b = _run_lockstep(8.0), _run_lockstep(8.0)
     ta = [(m.x_m, m.y_m, m.yaw_rad) for m in a.messages(SIM_TRUTH)]
@@ -177,6 +184,7 @@ def test_lockstep_is_reproducible_and_every_tick_is_covered():
     assert len(a.messages(ODOM)) == 400
 
 
+@pytest.mark.integration
 def test_realtime_mode_stops_without_fresh_commands():
     async def main():
         sim = sim_for("rn")
@@ -211,6 +219,7 @@ def test_field_map_errors_name_the_problem():
         parse_field_map(bad, "f.geojson")
 
 
+@pytest.mark.integration
 def test_put_back_facing_the_way_nav_state_says_the_lane_is_driven():
     """A robot that has turned away from its lane (a bad lane entry) is put back facing the way
     ``nav/state`` says the lane is driven; without it, the way the robot was facing."""

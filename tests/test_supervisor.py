@@ -152,6 +152,7 @@ def test_plan_from_the_field_map():
     assert s.transit_max_m[0] == pytest.approx(2 * 2.9 * 1.5 + 2.0, rel=0.01)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("name", ["crt", "vg3", "rn"])
 def test_side_depth_rises_past_the_last_vines(name):
     """In each simulated vineyard: beside the vine line the left camera sees near returns; a
@@ -175,6 +176,7 @@ def test_side_depth_rises_past_the_last_vines(name):
     assert [rise(v) for v in seq] == [False, False, False, False, False, True]
 
 
+@pytest.mark.integration
 def test_a_gap_in_young_vines_is_not_the_end_of_the_line():
     """vg3, lane 2 driven west: its last 4 m before the end post have dead vines; the right
     camera sees only the trellis wire there, nothing a metre past the end post."""

@@ -1,9 +1,12 @@
-"""``vinenav planner``: the BEV controller on ``path/<cam>``, publishing ``cmd_vel``.
+"""``vinenav planner``: the lane tracker on ``path/front`` alone, or with ``--navigate`` the whole
+sequence: the lane state machine (``supervise``, the navigator of ``vinenav.autonomy``), both
+publishing ``cmd_vel``.
 
-Inputs: ``path/front`` (the lane, from perception), ``clock`` in simulation.
+Inputs: ``path/<cam>`` (the lanes, from perception), with ``--navigate`` also ``odom`` and
+``gps/dgps``; ``clock`` in simulation.
 Outputs: ``cmd_vel`` (``ref_stamp_ns`` = the stamp of the frame whose path it used, or of the
-tick it answers in lockstep), ``nav/state`` (tracking with the front camera; the lane state
-machine of the row switching takes this place later).
+tick it answers in lockstep), ``nav/state`` (the lane state, the active cameras, the reason;
+on change and at 1 Hz).
 
 Lockstep (simulation): for every tick the planner waits for the path of that tick's frame
 (``recv_covering``), so a run depends only on its seed. On the robot it answers every path.
