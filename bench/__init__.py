@@ -1,0 +1,35 @@
+
+import argparse
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_bench(s: argparse.ArgumentParser) -> None:
+    s.add_argument("name", choices=["bus", "sim", "annotate", "perception", "bev"])
+    s.add_argument("--weights", help="perception: WEIGHTS.pt (default: the packaged crt weights)")
+    s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase (bus, perception)")
+    s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
+    s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
+    s.add_argument("--no-options", action="store_true", help="sim: leave out the cost of each option of the look")
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    if args.name == "sim":
+        from bench.sim import main as bench_sim
+
+        return bench_sim(options=not args.no_options)
+    if args.name == "bev":
+        from bench.bev import main as bench_bev
+
+        return bench_bev()
+    if args.name == "perception":
+        from bench.perception import main as bench_perception
+
+        return bench_perception(args.weights, args.frames)
+    if args.name == "annotate":
+        from bench.annotate import main as bench_annotate
+
+        return bench_annotate()
+    from bench.bus import main as bench_bus
+
+    return bench_bus(args.frames, args.rate, args.seconds)

@@ -15,7 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from services.gnss import nmea, novatel
-from services.gnss.main import LineSplitter, SourceError, parse_source
+from services.gnss.lines import LineSplitter
+from services.gnss.main import SourceError, parse_source
 
 DATA = Path(__file__).with_name("data") / "gnss"
 NOVATEL = (DATA / "novatel-ascii-logs.txt").read_text().splitlines()

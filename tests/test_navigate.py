@@ -146,7 +146,7 @@ def test_planner_service_runs_the_state_machine_in_lockstep():
 
 
 def test_lane_range_of_the_command_line():
-    from vinenav.cli import _lane_range
+    from vinenav.cliargs import lane_range as _lane_range
 
     assert _lane_range("1-4") == ("L1", 4)
     assert _lane_range("2-6", skip=1) == ("L2", 3)  # L2, L4, L6

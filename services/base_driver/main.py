@@ -19,6 +19,7 @@ battery, e-stop and MCU safety flags, currents, the link's counters, connected o
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import logging
 import math
@@ -369,3 +370,18 @@ def main(port: str, baud: int = 115200, robot: str | None = None) -> int:
         await drive(bus, port, params, baud)
 
     return run_service("base_driver", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_base_driver(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--port", required=True, help="serial device of the MCU, e.g. /dev/husky (udev) or /dev/ttyUSB0")
+    s.add_argument("--baud", type=int, default=115200)
+    s.add_argument("--robot", help="robot description YAML (track, wheel radius, limits; default: the packaged Husky)")
+
+
+def run_base_driver(args: argparse.Namespace) -> int:
+    base_driver = main
+
+    return base_driver(args.port, args.baud, args.robot)

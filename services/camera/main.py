@@ -8,10 +8,12 @@ nobody subscribes to is not rendered (publisher matching status), as the simulat
 
 from __future__ import annotations
 
+import argparse
 import logging
 
 from schemas import CAMERAS, RGBD_TOPIC
 from services.camera.testpattern import TestPattern
+from vinenav import cliargs
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.camera")
@@ -68,3 +70,23 @@ def main_realsense(serials: str | None, bags: str | None, width: int = 640, heig
         await publish_realsense(bus, streams)
 
     return run_service("camera", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_camera(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--source", choices=["testpattern", "realsense"], default="testpattern")
+    s.add_argument("--serials", help="realsense: CAMERA=SERIAL,... e.g. front=123622270001,back=123622270002")
+    s.add_argument("--bag", help="realsense: play recordings instead, CAMERA=FILE.bag,...")
+    s.add_argument("--cams", type=cliargs.cameras, default=["front", "back", "left", "right"])
+    s.add_argument("--rate", type=float, default=15.0, help="Hz")
+    s.add_argument("--size", type=cliargs.size, default=(640, 480), help="WIDTHxHEIGHT")
+
+
+def run_camera(args: argparse.Namespace) -> int:
+    camera = main
+
+    if args.source == "realsense":
+        return main_realsense(args.serials, args.bag, *args.size, int(args.rate))
+    return camera(args.cams, args.rate, *args.size)

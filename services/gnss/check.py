@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from services.gnss.main import LineSplitter
+from services.gnss.lines import LineSplitter
 from services.gnss.nmea import DuroDecoder
 from services.gnss.novatel import NovatelDecoder
 

@@ -16,6 +16,7 @@ or misbehaving source never takes the other down.
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import logging
 import threading
@@ -23,13 +24,13 @@ from dataclasses import dataclass
 
 from schemas import DGPS, RTK
 from services.gnss.counts import BAD
+from services.gnss.lines import LineSplitter
 from services.gnss.nmea import DuroDecoder
 from services.gnss.novatel import NovatelDecoder
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.gnss")
 
-MAX_LINE = 1024  # bytes; a longer "line" is garbage (or a binary log): dropped and counted
 
 
 class SourceError(ValueError):
@@ -64,41 +65,6 @@ def parse_source(text: str) -> Source:
     return Source("serial", dev, int(baud or 115200))
 
 
-class LineSplitter:
-    """Bytes in any chunks -> complete text lines; over-long lines and undecodable bytes are counted.
-
-    An over-long line is dropped whole: its bytes are skipped up to the next newline, so the line
-    after it arrives intact.
-    """
-
-    def __init__(self, max_line: int = MAX_LINE):
-        self.buf = bytearray()
-        self.max_line = max_line
-        self.dropped = 0
-        self._skipping = False
-
-    def feed(self, data: bytes) -> list[str]:
-        self.buf += data
-        out = []
-        while True:
-            i = self.buf.find(b"\n")
-            if i < 0:
-                if len(self.buf) > self.max_line:  # no end in sight: drop it, and the rest of it when it comes
-                    self.buf.clear()
-                    if not self._skipping:
-                        self.dropped += 1
-                    self._skipping = True
-                return out
-            raw = bytes(self.buf[:i]).rstrip(b"\r")
-            del self.buf[: i + 1]
-            if self._skipping:
-                self._skipping = False
-                continue
-            if len(raw) > self.max_line:
-                self.dropped += 1
-                continue
-            if raw:
-                out.append(raw.decode("ascii", "replace"))
 
 
 async def _chunks(src: Source, stop: asyncio.Event):
@@ -239,3 +205,23 @@ def main(rtk: str | None, dgps: str | None) -> int:
             stop.set()
 
     return run_service("gnss", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_gnss(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
+    s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
+    s.add_argument("--check", nargs="+", metavar="LOG", help="decode receiver log files offline and count every line by outcome")
+    s.add_argument("--json", action="store_true", help="with --check: one JSON line with every file's counts")
+
+
+def run_gnss(args: argparse.Namespace) -> int:
+    if args.check:
+        from services.gnss.check import main as check
+
+        return check(args.check, args.json)
+    gnss = main
+
+    return gnss(args.rtk, args.dgps)

@@ -15,6 +15,7 @@ on it.
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import logging
 import os
@@ -23,6 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
+from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
 from vinenav.hardware.robot import load_robot
 from vinenav.model.infer import PathModel
@@ -136,3 +138,23 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
         await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz)
 
     return run_service("perception", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_perception(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--cameras", type=cliargs.cameras, default=["front"], help="active cameras until nav/state says otherwise")
+    s.add_argument("--threads", type=int, default=0, help="inference threads (default: the backend's)")
+    s.add_argument("--stale-s", type=float, default=0.3, help="frames older than this give invalid paths")
+    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
+    s.add_argument("--max-hz", type=float, help="answer at most this many frames a second per camera (fault tests)")
+
+
+def run_perception(args: argparse.Namespace) -> int:
+    perception = main
+
+    return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
+                      args.max_hz)

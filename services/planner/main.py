@@ -17,6 +17,7 @@ Fail safe: a path not found keeps the last line and slows down; no valid path fo
 
 from __future__ import annotations
 
+import argparse
 import logging
 
 from schemas import (
@@ -31,6 +32,7 @@ from schemas import (
     LaneState,
     NavState,
 )
+from vinenav import cliargs
 from vinenav.autonomy.control import ControlParams
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.persistence import resume_state, save_state
@@ -177,3 +179,33 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
         await supervise(bus, nav, exit_when_done, require=require, state_file=state_file)
 
     return run_service("planner", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_planner(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
+    s.add_argument("--v-max", type=float, default=0.8, help="top speed, m/s")
+    s.add_argument("--field", help="FIELD.geojson: drive the lane sequence with the lane state machine "
+                   "(without: track the lane ahead with the front camera)")
+    s.add_argument("--lanes", default="all", help="with --field: A-B, lanes A to B in driving order (default all)")
+    s.add_argument("--skip", type=int, default=0, help="with --field: lanes skipped at each switch")
+    s.add_argument("--exit-when-done", action="store_true", help="with --field: exit after the last lane")
+    s.add_argument("--require", default="", help="services the robot drives on (e.g. perception,camera): "
+                   "if one dies the base is stopped at once until it is back")
+    s.add_argument("--state-file", help="with --field: keep where the sequence stands here; a restarted planner "
+                   "carries on from it")
+
+
+def run_planner(args: argparse.Namespace) -> int:
+    planner = main
+
+    if args.field:
+        try:
+            first, count = cliargs.lane_range(args.lanes, args.skip)
+        except ValueError as e:
+            args.parser.error(str(e))
+        return main_navigate(args.field, first, count, args.skip, args.exit_when_done, args.offset, args.v_max,
+                             tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file)
+    return planner(args.offset, args.v_max)

@@ -10,6 +10,7 @@ the keys it matches: camera frames for a report, say, next to every path and com
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import errno
 import logging
@@ -135,3 +136,21 @@ def main(out: str, keyexprs: list[str] | None = None, compression: str = "lz4", 
         await record(bus, Path(out), keys, compression, duration_s, every=periods)
 
     return run_service("recorder", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_record(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", required=True, help="FILE.mcap")
+    s.add_argument("keyexprs", nargs="*", help="key expressions (default: every recorded topic)")
+    s.add_argument("--compression", choices=["lz4", "zstd", "none"], default="lz4")
+    s.add_argument("--duration", type=float, help="stop after this many seconds")
+    s.add_argument("--every", action="append", metavar="KEYEXPR=SECONDS",
+                   help="keep one message per key and period of the keys matched (e.g. cams/*/rgbd=2); repeatable")
+
+
+def run_record(args: argparse.Namespace) -> int:
+    record = main
+
+    return record(args.output, args.keyexprs, args.compression, args.duration, args.every)

@@ -7,6 +7,7 @@ fast as the transport accepts (blocking congestion control, nothing dropped on t
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import logging
 from collections.abc import Callable, Iterable
@@ -97,3 +98,20 @@ def main(path: str, speed: float = 1.0, loop: bool = False, only: list[str] | No
         await replay(bus, p, speed, loop, only or [], skip or [])
 
     return run_service("replay", run)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_replay(s: argparse.ArgumentParser) -> None:
+    s.add_argument("file", help="FILE.mcap")
+    s.add_argument("--speed", type=float, default=1.0, help="time scale; 0 = as fast as the transport allows")
+    s.add_argument("--loop", action="store_true")
+    s.add_argument("--only", action="append", default=[], metavar="KEYEXPR")
+    s.add_argument("--skip", action="append", default=[], metavar="KEYEXPR")
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    replay = main
+
+    return replay(args.file, args.speed, args.loop, args.only, args.skip)

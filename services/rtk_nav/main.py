@@ -11,9 +11,11 @@ A stale RTK fix (older than 0.5 s) or an invalid one stops the robot.
 
 from __future__ import annotations
 
+import argparse
 import logging
 
 from schemas import CLOCK, CMD_VEL, NAV_STATE, RTK, CmdVel, LaneState, NavState
+from vinenav import cliargs
 from vinenav.autonomy.rtk_follower import Follower, FollowerParams, plan_route
 from vinenav.geometry.frames import rtk_base_pose
 from vinenav.hardware.robot import load_robot
@@ -92,3 +94,28 @@ def main(field_path: str, lane_ids: list[str] | None = None, exit_when_done: boo
 
     return run_service("rtk_nav", run)
 
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_rtk_nav(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--field", required=True, help="FIELD.geojson")
+    s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
+    s.add_argument("--exit-when-done", action="store_true", help="exit after the last lane (in simulation too)")
+    s.add_argument("--cameras", default="front", help="cameras to keep active in nav/state, comma-separated, or 'none'")
+    cliargs.excursion_args(s, default_every=0.0)
+    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
+
+
+def run_rtk_nav(args: argparse.Namespace) -> int:
+    rtk_nav = main
+    from vinenav.autonomy.rtk_follower import FollowerParams
+
+    lanes = cliargs.lanes(args.lanes or "all")
+    cams = () if args.cameras == "none" else tuple(cliargs.cameras(args.cameras))
+    try:
+        params = FollowerParams(excursion_every_m=args.excursion_every_m, excursion_deg=args.excursion_deg,
+                                excursion_s=args.excursion_s, seed=args.seed)
+    except ValueError as e:
+        args.parser.error(str(e))
+    return rtk_nav(args.field, lanes, args.exit_when_done, cams, params, args.robot)

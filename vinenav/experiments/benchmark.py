@@ -18,11 +18,14 @@ central-bin frames.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from vinenav import cliargs
 
 CENTRAL = (1, 2, 3)  # bins -15..-5, -5..5, 5..15 deg
 
@@ -154,3 +157,27 @@ def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx",
     if as_json:
         print(json.dumps({"benchmark": "generalization", **summ}))
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_benchmark(s: argparse.ArgumentParser) -> None:
+    bsub = s.add_subparsers(dest="benchmark_cmd", metavar="BENCHMARK", required=True)
+    t = bsub.add_parser("generalization", help="Table 1 and a three-lane trial on random vineyards from the "
+                        "evaluation seeds")
+    t.add_argument("--vineyards", type=int, default=10, metavar="K", help="how many (seeds 900000, 900001, ...)")
+    t.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for Table 1 and the trials (default: the packaged weights)")
+    t.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    t.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT of the trials")
+    t.add_argument("--no-navigate", action="store_true", help="Table 1 only")
+    t.add_argument("-o", "--output", default="runs/benchmark", help="folder for the results and the trials")
+    t.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+    t.add_argument("--resume", action="store_true", help="keep the vineyards already measured under -o, run the rest")
+
+
+def run_benchmark(args: argparse.Namespace) -> int:
+    generalization = main
+
+    return generalization(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
+                          not args.no_navigate, args.json, resume=args.resume)

@@ -13,10 +13,12 @@ takes half the time of 640x480 on a two-core machine.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from pathlib import Path
 
+from vinenav import cliargs
 from vinenav.launcher.run import run_compose
 
 DEMO_LANES = 5  # the paper's trial: five lanes, four switches
@@ -94,3 +96,21 @@ def _range(text: str) -> tuple[int, int]:
     except ValueError:
         return 0, -1
     return a, b
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_demo(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", default="runs/demo", help="folder for the vineyard, recording, plot and report")
+    s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file")
+    s.add_argument("--lanes", default=None, help="A-B: the lanes to navigate, in order, or all (default: 1-5, the "
+                   "paper's trial of five lanes and four switches)")
+    s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
+    s.add_argument("--seed", type=int, default=1, help="sensor noise seed")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for perception (default: the packaged weights)")
+
+
+def run_demo(args: argparse.Namespace) -> int:
+
+    return demo(args.output, args.vineyard, args.lanes, args.size, args.seed, args.weights)

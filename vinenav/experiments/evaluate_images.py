@@ -29,6 +29,7 @@ is reported; ``edge`` frames (a row end, an entry: ambiguous) are reported but n
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -245,3 +246,23 @@ def main(args) -> int:
     if args.json:
         print(json.dumps({"evaluate": "images", **{k: v for k, v in summ.items() if k not in ("overlays", "scores")}}))
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_evaluate_images(s: argparse.ArgumentParser) -> None:
+    s.add_argument("frames", help="DIR with frames.json (or the frames.json itself)")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--floor", type=float, help="acceptance floor (default: the navigator's: the calibration's)")
+    s.add_argument("--calibration", help="a calibration file for the weights (default: the one beside them)")
+    s.add_argument("--level", action="store_true", help="also turn each frame to the packaged camera's pitch")
+    s.add_argument("-o", "--output", default="runs/evaluate-images", help="folder for overlays.png and scores.json")
+    s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+
+
+def run_evaluate_images(args: argparse.Namespace) -> int:
+    evaluate_images = main
+
+    return evaluate_images(args)

@@ -29,6 +29,7 @@ writes ``faults.json`` and each fault's recording under ``-o``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
@@ -265,3 +266,18 @@ def main(out: str = "runs/faults", only: list[str] | None = None, seconds: float
     print(f"\n{sum(r.get('ok', False) for r in rows)}/{len(rows)} as expected; results {root / 'faults.json'}, "
           f"recordings and launcher logs under {root}/")
     return 0 if all(r.get("ok") for r in rows) else 1
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_faults(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", default="runs/faults", help="folder for the results and each fault's recording")
+    s.add_argument("--only", action="append", help="run the faults whose name contains this (repeatable)")
+    s.add_argument("--seconds", type=float, default=45.0, help="sim seconds per fault (the fault strikes at 15 s)")
+
+
+def run_faults(args: argparse.Namespace) -> int:
+    faults = main
+
+    return faults(args.output, args.only, args.seconds)

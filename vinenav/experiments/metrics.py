@@ -28,6 +28,7 @@ the layout of the paper's Tables 2 and 3, and written as JSON
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from dataclasses import dataclass, field
@@ -351,3 +352,23 @@ def main(args) -> int:
         print(f"vinenav evaluate: {e}", file=sys.stderr)
         return 2
 
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_evaluate(s: argparse.ArgumentParser) -> None:
+    s.add_argument("recordings", nargs="+", metavar="RUN.mcap", help="trial recordings; LABEL=RUN.mcap names a row")
+    s.add_argument("--field", help="FIELD.geojson (default: vineyard/field.geojson beside each recording)")
+    s.add_argument("--reference", metavar="RTK.mcap", help="the RTK reference trial, a row of its own (RTK-GPS)")
+    s.add_argument("--json", metavar="OUT.json", help="write the evaluation as JSON")
+    s.add_argument("--plot", metavar="OUT.png", help="trajectories, maximum deviations and interventions")
+    s.add_argument("--radius", type=float, default=12.0, help="lane-end circles (m) that split exiting/entering (default 12)")
+    s.add_argument("--title", default="", help="a line printed above the table")
+    s.add_argument("--robot", help="robot description YAML, for the INS lever arm (default: the packaged Husky)")
+    s.add_argument("--at-ins", action="store_true", help="measure the gps/rtk point as reported, not base_link")
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    evaluate_runs = main
+
+    return evaluate_runs(args)

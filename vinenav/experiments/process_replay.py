@@ -25,6 +25,7 @@ a surprise in a field trial.
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 from pathlib import Path
@@ -290,3 +291,18 @@ def main(record: bool = False, update: bool = False, seg_dir: str | None = None)
     print(f"process replay: {counts}; {len(diffs)} differences beyond the tolerances"
           f"{'' if not diffs else ' (accept them with: vinenav process-replay --update)'}")
     return 1 if diffs else 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_process_replay(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--update", action="store_true", help="accept the outputs as the new references")
+    s.add_argument("--record", action="store_true", help="record the segment from the simulator again first")
+    s.add_argument("--segment-dir", help="folder of the generated segment (default: ~/.cache/vinenav/replay)")
+
+
+def run_process_replay(args: argparse.Namespace) -> int:
+    process_replay = main
+
+    return process_replay(args.record, args.update, args.segment_dir)

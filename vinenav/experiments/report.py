@@ -10,6 +10,7 @@ figures at that moment. Frames need ``cams/<cam>/rgbd`` in the recording (``vine
 
 from __future__ import annotations
 
+import argparse
 import base64
 import html
 import sys
@@ -188,3 +189,21 @@ def main(args) -> int:
         return 2
     print(f"report: {p} (plot {p.with_suffix('.png')}, evaluation {p.with_suffix('.json')})")
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_report(s: argparse.ArgumentParser) -> None:
+    s.add_argument("recordings", nargs="+", metavar="RUN.mcap", help="trial recordings; LABEL=RUN.mcap names a row")
+    s.add_argument("-o", "--output", default="report.html", help="REPORT.html (the plot and JSON are written beside it)")
+    s.add_argument("--field", help="FIELD.geojson (default: vineyard/field.geojson beside each recording)")
+    s.add_argument("--reference", metavar="RTK.mcap", help="the RTK reference trial, a row of its own")
+    s.add_argument("--frames", type=int, default=6, help="camera frames shown, spread over the first recording")
+    s.add_argument("--title", default="vinenav trial report")
+
+
+def run_report(args: argparse.Namespace) -> int:
+    report = main
+
+    return report(args)

@@ -20,6 +20,7 @@ The recording is deleted at the end unless ``--keep``: four cameras fill gigabyt
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
@@ -189,3 +190,19 @@ def _plot(samples, services, png: Path) -> None:
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_soak(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--minutes", type=float, default=10.0)
+    s.add_argument("-o", "--output", default="runs/soak")
+    s.add_argument("--size", default="320x240", help="camera WIDTHxHEIGHT")
+    s.add_argument("--keep", action="store_true", help="keep the recording (gigabytes)")
+
+
+def run_soak(args: argparse.Namespace) -> int:
+    soak = main
+
+    return soak(args.minutes, args.output, args.size, args.keep)

@@ -17,6 +17,7 @@ As in the planner, the front camera's paths are fused too over the state's first
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -269,3 +270,35 @@ def main(vineyards: list[str], references: list[str], weights: str | None, backe
     if as_json:
         print(json.dumps(rows))
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_track_lane(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
+    s.add_argument("--reference", default="perception", help="truth, perception or truth,perception")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
+    s.add_argument("--camera", choices=["front", "back", "front+back"], default="front",
+                   help="the camera perception tracks with; front+back: the front until 12 m before the lane's end, "
+                        "then the back (the paper's state 1)")
+    s.add_argument("--front-support", type=float, default=None, metavar="M",
+                   help="front+back: the front camera's paths fused too over the back camera's first M metres "
+                        "while it sees the lane (default: the planner's, 0: the back camera alone, as in the paper)")
+    s.add_argument("--fuse", choices=["on", "off", "both"], default="on",
+                   help="Kalman filter of the line with odometry (on), raw paths (off), or both side by side")
+    s.add_argument("--plot", help="PNG of the lateral deviation along the lane")
+    s.add_argument("--json", action="store_true")
+
+
+def run_track_lane(args: argparse.Namespace) -> int:
+    track_lane = main
+
+    refs = [r.strip() for r in args.reference.split(",") if r.strip()]
+    if not refs or set(refs) - {"truth", "perception"}:
+        args.parser.error("--reference is truth, perception or both, comma-separated")
+    fuse = {"on": (True,), "off": (False,), "both": (False, True)}[args.fuse]
+    return track_lane([v.strip() for v in args.vineyard.split(",") if v.strip()], refs, args.weights,
+                      args.backend, args.offset, args.plot, args.json, args.camera, fuse, args.front_support)

@@ -14,12 +14,14 @@ tick by tick: the tests use it.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from schemas import LaneState
+from vinenav import cliargs
 
 
 @dataclass
@@ -306,3 +308,32 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
     if as_json:
         print(json.dumps(report))
     return 0 if done == len(results) else 1
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_navigate(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    s.add_argument("--trials", type=int, default=1, help="trials, seeds --seed, --seed+1, ...")
+    s.add_argument("--seed", type=int, default=1, help="the first trial's seed (sensor noise)")
+    s.add_argument("--lanes", default="1-4", help="A-B: lanes A to B in driving order (default 1-4)")
+    s.add_argument("--skip", type=int, default=0, help="lanes skipped at each switch (1 = every other lane)")
+    s.add_argument("-o", "--output", default="runs/navigate", help="folder for the trials' recordings and results")
+    s.add_argument("--size", type=cliargs.size, default=(640, 480), help="camera WIDTHxHEIGHT")
+    s.add_argument("--max-s", type=float, default=0.0, help="sim-time limit of a trial (default: from the lanes)")
+    s.add_argument("--json", action="store_true", help="print the results as one JSON line last")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for perception (default: the packaged weights)")
+    s.add_argument("--rtk", action="store_true", help="the RTK reference trial: the RTK waypoint navigator instead of the cameras")
+    s.add_argument("--field", metavar="FIELD.geojson", help="the planner drives on this map (a surveyed one) instead of "
+                   "the vineyard's; the trial is measured against the vineyard's own")
+
+
+def run_navigate(args: argparse.Namespace) -> int:
+
+    try:
+        first, count = cliargs.lane_range(args.lanes, args.skip)
+    except ValueError as e:
+        args.parser.error(str(e))
+    return navigate(args.vineyard, args.trials, args.seed, first, count, args.skip, args.output, args.size,
+                    args.max_s, args.json, args.rtk, args.field, args.weights)

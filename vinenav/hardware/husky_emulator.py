@@ -14,6 +14,7 @@ does). Every frame in and out is written to ``log`` with its time.
 
 from __future__ import annotations
 
+import argparse
 import os
 import select
 import threading
@@ -267,3 +268,18 @@ def main(link: str, corrupt_every: int = 0, drop_ack_every: int = 0) -> int:
         if Path(link).is_symlink():
             Path(link).unlink()
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_husky_emulator(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--link", required=True, help="path of the symlink to the pty, e.g. /tmp/husky")
+    s.add_argument("--corrupt-every", type=int, default=0, help="garble every N-th frame sent")
+    s.add_argument("--drop-ack-every", type=int, default=0, help="leave out every N-th acknowledgement")
+
+
+def run_husky_emulator(args: argparse.Namespace) -> int:
+    emulator = main
+
+    return emulator(args.link, args.corrupt_every, args.drop_ack_every)

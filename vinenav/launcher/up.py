@@ -15,6 +15,7 @@ local hub endpoint, and it is how it sees liveliness.
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import ctypes
 import logging
@@ -242,3 +243,16 @@ def up(path: str, abort_on_exit: bool = False) -> int:
         print(f"vinenav up: {e}", file=sys.stderr)
         return 2
     return asyncio.run(Launcher(compose, Path(path).resolve().parent, abort_on_exit).run())
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_up(s: argparse.ArgumentParser) -> None:
+    s.add_argument("compose", help="compose/FILE.yaml")
+    s.add_argument("--abort-on-exit", action="store_true", help="stop everything when one service exits for good")
+
+
+def run_up(args: argparse.Namespace) -> int:
+
+    return up(args.compose, args.abort_on_exit)

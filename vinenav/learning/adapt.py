@@ -17,10 +17,13 @@ Then ``vinenav navigate --vineyard SPEC --weights OUT/adapted.pt`` (or ``demo``,
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
 from pathlib import Path
+
+from vinenav import cliargs
 
 
 def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
@@ -128,3 +131,25 @@ The path network fine-tuned on one RTK drive of {where} by `vinenav adapt`.
 def main(args) -> int:
     return adapt(args.vineyard, args.output, args.lanes, args.epochs, args.init, args.size, tuple(args.cameras),
                  robot=args.robot, field=args.field, threads=args.threads)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_adapt(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", required=True, help="folder for the drive, the datasets, the training and adapted.pt")
+    s.add_argument("--vineyard", default="crt", help="preset, random:N or a spec file (simulation)")
+    s.add_argument("--lanes", type=cliargs.lanes, default=["L1", "L2", "L3"], help="lanes to drive: 1-3 (default)")
+    s.add_argument("--epochs", type=int, default=4)
+    s.add_argument("--init", metavar="WEIGHTS", help="the weights to start from (default: the packaged ones)")
+    s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT of the drive (simulation)")
+    s.add_argument("--cameras", type=cliargs.cameras, default=["front", "back"], help="cameras to record and train on")
+    s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers")
+    s.add_argument("--field", help="FIELD.geojson (required with --robot)")
+    s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+
+
+def run_adapt(args: argparse.Namespace) -> int:
+    adapt = main
+
+    return adapt(args)

@@ -30,6 +30,7 @@ map's lanes (the wrong field map) is an error that says so.
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -641,3 +642,26 @@ def run_annotate(args) -> int:
 
     print(Dataset(rep.out).summary())
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_annotate(s: argparse.ArgumentParser) -> None:
+    s.add_argument("recording", help="RUN.mcap from vinenav collect")
+    s.add_argument("--field", required=True, help="FIELD.geojson of the vineyard")
+    s.add_argument("-o", "--output", required=True, help="DATASET folder (new or empty)")
+    s.add_argument("--preview", type=int, default=0, metavar="N", help="write N overlay PNGs to DATASET/preview/")
+    s.add_argument("--stride", type=int, default=2,
+                   help="keep every Nth frame (default 2: 7.5 frames/s, consecutive frames at 15 Hz are near copies)")
+    s.add_argument("--split", choices=["segment", "lane"], default="segment",
+                   help="train/val split by time segment (default) or by lane")
+    s.add_argument("--val-fraction", type=float, default=0.2, help="segment split: share of validation blocks")
+    s.add_argument("--segment-s", type=float, default=20.0, help="segment split: block length in seconds")
+    s.add_argument("--val-lanes", default="", help="lane split: validation lane ids, e.g. L3")
+    s.add_argument("--time-offset-ms", type=float, default=0.0, help="camera clock minus GNSS clock")
+    s.add_argument("--sigma-px", type=float, default=15.0, help="label Gaussian sigma at 640 px width (default 15)")
+    s.add_argument("--label-scale", type=float, default=0.5,
+                   help="label resolution relative to the image (default 0.5: the network's heatmap)")
+    s.add_argument("--camera", default="front", choices=["front", "back", "left", "right"])
+    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")

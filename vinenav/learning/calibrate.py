@@ -25,6 +25,7 @@ frame (``frames.npz``, per vineyard: a stopped run resumes) and ``reliability.pn
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -284,3 +285,22 @@ def main(args) -> int:
     if args.json:
         print(json.dumps({"calibrate": str(dest), "floor": cal.floor, "slow_below": cal.slow_below, **v}))
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_calibrate(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--vineyards", type=int, default=12, metavar="K", help="how many (seeds 800000, 800001, ...; "
+                   "two thirds fit, one third held out)")
+    s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
+    s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
+    s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    calibrate = main
+
+    return calibrate(args)

@@ -8,8 +8,11 @@ It ends with what was recorded and the command that annotates it.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
+
+from vinenav import cliargs
 
 
 def summarize_collection(mcap: Path) -> str:
@@ -137,3 +140,33 @@ def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] |
           f"-o {root}/random-S/dataset")
     print(f"  vinenav train {root}/random-*/dataset -o runs/pathnet-random   # one model on all of them")
     return 0 if len(done) == count and not any(codes.values()) else 1
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_collect(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", required=True, help="FILE.mcap (in sim, the vineyard is built beside it)")
+    s.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a spec file (simulation)")
+    s.add_argument("--lanes", type=cliargs.lanes, default=["L1", "L2", "L3"], help="lanes to drive: 1-3 (default), L2,L4 or all")
+    s.add_argument("--size", type=cliargs.size, default=(640, 480), help="camera WIDTHxHEIGHT (simulation)")
+    cliargs.excursion_args(s, default_every=30.0)
+    s.add_argument("--cameras", type=cliargs.cameras, default=["front"], help="cameras to record (default front; e.g. front,back)")
+    s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers (compose/collect_robot.yaml)")
+    s.add_argument("--field", help="FIELD.geojson (required with --robot)")
+    s.add_argument("--random", type=int, metavar="N", help="N random vineyards (training seeds from --random-from), "
+                   "each recorded to OUT/random-<seed>/run.mcap; -o is then a folder")
+    s.add_argument("--random-from", type=int, default=1, metavar="SEED", help="the first random vineyard's seed")
+
+
+def run_collect(args: argparse.Namespace) -> int:
+
+    if not 0 <= args.excursion_deg <= 30:
+        args.parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
+    if args.random is not None:
+
+        return collect_random(args.output, args.random, args.random_from, args.lanes, args.size,
+                              args.excursion_every_m, args.excursion_deg, args.excursion_s, args.seed,
+                              tuple(args.cameras))
+    return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
+                   args.excursion_s, args.seed, args.robot, args.field, tuple(args.cameras))

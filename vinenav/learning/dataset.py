@@ -17,6 +17,7 @@ loading a shard. ``Dataset(path).frames("train")`` lists a split; ``Dataset.samp
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import struct
@@ -199,3 +200,18 @@ def info(path: str, as_json: bool = False) -> int:
     else:
         print(ds.summary())
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_dataset(s: argparse.ArgumentParser) -> None:
+    dsub = s.add_subparsers(dest="dataset_cmd", metavar="DATASETCOMMAND", required=True)
+    t = dsub.add_parser("info", help="frames, splits, lanes, sizes and what was skipped")
+    t.add_argument("dataset", help="DATASET folder")
+    t.add_argument("--json", action="store_true")
+
+
+def run_dataset(args: argparse.Namespace) -> int:
+
+    return info(args.dataset, args.json)

@@ -12,6 +12,7 @@ each axis, 0.2 deg in yaw, pitch and roll) and measures how far the labels move.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -176,3 +177,19 @@ def main(mcap: str, vineyard: str, stride: int = 5, as_json: bool = False) -> in
         return 2
     print(json.dumps(r) if as_json else render(r))
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_label_quality(s: argparse.ArgumentParser) -> None:
+    s.add_argument("recording", help="RUN.mcap of a simulated collection (needs sim/truth)")
+    s.add_argument("--vineyard", required=True, help="the vineyard's folder (spec.yaml, field.geojson) from the collection")
+    s.add_argument("--stride", type=int, default=5, help="check every Nth frame (default 5)")
+    s.add_argument("--json", action="store_true")
+
+
+def run_label_quality(args: argparse.Namespace) -> int:
+    label_quality = main
+
+    return label_quality(args.recording, args.vineyard, args.stride, args.json)

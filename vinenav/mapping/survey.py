@@ -34,6 +34,7 @@ FeatureCollection in WGS84, one LineString per lane (``kind: lane``, ``id``, ``o
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
@@ -740,3 +741,42 @@ def main_check(field_path: str) -> int:
         fm = parse_field_map(doc, str(p))
         print(f"{p}: {len(fm.lanes)} lanes, ok")
     return 1 if errors else 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_field(s: argparse.ArgumentParser) -> None:
+    fsub = s.add_subparsers(dest="field_cmd", metavar="FIELDCOMMAND", required=True)
+    t = fsub.add_parser("survey", help="a field map from an RTK recording of a drive or walk down every lane")
+    t.add_argument("runs", nargs="+", metavar="RUN.mcap")
+    t.add_argument("-o", "--output", required=True, help="field.geojson")
+    t.add_argument("--robot", help="robot description YAML, for the INS lever arm (default: the packaged Husky)")
+    t.add_argument("--no-lever", action="store_true", help="the fixes are of the point surveyed (a receiver on a pole)")
+    t.add_argument("--overrun", type=float, default=1.5, metavar="M", help="taken off each end of a lane's passes")
+    t.add_argument("--min-pass", type=float, default=20.0, metavar="M", help="shortest pass that counts as a lane")
+    t.add_argument("--truth", metavar="FIELD.geojson", help="a known map to measure the survey against")
+    t = fsub.add_parser("from-points", help="a field map from surveyed vine-line points (CSV line,lat,lon or GeoJSON)")
+    t.add_argument("points", metavar="POINTS.csv|geojson")
+    t.add_argument("-o", "--output", required=True, help="field.geojson")
+    t = fsub.add_parser("show", help="the map with lane names and recorded trajectories over it, as a PNG")
+    t.add_argument("field", metavar="FIELD.geojson")
+    t.add_argument("runs", nargs="*", metavar="RUN.mcap")
+    t.add_argument("-o", "--output", required=True, help="map.png")
+    t.add_argument("--robot", help="robot description YAML, for the INS lever arm")
+    t.add_argument("--no-lever", action="store_true", help="draw the fixes as reported")
+    t = fsub.add_parser("check", help="validate a field map: widths, parallelism, overlaps")
+    t.add_argument("field", metavar="FIELD.geojson")
+
+
+def run_field(args: argparse.Namespace) -> int:
+    from vinenav.mapping import survey as fs
+
+    if args.field_cmd == "survey":
+        return fs.main_survey(args.runs, args.output, args.robot, args.no_lever, args.overrun, args.min_pass,
+                              args.truth)
+    if args.field_cmd == "from-points":
+        return fs.main_from_points(args.points, args.output)
+    if args.field_cmd == "show":
+        return fs.main_show(args.field, args.runs, args.output, args.robot, args.no_lever)
+    return fs.main_check(args.field)

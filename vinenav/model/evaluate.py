@@ -10,6 +10,7 @@ appears at -h in base_link; the deviation is (-detected) - h.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -163,3 +164,26 @@ def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool,
     if as_json:
         print(json.dumps(results if len(results) > 1 else results[0]))
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_evaluate_detection(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
+    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
+    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--rate", type=float, default=0.15, help="turn rate, rad/s (default 0.15)")
+    s.add_argument("--worst", type=int, default=0, metavar="N", help="write overlays of the N worst frames to -o")
+    s.add_argument("-o", "--output", help="folder for the worst-case overlays")
+    s.add_argument("--json", action="store_true", help="also print the results as JSON (last line)")
+    s.add_argument("--zero-depth", action="store_true", help="give the network depth all zeros (depth lost outdoors)")
+
+
+def run_evaluate_detection(args: argparse.Namespace) -> int:
+    evaluate = main
+
+    if args.worst and not args.output:
+        args.parser.error("--worst needs -o FOLDER")
+    return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
+                    args.json, args.worst, args.output, args.rate, args.zero_depth)

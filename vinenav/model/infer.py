@@ -10,13 +10,16 @@ probabilities at half the input resolution. ``PathModel.detect`` adds the path (
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import os
+import sys
 from pathlib import Path as FsPath
 
 import cv2
 import numpy as np
 
+from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
 from vinenav.model.net import normalize
 from vinenav.model.path import Path, PathParams, extract_path
@@ -174,3 +177,23 @@ class PathModel:
         path.u_px = (path.u_px + 0.5) * sx - 0.5
         path.v_px = (path.v_px + 0.5) * sy - 0.5
         return path, heat
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_export_onnx(s: argparse.ArgumentParser) -> None:
+    s.add_argument("weights", help="WEIGHTS.pt from vinenav train")
+    s.add_argument("-o", "--output", required=True, help="MODEL.onnx")
+    s.add_argument("--input", type=cliargs.size, help="network input WIDTHxHEIGHT (default: the one it was trained at)")
+
+
+def run_export_onnx(args: argparse.Namespace) -> int:
+
+    try:
+        out = export_onnx(args.weights, args.output, args.input)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"vinenav export-onnx: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {out} ({os.path.getsize(out) / 1e6:.1f} MB)")
+    return 0

@@ -18,6 +18,7 @@ train ...`` (DDP; CPU processes use gloo).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -29,6 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from vinenav import cliargs
 from vinenav.model.net import PathNet
 
 RECIPES = {
@@ -300,4 +302,47 @@ def main(args) -> int:
               f"{h.get('val_col_err_px', float('nan')):.2f} px, path found in {100 * h.get('val_found', 0):.0f} % "
               f"of the validation frames with the lane in view")
         print(f"  {r['out']}/best.pt (weights), last.pt (resume), metrics.jsonl, loss.png")
+    return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_train(s: argparse.ArgumentParser) -> None:
+    s.add_argument("dataset", nargs="+", help="DATASET folder(s) from vinenav annotate (several train as one)")
+    s.add_argument("-o", "--output", required=True, help="runs/NAME: weights, metrics, loss curve")
+    s.add_argument("--recipe", choices=["scratch", "paper"], default="scratch",
+                   help="scratch (default): lr 1e-3 cosine, wd 1e-4, batch 32; paper: Adam lr 1e-5, wd 0.004, batch 64")
+    s.add_argument("--epochs", type=int, default=12)
+    s.add_argument("--lr", type=float, help="learning rate (default: the recipe's)")
+    s.add_argument("--weight-decay", type=float, help="Adam weight decay (default: the recipe's)")
+    s.add_argument("--batch", type=int, help="batch size (default: the recipe's)")
+    s.add_argument("--input", type=cliargs.size, default=(160, 120), help="network input WIDTHxHEIGHT (default 160x120; the paper 640x480)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--init", metavar="WEIGHTS", help="start from these weights (fine-tuning on a new collection)")
+    s.add_argument("--resume", metavar="LAST.pt", help="continue a run from its last.pt")
+    s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    s.add_argument("--max-train-frames", type=int, help="use at most this many training frames of each dataset (evenly spread)")
+
+
+def run_train(args: argparse.Namespace) -> int:
+    train = main
+
+    return train(args)
+
+
+def arguments_package_weights(s: argparse.ArgumentParser) -> None:
+    s.add_argument("weights", help="BEST.pt from vinenav train")
+    s.add_argument("-o", "--output", required=True, help="OUT.pt")
+
+
+def run_package_weights(args: argparse.Namespace) -> int:
+
+    try:
+        info = package_weights(args.weights, args.output)
+    except (ValueError, FileNotFoundError, OSError) as e:
+        print(f"vinenav package-weights: {e}", file=sys.stderr)
+        return 2
+    print(f"{info['file']}: {info['bytes'] / 1e6:.1f} MB, sha256 {info['sha256']}, {info['parameters'] / 1e6:.1f} M "
+          f"parameters, input {info['input']}, epoch {info['epoch']}")
     return 0

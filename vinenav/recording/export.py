@@ -21,6 +21,7 @@ recording with the Foxglove SDK (``foxglove-sdk``), keeping every message's stam
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -281,3 +282,21 @@ def main(args) -> int:
           f"from {res['messages_in']} recorded ({res['undecodable']} undecodable"
           f"{'' if res['complete'] else ', source cut short'}); open it in Foxglove")
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_export(s: argparse.ArgumentParser) -> None:
+    s.add_argument("recording", metavar="RUN.mcap")
+    s.add_argument("--foxglove", action="store_true", help="Foxglove schemas (the one format)")
+    s.add_argument("-o", "--output", required=True, metavar="VIEW.mcap")
+    s.add_argument("--field", help="FIELD.geojson for the map and the ENU frame (default: beside the recording)")
+    s.add_argument("--robot", help="robot description YAML (camera mounts, INS lever arm)")
+    s.add_argument("--jpeg", action="store_true", help="colour images as JPEG (CompressedImage)")
+
+
+def run_export(args: argparse.Namespace) -> int:
+    export = main
+
+    return export(args)

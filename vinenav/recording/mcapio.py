@@ -10,9 +10,11 @@ clock), ``publish_time`` = the message's header ``stamp_ns``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import socket
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -268,3 +270,21 @@ def recording_keys(path: str | os.PathLike) -> tuple[list[str], bool]:
         pass
     info = recording_info(path)
     return sorted(info.topics), info.complete
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_info(s: argparse.ArgumentParser) -> None:
+    s.add_argument("file", help="FILE.mcap")
+    s.add_argument("--json", action="store_true")
+
+
+def run_info(args: argparse.Namespace) -> int:
+
+    if not os.path.isfile(args.file):
+        print(f"vinenav info: no such file: {args.file}", file=sys.stderr)
+        return 2
+    info = recording_info(args.file)
+    print(json.dumps(info.to_json()) if args.json else info.render())
+    return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 import sys
@@ -105,3 +106,37 @@ def topics(as_json: bool = False) -> int:
 
 
 __all__ = ["status", "listen", "topics"]
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_status(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--timeout", type=float, default=1.0, help="seconds to wait for answers")
+    s.add_argument("--json", action="store_true")
+
+
+def run_status(args: argparse.Namespace) -> int:
+
+    return status(args.timeout, args.json)
+
+
+def arguments_listen(s: argparse.ArgumentParser) -> None:
+    s.add_argument("keyexpr", help="a registry key or key expression, e.g. cams/*/rgbd")
+    s.add_argument("--echo", action="store_true", help="print each message (images summarized)")
+    s.add_argument("--count", type=int, help="exit after this many messages")
+    s.add_argument("--duration", type=float, help="exit after this many seconds")
+
+
+def run_listen(args: argparse.Namespace) -> int:
+
+    return listen(args.keyexpr, args.echo, args.count, args.duration)
+
+
+def arguments_topics(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--json", action="store_true")
+
+
+def run_topics(args: argparse.Namespace) -> int:
+
+    return topics(args.json)

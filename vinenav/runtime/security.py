@@ -27,6 +27,7 @@ station watches over a network:
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import ipaddress
 import json
@@ -218,3 +219,26 @@ def main_gateway(profile: str) -> int:
 
     return run_service("gateway", run)
 
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_certs(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", required=True, help="folder for the CA, certificates and profiles")
+    s.add_argument("--robot-host", action="append", default=[], help="the robot's address as the base station reaches it (repeatable)")
+    s.add_argument("--tls-port", type=int, default=7448)
+    s.add_argument("--overwrite", action="store_true", help="make a new CA even if the folder has one")
+
+
+def run_certs(args: argparse.Namespace) -> int:
+
+    return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite)
+
+
+def arguments_gateway(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--profile", required=True, help="robot.json5 from vinenav certs")
+
+
+def run_gateway(args: argparse.Namespace) -> int:
+
+    return main_gateway(args.profile)

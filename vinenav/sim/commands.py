@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vinenav import cliargs
 from vinenav.hardware.robot import load_robot
 from vinenav.runtime import MonotonicClock
 from vinenav.sim.field import Field
@@ -169,3 +171,66 @@ def random_grid(seeds: list[int], out: str, cols: int = 4, width: int = 320, hei
     cv2.imwrite(out, grid)
     print(f"wrote {out} ({len(seeds)} random vineyards, front camera 3 m into lane 1)")
     return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_sim(s: argparse.ArgumentParser) -> None:
+    simsub = s.add_subparsers(dest="sim_cmd", metavar="SIMCOMMAND", required=True)
+    t = simsub.add_parser("make-vineyard", help="build a vineyard world and its field map from a spec")
+    t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("-o", "--output", required=True, help="folder for world.xml, field.geojson, spec.yaml")
+    t = simsub.add_parser("run", help="run the simulated vineyard as a service (cameras, GNSS, base)")
+    t.add_argument("--vineyard", default="crt", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime")
+    t.add_argument("--size", type=cliargs.size, default=(640, 480), help="camera WIDTHxHEIGHT")
+    t.add_argument("--duration", type=float, help="stop after this much sim time, seconds")
+    t.add_argument("--start-lane", type=int, default=1, help="lane (1-based) the robot starts in")
+    t.add_argument("--start-x", type=float, default=1.0, metavar="M", help="metres along that lane from its start")
+    t.add_argument("--always-render", type=cliargs.cameras, default=[], help="cameras to render even if nobody listens")
+    t.add_argument("--seed", type=int, help="sensor noise seed (default: the vineyard's)")
+    t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
+                   help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START (sim seconds, "
+                   "or end-M: M metres before a lane end) for SECONDS")
+    t = simsub.add_parser("random-vineyard", help="a vineyard drawn at random from wide distributions, built")
+    t.add_argument("--seed", type=int, required=True, help="which one (900000-900999 are reserved for evaluation)")
+    t.add_argument("-o", "--output", required=True, help="folder for world.xml, field.geojson, spec.yaml")
+    t = simsub.add_parser("random-grid", help="the front camera of several random vineyards, tiled, as a PNG")
+    t.add_argument("--seeds", default="1-12", help="A-B or a comma list")
+    t.add_argument("-o", "--output", required=True, help="grid.png")
+    t = simsub.add_parser("survey-drive", help="a teleoperated RTK drive down every lane, recorded (no cameras)")
+    t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("-o", "--output", required=True, help="run.mcap (field-truth.geojson is written beside it)")
+    t.add_argument("--seed", type=int, default=0, help="the driver's weave and overrun")
+    t.add_argument("--wobble", type=float, default=0.15, metavar="M", help="the driver's sway about the lane centre")
+    t = simsub.add_parser("snapshot", help="the four cameras' RGB and depth side by side, as a PNG")
+    t.add_argument("spec", help="preset (crt, vg3, rn) or a YAML/JSON spec file")
+    t.add_argument("-o", "--output", required=True, help="snap.png")
+    t.add_argument("--pose", help="east,north,yaw_deg in ENU (default: 3 m into the first lane)")
+    t.add_argument("--size", type=cliargs.size, default=(640, 480), help="WIDTHxHEIGHT")
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    from vinenav.sim import commands as simtools
+
+    if args.sim_cmd == "make-vineyard":
+        return simtools.make_vineyard(args.spec, args.output)
+    if args.sim_cmd == "random-vineyard":
+        return simtools.random_vineyard(args.seed, args.output)
+    if args.sim_cmd == "random-grid":
+        try:
+            seeds = cliargs.seeds(args.seeds)
+        except ValueError as e:
+            args.parser.error(str(e))
+        return simtools.random_grid(seeds, args.output)
+    if args.sim_cmd == "survey-drive":
+        return simtools.survey_drive(args.spec, args.output, args.seed, args.wobble)
+    if args.sim_cmd == "run":
+        from vinenav.runtime.service import process_entry
+
+        run_cli = process_entry("sim", "run_cli")
+
+        return run_cli(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
+                            tuple(args.always_render), args.seed, args.fault, args.start_x)
+    return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
