@@ -22,13 +22,9 @@ import logging
 
 from schemas import (
     CAMERAS,
-    CLOCK,
-    CMD_VEL,
     DGPS,
-    NAV_STATE,
     ODOM,
     PATH,
-    CmdVel,
     LaneState,
     NavState,
 )
@@ -36,38 +32,48 @@ from vinenav import cliargs
 from vinenav.autonomy.control import ControlParams
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.persistence import resume_state, save_state
-from vinenav.runtime import Bus, SteppedClock, run_service
+from vinenav.runtime import Bus, run_service
+from vinenav.runtime.control import Output, Tick, run_controller
 
 log = logging.getLogger("vinenav.planner")
 
 
-async def plan(bus: Bus, params: ControlParams | None = None, camera: str = "front") -> None:
-    paths = bus.subscribe(PATH, cam=camera)
-    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
-    sim = isinstance(bus.clock, SteppedClock)
-    ticks = bus.subscribe(CLOCK, depth=4) if sim else None
-    tracker = LaneTracker(params)
-    last_status, last_nav_ns = None, -(10**18)
-    while True:
-        if ticks is not None:
-            tick = await ticks.recv()
-            ref = tick.stamp_ns
-            path = await paths.recv_covering(ref, timeout_s=2.0)
-            if path is None:
-                log.warning("tick %d: no path for the frame of this tick", tick.tick)
+class TrackLane:
+    """The lane tracker on one camera's path as a controller of the control loop: HELP when it
+    has stopped for want of a path, else TRACK_FRONT."""
+
+    def __init__(self, bus: Bus, params: ControlParams | None = None, camera: str = "front"):
+        self.bus, self.camera = bus, camera
+        self.paths = bus.subscribe(PATH, cam=camera)
+        self.tracker = LaneTracker(params)
+        self.path = None
+        self.last_status = None
+
+    async def pace(self) -> None:  # on the robot: every path is answered
+        self.path = await self.paths.recv()
+
+    async def step(self, tick: Tick) -> Output:
+        if tick.sim is not None:
+            ref = tick.sim.stamp_ns
+            self.path = await self.paths.recv_covering(ref, timeout_s=2.0)
+            if self.path is None:
+                log.warning("tick %d: no path for the frame of this tick", tick.sim.tick)
         else:
-            path = await paths.recv()
-            ref = path.ref_stamp_ns
-        now = bus.clock.now_ns()
-        v, w, status = tracker.step(path, now)
-        cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=True))
-        if status != last_status or now - last_nav_ns >= 1_000_000_000:
-            helpless = status.startswith("no path")
-            nav_pub.publish(NavState(state=LaneState.HELP if helpless else LaneState.TRACK_FRONT,
-                                     active_cameras=[camera], reason=status))
-            if status != last_status:
-                log.info("%s", status)
-            last_status, last_nav_ns = status, now
+            ref = self.path.ref_stamp_ns
+        now = self.bus.clock.now_ns()
+        v, w, status = self.tracker.step(self.path, now)
+        if status != self.last_status:
+            log.info("%s", status)
+            self.last_status = status
+        helpless = status.startswith("no path")
+        state = NavState(state=LaneState.HELP if helpless else LaneState.TRACK_FRONT, active_cameras=[self.camera],
+                         reason=status)
+        return Output(v, w, ref, state, key=(status,), now_ns=now)
+
+
+async def plan(bus: Bus, params: ControlParams | None = None, camera: str = "front") -> None:
+    """Lane tracking alone on ``path/<camera>``: ``cmd_vel`` for every path (every tick in the simulator)."""
+    await run_controller(bus, TrackLane(bus, params, camera))
 
 
 def main(offset_m: float = 0.0, v_max: float = 0.8) -> int:
@@ -80,84 +86,103 @@ def main(offset_m: float = 0.0, v_max: float = 0.8) -> int:
 # ------------------------------------------------------------------------ the whole vineyard
 
 
+class Supervise:
+    """The lane state machine (``navigator.Navigator``) as a controller of the control loop."""
+
+    def __init__(self, bus: Bus, nav, exit_when_done: bool, path_timeout_s: float, require: tuple[str, ...],
+                 state_file: str | None):
+        self.bus, self.nav, self.exit_when_done = bus, nav, exit_when_done
+        self.path_timeout_s, self.require, self.state_file = path_timeout_s, require, state_file
+        self.paths = {c: bus.subscribe(PATH, cam=c) for c in CAMERAS}
+        self.odom, self.dgps = bus.subscribe(ODOM, depth=64), bus.subscribe(DGPS)
+        self.services = bus.watch_services() if require else None
+        self.held = ""
+        self.last = (None, None)  # (state, lane) last logged
+
+    async def pace(self) -> None:  # on the robot: the path of the camera in use, at most one control period
+        nav = self.nav
+        cam = nav.action.camera if nav.action.camera in nav.active else "front"
+        await self.paths[cam].recv_covering(self.bus.clock.now_ns(), timeout_s=1 / 15)
+
+    async def _lockstep_inputs(self, tick: Tick) -> dict:
+        nav, ref = self.nav, tick.now_ns
+        for sub, topic, handler in ((self.odom, ODOM, nav.on_odom), (self.dgps, DGPS, nav.on_dgps)):
+            m = sub.poll()
+            if m is not None:
+                handler(m)
+            need = tick.sim.inputs_ns.get(topic.key(), 0)  # this tick's samples may still be on their way
+            if need and (sub.latest is None or sub.latest.stamp_ns < need):
+                m = await sub.recv_covering(need)
+                if m is not None:
+                    handler(m)
+        got = {}
+        for cam in nav.wanted(ref):
+            p = await self.paths[cam].recv_covering(ref, timeout_s=self.path_timeout_s)
+            if p is None or p.ref_stamp_ns != ref:
+                log.warning("tick %d: no path/%s for this tick's frame", tick.sim.tick, cam)
+                continue
+            got[cam] = p
+        return got
+
+    def _live_inputs(self, now: int) -> dict:
+        nav = self.nav
+        for sub, handler in ((self.odom, nav.on_odom), (self.dgps, nav.on_dgps)):
+            m = sub.poll()
+            if m is not None:
+                handler(m)
+        got = {}
+        for c in nav.wanted(now):
+            p = self.paths[c].poll() or self.paths[c].latest
+            if p is not None and (now - p.ref_stamp_ns) / 1e9 <= 0.3:
+                got[c] = p
+        return got
+
+    def _hold_for_the_gone(self, state: NavState, v: float, w: float):
+        """A service the robot drives on died: stop now, carry on when the launcher has it back."""
+        gone = [r for r in self.require if self.services.lost(r)] if self.services is not None else []
+        if gone:
+            v = w = 0.0
+            self.nav.tracker.lim.reset()
+            state = state.model_copy(update={"reason": f"{', '.join(gone)} gone: stopped until it is back"})
+            if not self.held:
+                log.warning("%s gone: stopping the base", ", ".join(gone))
+        elif self.held:
+            log.info("%s back: carrying on", self.held)
+        self.held = ", ".join(gone)
+        return state, v, w
+
+    async def step(self, tick: Tick) -> Output:
+        nav = self.nav
+        if tick.lockstep:
+            now = ref = tick.now_ns
+            got = await self._lockstep_inputs(tick)
+        else:  # on the robot, or the simulator in real time (its clock ticks pace the loop)
+            now = self.bus.clock.now_ns()
+            got = self._live_inputs(now)
+            ref = max((p.ref_stamp_ns for p in got.values()), default=0)
+        v, w, state = nav.step(now, got)
+        state, v, w = self._hold_for_the_gone(state, v, w)
+        if (state.state, state.lane_id) != self.last:
+            self.last = (state.state, state.lane_id)
+            if self.state_file:
+                save_state(self.state_file, nav)
+            k = nav.plan.lanes.index(state.lane_id) + 1 if state.lane_id in nav.plan.lanes else 0
+            log.info("%s %s (lane %d of %d, %.0f s): %s", state.state.name, state.lane_id, k,
+                     len(nav.plan.lanes), (now - (now if nav.t0 is None else nav.t0)) / 1e9, state.reason)
+        done = self.exit_when_done and nav.state == LaneState.DONE and abs(v) < 1e-3 and abs(w) < 1e-3
+        return Output(v, w, ref, state, key=(state.state, state.lane_id, tuple(state.active_cameras), state.reason),
+                      now_ns=now, done=nav.state.name if done else None, state_at_end=True)
+
+
 async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s: float = 2.0,
                     require: tuple[str, ...] = (), state_file: str | None = None) -> str:
     """The lane state machine (``navigator.Navigator``) on ``path/<cam>``, ``odom`` and
     ``gps/dgps``: ``cmd_vel`` every tick, ``nav/state`` on change and at 1 Hz (its active
     cameras tell perception and the simulator which cameras to serve). Returns the final state
     when ``exit_when_done`` and the sequence is done."""
-    paths = {c: bus.subscribe(PATH, cam=c) for c in CAMERAS}
-    odom, dgps = bus.subscribe(ODOM, depth=64), bus.subscribe(DGPS)
-    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
-    sim = isinstance(bus.clock, SteppedClock)
-    ticks = bus.subscribe(CLOCK, depth=4) if sim else None
-    last_key, last_nav_ns = None, -(10**18)
-    services = bus.watch_services() if require else None
-    held = ""
     log.info("plan: %s, turning %s", " -> ".join(nav.plan.lanes),
              ", ".join("left" if t else "right" for t in nav.plan.turn_left[:-1]) or "-")
-
-    def take(sub, handler) -> None:
-        m = sub.poll()
-        if m is not None:
-            handler(m)
-
-    while True:
-        tick = await ticks.recv() if ticks is not None else None
-        if tick is not None and tick.lockstep:
-            ref = now = tick.stamp_ns
-            for sub, topic, handler in ((odom, ODOM, nav.on_odom), (dgps, DGPS, nav.on_dgps)):
-                take(sub, handler)
-                need = tick.inputs_ns.get(topic.key(), 0)  # lockstep: this tick's samples may still be on their way
-                if need and (sub.latest is None or sub.latest.stamp_ns < need):
-                    m = await sub.recv_covering(need)
-                    if m is not None:
-                        handler(m)
-            got = {}
-            for cam in nav.wanted(ref):
-                p = await paths[cam].recv_covering(ref, timeout_s=path_timeout_s)
-                if p is None or p.ref_stamp_ns != ref:
-                    log.warning("tick %d: no path/%s for this tick's frame", tick.tick, cam)
-                    continue
-                got[cam] = p
-        else:  # on the robot, or the simulator in real time (its clock ticks pace the loop)
-            if tick is None:
-                cam = nav.action.camera if nav.action.camera in nav.active else "front"
-                await paths[cam].recv_covering(bus.clock.now_ns(), timeout_s=1 / 15)  # at most one control period
-            take(odom, nav.on_odom)
-            take(dgps, nav.on_dgps)
-            now = bus.clock.now_ns()
-            got = {}
-            for c in nav.wanted(now):
-                p = paths[c].poll() or paths[c].latest
-                if p is not None and (now - p.ref_stamp_ns) / 1e9 <= 0.3:
-                    got[c] = p
-            ref = max((p.ref_stamp_ns for p in got.values()), default=0)
-        v, w, state = nav.step(now, got)
-        gone = [r for r in require if services.lost(r)] if services is not None else []
-        if gone:  # a service the robot drives on died: stop now, carry on when the launcher has it back
-            v = w = 0.0
-            nav.tracker.lim.reset()
-            state = state.model_copy(update={"reason": f"{', '.join(gone)} gone: stopped until it is back"})
-            if not held:
-                log.warning("%s gone: stopping the base", ", ".join(gone))
-        elif held:
-            log.info("%s back: carrying on", held)
-        held = ", ".join(gone)
-        key = (state.state, state.lane_id, tuple(state.active_cameras), state.reason)
-        if key != last_key or now - last_nav_ns >= 1_000_000_000:
-            nav_pub.publish(state)
-            if key[:2] != (last_key or (None, None))[:2]:
-                if state_file:
-                    save_state(state_file, nav)
-                k = nav.plan.lanes.index(state.lane_id) + 1 if state.lane_id in nav.plan.lanes else 0
-                log.info("%s %s (lane %d of %d, %.0f s): %s", state.state.name, state.lane_id, k,
-                         len(nav.plan.lanes), (now - (now if nav.t0 is None else nav.t0)) / 1e9, state.reason)
-            last_key, last_nav_ns = key, now
-        cmd_pub.publish(CmdVel(linear_mps=v, angular_radps=w, ref_stamp_ns=ref, valid=True))
-        if exit_when_done and nav.state == LaneState.DONE and abs(v) < 1e-3 and abs(w) < 1e-3:
-            nav_pub.publish(state)
-            return nav.state.name
+    return await run_controller(bus, Supervise(bus, nav, exit_when_done, path_timeout_s, require, state_file))
 
 
 def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,

@@ -1,0 +1,96 @@
+"""The one control-tick loop every controller runs (the lane tracker, the lane state machine, the
+RTK follower): tick -> inputs -> step -> publish ``nav/state`` (on change and at 1 Hz) and
+``cmd_vel`` (every tick), until the controller says it is done.
+
+Where the time comes from:
+- **lockstep** (the simulator's ``clock`` ticks with ``lockstep``): every tick is answered, and
+  a tick's inputs are awaited until they cover it (``Tick.covering``: the samples its
+  ``inputs_ns`` announces, or a frame's path stamped with the tick), so a run depends only on
+  its seed;
+- **the simulator in real time**: its clock ticks pace the loop, inputs are taken as they are;
+- **on the robot** (no ``clock``): the controller's ``pace()`` waits for the input that paces
+  it (a path, a fix), at most one control period.
+
+A controller is an object with ``async pace() -> None`` (the robot) and ``async step(tick) ->
+Output`` (its command, the state to publish and when it is done); the loop does the rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from schemas import CLOCK, CMD_VEL, NAV_STATE, CmdVel, NavState, SimClock
+from vinenav.runtime.bus import Bus, Subscription
+from vinenav.runtime.clock import SteppedClock
+
+STATE_PERIOD_NS = 1_000_000_000  # nav/state at least this often (and on every change)
+
+
+@dataclass
+class Tick:
+    """One control period: the simulator's clock tick (None on the robot) and the loop's time."""
+
+    sim: SimClock | None
+    now_ns: int
+
+    @property
+    def lockstep(self) -> bool:
+        return self.sim is not None and self.sim.lockstep
+
+    async def covering(self, sub: Subscription, key: str, latest: Any = None) -> Any:
+        """Lockstep: the newest sample of ``sub`` that is at least as new as the one this tick
+        announces for ``key`` (it may still be on its way), else the newest pending (or
+        ``latest``). Returns what the controller should hold; None if it never had one."""
+        got = sub.poll() or latest
+        need = self.sim.inputs_ns.get(key, 0) if self.sim is not None else 0
+        if need and (got is None or got.stamp_ns < need):
+            got = await sub.recv_covering(need) or got
+        return got
+
+
+@dataclass
+class Output:
+    """What one step gives: the command (answering the frame or tick stamped ``ref_ns``), the
+    state to publish with the key that says it changed, the controller's time of the step (the
+    state's 1 Hz cadence runs on it), and ``done`` (not None: the loop ends and returns it;
+    ``state_at_end``: the state is published once more after the last command)."""
+
+    v: float
+    w: float
+    ref_ns: int
+    state: NavState
+    key: tuple
+    now_ns: int
+    valid: bool = True
+    done: Any = None
+    state_at_end: bool = False
+
+
+class Controller(Protocol):
+    async def pace(self) -> None: ...
+
+    async def step(self, tick: Tick) -> Output: ...
+
+
+async def run_controller(bus: Bus, ctl: Controller) -> Any:
+    """Run ``ctl`` until its step says it is done; returns what it said."""
+    ticks = bus.subscribe(CLOCK, depth=4) if isinstance(bus.clock, SteppedClock) else None
+    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
+    last_key, last_ns = None, -(10**18)
+    while True:
+        if ticks is not None:
+            sim = await ticks.recv()
+            tick = Tick(sim, sim.stamp_ns)
+        else:
+            await ctl.pace()
+            tick = Tick(None, bus.clock.now_ns())
+        out = await ctl.step(tick)
+        if out.key != last_key or out.now_ns - last_ns >= STATE_PERIOD_NS:
+            nav_pub.publish(out.state)  # before the command: the simulator serves the cameras it names
+            last_key, last_ns = out.key, out.now_ns
+        cmd_pub.publish(CmdVel(linear_mps=out.v, angular_radps=out.w, ref_stamp_ns=out.ref_ns, valid=out.valid))
+        if out.done is not None:
+            if out.state_at_end:
+                nav_pub.publish(out.state)
+            return out.done
