@@ -34,90 +34,106 @@ from vinenav.runtime import Bus, run_service
 log = logging.getLogger("vinenav.perception")
 
 
+class _Perception:
+    """The cameras perception serves (those ``nav/state`` names active), their newest frames and
+    the one inference thread."""
+
+    def __init__(self, bus: Bus, model: PathModel, cameras: tuple[str, ...], stale_s: float, robot_path: str | None,
+                 max_hz: float | None):
+        self.bus, self.model, self.stale_s, self.max_hz = bus, model, stale_s, max_hz
+        self.robot = load_robot(robot_path)
+        self.pubs = {c: bus.publisher(PATH, cam=c) for c in CAMERAS}
+        self.subs: dict = {}
+        self.tasks: dict[str, asyncio.Task] = {}
+        self.cams_models: dict[tuple, CameraModel] = {}
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="infer")
+        self.active = set(cameras)
+        self.processed = 0
+        self.last_ns: dict[str, int] = {}
+
+    def sync(self) -> None:
+        """Subscribe to the active cameras' frames, and only to those."""
+        for c in list(self.subs):
+            if c not in self.active:
+                self.tasks.pop(c).cancel()
+                self.subs.pop(c).close()
+                log.info("camera %s inactive", c)
+        for c in sorted(self.active - set(self.subs)):
+            if c not in self.robot.cameras:
+                log.warning("camera %s is not in the robot description: ignored", c)
+                continue
+            self.subs[c] = self.bus.subscribe(RGBD_TOPIC, cam=c)
+            self.tasks[c] = asyncio.ensure_future(self.subs[c].recv())
+            log.info("camera %s active", c)
+
+    async def answer(self, cam: str, frame) -> None:
+        """The path of one frame, published; a stale or invalid frame gives a path marked invalid."""
+        if self.max_hz and frame.stamp_ns - self.last_ns.get(cam, -(10**18)) < 1e9 / self.max_hz:
+            return
+        self.last_ns[cam] = frame.stamp_ns
+        age = (self.bus.clock.now_ns() - frame.stamp_ns) / 1e9
+        if not frame.valid or age > self.stale_s:
+            self.pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
+                                                ref_stamp_ns=frame.stamp_ns, valid=False, found=False))
+            log.debug("%s: frame %s (age %.2f s): path marked invalid", cam,
+                      "invalid" if not frame.valid else "stale", age)
+            self.processed += 1
+            return
+        key = (cam, frame.intrinsics.width, frame.intrinsics.height, frame.intrinsics.fx, frame.intrinsics.cx)
+        cm = self.cams_models.get(key)
+        if cm is None:
+            cm = self.cams_models[key] = CameraModel.of(frame.intrinsics, self.robot.cameras[cam])
+        rgb, depth = frame.rgb.array(), frame.depth.array()
+        if frame.rgb.encoding == "bgr8":
+            rgb = rgb[:, :, ::-1]
+        # the calibration is of cameras looking along a lane (front, back): a side camera's path
+        # is judged by the lane state machine, not by it
+        loop = asyncio.get_running_loop()
+        path, _ = await loop.run_in_executor(self.pool, self.model.detect, rgb, depth, cm, cam not in SIDE_CAMERAS)
+        # the near-depth share is the turning-point cue of the side cameras only
+        self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None))
+        self.processed += 1
+        if self.processed % 150 == 0:
+            log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", self.processed, cam,
+                     "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
+                     path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
+
+    def close(self) -> None:
+        for t in self.tasks.values():
+            t.cancel()
+        for s in self.subs.values():
+            s.close()
+        self.pool.shutdown(wait=False)
+
+
 async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,
                    robot_path: str | None = None, max_frames: int | None = None, max_hz: float | None = None) -> int:
     """Runs until cancelled (or ``max_frames`` frames answered); returns how many were.
     ``max_hz``: answer at most this many frames per second and camera (a starved perception,
     for the fault suite; the frames in between are dropped)."""
-    robot = load_robot(robot_path)
+    per = _Perception(bus, model, cameras, stale_s, robot_path, max_hz)
     nav = bus.subscribe(NAV_STATE)
-    pubs = {c: bus.publisher(PATH, cam=c) for c in CAMERAS}
-    subs: dict = {}
-    tasks: dict[str, asyncio.Task] = {}
-    cams_models: dict[tuple, CameraModel] = {}
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="infer")
-    loop = asyncio.get_running_loop()
-    active = set(cameras)
-    processed = 0
-    last_ns: dict[str, int] = {}
     nav_task = asyncio.ensure_future(nav.recv())
-
-    def sync() -> None:
-        for c in list(subs):
-            if c not in active:
-                tasks.pop(c).cancel()
-                subs.pop(c).close()
-                log.info("camera %s inactive", c)
-        for c in sorted(active - set(subs)):
-            if c not in robot.cameras:
-                log.warning("camera %s is not in the robot description: ignored", c)
-                continue
-            subs[c] = bus.subscribe(RGBD_TOPIC, cam=c)
-            tasks[c] = asyncio.ensure_future(subs[c].recv())
-            log.info("camera %s active", c)
-
-    sync()
+    per.sync()
     try:
-        while max_frames is None or processed < max_frames:
-            done, _ = await asyncio.wait([nav_task, *tasks.values()], return_when=asyncio.FIRST_COMPLETED)
+        while max_frames is None or per.processed < max_frames:
+            done, _ = await asyncio.wait([nav_task, *per.tasks.values()], return_when=asyncio.FIRST_COMPLETED)
             if nav_task in done:
                 state = nav_task.result()
                 nav_task = asyncio.ensure_future(nav.recv())
-                if set(state.active_cameras) != active:
-                    active = set(state.active_cameras)
-                    sync()
-            for cam, t in list(tasks.items()):
+                if set(state.active_cameras) != per.active:
+                    per.active = set(state.active_cameras)
+                    per.sync()
+            for cam, t in list(per.tasks.items()):
                 if t not in done:
                     continue
-                frame = t.result()
-                newer = subs[cam].poll()  # a frame that arrived meanwhile replaces it
-                frame = newer or frame
-                tasks[cam] = asyncio.ensure_future(subs[cam].recv())
-                if max_hz and frame.stamp_ns - last_ns.get(cam, -(10**18)) < 1e9 / max_hz:
-                    continue
-                last_ns[cam] = frame.stamp_ns
-                age = (bus.clock.now_ns() - frame.stamp_ns) / 1e9
-                if not frame.valid or age > stale_s:
-                    pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
-                                                   ref_stamp_ns=frame.stamp_ns, valid=False, found=False))
-                    log.debug("%s: frame %s (age %.2f s): path marked invalid", cam,
-                              "invalid" if not frame.valid else "stale", age)
-                    processed += 1
-                    continue
-                key = (cam, frame.intrinsics.width, frame.intrinsics.height, frame.intrinsics.fx, frame.intrinsics.cx)
-                cm = cams_models.get(key)
-                if cm is None:
-                    cm = cams_models[key] = CameraModel.of(frame.intrinsics, robot.cameras[cam])
-                rgb, depth = frame.rgb.array(), frame.depth.array()
-                if frame.rgb.encoding == "bgr8":
-                    rgb = rgb[:, :, ::-1]
-                # the calibration is of cameras looking along a lane (front, back): a side
-                # camera's path is judged by the lane state machine, not by it
-                path, _ = await loop.run_in_executor(pool, model.detect, rgb, depth, cm, cam not in SIDE_CAMERAS)
-                # the near-depth share is the turning-point cue of the side cameras only
-                pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None))
-                processed += 1
-                if processed % 150 == 0:
-                    log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", processed, cam,
-                             "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
-                             path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
+                frame = per.subs[cam].poll() or t.result()  # a frame that arrived meanwhile replaces it
+                per.tasks[cam] = asyncio.ensure_future(per.subs[cam].recv())
+                await per.answer(cam, frame)
     finally:
-        for t in [nav_task, *tasks.values()]:
-            t.cancel()
-        for s in subs.values():
-            s.close()
-        pool.shutdown(wait=False)
-    return processed
+        nav_task.cancel()
+        per.close()
+    return per.processed
 
 
 def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: int = 0, stale_s: float = 0.3,

@@ -124,99 +124,123 @@ def _jumped(msg, sim, east_m: float = 10.0):
     return msg.model_copy(update={"lat_deg": float(lat), "lon_deg": float(lon)})
 
 
-async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: float | None = None,
-                  always_cams: tuple[str, ...] = (), faults: list[ScheduledFault] | None = None) -> Simulator:
-    if mode not in ("lockstep", "realtime"):
-        raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
-    faults = faults or []
-    services = bus.watch_services() if mode == "realtime" else None
-    stopped_for_planner = False
-    pubs: dict = {}
+class _SimLoop:
+    """The simulator's publishers and subscriptions, and what one tick needs of them."""
 
-    def publish(topic, params, msg) -> None:
+    def __init__(self, bus: Bus, sim: Simulator, mode: str, always_cams: tuple[str, ...], faults: list[ScheduledFault]):
+        self.bus, self.sim, self.mode, self.always_cams, self.faults = bus, sim, mode, always_cams, faults
+        self.lockstep = mode == "lockstep"
+        self.services = bus.watch_services() if mode == "realtime" else None
+        self.stopped_for_planner = False
+        self.pubs: dict = {}
+        self.frames = {c: bus.publisher(RGBD_TOPIC, cam=c) for c in CAMERAS}
+        self.cmd_sub = bus.subscribe(CMD_VEL, depth=16)
+        self.nav_sub = bus.subscribe(NAV_STATE)
+        self.wall = MonotonicClock()  # real-time pacing only; never reaches the messages
+        self.cmd = CmdVel()
+        self.covered_ns = -1
+        self.cmd_wall = -1e18
+        self.active: set[str] = set(always_cams)
+        self.start_wall = self.wall.now_ns()
+        self.waited_log = 0.0
+        self.skipped = 0  # realtime: ticks whose frames were dropped to keep up
+
+    def publish(self, topic, params, msg) -> None:
         key = (topic.pattern, tuple(sorted(params.items())))
-        pub = pubs.get(key)
+        pub = self.pubs.get(key)
         if pub is None:
-            pub = pubs[key] = bus.publisher(topic, **params)
+            pub = self.pubs[key] = self.bus.publisher(topic, **params)
         pub.publish(msg)
 
-    frames = {c: bus.publisher(RGBD_TOPIC, cam=c) for c in CAMERAS}
-    cmd_sub = bus.subscribe(CMD_VEL, depth=16)
-    nav_sub = bus.subscribe(NAV_STATE)
-    wall = MonotonicClock()  # real-time pacing only; never reaches the messages
-    cmd = CmdVel()
-    covered_ns = -1
-    cmd_wall = -1e18
-    active: set[str] = set(always_cams)
-    t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
-    start_wall = wall.now_ns()
-    waited_log = 0.0
-    skipped = 0  # realtime: ticks whose frames were dropped to keep up
-    publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
-    log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
-    while t_end is None or sim.now_ns < t_end:
-        nav = nav_sub.poll()
+    def render(self) -> None:
+        """This tick's frames of the cameras someone needs (``nav/state`` names them, or listens)."""
+        sim, faults = self.sim, self.faults
+        nav = self.nav_sub.poll()
         if nav is not None:
-            active = set(nav.active_cameras) | set(always_cams)
+            self.active = set(nav.active_cameras) | set(self.always_cams)
             sim.nav_lane = lane_index(nav.lane_id)
             sim.nav_forward = nav.lane_forward
-        cams = [c for c in CAMERAS if c in active or frames[c].matching] if sim.renders else []
+        cams = [c for c in CAMERAS if c in self.active or self.frames[c].matching] if sim.renders else []
         t_s = sim.now_ns / 1e9
         if cams and _faulty(faults, "frames-stop", t_s):
             cams = []
-        if cams and mode == "realtime" and wall.now_ns() - (start_wall + sim.tick_ns(sim.k)) > sim.tick_ns(1):
+        if cams and not self.lockstep and self.wall.now_ns() - (self.start_wall + sim.tick_ns(sim.k)) > sim.tick_ns(1):
             # more than a tick behind real time: drop this tick's frames (a camera on a busy bus drops
             # frames too) so that physics, clock and odometry keep their rate and the base its commands
-            skipped += 1
+            self.skipped += 1
             cams = []
         for f in sim.frames(cams) if cams else []:
-            frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
-        tick_ns = sim.now_ns
-        if mode == "lockstep":
-            t_wait = wall.now_ns()
-            while covered_ns < tick_ns:
-                try:
-                    cmd = await asyncio.wait_for(cmd_sub.recv(), 0.5)
-                    covered_ns = max(covered_ns, cmd.ref_stamp_ns)
-                except TimeoutError:
-                    # a controller that joined late never saw this tick: say it again
-                    publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
-                    waited = (wall.now_ns() - t_wait) / 1e9
-                    if waited - waited_log >= 5.0:
-                        waited_log = waited
-                        log.info("lockstep: waiting for a cmd_vel covering tick %d (%.0f s)", sim.k, waited)
-            waited_log = 0.0
-            await asyncio.sleep(0)  # let in-process peers run even when the command was already there
-            v, w = (cmd.linear_mps, cmd.angular_radps) if cmd.valid else (0.0, 0.0)
-        else:
-            due = start_wall + sim.tick_ns(sim.k + 1)
-            await wall.sleep((due - wall.now_ns()) / 1e9)
-            newest = cmd_sub.poll()
-            if newest is not None:
-                cmd, cmd_wall = newest, wall.now_ns()
-            fresh = (wall.now_ns() - cmd_wall) / 1e9 <= CMD_TIMEOUT_S
-            v, w = (cmd.linear_mps, cmd.angular_radps) if fresh and cmd.valid else (0.0, 0.0)
-            gone = services is not None and services.lost("planner")
-            if gone:
-                v = w = 0.0  # the planner died: stop now, not when its last command goes stale
-            if gone != stopped_for_planner:
-                stopped_for_planner = gone
-                publish(SIM_EVENT, {}, SimEvent(stamp_ns=sim.now_ns, frame_id="enu", kind="note",
-                                                detail="planner gone: base stopped" if gone else "planner back",
-                                                x_m=sim.base.state.e, y_m=sim.base.state.n))
+            self.frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
+
+    async def lockstep_command(self) -> tuple[float, float]:
+        """The command covering this tick, waited for (the clock said again every 0.5 s)."""
+        sim, tick_ns = self.sim, self.sim.now_ns
+        t_wait = self.wall.now_ns()
+        while self.covered_ns < tick_ns:
+            try:
+                self.cmd = await asyncio.wait_for(self.cmd_sub.recv(), 0.5)
+                self.covered_ns = max(self.covered_ns, self.cmd.ref_stamp_ns)
+            except TimeoutError:
+                # a controller that joined late never saw this tick: say it again
+                self.publish(CLOCK, {}, sim.clock_msg(lockstep=self.lockstep))
+                waited = (self.wall.now_ns() - t_wait) / 1e9
+                if waited - self.waited_log >= 5.0:
+                    self.waited_log = waited
+                    log.info("lockstep: waiting for a cmd_vel covering tick %d (%.0f s)", sim.k, waited)
+        self.waited_log = 0.0
+        await asyncio.sleep(0)  # let in-process peers run even when the command was already there
+        return (self.cmd.linear_mps, self.cmd.angular_radps) if self.cmd.valid else (0.0, 0.0)
+
+    async def realtime_command(self) -> tuple[float, float]:
+        """At the tick's wall time, the newest command if fresh; none, or the planner gone: stop."""
+        sim, wall = self.sim, self.wall
+        due = self.start_wall + sim.tick_ns(sim.k + 1)
+        await wall.sleep((due - wall.now_ns()) / 1e9)
+        newest = self.cmd_sub.poll()
+        if newest is not None:
+            self.cmd, self.cmd_wall = newest, wall.now_ns()
+        fresh = (wall.now_ns() - self.cmd_wall) / 1e9 <= CMD_TIMEOUT_S
+        v, w = (self.cmd.linear_mps, self.cmd.angular_radps) if fresh and self.cmd.valid else (0.0, 0.0)
+        gone = self.services is not None and self.services.lost("planner")
+        if gone:
+            v = w = 0.0  # the planner died: stop now, not when its last command goes stale
+        if gone != self.stopped_for_planner:
+            self.stopped_for_planner = gone
+            self.publish(SIM_EVENT, {}, SimEvent(stamp_ns=sim.now_ns, frame_id="enu", kind="note",
+                                                 detail="planner gone: base stopped" if gone else "planner back",
+                                                 x_m=sim.base.state.e, y_m=sim.base.state.n))
+        return v, w
+
+    def advance(self, v: float, w: float) -> None:
+        """One tick of physics with the command, and everything due in it published."""
+        sim, faults = self.sim, self.faults
         if faults:
-            _arm(faults, sim, publish)
-        for topic, params, msg in sim.tick(v, w, lockstep=mode == "lockstep"):
+            _arm(faults, sim, self.publish)
+        for topic, params, msg in sim.tick(v, w, lockstep=self.lockstep):
             if topic is DGPS and faults:
                 if _faulty(faults, "dgps-loss", msg.stamp_ns / 1e9):
                     continue
                 if _faulty(faults, "gnss-jump", msg.stamp_ns / 1e9):
                     msg = _jumped(msg, sim)
-            publish(topic, params, msg)
+            self.publish(topic, params, msg)
+
+
+async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: float | None = None,
+                  always_cams: tuple[str, ...] = (), faults: list[ScheduledFault] | None = None) -> Simulator:
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
+    loop = _SimLoop(bus, sim, mode, always_cams, faults or [])
+    t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
+    loop.publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
+    log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
+    while t_end is None or sim.now_ns < t_end:
+        loop.render()
+        v, w = await (loop.lockstep_command() if loop.lockstep else loop.realtime_command())
+        loop.advance(v, w)
         if sim.k % 150 == 0:
             s = sim.base.state
             log.info("t=%.0f s: e=%.1f n=%.1f, %d interventions%s", sim.now_ns / 1e9, s.e, s.n, len(sim.interventions),
-                     f", frames of {skipped} ticks dropped to keep real time" if mode == "realtime" else "")
+                     f", frames of {loop.skipped} ticks dropped to keep real time" if mode == "realtime" else "")
     return sim
 
 

@@ -167,138 +167,163 @@ def _track(mem: Memory, p: PathObs | None, cam: str, active: tuple[str, ...], pr
     return None
 
 
+@dataclass(frozen=True)
+class _Step:
+    """What every state's step reads: the turn and distance since the state began, whether this
+    is the last lane, the turn side and direction (+1 left)."""
+
+    turned: float
+    moved: float
+    last: bool
+    side: str
+    tdir: int
+
+
 def step(mem: Memory, inp: Inputs, prm: Params, plan: Plan) -> tuple[Memory, Action]:
-    s = mem.state
-    turned = abs(inp.odom_yaw_rad - mem.entry_yaw)
-    moved = inp.odom_dist_m - mem.entry_dist
-    last = mem.lane >= len(plan.lanes) - 1
+    """One tick of the lane state machine: the state's own step (``_track_front`` ... ``_turn_in``)."""
+    if mem.state in (LaneState.DONE, LaneState.HELP):
+        return mem, Action("stop", reason=mem.reason or mem.state.name.lower())
+    state_step = _STEPS.get(mem.state)
+    if state_step is None:
+        raise ValueError(f"unknown state {mem.state!r}")
     side = _side(plan, mem.lane)
-    tdir = 1 if side == "left" else -1
+    k = _Step(turned=abs(inp.odom_yaw_rad - mem.entry_yaw), moved=inp.odom_dist_m - mem.entry_dist,
+              last=mem.lane >= len(plan.lanes) - 1, side=side, tdir=1 if side == "left" else -1)
+    return state_step(mem, inp, prm, plan, k)
 
-    if s in (LaneState.DONE, LaneState.HELP):
-        return mem, Action("stop", reason=mem.reason or s.name.lower())
 
-    if s == LaneState.TRACK_FRONT:
-        if inp.dist_to_end_m is not None and inp.dist_to_end_m <= prm.end_radius_m:
-            mem = _enter(mem, LaneState.TRACK_BACK, inp, f"{inp.dist_to_end_m:.1f} m to the lane end: back camera")
-            return mem, Action("track", "back", active_cameras=("back", side), reason=mem.reason)
-        # a stretch where the front camera sees no lane (a gap in the vines, glare): the back camera,
-        # which still has the lane behind, helps out until the front one is back for a while
-        f_age = math.inf if inp.front is None else inp.front.age_s
-        front_ok = mem.front_ok + 1 if f_age == 0.0 else 0
-        support = (mem.support or f_age > prm.support_after_s) and front_ok < prm.support_release_ticks
-        mem = replace(mem, support=support, front_ok=front_ok)
-        cams = ("front", "back") if support else ("front",)
-        best = inp.front
-        if support and inp.back is not None and (best is None or inp.back.age_s < best.age_s):
-            best = inp.back
-        help_ = _track(mem, best, "front", cams, prm, inp)
-        if help_:
-            return help_
-        slow = best is None or best.age_s > prm.slow_after_s
-        why = "front path lost: slowing down" if slow else (
-            "tracking the lane (the back camera helps)" if support else "tracking the lane")
-        return mem, Action("track", "front", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=cams,
-                           reason=why)
+def _track_front(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tuple[Memory, Action]:
+    side = k.side
+    if inp.dist_to_end_m is not None and inp.dist_to_end_m <= prm.end_radius_m:
+        mem = _enter(mem, LaneState.TRACK_BACK, inp, f"{inp.dist_to_end_m:.1f} m to the lane end: back camera")
+        return mem, Action("track", "back", active_cameras=("back", side), reason=mem.reason)
+    # a stretch where the front camera sees no lane (a gap in the vines, glare): the back camera,
+    # which still has the lane behind, helps out until the front one is back for a while
+    f_age = math.inf if inp.front is None else inp.front.age_s
+    front_ok = mem.front_ok + 1 if f_age == 0.0 else 0
+    support = (mem.support or f_age > prm.support_after_s) and front_ok < prm.support_release_ticks
+    mem = replace(mem, support=support, front_ok=front_ok)
+    cams = ("front", "back") if support else ("front",)
+    best = inp.front
+    if support and inp.back is not None and (best is None or inp.back.age_s < best.age_s):
+        best = inp.back
+    help_ = _track(mem, best, "front", cams, prm, inp)
+    if help_:
+        return help_
+    slow = best is None or best.age_s > prm.slow_after_s
+    why = "front path lost: slowing down" if slow else (
+        "tracking the lane (the back camera helps)" if support else "tracking the lane")
+    return mem, Action("track", "front", speed_scale=prm.slow_scale if slow else 1.0, active_cameras=cams,
+                       reason=why)
 
-    if s == LaneState.TRACK_BACK:
-        if inp.side_depth_rise and remaining_m(mem, inp, prm) <= prm.rise_max_dist_m:
-            if last:
-                mem = _enter(mem, LaneState.DONE, inp, "last lane done")
-                return mem, Action("stop", reason=mem.reason)
-            mem = _enter(mem, LaneState.TURN_OUT, inp, f"turning point: turning {side}")
-            return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
-        if moved > prm.max_back_track_m:
-            mem = _enter(mem, LaneState.HELP, inp, f"no turning point within {prm.max_back_track_m:g} m")
+
+def _track_back(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tuple[Memory, Action]:
+    moved, last, side, tdir = k.moved, k.last, k.side, k.tdir
+    if inp.side_depth_rise and remaining_m(mem, inp, prm) <= prm.rise_max_dist_m:
+        if last:
+            mem = _enter(mem, LaneState.DONE, inp, "last lane done")
             return mem, Action("stop", reason=mem.reason)
-        cams = ("front", "back", side) if front_helps_back(moved, inp.front, prm) else ("back", side)
-        help_ = _track(mem, inp.back, "back", cams, prm, inp)
-        if help_:
-            return help_
-        slow = inp.back is None or inp.back.age_s > prm.slow_after_s
-        why = "back path lost: slowing down" if slow else (
-            "tracking with the back camera (the front one helps)" if "front" in cams else "tracking with the back camera")
-        return mem, Action("track", "back", speed_scale=prm.slow_scale if slow else prm.back_speed_scale,
-                           active_cameras=cams, reason=why)
-
-    if s == LaneState.TURN_OUT:
-        if turned > math.radians(prm.max_turn_deg):
-            mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
-            return mem, Action("stop", reason=mem.reason)
-        if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
-            # the side camera looks down the finished lane: its heading says how far the robot is
-            # from square to it; the transit holds the corrected heading
-            mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0,
-                         counted_at=inp.odom_dist_m, yaw_ref=inp.odom_yaw_rad + inp.side.heading_rad)
-            return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=mem.yaw_ref)
+        mem = _enter(mem, LaneState.TURN_OUT, inp, f"turning point: turning {side}")
         return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
+    if moved > prm.max_back_track_m:
+        mem = _enter(mem, LaneState.HELP, inp, f"no turning point within {prm.max_back_track_m:g} m")
+        return mem, Action("stop", reason=mem.reason)
+    cams = ("front", "back", side) if front_helps_back(moved, inp.front, prm) else ("back", side)
+    help_ = _track(mem, inp.back, "back", cams, prm, inp)
+    if help_:
+        return help_
+    slow = inp.back is None or inp.back.age_s > prm.slow_after_s
+    why = "back path lost: slowing down" if slow else (
+        "tracking with the back camera (the front one helps)" if "front" in cams else "tracking with the back camera")
+    return mem, Action("track", "back", speed_scale=prm.slow_scale if slow else prm.back_speed_scale,
+                       active_cameras=cams, reason=why)
 
-    if s == LaneState.TRANSIT:
-        limit = plan.transit_max_m[min(mem.lane, len(plan.transit_max_m) - 1)]
-        need = plan.passes[min(mem.lane, len(plan.passes) - 1)]
-        now = centred(inp.side, prm)
-        spacing = plan.lane_spacing_m[min(mem.lane, len(plan.lane_spacing_m) - 1)] if plan.lane_spacing_m else 0.0
-        since = inp.odom_dist_m - mem.counted_at
-        if spacing > 0:
-            # a lane counts when seen centred where the map has it: within the tolerance of one
-            # lane spacing from the last one counted (or the transit's start). Centred anywhere
-            # else is not a lane (a vine line looked along), and no lane there is a question
-            tol = max(prm.spacing_tol_m, prm.spacing_tol_fraction * spacing)
+
+def _turn_out(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tuple[Memory, Action]:
+    turned, side, tdir = k.turned, k.side, k.tdir
+    if turned > math.radians(prm.max_turn_deg):
+        mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
+        return mem, Action("stop", reason=mem.reason)
+    if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
+        # the side camera looks down the finished lane: its heading says how far the robot is
+        # from square to it; the transit holds the corrected heading
+        mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0,
+                     counted_at=inp.odom_dist_m, yaw_ref=inp.odom_yaw_rad + inp.side.heading_rad)
+        return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=mem.yaw_ref)
+    return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
+
+
+def _transit(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tuple[Memory, Action]:
+    moved, side, tdir = k.moved, k.side, k.tdir
+    limit = plan.transit_max_m[min(mem.lane, len(plan.transit_max_m) - 1)]
+    need = plan.passes[min(mem.lane, len(plan.passes) - 1)]
+    now = centred(inp.side, prm)
+    spacing = plan.lane_spacing_m[min(mem.lane, len(plan.lane_spacing_m) - 1)] if plan.lane_spacing_m else 0.0
+    since = inp.odom_dist_m - mem.counted_at
+    if spacing > 0:
+        # a lane counts when seen centred where the map has it: within the tolerance of one
+        # lane spacing from the last one counted (or the transit's start). Centred anywhere
+        # else is not a lane (a vine line looked along), and no lane there is a question
+        tol = max(prm.spacing_tol_m, prm.spacing_tol_fraction * spacing)
+        new_lane = now and abs(since - spacing) <= tol
+        if not new_lane and since > spacing + tol and mem.passed + 1 < need:
+            # a lane passed on the way (skipped) that the side camera did not see: the map's
+            # spacing counts it; the lane to turn into must be seen
+            mem = replace(mem, passed=mem.passed + 1, counted_at=mem.counted_at + spacing)
+            since = inp.odom_dist_m - mem.counted_at
             new_lane = now and abs(since - spacing) <= tol
-            if not new_lane and since > spacing + tol and mem.passed + 1 < need:
-                # a lane passed on the way (skipped) that the side camera did not see: the map's
-                # spacing counts it; the lane to turn into must be seen
-                mem = replace(mem, passed=mem.passed + 1, counted_at=mem.counted_at + spacing)
-                since = inp.odom_dist_m - mem.counted_at
-                new_lane = now and abs(since - spacing) <= tol
-            if not new_lane and since > spacing + tol:
-                mem = _enter(mem, LaneState.HELP, inp, f"no lane centred within {tol:.2f} m of where the map has "
-                             f"lane {plan.lanes[min(mem.lane + 1, len(plan.lanes) - 1)]} ({spacing:.2f} m on)")
+        if not new_lane and since > spacing + tol:
+            mem = _enter(mem, LaneState.HELP, inp, f"no lane centred within {tol:.2f} m of where the map has "
+                         f"lane {plan.lanes[min(mem.lane + 1, len(plan.lanes) - 1)]} ({spacing:.2f} m on)")
+            return mem, Action("stop", reason=mem.reason)
+    else:
+        # no spacing known: far enough from the last one counted (the distance, not a change
+        # of view, keeps one lane from counting twice)
+        new_lane = now and since >= max(prm.min_lane_spacing_m, prm.spacing_fraction * spacing)
+    passed = mem.passed + new_lane
+    ref = inp.odom_yaw_rad if mem.yaw_ref is None else mem.yaw_ref
+    sd = inp.side
+    if (sd is not None and sd.found and sd.age_s == 0.0 and sd.confidence >= prm.heading_min_confidence
+            and abs(sd.offset_m) <= prm.heading_max_offset_m):  # seen off-centre, its heading is biased
+        ref += prm.heading_gain * (inp.odom_yaw_rad + sd.heading_rad - ref)
+    mem = replace(mem, passed=passed,
+                  counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
+    if passed >= need:
+        mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",
+                     yaw_ref=ref + tdir * math.pi / 2)
+        return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason,
+                           yaw_target=mem.yaw_ref)
+    if moved > limit:
+        mem = _enter(mem, LaneState.HELP, inp, f"crossed {moved:.1f} m without finding the next lane")
+        return mem, Action("stop", reason=mem.reason)
+    return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=ref)
+
+
+def _turn_in(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tuple[Memory, Action]:
+    turned, tdir = k.turned, k.tdir
+    if turned > math.radians(prm.max_turn_deg):
+        mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
+        return mem, Action("stop", reason=mem.reason)
+    if mem.yaw_ref is not None:
+        # square to the lanes (the transit's heading, from the side camera) and a quarter turn:
+        # the front camera, which has the new lane ahead, confirms
+        to_go = tdir * (mem.yaw_ref - inp.odom_yaw_rad)
+        if to_go <= math.radians(prm.turn_tol_deg):
+            f = inp.front
+            if f is not None and f.found and abs(f.offset_m) <= 2 * prm.centred_offset_m:
+                mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None)
+                return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
+            if f is not None and f.age_s > prm.stop_after_s:
+                mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
                 return mem, Action("stop", reason=mem.reason)
-        else:
-            # no spacing known: far enough from the last one counted (the distance, not a change
-            # of view, keeps one lane from counting twice)
-            new_lane = now and since >= max(prm.min_lane_spacing_m, prm.spacing_fraction * spacing)
-        passed = mem.passed + new_lane
-        ref = inp.odom_yaw_rad if mem.yaw_ref is None else mem.yaw_ref
-        sd = inp.side
-        if (sd is not None and sd.found and sd.age_s == 0.0 and sd.confidence >= prm.heading_min_confidence
-                and abs(sd.offset_m) <= prm.heading_max_offset_m):  # seen off-centre, its heading is biased
-            ref += prm.heading_gain * (inp.odom_yaw_rad + sd.heading_rad - ref)
-        mem = replace(mem, passed=passed,
-                      counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
-        if passed >= need:
-            mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",
-                         yaw_ref=ref + tdir * math.pi / 2)
-            return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason,
-                               yaw_target=mem.yaw_ref)
-        if moved > limit:
-            mem = _enter(mem, LaneState.HELP, inp, f"crossed {moved:.1f} m without finding the next lane")
-            return mem, Action("stop", reason=mem.reason)
-        return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=ref)
+    elif turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
+        mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1)
+        return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
+    return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason, yaw_target=mem.yaw_ref)
 
-    if s == LaneState.TURN_IN:
-        if turned > math.radians(prm.max_turn_deg):
-            mem = _enter(mem, LaneState.HELP, inp, f"turned {math.degrees(turned):.0f} deg without seeing the lane")
-            return mem, Action("stop", reason=mem.reason)
-        if mem.yaw_ref is not None:
-            # square to the lanes (the transit's heading, from the side camera) and a quarter turn:
-            # the front camera, which has the new lane ahead, confirms
-            to_go = tdir * (mem.yaw_ref - inp.odom_yaw_rad)
-            if to_go <= math.radians(prm.turn_tol_deg):
-                f = inp.front
-                if f is not None and f.found and abs(f.offset_m) <= 2 * prm.centred_offset_m:
-                    mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None)
-                    return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
-                if f is not None and f.age_s > prm.stop_after_s:
-                    mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
-                    return mem, Action("stop", reason=mem.reason)
-        elif turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
-            mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1)
-            return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
-        return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason, yaw_target=mem.yaw_ref)
 
-    raise ValueError(f"unknown state {s!r}")
+_STEPS = {LaneState.TRACK_FRONT: _track_front, LaneState.TRACK_BACK: _track_back, LaneState.TURN_OUT: _turn_out,
+          LaneState.TRANSIT: _transit, LaneState.TURN_IN: _turn_in}
 
 
 def plan_sequence(fm: FieldMap, first: str | None = None, count: int | None = None, skip: int = 0) -> Plan:
