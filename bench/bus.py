@@ -177,6 +177,13 @@ async def _receive(endpoint: str, frames: int, rate_hz: float, seconds: float) -
         ctl_sub.undeclare()
         bus.close()
 
+    return _figures(lat, tput, raw_lat, raw_tput, split, frames, rate_hz, sender_pool)
+
+
+def _figures(lat: list[int], tput: list[int], raw_lat: list[int], raw_tput: list[int], split: list[tuple[int, int]],
+             frames: int, rate_hz: float, sender_pool: dict[str, int]) -> dict:
+    """The benchmark's JSON: latency percentiles and throughput, typed beside raw."""
+
     def pct(xs: list[int], q: float) -> float:
         return float(np.percentile(np.asarray(xs) / 1e6, q)) if xs else float("nan")
 

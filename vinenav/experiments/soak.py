@@ -69,7 +69,6 @@ def control_figures(ticks, cmds) -> dict:
 
 
 def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", keep: bool = False) -> int:
-    import numpy as np
     import psutil
 
     from schemas import CLOCK, CMD_VEL
@@ -136,15 +135,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
                               [t for t in stamps if t0 + 30 < t < t_stop + 1])
     control["sim_ticks_frames_dropped"] = frames_dropped[0]
     services = sorted({k for r in samples for k in r if k not in ("t_s", "recorder_dropped", "prepare")})
-    rss = {}
-    for name in services:
-        pts = [(r["t_s"], r[name]) for r in samples if name in r]
-        if len(pts) < 4:
-            continue
-        t, m = np.array(pts).T
-        half = t >= t[len(t) // 2]
-        slope = float(np.polyfit(t[half] / 60, m[half], 1)[0]) if half.sum() >= 2 else 0.0
-        rss[name] = {"start_mb": float(m[min(3, len(m) - 1)]), "end_mb": float(m[-1]), "slope_mb_per_min": round(slope, 2)}
+    rss = rss_figures(samples, services)
     report = {"minutes": minutes, "size": size, "rss": rss, "samples": samples,
               "control": control,
               "recorder_dropped": drops[0]}
@@ -154,8 +145,29 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
         size_gb = (root / "run.mcap").stat().st_size / 1e9
         (root / "run.mcap").unlink()
         report["recording_gb"] = round(size_gb, 2)
+    _say(report)
+    return 0
+
+
+def rss_figures(samples: list[dict], services: list[str]) -> dict:
+    """Per service: resident memory at the start and the end, and its slope over the second half."""
+    import numpy as np
+
+    rss = {}
+    for name in services:
+        pts = [(r["t_s"], r[name]) for r in samples if name in r]
+        if len(pts) < 4:
+            continue
+        t, m = np.array(pts).T
+        half = t >= t[len(t) // 2]
+        slope = float(np.polyfit(t[half] / 60, m[half], 1)[0]) if half.sum() >= 2 else 0.0
+        rss[name] = {"start_mb": float(m[min(3, len(m) - 1)]), "end_mb": float(m[-1]), "slope_mb_per_min": round(slope, 2)}
+    return rss
+
+
+def _say(report: dict) -> None:
     print()
-    for name, r in rss.items():
+    for name, r in report["rss"].items():
         print(f"{name:<11} RSS {r['start_mb']:7.1f} -> {r['end_mb']:7.1f} MB, second half {r['slope_mb_per_min']:+.2f} MB/min")
     c = report["control"]
     print(f"control: {c['ticks']} ticks, {c['commands']} commands; response p50 {c.get('response_p50_ms')} ms, "
@@ -165,9 +177,8 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
           f"{c['over_bound']} over {c['bound_ms']:.0f} ms, {c['over_watchdog']} over the {c['watchdog_ms']:.0f} ms "
           f"watchdog; clock tick gaps p99 {c.get('tick_gap_p99_ms')} ms, max {c.get('tick_gap_max_ms')} ms "
           f"(frames of {c['sim_ticks_frames_dropped']} ticks dropped to keep real time)")
-    print(f"recorder dropped {drops[0]} messages")
+    print(f"recorder dropped {report['recorder_dropped']} messages")
     print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"}}))
-    return 0
 
 
 def _plot(samples, services, png: Path) -> None:

@@ -109,10 +109,47 @@ class TrackResult:
                 **self.perception_fit(), **self.exit_figures(length_m)}
 
 
+class _Look:
+    """What perception gives the tracker in one frame: the path of the camera in use (with
+    ``front+back``, the back camera from 12 m before the end, the front one fused while it helps)."""
+
+    def __init__(self, sim, model, camera: str, sp):
+        self.sim, self.model, self.camera, self.sp = sim, model, camera, sp
+        self.cams: dict = {}
+        self.front_seen_ns: int | None = None  # the front camera's last path
+
+    def _detect(self, cam: str):
+        from vinenav.geometry.camera_model import CameraModel
+
+        (fr,) = self.sim.frames([cam])
+        if cam not in self.cams:
+            self.cams[cam] = CameraModel.of(fr.intrinsics, self.sim.robot.cameras[cam])
+        path, _ = self.model.detect(fr.rgb.array(), fr.depth.array(), self.cams[cam])
+        if cam == "front" and path.found:
+            self.front_seen_ns = self.sim.now_ns
+        return fr, path
+
+    def __call__(self, x: float, length: float):
+        """(the path, its message, what the tracker steps on) at ``x`` m along a lane of ``length``."""
+        from vinenav.autonomy.supervisor import PathObs, front_helps_back
+        from vinenav.model.message import path_message
+
+        camera, now = self.camera, self.sim.now_ns
+        active = camera if camera != "front+back" else ("back" if x > length - STATE1_M else "front")
+        fr, path = self._detect(active)
+        msg = step_in = path_message(active, fr, path)
+        if active == "back" and camera == "front+back":
+            seen = self.front_seen_ns
+            front = None if seen is None else PathObs(True, age_s=(now - seen) / 1e9)
+            if front_helps_back(x - (length - STATE1_M), front, self.sp):  # the planner keeps the front camera too
+                ff, fpath = self._detect("front")
+                step_in = [path_message("front", ff, fpath), msg]
+        return path, msg, step_in
+
+
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
                params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0, camera: str = "front",
                fuse: bool = True, front_support_m: float | None = None) -> TrackResult:
-    from vinenav.geometry.camera_model import CameraModel
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
@@ -130,18 +167,16 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     L = spec.line_length_m
     from schemas import DetectedPath
     from vinenav.autonomy.lane_tracker import LaneTracker
-    from vinenav.autonomy.supervisor import Params, PathObs, front_helps_back
-    from vinenav.model.message import path_message
+    from vinenav.autonomy.supervisor import Params
 
     sp = Params() if front_support_m is None else Params(front_support_m=front_support_m)
     support_m = sp.front_support_m
-    front_seen_ns: int | None = None  # the front camera's last path
 
     tracker = LaneTracker(p, fuse=fuse)  # the planner's controller, with its memory, filter and limits
     label = camera + (", back alone" if camera == "front+back" and support_m <= 0 else "")
     res = TrackResult(spec.name, reference + ("" if camera == "front" else f" ({label})") + ("" if fuse else ", raw"),
                       f"L{k + 1}")
-    cams: dict = {}
+    look = _Look(sim, model, camera, sp)
     try:
         while sim.now_ns / 1e9 < max_s:
             s = sim.base.state
@@ -149,24 +184,8 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
             if float(x) >= L:
                 break
             if render:
-                active = camera if camera != "front+back" else ("back" if float(x) > L - STATE1_M else "front")
-                (fr,) = sim.frames([active])
-                if active not in cams:
-                    cams[active] = CameraModel.of(fr.intrinsics, sim.robot.cameras[active])
-                path, _ = model.detect(fr.rgb.array(), fr.depth.array(), cams[active])
-                msg = path_message(active, fr, path)
-                step_in = msg
-                res.cams.append(active)
-                if active == "front" and path.found:
-                    front_seen_ns = sim.now_ns
-                if active == "back" and camera == "front+back":
-                    front = None if front_seen_ns is None else PathObs(True, age_s=(sim.now_ns - front_seen_ns) / 1e9)
-                    if front_helps_back(float(x) - (L - STATE1_M), front, sp):  # the planner keeps the front camera too
-                        (ff,) = sim.frames(["front"])
-                        fpath, _ = model.detect(ff.rgb.array(), ff.depth.array(), cams["front"])
-                        if fpath.found:
-                            front_seen_ns = sim.now_ns
-                        step_in = [path_message("front", ff, fpath), msg]
+                path, msg, step_in = look(float(x), L)
+                res.cams.append(msg.camera)
                 res.no_path_frames += not path.found
                 if path.found and len(msg.bev_x_m):
                     at = float(np.mean(msg.bev_x_m))  # where the camera sees the line

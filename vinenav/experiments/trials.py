@@ -188,25 +188,10 @@ def format_trial(s: dict) -> str:
     return "\n".join(lines)
 
 
-def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
-             size=(640, 480), max_s: float = 0.0, as_json: bool = False, rtk: bool = False,
-             field: str | None = None, weights: str | None = None) -> int:
-    import json
-    import time
-    from pathlib import Path
-
-    from vinenav.autonomy.supervisor import plan_sequence
-    from vinenav.experiments.metrics import (
-        evaluate_run,
-        format_table,
-        not_measured,
-        plot,
-        read_run,
-        robot_lever,
-        track_of,
-    )
-    from vinenav.launcher.run import run_compose
-    from vinenav.mapping.fieldmap import load_field_map
+def _inputs(vineyard: str, field: str | None, weights: str | None):
+    """(the vineyard's spec, the weights' path), or the exit code of what is wrong, said."""
+    from vinenav.mapping.fieldmap import FieldMapError, load_field_map
+    from vinenav.model.infer import weights_path
     from vinenav.sim.spec import SpecError, load_spec
 
     try:
@@ -215,20 +200,103 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         print(f"vinenav navigate: {e}", file=sys.stderr)
         return 2
     if field:
-        from vinenav.mapping.fieldmap import FieldMapError
-
         try:
             load_field_map(field)
         except FieldMapError as e:
             print(f"vinenav navigate: --field {e}", file=sys.stderr)
             return 2
-    from vinenav.model.infer import weights_path
-
     try:
-        wpath = weights_path(weights)
+        return spec, weights_path(weights)
     except ValueError as e:
         print(f"vinenav navigate: --{e}", file=sys.stderr)
         return 2
+
+
+def _trial_env(vineyard: str, field: str | None, tdir, wpath, size, lanes: tuple[int, int, int], s_k: int,
+               limit: float) -> dict[str, str]:
+    """What compose/sim.yaml (rtk.yaml) is run with for one trial: lanes (first, last, skip)."""
+    from pathlib import Path
+
+    a, last, skip = lanes
+    spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
+        Path(vineyard).resolve())
+    extra = {}
+    if field:  # the planner drives on this map; the trial is measured against the vineyard's own
+        (tdir / "vineyard").mkdir(exist_ok=True)
+        (tdir / "vineyard" / "planner-field.geojson").write_text(Path(field).read_text())
+        extra["NAV_FIELD_NAME"] = "planner-field.geojson"
+    return {**extra, "PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(tdir),
+            "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a), "NAV_SEED": str(s_k),
+            "NAV_MAX_S": f"{limit:.0f}", "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip),
+            "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, skip + 1))}
+
+
+def _measure(mcap, name: str, spec, plan_args: tuple, s_k: int, rtk: bool, lever, wall: float):
+    """One trial's summary (from its recording), its track for the plots (or None), its map."""
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.experiments.metrics import evaluate_run, not_measured, read_run, track_of
+    from vinenav.mapping.fieldmap import load_field_map
+
+    fm = load_field_map(mcap.parent / "vineyard" / "field.geojson")
+    plan = plan_sequence(fm, *plan_args)
+    res = read_trial(mcap, name, spec.name, plan.lanes, s_k)
+    res.wall_s = wall
+    summ = res.summary(fm)
+    track = None
+    # the deviations as the paper measures them (and a real robot's recording allows): gps/rtk
+    try:
+        run = read_run(mcap, name)
+        run.reference = rtk
+        ev = evaluate_run(run, fm, lever_m=lever)
+        summ.update({"position_m": ev["position_m"], "heading_deg": ev["heading_deg"],
+                     "measured_from": "gps/rtk at base_link, 1 Hz",
+                     "max_tracking_deviation_at": ev["max_tracking_deviation_at"]})
+        track = (name, track_of(run, fm, lever_m=lever), ev)
+    except Exception as e:  # noqa: BLE001 - a trial that cannot be evaluated still reports what it has
+        summ.update({"measured_from": "sim/truth (gps/rtk could not be evaluated)", "error": f"{type(e).__name__}: {e}"})
+    summ["not_measured"] = not_measured(summ)
+    return summ, track, fm
+
+
+def _report(root, spec, rtk: bool, results: list, tracks: list, fm, as_json: bool) -> int:
+    """The trials' table, results JSON and trajectory plot; 0 when every trial completed."""
+    import json
+
+    from vinenav.experiments.metrics import format_table, plot
+
+    total = sum(r["interventions"] for r in results)
+    helps = sum(r["help_requests"] for r in results)
+    done = sum(r["completed"] for r in results)
+    report = {"vineyard": spec.name, "trials": results, "interventions": total, "help_requests": helps,
+              "completed": done}
+    tag = f"{spec.name}{'-rtk' if rtk else ''}"
+    (root / f"{tag}-results.json").write_text(json.dumps(report, indent=1))
+    if fm is not None and tracks:
+        plot(fm, tracks, root / f"{tag}-trajectories.png")
+    print()
+    print(format_table(results, f"{spec.name}: {'RTK reference' if rtk else 'camera-only'} trials"))
+    print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions and {helps} help requests "
+          f"in total; "
+          f"recordings and results under {root}/, all trajectories in {root / (tag + '-trajectories.png')}", flush=True)
+    if as_json:
+        print(json.dumps(report))
+    return 0 if done == len(results) else 1
+
+
+def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: int | None, skip: int, out: str,
+             size=(640, 480), max_s: float = 0.0, as_json: bool = False, rtk: bool = False,
+             field: str | None = None, weights: str | None = None) -> int:
+    import json
+    import time
+    from pathlib import Path
+
+    from vinenav.experiments.metrics import plot, robot_lever
+    from vinenav.launcher.run import run_compose
+
+    got = _inputs(vineyard, field, weights)
+    if isinstance(got, int):
+        return got
+    spec, wpath = got
     first = first or "L1"
     a = int(first[1:])
     count = count or len(range(a, spec.lanes + 1, skip + 1))
@@ -249,17 +317,7 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         mcap = tdir / "run.mcap"
         if mcap.exists():
             mcap.unlink()
-        spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
-            Path(vineyard).resolve())
-        extra = {}
-        if field:  # the planner drives on this map; the trial is measured against the vineyard's own
-            (tdir / "vineyard").mkdir(exist_ok=True)
-            (tdir / "vineyard" / "planner-field.geojson").write_text(Path(field).read_text())
-            extra["NAV_FIELD_NAME"] = "planner-field.geojson"
-        env = {**extra, "PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(tdir), "NAV_SIZE": f"{size[0]}x{size[1]}",
-               "NAV_START_LANE": str(a), "NAV_SEED": str(s_k), "NAV_MAX_S": f"{limit:.0f}",
-               "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip),
-               "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, skip + 1))}
+        env = _trial_env(vineyard, field, tdir, wpath, size, (a, last, skip), s_k, limit)
         t0 = time.monotonic()
         code = run_compose("rtk.yaml" if rtk else "sim.yaml", env, "vinenav navigate",
                            f"trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "
@@ -268,46 +326,15 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         if not mcap.is_file():
             print(f"vinenav navigate: trial {name} wrote no recording (launcher exit {code})", file=sys.stderr)
             return code or 1
-        fm = load_field_map(tdir / "vineyard" / "field.geojson")
-        plan = plan_sequence(fm, first, count, skip)
-        res = read_trial(mcap, name, spec.name, plan.lanes, s_k)
-        res.wall_s = wall
-        summ = res.summary(fm)
-        # the deviations as the paper measures them (and a real robot's recording allows): gps/rtk
-        try:
-            run = read_run(mcap, name)
-            run.reference = rtk
-            ev = evaluate_run(run, fm, lever_m=lever)
-            summ.update({"position_m": ev["position_m"], "heading_deg": ev["heading_deg"],
-                         "measured_from": "gps/rtk at base_link, 1 Hz",
-                         "max_tracking_deviation_at": ev["max_tracking_deviation_at"]})
-            tracks.append((name, track_of(run, fm, lever_m=lever), ev))
-        except Exception as e:  # noqa: BLE001 - a trial that cannot be evaluated still reports what it has
-            summ.update({"measured_from": "sim/truth (gps/rtk could not be evaluated)", "error": f"{type(e).__name__}: {e}"})
-        summ["not_measured"] = not_measured(summ)
+        summ, track, fm = _measure(mcap, name, spec, (first, count, skip), s_k, rtk, lever, wall)
         results.append(summ)
         (tdir / "result.json").write_text(json.dumps(summ, indent=1))
-        if tracks and tracks[-1][0] == name:
-            plot(fm, tracks[-1:], tdir / "trajectory.png")
+        if track is not None:
+            tracks.append(track)
+            plot(fm, [track], tdir / "trajectory.png")
         print(format_trial(summ), flush=True)
         print(f"  recording {mcap}, trajectory {tdir / 'trajectory.png'}", flush=True)
-    total = sum(r["interventions"] for r in results)
-    helps = sum(r["help_requests"] for r in results)
-    done = sum(r["completed"] for r in results)
-    report = {"vineyard": spec.name, "trials": results, "interventions": total, "help_requests": helps,
-              "completed": done}
-    tag = f"{spec.name}{'-rtk' if rtk else ''}"
-    (root / f"{tag}-results.json").write_text(json.dumps(report, indent=1))
-    if fm is not None and tracks:
-        plot(fm, tracks, root / f"{tag}-trajectories.png")
-    print()
-    print(format_table(results, f"{spec.name}: {'RTK reference' if rtk else 'camera-only'} trials"))
-    print(f"\n{spec.name}: {done}/{len(results)} trials completed, {total} interventions and {helps} help requests "
-          f"in total; "
-          f"recordings and results under {root}/, all trajectories in {root / (tag + '-trajectories.png')}", flush=True)
-    if as_json:
-        print(json.dumps(report))
-    return 0 if done == len(results) else 1
+    return _report(root, spec, rtk, results, tracks, fm, as_json)
 
 
 # ---------------------------------------------------------------------------- the command line

@@ -168,12 +168,8 @@ def plot_losses(rows: list[dict], png: Path) -> None:
     cv2.imwrite(str(png), img)
 
 
-def train(cfg: TrainConfig) -> dict:
-    from tqdm import tqdm
-
-    from vinenav.learning.dataset import Dataset
-    from vinenav.model.data import Batches, FrameCache
-
+def _devices() -> tuple[bool, int, int, torch.device]:
+    """(data-parallel?, rank, world size, device): torchrun's environment, else one process."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     ddp = world > 1
@@ -188,6 +184,74 @@ def train(cfg: TrainConfig) -> dict:
             torch.cuda.set_device(device)
     elif torch.cuda.is_available():
         device = torch.device("cuda")
+    return ddp, rank, world, device
+
+
+def _frames(cfg: TrainConfig, say):
+    """The training and validation frames of every dataset of ``cfg`` (several train as one)."""
+    from vinenav.learning.dataset import Dataset
+    from vinenav.model.data import FrameCache
+
+    size = (cfg.width, cfg.height)
+    trs, vas = [], []
+    for path in cfg.dataset.split(","):
+        ds = Dataset(path)
+        say(f"loading {path} at {cfg.width}x{cfg.height}")
+        trs.append(FrameCache(ds, "train", size, max_frames=cfg.max_train_frames,
+                              progress=lambda j, n: say(f"  train {j}/{n}")))
+        vas.append(FrameCache(ds, "val", size, max_frames=cfg.max_val_frames))
+    tr, va = FrameCache.concat(trs), FrameCache.concat(vas)
+    if not len(tr) or not len(va):
+        raise ValueError(f"{cfg.dataset}: needs frames in both splits (train {len(tr)}, val {len(va)})")
+    say(f"  {len(tr)} training and {len(va)} validation frames")
+    return tr, va
+
+
+def _start(cfg: TrainConfig, model: nn.Module, opt, say) -> tuple[int, float, list]:
+    """(first epoch, best validation loss, history): from ``--init`` weights and/or a ``--resume``."""
+    start_epoch, best, history = 0, math.inf, []
+    if cfg.init:
+        m0, _ = load_weights(cfg.init)
+        model.load_state_dict(m0.state_dict())
+        say(f"  initialized from {cfg.init}")
+    if cfg.resume:
+        ck = torch.load(cfg.resume, map_location="cpu", weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        start_epoch, best, history = ck["epoch"] + 1, ck["best"], ck["history"]
+        torch.set_rng_state(ck["torch_rng"])
+        say(f"  resumed from {cfg.resume} after epoch {ck['epoch']}")
+    return start_epoch, best, history
+
+
+def _one_epoch(cfg: TrainConfig, net, opt, loss_fn, batches, epoch: int, device, show: bool) -> dict:
+    """One pass over the training batches at the schedule's learning rates."""
+    from tqdm import tqdm
+
+    steps = len(batches)
+    batches.epoch = epoch
+    net.train()
+    run, seen = 0.0, 0
+    bar = tqdm(batches, total=steps, desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not show,
+               file=sys.stderr, dynamic_ncols=True, leave=True)
+    for k, (x, y) in enumerate(bar):
+        for g in opt.param_groups:
+            g["lr"] = _lr_at(cfg, epoch * steps + k, steps)
+        x, y = x.to(device), y.to(device)
+        loss = loss_fn(net(x), y)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        run += float(loss.detach()) * len(x)
+        seen += len(x)
+        bar.set_postfix(loss=f"{run / seen:.4f}", lr=f"{opt.param_groups[0]['lr']:.1e}")
+    return {"epoch": epoch + 1, "train_loss": run / max(seen, 1), "lr": opt.param_groups[0]["lr"]}
+
+
+def train(cfg: TrainConfig) -> dict:
+    from vinenav.model.data import Batches
+
+    ddp, rank, world, device = _devices()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -201,32 +265,10 @@ def train(cfg: TrainConfig) -> dict:
         if main_proc:
             print(msg, file=sys.stderr, flush=True)
 
-    size = (cfg.width, cfg.height)
-    trs, vas = [], []
-    for path in cfg.dataset.split(","):  # several datasets train as one
-        ds = Dataset(path)
-        say(f"loading {path} at {cfg.width}x{cfg.height}")
-        trs.append(FrameCache(ds, "train", size, max_frames=cfg.max_train_frames,
-                              progress=lambda j, n: say(f"  train {j}/{n}")))
-        vas.append(FrameCache(ds, "val", size, max_frames=cfg.max_val_frames))
-    tr, va = FrameCache.concat(trs), FrameCache.concat(vas)
-    if not len(tr) or not len(va):
-        raise ValueError(f"{cfg.dataset}: needs frames in both splits (train {len(tr)}, val {len(va)})")
-    say(f"  {len(tr)} training and {len(va)} validation frames")
+    tr, va = _frames(cfg, say)
     model = PathNet()
-    start_epoch, best, history = 0, math.inf, []
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    if cfg.init:
-        m0, _ = load_weights(cfg.init)
-        model.load_state_dict(m0.state_dict())
-        say(f"  initialized from {cfg.init}")
-    if cfg.resume:
-        ck = torch.load(cfg.resume, map_location="cpu", weights_only=False)
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        start_epoch, best, history = ck["epoch"] + 1, ck["best"], ck["history"]
-        torch.set_rng_state(ck["torch_rng"])
-        say(f"  resumed from {cfg.resume} after epoch {ck['epoch']}")
+    start_epoch, best, history = _start(cfg, model, opt, say)
     model.to(device)
     net = model
     if ddp:
@@ -234,26 +276,9 @@ def train(cfg: TrainConfig) -> dict:
     loss_fn = nn.BCEWithLogitsLoss()
     batches = Batches(tr, cfg.batch // world if ddp else cfg.batch, True, cfg.seed, rank, world)
     val_batches = Batches(va, 64, False, cfg.seed)
-    steps = len(batches)
     log = open(out / "metrics.jsonl", "a") if main_proc else None
     for epoch in range(start_epoch, cfg.epochs):
-        batches.epoch = epoch
-        net.train()
-        run, seen = 0.0, 0
-        bar = tqdm(batches, total=steps, desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not main_proc,
-                   file=sys.stderr, dynamic_ncols=True, leave=True)
-        for k, (x, y) in enumerate(bar):
-            for g in opt.param_groups:
-                g["lr"] = _lr_at(cfg, epoch * steps + k, steps)
-            x, y = x.to(device), y.to(device)
-            loss = loss_fn(net(x), y)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            run += float(loss.detach()) * len(x)
-            seen += len(x)
-            bar.set_postfix(loss=f"{run / seen:.4f}", lr=f"{opt.param_groups[0]['lr']:.1e}")
-        row = {"epoch": epoch + 1, "train_loss": run / max(seen, 1), "lr": opt.param_groups[0]["lr"]}
+        row = _one_epoch(cfg, net, opt, loss_fn, batches, epoch, device, main_proc)
         if main_proc:
             model.cpu()
             row.update(validate(model, val_batches, loss_fn))

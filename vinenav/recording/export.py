@@ -84,6 +84,145 @@ def _jsonable(msg) -> dict:
     return clean(d)
 
 
+class _Foxglove:
+    """The Foxglove channels of one export and how each vinenav message becomes their messages."""
+
+    def __init__(self, ctx, rob, lever: np.ndarray, enu, jpeg: bool):
+        import foxglove
+        from foxglove import channels as ch
+        from foxglove import messages as fm_
+
+        self.fg, self.ch, self.fm_ = foxglove, ch, fm_
+        self.ctx, self.rob, self.lever, self.enu, self.jpeg = ctx, rob, lever, enu, jpeg
+        self.counts: dict[str, int] = {}
+        self.chans: dict[str, object] = {}
+        self.paths_by_frame: dict[tuple[str, int], object] = {}
+
+    def chan(self, topic: str, kind, model=None):
+        c = self.chans.get(topic)
+        if c is None:
+            if kind is self.fg.Channel:  # JSON, with the message's JSON schema
+                c = kind(topic, schema=model.model_json_schema(), context=self.ctx)
+            else:
+                c = kind(topic, context=self.ctx)
+            self.chans[topic] = c
+        return c
+
+    def log(self, topic: str, kind, msg, t: int, model=None) -> None:
+        self.chan(topic, kind, model).log(msg, log_time=int(t))
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def mounts(self, t: int) -> None:
+        """The camera mounts as static transforms from base_link."""
+        ch, fm_ = self.ch, self.fm_
+        for cam, mount in self.rob.cameras.items():
+            p = mount.position
+            self.log("/tf_static", ch.FrameTransformChannel, fm_.FrameTransform(
+                timestamp=_ts(t), parent_frame_id="base_link", child_frame_id=cam,
+                translation=fm_.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                rotation=_quat_from_matrix(mount.rotation())), t)
+
+    def rgbd(self, msg, t: int) -> None:
+        ch, fm_, log = self.ch, self.fm_, self.log
+        cam = msg.camera
+        rgb, depth, k = msg.rgb, msg.depth, msg.intrinsics
+        if self.jpeg:
+            import cv2
+
+            arr = rgb.array()
+            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_RGB2BGR),
+                                   [cv2.IMWRITE_JPEG_QUALITY, 85])
+            log(f"/cams/{cam}/rgb", ch.CompressedImageChannel, fm_.CompressedImage(
+                timestamp=_ts(t), frame_id=cam, data=buf.tobytes(), format="jpeg"), t)
+        else:
+            log(f"/cams/{cam}/rgb", ch.RawImageChannel, fm_.RawImage(
+                timestamp=_ts(t), frame_id=cam, width=rgb.width, height=rgb.height, encoding=rgb.encoding,
+                step=rgb.width * 3, data=bytes(rgb.data)), t)
+        log(f"/cams/{cam}/depth", ch.RawImageChannel, fm_.RawImage(
+            timestamp=_ts(t), frame_id=cam, width=depth.width, height=depth.height, encoding="16UC1",
+            step=depth.width * 2, data=bytes(depth.data)), t)
+        log(f"/cams/{cam}/calibration", ch.CameraCalibrationChannel, fm_.CameraCalibration(
+            timestamp=_ts(t), frame_id=cam, width=k.width, height=k.height, distortion_model="plumb_bob",
+            D=[0.0] * 5, K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+            R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), t)
+        p = self.paths_by_frame.pop((cam, msg.stamp_ns), None)
+        if p is not None:
+            _annotate(log, ch, fm_, f"/cams/{cam}/path", p, t)
+
+    def path(self, msg, t: int) -> None:
+        ch, fm_ = self.ch, self.fm_
+        self.paths_by_frame[(msg.camera, msg.ref_stamp_ns)] = msg
+        if len(self.paths_by_frame) > 256:
+            self.paths_by_frame.pop(next(iter(self.paths_by_frame)))
+        pts = [fm_.Point3(x=float(x), y=float(y), z=0.02) for x, y in zip(msg.bev_x_m, msg.bev_y_m)]
+        ents = []
+        if msg.found and len(pts) >= 2:
+            ents.append(fm_.SceneEntity(
+                timestamp=_ts(t), frame_id="base_link", id=f"path_{msg.camera}", lifetime=None,
+                lines=[fm_.LinePrimitive(type=fm_.LinePrimitiveLineType.LineStrip, thickness=0.05,
+                                         scale_invariant=False, points=pts,
+                                         color=fm_.Color(r=0.1, g=0.9, b=0.2, a=min(1.0, 0.3 + msg.confidence)))]))
+        deletions = [] if ents else [fm_.SceneEntityDeletion(timestamp=_ts(t), type=fm_.SceneEntityDeletionType.MatchingId,
+                                                             id=f"path_{msg.camera}")]
+        self.log(f"/path/{msg.camera}/bev", ch.SceneUpdateChannel, fm_.SceneUpdate(deletions=deletions, entities=ents), t)
+        self.log(f"/path/{msg.camera}", self.fg.Channel, _jsonable(msg), t, type(msg))
+
+    def fix(self, key: str, msg, rtk: bool, t: int) -> None:
+        """A GNSS fix as a LocationFix; the RTK one also as base_link's transform in the map."""
+        from vinenav.geometry.frames import base_from_ins, rpy_matrix
+        from vinenav.mapping.geo import EnuFrame, heading_to_yaw
+
+        ch, fm_ = self.ch, self.fm_
+        if not msg.valid:
+            return
+        if rtk:
+            head = math.radians(msg.azimuth_deg)
+            cov = [msg.lon_std_m**2, 0, 0, 0, msg.lat_std_m**2, 0, 0, 0, msg.height_std_m**2]
+            fix = fm_.LocationFix(timestamp=_ts(t), frame_id="base_link", latitude=msg.lat_deg,
+                                  longitude=msg.lon_deg, altitude=msg.height_m, position_covariance=cov,
+                                  position_covariance_type=fm_.LocationFixPositionCovarianceType.DiagonalKnown,
+                                  heading=head)
+            if self.enu is None:
+                self.enu = EnuFrame(msg.lat_deg, msg.lon_deg, msg.height_m)
+            R = rpy_matrix(math.radians(msg.roll_deg), math.radians(msg.pitch_deg), heading_to_yaw(msg.azimuth_deg))
+            e, nn, u = self.enu.to_enu(msg.lat_deg, msg.lon_deg, msg.height_m)
+            b = base_from_ins(np.array([e, nn, u]), R, self.lever)
+            self.log("/tf", ch.FrameTransformChannel, fm_.FrameTransform(
+                timestamp=_ts(t), parent_frame_id="map", child_frame_id="base_link",
+                translation=fm_.Vector3(x=float(b[0]), y=float(b[1]), z=float(b[2])),
+                rotation=_quat_from_matrix(R)), t)
+        else:
+            hdop = max(msg.hdop, 0.5) * 2.0
+            fix = fm_.LocationFix(timestamp=_ts(t), frame_id="base_link", latitude=msg.lat_deg,
+                                  longitude=msg.lon_deg, altitude=msg.alt_m,
+                                  position_covariance=[hdop**2, 0, 0, 0, hdop**2, 0, 0, 0, (2 * hdop) ** 2],
+                                  position_covariance_type=fm_.LocationFixPositionCovarianceType.Approximated)
+        self.log(f"/{key}", ch.LocationFixChannel, fix, t)
+
+    def other(self, key: str, msg, t: int) -> None:
+        """Truth and odometry as poses, lane states as log lines, anything else as JSON."""
+        from schemas import NAV_STATE, ODOM, SIM_TRUTH
+
+        ch, fm_, log = self.ch, self.fm_, self.log
+        if key == SIM_TRUTH.key():
+            log("/sim/truth", ch.PoseInFrameChannel, fm_.PoseInFrame(
+                timestamp=_ts(t), frame_id="map", pose=fm_.Pose(
+                    position=fm_.Vector3(x=msg.x_m, y=msg.y_m, z=getattr(msg, "z_m", 0.0)),
+                    orientation=_yaw_quat(msg.yaw_rad))), t)
+        elif key == ODOM.key():
+            log("/odom", ch.PoseInFrameChannel, fm_.PoseInFrame(
+                timestamp=_ts(t), frame_id="odom", pose=fm_.Pose(
+                    position=fm_.Vector3(x=msg.x_m, y=msg.y_m, z=0.0), orientation=_yaw_quat(msg.yaw_rad))), t)
+            log("/odom/data", self.fg.Channel, _jsonable(msg), t, type(msg))
+        elif key == NAV_STATE.key():
+            level = fm_.LogLevel.Warning if msg.state.name == "HELP" else fm_.LogLevel.Info
+            log("/nav/state", ch.LogChannel, fm_.Log(
+                timestamp=_ts(t), level=level, name="planner",
+                message=f"{msg.state.name} {msg.lane_id} [{','.join(msg.active_cameras)}]: {msg.reason}"), t)
+        else:
+            log(f"/{key}", self.fg.Channel, _jsonable(msg), t, type(msg))
+
+
 def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = None, robot: str | None = None,
                     jpeg: bool = False, progress: bool = True) -> dict:
     """Rewrite ``src`` as ``out`` in Foxglove schemas; returns message counts per output topic."""
@@ -91,22 +230,10 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
     from foxglove import channels as ch
     from foxglove import messages as fm_
 
-    from schemas import (
-        DGPS,
-        NAV_STATE,
-        ODOM,
-        PATH,
-        RGBD_TOPIC,
-        RTK,
-        SIM_TRUTH,
-        decode,
-        topic_of,
-    )
+    from schemas import DGPS, PATH, RGBD_TOPIC, RTK, decode, topic_of
     from schemas.codec import DecodeError
-    from vinenav.geometry.frames import base_from_ins, rpy_matrix
     from vinenav.hardware.robot import load_robot
     from vinenav.mapping.fieldmap import load_field_map
-    from vinenav.mapping.geo import EnuFrame, heading_to_yaw
     from vinenav.recording.mcapio import Recording, read_messages
 
     src, out = Path(src), Path(out)
@@ -117,35 +244,17 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
     field_path = Path(field_map) if field_map else next(
         (p for p in (src.parent / "vineyard" / "field.geojson", src.parent / "field.geojson") if p.is_file()), None)
     fmap = load_field_map(field_path) if field_path else None
-    enu: EnuFrame | None = fmap.enu if fmap else None
     rob = load_robot(robot)
     lever = np.array([rob.ins.x_m, rob.ins.y_m, rob.ins.z_m])
     out.parent.mkdir(parents=True, exist_ok=True)
     ctx = foxglove.Context()
-    counts: dict[str, int] = {}
-    chans: dict[str, object] = {}
-    paths_by_frame: dict[tuple[str, int], object] = {}
-
-    def chan(topic: str, kind, model=None):
-        c = chans.get(topic)
-        if c is None:
-            if kind is foxglove.Channel:  # JSON, with the message's JSON schema
-                c = kind(topic, schema=model.model_json_schema(), context=ctx)
-            else:
-                c = kind(topic, context=ctx)
-            chans[topic] = c
-        return c
-
-    def log(topic: str, kind, msg, t: int, model=None) -> None:
-        chan(topic, kind, model).log(msg, log_time=int(t))
-        counts[topic] = counts.get(topic, 0) + 1
-
+    fox = _Foxglove(ctx, rob, lever, fmap.enu if fmap else None, jpeg)
     rec = Recording(src)
     n = bad = 0
     static_done = False
     with foxglove.open_mcap(str(out), allow_overwrite=True, context=ctx):
         if fmap is not None and field_path is not None:
-            log("/field", ch.GeoJsonChannel, fm_.GeoJson(geojson=field_path.read_text()), 0)
+            fox.log("/field", ch.GeoJsonChannel, fm_.GeoJson(geojson=field_path.read_text()), 0)
         for m in read_messages(src, rec):
             n += 1
             if progress and n % 20000 == 0:
@@ -158,99 +267,17 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
             t = m.publish_time_ns or m.log_time_ns
             if not static_done:
                 static_done = True
-                for cam, mount in rob.cameras.items():
-                    p = mount.position
-                    log("/tf_static", ch.FrameTransformChannel, fm_.FrameTransform(
-                        timestamp=_ts(t), parent_frame_id="base_link", child_frame_id=cam,
-                        translation=fm_.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                        rotation=_quat_from_matrix(mount.rotation())), t)
+                fox.mounts(t)
             topic = topic_of(m.key)
             if topic is RGBD_TOPIC:
-                cam = msg.camera
-                rgb, depth, k = msg.rgb, msg.depth, msg.intrinsics
-                if jpeg:
-                    import cv2
-
-                    arr = rgb.array()
-                    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_RGB2BGR),
-                                           [cv2.IMWRITE_JPEG_QUALITY, 85])
-                    log(f"/cams/{cam}/rgb", ch.CompressedImageChannel, fm_.CompressedImage(
-                        timestamp=_ts(t), frame_id=cam, data=buf.tobytes(), format="jpeg"), t)
-                else:
-                    log(f"/cams/{cam}/rgb", ch.RawImageChannel, fm_.RawImage(
-                        timestamp=_ts(t), frame_id=cam, width=rgb.width, height=rgb.height, encoding=rgb.encoding,
-                        step=rgb.width * 3, data=bytes(rgb.data)), t)
-                log(f"/cams/{cam}/depth", ch.RawImageChannel, fm_.RawImage(
-                    timestamp=_ts(t), frame_id=cam, width=depth.width, height=depth.height, encoding="16UC1",
-                    step=depth.width * 2, data=bytes(depth.data)), t)
-                log(f"/cams/{cam}/calibration", ch.CameraCalibrationChannel, fm_.CameraCalibration(
-                    timestamp=_ts(t), frame_id=cam, width=k.width, height=k.height, distortion_model="plumb_bob",
-                    D=[0.0] * 5, K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
-                    R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), t)
-                p = paths_by_frame.pop((cam, msg.stamp_ns), None)
-                if p is not None:
-                    _annotate(log, ch, fm_, f"/cams/{cam}/path", p, t)
+                fox.rgbd(msg, t)
             elif topic is PATH:
-                paths_by_frame[(msg.camera, msg.ref_stamp_ns)] = msg
-                if len(paths_by_frame) > 256:
-                    paths_by_frame.pop(next(iter(paths_by_frame)))
-                pts = [fm_.Point3(x=float(x), y=float(y), z=0.02) for x, y in zip(msg.bev_x_m, msg.bev_y_m)]
-                ents = []
-                if msg.found and len(pts) >= 2:
-                    ents.append(fm_.SceneEntity(
-                        timestamp=_ts(t), frame_id="base_link", id=f"path_{msg.camera}", lifetime=None,
-                        lines=[fm_.LinePrimitive(type=fm_.LinePrimitiveLineType.LineStrip, thickness=0.05,
-                                                 scale_invariant=False, points=pts,
-                                                 color=fm_.Color(r=0.1, g=0.9, b=0.2, a=min(1.0, 0.3 + msg.confidence)))]))
-                deletions = [] if ents else [fm_.SceneEntityDeletion(timestamp=_ts(t), type=fm_.SceneEntityDeletionType.MatchingId,
-                                                                     id=f"path_{msg.camera}")]
-                log(f"/path/{msg.camera}/bev", ch.SceneUpdateChannel, fm_.SceneUpdate(deletions=deletions, entities=ents), t)
-                log(f"/path/{msg.camera}", foxglove.Channel, _jsonable(msg), t, type(msg))
+                fox.path(msg, t)
             elif m.key in (RTK.key(), DGPS.key()):
-                if not msg.valid:
-                    continue
-                rtk = m.key == RTK.key()
-                if rtk:
-                    head = math.radians(msg.azimuth_deg)
-                    cov = [msg.lon_std_m**2, 0, 0, 0, msg.lat_std_m**2, 0, 0, 0, msg.height_std_m**2]
-                    fix = fm_.LocationFix(timestamp=_ts(t), frame_id="base_link", latitude=msg.lat_deg,
-                                          longitude=msg.lon_deg, altitude=msg.height_m, position_covariance=cov,
-                                          position_covariance_type=fm_.LocationFixPositionCovarianceType.DiagonalKnown,
-                                          heading=head)
-                    if enu is None:
-                        enu = EnuFrame(msg.lat_deg, msg.lon_deg, msg.height_m)
-                    R = rpy_matrix(math.radians(msg.roll_deg), math.radians(msg.pitch_deg), heading_to_yaw(msg.azimuth_deg))
-                    e, nn, u = enu.to_enu(msg.lat_deg, msg.lon_deg, msg.height_m)
-                    b = base_from_ins(np.array([e, nn, u]), R, lever)
-                    log("/tf", ch.FrameTransformChannel, fm_.FrameTransform(
-                        timestamp=_ts(t), parent_frame_id="map", child_frame_id="base_link",
-                        translation=fm_.Vector3(x=float(b[0]), y=float(b[1]), z=float(b[2])),
-                        rotation=_quat_from_matrix(R)), t)
-                else:
-                    hdop = max(msg.hdop, 0.5) * 2.0
-                    fix = fm_.LocationFix(timestamp=_ts(t), frame_id="base_link", latitude=msg.lat_deg,
-                                          longitude=msg.lon_deg, altitude=msg.alt_m,
-                                          position_covariance=[hdop**2, 0, 0, 0, hdop**2, 0, 0, 0, (2 * hdop) ** 2],
-                                          position_covariance_type=fm_.LocationFixPositionCovarianceType.Approximated)
-                log(f"/{m.key}", ch.LocationFixChannel, fix, t)
-            elif m.key == SIM_TRUTH.key():
-                log("/sim/truth", ch.PoseInFrameChannel, fm_.PoseInFrame(
-                    timestamp=_ts(t), frame_id="map", pose=fm_.Pose(
-                        position=fm_.Vector3(x=msg.x_m, y=msg.y_m, z=getattr(msg, "z_m", 0.0)),
-                        orientation=_yaw_quat(msg.yaw_rad))), t)
-            elif m.key == ODOM.key():
-                log("/odom", ch.PoseInFrameChannel, fm_.PoseInFrame(
-                    timestamp=_ts(t), frame_id="odom", pose=fm_.Pose(
-                        position=fm_.Vector3(x=msg.x_m, y=msg.y_m, z=0.0), orientation=_yaw_quat(msg.yaw_rad))), t)
-                log("/odom/data", foxglove.Channel, _jsonable(msg), t, type(msg))
-            elif m.key == NAV_STATE.key():
-                level = fm_.LogLevel.Warning if msg.state.name == "HELP" else fm_.LogLevel.Info
-                log("/nav/state", ch.LogChannel, fm_.Log(
-                    timestamp=_ts(t), level=level, name="planner",
-                    message=f"{msg.state.name} {msg.lane_id} [{','.join(msg.active_cameras)}]: {msg.reason}"), t)
+                fox.fix(m.key, msg, m.key == RTK.key(), t)
             else:
-                log(f"/{m.key}", foxglove.Channel, _jsonable(msg), t, type(msg))
-    return {"messages_in": n, "undecodable": bad, "complete": rec.complete, "topics": counts}
+                fox.other(m.key, msg, t)
+    return {"messages_in": n, "undecodable": bad, "complete": rec.complete, "topics": fox.counts}
 
 
 def _annotate(log, ch, fm_, topic: str, p, t: int) -> None:
