@@ -31,6 +31,7 @@ map's lanes (the wrong field map) is an error that says so.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -394,39 +395,12 @@ def read_drive(mcap, camera: str = "front"):
     return fixes, np.array(stamps, np.int64), bad, rec
 
 
-def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | None = None,
-             split: SplitRule | None = None, camera: str = "front", stride: int = 1, preview: int = 0,
-             label_scale: float = 0.5, robot_path: str | None = None, shard_frames: int = 256,
-             progress=None, clock=None) -> AnnotateReport:
-    import json as _json
-    from pathlib import Path
+def _pass_one(mcap: str, fm, robot, camera: str, params: LabelParams, rep: AnnotateReport, field_path: str):
+    """The drive's RTK pose track, its lanes and its frames' times (pass 1), checked."""
+    from schemas import RGBD_TOPIC
 
-    from schemas import RGBD_TOPIC, DecodeError, decode, peek_header
-    from vinenav.hardware.robot import load_robot
-    from vinenav.learning.dataset import FORMAT, ShardWriter
-    from vinenav.mapping.fieldmap import load_field_map
-    from vinenav.recording.mcapio import read_messages
-    from vinenav.runtime import MonotonicClock
-    from vinenav.runtime.alloc import tune_allocator
-
-    tune_allocator()  # frame-sized buffers reused instead of fresh pages for every chunk and frame
-    params = params or LabelParams()
-    split = split or SplitRule()
-    clock = clock or MonotonicClock()
-    t_start = clock.now_ns()
-    say = progress or (lambda _msg: None)
-    out = Path(out_dir)
-    if out.exists() and any(out.iterdir()):
-        raise AnnotateError(f"{out}: exists and is not empty; annotate into a new folder")
-    if stride < 1:
-        raise AnnotateError(f"--stride must be >= 1, got {stride}")
-    robot = load_robot(robot_path)
-    if camera not in robot.cameras:
-        raise AnnotateError(f"camera {camera!r} is not in the robot description")
-    fm = load_field_map(field_path)
-    say(f"reading {mcap} (pass 1: gps/rtk and frame times)")
     fixes, stamps, bad, rec = read_drive(mcap, camera)
-    rep = AnnotateReport(frames_in_recording=len(stamps), out=str(out))
+    rep.frames_in_recording = len(stamps)
     if rec.problem:
         rep.warnings.append(f"{mcap}: {rec.problem}")
     if bad:
@@ -444,8 +418,12 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
         raise AnnotateError(f"{mcap}: fewer than two usable RTK fixes")
     lanes = build_lanes(fm, track, params.step_m, params.lane_margin_m)
     _check_field(track, lanes, params.lane_margin_m, field_path)
+    return track, lanes, stamps
 
-    # which frames: stride, a pose, a lane; then the split
+
+def _choose(mcap: str, stamps, track, lanes, params: LabelParams, split: SplitRule, stride: int,
+            rep: AnnotateReport) -> tuple[dict, Counter]:
+    """Which frames are labelled (stride, a pose, a lane) and their split: {stamp: split}, skipped."""
     offset_ns = int(params.time_offset_s * 1e9)
     cand_t, cand_lane = [], []
     skipped = Counter()
@@ -477,33 +455,127 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
                             "recording's ends) and were skipped")
     if not chosen:
         raise AnnotateError(f"{mcap}: no frame could be labelled ({dict(skipped)})")
+    return chosen, skipped
+
+
+class _Labeller:
+    """Pass 2: each chosen frame labelled and written (shards, frames.jsonl, previews); the heatmap,
+    shard write and preview on a worker thread (cv2 and file writes release the GIL), overlapping
+    the next frame's read and decode, in a bounded window that keeps memory flat."""
+
+    def __init__(self, out, robot, camera: str, lanes, track, params: LabelParams, label_scale: float,
+                 shard_frames: int, rep: AnnotateReport):
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.out, self.robot, self.camera, self.lanes, self.track = out, robot, camera, lanes, track
+        self.params, self.label_scale, self.shard_frames, self.rep = params, label_scale, shard_frames, rep
+        self.offset_ns = int(params.time_offset_s * 1e9)
+        self.writer = self.heat = self.cam = None
+        self.meta_f = open(out / "frames.jsonl", "w")
+        self.n = 0
+        self.counts = Counter()
+        self.info: dict = {}
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="annotate")
+        self.pending: deque = deque()
+
+    def _store(self, rgb, depth, lab, rec_meta, with_preview) -> None:
+        label = self.heat.render(lab.pieces)
+        self.writer.append(rgb, depth, label)
+        self.meta_f.write(json.dumps(rec_meta) + "\n")
+        if with_preview:
+            self.rep.preview.append(str(write_preview(self.out / "preview", rec_meta["i"], rgb, depth, label, lab,
+                                                      rec_meta)))
+
+    def _start(self, msg) -> None:
+        from vinenav.learning.dataset import ShardWriter
+
+        w, h = msg.rgb.width, msg.rgb.height
+        lw, lh = max(1, round(w * self.label_scale)), max(1, round(h * self.label_scale))
+        self.writer = ShardWriter(self.out, (w, h), (lw, lh), self.shard_frames)
+        self.heat = HeatmapRenderer(lw, lh, self.params.sigma_for(lw), w, h)
+        self.cam = CameraModel.of(msg.intrinsics, self.robot.cameras[self.camera])
+        self.info = {"width": w, "height": h, "label_width": lw, "label_height": lh,
+                     "sigma_px": self.params.sigma_for(lw), "intrinsics": msg.intrinsics.model_dump()}
+
+    def frame(self, msg, spl: str, with_preview: bool, skipped: Counter) -> None:
+        pose = self.track.at(msg.stamp_ns - self.offset_ns)
+        if self.writer is None:
+            self._start(msg)
+        elif (msg.rgb.width, msg.rgb.height) != (self.writer.w, self.writer.h):
+            skipped["size differs from the first frame"] += 1
+            return
+        lab = label_frame(self.cam, self.lanes, pose[0], pose[1], self.params)
+        rgb = msg.rgb.array()
+        if msg.rgb.encoding == "bgr8":
+            rgb = rgb[:, :, ::-1]
+        self.counts[(spl, lab.visible)] += 1
+        n, sf = self.n, self.shard_frames
+        rec_meta = {"i": n, "shard": n // sf, "row": n % sf, "stamp_ns": msg.stamp_ns,
+                    "lane": self.lanes[lab.lane].lane.id,
+                    "split": spl, "visible": lab.visible, "visible_px": round(lab.visible_px, 1),
+                    "e_m": round(float(pose[0][0]), 3), "n_m": round(float(pose[0][1]), 3),
+                    "u_m": round(float(pose[0][2]), 3), "roll_rad": round(float(pose[1][0]), 5),
+                    "pitch_rad": round(float(pose[1][1]), 5), "yaw_rad": round(float(wrap_angle(pose[1][2])), 5),
+                    "along_m": round(lab.along_m, 2), "offset_m": round(lab.offset_m, 3),
+                    "heading_rad": round(lab.heading_rad, 5),
+                    "path_px": [np.round(p, 1).tolist() for p in lab.pieces]}
+        self.pending.append(self.pool.submit(self._store, rgb, msg.depth.array(), lab, rec_meta, with_preview))
+        while len(self.pending) > 6:
+            self.pending.popleft().result()
+        self.n += 1
+
+    def finish(self) -> None:
+        while self.pending:
+            self.pending.popleft().result()
+
+    def close(self) -> list:
+        self.pool.shutdown(wait=True)
+        self.meta_f.close()
+        return self.writer.close() if self.writer is not None else []
+
+
+def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | None = None,
+             split: SplitRule | None = None, camera: str = "front", stride: int = 1, preview: int = 0,
+             label_scale: float = 0.5, robot_path: str | None = None, shard_frames: int = 256,
+             progress=None, clock=None) -> AnnotateReport:
+    from pathlib import Path
+
+    from schemas import RGBD_TOPIC, DecodeError, decode, peek_header
+    from vinenav.hardware.robot import load_robot
+    from vinenav.mapping.fieldmap import load_field_map
+    from vinenav.recording.mcapio import read_messages
+    from vinenav.runtime import MonotonicClock
+    from vinenav.runtime.alloc import tune_allocator
+
+    tune_allocator()  # frame-sized buffers reused instead of fresh pages for every chunk and frame
+    params = params or LabelParams()
+    split = split or SplitRule()
+    clock = clock or MonotonicClock()
+    t_start = clock.now_ns()
+    say = progress or (lambda _msg: None)
+    out = Path(out_dir)
+    if out.exists() and any(out.iterdir()):
+        raise AnnotateError(f"{out}: exists and is not empty; annotate into a new folder")
+    if stride < 1:
+        raise AnnotateError(f"--stride must be >= 1, got {stride}")
+    robot = load_robot(robot_path)
+    if camera not in robot.cameras:
+        raise AnnotateError(f"camera {camera!r} is not in the robot description")
+    fm = load_field_map(field_path)
+    say(f"reading {mcap} (pass 1: gps/rtk and frame times)")
+    rep = AnnotateReport(frames_in_recording=0, out=str(out))
+    track, lanes, stamps = _pass_one(mcap, fm, robot, camera, params, rep, field_path)
+    chosen, skipped = _choose(mcap, stamps, track, lanes, params, split, stride, rep)
     n_total = len(chosen)
     preview_at = set(np.linspace(0, n_total - 1, min(preview, n_total)).round().astype(int).tolist()) if preview else set()
 
     out.mkdir(parents=True, exist_ok=True)
-    writer = None
-    heat = None
-    meta_f = open(out / "frames.jsonl", "w")
     key = RGBD_TOPIC.key(cam=camera)
-    n = 0
     seen: set[int] = set()
-    counts = Counter()
     say(f"labelling {n_total} frames (pass 2)")
     t_pass = clock.now_ns()
-    info: dict = {}
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="annotate")
-    pending: deque = deque()
-
-    def store(rgb, depth, lab, rec_meta, with_preview) -> None:
-        label = heat.render(lab.pieces)
-        writer.append(rgb, depth, label)
-        meta_f.write(_json.dumps(rec_meta) + "\n")
-        if with_preview:
-            rep.preview.append(str(write_preview(out / "preview", rec_meta["i"], rgb, depth, label, lab, rec_meta)))
-
+    lab = _Labeller(out, robot, camera, lanes, track, params, label_scale, shard_frames, rep)
     try:
         for m in read_messages(mcap):
             if m.key != key:
@@ -517,62 +589,39 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
             except DecodeError:
                 continue
             seen.add(msg.stamp_ns)
-            pose = track.at(msg.stamp_ns - offset_ns)
-            w, h = msg.rgb.width, msg.rgb.height
-            if writer is None:
-                lw, lh = max(1, round(w * label_scale)), max(1, round(h * label_scale))
-                writer = ShardWriter(out, (w, h), (lw, lh), shard_frames)
-                heat = HeatmapRenderer(lw, lh, params.sigma_for(lw), w, h)
-                cam = CameraModel.of(msg.intrinsics, robot.cameras[camera])
-                info = {"width": w, "height": h, "label_width": lw, "label_height": lh,
-                        "sigma_px": params.sigma_for(lw), "intrinsics": msg.intrinsics.model_dump()}
-            elif (w, h) != (writer.w, writer.h):
-                skipped["size differs from the first frame"] += 1
-                continue
-            lab = label_frame(cam, lanes, pose[0], pose[1], params)
-            rgb = msg.rgb.array()
-            if msg.rgb.encoding == "bgr8":
-                rgb = rgb[:, :, ::-1]
-            counts[(spl, lab.visible)] += 1
-            rec_meta = {"i": n, "shard": n // shard_frames, "row": n % shard_frames, "stamp_ns": msg.stamp_ns,
-                        "lane": lanes[lab.lane].lane.id,
-                        "split": spl, "visible": lab.visible, "visible_px": round(lab.visible_px, 1),
-                        "e_m": round(float(pose[0][0]), 3), "n_m": round(float(pose[0][1]), 3),
-                        "u_m": round(float(pose[0][2]), 3), "roll_rad": round(float(pose[1][0]), 5),
-                        "pitch_rad": round(float(pose[1][1]), 5), "yaw_rad": round(float(wrap_angle(pose[1][2])), 5),
-                        "along_m": round(lab.along_m, 2), "offset_m": round(lab.offset_m, 3),
-                        "heading_rad": round(lab.heading_rad, 5),
-                        "path_px": [np.round(p, 1).tolist() for p in lab.pieces]}
-            # heatmap, shard write and preview on the worker (cv2 and file writes release the GIL),
-            # overlapping the next frame's read and decode; a bounded window keeps memory flat
-            pending.append(pool.submit(store, rgb, msg.depth.array(), lab, rec_meta, n in preview_at))
-            while len(pending) > 6:
-                pending.popleft().result()
-            n += 1
-            if n % 500 == 0:
+            before = lab.n
+            lab.frame(msg, spl, lab.n in preview_at, skipped)
+            if lab.n != before and lab.n % 500 == 0:
                 dt = (clock.now_ns() - t_pass) / 1e9
-                say(f"  {n}/{n_total} frames, {n / dt:.0f} frames/s")
-        while pending:
-            pending.popleft().result()
+                say(f"  {lab.n}/{n_total} frames, {lab.n / dt:.0f} frames/s")
+        lab.finish()
     finally:
-        pool.shutdown(wait=True)
-        meta_f.close()
-        shards = writer.close() if writer is not None else []
+        shards = lab.close()
+    n = lab.n
     skipped["duplicate or undecodable"] = n_total - n - skipped["size differs from the first frame"]
     rep.written = n
     rep.skipped = {k: v for k, v in skipped.items() if v}
+    _write_index(out, mcap, field_path, camera, robot, lab.info, params, stride, split, n, lab.counts, len(stamps),
+                 rep.skipped, shards, lanes)
+    rep.seconds = (clock.now_ns() - t_start) / 1e9
+    return rep
+
+
+def _write_index(out, mcap, field_path, camera, robot, info, params, stride, split, n, counts, in_recording,
+                 skipped, shards, lanes) -> None:
+    """``dataset.json``: what the dataset is, where it came from, how it was made, what it holds."""
+    from vinenav.learning.dataset import FORMAT
+
     index = {
         "format": FORMAT, "source": str(mcap), "field": str(field_path), "camera": camera,
         "robot": robot.name, "mount": robot.cameras[camera].model_dump(), **info,
         "params": {k: getattr(params, k) for k in params.__dataclass_fields__},
         "stride": stride, "split": {**{k: getattr(split, k) for k in split.__dataclass_fields__}, "describe": split.describe()},
         "frames": n, "counts": {f"{s}{'' if v else '_out_of_view'}": c for (s, v), c in sorted(counts.items())},
-        "frames_in_recording": len(stamps), "skipped": rep.skipped, "shards": shards,
+        "frames_in_recording": in_recording, "skipped": skipped, "shards": shards,
         "lanes": {g.lane.id: {"height_coverage": round(g.covered, 3)} for g in lanes},
     }
-    (out / "dataset.json").write_text(_json.dumps(index, indent=1, default=list) + "\n")
-    rep.seconds = (clock.now_ns() - t_start) / 1e9
-    return rep
+    (out / "dataset.json").write_text(json.dumps(index, indent=1, default=list) + "\n")
 
 
 def write_preview(folder, i: int, rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, lab: FrameLabel,
