@@ -66,15 +66,9 @@ def sim_intrinsics(robot: RobotDescription, width: int, height: int) -> Intrinsi
     return Intrinsics(width=width, height=height, fx=fy, fy=fy, cx=(width - 1) / 2, cy=(height - 1) / 2)
 
 
-def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: int = 480) -> str:
+def _terrain(field: Field, rng, soil, grass, assets: list[str], geoms: list[str]) -> None:
+    """The terrain as height-field tiles (two levels of detail, culled per camera) and the soil."""
     spec = field.spec
-    rng = np.random.default_rng(spec.seed + 4000)
-    col = spec.colors
-    soil, grass, wood, post, leaf = (_jitter(rng, c) for c in (col.soil, col.grass, col.wood, col.post, col.leaf))
-
-    assets: list[str] = []
-    geoms: list[str] = []
-
     # ---------------------------------------------------------------- terrain, in tiles (culled per camera)
     t = field.terrain
     qz = " ".join(f"{q:.6f}" for q in (math.cos(field.yaw / 2), 0, 0, math.sin(field.yaw / 2)))
@@ -113,6 +107,12 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         # weeds, light and colours per seed
         assets.append(f'<material name="soil" rgba="{_rgb(soil)} 1" specular="0.02" shininess="0.02"/>')
 
+
+
+def _vine_chunks(field: Field) -> dict[tuple[int, int, str], MeshBuilder]:
+    """Posts, wires, vines and weeds, merged into one mesh per line, chunk and kind of part."""
+    spec = field.spec
+    t = field.terrain
     # ---------------------------------------------------------------- vine lines, in chunks
     def enu(x, y, z):
         e, n = field.to_enu(x, y)
@@ -195,6 +195,13 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         z = float(t.height(x, y))
         part(line, x, "weed").blob(enu(x, y, z + h * 0.4), (h * 0.9, h * 0.9, h * 0.6), wrng)
 
+    return chunks
+
+
+def _meshes(field: Field, chunks: dict, rng, colours: tuple, assets: list[str], geoms: list[str]) -> None:
+    """The parts' materials (textured where the look says so), their meshes, and the scenery."""
+    spec = field.spec
+    post, wood, leaf, grass = colours
     materials = {
         "post": (post, 0.05), "wire": ((0.55, 0.55, 0.55), 0.3), "wood": (wood, 0.05),
         "leaf": (leaf, 0.1), "weed": (_jitter(rng, grass, 0.15), 0.05),
@@ -228,6 +235,11 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
         assets.append(mb.mjcf(name))
         geoms.append(f'<geom name="{name}" type="mesh" mesh="{name}" material="{name}" contype="0" conaffinity="0" group="1"/>')
 
+
+
+def _sun(spec, shadows: bool) -> tuple[str, float, np.ndarray]:
+    """(the sun's light element, its strength, the direction to it in ENU): the spec's, varied per seed."""
+    look = spec.look
     # ---------------------------------------------------------------- light and sky
     # the spec's sun, varied per seed (a model must not learn one light)
     lrng = np.random.default_rng(spec.seed + 8000)
@@ -235,7 +247,6 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
     el = math.radians(float(np.clip(spec.sun.elevation_deg + lrng.uniform(-5, 5), 5, 90)))
     to_sun = np.array([math.sin(az) * math.cos(el), math.cos(az) * math.cos(el), math.sin(el)])  # ENU
     s = spec.sun.strength * lrng.uniform(0.9, 1.1)
-    sky = _jitter(rng, col.sky, 0.05)
 
     # the sun; with shadows it rides with the robot (its direction fixed in the world: mode
     # "track") so that the shadow map covers the ground around the cameras wherever they are
@@ -244,6 +255,11 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
            f'dir="{-to_sun[0]:.4f} {-to_sun[1]:.4f} {-to_sun[2]:.4f}" diffuse="{0.75 * s:.3f} {0.72 * s:.3f} {0.66 * s:.3f}" '
            f'specular="0.1 0.1 0.1"{track}/>')
 
+    return sun, s, to_sun
+
+
+def _robot_xml(robot: RobotDescription, width: int, height: int, sun: str, shadows: bool) -> str:
+    """The robot: a mocap body with its cameras (and with shadows, the sun riding along)."""
     # ---------------------------------------------------------------- robot
     L, W = robot.length_m, robot.width_m
     intr = sim_intrinsics(robot, width, height)
@@ -257,8 +273,28 @@ def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: 
       <geom name="mast" type="cylinder" size="0.03 0.45" pos="0 0 0.55" rgba="0.2 0.2 0.2 1" contype="0" conaffinity="0" group="3"/>
       {"".join(f'<geom type="cylinder" size="{wr} 0.06" pos="{sx * robot.wheelbase_m / 2:.3f} {sy * robot.track_m / 2:.3f} {wr}" euler="90 0 0" rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0" group="3"/>' for sx in (-1, 1) for sy in (-1, 1))}
       {"".join(cams)}
-      {sun if look.shadows else ""}
+      {sun if shadows else ""}
     </body>"""
+
+    return robot_xml
+
+
+def build_mjcf(field: Field, robot: RobotDescription, width: int = 640, height: int = 480) -> str:
+    spec = field.spec
+    rng = np.random.default_rng(spec.seed + 4000)
+    col = spec.colors
+    soil, grass, wood, post, leaf = (_jitter(rng, c) for c in (col.soil, col.grass, col.wood, col.post, col.leaf))
+
+
+    assets: list[str] = []
+    geoms: list[str] = []
+    _terrain(field, rng, soil, grass, assets, geoms)
+    chunks = _vine_chunks(field)
+    _meshes(field, chunks, rng, (post, wood, leaf, grass), assets, geoms)
+    look = spec.look
+    sun, s, _ = _sun(spec, look.shadows)
+    sky = _jitter(rng, col.sky, 0.05)
+    robot_xml = _robot_xml(robot, width, height, sun, look.shadows)
 
     extent = max(field.extent[1] - field.extent[0], field.extent[3] - field.extent[2])
     fog = ""
