@@ -82,3 +82,14 @@ def test_no_undefined_or_dead_names():
     r = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "--select", "F821,F822,F823,F841",
                         "--output-format", "concise", *dirs], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_functions_are_short_and_the_command_line_is_a_table():
+    """No function over 80 lines (a longer one hides its steps), and cli.py a short table."""
+    long = []
+    for p in [*SOURCES, *(ROOT / "schemas").rglob("*.py")]:
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 80:
+                long.append(f"{p.relative_to(ROOT)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)")
+    assert not long, "functions over 80 lines:\n" + "\n".join(long)
+    assert len((ROOT / "vinenav" / "cli.py").read_text().splitlines()) < 120

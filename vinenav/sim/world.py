@@ -109,17 +109,64 @@ def _terrain(field: Field, rng, soil, grass, assets: list[str], geoms: list[str]
 
 
 
+def _vine(p, field: Field, part, enu, prng) -> None:
+    """One vine: trunk (and its far version), cordon arms, and canes (winter) or canopy."""
+    spec, t = field.spec, field.terrain
+    mature = spec.vine_age == "mature"
+    trunk_r = 0.045 if mature else 0.015
+    th = spec.trellis_height_m
+    if not p.alive:
+        return
+    z = float(t.height(p.x, p.y))
+    top = (p.x + math.sin(p.lean_rad) * th, p.y + math.cos(p.lean_rad) * 0.02)
+    wood_mesh = part(p.line, p.x, "wood")
+    wood_mesh.rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale, sides=5)
+    # far level of detail: a 3-sided trunk and one block of canopy per vine
+    part(p.line, p.x, "wood_coarse").rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale * 1.2, sides=3)
+    # cordon arms along the wire
+    arm = spec.vine_spacing_m * 0.45
+    for sgn in (-1, 1):
+        wood_mesh.rod(enu(top[0], top[1], z + th), enu(top[0] + sgn * arm, top[1], z + th + 0.02),
+                      trunk_r * 0.6, sides=4)
+    if spec.canopy == "winter":
+        # bare canes standing up from the cordon
+        n_canes = int(2 + 6 * spec.canopy_density * p.scale) if mature else 2
+        for _ in range(n_canes):
+            cx_ = top[0] + prng.uniform(-arm, arm)
+            h = prng.uniform(0.3, 0.8) * p.scale
+            wood_mesh.rod(enu(cx_, top[1], z + th), enu(cx_ + prng.normal(0, 0.08), top[1] + prng.normal(0, 0.08),
+                                                         z + th + h), 0.008, sides=3)
+    else:
+        leafy = spec.canopy == "leafy"
+        n = int((2 + (5 if leafy else 2) * spec.canopy_density) * (1.0 if mature else 0.5) * p.scale)
+        leaves = part(p.line, p.x, "leaf")
+        hz = (0.45 if leafy else 0.22) * p.scale * (1.0 if mature else 0.6)
+        part(p.line, p.x, "leaf_coarse").box(enu(top[0], top[1], z + th + hz * 0.8),
+                                             (spec.vine_spacing_m * 0.5, 0.3 * (1.0 if mature else 0.6), hz), field.yaw)
+        # a trained (vertically shoot-positioned) vine: a wall of foliage above the cordon,
+        # ragged with a few clusters sticking out
+        thick = (0.34 if leafy else 0.18) * (1.0 if mature else 0.6) * spec.canopy_density ** 0.5
+        if thick > 0.03:
+            wall_h = hz * 2 * prng.uniform(0.85, 1.1)
+            leaves.box(enu(top[0] + prng.normal(0, 0.05), top[1] + prng.normal(0, 0.04), z + th + 0.05 + wall_h / 2),
+                       (spec.vine_spacing_m * prng.uniform(0.42, 0.52), thick / 2, wall_h / 2),
+                       field.yaw + prng.normal(0, 0.04))
+        for _ in range(max(n // 2, 1)):
+            lx = top[0] + prng.uniform(-arm, arm)
+            lz = z + th + prng.uniform(-0.05, 0.75 if leafy else 0.35) * p.scale
+            r = (0.28 if leafy else 0.14) * prng.uniform(0.6, 1.2) * (1.0 if mature else 0.6)
+            leaves.blob(enu(lx, top[1] + prng.normal(0, 0.16), lz), (r, r * 0.8, r * 0.7), prng)
+
+
 def _vine_chunks(field: Field) -> dict[tuple[int, int, str], MeshBuilder]:
     """Posts, wires, vines and weeds, merged into one mesh per line, chunk and kind of part."""
     spec = field.spec
     t = field.terrain
-    # ---------------------------------------------------------------- vine lines, in chunks
+
     def enu(x, y, z):
         e, n = field.to_enu(x, y)
         return float(e), float(n), float(z)
 
-    mature = spec.vine_age == "mature"
-    trunk_r = 0.045 if mature else 0.015
     th = spec.trellis_height_m
     chunks: dict[tuple[int, int, str], MeshBuilder] = {}
 
@@ -141,47 +188,7 @@ def _vine_chunks(field: Field) -> dict[tuple[int, int, str], MeshBuilder]:
             part(line, x0, "wire").rod(enu(x0, y, z0 + th + 0.35), enu(x1, y, z1 + th + 0.35), 0.003, sides=3)
     prng = np.random.default_rng(spec.seed + 5000)
     for p in field.plants:
-        if not p.alive:
-            continue
-        z = float(t.height(p.x, p.y))
-        top = (p.x + math.sin(p.lean_rad) * th, p.y + math.cos(p.lean_rad) * 0.02)
-        wood_mesh = part(p.line, p.x, "wood")
-        wood_mesh.rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale, sides=5)
-        # far level of detail: a 3-sided trunk and one block of canopy per vine
-        part(p.line, p.x, "wood_coarse").rod(enu(p.x, p.y, z), enu(top[0], top[1], z + th), trunk_r * p.scale * 1.2, sides=3)
-        # cordon arms along the wire
-        arm = spec.vine_spacing_m * 0.45
-        for sgn in (-1, 1):
-            wood_mesh.rod(enu(top[0], top[1], z + th), enu(top[0] + sgn * arm, top[1], z + th + 0.02),
-                          trunk_r * 0.6, sides=4)
-        if spec.canopy == "winter":
-            # bare canes standing up from the cordon
-            n_canes = int(2 + 6 * spec.canopy_density * p.scale) if mature else 2
-            for _ in range(n_canes):
-                cx_ = top[0] + prng.uniform(-arm, arm)
-                h = prng.uniform(0.3, 0.8) * p.scale
-                wood_mesh.rod(enu(cx_, top[1], z + th), enu(cx_ + prng.normal(0, 0.08), top[1] + prng.normal(0, 0.08),
-                                                             z + th + h), 0.008, sides=3)
-        else:
-            leafy = spec.canopy == "leafy"
-            n = int((2 + (5 if leafy else 2) * spec.canopy_density) * (1.0 if mature else 0.5) * p.scale)
-            leaves = part(p.line, p.x, "leaf")
-            hz = (0.45 if leafy else 0.22) * p.scale * (1.0 if mature else 0.6)
-            part(p.line, p.x, "leaf_coarse").box(enu(top[0], top[1], z + th + hz * 0.8),
-                                                 (spec.vine_spacing_m * 0.5, 0.3 * (1.0 if mature else 0.6), hz), field.yaw)
-            # a trained (vertically shoot-positioned) vine: a wall of foliage above the cordon,
-            # ragged with a few clusters sticking out
-            thick = (0.34 if leafy else 0.18) * (1.0 if mature else 0.6) * spec.canopy_density ** 0.5
-            if thick > 0.03:
-                wall_h = hz * 2 * prng.uniform(0.85, 1.1)
-                leaves.box(enu(top[0] + prng.normal(0, 0.05), top[1] + prng.normal(0, 0.04), z + th + 0.05 + wall_h / 2),
-                           (spec.vine_spacing_m * prng.uniform(0.42, 0.52), thick / 2, wall_h / 2),
-                           field.yaw + prng.normal(0, 0.04))
-            for _ in range(max(n // 2, 1)):
-                lx = top[0] + prng.uniform(-arm, arm)
-                lz = z + th + prng.uniform(-0.05, 0.75 if leafy else 0.35) * p.scale
-                r = (0.28 if leafy else 0.14) * prng.uniform(0.6, 1.2) * (1.0 if mature else 0.6)
-                leaves.blob(enu(lx, top[1] + prng.normal(0, 0.16), lz), (r, r * 0.8, r * 0.7), prng)
+        _vine(p, field, part, enu, prng)
     # weeds and grass tufts: under the vine lines and, sparser, in the lanes
     wrng = np.random.default_rng(spec.seed + 6000)
     area = spec.line_length_m * (field.line_y[-1] + 1.0)
