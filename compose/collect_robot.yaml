@@ -2,6 +2,7 @@
 # recorder of the front RGB-D, both receivers, odometry and the base. The drivers (camera,
 # gnss, base_driver) run from compose/robot.yaml on the same Zenoh network.
 #   vinenav collect --robot --field FIELD.geojson --lanes 1-3 -o run.mcap
+x-beside: robot.yaml  # its producers (vinenav topics --graph)
 services:
   recorder:
     command: vinenav record -o ${COLLECT_MCAP:-runs/collect/run.mcap} ${COLLECT_RECORD_CAMS:-cams/front/rgbd} gps/* odom base/status nav/state cmd_vel estop

@@ -84,3 +84,26 @@ def test_variable_interpolation():
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(ComposeError, match="no such compose file"):
         load_compose(tmp_path / "nope.yaml")
+
+
+@pytest.mark.parametrize("path", sorted(COMPOSE.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_input_in_every_compose_file_has_a_producer(path):
+    from vinenav.launcher.graph import compose_graph
+
+    g = compose_graph(path)
+    assert not g.missing, f"{path.name}: inputs no service produces: {g.missing}"
+
+
+def test_the_graph_names_who_feeds_whom_and_what_is_missing(tmp_path):
+    from vinenav.launcher.graph import compose_graph
+
+    sim = compose_graph(COMPOSE / "sim.yaml")
+    assert ("perception", "planner", "path/*") in sim.edges and ("planner", "sim", "cmd_vel") in sim.edges
+    assert ("sim", "perception", "clock") in sim.edges  # VINENAV_CLOCK: sim takes the simulator's clock
+    # the same stack without perception: the planner's paths come from nobody
+    text = (COMPOSE / "sim.yaml").read_text()
+    cut = text[:text.index("  perception:")] + text[text.index("  planner:"):]
+    cut = cut.replace("      perception: {condition: service_healthy}\n", "")
+    (tmp_path / "cut.yaml").write_text(cut)
+    g = compose_graph(tmp_path / "cut.yaml")
+    assert ("planner", "path/*") in g.missing

@@ -34,6 +34,10 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.base_driver")
 
+# the topics this process takes and gives (commands in, odometry and health out); ``vinenav topics --graph`` wires them
+INPUTS = (CMD_VEL,)
+OUTPUTS = (ODOM, BASE_STATUS)
+
 
 class NoAck(OSError):
     pass

@@ -18,6 +18,10 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.camera")
 
+# the topics this process takes and gives (the cameras' frames out (a camera nobody subscribes to is not served)); ``vinenav topics --graph`` wires them
+INPUTS = ()
+OUTPUTS = (RGBD_TOPIC,)
+
 
 async def publish_testpattern(bus: Bus, cams: list[str], rate_hz: float, width: int = 640, height: int = 480,
                               frames: int | None = None, always: bool = False) -> int:

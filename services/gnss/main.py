@@ -31,6 +31,10 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.gnss")
 
+# the topics this process takes and gives (the receivers' serial lines in, their fixes out); ``vinenav topics --graph`` wires them
+INPUTS = ()
+OUTPUTS = (RTK, DGPS)
+
 
 
 class SourceError(ValueError):

@@ -33,6 +33,10 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.perception")
 
+# the topics this process takes and gives (the active cameras' frames in, their paths out); ``vinenav topics --graph`` wires them
+INPUTS = (NAV_STATE, RGBD_TOPIC)
+OUTPUTS = (PATH,)
+
 
 class _Perception:
     """The cameras perception serves (those ``nav/state`` names active), their newest frames and

@@ -22,7 +22,9 @@ import logging
 
 from schemas import (
     CAMERAS,
+    CMD_VEL,
     DGPS,
+    NAV_STATE,
     ODOM,
     PATH,
     LaneState,
@@ -36,6 +38,10 @@ from vinenav.runtime import Bus, run_service
 from vinenav.runtime.control import Output, Tick, run_controller
 
 log = logging.getLogger("vinenav.planner")
+
+# the topics this process takes and gives (with --field the lane state machine (paths, odometry, low-cost GPS); without, path/front alone); ``vinenav topics --graph`` wires them
+INPUTS = (PATH, ODOM, DGPS)
+OUTPUTS = (CMD_VEL, NAV_STATE)
 
 
 class TrackLane:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from schemas import RTK, LaneState, NavState
+from schemas import CMD_VEL, NAV_STATE, RTK, LaneState, NavState
 from vinenav import cliargs
 from vinenav.autonomy.rtk_follower import Follower, FollowerParams, plan_route
 from vinenav.geometry.frames import rtk_base_pose
@@ -25,6 +25,10 @@ from vinenav.runtime import Bus, SteppedClock, run_service
 from vinenav.runtime.control import Output, Tick, run_controller
 
 log = logging.getLogger("vinenav.rtk_nav")
+
+# the topics this process takes and gives (the RTK fix in, commands and the lane state out); ``vinenav topics --graph`` wires them
+INPUTS = (RTK,)
+OUTPUTS = (CMD_VEL, NAV_STATE)
 STALE_S = 0.5
 
 

@@ -27,13 +27,17 @@ import sys
 from dataclasses import dataclass
 
 from schemas import (
+    BASE_STATUS,
     CAMERAS,
     CLOCK,
     CMD_VEL,
     DGPS,
     NAV_STATE,
+    ODOM,
     RGBD_TOPIC,
+    RTK,
     SIM_EVENT,
+    SIM_TRUTH,
     CmdVel,
     SimEvent,
 )
@@ -42,6 +46,10 @@ from vinenav.sim.core import SimOptions, Simulator, lane_index
 from vinenav.sim.spec import SpecError, VineyardSpec, load_spec
 
 log = logging.getLogger("vinenav.sim")
+
+# the topics this process takes and gives (the simulator: the base's commands and the active cameras in; clock, cameras, receivers, odometry, truth out); ``vinenav topics --graph`` wires them
+INPUTS = (CMD_VEL, NAV_STATE)
+OUTPUTS = (CLOCK, RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, SIM_TRUTH, SIM_EVENT)
 
 CMD_TIMEOUT_S = 0.5
 
