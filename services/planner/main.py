@@ -82,9 +82,10 @@ async def plan(bus: Bus, params: ControlParams | None = None, camera: str = "fro
     await run_controller(bus, TrackLane(bus, params, camera))
 
 
-def main(offset_m: float = 0.0, v_max: float = 0.8) -> int:
+def main(control: ControlParams | None = None) -> int:
+    """Lane tracking alone, as a service, with the control law's parameters ``control``."""
     async def run(bus: Bus) -> None:
-        await plan(bus, ControlParams(offset_setpoint_m=offset_m, v_max_mps=v_max))
+        await plan(bus, control or ControlParams())
 
     return run_service("planner", run)
 
@@ -192,8 +193,9 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
 
 
 def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,
-                  offset_m: float = 0.0, v_max: float = 0.8, require: tuple[str, ...] = (),
-                  state_file: str | None = None) -> int:
+                  params=None, require: tuple[str, ...] = (), state_file: str | None = None) -> int:
+    """The lane state machine on the vineyard's map, with the navigation parameters ``params``
+    (``NavParams``; default: the defaults)."""
     from vinenav.autonomy.navigator import Navigator, NavParams
     from vinenav.autonomy.supervisor import plan_sequence
     from vinenav.mapping.fieldmap import load_field_map
@@ -202,7 +204,7 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
     plan = plan_sequence(fm, first, count, skip)
 
     async def run(bus: Bus) -> None:
-        nav = Navigator(fm, plan, NavParams(control=ControlParams(offset_setpoint_m=offset_m, v_max_mps=v_max)))
+        nav = Navigator(fm, plan, params or NavParams())
         if state_file:
             why = resume_state(state_file, nav)
             if why:
@@ -216,8 +218,12 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
 
 
 def arguments_planner(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
-    s.add_argument("--v-max", type=float, default=0.8, help="top speed, m/s")
+    s.add_argument("--offset", type=float, help="lateral setpoint, m left of the lane centre (control.offset_setpoint_m)")
+    s.add_argument("--v-max", type=float, help="top speed, m/s (control.v_max_mps, default 0.8)")
+    s.add_argument("--params", metavar="NAV.yaml", help="the navigation parameters (any left out keep their defaults; "
+                   "--print-params lists them)")
+    s.add_argument("--print-params", action="store_true", help="print every navigation parameter at its default, "
+                   "with unit and meaning, as a --params file, and exit")
     s.add_argument("--field", help="FIELD.geojson: drive the lane sequence with the lane state machine "
                    "(without: track the lane ahead with the front camera)")
     s.add_argument("--lanes", default="all", help="with --field: A-B, lanes A to B in driving order (default all)")
@@ -229,14 +235,33 @@ def arguments_planner(s: argparse.ArgumentParser) -> None:
                    "carries on from it")
 
 
-def run_planner(args: argparse.Namespace) -> int:
-    planner = main
+def _params(args: argparse.Namespace):
+    """The navigation parameters: the --params file (or the defaults), --offset and --v-max on top."""
+    from dataclasses import replace
 
+    from vinenav.autonomy.navigator import NavParams
+    from vinenav.autonomy.params import ParamsError, load_params
+
+    try:
+        p = load_params(args.params) if args.params else NavParams()
+    except ParamsError as e:
+        args.parser.error(f"--params {e}")
+    over = {k: v for k, v in (("offset_setpoint_m", args.offset), ("v_max_mps", args.v_max)) if v is not None}
+    return replace(p, control=replace(p.control, **over)) if over else p
+
+
+def run_planner(args: argparse.Namespace) -> int:
+    if args.print_params:
+        from vinenav.autonomy.params import params_yaml
+
+        print(params_yaml(), end="")
+        return 0
+    params = _params(args)
     if args.field:
         try:
             first, count = cliargs.lane_range(args.lanes, args.skip)
         except ValueError as e:
             args.parser.error(str(e))
-        return main_navigate(args.field, first, count, args.skip, args.exit_when_done, args.offset, args.v_max,
+        return main_navigate(args.field, first, count, args.skip, args.exit_when_done, params,
                              tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file)
-    return planner(args.offset, args.v_max)
+    return main(params.control)
