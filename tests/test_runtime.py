@@ -287,3 +287,33 @@ def test_shared_memory_frames_fall_back_when_the_pool_is_full_or_missing(monkeyp
     for bad in ("lots", "-1", "99999"):
         with pytest.raises(ValueError, match="VINENAV_SHM_MB"):
             shm.pool_bytes_from_env({"VINENAV_SHM_MB": bad})
+
+
+def test_a_subscription_counts_the_sequence_numbers_that_never_arrived():
+    from vinenav.runtime.bus import Subscription
+
+    async def main():
+        sub = Subscription(CMD_VEL, CMD_VEL.keyexpr, Inbox(asyncio.get_running_loop(), depth=16), SteppedClock(),
+                           lambda: None)
+        for seq in (1, 2, 5, 6, 9):  # 3, 4, 7 and 8 lost on the way
+            sub.push((CMD_VEL.key(), encode(CmdVel(seq=seq)), 0))
+        lost = sub.gaps
+        for seq in (1, 2):  # the publisher started again: a new sequence, not a gap
+            sub.push((CMD_VEL.key(), encode(CmdVel(seq=seq)), 0))
+        return lost, sub.gaps
+
+    assert run(main()) == (4, 4)
+
+
+def test_no_gaps_over_the_memory_bus():
+    async def main():
+        bus = MemoryBus()
+        sub = bus.subscribe(CMD_VEL, depth=64)
+        pub = bus.publisher(CMD_VEL)
+        for _ in range(20):
+            pub.publish(CmdVel())
+        for _ in range(20):
+            await sub.recv()
+        return sub.gaps
+
+    assert run(main()) == 0

@@ -86,7 +86,9 @@ class Subscription(Generic[M]):
 
     Payloads are decoded where they arrive (on Zenoh's thread, before the loop is woken), so the
     asyncio side only takes ready messages and a malformed payload never reaches it: it is
-    counted in ``errors``, logged (rate-limited) and dropped."""
+    counted in ``errors``, logged (rate-limited) and dropped. ``gaps`` counts the sequence numbers
+    (``seq``, per key) that never arrived: samples lost on the way, before any queue of this
+    subscription (a publisher that starts again from 1 is a new sequence, not a gap)."""
 
     def __init__(self, topic: Topic, keyexpr: str, inbox: Inbox[Sample[M]], clock: Clock, undeclare: Callable[[], None]):
         self.topic = topic
@@ -97,6 +99,8 @@ class Subscription(Generic[M]):
         self.latest: M | None = None
         self.latest_received_ns: int | None = None
         self.errors = 0
+        self.gaps = 0
+        self._seq: dict[str, int] = {}
         self._bad_input = _RateLimitedLog()
 
     def push(self, item: RawItem) -> None:
@@ -108,6 +112,10 @@ class Subscription(Generic[M]):
             self.errors += 1
             self._bad_input.warning(f"{key}:{e.problem.split(':')[0]}", f"dropped malformed message on {e}")
             return
+        last = self._seq.get(key)
+        if last is not None and msg.seq > last + 1:
+            self.gaps += msg.seq - last - 1
+        self._seq[key] = msg.seq
         self._inbox.push(Sample(key, msg, received_ns))  # type: ignore[arg-type]
 
     def _take(self, s: Sample[M]) -> Sample[M]:
