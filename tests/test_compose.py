@@ -107,3 +107,14 @@ def test_the_graph_names_who_feeds_whom_and_what_is_missing(tmp_path):
     (tmp_path / "cut.yaml").write_text(cut)
     g = compose_graph(tmp_path / "cut.yaml")
     assert ("planner", "path/*") in g.missing
+
+
+def test_a_trial_launch_sets_only_what_the_compose_files_read():
+    from vinenav.launcher.run import SimLaunch
+
+    env = SimLaunch("crt", Path("runs/x"), (320, 240), (2, 6), 3, 900.0, "w.pt", skip=1, field_name="f.geojson",
+                    log_data="WARNING").env()
+    assert env["NAV_LANES"] == "2-6" and env["NAV_LANE_IDS"] == "L2,L4,L6" and env["NAV_SIZE"] == "320x240"
+    assert env["NAV_MAX_S"] == "900" and env["NAV_START_LANE"] == "2" and env["NAV_SKIP"] == "1"
+    read = (COMPOSE / "sim.yaml").read_text() + (COMPOSE / "rtk.yaml").read_text()
+    assert [k for k in env if "${" + k not in read] == []

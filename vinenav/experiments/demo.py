@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from vinenav import cliargs
-from vinenav.launcher.run import run_compose
+from vinenav.launcher.run import SimLaunch, run_compose
 
 DEMO_LANES = 5  # the paper's trial: five lanes, four switches
 
@@ -32,6 +32,7 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
 
     from vinenav.experiments.metrics import EvaluateError, evaluate
     from vinenav.experiments.report import report
+    from vinenav.experiments.trials import trial_limit_s
     from vinenav.model.infer import weights_path
     from vinenav.sim.spec import SpecError, load_spec
 
@@ -41,10 +42,12 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     except (SpecError, ValueError) as e:
         print(f"vinenav demo: {e}", file=sys.stderr)
         return 2
-    if lanes is None:
-        a, b = 1, min(spec.lanes, DEMO_LANES)
-    else:
-        a, b = (1, spec.lanes) if lanes in ("", "all") else _range(lanes)
+    try:
+        first, n = cliargs.lane_range(lanes) if lanes is not None else ("L1", min(spec.lanes, DEMO_LANES))
+    except ValueError as e:
+        print(f"vinenav demo: {e}", file=sys.stderr)
+        return 2
+    a, b = (1, spec.lanes) if first is None else (int(first[1:]), int(first[1:]) + n - 1)
     if not 1 <= a <= b <= spec.lanes:
         print(f"vinenav demo: --lanes {lanes}: {spec.name} has lanes 1-{spec.lanes}", file=sys.stderr)
         return 2
@@ -56,10 +59,9 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
         run.unlink()
     spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
         Path(vineyard).resolve())
-    limit = count * (spec.line_length_m / 0.5 + 60.0) + 60.0
-    env = {"PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(out), "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a),
-           "NAV_SEED": str(seed), "NAV_MAX_S": f"{limit:.0f}", "NAV_LANES": f"{a}-{b}", "NAV_SKIP": "0",
-           "NAV_LOG_DATA": os.environ.get("NAV_LOG_DATA", "WARNING")}
+    limit = trial_limit_s(spec, count)
+    env = SimLaunch(spec_arg, out, size, (a, b), seed, limit, wpath,
+                    log_data=os.environ.get("NAV_LOG_DATA", "WARNING")).env()
     t0 = time.monotonic()
     code = run_compose("sim.yaml", env, "vinenav demo",
                        f"vineyard {spec.name}, lanes L{a}-L{b} on cameras alone ({size[0]}x{size[1]}), seed {seed}")
@@ -88,14 +90,6 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
     print(f"report:    {page.resolve()}")
     print(f"vineyard:  {(out / 'vineyard').resolve()}", flush=True)
     return code if code else (0 if done else 1)
-
-
-def _range(text: str) -> tuple[int, int]:
-    try:
-        a, b = (int(x.strip().lstrip("Ll")) for x in text.split("-", 1)) if "-" in text else (int(text.lstrip("Ll")),) * 2
-    except ValueError:
-        return 0, -1
-    return a, b
 
 
 # ---------------------------------------------------------------------------- the command line

@@ -188,6 +188,11 @@ def format_trial(s: dict) -> str:
     return "\n".join(lines)
 
 
+def trial_limit_s(spec, lanes: int) -> float:
+    """A trial's sim-time limit: each lane at 0.5 m/s plus a minute for its switch, and a minute more."""
+    return lanes * (spec.line_length_m / 0.5 + 60.0) + 60.0
+
+
 def _inputs(vineyard: str, field: str | None, weights: str | None):
     """(the vineyard's spec, the weights' path), or the exit code of what is wrong, said."""
     from vinenav.mapping.fieldmap import FieldMapError, load_field_map
@@ -212,29 +217,33 @@ def _inputs(vineyard: str, field: str | None, weights: str | None):
         return 2
 
 
-def _trial_env(vineyard: str, field: str | None, tdir, wpath, size, lanes: tuple[int, int, int], s_k: int,
-               limit: float) -> dict[str, str]:
-    """What compose/sim.yaml (rtk.yaml) is run with for one trial: lanes (first, last, skip)."""
+def _launch(vineyard: str, field: str | None, tdir, wpath, size, lanes: tuple[int, int, int], s_k: int,
+            limit: float):
+    """One trial's launch: lanes (first, last, skip); with ``field`` the planner's own map beside the vineyard's."""
     from pathlib import Path
+
+    from vinenav.launcher.run import SimLaunch
 
     a, last, skip = lanes
     spec_arg = vineyard if vineyard in ("crt", "vg3", "rn") or vineyard.startswith("random:") else str(
         Path(vineyard).resolve())
-    extra = {}
+    name = None
     if field:  # the planner drives on this map; the trial is measured against the vineyard's own
         (tdir / "vineyard").mkdir(exist_ok=True)
         (tdir / "vineyard" / "planner-field.geojson").write_text(Path(field).read_text())
-        extra["NAV_FIELD_NAME"] = "planner-field.geojson"
-    return {**extra, "PERCEPTION_WEIGHTS": str(wpath), "VINEYARD": spec_arg, "NAV_OUT": str(tdir),
-            "NAV_SIZE": f"{size[0]}x{size[1]}", "NAV_START_LANE": str(a), "NAV_SEED": str(s_k),
-            "NAV_MAX_S": f"{limit:.0f}", "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(skip),
-            "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, skip + 1))}
+        name = "planner-field.geojson"
+    return SimLaunch(spec_arg, tdir, size, (a, last), s_k, limit, wpath, skip, field_name=name)
 
 
 def _measure(mcap, name: str, spec, plan_args: tuple, s_k: int, rtk: bool, lever, wall: float):
     """One trial's summary (from its recording), its track for the plots (or None), its map."""
     from vinenav.autonomy.supervisor import plan_sequence
-    from vinenav.experiments.metrics import evaluate_run, not_measured, read_run, track_of
+    from vinenav.experiments.metrics import (
+        evaluate_run,
+        not_measured,
+        read_run,
+        track_of,
+    )
     from vinenav.mapping.fieldmap import load_field_map
 
     fm = load_field_map(mcap.parent / "vineyard" / "field.geojson")
@@ -305,7 +314,7 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         print(f"vinenav navigate: lanes {first}..L{last} (skip {skip}) are not all in {spec.name}'s "
               f"{spec.lanes} lanes, or --trials < 1", file=sys.stderr)
         return 2
-    limit = max_s or (count * (spec.line_length_m / 0.5 + 60.0) + 60.0)
+    limit = max_s or trial_limit_s(spec, count)
     root = Path(out)
     results, tracks, lever = [], [], robot_lever()
     fm = None
@@ -317,7 +326,7 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
         mcap = tdir / "run.mcap"
         if mcap.exists():
             mcap.unlink()
-        env = _trial_env(vineyard, field, tdir, wpath, size, (a, last, skip), s_k, limit)
+        env = _launch(vineyard, field, tdir, wpath, size, (a, last, skip), s_k, limit).env()
         t0 = time.monotonic()
         code = run_compose("rtk.yaml" if rtk else "sim.yaml", env, "vinenav navigate",
                            f"trial {k + 1}/{trials} ({name}): lanes L{a}..L{last}, skip {skip}, seed {s_k}, "

@@ -7,12 +7,44 @@ from __future__ import annotations
 import asyncio
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from vinenav.launcher.compose import ComposeError, load_compose
 from vinenav.launcher.up import Launcher
 
 SOURCE_ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class SimLaunch:
+    """What ``compose/sim.yaml`` (``rtk.yaml``) is launched with for one trial: the vineyard (a
+    preset, ``random:N`` or a spec file's path), the output folder, the cameras' size, the lanes
+    (first and last, every ``skip + 1``-th), the sensor seed, the sim-time limit and the weights;
+    ``env()`` is how the compose file reads them."""
+
+    vineyard: str
+    out: Path
+    size: tuple[int, int]
+    lanes: tuple[int, int]
+    seed: int
+    max_s: float
+    weights: Path | str
+    skip: int = 0
+    field_name: str | None = None  # the planner drives on this map of the vineyard folder
+    log_data: str | None = None  # perception's and the recorder's log level
+
+    def env(self) -> dict[str, str]:
+        a, last = self.lanes
+        env = {"PERCEPTION_WEIGHTS": str(self.weights), "VINEYARD": self.vineyard, "NAV_OUT": str(self.out),
+               "NAV_SIZE": f"{self.size[0]}x{self.size[1]}", "NAV_START_LANE": str(a), "NAV_SEED": str(self.seed),
+               "NAV_MAX_S": f"{self.max_s:.0f}", "NAV_LANES": f"{a}-{last}", "NAV_SKIP": str(self.skip),
+               "NAV_LANE_IDS": ",".join(f"L{j}" for j in range(a, last + 1, self.skip + 1))}
+        if self.field_name:
+            env["NAV_FIELD_NAME"] = self.field_name
+        if self.log_data:
+            env["NAV_LOG_DATA"] = self.log_data
+        return env
 
 
 def find_compose(name: str) -> Path:
