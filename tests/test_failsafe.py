@@ -186,7 +186,7 @@ def test_a_starved_perception_slows_the_robot():
         for k in range(20):
             t = int(k * interval_s * 1e9)
             nav._obs("front", {"front": _path(t)}, t)
-        return nav.rate_cap("front")
+        return nav.rate_limit("front").mps
 
     assert cap_after(1 / 15) == pytest.approx(0.8)  # every frame: full speed
     assert cap_after(0.5) == pytest.approx(0.24, abs=0.01)  # 2 Hz: 30 %

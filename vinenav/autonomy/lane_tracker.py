@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams, LineFilter, RateLimiter, track
 from vinenav.model.quality import accepted, unsure
 
@@ -29,6 +30,7 @@ class LaneTracker:
         self.unsure_scale = 0.5
         self.last_good_ns: int | None = None
         self.last_ns: int | None = None
+        self.limited_by = ""  # the speed constraint that bound the last step (speed.py), "" for none
 
     def reset(self) -> None:
         """Forget the line (after a turn there is a new one), keep the rate limits' state."""
@@ -80,10 +82,8 @@ class LaneTracker:
             v, w = self.lim(0.0, 0.0, dt)
             return v, w, "no path: stopped, asking for help" if self.line is not None else "waiting for a path"
         self.conf = conf
-        v, w = track(self.line[0], self.line[1], self.line[2], conf, self.p)
-        if since > self.slow_after_s:
-            v = min(v, self.slow_scale * self.p.v_max_mps)  # slow down on the last line
-        elif unsure_seen:
-            v = min(v, self.unsure_scale * self.p.v_max_mps)  # below the calibration's slow-down
+        v, w = track(self.line[0], self.line[1], self.line[2], conf, self.p)  # v: curvature and confidence
+        v, self.limited_by = speed.slowest(v, [speed.path_age(since, self.slow_after_s, self.slow_scale, self.p),
+                                               speed.calibration(unsure_seen, self.unsure_scale, self.p)])
         v, w = self.lim(v, w, dt)
         return v, w, "tracking" if since <= self.slow_after_s else "path lost: slowing down"

@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from schemas import LaneState, NavState
+from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams
 from vinenav.autonomy.dgps_gate import DgpsGate, GateParams
 from vinenav.autonomy.lane_tracker import LaneTracker
@@ -234,7 +235,9 @@ class Navigator:
             v, w, _ = tr.step(used, now_ns, self.odom_vw)
             if act.camera == "back":  # the lane's last straight metres: a sharp turn can only be a bad line
                 w = max(-p.back_omega_max_radps, min(p.back_omega_max_radps, w))
-            return min(v, act.speed_scale * p.control.v_max_mps, self.rate_cap(act.camera)), w  # the state's cap
+            v, bound = speed.slowest(v, [speed.state(act.speed_scale, p.control), self.rate_limit(act.camera)])
+            tr.limited_by = bound or tr.limited_by
+            return v, w
         tr.last_ns = now_ns
         if act.mode == "turn":
             w = act.turn_dir * p.turn_rate_radps
@@ -246,15 +249,12 @@ class Navigator:
             return tr.lim(p.transit_speed_mps * act.speed_scale, p.heading_gain * (target - self.yaw), dt)
         return tr.lim(0.0, 0.0, dt)
 
-    def rate_cap(self, cam: str) -> float:
-        """Speed cap for a starved perception: full speed with paths at least every
+    def rate_limit(self, cam: str) -> speed.Limit:
+        """Speed limit for a starved perception: full speed with paths at least every
         ``full_rate_interval_s``, down to 30 % at ``slow_rate_interval_s`` and below."""
         p = self.p
-        dt = self.path_interval_s.get(cam)
-        if dt is None or dt <= p.full_rate_interval_s:
-            return p.control.v_max_mps
-        a = min(1.0, (dt - p.full_rate_interval_s) / (p.slow_rate_interval_s - p.full_rate_interval_s))
-        return p.control.v_max_mps * (1.0 - 0.7 * a)
+        return speed.perception_rate(self.path_interval_s.get(cam), p.full_rate_interval_s, p.slow_rate_interval_s,
+                                     p.control)
 
     def _resumable(self, p: PathObs | None) -> bool:
         """The front camera sees a lane to carry on in: confidently, at most twice the offset and
