@@ -386,6 +386,4 @@ def arguments_base_driver(s: argparse.ArgumentParser) -> None:
 
 
 def run_base_driver(args: argparse.Namespace) -> int:
-    base_driver = main
-
-    return base_driver(args.port, args.baud, args.robot)
+    return main(args.port, args.baud, args.robot)

@@ -226,6 +226,4 @@ def run_gnss(args: argparse.Namespace) -> int:
         from services.gnss.check import main as check
 
         return check(args.check, args.json)
-    gnss = main
-
-    return gnss(args.rtk, args.dgps)
+    return main(args.rtk, args.dgps)

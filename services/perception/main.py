@@ -174,7 +174,5 @@ def arguments_perception(s: argparse.ArgumentParser) -> None:
 
 
 def run_perception(args: argparse.Namespace) -> int:
-    perception = main
-
-    return perception(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
-                      args.max_hz)
+    return main(args.weights, args.backend, tuple(args.cameras), args.threads, args.stale_s, args.robot,
+                args.max_hz)

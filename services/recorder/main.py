@@ -151,6 +151,4 @@ def arguments_record(s: argparse.ArgumentParser) -> None:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    record = main
-
-    return record(args.output, args.keyexprs, args.compression, args.duration, args.every)
+    return main(args.output, args.keyexprs, args.compression, args.duration, args.every)

@@ -112,6 +112,4 @@ def arguments_replay(s: argparse.ArgumentParser) -> None:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    replay = main
-
-    return replay(args.file, args.speed, args.loop, args.only, args.skip)
+    return main(args.file, args.speed, args.loop, args.only, args.skip)

@@ -177,7 +177,5 @@ def arguments_benchmark(s: argparse.ArgumentParser) -> None:
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
-    generalization = main
-
-    return generalization(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
-                          not args.no_navigate, args.json, resume=args.resume)
+    return main(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
+                not args.no_navigate, args.json, resume=args.resume)

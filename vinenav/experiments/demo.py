@@ -106,5 +106,4 @@ def arguments_demo(s: argparse.ArgumentParser) -> None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-
     return demo(args.output, args.vineyard, args.lanes, args.size, args.seed, args.weights)

@@ -263,6 +263,4 @@ def arguments_evaluate_images(s: argparse.ArgumentParser) -> None:
 
 
 def run_evaluate_images(args: argparse.Namespace) -> int:
-    evaluate_images = main
-
-    return evaluate_images(args)
+    return main(args)

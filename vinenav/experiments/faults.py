@@ -278,6 +278,4 @@ def arguments_faults(s: argparse.ArgumentParser) -> None:
 
 
 def run_faults(args: argparse.Namespace) -> int:
-    faults = main
-
-    return faults(args.output, args.only, args.seconds)
+    return main(args.output, args.only, args.seconds)

@@ -369,6 +369,4 @@ def arguments_evaluate(s: argparse.ArgumentParser) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    evaluate_runs = main
-
-    return evaluate_runs(args)
+    return main(args)

@@ -303,6 +303,4 @@ def arguments_process_replay(s: argparse.ArgumentParser) -> None:
 
 
 def run_process_replay(args: argparse.Namespace) -> int:
-    process_replay = main
-
-    return process_replay(args.record, args.update, args.segment_dir)
+    return main(args.record, args.update, args.segment_dir)

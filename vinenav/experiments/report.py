@@ -204,6 +204,4 @@ def arguments_report(s: argparse.ArgumentParser) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    report = main
-
-    return report(args)
+    return main(args)

@@ -214,6 +214,4 @@ def arguments_soak(s: argparse.ArgumentParser) -> None:
 
 
 def run_soak(args: argparse.Namespace) -> int:
-    soak = main
-
-    return soak(args.minutes, args.output, args.size, args.keep)
+    return main(args.minutes, args.output, args.size, args.keep)

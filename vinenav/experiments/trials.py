@@ -366,7 +366,6 @@ def arguments_navigate(s: argparse.ArgumentParser) -> None:
 
 
 def run_navigate(args: argparse.Namespace) -> int:
-
     try:
         first, count = cliargs.lane_range(args.lanes, args.skip)
     except ValueError as e:

@@ -280,6 +280,4 @@ def arguments_husky_emulator(s: argparse.ArgumentParser) -> None:
 
 
 def run_husky_emulator(args: argparse.Namespace) -> int:
-    emulator = main
-
-    return emulator(args.link, args.corrupt_every, args.drop_ack_every)
+    return main(args.link, args.corrupt_every, args.drop_ack_every)

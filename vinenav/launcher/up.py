@@ -254,5 +254,4 @@ def arguments_up(s: argparse.ArgumentParser) -> None:
 
 
 def run_up(args: argparse.Namespace) -> int:
-
     return up(args.compose, args.abort_on_exit)

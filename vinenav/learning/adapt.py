@@ -150,6 +150,4 @@ def arguments_adapt(s: argparse.ArgumentParser) -> None:
 
 
 def run_adapt(args: argparse.Namespace) -> int:
-    adapt = main
-
-    return adapt(args)
+    return main(args)

@@ -301,6 +301,4 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    calibrate = main
-
-    return calibrate(args)
+    return main(args)

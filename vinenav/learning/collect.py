@@ -160,7 +160,6 @@ def arguments_collect(s: argparse.ArgumentParser) -> None:
 
 
 def run_collect(args: argparse.Namespace) -> int:
-
     if not 0 <= args.excursion_deg <= 30:
         args.parser.error(f"--excursion-deg must be within 0..30, got {args.excursion_deg:g}")
     if args.random is not None:

@@ -213,5 +213,4 @@ def arguments_dataset(s: argparse.ArgumentParser) -> None:
 
 
 def run_dataset(args: argparse.Namespace) -> int:
-
     return info(args.dataset, args.json)

@@ -190,6 +190,4 @@ def arguments_label_quality(s: argparse.ArgumentParser) -> None:
 
 
 def run_label_quality(args: argparse.Namespace) -> int:
-    label_quality = main
-
-    return label_quality(args.recording, args.vineyard, args.stride, args.json)
+    return main(args.recording, args.vineyard, args.stride, args.json)

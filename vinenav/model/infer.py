@@ -189,7 +189,6 @@ def arguments_export_onnx(s: argparse.ArgumentParser) -> None:
 
 
 def run_export_onnx(args: argparse.Namespace) -> int:
-
     try:
         out = export_onnx(args.weights, args.output, args.input)
     except (ValueError, FileNotFoundError) as e:

@@ -351,9 +351,7 @@ def arguments_train(s: argparse.ArgumentParser) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    train = main
-
-    return train(args)
+    return main(args)
 
 
 def arguments_package_weights(s: argparse.ArgumentParser) -> None:
@@ -362,7 +360,6 @@ def arguments_package_weights(s: argparse.ArgumentParser) -> None:
 
 
 def run_package_weights(args: argparse.Namespace) -> int:
-
     try:
         info = package_weights(args.weights, args.output)
     except (ValueError, FileNotFoundError, OSError) as e:

@@ -324,6 +324,4 @@ def arguments_export(s: argparse.ArgumentParser) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    export = main
-
-    return export(args)
+    return main(args)

@@ -281,7 +281,6 @@ def arguments_info(s: argparse.ArgumentParser) -> None:
 
 
 def run_info(args: argparse.Namespace) -> int:
-
     if not os.path.isfile(args.file):
         print(f"vinenav info: no such file: {args.file}", file=sys.stderr)
         return 2

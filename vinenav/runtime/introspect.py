@@ -122,7 +122,6 @@ def arguments_status(s: argparse.ArgumentParser) -> None:
 
 
 def run_status(args: argparse.Namespace) -> int:
-
     return status(args.timeout, args.json)
 
 
@@ -134,7 +133,6 @@ def arguments_listen(s: argparse.ArgumentParser) -> None:
 
 
 def run_listen(args: argparse.Namespace) -> int:
-
     return listen(args.keyexpr, args.echo, args.count, args.duration)
 
 

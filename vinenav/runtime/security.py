@@ -231,7 +231,6 @@ def arguments_certs(s: argparse.ArgumentParser) -> None:
 
 
 def run_certs(args: argparse.Namespace) -> int:
-
     return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite)
 
 
@@ -240,5 +239,4 @@ def arguments_gateway(s: argparse.ArgumentParser) -> None:
 
 
 def run_gateway(args: argparse.Namespace) -> int:
-
     return main_gateway(args.profile)
