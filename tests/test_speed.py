@@ -50,3 +50,20 @@ def test_the_tracker_says_which_constraint_bound():
     for k in range(40):
         v, _, _ = tr.step(path, int(k * 1e9 / 15))
     assert tr.limited_by == "calibration" and v == pytest.approx(0.4)
+
+
+def test_the_navigator_names_its_own_caps():
+    """The state's cap binds below the tracker's limits: the navigator names it, the tracker is left alone."""
+    from test_failsafe import _path
+    from test_navigate import FM
+
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.supervisor import Action, plan_sequence
+
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+    for k in range(40):
+        t = int(k * 1e9 / 15)
+        nav._obs("front", {"front": _path(t)}, t)  # the camera's paths flow: it is ready, at full rate
+        v, _ = nav._command(Action("track", "front", speed_scale=0.25), {"front": _path(t)}, t)
+    assert nav.limited_by == "state" and v == pytest.approx(0.2)
+    assert nav.tracker.limited_by == ""

@@ -58,6 +58,13 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
 ]
 
+# the global options: every Zenoh session of this process and of the services it launches
+ZENOH_OPTIONS = (
+    ("--connect", "ENDPOINTS", "VINENAV_ZENOH_CONNECT", "comma-separated endpoints to connect to, e.g. tcp/10.0.0.2:7447"),
+    ("--listen", "ENDPOINTS", "VINENAV_ZENOH_LISTEN", "comma-separated endpoints to listen on"),
+    ("--zenoh-config", "FILE", "VINENAV_ZENOH_CONFIG", "a full Zenoh JSON5 config file"),
+)
+
 
 def _attr(module: str, command: str, what: str):
     return getattr(importlib.import_module(module), f"{what}_{command.replace('-', '_')}")
@@ -69,9 +76,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vinenav", description="Camera-only vineyard navigation over Zenoh.")
     p.add_argument("--version", action="version", version=f"vinenav {__version__}")
     z = p.add_argument_group("zenoh (default: peer on loopback, multicast scouting off)")
-    z.add_argument("--connect", metavar="ENDPOINTS", help="comma-separated endpoints to connect to, e.g. tcp/10.0.0.2:7447")
-    z.add_argument("--listen", metavar="ENDPOINTS", help="comma-separated endpoints to listen on")
-    z.add_argument("--zenoh-config", metavar="FILE", help="a full Zenoh JSON5 config file")
+    for option, metavar, _, text in ZENOH_OPTIONS:
+        z.add_argument(option, metavar=metavar, help=text)
     sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
     for name, module, text in COMMANDS:
         s = sub.add_parser(name, help=text)
@@ -83,8 +89,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 def _zenoh_env(args: argparse.Namespace) -> None:
     """The Zenoh options for every session this process (and the services it launches) opens."""
-    for value, var in ((args.connect, "VINENAV_ZENOH_CONNECT"), (args.listen, "VINENAV_ZENOH_LISTEN"),
-                       (args.zenoh_config, "VINENAV_ZENOH_CONFIG")):
+    for option, _, var, _ in ZENOH_OPTIONS:
+        value = getattr(args, option[2:].replace("-", "_"))
         if value:
             os.environ[var] = value
 
@@ -93,7 +99,7 @@ def _command_word(argv: list[str]) -> str:
     """The command of ``argv``: its first word that is not a global option or its value."""
     words = iter(argv)
     for a in words:
-        if a in ("--connect", "--listen", "--zenoh-config"):
+        if a in {option for option, *_ in ZENOH_OPTIONS}:
             next(words, None)
         elif not a.startswith("-"):
             return a

@@ -78,6 +78,7 @@ class Navigator:
         self.fm, self.plan = fm, plan
         self.p = params or NavParams()
         self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s)
+        self.limited_by = ""  # tracking: the speed constraint (speed.py) that bound the last command
         self.mem = Memory()
         self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames)
         self.active: tuple[str, ...] = ("front",)
@@ -236,7 +237,7 @@ class Navigator:
             if act.camera == "back":  # the lane's last straight metres: a sharp turn can only be a bad line
                 w = max(-p.back_omega_max_radps, min(p.back_omega_max_radps, w))
             v, bound = speed.slowest(v, [speed.state(act.speed_scale, p.control), self.rate_limit(act.camera)])
-            tr.limited_by = bound or tr.limited_by
+            self.limited_by = bound or tr.limited_by  # the constraint that bound this tick's speed
             return v, w
         tr.last_ns = now_ns
         if act.mode == "turn":

@@ -50,24 +50,24 @@ def _intersects(a: str, b: str) -> bool:
 
 
 def _node(service: str, spec) -> Node:
-    from vinenav.cli import COMMANDS
+    from vinenav.cli import COMMANDS, build_parser
 
     words = list(spec.command)
     node = Node(service, shlex.join(words))
     if len(words) < 2 or Path(words[0]).name != "vinenav":
         return node
-    cmd, rest = words[1], words[2:]
+    cmd = words[1]
+    args = build_parser(only=cmd).parse_args(words[1:])  # the command's own options, as it will read them
     if spec.environment.get("VINENAV_CLOCK", "").strip() == "sim":
         node.inputs.append(CLOCK.keyexpr)
-    if cmd == "record":  # the key expressions after the options (default: every recorded topic)
-        keys = [w for i, w in enumerate(rest) if not w.startswith("-") and (i == 0 or not rest[i - 1].startswith("-"))]
-        node.inputs += keys or [t.keyexpr for t in TOPICS if t.record]
+    if cmd == "record":  # the key expressions it is given (default: every recorded topic)
+        node.inputs += args.keyexprs or [t.keyexpr for t in TOPICS if t.record]
         node.needs_producer = False
         return node
     if cmd == "replay":
         node.outputs += [t.keyexpr for t in TOPICS if t.record]
         return node
-    module = SUBCOMMAND_PROCESS.get((cmd, rest[0] if rest else ""))
+    module = SUBCOMMAND_PROCESS.get((cmd, getattr(args, f"{cmd}_cmd", "")))
     if module is None:
         module = next((m for n, m, _ in COMMANDS if n == cmd), "")
     if not module.startswith("services."):

@@ -81,6 +81,21 @@ class _RateLimitedLog:
             self._last[key] = (last, suppressed + 1)
 
 
+class SequenceGaps:
+    """Sequence numbers (``seq``, per key) that never arrived: ``lost``. A publisher that starts
+    again from 1 is a new sequence, not a gap."""
+
+    def __init__(self) -> None:
+        self.lost = 0
+        self._last: dict[str, int] = {}
+
+    def see(self, key: str, seq: int) -> None:
+        last = self._last.get(key)
+        if last is not None and seq > last + 1:
+            self.lost += seq - last - 1
+        self._last[key] = seq
+
+
 class Subscription(Generic[M]):
     """Decoded samples of one topic (one key, or every key of a parametrized topic).
 
@@ -99,8 +114,7 @@ class Subscription(Generic[M]):
         self.latest: M | None = None
         self.latest_received_ns: int | None = None
         self.errors = 0
-        self.gaps = 0
-        self._seq: dict[str, int] = {}
+        self._seq = SequenceGaps()
         self._bad_input = _RateLimitedLog()
 
     def push(self, item: RawItem) -> None:
@@ -112,11 +126,12 @@ class Subscription(Generic[M]):
             self.errors += 1
             self._bad_input.warning(f"{key}:{e.problem.split(':')[0]}", f"dropped malformed message on {e}")
             return
-        last = self._seq.get(key)
-        if last is not None and msg.seq > last + 1:
-            self.gaps += msg.seq - last - 1
-        self._seq[key] = msg.seq
+        self._seq.see(key, msg.seq)
         self._inbox.push(Sample(key, msg, received_ns))  # type: ignore[arg-type]
+
+    @property
+    def gaps(self) -> int:
+        return self._seq.lost
 
     def _take(self, s: Sample[M]) -> Sample[M]:
         self.latest, self.latest_received_ns = s.msg, s.received_ns

@@ -9,6 +9,7 @@ import sys
 
 from schemas import TOPICS, DecodeError, Image, decode
 from vinenav.runtime import Bus, ZenohBus, open_session, run_service
+from vinenav.runtime.bus import SequenceGaps
 
 
 def status(timeout_s: float = 1.0, as_json: bool = False) -> int:
@@ -49,9 +50,9 @@ def summarize(msg) -> dict:
 def listen(keyexpr: str, echo: bool = False, count: int | None = None, duration_s: float | None = None) -> int:
     async def run(bus: Bus) -> None:
         sub = bus.subscribe_raw([keyexpr], depth=256)
-        stats = {"n": 0, "bad": 0, "gaps": 0}
+        stats = {"n": 0, "bad": 0}
         per_key: dict[str, int] = {}
-        last_seq: dict[str, int] = {}  # per key: sequence numbers that never arrived are counted
+        gaps = SequenceGaps()
         clock = bus.clock
         t_report = clock.now_ns()
         t_end = None if duration_s is None else t_report + int(duration_s * 1e9)
@@ -70,9 +71,7 @@ def listen(keyexpr: str, echo: bool = False, count: int | None = None, duration_
                     else:
                         stats["n"] += 1
                         per_key[key] = per_key.get(key, 0) + 1
-                        if key in last_seq and msg.seq > last_seq[key] + 1:
-                            stats["gaps"] += msg.seq - last_seq[key] - 1
-                        last_seq[key] = msg.seq
+                        gaps.see(key, msg.seq)
                         if echo:
                             print(json.dumps({"key": key, **summarize(msg)}, default=str), flush=True)
                 now = clock.now_ns()
@@ -85,7 +84,7 @@ def listen(keyexpr: str, echo: bool = False, count: int | None = None, duration_
                     t_report = now
         finally:
             bad = f", {stats['bad']} malformed" if stats["bad"] else ""
-            print(f"received {stats['n']} messages on {keyexpr}{bad}, {stats['gaps']} lost on the way "
+            print(f"received {stats['n']} messages on {keyexpr}{bad}, {gaps.lost} lost on the way "
                   "(sequence gaps)", flush=True)
 
     return run_service("listen", run)
