@@ -243,6 +243,10 @@ class DetectedPath(Message):
     curvature_1pm: float = Field(0.0, description="curvature of the BEV path, 1/m, left positive")
     near_fraction: float = Field(0.0, ge=0, le=1, description="share of the upper 60 % of the depth image nearer "
                                  "than 2.5 m: beside a vine line it is high, past its end it drops (the turning point)")
+    structure_fraction: float | None = Field(None, ge=0, le=1, description="side cameras: share of the central "
+                                             "columns standing 0.6-2.5 m above the ground within 6 m (the vine "
+                                             "lines beyond the near one); past the line ends it drops to 0 too. "
+                                             "None: not measured")
     p_right: float | None = Field(None, ge=0, le=1, description="calibrated probability that the path is right "
                                   "(heading within 3 deg, offset within 0.15 m); None: weights without a calibration")
     floor: float = Field(0.0, ge=0, le=1, description="the calibration's acceptance floor: a path with p_right "

@@ -201,6 +201,51 @@ def test_a_gap_in_young_vines_is_not_the_end_of_the_line():
     assert [rise(frac[-1.5]) for _ in range(rise.frames)][-1]
 
 
+@pytest.mark.integration
+def test_the_next_line_over_tells_a_gap_whose_wire_the_depth_lost():
+    """vg3, lane 2 driven west, its last 4 m dead vines: with the wire's depth lost (as a D435's
+    edge holes lose it) the near share reads open in the gap; the structure share (the next line
+    over, standing within 6 m in the central columns) does not, until past the line's end."""
+    import math
+
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.geometry.depth import DepthRise, side_near_fraction, side_structure_fraction
+    from vinenav.sim.core import SimOptions, Simulator
+
+    name, lane, cam = "vg3", 1, "right"
+    spec = load_spec(name)
+    sim = Simulator(spec, SimOptions(width=320, height=240, start_lane=lane))
+    f = sim.field
+    stats = {}
+    for d in (-2.5, -1.5, 1.5, 2.5):  # metres to the line end (x = 0, driven west), past it positive
+        e, n = f.to_enu(-d, f.lane_center_y(lane))
+        sim.base.place(float(e), float(n), f.yaw + math.pi)
+        (fr,) = sim.frames([cam])
+        depth = fr.depth.array()
+        depth[depth < 2500] = 0  # the wire of the gap lost
+        stats[d] = (side_near_fraction(depth),
+                    side_structure_fraction(depth, CameraModel.of(fr.intrinsics, sim.robot.cameras[cam])))
+    sim.close()
+    assert all(near < 0.003 for near, _ in stats.values()), stats
+    assert min(st for d, (_, st) in stats.items() if d < 0) > 0.01, stats
+    assert max(st for d, (_, st) in stats.items() if d > 0) < 0.004, stats
+    rise = DepthRise(0.003, 3, 0.004)
+    assert not any(rise(*stats[-2.5]) for _ in range(10))
+    assert [rise(*stats[2.5]) for _ in range(3)] == [False, False, True]
+
+
+def test_depth_rise_needs_both_shares_open_and_reads_the_near_one_alone_without_structure():
+    from vinenav.geometry.depth import DepthRise
+
+    rise = DepthRise(0.003, 2, 0.004)
+    assert [rise(0.001, 0.05) for _ in range(5)] == [False] * 5  # the next line over stands: a gap
+    assert [rise(0.001, 0.001) for _ in range(2)] == [False, True]
+    rise.reset()
+    assert [rise(0.001, None) for _ in range(2)] == [False, True]  # no structure measured: near alone
+    rise.reset()
+    assert [rise(0.2, 0.0) for _ in range(3)] == [False] * 3
+
+
 def test_distance_to_the_lane_end_from_the_low_cost_fix():
     from vinenav.autonomy.supervisor import distance_to_lane_end
 

@@ -94,8 +94,9 @@ class _Perception:
         # is judged by the lane state machine, not by it
         loop = asyncio.get_running_loop()
         path, _ = await loop.run_in_executor(self.pool, self.model.detect, rgb, depth, cm, cam not in SIDE_CAMERAS)
-        # the near-depth share is the turning-point cue of the side cameras only
-        self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None))
+        # the depth statistics (near share, standing structure) are the turning-point cue of the
+        # side cameras only
+        self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None, cm))
         self.processed += 1
         if self.processed % 150 == 0:
             log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", self.processed, cam,

@@ -7,8 +7,8 @@ newest ``odom`` and ``gps/dgps``; ``step`` returns the command and the ``nav/sta
 - **Inputs of the state machine** are measured here: per camera the age of its last usable path
   (found, confident); the distance to the surveyed end of the lane from the low-cost GPS, checked
   against odometry and carried on it through a loss (``dgps_gate``); odometry yaw
-  (unwrapped) and distance travelled; the turn-side camera's near-depth share
-  (``DetectedPath.near_fraction``) through ``DepthRise``.
+  (unwrapped) and distance travelled; the turn-side camera's near-depth share and standing
+  structure (``DetectedPath.near_fraction``, ``structure_fraction``) through ``DepthRise``.
 - **Modes**: ``track`` steers with ``LaneTracker`` (the PD + feedback-linearization controller
   behind a line filter that carries the estimate across frames and cameras), ``turn`` turns in
   place at ``turn_rate_radps``, ``straight`` drives the headland holding the odometry heading at
@@ -68,8 +68,10 @@ class NavParams:
     slow_rate_interval_s: float = 0.4  # this seldom (2.5 Hz) or less: 30 % of the top speed
     gate: GateParams = field(default_factory=GateParams)  # DGPS checked against odometry (dgps_gate.py)
     heading_learn_rad: float = 0.05  # the front path this straight (and centred): the robot faces along the lane
-    rise_open_below: float = 0.003
-    rise_frames: int = 8
+    rise_open_below: float = 0.003  # the turn-side camera's near share below this is open (past the vines)
+    rise_structure_below: float = 0.004  # ... and its share of standing structure below this (the next
+    # line over gone too: not a gap of dead vines whose wire the depth lost)
+    rise_frames: int = 8  # open frames in a row: the turning point
     resume_s: float = 1.0
 
 
@@ -80,7 +82,7 @@ class Navigator:
         self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s)
         self.limited_by = ""  # tracking: the speed constraint (speed.py) that bound the last command
         self.mem = Memory()
-        self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames)
+        self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames, self.p.rise_structure_below)
         self.active: tuple[str, ...] = ("front",)
         self.since: dict[str, int] = {"front": -(10**18)}  # when each active camera became active (front: ready)
         self.t0: int | None = None  # the first tick: no camera's path is older than that
@@ -179,7 +181,7 @@ class Navigator:
             dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *at)
         if mem0.state == LaneState.TRACK_BACK and side in paths and self.ready(side, now_ns):
             self.near = paths[side].near_fraction
-            rise = self.rise(self.near)
+            rise = self.rise(self.near, paths[side].structure_fraction)
             probe = Inputs(dist_to_end_m=dist, odom_dist_m=self.dist)
             if remaining_m(mem0, probe, self.p.supervisor) > self.p.supervisor.rise_max_dist_m:
                 self.rise.reset()  # the open frames must come near the end: one run there is the rise

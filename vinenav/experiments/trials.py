@@ -101,7 +101,7 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
                     cm = cams[f.camera] = CameraModel.of(f.intrinsics, sim.robot.cameras[f.camera])
                 depth = f.depth.array()
                 p, _ = model.detect(f.rgb.array(), depth, cm)
-                paths[f.camera] = path_message(f.camera, f, p, depth if f.camera in SIDE_CAMERAS else None)
+                paths[f.camera] = path_message(f.camera, f, p, depth if f.camera in SIDE_CAMERAS else None, cm)
             v, w, state = nav.step(now, paths)
             sim.nav_lane = lane_index(state.lane_id)
             for topic, _, msg in sim.tick(v, w, lockstep=True):

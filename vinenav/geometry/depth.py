@@ -1,9 +1,12 @@
-"""Depth statistics of a camera frame: the turn-side camera's near share, from which the
-navigator tells the end of a vine line (its depth "rises"), and the rise itself."""
+"""Depth statistics of a camera frame: the turn-side camera's near share and its share of
+standing structure, from which the navigator tells the end of a vine line (its depth "rises"),
+and the rise itself."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from vinenav.geometry.camera_model import CameraModel
 
 
 def side_near_fraction(depth_mm: np.ndarray, near_m: float = 2.5, band: tuple[float, float] = (0.0, 0.6)) -> float:
@@ -17,17 +20,58 @@ def side_near_fraction(depth_mm: np.ndarray, near_m: float = 2.5, band: tuple[fl
     return float(((rows > 0) & (rows < near_m * 1000)).mean())
 
 
+_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _rays(cam: CameraModel, half_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel of the central columns (``|u - cx| <= half_width * fx``): the ray in base_link
+    per metre of depth, and the columns' slice."""
+    key = (cam.width, cam.height, *np.round(cam.K.ravel(), 6), *np.round(cam.R_bc.ravel(), 9),
+           *np.round(cam.t_bc, 6), half_width)
+    if key not in _RAYS:
+        c0 = max(0, int(np.ceil(cam.K[0, 2] - half_width * cam.K[0, 0])))
+        c1 = min(cam.width, int(np.floor(cam.K[0, 2] + half_width * cam.K[0, 0])) + 1)
+        u, v = np.meshgrid(np.arange(c0, c1, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
+        d = np.stack([(u - cam.K[0, 2]) / cam.K[0, 0], (v - cam.K[1, 2]) / cam.K[1, 1], np.ones_like(u)], -1)
+        _RAYS[key] = ((d @ cam.R_bc.T).astype(np.float32), np.array([c0, c1]))
+    return _RAYS[key]
+
+
+def side_structure_fraction(depth_mm: np.ndarray, cam: CameraModel, low_m: float = 0.6, high_m: float = 2.5,
+                            range_m: float = 6.0, half_width: float = 0.25) -> float:
+    """The turn-side camera's second statistic: the share of the central columns (within
+    ``half_width`` of the focal length of the optical axis, +-14 deg) whose depth lifts into
+    base_link to a point standing ``low_m``-``high_m`` above the ground (trunks, posts, canopy;
+    not the ground, grass or weeds) within ``range_m`` horizontally. In a stretch of dead vines
+    the near line is gone, but the next line over (1.5 lane widths away) still stands in view;
+    past the line ends nothing does. ``depth_mm`` at the camera's resolution."""
+    rays, (c0, c1) = _rays(cam, half_width)
+    z = depth_mm[:, c0:c1].astype(np.float32) * np.float32(1e-3)
+    if z.shape[:2] != rays.shape[:2]:
+        raise ValueError(f"depth image {depth_mm.shape} does not match the camera model ({cam.height}, {cam.width})")
+    t = cam.t_bc.astype(np.float32)
+    height = rays[..., 2] * z + t[2]
+    dx, dy = rays[..., 0] * z, rays[..., 1] * z
+    standing = (z > 0) & (height > low_m) & (height < high_m) & (dx * dx + dy * dy < range_m * range_m)
+    return float(standing.mean())
+
+
 class DepthRise:
     """True once the near share has stayed below ``open_below`` for ``frames`` frames in a row
     (one open frame is not the end of the line). The threshold lies below what the trellis wire
-    alone gives: a gap in the vines is not the end of the line."""
+    alone gives; a D435 outdoors loses the wire (and thin trunks) to its edge holes, so a gap of
+    dead vines can read open too: then the structure share (``side_structure_fraction``: the next
+    line over, still standing) must be below ``structure_below`` as well. A frame without the
+    structure share (``None``) is judged by the near share alone."""
 
-    def __init__(self, open_below: float = 0.003, frames: int = 8):
-        self.open_below, self.frames = open_below, frames
+    def __init__(self, open_below: float = 0.003, frames: int = 8, structure_below: float = 0.004):
+        self.open_below, self.frames, self.structure_below = open_below, frames, structure_below
         self.run = 0
 
-    def __call__(self, near_fraction: float) -> bool:
-        self.run = self.run + 1 if near_fraction < self.open_below else 0
+    def __call__(self, near_fraction: float, structure_fraction: float | None = None) -> bool:
+        open_ = near_fraction < self.open_below and (structure_fraction is None
+                                                     or structure_fraction < self.structure_below)
+        self.run = self.run + 1 if open_ else 0
         return self.run >= self.frames
 
     def reset(self) -> None:

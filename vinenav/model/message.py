@@ -7,14 +7,17 @@ from __future__ import annotations
 import numpy as np
 
 from schemas import DetectedPath
-from vinenav.geometry.depth import side_near_fraction
+from vinenav.geometry.depth import side_near_fraction, side_structure_fraction
 
 SIDE_CAMERAS = ("left", "right")  # they give the turning point (depth) and see lanes from the headland
 
 
-def path_message(cam: str, frame, path, depth: np.ndarray | None = None) -> DetectedPath:
+def path_message(cam: str, frame, path, depth: np.ndarray | None = None, model=None) -> DetectedPath:
+    """``depth`` (a side camera's, with its ``CameraModel`` as ``model``): the turning-point
+    statistics, near share and structure share, are measured on it."""
     near = side_near_fraction(depth) if depth is not None else 0.0
-    return DetectedPath(near_fraction=near, stamp_ns=frame.stamp_ns, frame_id=path.frame, camera=cam, ref_stamp_ns=frame.stamp_ns,
+    structure = side_structure_fraction(depth, model) if depth is not None and model is not None else None
+    return DetectedPath(near_fraction=near, structure_fraction=structure, stamp_ns=frame.stamp_ns, frame_id=path.frame, camera=cam, ref_stamp_ns=frame.stamp_ns,
                         u_px=np.round(path.u_px, 2).tolist(), v_px=np.round(path.v_px, 2).tolist(),
                         score=np.round(path.score, 4).tolist(),
                         bev_x_m=np.round(path.bev[:, 0], 4).tolist() if path.found else [],
