@@ -29,6 +29,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("evaluate-images", "vinenav.experiments.evaluate_images", "the path network on hand-marked real frames"),
     ("calibrate", "vinenav.learning.calibrate", "calibrate the path confidence on held-out vineyards"),
     ("evaluate-detection", "vinenav.model.evaluate", "the paper's Table 1 in sim: detected vs true heading"),
+    ("evaluate-turning-point", "vinenav.experiments.turning_point", "where the side camera's depth rises vs the line ends"),
     ("planner", "services.planner.main", "planner service: lane state machine + controller -> cmd_vel"),
     ("track-lane", "vinenav.experiments.tracking", "one lane tracked end to end in sim; deviation figures"),
     ("up", "vinenav.launcher.up", "launch the services of a compose file as local processes"),
