@@ -110,81 +110,43 @@ class RecordedSim:
         return out
 
 
-class _TapSim:
-    """A real simulator whose every published message is also written to a recording."""
+def _recording_tap(sim, writer):
+    """The real simulator, every message it publishes also written to a recording."""
+    from schemas import CLOCK, RGBD_TOPIC, encode
+    from vinenav.launcher.inprocess import TappedSim
 
-    def __init__(self, sim, writer):
-        self._sim, self._w = sim, writer
+    def write(key: str, msg) -> None:
+        writer.write(key, encode(msg), msg.stamp_ns, msg.stamp_ns)
 
-    def __getattr__(self, name):
-        return getattr(self._sim, name)
-
-    def __setattr__(self, name, value):
-        if name in ("_sim", "_w"):
-            object.__setattr__(self, name, value)
-        else:
-            setattr(self._sim, name, value)
-
-    def _write(self, key: str, msg) -> None:
-        from schemas import encode
-
-        self._w.write(key, encode(msg), msg.stamp_ns, msg.stamp_ns)
-
-    def clock_msg(self, lockstep: bool = False):
-        from schemas import CLOCK
-
-        m = self._sim.clock_msg(lockstep)
-        self._write(CLOCK.key(), m)
-        return m
-
-    def frames(self, cams):
-        from schemas import RGBD_TOPIC
-
-        fs = self._sim.frames(cams)
+    def frames(fs) -> None:
         for f in fs:
-            self._write(RGBD_TOPIC.key(cam=f.camera), f)
-        return fs
+            write(RGBD_TOPIC.key(cam=f.camera), f)
 
-    def tick(self, v, omega, lockstep=False):
-        out = self._sim.tick(v, omega, lockstep)
+    def tick(_sim, out) -> None:
         for topic, params, msg in out:
-            self._write(topic.key(**params), msg)
-        return out
+            write(topic.key(**params), msg)
+
+    return TappedSim(sim, on_frames=frames, on_tick=tick, on_clock=lambda m: write(CLOCK.key(), m))
 
 
 async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: int = 1, nav_params=None) -> dict:
-    """Simulator (or its recording) + perception + planner on the in-memory bus, in lockstep."""
-    from schemas import CMD_VEL, NAV_STATE, PATH
+    """Simulator (or its recording) + perception + planner on the in-memory bus, in lockstep
+    (``launcher.inprocess.run_stack``)."""
+    from schemas import CAMERAS, CMD_VEL, NAV_STATE, PATH
     from vinenav.autonomy.navigator import Navigator
     from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.launcher.inprocess import run_stack
     from vinenav.mapping.fieldmap import load_field_map
     from vinenav.model.infer import PathModel
-    from vinenav.runtime import MemoryBus, SteppedClock
-    from vinenav.runtime.service import _follow_sim_clock, process_entry
+    from vinenav.runtime.service import process_entry
 
-    perceive = process_entry("perception", "perceive")  # the processes' own loops
     supervise = process_entry("planner", "supervise")
-    run_sim = process_entry("sim", "run_sim")
-    sim_bus = MemoryBus(SteppedClock())
-    perc_bus, plan_bus = sim_bus.peer(SteppedClock()), sim_bus.peer(SteppedClock())
     fm = load_field_map(field_path)
     nav = Navigator(fm, plan_sequence(fm, "L1", 2), nav_params)
     model = PathModel(weights, "onnx", threads=threads)
-    tasks = [asyncio.create_task(_follow_sim_clock(b, b.clock)) for b in (perc_bus, plan_bus)]
-    tasks.append(asyncio.create_task(perceive(perc_bus, model, ("front",))))
-    tasks.append(asyncio.create_task(supervise(plan_bus, nav)))
-    await asyncio.sleep(0.05)
-    try:
-        await asyncio.wait_for(run_sim(sim_bus, sim, "lockstep", seconds), timeout=30 + 20 * seconds)
-        await asyncio.sleep(0.05)
-    finally:
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
-    from schemas import CAMERAS
-
-    return {"paths": [m for c in CAMERAS for m in sim_bus.messages(PATH, cam=c)],
-            "commands": sim_bus.messages(CMD_VEL), "states": sim_bus.messages(NAV_STATE)}
+    bus = await run_stack(sim, lambda b: supervise(b, nav), model, ("front",), seconds, timeout_s=30 + 20 * seconds)
+    return {"paths": [m for c in CAMERAS for m in bus.messages(PATH, cam=c)],
+            "commands": bus.messages(CMD_VEL), "states": bus.messages(NAV_STATE)}
 
 
 def outputs_of(got: dict) -> dict:
@@ -236,7 +198,7 @@ def record_segment(out_dir: str | Path, vineyard: str = "crt", seconds: float = 
     w = RecordingWriter(out / SEGMENT, metadata={"made_by": "vinenav process-replay --record",
                                                  "vineyard": vineyard, "seed": str(seed)}, compression="zstd")
     try:
-        live = outputs_of(asyncio.run(_stack(_TapSim(sim, w), out / FIELD, seconds)))
+        live = outputs_of(asyncio.run(_stack(_recording_tap(sim, w), out / FIELD, seconds)))
     finally:
         w.close()
         sim.close()
