@@ -37,6 +37,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("record", "services.recorder.main", "record topics to an MCAP file"),
     ("replay", "services.replay.main", "publish a recording back with its original timing"),
     ("info", "vinenav.recording.mcapio", "topics, counts, rates and duration of a recording"),
+    ("import", "vinenav.recording.rosimport", "ROS 1 / rosbag2 bags into a vinenav recording"),
     ("listen", "vinenav.runtime.introspect", "print the rate (and with --echo, the content) of live topics"),
     ("camera", "services.camera.main", "camera service: RealSense D435s, their .bag files, or a test pattern"),
     ("bench", "bench", "benchmarks; each prints one JSON line last"),

@@ -1,0 +1,213 @@
+"""``vinenav import``: ROS bags in the layout a RealSense and a NovAtel driver record (colour
+rgb8, aligned depth 16UC1, CameraInfo, INSPVA, NavSatFix, Odometry, Twist), written here by the
+``rosbags`` writers as ROS 1, rosbag2 sqlite3 and rosbag2 MCAP (no bag is committed), and
+imported with no ``--map``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from schemas import decode
+from vinenav.recording.mcapio import read_messages
+from vinenav.recording.rosimport import import_bags, list_bags, parse_maps, render_report
+
+pytest.importorskip("rosbags")
+
+T0 = 1_700_000_000_000_000_000
+W, H, N = 64, 48, 12  # frames of 64x48 at 15 Hz
+COLOR, DEPTH, INFO = "/camera/color/image_raw", "/camera/aligned_depth_to_color/image_raw", "/camera/color/camera_info"
+INSPVA, FIX, ODOM, CMD = "/novatel/oem7/inspva", "/gps/fix", "/odometry/filtered", "/cmd_vel"
+
+
+def frame(k: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(k)
+    return rng.integers(0, 256, (H, W, 3), dtype=np.uint8), rng.integers(0, 9000, (H, W), dtype=np.uint16)
+
+
+class _Types:
+    def __init__(self, ros1: bool):
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+        from vinenav.recording.rosimport import NOVATEL_DIR
+
+        self.ros1 = ros1
+        self.ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+        types = {}
+        for p in sorted(NOVATEL_DIR.glob("*.msg")):
+            types.update(get_types_from_msg(p.read_text(), f"novatel_oem7_msgs/msg/{p.stem}"))
+        self.ts.register(types)
+
+    def __getattr__(self, name):
+        return self.ts.types[name]
+
+    def header(self, t: int, frame_id: str = "camera"):
+        stamp = self.ts.types["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9)
+        if self.ros1:
+            return self.ts.types["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=frame_id)
+        return self.ts.types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+
+    def ser(self, msg, msgtype: str) -> bytes:
+        return self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
+
+
+def _messages(ty: _Types, bad_image: bool = False):
+    """(topic, type, bag time, message) of a 0.8 s drive, in receive order."""
+    t_ = ty.ts.types
+    out = []
+    K = [300.0, 0, 32.0, 0, 301.0, 24.0, 0, 0, 1]
+    arrays = {"d": np.zeros(5), "k": np.array(K, float), "r": np.eye(3).ravel(),
+              "p": np.array([300.0, 0, 32, 0, 0, 301, 24, 0, 0, 0, 1, 0])}
+    kw = {(k.upper() if ty.ros1 else k): v for k, v in arrays.items()}
+    roi = t_["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    for k in range(N):
+        t = T0 + k * 66_666_667
+        rgb, mm = frame(k)
+        info = t_["sensor_msgs/msg/CameraInfo"](header=ty.header(t), height=H, width=W, distortion_model="plumb_bob",
+                                                binning_x=0, binning_y=0, roi=roi, **kw)
+        out.append((INFO, "sensor_msgs/msg/CameraInfo", t + 1_000_000, info))
+        data = rgb.tobytes()[:-7] if bad_image and k == 3 else rgb.tobytes()
+        img = t_["sensor_msgs/msg/Image"](header=ty.header(t), height=H, width=W, encoding="rgb8", is_bigendian=0,
+                                          step=W * 3, data=np.frombuffer(data, np.uint8))
+        out.append((COLOR, "sensor_msgs/msg/Image", t + 2_000_000, img))
+        dep = t_["sensor_msgs/msg/Image"](header=ty.header(t + 3_000_000), height=H, width=W, encoding="16UC1",
+                                          is_bigendian=0, step=W * 2, data=np.frombuffer(mm.tobytes(), np.uint8))
+        out.append((DEPTH, "sensor_msgs/msg/Image", t + 9_000_000, dep))
+        if k % 3 == 0:
+            nov = t_["novatel_oem7_msgs/msg/Oem7Header"](message_name="INSPVA", message_id=507, message_type=0,
+                                                         sequence_number=k, time_status=180, gps_week_number=2290,
+                                                         gps_week_milliseconds=100_000 + k * 67)
+            ins = t_["novatel_oem7_msgs/msg/INSPVA"](header=ty.header(t, "gps"), nov_header=nov,
+                                                     latitude=44.1 + k * 1e-6, longitude=7.5, height=300.0,
+                                                     north_velocity=0.5, east_velocity=0.1, up_velocity=0.0, roll=1.0,
+                                                     pitch=-2.0, azimuth=91.5,
+                                                     status=t_["novatel_oem7_msgs/msg/InertialSolutionStatus"](status=3))
+            out.append((INSPVA, "novatel_oem7_msgs/msg/INSPVA", t + 4_000_000, ins))
+            st = t_["sensor_msgs/msg/NavSatStatus"](status=1, service=1)
+            fix = t_["sensor_msgs/msg/NavSatFix"](header=ty.header(t, "gps"), status=st, latitude=44.1, longitude=7.5,
+                                                  altitude=301.0, position_covariance=np.zeros(9),
+                                                  position_covariance_type=0)
+            out.append((FIX, "sensor_msgs/msg/NavSatFix", t + 5_000_000, fix))
+        vec = t_["geometry_msgs/msg/Vector3"]
+        tw = t_["geometry_msgs/msg/Twist"](linear=vec(x=0.5, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.2))
+        pose = t_["geometry_msgs/msg/PoseWithCovariance"](
+            pose=t_["geometry_msgs/msg/Pose"](position=t_["geometry_msgs/msg/Point"](x=0.5 * k / 15, y=0.0, z=0.0),
+                                              orientation=t_["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+            covariance=np.zeros(36))
+        od = t_["nav_msgs/msg/Odometry"](header=ty.header(t, "odom"), child_frame_id="base_link", pose=pose,
+                                         twist=t_["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=np.zeros(36)))
+        out.append((ODOM, "nav_msgs/msg/Odometry", t + 6_000_000, od))
+        out.append((CMD, "geometry_msgs/msg/Twist", t + 7_000_000, tw))  # no header: the bag's time
+    out.append(("/rosout_agg_text", "std_msgs/msg/String", T0 + 10**9, t_["std_msgs/msg/String"](data="hello")))
+    out.sort(key=lambda m: m[2])
+    return out
+
+
+def write_bag(path: Path, fmt: str, bad_image: bool = False) -> Path:
+    """A bag of ``fmt``: ros1, sqlite3 or mcap."""
+    ty = _Types(fmt == "ros1")
+    msgs = _messages(ty, bad_image)
+    if fmt == "ros1":
+        from rosbags.rosbag1 import Writer
+
+        w = Writer(path)
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3)
+    with w:
+        conns = {}
+        for topic, msgtype, t, msg in msgs:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ty.ts)
+            w.write(conns[topic], t, ty.ser(msg, msgtype))
+    return path
+
+
+def _read(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for m in read_messages(path):
+        out.setdefault(m.key, []).append(decode(m.key, m.payload))
+    return out
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "sqlite3", "mcap"])
+def test_a_realsense_and_novatel_bag_imports_with_no_map(tmp_path, fmt):
+    bag = write_bag(tmp_path / ("drive.bag" if fmt == "ros1" else "drive"), fmt)
+    listed = list_bags([str(bag)], {})
+    assert f"{COLOR}" in listed and "cams/front/rgbd (colour)" in listed and "gps/rtk" in listed
+    assert "skipped: no kind for std_msgs/msg/String" in listed
+    out = tmp_path / "run.mcap"
+    report = import_bags([str(bag)], str(out), say=lambda *a, **k: None)
+    got = _read(out)
+    frames = got["cams/front/rgbd"]
+    assert len(frames) == N and report.unpaired_color == 0
+    for k, f in enumerate(frames):
+        rgb, mm = frame(k)
+        assert f.stamp_ns == T0 + k * 66_666_667  # the colour frame's header stamp, to the nanosecond
+        assert np.array_equal(f.rgb.array(), rgb) and np.array_equal(f.depth.array(), mm)  # bit for bit
+        assert (f.intrinsics.fx, f.intrinsics.cy, f.intrinsics.width) == (300.0, 24.0, W)
+    rtk = got["gps/rtk"]
+    assert len(rtk) == 4 and rtk[1].lat_deg == 44.1 + 3e-6 and rtk[1].azimuth_deg == 91.5 and rtk[1].valid
+    assert rtk[1].gps_week == 2290 and rtk[1].gps_seconds == pytest.approx(100.201)
+    assert got["gps/dgps"][0].quality == 2 and got["gps/dgps"][0].alt_m == 301.0
+    odom = got["odom"]
+    assert len(odom) == N and odom[-1].linear_mps == 0.5
+    track = 0.555  # the packaged Husky's track width
+    dt = (N - 1) * 66_666_667 / 1e9
+    assert odom[-1].left_travel_m == pytest.approx(dt * (0.5 - 0.2 * track / 2), rel=1e-3)
+    assert len(got["cmd_vel"]) == N and report.bag_time == N  # Twist has no header: the bag's time
+    stamps = [m.log_time_ns for m in read_messages(out)]
+    assert stamps == sorted(stamps)
+    assert "skipped 1 of /rosout_agg_text" in render_report(report, str(out))
+
+
+def test_a_bad_image_is_named_and_the_rest_converted(tmp_path):
+    bag = write_bag(tmp_path / "bad.bag", "ros1", bad_image=True)
+    out = tmp_path / "run.mcap"
+    report = import_bags([str(bag)], str(out), say=lambda *a, **k: None)
+    why = [w for (topic, w), n in report.skipped.items() if topic == COLOR]
+    assert len(why) == 1 and "64x48 rgb8 needs 9216 bytes" in why[0], report.skipped
+    assert len(_read(out)["cams/front/rgbd"]) == N - 1
+
+
+def test_a_bag_cut_short_keeps_what_was_read(tmp_path):
+    bag = write_bag(tmp_path / "cut.bag", "ros1")
+    data = bag.read_bytes()
+    cut = tmp_path / "short.bag"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    from vinenav.recording.rosimport import ImportError_
+
+    try:
+        report = import_bags([str(cut)], str(tmp_path / "run.mcap"), say=lambda *a, **k: None)
+    except ImportError_ as e:  # an unindexed ROS 1 bag cannot be opened at all: a clear message
+        assert "cannot be read as a ROS bag" in str(e)
+        return
+    assert report.truncated or sum(report.converted.values()) > 0
+
+
+def test_maps_are_checked_and_override_the_defaults():
+    assert parse_maps(["/cam/x=color:left"])["/cam/x"].camera == "left"
+    assert parse_maps(["/a=skip"])["/a"].kind == "skip"
+    with pytest.raises(ValueError, match="KIND one of"):
+        parse_maps(["/a=lidar"])
+    with pytest.raises(ValueError, match="not front, back, left or right"):
+        parse_maps(["/a=color:top"])
+
+
+def test_32fc1_depth_becomes_millimetres_and_bgr_becomes_rgb():
+    from types import SimpleNamespace
+
+    from vinenav.recording.rosimport import color_rgb, depth_mm
+
+    m = np.array([[1.234, np.nan], [0.0, 70.0]], np.float32)
+    d = SimpleNamespace(encoding="32FC1", width=2, height=2, step=8, is_bigendian=0, data=m.tobytes())
+    assert depth_mm(d).tolist() == [[1234, 0], [0, 0]]
+    bgr = np.array([[[1, 2, 3]]], np.uint8)
+    c = SimpleNamespace(encoding="bgr8", width=1, height=1, step=3, is_bigendian=0, data=bgr.tobytes())
+    assert color_rgb(c).tolist() == [[[3, 2, 1]]]
+    assert math.isclose(float(depth_mm(SimpleNamespace(encoding="16UC1", width=1, height=1, step=2, is_bigendian=1,
+                                                       data=np.array([1000], ">u2").tobytes()))[0, 0]), 1000)

@@ -1,0 +1,522 @@
+"""``vinenav import``: ROS bags (ROS 1 ``.bag``, rosbag2 folders or files, sqlite3 or MCAP) into
+a vinenav recording with the registry's topics and types, so that ``annotate``, ``train``,
+``evaluate``, ``report``, ``export`` and ``replay`` work on it unchanged.
+
+Reading is the ``rosbags`` library's (pure Python, no ROS install); message definitions come from
+the bag where it carries them (ROS 1 bags, rosbag2 MCAP), else from ROS 2 Humble's standard
+types and the NovAtel definitions under ``vinenav/data/ros/``.
+
+What each ROS topic becomes (its *kind*), by message type and, for images, by encoding:
+
+| kind | ROS types | vinenav |
+|---|---|---|
+| ``color`` | ``sensor_msgs/Image`` (rgb8, bgr8, mono8), ``sensor_msgs/CompressedImage`` (JPEG, PNG) | ``cams/<cam>/rgbd`` (rgb) |
+| ``depth`` | ``sensor_msgs/Image`` (16UC1 millimetres, 32FC1 metres) | ``cams/<cam>/rgbd`` (depth, aligned) |
+| ``info`` | ``sensor_msgs/CameraInfo`` | the frames' intrinsics |
+| ``dgps`` | ``sensor_msgs/NavSatFix`` | ``gps/dgps`` |
+| ``rtk`` | ``novatel_oem7_msgs/INSPVA`` | ``gps/rtk`` |
+| ``odom`` | ``nav_msgs/Odometry`` | ``odom`` (wheel travel integrated from the twist with the robot's track width) |
+| ``cmd`` | ``geometry_msgs/Twist``, ``TwistStamped`` | ``cmd_vel`` |
+
+A colour frame and the depth frame of the same camera nearest in time (within ``pair_tol_s``)
+make one ``RGBD``; a colour frame without one gets an empty depth (as a camera without depth
+gives). The camera is the word ``front``, ``back``/``rear``, ``left`` or ``right`` in the topic,
+else ``front``; ``--map TOPIC=KIND[:CAMERA]`` overrides a topic (``skip`` leaves it out).
+
+Time: each message's header stamp; where a header is zero, the bag's receive time (the summary
+says how many). Bad input is counted and named, never fatal: a message type with no kind, an
+image whose size does not match its encoding, a message that does not deserialize; a bag that
+ends short keeps what was read before it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+KINDS = ("color", "depth", "info", "dgps", "rtk", "odom", "cmd", "skip")
+CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left", "left"), ("right", "right"))
+NOVATEL_DIR = Path(__file__).resolve().parents[1] / "data" / "ros" / "novatel_oem7_msgs"
+TYPE_KINDS = {
+    "sensor_msgs/msg/CompressedImage": "color", "sensor_msgs/msg/CameraInfo": "info",
+    "sensor_msgs/msg/NavSatFix": "dgps", "novatel_oem7_msgs/msg/INSPVA": "rtk", "nav_msgs/msg/Odometry": "odom",
+    "geometry_msgs/msg/Twist": "cmd", "geometry_msgs/msg/TwistStamped": "cmd",
+}
+DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
+COLOR_ENCODINGS = ("rgb8", "bgr8", "mono8", "rgba8", "bgra8")
+
+
+class ImportError_(ValueError):
+    """A bag that cannot be opened or an option that makes no sense: named, the command exits 2."""
+
+
+@dataclass(frozen=True)
+class Route:
+    kind: str
+    camera: str = "front"
+
+
+@dataclass
+class Report:
+    converted: Counter = field(default_factory=Counter)  # vinenav key -> messages written
+    skipped: Counter = field(default_factory=Counter)  # (ROS topic, why) -> messages left out
+    bag_time: int = 0  # messages stamped with the bag's receive time (no header stamp)
+    unpaired_color: int = 0
+    unpaired_depth: int = 0
+    truncated: str = ""
+
+
+def typestore():
+    """ROS 2 Humble's standard types and the NovAtel OEM7 definitions shipped with vinenav."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    types = {}
+    for p in sorted(NOVATEL_DIR.glob("*.msg")):
+        types.update(get_types_from_msg(p.read_text(), f"novatel_oem7_msgs/msg/{p.stem}"))
+    ts.register(types)
+    return ts
+
+
+def camera_of(topic: str) -> str:
+    words = topic.lower().replace("-", "/").replace("_", "/").split("/")
+    for word, cam in CAMERA_WORDS:
+        if word in words:
+            return cam
+    return "front"
+
+
+def default_route(topic: str, msgtype: str, first=None) -> Route | None:
+    """The kind a topic becomes with no ``--map``, from its type (and an Image's encoding)."""
+    if msgtype == "sensor_msgs/msg/Image":
+        enc = getattr(first, "encoding", "")
+        if enc in DEPTH_ENCODINGS or (not enc and "depth" in topic):
+            return Route("depth", camera_of(topic))
+        return Route("color", camera_of(topic))
+    kind = TYPE_KINDS.get(msgtype)
+    return None if kind is None else Route(kind, camera_of(topic) if kind in ("color", "info") else "front")
+
+
+def parse_maps(items: list[str] | None) -> dict[str, Route]:
+    out = {}
+    for item in items or []:
+        topic, sep, rest = item.partition("=")
+        kind, _, cam = rest.partition(":")
+        if not sep or not topic or kind not in KINDS:
+            raise ImportError_(f"--map {item!r}: expected TOPIC=KIND[:CAMERA], KIND one of {', '.join(KINDS)}")
+        if cam and cam not in ("front", "back", "left", "right"):
+            raise ImportError_(f"--map {item!r}: camera {cam!r} is not front, back, left or right")
+        out[topic] = Route(kind, cam or camera_of(topic))
+    return out
+
+
+def stamp_ns(msg, bag_ns: int, report: Report) -> int:
+    h = getattr(msg, "header", None)
+    if h is not None:
+        ns = int(h.stamp.sec) * 1_000_000_000 + int(getattr(h.stamp, "nanosec", getattr(h.stamp, "nsec", 0)))
+        if ns > 0:
+            return ns
+    report.bag_time += 1
+    return int(bag_ns)
+
+
+# ---------------------------------------------------------------------------- message conversion
+
+
+def _bytes(data) -> np.ndarray:
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return np.frombuffer(data, np.uint8)
+    return np.asarray(data, dtype=np.uint8)
+
+
+def image_array(msg) -> np.ndarray:
+    """A ``sensor_msgs/Image`` as an array (H, W[, C]); a size that does not match the encoding
+    raises ``ValueError`` naming both."""
+    enc = msg.encoding
+    chans, dtype = {"rgb8": (3, np.uint8), "bgr8": (3, np.uint8), "rgba8": (4, np.uint8), "bgra8": (4, np.uint8),
+                    "mono8": (1, np.uint8), "16UC1": (1, np.uint16), "mono16": (1, np.uint16),
+                    "32FC1": (1, np.float32)}.get(enc, (None, None))
+    if chans is None:
+        raise ValueError(f"image encoding {enc!r} is not one vinenav reads ({', '.join(COLOR_ENCODINGS + DEPTH_ENCODINGS)})")
+    row = msg.width * chans * np.dtype(dtype).itemsize
+    data = _bytes(msg.data)
+    if msg.step < row or data.size != msg.step * msg.height:
+        raise ValueError(f"{msg.width}x{msg.height} {enc} needs {row * msg.height} bytes "
+                         f"(step {msg.step}), the message has {data.size}")
+    rows = data.reshape(msg.height, msg.step)[:, :row]
+    arr = np.ascontiguousarray(rows).view(np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<"))
+    arr = arr.astype(dtype, copy=False).reshape(msg.height, msg.width, chans)
+    return arr[:, :, 0] if chans == 1 else arr
+
+
+def color_rgb(msg) -> np.ndarray:
+    """Colour as rgb8 (H, W, 3): raw Image or CompressedImage (JPEG, PNG)."""
+    import cv2
+
+    if hasattr(msg, "format"):  # CompressedImage
+        bgr = cv2.imdecode(_bytes(msg.data), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"compressed image ({msg.format!r}) does not decode")
+        return np.ascontiguousarray(bgr[:, :, ::-1])
+    a = image_array(msg)
+    if msg.encoding == "mono8":
+        return np.repeat(a[:, :, None], 3, axis=2)
+    if msg.encoding in ("bgr8", "bgra8"):
+        return np.ascontiguousarray(a[:, :, 2::-1])
+    return np.ascontiguousarray(a[:, :, :3])
+
+
+def depth_mm(msg) -> np.ndarray:
+    """Depth as the driver's uint16 millimetres (0: no depth); 32FC1 metres converted."""
+    a = image_array(msg)
+    if a.dtype == np.float32:
+        ok = np.isfinite(a) & (a > 0) & (a < 65.535)
+        return np.where(ok, np.round(a * 1000.0), 0).astype(np.uint16)
+    if msg.encoding not in ("16UC1", "mono16"):
+        raise ValueError(f"depth encoding {msg.encoding!r}: expected 16UC1 (mm) or 32FC1 (m)")
+    return a.astype(np.uint16, copy=False)
+
+
+def intrinsics_of(info):
+    from schemas import Intrinsics
+
+    k = list(getattr(info, "k", None) if hasattr(info, "k") else info.K)
+    d = list(getattr(info, "d", None) if hasattr(info, "d") else info.D)
+    return Intrinsics(width=int(info.width), height=int(info.height), fx=float(k[0]), fy=float(k[4]), cx=float(k[2]),
+                      cy=float(k[5]), distortion_model=info.distortion_model or "plumb_bob", distortion=[float(v) for v in d])
+
+
+def dgps_of(msg, t_ns: int):
+    from schemas import GnssFix
+
+    status = int(msg.status.status)
+    quality = {-1: 0, 0: 1, 1: 2, 2: 2}.get(status, 1)  # no fix, GPS, SBAS, GBAS (as NMEA's GGA quality)
+    ok = status >= 0 and math.isfinite(msg.latitude) and math.isfinite(msg.longitude)
+    alt = float(msg.altitude) if math.isfinite(msg.altitude) else None
+    return GnssFix(stamp_ns=t_ns, frame_id=msg.header.frame_id or "gps", valid=bool(ok),
+                   lat_deg=float(msg.latitude) if ok else 0.0, lon_deg=float(msg.longitude) if ok else 0.0,
+                   alt_m=alt, quality=quality if ok else 0)
+
+
+INS_STATUS = {0: "INS_INACTIVE", 1: "INS_ALIGNING", 2: "INS_HIGH_VARIANCE", 3: "INS_SOLUTION_GOOD",
+              6: "INS_SOLUTION_FREE", 7: "INS_ALIGNMENT_COMPLETE", 8: "DETERMINING_ORIENTATION",
+              9: "WAITING_INITIALPOS", 10: "WAITING_AZIMUTH", 11: "INITIALIZING_BIASES", 12: "MOTION_DETECT"}
+
+
+def rtk_of(msg, t_ns: int):
+    from schemas import RtkFix
+
+    st = int(msg.status.status)
+    return RtkFix(stamp_ns=t_ns, frame_id=msg.header.frame_id or "gps", valid=st in (3, 6, 7),
+                  lat_deg=float(msg.latitude), lon_deg=float(msg.longitude), height_m=float(msg.height),
+                  roll_deg=float(msg.roll), pitch_deg=float(msg.pitch), azimuth_deg=float(msg.azimuth) % 360.0,
+                  north_mps=float(msg.north_velocity), east_mps=float(msg.east_velocity), up_mps=float(msg.up_velocity),
+                  ins_status=INS_STATUS.get(st, f"INS_STATUS_{st}"), gps_week=int(msg.nov_header.gps_week_number),
+                  gps_seconds=int(msg.nov_header.gps_week_milliseconds) / 1000.0)
+
+
+class OdomIntegrator:
+    """``nav_msgs/Odometry`` -> ``Odometry``: the pose and twist as given; the wheels' travel,
+    which a Husky's MCU counts and a ROS odometry does not carry, integrated from the twist
+    (left = v - w * track / 2) so that the navigator's distance and DGPS gate work on it."""
+
+    def __init__(self, track_m: float):
+        self.track_m = track_m
+        self.last: tuple[int, float, float] | None = None
+        self.left = self.right = 0.0
+
+    def __call__(self, msg, t_ns: int):
+        from schemas import Odometry
+
+        v, w = float(msg.twist.twist.linear.x), float(msg.twist.twist.angular.z)
+        if self.last is not None and t_ns > self.last[0]:
+            dt = (t_ns - self.last[0]) / 1e9
+            v0, w0 = self.last[1], self.last[2]
+            self.left += dt * ((v + v0) / 2 - (w + w0) / 2 * self.track_m / 2)
+            self.right += dt * ((v + v0) / 2 + (w + w0) / 2 * self.track_m / 2)
+        self.last = (t_ns, v, w)
+        q = msg.pose.pose.orientation
+        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        half = w * self.track_m / 2
+        return Odometry(stamp_ns=t_ns, frame_id="odom", linear_mps=v, angular_radps=w,
+                        x_m=float(msg.pose.pose.position.x), y_m=float(msg.pose.pose.position.y), yaw_rad=yaw,
+                        left_wheel_mps=v - half, right_wheel_mps=v + half, left_travel_m=self.left,
+                        right_travel_m=self.right)
+
+
+def cmd_of(msg, t_ns: int):
+    from schemas import CmdVel
+
+    tw = msg.twist if hasattr(msg, "twist") else msg
+    return CmdVel(stamp_ns=t_ns, linear_mps=float(tw.linear.x), angular_radps=float(tw.angular.z))
+
+
+# ---------------------------------------------------------------------------- the import
+
+
+class _Out:
+    """Messages written in stamp order through a one-second reorder window (a bag is in receive
+    order; a colour frame waits for its depth)."""
+
+    def __init__(self, writer, report: Report, window_ns: int = 1_000_000_000):
+        import heapq
+
+        self.w, self.report, self.window_ns, self._heap, self._n, self._push = writer, report, window_ns, [], 0, heapq
+        self.newest = 0
+
+    def put(self, key: str, msg) -> None:
+        from schemas import encode
+
+        self._n += 1
+        self._push.heappush(self._heap, (msg.stamp_ns, self._n, key, encode(msg)))
+        self.newest = max(self.newest, msg.stamp_ns)
+        self.drain(self.newest - self.window_ns)
+
+    def drain(self, before_ns: int | None = None) -> None:
+        while self._heap and (before_ns is None or self._heap[0][0] < before_ns):
+            t, _, key, payload = self._push.heappop(self._heap)
+            self.w.write(key, payload, t, t)
+            self.report.converted[key] += 1
+
+
+class _Cameras:
+    """Colour frames paired with the nearest depth frame of the same camera, and intrinsics."""
+
+    def __init__(self, out: _Out, report: Report, tol_ns: int):
+        self.out, self.report, self.tol_ns = out, report, tol_ns
+        self.depth: dict[str, list[tuple[int, np.ndarray]]] = defaultdict(list)
+        self.pending: dict[str, list[tuple[int, np.ndarray]]] = defaultdict(list)
+        self.info: dict[str, dict[tuple[int, int], object]] = defaultdict(dict)
+        self.depth_used: set[tuple[str, int]] = set()
+        self.depth_seen = 0
+
+    def on_info(self, cam: str, msg) -> None:
+        intr = intrinsics_of(msg)
+        self.info[cam][(intr.width, intr.height)] = intr
+
+    def on_depth(self, cam: str, t: int, mm: np.ndarray) -> None:
+        self.depth_seen += 1
+        ring = self.depth[cam]
+        ring.append((t, mm))
+        del ring[:-60]
+        self.settle(cam, t)
+
+    def on_color(self, cam: str, t: int, rgb: np.ndarray, topic: str) -> None:
+        if (rgb.shape[1], rgb.shape[0]) not in self.info[cam]:
+            self.report.skipped[(topic, f"no CameraInfo of {rgb.shape[1]}x{rgb.shape[0]} for camera {cam} yet")] += 1
+            return
+        self.pending[cam].append((t, rgb))
+        self.settle(cam, self.depth[cam][-1][0] if self.depth[cam] else None)
+
+    def settle(self, cam: str, newest_depth: int | None, force: bool = False) -> None:
+        keep = []
+        for t, rgb in self.pending[cam]:
+            if force or (newest_depth is not None and newest_depth >= t + self.tol_ns) or self.out.newest > t + 2 * self.tol_ns + 500_000_000:
+                self._emit(cam, t, rgb)
+            else:
+                keep.append((t, rgb))
+        self.pending[cam] = keep
+
+    def _emit(self, cam: str, t: int, rgb: np.ndarray) -> None:
+        from schemas import RGBD, RGBD_TOPIC, Image
+
+        h, w = rgb.shape[:2]
+        best = min(self.depth[cam], key=lambda d: abs(d[0] - t), default=None)
+        mm = None
+        if best is not None and abs(best[0] - t) <= self.tol_ns and best[1].shape == (h, w):
+            mm = best[1]
+            self.depth_used.add((cam, best[0]))
+        else:
+            self.report.unpaired_color += 1
+            mm = np.zeros((h, w), np.uint16)
+        msg = RGBD(stamp_ns=t, frame_id=f"{cam}_optical", camera=cam, rgb=Image.from_array(rgb, "rgb8"),
+                   depth=Image.from_array(mm, "16UC1"), intrinsics=self.info[cam][(w, h)])
+        self.out.put(RGBD_TOPIC.key(cam=cam), msg)
+
+    def finish(self) -> None:
+        for cam in list(self.pending):
+            self.settle(cam, None, force=True)
+        self.report.unpaired_depth = max(0, self.depth_seen - len(self.depth_used))
+
+
+def _open(paths: list[str]):
+    from rosbags.highlevel import AnyReader
+
+    missing = [p for p in paths if not Path(p).exists()]
+    if missing:
+        raise ImportError_(f"{missing[0]}: no such bag")
+    try:
+        reader = AnyReader([Path(p) for p in paths], default_typestore=typestore())
+        reader.open()
+    except Exception as e:  # rosbags raises its own errors for files that are not bags
+        raise ImportError_(f"{', '.join(paths)}: cannot be read as a ROS bag ({type(e).__name__}: {e})") from None
+    return reader
+
+
+def routes_of(reader, maps: dict[str, Route]) -> dict[str, tuple[str, int, Route | None, str]]:
+    """Per topic: (type, message count, its route or None, why not)."""
+    out = {}
+    for conn in reader.connections:
+        if conn.topic in out:
+            continue
+        count = sum(c.msgcount for c in reader.connections if c.topic == conn.topic)
+        route, why = maps.get(conn.topic), ""
+        if route is None:
+            first = None
+            if conn.msgtype == "sensor_msgs/msg/Image":
+                try:
+                    _, _, raw = next(reader.messages(connections=[conn]))
+                    first = reader.deserialize(raw, conn.msgtype)
+                except (StopIteration, Exception):  # an empty or unreadable topic: judged by its name
+                    first = None
+            route = default_route(conn.topic, conn.msgtype, first)
+            why = "" if route else f"no kind for {conn.msgtype} (--map {conn.topic}=KIND to convert it)"
+        elif route.kind == "skip":
+            route, why = None, "skipped by --map"
+        out[conn.topic] = (conn.msgtype, count, route, why)
+    return out
+
+
+def _target(route: Route | None) -> str:
+    from schemas import CMD_VEL, DGPS, ODOM, RGBD_TOPIC, RTK
+
+    if route is None:
+        return "-"
+    cam = RGBD_TOPIC.key(cam=route.camera)
+    return {"color": f"{cam} (colour)", "depth": f"{cam} (depth)", "info": f"{cam} (intrinsics)",
+            "dgps": DGPS.key(), "rtk": RTK.key(), "odom": ODOM.key(), "cmd": CMD_VEL.key()}[route.kind]
+
+
+def list_bags(paths: list[str], maps: dict[str, Route]) -> str:
+    reader = _open(paths)
+    try:
+        rows = routes_of(reader, maps)
+        dur = (reader.end_time - reader.start_time) / 1e9 if reader.message_count else 0.0
+    finally:
+        reader.close()
+    w = max([len(t) for t in rows] + [5])
+    lines = [f"{', '.join(paths)}: {len(rows)} topics, {sum(r[1] for r in rows.values())} messages, {dur:.1f} s",
+             f"{'topic':<{w}}  {'type':<36} {'count':>7}  becomes"]
+    for topic, (msgtype, count, route, why) in sorted(rows.items()):
+        lines.append(f"{topic:<{w}}  {msgtype:<36} {count:>7}  {_target(route) if route else 'skipped: ' + why}")
+    return "\n".join(lines)
+
+
+def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, odom: OdomIntegrator, topic: str) -> None:
+    from schemas import CMD_VEL, DGPS, ODOM, RTK
+
+    if kind == "color":
+        cams.on_color(route.camera, t, color_rgb(msg), topic)
+    elif kind == "depth":
+        cams.on_depth(route.camera, t, depth_mm(msg))
+    elif kind == "info":
+        cams.on_info(route.camera, msg)
+    elif kind == "dgps":
+        out.put(DGPS.key(), dgps_of(msg, t))
+    elif kind == "rtk":
+        out.put(RTK.key(), rtk_of(msg, t))
+    elif kind == "odom":
+        out.put(ODOM.key(), odom(msg, t))
+    elif kind == "cmd":
+        out.put(CMD_VEL.key(), cmd_of(msg, t))
+
+
+def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = None, robot: str | None = None,
+                pair_tol_s: float = 0.02, say=print) -> Report:
+    """Convert ``paths`` (one recording session) into the vinenav recording ``output``."""
+    import time
+
+    from vinenav.hardware.robot import load_robot
+    from vinenav.recording.mcapio import RecordingWriter
+
+    report = Report()
+    reader = _open(paths)
+    try:
+        rows = routes_of(reader, maps or {})
+        for topic, (_, count, route, why) in rows.items():
+            if route is None:
+                report.skipped[(topic, why)] += count
+        conns = [c for c in reader.connections if rows[c.topic][2] is not None]
+        total = sum(c.msgcount for c in conns)
+        writer = RecordingWriter(output, metadata={"made_by": "vinenav import", "source": ", ".join(map(str, paths))})
+        out = _Out(writer, report)
+        cams = _Cameras(out, report, round(pair_tol_s * 1e9))
+        odom = OdomIntegrator(load_robot(robot).track_m)
+        done, t_say = 0, time.monotonic()
+        try:
+            it = reader.messages(connections=conns)
+            while True:
+                try:
+                    conn, bag_ns, raw = next(it)
+                except StopIteration:
+                    break
+                except Exception as e:  # a bag cut short: what was read is kept
+                    report.truncated = f"the bag ends early after {done} messages ({type(e).__name__}: {e})"
+                    break
+                done += 1
+                route = rows[conn.topic][2]
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                    _convert(route.kind, route, msg, stamp_ns(msg, bag_ns, report), cams, out, odom, conn.topic)
+                except Exception as e:  # one bad message is counted and named, the rest converted
+                    report.skipped[(conn.topic, f"{type(e).__name__}: {e}")] += 1
+                if time.monotonic() - t_say >= 2.0:
+                    t_say = time.monotonic()
+                    say(f"  {done}/{total} messages ({100 * done / max(total, 1):.0f} %)", flush=True)
+            cams.finish()
+            out.drain()
+        finally:
+            writer.close()
+    finally:
+        reader.close()
+    return report
+
+
+def render_report(report: Report, output: str) -> str:
+    lines = [f"wrote {output}: {sum(report.converted.values())} messages"]
+    for key, n in sorted(report.converted.items()):
+        lines.append(f"  {key:<20} {n:>7}")
+    lines.append("time: header stamps" + (f"; {report.bag_time} messages without one took the bag's receive time"
+                                          if report.bag_time else " throughout"))
+    if report.unpaired_color or report.unpaired_depth:
+        lines.append(f"colour frames without a depth frame within the pairing tolerance: {report.unpaired_color}; "
+                     f"depth frames not used: {report.unpaired_depth}")
+    for (topic, why), n in sorted(report.skipped.items()):
+        lines.append(f"skipped {n} of {topic}: {why}")
+    if report.truncated:
+        lines.append(report.truncated)
+    return "\n".join(lines)
+
+
+def arguments_import(s: argparse.ArgumentParser) -> None:
+    s.add_argument("bags", nargs="+", metavar="BAG", help="ROS 1 .bag files or rosbag2 folders/files (one session)")
+    s.add_argument("-o", "--output", help="the vinenav recording to write (RUN.mcap)")
+    s.add_argument("--list", action="store_true", help="show the topics, types, counts and what each would become")
+    s.add_argument("--map", action="append", metavar="TOPIC=KIND[:CAMERA]",
+                   help=f"what a topic becomes ({', '.join(KINDS)}); repeatable")
+    s.add_argument("--robot", help="robot description YAML (its track width integrates the wheel travel)")
+    s.add_argument("--pair-tol", type=float, default=0.02, metavar="S",
+                   help="colour and depth frames at most this far apart in time pair up (default 0.02 s)")
+
+
+def run_import(args: argparse.Namespace) -> int:
+    try:
+        maps = parse_maps(args.map)
+        if args.list:
+            print(list_bags(args.bags, maps))
+            return 0
+        if not args.output:
+            args.parser.error("-o RUN.mcap is needed (or --list)")
+        print(f"vinenav import: {', '.join(args.bags)} -> {args.output}", flush=True)
+        report = import_bags(args.bags, args.output, maps, args.robot, args.pair_tol)
+    except ImportError_ as e:
+        print(f"vinenav import: {e}", file=sys.stderr)
+        return 2
+    print(render_report(report, args.output))
+    return 0
