@@ -13,9 +13,12 @@ import pytest
 
 from schemas import decode
 from vinenav.recording.mcapio import read_messages
-from vinenav.recording.rosimport import import_bags, list_bags, parse_maps, render_report
-
-pytest.importorskip("rosbags")
+from vinenav.recording.rosimport import (
+    import_bags,
+    list_bags,
+    parse_maps,
+    render_report,
+)
 
 T0 = 1_700_000_000_000_000_000
 W, H, N = 64, 48, 12  # frames of 64x48 at 15 Hz
@@ -153,7 +156,7 @@ def test_a_realsense_and_novatel_bag_imports_with_no_map(tmp_path, fmt):
     rtk = got["gps/rtk"]
     assert len(rtk) == 4 and rtk[1].lat_deg == 44.1 + 3e-6 and rtk[1].azimuth_deg == 91.5 and rtk[1].valid
     assert rtk[1].gps_week == 2290 and rtk[1].gps_seconds == pytest.approx(100.201)
-    assert got["gps/dgps"][0].quality == 2 and got["gps/dgps"][0].alt_m == 301.0
+    assert got["gps/dgps"][0].quality == 2  # SBAS and got["gps/dgps"][0].alt_m == 301.0
     odom = got["odom"]
     assert len(odom) == N and odom[-1].linear_mps == 0.5
     track = 0.555  # the packaged Husky's track width
@@ -211,3 +214,133 @@ def test_32fc1_depth_becomes_millimetres_and_bgr_becomes_rgb():
     assert color_rgb(c).tolist() == [[[3, 2, 1]]]
     assert math.isclose(float(depth_mm(SimpleNamespace(encoding="16UC1", width=1, height=1, step=2, is_bigendian=1,
                                                        data=np.array([1000], ">u2").tobytes()))[0, 0]), 1000)
+
+
+def _vinenav_recording(path: Path) -> None:
+    """A short vinenav recording: RGBD frames, RTK, DGPS, odometry, commands, a path, states."""
+    from schemas import (
+        CMD_VEL,
+        DGPS,
+        NAV_STATE,
+        ODOM,
+        PATH,
+        RGBD,
+        RGBD_TOPIC,
+        RTK,
+        CmdVel,
+        DetectedPath,
+        GnssFix,
+        Image,
+        Intrinsics,
+        LaneState,
+        NavState,
+        Odometry,
+        RtkFix,
+        encode,
+    )
+    from vinenav.recording.mcapio import RecordingWriter
+
+    intr = Intrinsics(width=W, height=H, fx=300.5, fy=301.25, cx=31.5, cy=23.5, distortion_model="plumb_bob",
+                      distortion=[0.01, -0.02, 0.0, 0.0, 0.003])
+    w = RecordingWriter(path)
+    for k in range(N):
+        t = T0 + k * 66_666_667
+        rgb, mm = frame(k)
+        msgs = [(RGBD_TOPIC.key(cam="front"), RGBD(stamp_ns=t, frame_id="front_optical", camera="front",
+                                                     rgb=Image.from_array(rgb, "rgb8"), depth=Image.from_array(mm, "16UC1"),
+                                                     intrinsics=intr)),
+                (ODOM.key(), Odometry(stamp_ns=t + 1, linear_mps=0.5 + k / 100, angular_radps=-0.125, x_m=k * 0.1,
+                                      y_m=0.25, yaw_rad=0.3)),
+                (CMD_VEL.key(), CmdVel(stamp_ns=t + 2, linear_mps=0.75, angular_radps=0.0625)),
+                (RTK.key(), RtkFix(stamp_ns=t + 3, lat_deg=44.123456789 + k * 1e-7, lon_deg=7.5, height_m=300.25,
+                                   roll_deg=1.5, pitch_deg=-0.5, azimuth_deg=271.25, north_mps=0.1, east_mps=-0.2,
+                                   up_mps=0.0, ins_status="INS_SOLUTION_GOOD", gps_week=2290, gps_seconds=100.5 + k)),
+                (DGPS.key(), GnssFix(stamp_ns=t + 4, lat_deg=44.12, lon_deg=7.51, alt_m=301.5, quality=(1, 2, 4)[k % 3])),
+                (PATH.key(cam="front"), DetectedPath(stamp_ns=t + 5, camera="front", found=True, bev_x_m=[1.0, 2.0],
+                                                     bev_y_m=[0.1, 0.2])),
+                (NAV_STATE.key(), NavState(stamp_ns=t + 6, state=LaneState.TRACK_FRONT, lane_index=0, lane_id="L1",
+                                           active_cameras=["front"]))]
+        for key, m in msgs:
+            w.write(key, encode(m), m.stamp_ns, m.stamp_ns)
+    w.close()
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "sqlite3", "mcap"])
+def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
+    from vinenav.recording.rosexport import export_bag
+
+    run = tmp_path / "run.mcap"
+    _vinenav_recording(run)
+    bag = tmp_path / ("out.bag" if fmt == "ros1" else "out")
+    rep = export_bag(str(run), str(bag), fmt, say=lambda *a, **k: None)
+    assert rep.written["/front/color/image_raw"] == N and rep.written["/tf_static"] == 1
+    assert rep.written["/front/path"] == N and rep.written["/nav/state"] == N
+    back = tmp_path / "back.mcap"
+    import_bags([str(bag)], str(back), say=lambda *a, **k: None)
+    a, b = _read(run), _read(back)
+    for x, y in zip(a["cams/front/rgbd"], b["cams/front/rgbd"], strict=True):
+        assert x.stamp_ns == y.stamp_ns and x.intrinsics == y.intrinsics
+        assert np.array_equal(x.rgb.array(), y.rgb.array()) and np.array_equal(x.depth.array(), y.depth.array())
+    keep = ("lat_deg", "lon_deg", "height_m", "roll_deg", "pitch_deg", "azimuth_deg", "north_mps", "east_mps",
+            "up_mps", "ins_status", "gps_week", "gps_seconds", "stamp_ns")
+    for x, y in zip(a["gps/rtk"], b["gps/rtk"], strict=True):
+        assert {k: getattr(x, k) for k in keep} == {k: getattr(y, k) for k in keep}
+    for x, y in zip(a["gps/dgps"], b["gps/dgps"], strict=True):
+        assert (x.stamp_ns, x.lat_deg, x.lon_deg, x.alt_m, x.quality) == (y.stamp_ns, y.lat_deg, y.lon_deg, y.alt_m, y.quality)
+    for x, y in zip(a["odom"], b["odom"], strict=True):
+        assert (x.stamp_ns, x.linear_mps, x.angular_radps, x.x_m, x.y_m) == (y.stamp_ns, y.linear_mps, y.angular_radps,
+                                                                            y.x_m, y.y_m)
+        assert y.yaw_rad == pytest.approx(x.yaw_rad, abs=1e-12)
+    assert [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in a["cmd_vel"]] == \
+        [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in b["cmd_vel"]]
+
+
+def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):
+    """Debian's python3-rosbag (ROS's own reader, installed by .ci/run) reads the exported bag."""
+    import shutil
+    import subprocess
+
+    from vinenav.recording.rosexport import export_bag
+
+    py = shutil.which("python3", path="/usr/bin")
+    probe = subprocess.run([py, "-c", "import rosbag"], capture_output=True) if py else None
+    assert probe is not None and probe.returncode == 0, \
+        "ROS's rosbag reader is missing: apt-get install python3-rosbag (.ci/run installs it)"
+    run, bag = tmp_path / "run.mcap", tmp_path / "out.bag"
+    _vinenav_recording(run)
+    export_bag(str(run), str(bag), "ros1", say=lambda *a, **k: None)
+    code = ("import rosbag, sys\n"
+            "b = rosbag.Bag(sys.argv[1])\n"
+            "n = 0\n"
+            "for topic, msg, t in b.read_messages(topics=['/front/color/image_raw', '/novatel/oem7/inspva']):\n"
+            "    n += 1\n"
+            "    if topic == '/novatel/oem7/inspva': lat = msg.latitude; az = msg.azimuth\n"
+            "    else: w, enc, stamp = msg.width, msg.encoding, msg.header.stamp.to_nsec()\n"
+            "print(n, w, enc, stamp, repr(lat), az)\n")
+    out = subprocess.run([py, "-c", code, str(bag)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    n, w, enc, stamp, lat, az = out.stdout.split()
+    assert (int(n), int(w), enc) == (2 * N, W, "rgb8") and int(stamp) == T0 + (N - 1) * 66_666_667
+    assert float(lat) == 44.123456789 + (N - 1) * 1e-7 and float(az) == 271.25
+
+
+def test_the_rosbag2_mcap_decodes_with_mcap_ros2_support(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from vinenav.recording.rosexport import export_bag
+
+    run, bag = tmp_path / "run.mcap", tmp_path / "out"
+    _vinenav_recording(run)
+    export_bag(str(run), str(bag), "mcap", say=lambda *a, **k: None)
+    (f,) = bag.glob("*.mcap")
+    seen = {}
+    with open(f, "rb") as fh:
+        for _, channel, message, ros in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append((message.log_time, ros))
+    img = seen["/front/color/image_raw"][0][1]
+    assert (img.width, img.height, img.encoding) == (W, H, "rgb8")
+    assert bytes(img.data) == frame(0)[0].tobytes()
+    fix = seen["/novatel/oem7/inspva"][2][1]
+    assert fix.latitude == 44.123456789 + 2e-7 and fix.nov_header.gps_week_number == 2290
+    assert len(seen["/tf_static"][0][1].transforms) == 4

@@ -74,7 +74,11 @@ def measure(vineyard: str, lanes: int = 3, size: tuple[int, int] = (320, 240), s
             before_m: float = 14.0, after_m: float = 3.0, views: int = 3) -> list[View]:
     from vinenav.autonomy.navigator import NavParams
     from vinenav.geometry.camera_model import CameraModel
-    from vinenav.geometry.depth import DepthRise, side_near_fraction, side_structure_fraction
+    from vinenav.geometry.depth import (
+        DepthRise,
+        side_near_fraction,
+        side_structure_fraction,
+    )
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 

@@ -295,9 +295,11 @@ def _annotate(log, ch, fm_, topic: str, p, t: int) -> None:
 def main(args) -> int:
     from vinenav.mapping.fieldmap import FieldMapError
 
-    if not args.foxglove:
-        print("vinenav export: say which format: --foxglove", file=sys.stderr)
+    if sum((args.foxglove, args.rosbag2, args.rosbag1)) != 1:
+        print("vinenav export: say which format: --foxglove, --rosbag2 or --rosbag1", file=sys.stderr)
         return 2
+    if not args.foxglove:
+        return _export_rosbag(args)
     try:
         res = export_foxglove(args.recording, args.output, args.field, args.robot, args.jpeg)
     except (ExportError, FieldMapError) as e:
@@ -314,10 +316,31 @@ def main(args) -> int:
 # ---------------------------------------------------------------------------- the command line
 
 
+def _export_rosbag(args) -> int:
+    from vinenav.recording.rosexport import export_bag
+
+    fmt = "ros1" if args.rosbag1 else args.storage
+    try:
+        rep = export_bag(args.recording, args.output, fmt, args.robot)
+    except (FileExistsError, FileNotFoundError, ValueError) as e:
+        print(f"vinenav export: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.output} ({'ROS 1 bag' if fmt == 'ros1' else f'rosbag2, {fmt}'}): "
+          f"{sum(rep.written.values())} messages")
+    for topic, n in sorted(rep.written.items()):
+        print(f"  {topic:<42} {n:>7}")
+    for key, n in sorted(rep.left_out.items()):
+        print(f"left out {n} of {key}: no ROS type for it here")
+    return 0
+
+
 def arguments_export(s: argparse.ArgumentParser) -> None:
     s.add_argument("recording", metavar="RUN.mcap")
-    s.add_argument("--foxglove", action="store_true", help="Foxglove schemas (the one format)")
-    s.add_argument("-o", "--output", required=True, metavar="VIEW.mcap")
+    s.add_argument("--foxglove", action="store_true", help="Foxglove schemas")
+    s.add_argument("--rosbag2", action="store_true", help="a rosbag2 folder of standard ROS 2 types (see --storage)")
+    s.add_argument("--rosbag1", action="store_true", help="a ROS 1 .bag of standard types")
+    s.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap", help="rosbag2 storage (default mcap)")
+    s.add_argument("-o", "--output", required=True, metavar="VIEW.mcap|OUT/|OUT.bag")
     s.add_argument("--field", help="FIELD.geojson for the map and the ENU frame (default: beside the recording)")
     s.add_argument("--robot", help="robot description YAML (camera mounts, INS lever arm)")
     s.add_argument("--jpeg", action="store_true", help="colour images as JPEG (CompressedImage)")

@@ -196,7 +196,7 @@ def dgps_of(msg, t_ns: int):
     from schemas import GnssFix
 
     status = int(msg.status.status)
-    quality = {-1: 0, 0: 1, 1: 2, 2: 2}.get(status, 1)  # no fix, GPS, SBAS, GBAS (as NMEA's GGA quality)
+    quality = {-1: 0, 0: 1, 1: 2, 2: 4}.get(status, 1)  # no fix, GPS, SBAS (DGPS), GBAS (RTK): GGA's quality
     ok = status >= 0 and math.isfinite(msg.latitude) and math.isfinite(msg.longitude)
     alt = float(msg.altitude) if math.isfinite(msg.altitude) else None
     return GnssFix(stamp_ns=t_ns, frame_id=msg.header.frame_id or "gps", valid=bool(ok),
