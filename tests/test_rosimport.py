@@ -344,3 +344,98 @@ def test_the_rosbag2_mcap_decodes_with_mcap_ros2_support(tmp_path):
     fix = seen["/novatel/oem7/inspva"][2][1]
     assert fix.latitude == 44.123456789 + 2e-7 and fix.nov_header.gps_week_number == 2290
     assert len(seen["/tf_static"][0][1].transforms) == 4
+
+
+ROS_WRITER = r'''
+import sys
+from pathlib import Path
+import rosbag, rospy
+from sensor_msgs.msg import CameraInfo, Image, NavSatFix, NavSatStatus
+from nav_msgs.msg import Odometry
+from geometry_msgs.msg import Twist
+T0, W, H, N = int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+with rosbag.Bag(sys.argv[1], "w") as bag:
+    for k in range(N):
+        t = rospy.Time(nsecs=T0 + k * 66666667)
+        rgb = Path(sys.argv[6], f"rgb{k}").read_bytes()  # the frames' bytes, made by the test
+        mm = Path(sys.argv[6], f"mm{k}").read_bytes()
+        info = CameraInfo(width=W, height=H, distortion_model="plumb_bob", D=[0.0] * 5,
+                          K=[300.0, 0, 32.0, 0, 301.0, 24.0, 0, 0, 1])
+        info.header.stamp = t
+        bag.write("/camera/color/camera_info", info, t)
+        img = Image(width=W, height=H, encoding="rgb8", step=W * 3, data=rgb)
+        img.header.stamp = t
+        bag.write("/camera/color/image_raw", img, t)
+        dep = Image(width=W, height=H, encoding="16UC1", step=W * 2, data=mm)
+        dep.header.stamp = t
+        bag.write("/camera/aligned_depth_to_color/image_raw", dep, t)
+        fix = NavSatFix(latitude=44.1, longitude=7.5, altitude=300.0, status=NavSatStatus(status=0, service=1))
+        fix.header.stamp = t
+        bag.write("/gps/fix", fix, t)
+        od = Odometry()
+        od.header.stamp = t
+        od.twist.twist.linear.x = 0.5
+        od.pose.pose.orientation.w = 1.0
+        bag.write("/odom", od, t)
+        bag.write("/cmd_vel", Twist(), t)
+'''
+
+
+def test_a_bag_written_by_ros_s_own_writer_imports(tmp_path):
+    import shutil
+    import subprocess
+
+    py = shutil.which("python3", path="/usr/bin")
+    bag = tmp_path / "ros.bag"
+    for k in range(N):
+        rgb, mm = frame(k)
+        (tmp_path / f"rgb{k}").write_bytes(rgb.tobytes())
+        (tmp_path / f"mm{k}").write_bytes(mm.astype("<u2").tobytes())
+    out = subprocess.run([py, "-c", ROS_WRITER, str(bag), str(T0), str(W), str(H), str(N), str(tmp_path)],
+                         capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, ("ROS's rosbag writer (apt-get install python3-rosbag python3-sensor-msgs "
+                                 "python3-nav-msgs python3-geometry-msgs; .ci/run installs them): " + out.stderr[-800:])
+    run = tmp_path / "run.mcap"
+    report = import_bags([str(bag)], str(run), say=lambda *a, **k: None)
+    got = _read(run)
+    assert len(got["cams/front/rgbd"]) == N and report.unpaired_color == 0 and not report.skipped
+    for k, f in enumerate(got["cams/front/rgbd"]):
+        rgb, mm = frame(k)
+        assert f.stamp_ns == T0 + k * 66_666_667
+        assert np.array_equal(f.rgb.array(), rgb) and np.array_equal(f.depth.array(), mm)
+    assert [m.quality for m in got["gps/dgps"]] == [1] * N and got["odom"][3].linear_mps == 0.5
+    assert len(got["cmd_vel"]) == N
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("fmt", ["ros1", "mcap"])
+def test_annotate_on_a_re_imported_drive_gives_the_same_dataset(tmp_path, fmt):
+    """A simulated RTK drive (process replay's segment: 4 s of crt lane 1, its front camera,
+    RTK and odometry) exported to a bag and imported again is annotated to the same dataset."""
+    from vinenav.experiments.process_replay import FIELD, SEGMENT, ensure_segment
+    from vinenav.learning.annotate import annotate
+    from vinenav.recording.rosexport import export_bag
+
+    seg = ensure_segment()
+    bag = tmp_path / ("drive.bag" if fmt == "ros1" else "drive")
+    export_bag(str(seg / SEGMENT), str(bag), fmt, say=lambda *a, **k: None)
+    back = tmp_path / "back.mcap"
+    import_bags([str(bag)], str(back), say=lambda *a, **k: None)
+    a = annotate(str(seg / SEGMENT), str(seg / FIELD), str(tmp_path / "a"))
+    b = annotate(str(back), str(seg / FIELD), str(tmp_path / "b"))
+    assert a.written > 20 and (a.frames_in_recording, a.written, a.skipped) == (b.frames_in_recording, b.written, b.skipped)
+    files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    assert files and files == sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file())
+    import json
+
+    for rel in files:
+        pa, pb = tmp_path / "a" / rel, tmp_path / "b" / rel
+        if rel.suffix == ".npy":  # images, depth and labels
+            assert np.array_equal(np.load(pa), np.load(pb)), rel
+        elif rel.name == "frames.jsonl":  # per frame: stamp, pose, lane, label path
+            assert pa.read_text() == pb.read_text()
+        elif rel.name == "dataset.json":  # the same but for the recording it names
+            da, db = json.loads(pa.read_text()), json.loads(pb.read_text())
+            assert {k: v for k, v in da.items() if k not in ("source", "seconds")} == \
+                {k: v for k, v in db.items() if k not in ("source", "seconds")}
