@@ -71,6 +71,7 @@ def _read(path: Path) -> float:
 
 
 def main(seconds: float = 20.0) -> int:
+    from schemas import RGBD_TOPIC
     from vinenav.recording.rosimport import import_bags
 
     tmp = Path(tempfile.mkdtemp(prefix="vinenav-bench-import-"))
@@ -87,7 +88,7 @@ def main(seconds: float = 20.0) -> int:
             t0 = time.perf_counter()
             rep = import_bags([str(bag)], str(out), say=lambda *a, **kw: None)
             imports.append(time.perf_counter() - t0)
-            frames = rep.converted.get("cams/front/rgbd", 0)
+            frames = rep.converted.get(RGBD_TOPIC.key(cam="front"), 0)
             out.unlink()
             print(f"  run {k + 1}: read {reads[-1]:.1f} s, import {imports[-1]:.1f} s ({frames} RGB-D frames)",
                   file=sys.stderr, flush=True)
