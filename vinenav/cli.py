@@ -1,9 +1,8 @@
 """The ``vinenav`` command: a table of commands, each beside its code.
 
 Every command lives in the module that does its work, which holds ``arguments_<command>(parser)``
-(its options) and ``run_<command>(args) -> int`` (a process's command in its ``services/<name>/main.py``).
-Only the module of the command given is imported, so ``vinenav --help`` and every command start fast.
-"""
+and ``run_<command>(args) -> int`` (a process's in ``services/<name>/main.py``); only the module of
+the command given is imported, so ``vinenav --help`` and every command start fast."""
 
 from __future__ import annotations
 
@@ -58,6 +57,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("gateway", "vinenav.runtime.security", "the robot's Zenoh gateway: hub + mutual TLS, access control"),
     ("rtk-nav", "services.rtk_nav.main", "RTK waypoint navigation along the surveyed lanes"),
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
+    ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),
 ]
 
 # the global options: every Zenoh session of this process and of the services it launches
@@ -99,9 +99,9 @@ def _zenoh_env(args: argparse.Namespace) -> None:
 
 def _command_word(argv: list[str]) -> str:
     """The command of ``argv``: its first word that is not a global option or its value."""
-    words = iter(argv)
+    words, options = iter(argv), {option for option, *_ in ZENOH_OPTIONS}
     for a in words:
-        if a in {option for option, *_ in ZENOH_OPTIONS}:
+        if a in options:
             next(words, None)
         elif not a.startswith("-"):
             return a

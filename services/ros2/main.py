@@ -1,0 +1,212 @@
+"""``vinenav ros2``: the stack beside a ROS 2 robot, through ``zenoh-bridge-ros2dds``.
+
+A ROS 2 robot joins a Zenoh network by running ``zenoh-bridge-ros2dds``: every ROS 2 topic it
+routes appears on the Zenoh key of its name without the leading slash (``/a200_0000/cmd_vel`` ->
+``a200_0000/cmd_vel``), the payload the DDS sample as it is: CDR with its 4-byte encapsulation
+header. This gateway carries the topics a camera-only navigator needs both ways, serialized and
+read by the ``rosbags`` type system (no ROS install):
+
+- out: vinenav ``cmd_vel`` -> ``geometry_msgs/msg/Twist`` on ``--cmd-vel KEY``;
+- in: ``nav_msgs/msg/Odometry`` on ``--odom KEY`` -> ``odom`` (the wheels' travel integrated from
+  the twist with the robot's track, as ``vinenav import`` does); ``sensor_msgs/msg/NavSatFix`` on
+  ``--fix KEY`` -> ``gps/dgps``; a camera's ``sensor_msgs/msg/Image`` colour, aligned 16UC1 depth
+  and ``CameraInfo`` (``--camera CAM=COLOR_KEY,DEPTH_KEY,INFO_KEY``) -> ``cams/<cam>/rgbd``.
+
+The keys come from the compose file (``compose/ros2.yaml``). A malformed sample is counted,
+logged and dropped; the service goes on. No command from the planner for ``stale_s`` and the
+gateway sends zero twists (one every ``stale_s``), so the ROS base stops even if its own timeout
+is long.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from schemas import CMD_VEL, DGPS, ODOM, RGBD, RGBD_TOPIC, Image
+from vinenav.runtime import Bus, run_service
+
+log = logging.getLogger("vinenav.ros2")
+
+INPUTS = (CMD_VEL,)
+OUTPUTS = (ODOM, DGPS, RGBD_TOPIC)
+
+
+@dataclass
+class GatewayMap:
+    cmd_vel: str | None = None  # Zenoh key of the robot's Twist command topic
+    odom: str | None = None
+    fix: str | None = None
+    cameras: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # cam -> colour, depth, info keys
+    stale_s: float = 0.5  # no cmd_vel this long: zero twists, one every stale_s while it lasts
+
+
+def parse_camera(text: str) -> tuple[str, tuple[str, str, str]]:
+    cam, sep, keys = text.partition("=")
+    parts = keys.split(",")
+    if not sep or cam not in ("front", "back", "left", "right") or len(parts) != 3 or not all(parts):
+        raise argparse.ArgumentTypeError(f"--camera {text!r}: expected CAM=COLOR_KEY,DEPTH_KEY,INFO_KEY with CAM "
+                                         "front, back, left or right")
+    return cam, (parts[0], parts[1], parts[2])
+
+
+class Codec:
+    """CDR of the ROS 2 types the gateway carries (rosbags' ROS 2 Humble type store)."""
+
+    def __init__(self):
+        from vinenav.recording.rosimport import typestore
+
+        self.ts = typestore()
+        t = self.ts.types
+        self.Twist, self.Vector3 = t["geometry_msgs/msg/Twist"], t["geometry_msgs/msg/Vector3"]
+
+    def twist(self, v: float, w: float) -> bytes:
+        msg = self.Twist(linear=self.Vector3(x=float(v), y=0.0, z=0.0), angular=self.Vector3(x=0.0, y=0.0, z=float(w)))
+        return bytes(self.ts.serialize_cdr(msg, "geometry_msgs/msg/Twist"))
+
+    def read(self, payload: bytes, msgtype: str):
+        return self.ts.deserialize_cdr(payload, msgtype)
+
+
+class _Camera:
+    """One ROS camera's colour frames paired with its newest aligned depth frame."""
+
+    def __init__(self, cam: str, pub, tol_ns: int = 40_000_000):
+        self.cam, self.pub, self.tol_ns = cam, pub, tol_ns
+        self.depth: tuple[int, np.ndarray] | None = None
+        self.info = None
+
+    def color(self, t: int, rgb: np.ndarray) -> bool:
+        if self.info is None or (self.info.width, self.info.height) != (rgb.shape[1], rgb.shape[0]):
+            return False
+        h, w = rgb.shape[:2]
+        mm = np.zeros((h, w), np.uint16)
+        if self.depth is not None and abs(self.depth[0] - t) <= self.tol_ns and self.depth[1].shape == (h, w):
+            mm = self.depth[1]
+        self.pub.publish(RGBD(stamp_ns=t, frame_id=f"{self.cam}_optical", camera=self.cam,
+                              rgb=Image.from_array(rgb, "rgb8"), depth=Image.from_array(mm, "16UC1"),
+                              intrinsics=self.info))
+        return True
+
+
+class Gateway:
+    def __init__(self, bus: Bus, m: GatewayMap, track_m: float):
+        from vinenav.recording.rosimport import OdomIntegrator
+
+        self.bus, self.m, self.codec = bus, m, Codec()
+        self.odom = OdomIntegrator(track_m)
+        self.bad = 0
+        self.pubs = {"odom": bus.publisher(ODOM), "fix": bus.publisher(DGPS)}
+        self.cams = {cam: _Camera(cam, bus.publisher(RGBD_TOPIC, cam=cam)) for cam in m.cameras}
+        self.routes: dict[str, tuple[str, str]] = {}  # ROS key -> (what, camera)
+        if m.odom:
+            self.routes[m.odom] = ("odom", "")
+        if m.fix:
+            self.routes[m.fix] = ("fix", "")
+        for cam, (ck, dk, ik) in m.cameras.items():
+            self.routes.update({ck: ("color", cam), dk: ("depth", cam), ik: ("info", cam)})
+        self.put = bus.raw_publisher(m.cmd_vel)[0] if m.cmd_vel else None
+
+    def on_ros(self, key: str, payload: bytes, now_ns: int) -> None:
+        """One sample from the robot; a malformed one is counted, logged and dropped."""
+        from vinenav.recording.rosimport import color_rgb, depth_mm, dgps_of, intrinsics_of
+
+        what, cam = self.routes.get(key, ("", ""))
+        types = {"odom": "nav_msgs/msg/Odometry", "fix": "sensor_msgs/msg/NavSatFix", "color": "sensor_msgs/msg/Image",
+                 "depth": "sensor_msgs/msg/Image", "info": "sensor_msgs/msg/CameraInfo"}
+        if not what:
+            return
+        try:
+            msg = self.codec.read(payload, types[what])
+            h = msg.header.stamp
+            t = int(h.sec) * 1_000_000_000 + int(h.nanosec) or now_ns
+            if what == "odom":
+                self.pubs["odom"].publish(self.odom(msg, t))
+            elif what == "fix":
+                self.pubs["fix"].publish(dgps_of(msg, t))
+            elif what == "info":
+                self.cams[cam].info = intrinsics_of(msg)
+            elif what == "depth":
+                self.cams[cam].depth = (t, depth_mm(msg))
+            elif not self.cams[cam].color(t, color_rgb(msg)):
+                log.debug("%s: colour frame before a CameraInfo of its size: dropped", key)
+        except Exception as e:  # noqa: BLE001 - one bad sample must not stop the gateway
+            self.bad += 1
+            if self.bad <= 5 or self.bad % 100 == 0:
+                log.warning("%s: malformed %s sample dropped (%d so far): %s", key, what, self.bad, e)
+
+    def command(self, v: float, w: float) -> None:
+        if self.put is not None:
+            self.put(self.codec.twist(v, w))
+
+
+async def bridge(bus: Bus, m: GatewayMap, track_m: float, max_samples: int | None = None) -> Gateway:
+    """Runs until cancelled (or ``max_samples`` ROS samples handled: tests)."""
+    gw = Gateway(bus, m, track_m)
+    tasks = []
+    if gw.routes:
+        sub = bus.subscribe_raw(list(gw.routes))
+
+        async def from_ros() -> None:
+            n = 0
+            while max_samples is None or n < max_samples:
+                key, payload, t = await sub.recv()
+                gw.on_ros(str(key), bytes(payload), t)
+                n += 1
+
+        tasks.append(asyncio.ensure_future(from_ros()))
+    if m.cmd_vel:
+        tasks.append(asyncio.ensure_future(_to_ros(bus, gw, m)))
+    try:
+        if max_samples is not None and tasks:
+            await tasks[0]
+        else:
+            await asyncio.gather(*tasks)
+    finally:
+        for t in tasks:
+            t.cancel()
+    return gw
+
+
+async def _to_ros(bus: Bus, gw: Gateway, m: GatewayMap) -> None:
+    """vinenav ``cmd_vel`` -> the robot's Twist; none for ``stale_s``: a zero twist, and again
+    every ``stale_s`` while none comes."""
+    sub = bus.subscribe(CMD_VEL, depth=4)
+    while True:
+        try:
+            c = await asyncio.wait_for(sub.recv(), m.stale_s)
+            v, w = (c.linear_mps, c.angular_radps) if c.valid else (0.0, 0.0)
+            gw.command(v, w)
+        except TimeoutError:
+            gw.command(0.0, 0.0)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_ros2(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--cmd-vel", metavar="KEY", help="Zenoh key of the robot's geometry_msgs/Twist command topic")
+    s.add_argument("--odom", metavar="KEY", help="Zenoh key of its nav_msgs/Odometry")
+    s.add_argument("--fix", metavar="KEY", help="Zenoh key of its sensor_msgs/NavSatFix (-> gps/dgps)")
+    s.add_argument("--camera", action="append", type=parse_camera, metavar="CAM=COLOR,DEPTH,INFO",
+                   help="a camera's colour Image, aligned 16UC1 depth Image and CameraInfo keys; repeatable")
+    s.add_argument("--robot", help="robot description YAML (its track integrates the wheel travel)")
+    s.add_argument("--stale", type=float, default=0.5, help="no cmd_vel this long: zero twists (default 0.5 s)")
+
+
+def run_ros2(args: argparse.Namespace) -> int:
+    from vinenav.hardware.robot import load_robot
+
+    m = GatewayMap(args.cmd_vel, args.odom, args.fix, dict(args.camera or []), args.stale)
+    if not (m.cmd_vel or m.odom or m.fix or m.cameras):
+        args.parser.error("nothing to carry: give --cmd-vel, --odom, --fix or --camera")
+    track = load_robot(args.robot).track_m
+
+    async def run(bus: Bus) -> None:
+        await bridge(bus, m, track)
+
+    return run_service("ros2", run)
