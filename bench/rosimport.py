@@ -86,7 +86,7 @@ def main(seconds: float = 20.0) -> int:
             reads.append(_read(bag))
             out = tmp / f"run{k}.mcap"
             t0 = time.perf_counter()
-            rep = import_bags([str(bag)], str(out), say=lambda *a, **kw: None)
+            rep = import_bags([str(bag)], str(out), progress=False)
             imports.append(time.perf_counter() - t0)
             frames = rep.converted.get(RGBD_TOPIC.key(cam="front"), 0)
             out.unlink()

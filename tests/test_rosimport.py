@@ -144,7 +144,7 @@ def test_a_realsense_and_novatel_bag_imports_with_no_map(tmp_path, fmt):
     assert f"{COLOR}" in listed and "cams/front/rgbd (colour)" in listed and "gps/rtk" in listed
     assert "skipped: no kind for std_msgs/msg/String" in listed
     out = tmp_path / "run.mcap"
-    report = import_bags([str(bag)], str(out), say=lambda *a, **k: None)
+    report = import_bags([str(bag)], str(out), progress=False)
     got = _read(out)
     frames = got["cams/front/rgbd"]
     assert len(frames) == N and report.unpaired_color == 0
@@ -171,7 +171,7 @@ def test_a_realsense_and_novatel_bag_imports_with_no_map(tmp_path, fmt):
 def test_a_bad_image_is_named_and_the_rest_converted(tmp_path):
     bag = write_bag(tmp_path / "bad.bag", "ros1", bad_image=True)
     out = tmp_path / "run.mcap"
-    report = import_bags([str(bag)], str(out), say=lambda *a, **k: None)
+    report = import_bags([str(bag)], str(out), progress=False)
     why = [w for (topic, w), n in report.skipped.items() if topic == COLOR]
     assert len(why) == 1 and "64x48 rgb8 needs 9216 bytes" in why[0], report.skipped
     assert len(_read(out)["cams/front/rgbd"]) == N - 1
@@ -185,7 +185,7 @@ def test_a_bag_cut_short_keeps_what_was_read(tmp_path):
     from vinenav.recording.rosimport import ImportError_
 
     try:
-        report = import_bags([str(cut)], str(tmp_path / "run.mcap"), say=lambda *a, **k: None)
+        report = import_bags([str(cut)], str(tmp_path / "run.mcap"), progress=False)
     except ImportError_ as e:  # an unindexed ROS 1 bag cannot be opened at all: a clear message
         assert "cannot be read as a ROS bag" in str(e)
         return
@@ -272,11 +272,11 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
     run = tmp_path / "run.mcap"
     _vinenav_recording(run)
     bag = tmp_path / ("out.bag" if fmt == "ros1" else "out")
-    rep = export_bag(str(run), str(bag), fmt, say=lambda *a, **k: None)
+    rep = export_bag(str(run), str(bag), fmt, progress=False)
     assert rep.written["/front/color/image_raw"] == N and rep.written["/tf_static"] == 1
     assert rep.written["/front/path"] == N and rep.written["/nav/state"] == N
     back = tmp_path / "back.mcap"
-    import_bags([str(bag)], str(back), say=lambda *a, **k: None)
+    import_bags([str(bag)], str(back), progress=False)
     a, b = _read(run), _read(back)
     for x, y in zip(a["cams/front/rgbd"], b["cams/front/rgbd"], strict=True):
         assert x.stamp_ns == y.stamp_ns and x.intrinsics == y.intrinsics
@@ -303,12 +303,12 @@ def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):
     from vinenav.recording.rosexport import export_bag
 
     py = shutil.which("python3", path="/usr/bin")
-    probe = subprocess.run([py, "-c", "import rosbag"], capture_output=True) if py else None
+    probe = subprocess.run([py, "-c", "import rosbag"], check=False, capture_output=True) if py else None
     assert probe is not None and probe.returncode == 0, \
         "ROS's rosbag reader is missing: apt-get install python3-rosbag (.ci/run installs it)"
     run, bag = tmp_path / "run.mcap", tmp_path / "out.bag"
     _vinenav_recording(run)
-    export_bag(str(run), str(bag), "ros1", say=lambda *a, **k: None)
+    export_bag(str(run), str(bag), "ros1", progress=False)
     code = ("import rosbag, sys\n"
             "b = rosbag.Bag(sys.argv[1])\n"
             "n = 0\n"
@@ -317,7 +317,7 @@ def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):
             "    if topic == '/novatel/oem7/inspva': lat = msg.latitude; az = msg.azimuth\n"
             "    else: w, enc, stamp = msg.width, msg.encoding, msg.header.stamp.to_nsec()\n"
             "print(n, w, enc, stamp, repr(lat), az)\n")
-    out = subprocess.run([py, "-c", code, str(bag)], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([py, "-c", code, str(bag)], check=False, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     n, w, enc, stamp, lat, az = out.stdout.split()
     assert (int(n), int(w), enc) == (2 * N, W, "rgb8") and int(stamp) == T0 + (N - 1) * 66_666_667
@@ -332,7 +332,7 @@ def test_the_rosbag2_mcap_decodes_with_mcap_ros2_support(tmp_path):
 
     run, bag = tmp_path / "run.mcap", tmp_path / "out"
     _vinenav_recording(run)
-    export_bag(str(run), str(bag), "mcap", say=lambda *a, **k: None)
+    export_bag(str(run), str(bag), "mcap", progress=False)
     (f,) = bag.glob("*.mcap")
     seen = {}
     with open(f, "rb") as fh:
@@ -392,12 +392,11 @@ def test_a_bag_written_by_ros_s_own_writer_imports(tmp_path):
         (tmp_path / f"rgb{k}").write_bytes(rgb.tobytes())
         (tmp_path / f"mm{k}").write_bytes(mm.astype("<u2").tobytes())
     out = subprocess.run([py, "-c", ROS_WRITER, str(bag), str(T0), str(W), str(H), str(N), str(tmp_path)],
-                         capture_output=True,
-                         text=True, timeout=120)
+                         check=False, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, ("ROS's rosbag writer (apt-get install python3-rosbag python3-sensor-msgs "
                                  "python3-nav-msgs python3-geometry-msgs; .ci/run installs them): " + out.stderr[-800:])
     run = tmp_path / "run.mcap"
-    report = import_bags([str(bag)], str(run), say=lambda *a, **k: None)
+    report = import_bags([str(bag)], str(run), progress=False)
     got = _read(run)
     assert len(got["cams/front/rgbd"]) == N and report.unpaired_color == 0 and not report.skipped
     for k, f in enumerate(got["cams/front/rgbd"]):
@@ -409,19 +408,20 @@ def test_a_bag_written_by_ros_s_own_writer_imports(tmp_path):
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("fmt", ["ros1", "mcap"])
-def test_annotate_on_a_re_imported_drive_gives_the_same_dataset(tmp_path, fmt):
+@pytest.mark.parametrize("fmt", ["ros1", "sqlite3", "mcap"])
+def test_annotate_and_evaluate_on_a_re_imported_drive_give_the_same_results(tmp_path, fmt):
     """A simulated RTK drive (process replay's segment: 4 s of crt lane 1, its front camera,
-    RTK and odometry) exported to a bag and imported again is annotated to the same dataset."""
+    RTK and odometry) exported to a bag and imported again is annotated to the same dataset and
+    evaluated (``vinenav evaluate``'s reading of a run) to the same track."""
     from vinenav.experiments.process_replay import FIELD, SEGMENT, ensure_segment
     from vinenav.learning.annotate import annotate
     from vinenav.recording.rosexport import export_bag
 
     seg = ensure_segment()
     bag = tmp_path / ("drive.bag" if fmt == "ros1" else "drive")
-    export_bag(str(seg / SEGMENT), str(bag), fmt, say=lambda *a, **k: None)
+    export_bag(str(seg / SEGMENT), str(bag), fmt, progress=False)
     back = tmp_path / "back.mcap"
-    import_bags([str(bag)], str(back), say=lambda *a, **k: None)
+    import_bags([str(bag)], str(back), progress=False)
     a = annotate(str(seg / SEGMENT), str(seg / FIELD), str(tmp_path / "a"))
     b = annotate(str(back), str(seg / FIELD), str(tmp_path / "b"))
     assert a.written > 20 and (a.frames_in_recording, a.written, a.skipped) == (b.frames_in_recording, b.written, b.skipped)
@@ -439,3 +439,9 @@ def test_annotate_on_a_re_imported_drive_gives_the_same_dataset(tmp_path, fmt):
             da, db = json.loads(pa.read_text()), json.loads(pb.read_text())
             assert {k: v for k, v in da.items() if k not in ("source", "seconds")} == \
                 {k: v for k, v in db.items() if k not in ("source", "seconds")}
+    from vinenav.experiments.metrics import read_run
+
+    ra, rb = read_run(seg / SEGMENT), read_run(back)
+    assert len(ra.t_s) > 20
+    for k in ("t_s", "lat", "lon", "azimuth_deg", "height_m", "roll_deg", "pitch_deg"):
+        assert np.array_equal(getattr(ra, k), getattr(rb, k)), k

@@ -113,7 +113,12 @@ class Gateway:
 
     def on_ros(self, key: str, payload: bytes, now_ns: int) -> None:
         """One sample from the robot; a malformed one is counted, logged and dropped."""
-        from vinenav.recording.rosimport import color_rgb, depth_mm, dgps_of, intrinsics_of
+        from vinenav.recording.rosimport import (
+            color_rgb,
+            depth_mm,
+            dgps_of,
+            intrinsics_of,
+        )
 
         what, cam = self.routes.get(key, ("", ""))
         types = {"odom": "nav_msgs/msg/Odometry", "fix": "sensor_msgs/msg/NavSatFix", "color": "sensor_msgs/msg/Image",

@@ -178,9 +178,12 @@ def _nav_state(b: _Bag, m) -> None:
     b.put("/nav/state", b.String(data=m.model_dump_json()), m.stamp_ns)
 
 
-def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, say=print) -> ExportReport:
-    """``recording`` (a vinenav MCAP) as the ROS bag ``output`` of ``fmt`` (ros1, sqlite3, mcap)."""
-    import time
+def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, progress: bool = True) -> ExportReport:
+    """``recording`` (a vinenav MCAP) as the ROS bag ``output`` of ``fmt`` (ros1, sqlite3, mcap);
+    a progress bar on stderr with ``progress``."""
+    import sys
+
+    from tqdm import tqdm
 
     from schemas import (
         RGBD,
@@ -205,10 +208,10 @@ def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, 
                 CmdVel: _cmd}
     total = recording_info(recording).count
     b = _Bag(out, fmt)
-    done, t_say, first = 0, time.monotonic(), True
-    with b.w:
+    first = True
+    with b.w, tqdm(total=total, unit="msg", desc="export", file=sys.stderr, disable=not progress) as bar:
         for m in read_messages(recording):
-            done += 1
+            bar.update()
             if first:
                 _mounts(b, load_robot(robot), m.log_time_ns)
                 first = False
@@ -223,9 +226,6 @@ def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, 
                 fn(b, decode(m.key, m.payload))
             except DecodeError:
                 b.report.left_out[m.key + " (malformed)"] += 1
-            if time.monotonic() - t_say >= 2.0:
-                t_say = time.monotonic()
-                say(f"  {done}/{total} messages ({100 * done / max(total, 1):.0f} %)", flush=True)
     return b.report
 
 

@@ -354,7 +354,7 @@ def _open(paths: list[str]):
     try:
         reader = AnyReader([Path(p) for p in paths], default_typestore=typestore())
         reader.open()
-    except Exception as e:  # rosbags raises its own errors for files that are not bags
+    except Exception as e:  # noqa: BLE001 - rosbags raises its own errors for files that are not bags
         raise ImportError_(f"{', '.join(paths)}: cannot be read as a ROS bag ({type(e).__name__}: {e})") from None
     return reader
 
@@ -373,7 +373,7 @@ def routes_of(reader, maps: dict[str, Route]) -> dict[str, tuple[str, int, Route
                 try:
                     _, _, raw = next(reader.messages(connections=[conn]))
                     first = reader.deserialize(raw, conn.msgtype)
-                except (StopIteration, Exception):  # an empty or unreadable topic: judged by its name
+                except Exception:  # noqa: BLE001 - an empty or unreadable topic: judged by its name
                     first = None
             route = default_route(conn.topic, conn.msgtype, first)
             why = "" if route else f"no kind for {conn.msgtype} (--map {conn.topic}=KIND to convert it)"
@@ -428,9 +428,10 @@ def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, od
 
 
 def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = None, robot: str | None = None,
-                pair_tol_s: float = 0.02, say=print) -> Report:
-    """Convert ``paths`` (one recording session) into the vinenav recording ``output``."""
-    import time
+                pair_tol_s: float = 0.02, progress: bool = True) -> Report:
+    """Convert ``paths`` (one recording session) into the vinenav recording ``output``; a
+    progress bar on stderr with ``progress``."""
+    from tqdm import tqdm
 
     from vinenav.hardware.robot import load_robot
     from vinenav.recording.mcapio import RecordingWriter
@@ -448,7 +449,7 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
         out = _Out(writer, report)
         cams = _Cameras(out, report, round(pair_tol_s * 1e9))
         odom = OdomIntegrator(load_robot(robot).track_m)
-        done, t_say = 0, time.monotonic()
+        done, bar = 0, tqdm(total=total, unit="msg", desc="import", file=sys.stderr, disable=not progress)
         try:
             it = reader.messages(connections=conns)
             while True:
@@ -456,22 +457,21 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
                     conn, bag_ns, raw = next(it)
                 except StopIteration:
                     break
-                except Exception as e:  # a bag cut short: what was read is kept
+                except Exception as e:  # noqa: BLE001 - a bag cut short: what was read is kept
                     report.truncated = f"the bag ends early after {done} messages ({type(e).__name__}: {e})"
                     break
                 done += 1
+                bar.update()
                 route = rows[conn.topic][2]
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
                     _convert(route.kind, route, msg, stamp_ns(msg, bag_ns, report), cams, out, odom, conn.topic)
-                except Exception as e:  # one bad message is counted and named, the rest converted
+                except Exception as e:  # noqa: BLE001 - one bad message is counted and named, the rest converted
                     report.skipped[(conn.topic, f"{type(e).__name__}: {e}")] += 1
-                if time.monotonic() - t_say >= 2.0:
-                    t_say = time.monotonic()
-                    say(f"  {done}/{total} messages ({100 * done / max(total, 1):.0f} %)", flush=True)
             cams.finish()
             out.drain()
         finally:
+            bar.close()
             writer.close()
     finally:
         reader.close()
