@@ -445,3 +445,48 @@ def test_annotate_and_evaluate_on_a_re_imported_drive_give_the_same_results(tmp_
     assert len(ra.t_s) > 20
     for k in ("t_s", "lat", "lon", "azimuth_deg", "height_m", "roll_deg", "pitch_deg"):
         assert np.array_equal(getattr(ra, k), getattr(rb, k)), k
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "mcap"])
+def test_inspvax_and_bestpos_carry_their_standard_deviations_and_position_type(tmp_path, fmt):
+    ty = _Types(fmt == "ros1")
+    t_ = ty.ts.types
+    nov = t_["novatel_oem7_msgs/msg/Oem7Header"](message_name="INSPVAX", message_id=1465, message_type=0,
+                                                 sequence_number=1, time_status=180, gps_week_number=2290,
+                                                 gps_week_milliseconds=123_456)
+    x = t_["novatel_oem7_msgs/msg/INSPVAX"](
+        header=ty.header(T0, "gps"), nov_header=nov, ins_status=t_["novatel_oem7_msgs/msg/InertialSolutionStatus"](status=3),
+        pos_type=t_["novatel_oem7_msgs/msg/PositionOrVelocityType"](type=56), latitude=44.2, longitude=7.6, height=301.0,
+        undulation=47.5, north_velocity=0.1, east_velocity=0.2, up_velocity=0.0, roll=0.5, pitch=-1.0, azimuth=359.5,
+        latitude_stdev=0.015625, longitude_stdev=0.03125, height_stdev=0.0625, north_velocity_stdev=0.01,
+        east_velocity_stdev=0.01, up_velocity_stdev=0.01, roll_stdev=0.125, pitch_stdev=0.125, azimuth_stdev=0.25,
+        ext_sol_status=t_["novatel_oem7_msgs/msg/INSExtendedSolutionStatus"](status=0), time_since_update=0)
+    bp = t_["novatel_oem7_msgs/msg/BESTPOS"](
+        header=ty.header(T0 + 5, "gps"), nov_header=nov, sol_status=t_["novatel_oem7_msgs/msg/SolutionStatus"](status=0),
+        pos_type=t_["novatel_oem7_msgs/msg/PositionOrVelocityType"](type=34), lat=44.21, lon=7.61, hgt=302.0,
+        undulation=47.5, datum_id=61, lat_stdev=0.2, lon_stdev=0.2, hgt_stdev=0.4, stn_id="0", diff_age=1.0, sol_age=0.0,
+        num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, reserved=0,
+        ext_sol_stat=t_["novatel_oem7_msgs/msg/BestExtendedSolutionStatus"](status=0), galileo_beidou_sig_mask=0,
+        gps_glonass_sig_mask=0)
+    bag = tmp_path / ("n.bag" if fmt == "ros1" else "n")
+    if fmt == "ros1":
+        from rosbags.rosbag1 import Writer
+
+        w = Writer(bag)
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        w = Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP)
+    with w:
+        for topic, msg, t in (("/novatel/oem7/inspvax", x, T0), ("/novatel/oem7/bestpos", bp, T0 + 5)):
+            c = w.add_connection(topic, msg.__msgtype__, typestore=ty.ts)
+            w.write(c, t, ty.ser(msg, msg.__msgtype__))
+    out = tmp_path / "run.mcap"
+    import_bags([str(bag)], str(out), progress=False)
+    got = _read(out)
+    (r,) = got["gps/rtk"]
+    assert (r.pos_type, r.ins_status, r.valid, r.lat_std_m, r.lon_std_m, r.azimuth_std_deg) == \
+        ("INS_RTKFIXED", "INS_SOLUTION_GOOD", True, 0.015625, 0.03125, 0.25)
+    assert (r.azimuth_deg, r.gps_seconds) == (359.5, 123.456)
+    (d,) = got["gps/dgps"]
+    assert (d.lat_deg, d.lon_deg, d.alt_m, d.quality, d.num_sats, d.valid) == (44.21, 7.61, 302.0, 5, 17, True)

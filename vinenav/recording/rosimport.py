@@ -13,8 +13,8 @@ What each ROS topic becomes (its *kind*), by message type and, for images, by en
 | ``color`` | ``sensor_msgs/Image`` (rgb8, bgr8, mono8), ``sensor_msgs/CompressedImage`` (JPEG, PNG) | ``cams/<cam>/rgbd`` (rgb) |
 | ``depth`` | ``sensor_msgs/Image`` (16UC1 millimetres, 32FC1 metres) | ``cams/<cam>/rgbd`` (depth, aligned) |
 | ``info`` | ``sensor_msgs/CameraInfo`` | the frames' intrinsics |
-| ``dgps`` | ``sensor_msgs/NavSatFix`` | ``gps/dgps`` |
-| ``rtk`` | ``novatel_oem7_msgs/INSPVA`` | ``gps/rtk`` |
+| ``dgps`` | ``sensor_msgs/NavSatFix``, ``novatel_oem7_msgs/BESTPOS`` | ``gps/dgps`` |
+| ``rtk`` | ``novatel_oem7_msgs/INSPVA``, ``INSPVAX`` (with its position type and standard deviations) | ``gps/rtk`` |
 | ``odom`` | ``nav_msgs/Odometry`` | ``odom`` (wheel travel integrated from the twist with the robot's track width) |
 | ``cmd`` | ``geometry_msgs/Twist``, ``TwistStamped`` | ``cmd_vel`` |
 
@@ -45,7 +45,8 @@ CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left",
 NOVATEL_DIR = Path(__file__).resolve().parents[1] / "data" / "ros" / "novatel_oem7_msgs"
 TYPE_KINDS = {
     "sensor_msgs/msg/CompressedImage": "color", "sensor_msgs/msg/CameraInfo": "info",
-    "sensor_msgs/msg/NavSatFix": "dgps", "novatel_oem7_msgs/msg/INSPVA": "rtk", "nav_msgs/msg/Odometry": "odom",
+    "sensor_msgs/msg/NavSatFix": "dgps", "novatel_oem7_msgs/msg/BESTPOS": "dgps",
+    "novatel_oem7_msgs/msg/INSPVA": "rtk", "novatel_oem7_msgs/msg/INSPVAX": "rtk", "nav_msgs/msg/Odometry": "odom",
     "geometry_msgs/msg/Twist": "cmd", "geometry_msgs/msg/TwistStamped": "cmd",
 }
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
@@ -192,9 +193,25 @@ def intrinsics_of(info):
                       cy=float(k[5]), distortion_model=info.distortion_model or "plumb_bob", distortion=[float(v) for v in d])
 
 
+POS_TYPES = {0: "NONE", 1: "FIXEDPOS", 2: "FIXEDHEIGHT", 8: "DOPPLER_VELOCITY", 16: "SINGLE", 17: "PSRDIFF",
+             18: "WAAS", 19: "PROPAGATED", 32: "L1_FLOAT", 34: "NARROW_FLOAT", 48: "L1_INT", 49: "WIDE_INT",
+             50: "NARROW_INT", 51: "RTK_DIRECT_INS", 52: "INS_SBAS", 53: "INS_PSRSP", 54: "INS_PSRDIFF",
+             55: "INS_RTKFLOAT", 56: "INS_RTKFIXED"}
+#: NovAtel position type -> GGA fix quality (0 none, 1 GPS, 2 DGPS/SBAS, 4 RTK fixed, 5 RTK float, 6 dead reckoning)
+POS_QUALITY = {0: 0, 1: 1, 2: 1, 16: 1, 17: 2, 18: 2, 19: 6, 32: 5, 34: 5, 48: 4, 49: 4, 50: 4, 52: 2, 53: 1,
+               54: 2, 55: 5, 56: 4}
+
+
 def dgps_of(msg, t_ns: int):
+    """``sensor_msgs/NavSatFix`` or NovAtel ``BESTPOS`` -> ``GnssFix``."""
     from schemas import GnssFix
 
+    if hasattr(msg, "pos_type"):  # BESTPOS
+        q = POS_QUALITY.get(int(msg.pos_type.type), 1)
+        ok = int(msg.sol_status.status) == 0 and q > 0
+        return GnssFix(stamp_ns=t_ns, frame_id=msg.header.frame_id or "gps", valid=bool(ok),
+                       lat_deg=float(msg.lat), lon_deg=float(msg.lon), alt_m=float(msg.hgt), quality=q if ok else 0,
+                       num_sats=int(msg.num_sol_svs))
     status = int(msg.status.status)
     quality = {-1: 0, 0: 1, 1: 2, 2: 4}.get(status, 1)  # no fix, GPS, SBAS (DGPS), GBAS (RTK): GGA's quality
     ok = status >= 0 and math.isfinite(msg.latitude) and math.isfinite(msg.longitude)
@@ -210,15 +227,22 @@ INS_STATUS = {0: "INS_INACTIVE", 1: "INS_ALIGNING", 2: "INS_HIGH_VARIANCE", 3: "
 
 
 def rtk_of(msg, t_ns: int):
+    """NovAtel ``INSPVA`` or ``INSPVAX`` -> ``RtkFix`` (INSPVA has no standard deviations or
+    position type: they stay 0 and empty)."""
     from schemas import RtkFix
 
-    st = int(msg.status.status)
+    x = hasattr(msg, "latitude_stdev")  # INSPVAX
+    st = int((msg.ins_status if x else msg.status).status)
+    std = {"lat_std_m": float(msg.latitude_stdev), "lon_std_m": float(msg.longitude_stdev),
+           "height_std_m": float(msg.height_stdev), "roll_std_deg": float(msg.roll_stdev),
+           "pitch_std_deg": float(msg.pitch_stdev), "azimuth_std_deg": float(msg.azimuth_stdev),
+           "pos_type": POS_TYPES.get(int(msg.pos_type.type), f"POS_TYPE_{int(msg.pos_type.type)}")} if x else {}
     return RtkFix(stamp_ns=t_ns, frame_id=msg.header.frame_id or "gps", valid=st in (3, 6, 7),
                   lat_deg=float(msg.latitude), lon_deg=float(msg.longitude), height_m=float(msg.height),
                   roll_deg=float(msg.roll), pitch_deg=float(msg.pitch), azimuth_deg=float(msg.azimuth) % 360.0,
                   north_mps=float(msg.north_velocity), east_mps=float(msg.east_velocity), up_mps=float(msg.up_velocity),
                   ins_status=INS_STATUS.get(st, f"INS_STATUS_{st}"), gps_week=int(msg.nov_header.gps_week_number),
-                  gps_seconds=int(msg.nov_header.gps_week_milliseconds) / 1000.0)
+                  gps_seconds=int(msg.nov_header.gps_week_milliseconds) / 1000.0, **std)
 
 
 class OdomIntegrator:
