@@ -252,9 +252,11 @@ def _vinenav_recording(path: Path) -> None:
                 (ODOM.key(), Odometry(stamp_ns=t + 1, linear_mps=0.5 + k / 100, angular_radps=-0.125, x_m=k * 0.1,
                                       y_m=0.25, yaw_rad=0.3)),
                 (CMD_VEL.key(), CmdVel(stamp_ns=t + 2, linear_mps=0.75, angular_radps=0.0625)),
-                (RTK.key(), RtkFix(stamp_ns=t + 3, lat_deg=44.123456789 + k * 1e-7, lon_deg=7.5, height_m=300.25,
+                (RTK.key(), RtkFix(stamp_ns=t + 3, frame_id="gps", lat_deg=44.123456789 + k * 1e-7, lon_deg=7.5, height_m=300.25,
                                    roll_deg=1.5, pitch_deg=-0.5, azimuth_deg=271.25, north_mps=0.1, east_mps=-0.2,
-                                   up_mps=0.0, ins_status="INS_SOLUTION_GOOD", gps_week=2290, gps_seconds=100.5 + k)),
+                                   up_mps=0.0, lat_std_m=0.01, lon_std_m=0.012, height_std_m=0.015, roll_std_deg=0.1,
+                                   pitch_std_deg=0.1, azimuth_std_deg=0.2, pos_type="INS_RTKFIXED",
+                                   ins_status="INS_SOLUTION_GOOD", gps_week=2290, gps_seconds=100.5 + k)),
                 (DGPS.key(), GnssFix(stamp_ns=t + 4, lat_deg=44.12, lon_deg=7.51, alt_m=301.5, quality=(1, 2, 4)[k % 3])),
                 (PATH.key(cam="front"), DetectedPath(stamp_ns=t + 5, camera="front", found=True, bev_x_m=[1.0, 2.0],
                                                      bev_y_m=[0.1, 0.2])),
@@ -281,10 +283,8 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
     for x, y in zip(a["cams/front/rgbd"], b["cams/front/rgbd"], strict=True):
         assert x.stamp_ns == y.stamp_ns and x.intrinsics == y.intrinsics
         assert np.array_equal(x.rgb.array(), y.rgb.array()) and np.array_equal(x.depth.array(), y.depth.array())
-    keep = ("lat_deg", "lon_deg", "height_m", "roll_deg", "pitch_deg", "azimuth_deg", "north_mps", "east_mps",
-            "up_mps", "ins_status", "gps_week", "gps_seconds", "stamp_ns")
-    for x, y in zip(a["gps/rtk"], b["gps/rtk"], strict=True):
-        assert {k: getattr(x, k) for k in keep} == {k: getattr(y, k) for k in keep}
+    for x, y in zip(a["gps/rtk"], b["gps/rtk"], strict=True):  # every field of the RTK fix
+        assert x.model_dump(exclude={"seq"}) == y.model_dump(exclude={"seq"})
     for x, y in zip(a["gps/dgps"], b["gps/dgps"], strict=True):
         assert (x.stamp_ns, x.lat_deg, x.lon_deg, x.alt_m, x.quality) == (y.stamp_ns, y.lat_deg, y.lon_deg, y.alt_m, y.quality)
     for x, y in zip(a["odom"], b["odom"], strict=True):
@@ -312,9 +312,9 @@ def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):
     code = ("import rosbag, sys\n"
             "b = rosbag.Bag(sys.argv[1])\n"
             "n = 0\n"
-            "for topic, msg, t in b.read_messages(topics=['/front/color/image_raw', '/novatel/oem7/inspva']):\n"
+            "for topic, msg, t in b.read_messages(topics=['/front/color/image_raw', '/novatel/oem7/inspvax']):\n"
             "    n += 1\n"
-            "    if topic == '/novatel/oem7/inspva': lat = msg.latitude; az = msg.azimuth\n"
+            "    if topic == '/novatel/oem7/inspvax': lat = msg.latitude; az = msg.azimuth\n"
             "    else: w, enc, stamp = msg.width, msg.encoding, msg.header.stamp.to_nsec()\n"
             "print(n, w, enc, stamp, repr(lat), az)\n")
     out = subprocess.run([py, "-c", code, str(bag)], check=False, capture_output=True, text=True, timeout=60)
@@ -341,8 +341,8 @@ def test_the_rosbag2_mcap_decodes_with_mcap_ros2_support(tmp_path):
     img = seen["/front/color/image_raw"][0][1]
     assert (img.width, img.height, img.encoding) == (W, H, "rgb8")
     assert bytes(img.data) == frame(0)[0].tobytes()
-    fix = seen["/novatel/oem7/inspva"][2][1]
-    assert fix.latitude == 44.123456789 + 2e-7 and fix.nov_header.gps_week_number == 2290
+    fix = seen["/novatel/oem7/inspvax"][2][1]
+    assert fix.latitude == 44.123456789 + 2e-7 and fix.nov_header.gps_week_number == 2290 and fix.pos_type.type == 56
     assert len(seen["/tf_static"][0][1].transforms) == 4
 
 

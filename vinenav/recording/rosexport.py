@@ -5,7 +5,7 @@
 | vinenav | ROS topic | ROS type |
 |---|---|---|
 | ``cams/<cam>/rgbd`` | ``/<cam>/color/image_raw``, ``/<cam>/aligned_depth_to_color/image_raw``, ``/<cam>/color/camera_info`` | ``sensor_msgs/Image`` (rgb8; 16UC1 mm), ``CameraInfo`` |
-| ``gps/rtk`` | ``/novatel/oem7/inspva`` | ``novatel_oem7_msgs/INSPVA`` |
+| ``gps/rtk`` | ``/novatel/oem7/inspvax`` | ``novatel_oem7_msgs/INSPVAX`` |
 | ``gps/dgps`` | ``/gps/fix`` | ``sensor_msgs/NavSatFix`` |
 | ``odom`` | ``/odom`` | ``nav_msgs/Odometry`` |
 | ``cmd_vel`` | ``/cmd_vel`` | ``geometry_msgs/Twist`` (stamped by the bag's time) |
@@ -15,8 +15,9 @@
 
 The names are the RealSense and NovAtel drivers' defaults, so ``vinenav import`` reads the bag back
 with no ``--map``: images bit for bit, stamps to the nanosecond, the fields the ROS types carry
-exactly. What they do not carry is lost: the RTK fix's standard deviations and position type
-(INSPVA has none), the DGPS fix's satellites, HDOP, speed and course (NavSatFix has none; its
+exactly (the RTK fix's standard deviations are float32 in INSPVAX: read back as the shortest
+decimal of that float32, so 0.01 comes back as 0.01). What they do not carry is lost: the DGPS
+fix's satellites, HDOP, speed and course (NavSatFix has none; its
 quality as NavSatStatus: 0 none, 1 GPS, 2 SBAS, 4 and 5 GBAS, read back as 0, 1, 2, 4), the
 wheels' travel of the odometry (integrated again from the twist on import).
 """
@@ -30,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinenav.recording.rosimport import INS_STATUS, NOVATEL_DIR
+from vinenav.recording.rosimport import INS_STATUS, NOVATEL_DIR, POS_TYPES
 
 FORMATS = ("ros1", "sqlite3", "mcap")
 
@@ -118,17 +119,26 @@ def _rgbd(b: _Bag, m) -> None:
 STATUS_NUMBER = {v: k for k, v in INS_STATUS.items()}
 
 
+POS_NUMBER = {v: k for k, v in POS_TYPES.items()}
+
+
 def _rtk(b: _Bag, m) -> None:
+    """``gps/rtk`` as NovAtel's ``INSPVAX``: the INS pose with its position type and standard
+    deviations (float32 on the wire, read back as the shortest decimal that gives the same float32)."""
     ms = round(m.gps_seconds * 1000)
-    nov = b.Oem7Header(message_name="INSPVA", message_id=507, message_type=0, sequence_number=m.seq, time_status=180,
+    nov = b.Oem7Header(message_name="INSPVAX", message_id=1465, message_type=0, sequence_number=m.seq, time_status=180,
                        gps_week_number=m.gps_week, gps_week_milliseconds=ms)
     st = STATUS_NUMBER.get(m.ins_status, 3 if m.valid else 0)
-    b.put("/novatel/oem7/inspva", b.INSPVA(header=b.header(m.stamp_ns, m.frame_id or "gps"), nov_header=nov,
-                                           latitude=m.lat_deg, longitude=m.lon_deg, height=m.height_m,
-                                           north_velocity=m.north_mps, east_velocity=m.east_mps,
-                                           up_velocity=m.up_mps, roll=m.roll_deg, pitch=m.pitch_deg,
-                                           azimuth=m.azimuth_deg, status=b.InertialSolutionStatus(status=st)),
-          m.stamp_ns)
+    f32 = np.float32
+    b.put("/novatel/oem7/inspvax", b.INSPVAX(
+        header=b.header(m.stamp_ns, m.frame_id or "gps"), nov_header=nov, ins_status=b.InertialSolutionStatus(status=st),
+        pos_type=b.PositionOrVelocityType(type=POS_NUMBER.get(m.pos_type, 0)), latitude=m.lat_deg, longitude=m.lon_deg,
+        height=m.height_m, undulation=f32(0), north_velocity=m.north_mps, east_velocity=m.east_mps, up_velocity=m.up_mps,
+        roll=m.roll_deg, pitch=m.pitch_deg, azimuth=m.azimuth_deg, latitude_stdev=f32(m.lat_std_m),
+        longitude_stdev=f32(m.lon_std_m), height_stdev=f32(m.height_std_m), north_velocity_stdev=f32(0),
+        east_velocity_stdev=f32(0), up_velocity_stdev=f32(0), roll_stdev=f32(m.roll_std_deg),
+        pitch_stdev=f32(m.pitch_std_deg), azimuth_stdev=f32(m.azimuth_std_deg),
+        ext_sol_status=b.INSExtendedSolutionStatus(status=0), time_since_update=0), m.stamp_ns)
 
 
 def _dgps(b: _Bag, m) -> None:

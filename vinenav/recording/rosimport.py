@@ -226,6 +226,11 @@ INS_STATUS = {0: "INS_INACTIVE", 1: "INS_ALIGNING", 2: "INS_HIGH_VARIANCE", 3: "
               9: "WAITING_INITIALPOS", 10: "WAITING_AZIMUTH", 11: "INITIALIZING_BIASES", 12: "MOTION_DETECT"}
 
 
+def f32(v) -> float:
+    """A float32 field as the shortest decimal that gives the same float32 (0.01, not 0.0099999998)."""
+    return float(np.format_float_positional(np.float32(v), unique=True, trim="-"))
+
+
 def rtk_of(msg, t_ns: int):
     """NovAtel ``INSPVA`` or ``INSPVAX`` -> ``RtkFix`` (INSPVA has no standard deviations or
     position type: they stay 0 and empty)."""
@@ -233,9 +238,9 @@ def rtk_of(msg, t_ns: int):
 
     x = hasattr(msg, "latitude_stdev")  # INSPVAX
     st = int((msg.ins_status if x else msg.status).status)
-    std = {"lat_std_m": float(msg.latitude_stdev), "lon_std_m": float(msg.longitude_stdev),
-           "height_std_m": float(msg.height_stdev), "roll_std_deg": float(msg.roll_stdev),
-           "pitch_std_deg": float(msg.pitch_stdev), "azimuth_std_deg": float(msg.azimuth_stdev),
+    std = {"lat_std_m": f32(msg.latitude_stdev), "lon_std_m": f32(msg.longitude_stdev),
+           "height_std_m": f32(msg.height_stdev), "roll_std_deg": f32(msg.roll_stdev),
+           "pitch_std_deg": f32(msg.pitch_stdev), "azimuth_std_deg": f32(msg.azimuth_stdev),
            "pos_type": POS_TYPES.get(int(msg.pos_type.type), f"POS_TYPE_{int(msg.pos_type.type)}")} if x else {}
     return RtkFix(stamp_ns=t_ns, frame_id=msg.header.frame_id or "gps", valid=st in (3, 6, 7),
                   lat_deg=float(msg.latitude), lon_deg=float(msg.longitude), height_m=float(msg.height),
