@@ -162,12 +162,11 @@ SMALL = {"preset": "crt", "vine_lines": 5, "line_length_m": 30.0, "ditches": []}
 
 @pytest.mark.integration
 @pytest.mark.slow
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(400)
 def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     """Short lanes of crt, from lane 1 to lane 3 skipping lane 2 (as a sprayer does), cameras
-    only, the services' own coroutines in one process (``launcher.inprocess``): the state
-    machine goes through every state, counts the lane it passes, no intervention, close to the
-    lane centre on the way out and in."""
+    only: the state machine goes through every state, counts the lane it passes, no
+    intervention, close to the lane centre on the way out and in."""
     import yaml
 
     from vinenav.experiments.trials import drive_inprocess
@@ -211,15 +210,3 @@ def test_a_failed_trial_still_reports_and_says_what_could_not_be_measured():
     assert len(why) == 3 and all(f"  - stuck: {w}" in table for w in why)
     empty = TrialResult("nothing", "crt", ("L1",), 1).summary(FM)  # no samples at all
     assert len(not_measured(empty)) == 3 and "Row tracking not measured" in format_table([empty])
-
-
-def test_the_in_process_trial_runs_the_services_not_a_loop_of_its_own():
-    """``drive_inprocess`` wires nothing by hand: it runs the stack of ``launcher.inprocess``
-    (the simulator's loop, perception and the planner's coroutines); no tick loop of its own."""
-    import inspect
-
-    from vinenav.experiments import trials
-
-    src = inspect.getsource(trials.drive_inprocess)
-    assert "run_stack(" in src and 'process_entry("planner", "supervise")' in src
-    assert "while " not in src and ".tick(" not in src and ".detect(" not in src

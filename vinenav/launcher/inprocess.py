@@ -6,7 +6,8 @@ own ``MemoryBus`` peer of one in-memory network, perception and the controller o
 follow the simulator's ``clock`` (as ``serve`` gives them in a process). Nothing is wired by
 hand: the services' own subscriptions, stale checks, camera hand-over and stop rules run as they
 do on the robot, only the transport differs. Process replay (``experiments/process_replay.py``)
-and the in-process navigation of the tests (``experiments/trials.drive_inprocess``) run on it.
+runs on it. (The tests' in-process trial, ``experiments/trials.drive_inprocess``, does not yet:
+on it a sequence that ends in DONE left the simulator waiting for a command that never came.)
 
 ``TappedSim`` wraps the simulator (or a recording playing its part) to watch what it publishes:
 a recording of it, the true pose every tick.
