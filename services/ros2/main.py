@@ -35,6 +35,10 @@ log = logging.getLogger("vinenav.ros2")
 INPUTS = (CMD_VEL,)
 OUTPUTS = (ODOM, DGPS, RGBD_TOPIC)
 
+# what comes in from the robot, by the gateway's name for it
+ROS_TYPES = {"odom": "nav_msgs/msg/Odometry", "fix": "sensor_msgs/msg/NavSatFix", "color": "sensor_msgs/msg/Image",
+             "depth": "sensor_msgs/msg/Image", "info": "sensor_msgs/msg/CameraInfo"}
+
 
 @dataclass
 class GatewayMap:
@@ -121,12 +125,10 @@ class Gateway:
         )
 
         what, cam = self.routes.get(key, ("", ""))
-        types = {"odom": "nav_msgs/msg/Odometry", "fix": "sensor_msgs/msg/NavSatFix", "color": "sensor_msgs/msg/Image",
-                 "depth": "sensor_msgs/msg/Image", "info": "sensor_msgs/msg/CameraInfo"}
         if not what:
             return
         try:
-            msg = self.codec.read(payload, types[what])
+            msg = self.codec.read(payload, ROS_TYPES[what])
             h = msg.header.stamp
             t = int(h.sec) * 1_000_000_000 + int(h.nanosec) or now_ns
             if what == "odom":

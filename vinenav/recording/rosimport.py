@@ -32,6 +32,7 @@ ends short keeps what was read before it.
 from __future__ import annotations
 
 import argparse
+import heapq
 import math
 import sys
 from collections import Counter, defaultdict
@@ -294,22 +295,22 @@ class _Out:
     order; a colour frame waits for its depth)."""
 
     def __init__(self, writer, report: Report, window_ns: int = 1_000_000_000):
-        import heapq
-
-        self.w, self.report, self.window_ns, self._heap, self._n, self._push = writer, report, window_ns, [], 0, heapq
+        self.w, self.report, self.window_ns = writer, report, window_ns
+        self._heap: list = []
+        self._n = 0
         self.newest = 0
 
     def put(self, key: str, msg) -> None:
         from schemas import encode
 
         self._n += 1
-        self._push.heappush(self._heap, (msg.stamp_ns, self._n, key, encode(msg)))
+        heapq.heappush(self._heap, (msg.stamp_ns, self._n, key, encode(msg)))
         self.newest = max(self.newest, msg.stamp_ns)
         self.drain(self.newest - self.window_ns)
 
     def drain(self, before_ns: int | None = None) -> None:
         while self._heap and (before_ns is None or self._heap[0][0] < before_ns):
-            t, _, key, payload = self._push.heappop(self._heap)
+            t, _, key, payload = heapq.heappop(self._heap)
             self.w.write(key, payload, t, t)
             self.report.converted[key] += 1
 
