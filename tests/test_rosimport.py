@@ -33,16 +33,10 @@ def frame(k: int) -> tuple[np.ndarray, np.ndarray]:
 
 class _Types:
     def __init__(self, ros1: bool):
-        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-        from vinenav.recording.rosimport import NOVATEL_DIR
+        from vinenav.recording.rosimport import typestore
 
         self.ros1 = ros1
-        self.ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-        types = {}
-        for p in sorted(NOVATEL_DIR.glob("*.msg")):
-            types.update(get_types_from_msg(p.read_text(), f"novatel_oem7_msgs/msg/{p.stem}"))
-        self.ts.register(types)
+        self.ts = typestore(ros1)
 
     def __getattr__(self, name):
         return self.ts.types[name]

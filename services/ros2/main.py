@@ -28,6 +28,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from schemas import CMD_VEL, DGPS, ODOM, RGBD, RGBD_TOPIC, Image
+from vinenav.recording.rosimport import (
+    OdomIntegrator,
+    color_rgb,
+    depth_mm,
+    dgps_of,
+    intrinsics_of,
+    typestore,
+)
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.ros2")
@@ -62,8 +70,6 @@ class Codec:
     """CDR of the ROS 2 types the gateway carries (rosbags' ROS 2 Humble type store)."""
 
     def __init__(self):
-        from vinenav.recording.rosimport import typestore
-
         self.ts = typestore()
         t = self.ts.types
         self.Twist, self.Vector3 = t["geometry_msgs/msg/Twist"], t["geometry_msgs/msg/Vector3"]
@@ -99,8 +105,6 @@ class _Camera:
 
 class Gateway:
     def __init__(self, bus: Bus, m: GatewayMap, track_m: float):
-        from vinenav.recording.rosimport import OdomIntegrator
-
         self.bus, self.m, self.codec = bus, m, Codec()
         self.odom = OdomIntegrator(track_m)
         self.bad = 0
@@ -117,13 +121,6 @@ class Gateway:
 
     def on_ros(self, key: str, payload: bytes, now_ns: int) -> None:
         """One sample from the robot; a malformed one is counted, logged and dropped."""
-        from vinenav.recording.rosimport import (
-            color_rgb,
-            depth_mm,
-            dgps_of,
-            intrinsics_of,
-        )
-
         what, cam = self.routes.get(key, ("", ""))
         if not what:
             return

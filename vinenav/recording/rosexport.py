@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinenav.recording.rosimport import INS_STATUS, NOVATEL_DIR, POS_TYPES
+from vinenav.recording.rosimport import INS_STATUS, POS_TYPES, typestore
 
 FORMATS = ("ros1", "sqlite3", "mcap")
 
@@ -46,18 +46,10 @@ class _Bag:
     """One output bag: its type store, writer and connections."""
 
     def __init__(self, out: Path, fmt: str):
-        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
         if fmt not in FORMATS:
             raise ValueError(f"bag format {fmt!r}: one of {', '.join(FORMATS)}")
         self.ros1 = fmt == "ros1"
-        self.ts = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
-        types = {}
-        for p in sorted(NOVATEL_DIR.glob("*.msg")):
-            types.update(get_types_from_msg(p.read_text(), f"novatel_oem7_msgs/msg/{p.stem}"))
-        if "tf2_msgs/msg/TFMessage" not in self.ts.types:  # ROS 1's store has no tf2_msgs
-            types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
-        self.ts.register(types)
+        self.ts = typestore(self.ros1)
         if self.ros1:
             from rosbags.rosbag1 import Writer
 

@@ -74,14 +74,17 @@ class Report:
     truncated: str = ""
 
 
-def typestore():
-    """ROS 2 Humble's standard types and the NovAtel OEM7 definitions shipped with vinenav."""
+def typestore(ros1: bool = False):
+    """ROS 2 Humble's (or with ``ros1`` ROS 1 Noetic's) standard types, the NovAtel OEM7
+    definitions shipped with vinenav, and ``tf2_msgs/TFMessage`` where the store lacks it."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     types = {}
     for p in sorted(NOVATEL_DIR.glob("*.msg")):
         types.update(get_types_from_msg(p.read_text(), f"novatel_oem7_msgs/msg/{p.stem}"))
+    if "tf2_msgs/msg/TFMessage" not in ts.types:  # ROS 1's store has no tf2_msgs
+        types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     ts.register(types)
     return ts
 
