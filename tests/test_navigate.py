@@ -210,3 +210,29 @@ def test_a_failed_trial_still_reports_and_says_what_could_not_be_measured():
     assert len(why) == 3 and all(f"  - stuck: {w}" in table for w in why)
     empty = TrialResult("nothing", "crt", ("L1",), 1).summary(FM)  # no samples at all
     assert len(not_measured(empty)) == 3 and "Row tracking not measured" in format_table([empty])
+
+
+def test_the_in_process_stack_stops_a_task_that_swallowed_its_cancellation():
+    """Python 3.11's ``wait_for`` loses a cancellation that comes as its message arrives; the
+    simulator's wait for the last command then ran on alone and the trial never ended."""
+    import asyncio
+
+    from vinenav.launcher.inprocess import _stop
+
+    async def stubborn(log):
+        try:
+            await asyncio.sleep(10)
+        except asyncio.CancelledError:  # swallowed, as the lost one is: it waits on
+            log.append("cancelled once")
+        await asyncio.sleep(10)
+        log.append("ran on")
+
+    async def main():
+        log = []
+        t = asyncio.create_task(stubborn(log))
+        await asyncio.sleep(0)
+        await asyncio.wait_for(_stop(t), 5.0)
+        return log, t
+
+    log, t = asyncio.run(main())
+    assert log == ["cancelled once"] and t.cancelled()

@@ -246,6 +246,25 @@ def test_depth_rise_needs_both_shares_open_and_reads_the_near_one_alone_without_
     assert [rise(0.2, 0.0) for _ in range(3)] == [False] * 3
 
 
+def test_depth_rise_needs_the_open_stretch_long_enough_as_well():
+    """A gap of dead vines whose next line the depth also lost reads open for a few tenths of a
+    metre: 8 frames at half speed are 0.2 m; the rise needs ``open_m`` of travel too."""
+    from vinenav.geometry.depth import DepthRise
+
+    rise = DepthRise(0.003, 3, 0.004, open_m=0.5)
+    # open from 10 m on, 1/16 m a frame: 3 frames are not enough, 0.5 m of travel (8 more) is
+    got = [rise(0.001, 0.001, 10.0 + k / 16) for k in range(14)]
+    assert got.index(True) == 8 and all(got[8:])
+    # a short open stretch (0.375 m), then the vines again: the stretch starts over
+    rise.reset()
+    assert not any(rise(0.001, 0.001, 20.0 + k / 16) for k in range(7))
+    assert not rise(0.05, 0.05, 20.5)
+    got = [rise(0.001, 0.001, 20.5 + k / 16) for k in range(1, 10)]
+    assert got.index(True) == 8
+    rise.reset()
+    assert [rise(0.001, 0.001) for _ in range(3)] == [False, False, True]  # no odometry: frames alone
+
+
 def test_distance_to_the_lane_end_from_the_low_cost_fix():
     from vinenav.autonomy.supervisor import distance_to_lane_end
 

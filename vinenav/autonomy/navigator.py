@@ -69,9 +69,13 @@ class NavParams:
     gate: GateParams = field(default_factory=GateParams)  # DGPS checked against odometry (dgps_gate.py)
     heading_learn_rad: float = 0.05  # the front path this straight (and centred): the robot faces along the lane
     rise_open_below: float = 0.003  # the turn-side camera's near share below this is open (past the vines)
-    rise_structure_below: float = 0.004  # ... and its share of standing structure below this (the next
-    # line over gone too: not a gap of dead vines whose wire the depth lost)
-    rise_frames: int = 8  # open frames in a row: the turning point
+    # ... and its share of standing structure below this (the next line over gone too: not a gap
+    # of dead vines whose wire the depth lost)
+    rise_structure_below: float = 0.004
+    rise_frames: int = 8  # open frames in a row ...
+    # ... over at least this much travel: the turning point (a gap of dead vines whose next line
+    # the depth also lost reads open for a few tenths of a metre)
+    rise_open_m: float = 0.6
     resume_s: float = 1.0
 
 
@@ -82,7 +86,8 @@ class Navigator:
         self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s)
         self.limited_by = ""  # tracking: the speed constraint (speed.py) that bound the last command
         self.mem = Memory()
-        self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames, self.p.rise_structure_below)
+        self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames, self.p.rise_structure_below,
+                              self.p.rise_open_m)
         self.active: tuple[str, ...] = ("front",)
         self.since: dict[str, int] = {"front": -(10**18)}  # when each active camera became active (front: ready)
         self.t0: int | None = None  # the first tick: no camera's path is older than that
@@ -181,7 +186,8 @@ class Navigator:
             dist = distance_to_lane_end(self.fm, self.plan.lane_id(mem0.lane), Plan.forward(mem0.lane), *at)
         if mem0.state == LaneState.TRACK_BACK and side in paths and self.ready(side, now_ns):
             self.near = paths[side].near_fraction
-            rise = self.rise(self.near, paths[side].structure_fraction)
+            rise = self.rise(self.near, paths[side].structure_fraction,
+                             self.dist if self._odom is not None else None)
             probe = Inputs(dist_to_end_m=dist, odom_dist_m=self.dist)
             if remaining_m(mem0, probe, self.p.supervisor) > self.p.supervisor.rise_max_dist_m:
                 self.rise.reset()  # the open frames must come near the end: one run there is the rise

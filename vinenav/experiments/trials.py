@@ -8,8 +8,8 @@ centre while tracking, exiting and entering, measured as ``vinenav evaluate`` do
 ``gps/rtk``, ``evaluate.py``). ``--rtk`` runs the RTK reference trial instead
 (``compose/rtk.yaml``: the RTK waypoint navigator on the same vineyard).
 
-``drive_inprocess`` runs the same pieces (simulator, path network, ``Navigator``) in one process,
-tick by tick: the tests use it.
+``drive_inprocess`` runs the same services (the simulator's loop, perception, the planner) in one
+process, their coroutines on in-memory bus peers (``launcher.inprocess``): the tests use it.
 """
 
 from __future__ import annotations
@@ -64,15 +64,18 @@ class TrialResult:
 def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int = 0, seed: int | None = None,
                     model=None, size=(640, 480), max_s: float = 1500.0, params=None, verbose: bool = False,
                     start_lane: int | None = None) -> TrialResult:
+    """A trial in one process: the simulator's loop, perception and the planner's lane state
+    machine, the services' own coroutines on in-memory bus peers (``launcher.inprocess``), until
+    the sequence is done or ``max_s`` of sim time; the true pose every tick."""
+    import asyncio
     import time
 
-    from schemas import DGPS, ODOM
     from vinenav.autonomy.navigator import Navigator, NavParams
     from vinenav.autonomy.supervisor import plan_sequence
-    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.launcher.inprocess import TappedSim, run_stack
     from vinenav.mapping.fieldmap import parse_field_map
     from vinenav.model.infer import PathModel
-    from vinenav.model.message import SIDE_CAMERAS, path_message
+    from vinenav.runtime.service import process_entry
     from vinenav.sim.core import SimOptions, Simulator, lane_index
     from vinenav.sim.spec import load_spec
 
@@ -84,56 +87,40 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
         fm = parse_field_map(sim.field.field_map())
         plan = plan_sequence(fm, first, count, skip)
         nav = Navigator(fm, plan, params or NavParams())
-        model = model or PathModel(None, "onnx")
         res = TrialResult(f"{spec.name}-s{seed if seed is not None else spec.seed}", spec.name, plan.lanes,
                           spec.seed if seed is None else seed)
-        cams: dict = {}
-        n_seen = 0
-        while sim.now_ns < max_s * 1e9:
-            now = sim.now_ns
-            want = nav.wanted(now)
-            paths = {}
-            for f in sim.frames(list(nav.active)) if nav.active else []:
-                if f.camera not in want:
-                    continue
-                cm = cams.get(f.camera)
-                if cm is None:
-                    cm = cams[f.camera] = CameraModel.of(f.intrinsics, sim.robot.cameras[f.camera])
-                depth = f.depth.array()
-                p, _ = model.detect(f.rgb.array(), depth, cm)
-                paths[f.camera] = path_message(f.camera, f, p, depth if f.camera in SIDE_CAMERAS else None, cm)
-            v, w, state = nav.step(now, paths)
-            sim.nav_lane = lane_index(state.lane_id)
-            for topic, _, msg in sim.tick(v, w, lockstep=True):
-                if topic is ODOM:
-                    nav.on_odom(msg)
-                elif topic is DGPS:
-                    nav.on_dgps(msg)
-            s = sim.base.state
-            res.t.append(sim.now_ns / 1e9)
-            res.e.append(s.e)
-            res.n.append(s.n)
-            res.yaw.append(s.yaw)
-            for ev in sim.interventions[n_seen:]:
-                res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
-                if verbose:
-                    print(f"  t={ev.stamp_ns / 1e9:6.1f} s INTERVENTION {ev.detail}", file=sys.stderr, flush=True)
-            n_seen = len(sim.interventions)
-            while len(res.transitions) < len(nav.transitions):
-                ts, st, ln, why = nav.transitions[len(res.transitions)]
-                res.transitions.append((ts / 1e9, st.name, ln, why))
-                if st == LaneState.HELP:
-                    res.help_requests.append((ts / 1e9, why))
-                if verbose:
-                    print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
-            if nav.state == LaneState.DONE:
-                break
+        supervise = process_entry("planner", "supervise")
+        asyncio.run(run_stack(TappedSim(sim, on_tick=lambda s, _out: _note_tick(res, s, nav, verbose)),
+                              lambda bus: supervise(bus, nav, exit_when_done=True), model or PathModel(None, "onnx"),
+                              ("front",), max_s, keep_sent=False))
+        _note_tick(res, sim, nav, verbose, pose=False)  # what the last tick decided
         res.end_state = nav.state.name
         res.sim_s = sim.now_ns / 1e9
         res.wall_s = time.monotonic() - t_wall
         return res
     finally:
         sim.close()
+
+
+def _note_tick(res: TrialResult, sim, nav, verbose: bool, pose: bool = True) -> None:
+    """After a tick of the in-process trial: the true pose, new interventions, new transitions."""
+    if pose:
+        s = sim.base.state
+        res.t.append(sim.now_ns / 1e9)
+        res.e.append(s.e)
+        res.n.append(s.n)
+        res.yaw.append(s.yaw)
+    for ev in sim.interventions[len(res.interventions):]:
+        res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
+        if verbose:
+            print(f"  t={ev.stamp_ns / 1e9:6.1f} s INTERVENTION {ev.detail}", file=sys.stderr, flush=True)
+    while len(res.transitions) < len(nav.transitions):
+        ts, st, ln, why = nav.transitions[len(res.transitions)]
+        res.transitions.append((ts / 1e9, st.name, ln, why))
+        if st == LaneState.HELP:
+            res.help_requests.append((ts / 1e9, why))
+        if verbose:
+            print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
 
 
 def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:

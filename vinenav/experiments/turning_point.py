@@ -5,8 +5,9 @@ For each vineyard, each of its first lanes, both ends and both side cameras (a *
 is placed on the lane's centre line every ``step_m`` from ``before_m`` before the line's end post
 to ``after_m`` past it, facing out of the lane, and the side camera's frame is rendered as the
 simulator publishes it (its D435 depth: noise, edge holes, sunlit dropouts). The rise is
-``DepthRise`` with the planner's thresholds (``NavParams``), over ``views`` views in a row: once
-with the near share alone (the turning point before the structure share) and once with both. A
+``DepthRise`` with the planner's thresholds (``NavParams``), over ``views`` views in a row and
+at least ``rise_open_m`` of the line: once with the near share alone (the turning point before
+the structure share) and once with both. A
 rise before the end post turns the robot into the vine line; one far past it wastes headland.
 
 Views that look at an outer line of the field (the first or last line) are counted apart: no
@@ -88,7 +89,7 @@ def measure(vineyard: str, lanes: int = 3, size: tuple[int, int] = (320, 240), s
     f, out = sim.field, []
     try:
         for lane, forward, cam, outer in _views_of(spec, lanes):
-            rises = {r: DepthRise(p.rise_open_below, views, p.rise_structure_below) for r in RULES}
+            rises = {r: DepthRise(p.rise_open_below, views, p.rise_structure_below, p.rise_open_m) for r in RULES}
             v = View(spec.name, lane, "end" if forward else "start", cam, outer)
             cm = None
             for d in np.arange(-before_m, after_m + 1e-9, step_m):
@@ -100,7 +101,7 @@ def measure(vineyard: str, lanes: int = 3, size: tuple[int, int] = (320, 240), s
                 depth = fr.depth.array()
                 near, st = side_near_fraction(depth), side_structure_fraction(depth, cm)
                 for rule, rise in rises.items():
-                    if getattr(v, rule) is None and rise(near, st if rule == "with_structure" else None):
+                    if getattr(v, rule) is None and rise(near, st if rule == "with_structure" else None, float(d)):
                         setattr(v, rule, round(float(d), 2))
             out.append(v)
     finally:

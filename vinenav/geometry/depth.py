@@ -58,21 +58,33 @@ def side_structure_fraction(depth_mm: np.ndarray, cam: CameraModel, low_m: float
 
 class DepthRise:
     """True once the near share has stayed below ``open_below`` for ``frames`` frames in a row
-    (one open frame is not the end of the line). The threshold lies below what the trellis wire
-    alone gives; a D435 outdoors loses the wire (and thin trunks) to its edge holes, so a gap of
-    dead vines can read open too: then the structure share (``side_structure_fraction``: the next
-    line over, still standing) must be below ``structure_below`` as well. A frame without the
-    structure share (``None``) is judged by the near share alone."""
+    and over at least ``open_m`` of travel (one open frame, or a short open stretch, is not the
+    end of the line: a gap of two or three dead vines reads open for well under a metre). The
+    threshold lies below what the trellis wire alone gives; a D435 outdoors loses the wire (and
+    thin trunks) to its edge holes, so a gap of dead vines can read open too: then the structure
+    share (``side_structure_fraction``: the next line over, still standing) must be below
+    ``structure_below`` as well. A frame without the structure share (``None``) is judged by the
+    near share alone; a call without ``dist_m`` (odometry distance travelled) by frames alone."""
 
-    def __init__(self, open_below: float = 0.003, frames: int = 8, structure_below: float = 0.004):
-        self.open_below, self.frames, self.structure_below = open_below, frames, structure_below
+    def __init__(self, open_below: float = 0.003, frames: int = 8, structure_below: float = 0.004,
+                 open_m: float = 0.0):
+        self.open_below, self.frames, self.structure_below, self.open_m = open_below, frames, structure_below, open_m
         self.run = 0
+        self.run_from_m: float | None = None  # the distance travelled where the open run began
 
-    def __call__(self, near_fraction: float, structure_fraction: float | None = None) -> bool:
+    def __call__(self, near_fraction: float, structure_fraction: float | None = None,
+                 dist_m: float | None = None) -> bool:
         open_ = near_fraction < self.open_below and (structure_fraction is None
                                                      or structure_fraction < self.structure_below)
-        self.run = self.run + 1 if open_ else 0
-        return self.run >= self.frames
+        if not open_:
+            self.reset()
+            return False
+        if self.run == 0:
+            self.run_from_m = dist_m
+        self.run += 1
+        far = dist_m is None or self.run_from_m is None or dist_m - self.run_from_m >= self.open_m
+        return self.run >= self.frames and far
 
     def reset(self) -> None:
         self.run = 0
+        self.run_from_m = None

@@ -6,8 +6,7 @@ own ``MemoryBus`` peer of one in-memory network, perception and the controller o
 follow the simulator's ``clock`` (as ``serve`` gives them in a process). Nothing is wired by
 hand: the services' own subscriptions, stale checks, camera hand-over and stop rules run as they
 do on the robot, only the transport differs. Process replay (``experiments/process_replay.py``)
-runs on it. (The tests' in-process trial, ``experiments/trials.drive_inprocess``, does not yet:
-on it a sequence that ends in DONE left the simulator waiting for a command that never came.)
+and the tests' in-process trial (``experiments/trials.drive_inprocess``) run on it.
 
 ``TappedSim`` wraps the simulator (or a recording playing its part) to watch what it publishes:
 a recording of it, the true pose every tick.
@@ -84,7 +83,17 @@ async def run_stack(sim, controller: Callable[[Any], Awaitable], model, cameras:
         if sim_task in done:
             await asyncio.sleep(0.05)  # the last tick's outputs delivered
     finally:
-        for t in (sim_task, ctl, *aux):
-            t.cancel()
-        await asyncio.gather(sim_task, ctl, *aux, return_exceptions=True)
+        await _stop(sim_task, ctl, *aux)
     return sim_bus
+
+
+async def _stop(*tasks: asyncio.Task) -> None:
+    """Cancel ``tasks`` and wait for them to end, cancelling again a task that swallowed it: on
+    Python 3.11 ``asyncio.wait_for`` loses a cancellation that comes as its awaited message
+    arrives (the simulator's wait for the last command), and that task would run on alone."""
+    pending = {t for t in tasks if not t.done()}
+    while pending:
+        for t in pending:
+            t.cancel()
+        _, pending = await asyncio.wait(pending, timeout=0.2)
+    await asyncio.gather(*tasks, return_exceptions=True)
