@@ -317,3 +317,49 @@ def test_no_gaps_over_the_memory_bus():
         return sub.gaps
 
     assert run(main()) == 0
+
+
+def test_a_command_is_not_valid_while_the_odometry_it_rests_on_is_stale(caplog):
+    """The control loop derives the command's validity from the inputs the controller names as
+    required: odometry that stops coming makes the command invalid (the base stops) until it
+    comes again."""
+    from schemas import CLOCK, ODOM, NavState, Odometry, SimClock
+    from vinenav.runtime.control import Output, run_controller
+
+    class Ctl:
+        def __init__(self, bus):
+            self.odom = bus.subscribe(ODOM, depth=8)
+            self.required = {"odom": (self.odom, 0.5)}
+            self.n = 0
+
+        async def pace(self):
+            pass
+
+        async def step(self, tick):
+            self.odom.poll()
+            self.n += 1
+            return Output(0.3, 0.0, tick.now_ns, NavState(), key=(), now_ns=tick.now_ns,
+                          done="end" if self.n == 40 else None)
+
+    async def main():
+        clock = SteppedClock()
+        bus = MemoryBus(clock)
+        cmds = bus.subscribe(CMD_VEL, depth=64)
+        clk, odom = bus.publisher(CLOCK), bus.publisher(ODOM)
+        ctl = asyncio.create_task(run_controller(bus, Ctl(bus)))
+        await asyncio.sleep(0)
+        got = []
+        for k in range(40):  # 0.1 s ticks; odometry on ticks 0-9 and 25-39
+            clock.set_ns(k * 100_000_000)
+            if k < 10 or k >= 25:
+                odom.publish(Odometry(stamp_ns=clock.now_ns()))
+            clk.publish(SimClock(stamp_ns=clock.now_ns(), tick=k))
+            got.append((await cmds.recv()).valid)
+        return await ctl, got
+
+    with caplog.at_level(logging.INFO, logger="vinenav.control"):
+        done, valid = run(main())
+    assert done == "end"
+    assert valid[:15] == [True] * 15  # 0.5 s of grace after the last sample (tick 9)
+    assert valid[15:25] == [False] * 10 and valid[25:] == [True] * 15
+    assert "not valid: odom stale" in caplog.text and "valid again" in caplog.text

@@ -42,6 +42,7 @@ log = logging.getLogger("vinenav.planner")
 # the topics this process takes and gives (with --field the lane state machine (paths, odometry, low-cost GPS); without, path/front alone); ``vinenav topics --graph`` wires them
 INPUTS = (PATH, ODOM, DGPS)
 OUTPUTS = (CMD_VEL, NAV_STATE)
+ODOM_MAX_AGE_S = 0.5  # odometry older than this: the lane state machine's command is not valid
 
 
 class TrackLane:
@@ -102,6 +103,8 @@ class Supervise:
         self.path_timeout_s, self.require, self.state_file = path_timeout_s, require, state_file
         self.paths = {c: bus.subscribe(PATH, cam=c) for c in CAMERAS}
         self.odom, self.dgps = bus.subscribe(ODOM, depth=64), bus.subscribe(DGPS)
+        # the lane end, the turns and the lane count ride on odometry: without it the base stops
+        self.required = {"odom": (self.odom, ODOM_MAX_AGE_S)}
         self.services = bus.watch_services() if require else None
         self.held = ""
         self.last = (None, None)  # (state, lane) last logged

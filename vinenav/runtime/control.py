@@ -13,16 +13,25 @@ Where the time comes from:
 
 A controller is an object with ``async pace() -> None`` (the robot) and ``async step(tick) ->
 Output`` (its command, the state to publish and when it is done); the loop does the rest.
+
+A command is only as valid as what it rests on: a controller may name its ``required`` inputs
+(``{name: (subscription, max_age_s)}``); the loop marks the command invalid (the base stops)
+while one of them is stale or its newest sample says it is not valid (``InputHealth``), logs why
+once, and counts each one's sequence gaps (samples lost on the way; odometry carries cumulative
+travel, so a lost sample loses no distance and a gap alone does not invalidate).
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from schemas import CLOCK, CMD_VEL, NAV_STATE, CmdVel, NavState, SimClock
 from vinenav.runtime.bus import Bus, Subscription
 from vinenav.runtime.clock import SteppedClock
+
+log = logging.getLogger("vinenav.control")
 
 STATE_PERIOD_NS = 1_000_000_000  # nav/state at least this often (and on every change)
 
@@ -67,6 +76,32 @@ class Output:
     state_at_end: bool = False
 
 
+class InputHealth:
+    """Whether the inputs a command rests on hold: each required subscription has a sample no
+    older than its ``max_age_s`` (before the first one, the same grace from the first check)
+    whose ``valid`` field (where it has one) is true. ``check`` returns "" or why not."""
+
+    def __init__(self, required: dict[str, tuple[Subscription, float]]):
+        self.required = required
+        self.since_ns: int | None = None
+        self.gaps = {name: 0 for name in required}
+
+    def check(self, now_ns: int) -> str:
+        if self.since_ns is None:
+            self.since_ns = now_ns
+        why = []
+        for name, (sub, max_age_s) in self.required.items():
+            self.gaps[name] = sub.gaps
+            if sub.latest is None:
+                if (now_ns - self.since_ns) / 1e9 > max_age_s:
+                    why.append(f"no {name} yet")
+            elif sub.age_s() > max_age_s:
+                why.append(f"{name} stale ({sub.age_s():.1f} s)")
+            elif getattr(sub.latest, "valid", True) is False:
+                why.append(f"{name} not valid")
+        return ", ".join(why)
+
+
 class Controller(Protocol):
     async def pace(self) -> None: ...
 
@@ -77,7 +112,8 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
     """Run ``ctl`` until its step says it is done; returns what it said."""
     ticks = bus.subscribe(CLOCK, depth=4) if isinstance(bus.clock, SteppedClock) else None
     cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
-    last_key, last_ns = None, -(10**18)
+    health = InputHealth(getattr(ctl, "required", None) or {})
+    last_key, last_ns, last_why = None, -(10**18), ""
     while True:
         if ticks is not None:
             sim = await ticks.recv()
@@ -89,7 +125,13 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
         if out.key != last_key or out.now_ns - last_ns >= STATE_PERIOD_NS:
             nav_pub.publish(out.state)  # before the command: the simulator serves the cameras it names
             last_key, last_ns = out.key, out.now_ns
-        cmd_pub.publish(CmdVel(linear_mps=out.v, angular_radps=out.w, ref_stamp_ns=out.ref_ns, valid=out.valid))
+        why = health.check(out.now_ns)
+        if why != last_why:
+            (log.warning if why else log.info)("command %s", f"not valid: {why} (the base stops)" if why else
+                                               "valid again: its inputs hold")
+            last_why = why
+        cmd_pub.publish(CmdVel(linear_mps=out.v, angular_radps=out.w, ref_stamp_ns=out.ref_ns,
+                               valid=out.valid and not why))
         if out.done is not None:
             if out.state_at_end:
                 nav_pub.publish(out.state)
