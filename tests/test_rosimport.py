@@ -243,15 +243,21 @@ def _vinenav_recording(path: Path) -> None:
         msgs = [(RGBD_TOPIC.key(cam="front"), RGBD(stamp_ns=t, frame_id="front_optical", camera="front",
                                                      rgb=Image.from_array(rgb, "rgb8"), depth=Image.from_array(mm, "16UC1"),
                                                      intrinsics=intr)),
-                (ODOM.key(), Odometry(stamp_ns=t + 1, linear_mps=0.5 + k / 100, angular_radps=-0.125, x_m=k * 0.1,
-                                      y_m=0.25, yaw_rad=0.3)),
+                (ODOM.key(), Odometry(stamp_ns=t + 1, frame_id="odom", linear_mps=0.5 + k / 100, angular_radps=-0.125,
+                                      x_m=k * 0.1, y_m=0.25, yaw_rad=0.3, left_wheel_mps=0.45 + k / 100,
+                                      right_wheel_mps=0.55 + k / 100, left_travel_m=k * 0.0333,
+                                      right_travel_m=k * 0.0367, valid=k != 3)),
                 (CMD_VEL.key(), CmdVel(stamp_ns=t + 2, linear_mps=0.75, angular_radps=0.0625)),
                 (RTK.key(), RtkFix(stamp_ns=t + 3, frame_id="gps", lat_deg=44.123456789 + k * 1e-7, lon_deg=7.5, height_m=300.25,
                                    roll_deg=1.5, pitch_deg=-0.5, azimuth_deg=271.25, north_mps=0.1, east_mps=-0.2,
                                    up_mps=0.0, lat_std_m=0.01, lon_std_m=0.012, height_std_m=0.015, roll_std_deg=0.1,
                                    pitch_std_deg=0.1, azimuth_std_deg=0.2, pos_type="INS_RTKFIXED",
                                    ins_status="INS_SOLUTION_GOOD", gps_week=2290, gps_seconds=100.5 + k)),
-                (DGPS.key(), GnssFix(stamp_ns=t + 4, lat_deg=44.12, lon_deg=7.51, alt_m=301.5, quality=(1, 2, 4)[k % 3])),
+                (DGPS.key(), GnssFix(stamp_ns=t + 4, frame_id="gps", lat_deg=44.12 + k * 1e-6, lon_deg=7.51,
+                                     alt_m=301.5 if k % 2 else None, quality=(1, 2, 4, 5, 0)[k % 5], num_sats=7 + k,
+                                     hdop=0.9 + k / 10, speed_mps=0.5 if k % 3 else None,
+                                     course_deg=88.25 if k % 3 else None, heading_deg=None if k % 2 else 87.5,
+                                     valid=k % 5 != 4)),
                 (PATH.key(cam="front"), DetectedPath(stamp_ns=t + 5, camera="front", found=True, bev_x_m=[1.0, 2.0],
                                                      bev_y_m=[0.1, 0.2])),
                 (NAV_STATE.key(), NavState(stamp_ns=t + 6, state=LaneState.TRACK_FRONT, lane_index=0, lane_id="L1",
@@ -279,12 +285,8 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
         assert np.array_equal(x.rgb.array(), y.rgb.array()) and np.array_equal(x.depth.array(), y.depth.array())
     for x, y in zip(a["gps/rtk"], b["gps/rtk"], strict=True):  # every field of the RTK fix
         assert x.model_dump(exclude={"seq"}) == y.model_dump(exclude={"seq"})
-    for x, y in zip(a["gps/dgps"], b["gps/dgps"], strict=True):
-        assert (x.stamp_ns, x.lat_deg, x.lon_deg, x.alt_m, x.quality) == (y.stamp_ns, y.lat_deg, y.lon_deg, y.alt_m, y.quality)
-    for x, y in zip(a["odom"], b["odom"], strict=True):
-        assert (x.stamp_ns, x.linear_mps, x.angular_radps, x.x_m, x.y_m) == (y.stamp_ns, y.linear_mps, y.angular_radps,
-                                                                            y.x_m, y.y_m)
-        assert y.yaw_rad == pytest.approx(x.yaw_rad, abs=1e-12)
+    for key in ("gps/dgps", "odom"):  # every field: quality, satellites, HDOP, speed; the wheels' travel
+        assert [x.model_dump(exclude={"seq"}) for x in a[key]] == [y.model_dump(exclude={"seq"}) for y in b[key]], key
     assert [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in a["cmd_vel"]] == \
         [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in b["cmd_vel"]]
 
@@ -306,16 +308,21 @@ def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):
     code = ("import rosbag, sys\n"
             "b = rosbag.Bag(sys.argv[1])\n"
             "n = 0\n"
-            "for topic, msg, t in b.read_messages(topics=['/front/color/image_raw', '/novatel/oem7/inspvax']):\n"
+            "for topic, msg, t in b.read_messages(topics=['/front/color/image_raw', '/novatel/oem7/inspvax',\n"
+            "                                             '/vinenav/gps/dgps', '/vinenav/odom']):\n"
             "    n += 1\n"
             "    if topic == '/novatel/oem7/inspvax': lat = msg.latitude; az = msg.azimuth\n"
+            "    elif topic == '/vinenav/gps/dgps': sats, q = msg.num_sats, msg.quality\n"
+            "    elif topic == '/vinenav/odom': travel = msg.right_travel\n"
             "    else: w, enc, stamp = msg.width, msg.encoding, msg.header.stamp.to_nsec()\n"
-            "print(n, w, enc, stamp, repr(lat), az)\n")
+            "print(n, w, enc, stamp, repr(lat), az, sats, q, repr(travel))\n")
     out = subprocess.run([py, "-c", code, str(bag)], check=False, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    n, w, enc, stamp, lat, az = out.stdout.split()
-    assert (int(n), int(w), enc) == (2 * N, W, "rgb8") and int(stamp) == T0 + (N - 1) * 66_666_667
+    n, w, enc, stamp, lat, az, sats, q, travel = out.stdout.split()
+    assert (int(n), int(w), enc) == (4 * N, W, "rgb8") and int(stamp) == T0 + (N - 1) * 66_666_667
     assert float(lat) == 44.123456789 + (N - 1) * 1e-7 and float(az) == 271.25
+    # vinenav's own types, decoded by ROS from the definitions the bag carries
+    assert (int(sats), int(q)) == (7 + N - 1, (1, 2, 4, 5, 0)[(N - 1) % 5]) and float(travel) == (N - 1) * 0.0367
 
 
 def test_the_rosbag2_mcap_decodes_with_mcap_ros2_support(tmp_path):
@@ -338,6 +345,9 @@ def test_the_rosbag2_mcap_decodes_with_mcap_ros2_support(tmp_path):
     fix = seen["/novatel/oem7/inspvax"][2][1]
     assert fix.latitude == 44.123456789 + 2e-7 and fix.nov_header.gps_week_number == 2290 and fix.pos_type.type == 56
     assert len(seen["/tf_static"][0][1].transforms) == 4
+    dgps = seen["/vinenav/gps/dgps"][8][1]  # vinenav's own type, from the schema the file carries
+    assert (dgps.quality, dgps.num_sats, dgps.hdop, dgps.speed) == (5, 15, 0.9 + 8 / 10, 0.5)
+    assert math.isnan(seen["/vinenav/gps/dgps"][3][1].speed)  # no speed: NaN
 
 
 ROS_WRITER = r'''

@@ -6,20 +6,20 @@
 |---|---|---|
 | ``cams/<cam>/rgbd`` | ``/<cam>/color/image_raw``, ``/<cam>/aligned_depth_to_color/image_raw``, ``/<cam>/color/camera_info`` | ``sensor_msgs/Image`` (rgb8; 16UC1 mm), ``CameraInfo`` |
 | ``gps/rtk`` | ``/novatel/oem7/inspvax`` | ``novatel_oem7_msgs/INSPVAX`` |
-| ``gps/dgps`` | ``/gps/fix`` | ``sensor_msgs/NavSatFix`` |
-| ``odom`` | ``/odom`` | ``nav_msgs/Odometry`` |
+| ``gps/dgps`` | ``/gps/fix``; ``/vinenav/gps/dgps`` | ``sensor_msgs/NavSatFix``; ``vinenav_msgs/GnssFix`` (every field) |
+| ``odom`` | ``/odom``; ``/vinenav/odom`` | ``nav_msgs/Odometry``; ``vinenav_msgs/WheelOdometry`` (every field) |
 | ``cmd_vel`` | ``/cmd_vel`` | ``geometry_msgs/Twist`` (stamped by the bag's time) |
 | ``path/<cam>`` | ``/<cam>/path`` | ``nav_msgs/Path`` in ``base_link`` |
 | ``nav/state`` | ``/nav/state`` | ``std_msgs/String``: the NavState as JSON |
 | (the robot description) | ``/tf_static`` | ``tf2_msgs/TFMessage``: ``base_link`` -> ``<cam>_optical`` |
 
 The names are the RealSense and NovAtel drivers' defaults, so ``vinenav import`` reads the bag back
-with no ``--map``: images bit for bit, stamps to the nanosecond, the fields the ROS types carry
-exactly (the RTK fix's standard deviations are float32 in INSPVAX: read back as the shortest
-decimal of that float32, so 0.01 comes back as 0.01). What they do not carry is lost: the DGPS
-fix's satellites, HDOP, speed and course (NavSatFix has none; its
-quality as NavSatStatus: 0 none, 1 GPS, 2 SBAS, 4 and 5 GBAS, read back as 0, 1, 2, 4), the
-wheels' travel of the odometry (integrated again from the twist on import).
+with no ``--map``: images bit for bit, stamps to the nanosecond, numbers exactly (the RTK fix's
+standard deviations are float32 in INSPVAX: read back as the shortest decimal of that float32, so
+0.01 comes back as 0.01). NavSatFix has no room for the DGPS fix's GGA quality, satellites, HDOP,
+speed and course, nor nav_msgs/Odometry for the wheels' travel: those two go out twice, as the
+standard type for ROS tools and as vinenav's own (``vinenav/data/ros/vinenav_msgs/``, its
+definition carried in the bag, so any ROS reader decodes it), which the import prefers.
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ class _Bag:
         self.report = ExportReport()
 
     def __getattr__(self, name: str):  # message classes by their short name: self.Image, ...
-        for pkg in ("sensor_msgs", "std_msgs", "geometry_msgs", "nav_msgs", "tf2_msgs", "novatel_oem7_msgs"):
+        for pkg in ("sensor_msgs", "std_msgs", "geometry_msgs", "nav_msgs", "tf2_msgs", "novatel_oem7_msgs",
+                    "vinenav_msgs"):
             cls = self.ts.types.get(f"{pkg}/msg/{name}")
             if cls is not None:
                 return cls
@@ -139,6 +140,12 @@ def _dgps(b: _Bag, m) -> None:
                       latitude=m.lat_deg, longitude=m.lon_deg, altitude=m.alt_m if m.alt_m is not None else math.nan,
                       position_covariance=np.zeros(9), position_covariance_type=0)
     b.put("/gps/fix", fix, m.stamp_ns)
+    nan = math.nan
+    b.put("/vinenav/gps/dgps", b.GnssFix(
+        header=b.header(m.stamp_ns, m.frame_id), latitude=m.lat_deg, longitude=m.lon_deg,
+        altitude=nan if m.alt_m is None else m.alt_m, quality=m.quality, num_sats=m.num_sats, hdop=m.hdop,
+        speed=nan if m.speed_mps is None else m.speed_mps, course=nan if m.course_deg is None else m.course_deg,
+        heading=nan if m.heading_deg is None else m.heading_deg, valid=m.valid), m.stamp_ns)
 
 
 def _twist(b: _Bag, v: float, w: float):
@@ -152,6 +159,10 @@ def _odom(b: _Bag, m) -> None:
     tw = b.TwistWithCovariance(twist=_twist(b, m.linear_mps, m.angular_radps), covariance=np.zeros(36))
     b.put("/odom", b.Odometry(header=b.header(m.stamp_ns, "odom"), child_frame_id="base_link", pose=pose, twist=tw),
           m.stamp_ns)
+    b.put("/vinenav/odom", b.WheelOdometry(
+        header=b.header(m.stamp_ns, m.frame_id), linear=m.linear_mps, angular=m.angular_radps, x=m.x_m, y=m.y_m,
+        yaw=m.yaw_rad, left_wheel=m.left_wheel_mps, right_wheel=m.right_wheel_mps, left_travel=m.left_travel_m,
+        right_travel=m.right_travel_m, valid=m.valid), m.stamp_ns)
 
 
 def _path(b: _Bag, m) -> None:

@@ -4,7 +4,7 @@ a vinenav recording with the registry's topics and types, so that ``annotate``, 
 
 Reading is the ``rosbags`` library's (pure Python, no ROS install); message definitions come from
 the bag where it carries them (ROS 1 bags, rosbag2 MCAP), else from ROS 2 Humble's standard
-types and the NovAtel definitions under ``vinenav/data/ros/``.
+types and the definitions under ``vinenav/data/ros/`` (NovAtel OEM7's, vinenav's own).
 
 What each ROS topic becomes (its *kind*), by message type and, for images, by encoding:
 
@@ -13,15 +13,18 @@ What each ROS topic becomes (its *kind*), by message type and, for images, by en
 | ``color`` | ``sensor_msgs/Image`` (rgb8, bgr8, mono8), ``sensor_msgs/CompressedImage`` (JPEG, PNG) | ``cams/<cam>/rgbd`` (rgb) |
 | ``depth`` | ``sensor_msgs/Image`` (16UC1 millimetres, 32FC1 metres) | ``cams/<cam>/rgbd`` (depth, aligned) |
 | ``info`` | ``sensor_msgs/CameraInfo`` | the frames' intrinsics |
-| ``dgps`` | ``sensor_msgs/NavSatFix``, ``novatel_oem7_msgs/BESTPOS`` | ``gps/dgps`` |
+| ``dgps`` | ``sensor_msgs/NavSatFix``, ``novatel_oem7_msgs/BESTPOS``, ``vinenav_msgs/GnssFix`` | ``gps/dgps`` |
 | ``rtk`` | ``novatel_oem7_msgs/INSPVA``, ``INSPVAX`` (with its position type and standard deviations) | ``gps/rtk`` |
-| ``odom`` | ``nav_msgs/Odometry`` | ``odom`` (wheel travel integrated from the twist with the robot's track width) |
+| ``odom`` | ``nav_msgs/Odometry``, ``vinenav_msgs/WheelOdometry`` | ``odom`` (from ``nav_msgs/Odometry``: wheel travel integrated from the twist with the robot's track width) |
 | ``cmd`` | ``geometry_msgs/Twist``, ``TwistStamped`` | ``cmd_vel`` |
 
 A colour frame and the depth frame of the same camera nearest in time (within ``pair_tol_s``)
 make one ``RGBD``; a colour frame without one gets an empty depth (as a camera without depth
 gives). The camera is the word ``front``, ``back``/``rear``, ``left`` or ``right`` in the topic,
 else ``front``; ``--map TOPIC=KIND[:CAMERA]`` overrides a topic (``skip`` leaves it out).
+``vinenav_msgs/GnssFix`` and ``WheelOdometry`` (what ``vinenav export`` writes beside
+``NavSatFix`` and ``Odometry``) carry every field of vinenav's message: where a bag has one, the
+standard topics of that kind are the same data and are left out (``--list`` says so).
 
 Time: each message's header stamp; where a header is zero, the bag's receive time (the summary
 says how many). Bad input is counted and named, never fatal: a message type with no kind, an
@@ -43,13 +46,17 @@ import numpy as np
 
 KINDS = ("color", "depth", "info", "dgps", "rtk", "odom", "cmd", "skip")
 CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left", "left"), ("right", "right"))
-NOVATEL_DIR = Path(__file__).resolve().parents[1] / "data" / "ros" / "novatel_oem7_msgs"
+ROS_MSG_DIR = Path(__file__).resolve().parents[1] / "data" / "ros"  # <package>/<Type>.msg: NovAtel's, vinenav's
 TYPE_KINDS = {
     "sensor_msgs/msg/CompressedImage": "color", "sensor_msgs/msg/CameraInfo": "info",
     "sensor_msgs/msg/NavSatFix": "dgps", "novatel_oem7_msgs/msg/BESTPOS": "dgps",
     "novatel_oem7_msgs/msg/INSPVA": "rtk", "novatel_oem7_msgs/msg/INSPVAX": "rtk", "nav_msgs/msg/Odometry": "odom",
     "geometry_msgs/msg/Twist": "cmd", "geometry_msgs/msg/TwistStamped": "cmd",
+    "vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom",
 }
+#: vinenav's own types (what ``vinenav export`` writes beside the standard ones): every field of
+#: the vinenav message; where a bag has one, the standard topics of that kind are the same data
+FULL_TYPES = {"vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom"}
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
 COLOR_ENCODINGS = ("rgb8", "bgr8", "mono8", "rgba8", "bgra8")
 
@@ -75,14 +82,14 @@ class Report:
 
 
 def typestore(ros1: bool = False):
-    """ROS 2 Humble's (or with ``ros1`` ROS 1 Noetic's) standard types, the NovAtel OEM7
-    definitions shipped with vinenav, and ``tf2_msgs/TFMessage`` where the store lacks it."""
+    """ROS 2 Humble's (or with ``ros1`` ROS 1 Noetic's) standard types, the definitions shipped
+    with vinenav (NovAtel OEM7's, vinenav's own), and ``tf2_msgs/TFMessage`` where the store lacks it."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     types = {}
-    for p in sorted(NOVATEL_DIR.glob("*.msg")):
-        types.update(get_types_from_msg(p.read_text(), f"novatel_oem7_msgs/msg/{p.stem}"))
+    for p in sorted(ROS_MSG_DIR.glob("*/*.msg")):
+        types.update(get_types_from_msg(p.read_text(), f"{p.parent.name}/msg/{p.stem}"))
     if "tf2_msgs/msg/TFMessage" not in ts.types:  # ROS 1's store has no tf2_msgs
         types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     ts.register(types)
@@ -206,10 +213,19 @@ POS_QUALITY = {0: 0, 1: 1, 2: 1, 16: 1, 17: 2, 18: 2, 19: 6, 32: 5, 34: 5, 48: 4
                54: 2, 55: 5, 56: 4}
 
 
+def _opt(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
 def dgps_of(msg, t_ns: int):
-    """``sensor_msgs/NavSatFix`` or NovAtel ``BESTPOS`` -> ``GnssFix``."""
+    """``sensor_msgs/NavSatFix``, NovAtel ``BESTPOS`` or ``vinenav_msgs/GnssFix`` -> ``GnssFix``."""
     from schemas import GnssFix
 
+    if hasattr(msg, "hdop"):  # vinenav's own: every field
+        return GnssFix(stamp_ns=t_ns, frame_id=msg.header.frame_id, valid=bool(msg.valid), lat_deg=float(msg.latitude),
+                       lon_deg=float(msg.longitude), alt_m=_opt(msg.altitude), quality=int(msg.quality),
+                       num_sats=int(msg.num_sats), hdop=float(msg.hdop), speed_mps=_opt(msg.speed),
+                       course_deg=_opt(msg.course), heading_deg=_opt(msg.heading))
     if hasattr(msg, "pos_type"):  # BESTPOS
         q = POS_QUALITY.get(int(msg.pos_type.type), 1)
         ok = int(msg.sol_status.status) == 0 and q > 0
@@ -267,6 +283,12 @@ class OdomIntegrator:
     def __call__(self, msg, t_ns: int):
         from schemas import Odometry
 
+        if hasattr(msg, "left_travel"):  # vinenav_msgs/WheelOdometry: every field, the travel counted
+            return Odometry(stamp_ns=t_ns, frame_id=msg.header.frame_id, valid=bool(msg.valid),
+                            linear_mps=float(msg.linear), angular_radps=float(msg.angular), x_m=float(msg.x),
+                            y_m=float(msg.y), yaw_rad=float(msg.yaw), left_wheel_mps=float(msg.left_wheel),
+                            right_wheel_mps=float(msg.right_wheel), left_travel_m=float(msg.left_travel),
+                            right_travel_m=float(msg.right_travel))
         v, w = float(msg.twist.twist.linear.x), float(msg.twist.twist.angular.z)
         if self.last is not None and t_ns > self.last[0]:
             dt = (t_ns - self.last[0]) / 1e9
@@ -413,6 +435,11 @@ def routes_of(reader, maps: dict[str, Route]) -> dict[str, tuple[str, int, Route
         elif route.kind == "skip":
             route, why = None, "skipped by --map"
         out[conn.topic] = (conn.msgtype, count, route, why)
+    full = {kind: topic for topic, (msgtype, _, route, _) in sorted(out.items())
+            if route is not None and FULL_TYPES.get(msgtype) == route.kind for kind in [route.kind]}
+    for topic, (msgtype, count, route, _) in out.items():
+        if route is not None and route.kind in full and msgtype not in FULL_TYPES and topic not in maps:
+            out[topic] = (msgtype, count, None, f"the same {route.kind} as {full[route.kind]}, which carries every field")
     return out
 
 
