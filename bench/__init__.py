@@ -12,6 +12,7 @@ def arguments_bench(s: argparse.ArgumentParser) -> None:
     s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
     s.add_argument("--no-options", action="store_true", help="sim: leave out the cost of each option of the look")
     s.add_argument("--bag-seconds", type=float, default=20.0, help="import: length of the bag (default 20 s)")
+    s.add_argument("--runs", type=int, default=3, help="import: read and import runs, the median reported (default 3)")
 
 
 def run_bench(args: argparse.Namespace) -> int:
@@ -30,7 +31,7 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.name == "import":
         from bench.rosimport import main as bench_import
 
-        return bench_import(args.bag_seconds)
+        return bench_import(args.bag_seconds, args.runs)
     if args.name == "annotate":
         from bench.annotate import main as bench_annotate
 

@@ -1,14 +1,14 @@
 """``vinenav bench import``: how fast ``vinenav import`` converts a RealSense-layout RGB-D bag.
 
-A rosbag2 MCAP bag is written first (not timed): ``--seconds`` (default 20) of 15 Hz colour
+A rosbag2 MCAP bag is written first (not timed): ``--bag-seconds`` (default 20) of 15 Hz colour
 (rgb8) and aligned depth (16UC1) at 640x480 with their CameraInfo, 10 Hz INSPVA and NavSatFix,
-50 Hz odometry. Then, in the same process, three times each:
+50 Hz odometry. Then, in the same process, ``--runs`` times each (default 3; the median):
 - read_bag_s: the baseline, reading and deserializing every message of the bag (``rosbags``);
 - import_s: the whole of ``vinenav import`` (deserialize, pair colour and depth, convert, encode,
   write the vinenav recording).
 ``realtime_factor`` is the bag's duration over the median import time (above 1: faster than
 real time). The conversion streams (memory does not grow with the bag), so a 10-minute bag
-(``--seconds 600``, 13 GB) converts at the same rate. The last line printed is one JSON object.
+(``--bag-seconds 600 --runs 1``, 13 GB) converts at the same rate. The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def _read(path: Path) -> float:
     return time.perf_counter() - t0
 
 
-def main(seconds: float = 20.0) -> int:
+def main(seconds: float = 20.0, runs: int = 3) -> int:
     from schemas import RGBD_TOPIC
     from vinenav.recording.rosimport import import_bags
 
@@ -82,7 +82,7 @@ def main(seconds: float = 20.0) -> int:
         n = write_bag(bag, seconds)
         size = sum(p.stat().st_size for p in bag.rglob("*") if p.is_file())
         reads, imports = [], []
-        for k in range(3):
+        for k in range(max(1, runs)):
             reads.append(_read(bag))
             out = tmp / f"run{k}.mcap"
             t0 = time.perf_counter()
@@ -92,7 +92,7 @@ def main(seconds: float = 20.0) -> int:
             out.unlink()
             print(f"  run {k + 1}: read {reads[-1]:.1f} s, import {imports[-1]:.1f} s ({frames} RGB-D frames)",
                   file=sys.stderr, flush=True)
-        res = {"bench": "import", "bag_s": seconds, "messages": n, "bag_mb": round(size / 1e6, 1),
+        res = {"bench": "import", "bag_s": seconds, "runs": len(imports), "messages": n, "bag_mb": round(size / 1e6, 1),
                "rgbd_frames": frames, "read_bag_s": round(statistics.median(reads), 2),
                "import_s": round(statistics.median(imports), 2),
                "realtime_factor": round(seconds / statistics.median(imports), 2),
