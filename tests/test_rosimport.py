@@ -494,3 +494,22 @@ def test_inspvax_and_bestpos_carry_their_standard_deviations_and_position_type(t
     assert (r.azimuth_deg, r.gps_seconds) == (359.5, 123.456)
     (d,) = got["gps/dgps"]
     assert (d.lat_deg, d.lon_deg, d.alt_m, d.quality, d.num_sats, d.valid) == (44.21, 7.61, 302.0, 5, 17, True)
+
+
+def test_vinenav_s_own_types_stand_in_for_the_standard_topics_of_the_same_data(tmp_path):
+    """An exported bag carries the DGPS fix and odometry twice (NavSatFix and Odometry for ROS
+    tools, vinenav_msgs for every field): the import takes vinenav's and says why it leaves the
+    others out; a --map of the standard topic still takes it."""
+    from vinenav.recording.rosexport import export_bag
+    from vinenav.recording.rosimport import list_bags, parse_maps
+
+    run, bag = tmp_path / "run.mcap", tmp_path / "out"
+    _vinenav_recording(run)
+    export_bag(str(run), str(bag), "mcap", progress=False)
+    listing = list_bags([str(bag)], {})
+    assert "skipped: the same dgps as /vinenav/gps/dgps, which carries every field" in listing
+    assert "skipped: the same odom as /vinenav/odom, which carries every field" in listing
+    rows = {ln.split()[0]: ln for ln in listing.splitlines()[2:]}
+    assert rows["/vinenav/gps/dgps"].endswith("gps/dgps") and rows["/vinenav/odom"].endswith("odom")
+    mapped = {ln.split()[0]: ln for ln in list_bags([str(bag)], parse_maps(["/gps/fix=dgps"])).splitlines()[2:]}
+    assert mapped["/gps/fix"].endswith("gps/dgps")

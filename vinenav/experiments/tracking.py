@@ -1,7 +1,8 @@
 """``vinenav track-lane``: one lane tracked end to end in the simulator, and how well.
 
-Two references for the same controller (control.py), in one process and lockstep (frame k ->
-command -> physics step k):
+Two references for the same controller (control.py), on the in-process stack (the simulator's
+lockstep loop, perception and the tracking controller as coroutines on in-memory bus peers:
+``launcher.inprocess``; frame k -> path -> command -> physics step k):
 - ``truth``: the lane's true centre line in base_link from the simulator (the controller alone);
 - ``perception``: the path network on the front camera (path.py), as the planner runs it.
 Deviation (the paper's measures): positional = signed distance of the robot from the lane's
@@ -109,47 +110,148 @@ class TrackResult:
                 **self.perception_fit(), **self.exit_figures(length_m)}
 
 
-class _Look:
-    """What perception gives the tracker in one frame: the path of the camera in use (with
-    ``front+back``, the back camera from 12 m before the end, the front one fused while it helps)."""
+class _Tracking:
+    """track-lane's controller on the in-process stack (``launcher.inprocess``): the planner's
+    lane tracker (``LaneTracker``, with its memory, filter and limits) on the path of the camera
+    in use, which perception publishes for the frame the simulator rendered this tick; or, for
+    the ``truth`` reference, on the lane's true centre line from ``sim/truth``. The experiment
+    reads ``sim/truth`` for where the robot is along the lane (the handover 12 m before the end,
+    the end) and for the odometry the tracker predicts with (what the base achieved).
 
-    def __init__(self, sim, model, camera: str, sp):
-        self.sim, self.model, self.camera, self.sp = sim, model, camera, sp
-        self.cams: dict = {}
-        self.front_seen_ns: int | None = None  # the front camera's last path
+    ``nav/state`` names the cameras to render and serve: the one in use, the next one from a
+    metre before its handover (its first frame comes a tick after it is named), and the front
+    one while it may help the back one (``front_helps_back``)."""
 
-    def _detect(self, cam: str):
-        from vinenav.geometry.camera_model import CameraModel
+    def __init__(self, bus, field_, k: int, length: float, reference: str, camera: str, tracker, sp, res: TrackResult,
+                 start):
+        from schemas import PATH, SIM_TRUTH
 
-        (fr,) = self.sim.frames([cam])
-        if cam not in self.cams:
-            self.cams[cam] = CameraModel.of(fr.intrinsics, self.sim.robot.cameras[cam])
-        path, _ = self.model.detect(fr.rgb.array(), fr.depth.array(), self.cams[cam])
-        if cam == "front" and path.found:
-            self.front_seen_ns = self.sim.now_ns
-        return fr, path
+        self.bus, self.f, self.k, self.L, self.reference, self.camera = bus, field_, k, length, reference, camera
+        self.tracker, self.sp, self.res = tracker, sp, res
+        self.paths = {c: bus.subscribe(PATH, cam=c) for c in ("front", "back")}
+        self.truth = bus.subscribe(SIM_TRUTH, depth=4)
+        self.pose = start  # (e, n, yaw, v, omega) of the frame this tick
+        self.front_seen_ns: int | None = None
+        self.intervened = False  # set by the simulator's tap: the base was put back, the limiter starts again
+        self.finished = False
 
-    def __call__(self, x: float, length: float):
-        """(the path, its message, what the tracker steps on) at ``x`` m along a lane of ``length``."""
+    async def pace(self) -> None:
+        raise RuntimeError("track-lane runs in lockstep with the simulator")
+
+    def _uses(self, x: float) -> str:
+        if self.camera != "front+back":
+            return self.camera
+        return "back" if x > self.L - STATE1_M else "front"
+
+    def _named(self, x: float, now: int) -> list[str]:
         from vinenav.autonomy.supervisor import PathObs, front_helps_back
-        from vinenav.model.message import path_message
 
-        camera, now = self.camera, self.sim.now_ns
-        active = camera if camera != "front+back" else ("back" if x > length - STATE1_M else "front")
-        fr, path = self._detect(active)
-        msg = step_in = path_message(active, fr, path)
-        if active == "back" and camera == "front+back":
+        if self.reference == "truth":
+            return []
+        cams = {self._uses(x), self._uses(x + 1.0)}
+        if self.camera == "front+back" and x > self.L - STATE1_M - 1.0:
             seen = self.front_seen_ns
             front = None if seen is None else PathObs(True, age_s=(now - seen) / 1e9)
-            if front_helps_back(x - (length - STATE1_M), front, self.sp):  # the planner keeps the front camera too
-                ff, fpath = self._detect("front")
-                step_in = [path_message("front", ff, fpath), msg]
-        return path, msg, step_in
+            if front_helps_back(max(0.0, x - (self.L - STATE1_M)), front, self.sp):
+                cams.add("front")
+        return sorted(cams)
+
+    async def _path(self, cam: str, ref: int):
+        p = await self.paths[cam].recv_covering(ref, timeout_s=5.0)
+        if p is None or p.ref_stamp_ns != ref:
+            raise RuntimeError(f"track-lane: no path/{cam} for the frame of {ref / 1e9:.2f} s")
+        if cam == "front" and p.found:
+            self.front_seen_ns = ref
+        return p
+
+    async def _look(self, x: float, now: int, named: list[str]):
+        """(the path message of the camera in use, what the tracker steps on)."""
+        from schemas import DetectedPath
+        from vinenav.autonomy.supervisor import PathObs, front_helps_back
+
+        if self.reference == "truth":
+            e, n, yaw = self.pose[:3]
+            psi, c = truth_path(self.f, self.k, e, n, yaw)
+            msg = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
+            return msg, msg
+        active = self._uses(x)
+        msg = step_in = await self._path(active, now)
+        if active == "back" and self.camera == "front+back" and "front" in named:
+            seen = self.front_seen_ns
+            front = None if seen is None else PathObs(True, age_s=(now - seen) / 1e9)
+            if front_helps_back(x - (self.L - STATE1_M), front, self.sp):  # the planner keeps the front camera too
+                step_in = [await self._path("front", now), msg]
+        return msg, step_in
+
+    def _seen(self, msg) -> None:
+        res = self.res
+        res.cams.append(msg.camera)
+        res.no_path_frames += not msg.found
+        if msg.found and len(msg.bev_x_m):
+            at = float(np.mean(msg.bev_x_m))  # where the camera sees the line
+            psi_t, c_t = truth_path(self.f, self.k, *self.pose[:3])
+            res.seen.append((msg.offset_m + at * math.tan(msg.heading_rad), c_t + at * math.tan(psi_t),
+                             msg.heading_rad, psi_t))
+
+    async def step(self, tick):
+        from schemas import SIM_TRUTH, LaneState, NavState
+        from vinenav.runtime.control import Output
+
+        now = tick.now_ns
+        tr = await tick.covering(self.truth, SIM_TRUTH.key())
+        if tr is not None:
+            self.pose = (tr.x_m, tr.y_m, tr.yaw_rad, tr.linear_mps, tr.angular_radps)
+        x = float(self.f.to_field(self.pose[0], self.pose[1])[0])
+        named = self._named(x, now)
+        state = NavState(state=LaneState.TRACK_FRONT, lane_index=self.k, lane_id=f"L{self.k + 1}",
+                         active_cameras=named, lane_forward=True)
+        if x >= self.L:
+            self.finished = True
+            return Output(0.0, 0.0, now, state, key=(), now_ns=now, done="end of the lane")
+        msg, step_in = await self._look(x, now, named)
+        if self.reference != "truth":
+            self._seen(msg)
+        self.res.frames += 1
+        if self.intervened:
+            self.tracker.lim.reset()
+            self.intervened = False
+        v, w, status = self.tracker.step(step_in, now, self.pose[3:])
+        if x > self.L - 6.0 and status.startswith("no path") and self.camera != "front+back":
+            self.finished = True  # the lane ends in front of the camera: the planner has stopped at its end
+            return Output(0.0, 0.0, now, state, key=(), now_ns=now, done=status)
+        self.res.omega.append(w)
+        return Output(v, w, now, state, key=tuple(named), now_ns=now)
+
+    def after_tick(self, sim) -> None:
+        """The simulator's tap, after each tick's physics: the true pose, interventions."""
+        if self.finished:
+            return
+        res, s = self.res, sim.base.state
+        new = sim.interventions[len(res.interventions):]
+        if new:
+            res.interventions += [ev.detail for ev in new]
+            self.intervened = True
+        x, y = self.f.to_field(s.e, s.n)
+        res.t.append(sim.now_ns / 1e9)
+        res.e.append(s.e)
+        res.n.append(s.n)
+        res.along.append(float(x))
+        res.pos_dev.append(float(y) - self.f.lane_center_y(self.k))
+        res.head_dev.append(float(wrap_angle(s.yaw - self.f.yaw)))
 
 
 def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = None, model=None,
                params: ControlParams | None = None, size=(640, 480), max_s: float = 400.0, camera: str = "front",
                fuse: bool = True, front_support_m: float | None = None) -> TrackResult:
+    """One lane tracked on the in-process stack: the simulator's lockstep loop, perception (the
+    ``perception`` reference) and the tracking controller (``_Tracking``), until the lane's end
+    or ``max_s`` of sim time."""
+    import asyncio
+
+    from vinenav.autonomy.lane_tracker import LaneTracker
+    from vinenav.autonomy.supervisor import Params
+    from vinenav.launcher.inprocess import TappedSim, run_stack
+    from vinenav.runtime.control import run_controller
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
@@ -163,56 +265,25 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     start = 15.0 if camera == "back" else 1.0
     sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=start), render=render)
     sim.nav_lane = k
-    f = sim.field
-    L = spec.line_length_m
-    from schemas import DetectedPath
-    from vinenav.autonomy.lane_tracker import LaneTracker
-    from vinenav.autonomy.supervisor import Params
-
     sp = Params() if front_support_m is None else Params(front_support_m=front_support_m)
-    support_m = sp.front_support_m
-
-    tracker = LaneTracker(p, fuse=fuse)  # the planner's controller, with its memory, filter and limits
-    label = camera + (", back alone" if camera == "front+back" and support_m <= 0 else "")
+    label = camera + (", back alone" if camera == "front+back" and sp.front_support_m <= 0 else "")
     res = TrackResult(spec.name, reference + ("" if camera == "front" else f" ({label})") + ("" if fuse else ", raw"),
                       f"L{k + 1}")
-    look = _Look(sim, model, camera, sp)
+    s0 = sim.base.state
+    holder: dict = {}
+
+    def controller(bus):
+        ctl = holder["ctl"] = _Tracking(bus, sim.field, k, spec.line_length_m, reference, camera,
+                                        LaneTracker(p, fuse=fuse), sp, res, (s0.e, s0.n, s0.yaw, s0.v, s0.omega))
+        return run_controller(bus, ctl)
+
+    def after_tick(s, _out):
+        if "ctl" in holder:
+            holder["ctl"].after_tick(s)
+
+    first = () if not render else ("back",) if camera == "back" else ("front",)
     try:
-        while sim.now_ns / 1e9 < max_s:
-            s = sim.base.state
-            x, y = f.to_field(s.e, s.n)
-            if float(x) >= L:
-                break
-            if render:
-                path, msg, step_in = look(float(x), L)
-                res.cams.append(msg.camera)
-                res.no_path_frames += not path.found
-                if path.found and len(msg.bev_x_m):
-                    at = float(np.mean(msg.bev_x_m))  # where the camera sees the line
-                    psi_t, c_t = truth_path(f, k, s.e, s.n, s.yaw)
-                    res.seen.append((msg.offset_m + at * math.tan(msg.heading_rad), c_t + at * math.tan(psi_t),
-                                     msg.heading_rad, psi_t))
-            else:
-                psi, c = truth_path(f, k, s.e, s.n, s.yaw)
-                msg = step_in = DetectedPath(camera="front", heading_rad=psi, offset_m=c, confidence=1.0, found=True)
-            res.frames += 1
-            v, w, status = tracker.step(step_in, sim.now_ns, (s.v, s.omega))  # odometry: what the base achieved
-            if float(x) > L - 6.0 and status.startswith("no path") and camera != "front+back":
-                break  # the lane ends in front of the camera: the planner has stopped at its end
-            res.omega.append(w)
-            before = len(sim.interventions)
-            sim.tick(v, w)
-            if len(sim.interventions) > before:
-                res.interventions += [ev.detail for ev in sim.interventions[before:]]
-                tracker.lim.reset()
-            s = sim.base.state
-            x, y = f.to_field(s.e, s.n)
-            res.t.append(sim.now_ns / 1e9)
-            res.e.append(s.e)
-            res.n.append(s.n)
-            res.along.append(float(x))
-            res.pos_dev.append(float(y) - f.lane_center_y(k))
-            res.head_dev.append(float(wrap_angle(s.yaw - f.yaw)))
+        asyncio.run(run_stack(TappedSim(sim, on_tick=after_tick), controller, model, first, max_s, keep_sent=False))
     finally:
         sim.close()
     return res

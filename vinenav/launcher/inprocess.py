@@ -5,8 +5,9 @@ controller such as the lane state machine) runs here as coroutines of one event 
 own ``MemoryBus`` peer of one in-memory network, perception and the controller on clocks that
 follow the simulator's ``clock`` (as ``serve`` gives them in a process). Nothing is wired by
 hand: the services' own subscriptions, stale checks, camera hand-over and stop rules run as they
-do on the robot, only the transport differs. Process replay (``experiments/process_replay.py``)
-and the tests' in-process trial (``experiments/trials.drive_inprocess``) run on it.
+do on the robot, only the transport differs. Process replay (``experiments/process_replay.py``),
+the tests' in-process trial (``experiments/trials.drive_inprocess``) and ``vinenav track-lane``
+(``experiments/tracking.py``, with its own tracking controller) run on it.
 
 ``TappedSim`` wraps the simulator (or a recording playing its part) to watch what it publishes:
 a recording of it, the true pose every tick.
