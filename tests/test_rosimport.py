@@ -258,8 +258,13 @@ def _vinenav_recording(path: Path) -> None:
                                      hdop=0.9 + k / 10, speed_mps=0.5 if k % 3 else None,
                                      course_deg=88.25 if k % 3 else None, heading_deg=None if k % 2 else 87.5,
                                      valid=k % 5 != 4)),
-                (PATH.key(cam="front"), DetectedPath(stamp_ns=t + 5, camera="front", found=True, bev_x_m=[1.0, 2.0],
-                                                     bev_y_m=[0.1, 0.2])),
+                (PATH.key(cam="front"), DetectedPath(stamp_ns=t + 5, frame_id="base_link", camera="front", found=k != 2,
+                                                     ref_stamp_ns=t, u_px=[80.5, 81.0], v_px=[119.0, 110.0],
+                                                     score=[0.9, 0.75], bev_x_m=[1.0, 2.0], bev_y_m=[0.1, 0.2],
+                                                     heading_rad=0.0125 * k, offset_m=-0.03, confidence=0.87,
+                                                     curvature_1pm=0.002, near_fraction=0.25,
+                                                     structure_fraction=0.125 if k % 2 else None,
+                                                     p_right=0.93 if k % 3 else None, floor=0.5, slow_below=0.8)),
                 (NAV_STATE.key(), NavState(stamp_ns=t + 6, state=LaneState.TRACK_FRONT, lane_index=0, lane_id="L1",
                                            active_cameras=["front"]))]
         for key, m in msgs:
@@ -276,7 +281,7 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
     bag = tmp_path / ("out.bag" if fmt == "ros1" else "out")
     rep = export_bag(str(run), str(bag), fmt, progress=False)
     assert rep.written["/front/color/image_raw"] == N and rep.written["/tf_static"] == 1
-    assert rep.written["/front/path"] == N and rep.written["/nav/state"] == N
+    assert rep.written["/front/path"] == N and rep.written["/vinenav/front/path"] == N and rep.written["/nav/state"] == N
     back = tmp_path / "back.mcap"
     import_bags([str(bag)], str(back), progress=False)
     a, b = _read(run), _read(back)
@@ -285,7 +290,8 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
         assert np.array_equal(x.rgb.array(), y.rgb.array()) and np.array_equal(x.depth.array(), y.depth.array())
     for x, y in zip(a["gps/rtk"], b["gps/rtk"], strict=True):  # every field of the RTK fix
         assert x.model_dump(exclude={"seq"}) == y.model_dump(exclude={"seq"})
-    for key in ("gps/dgps", "odom"):  # every field: quality, satellites, HDOP, speed; the wheels' travel
+    for key in ("gps/dgps", "odom", "path/front", "nav/state"):  # every field: the fix's quality,
+        # satellites, HDOP, speed; the wheels' travel; the path's heatmap peaks, confidence, statistics
         assert [x.model_dump(exclude={"seq"}) for x in a[key]] == [y.model_dump(exclude={"seq"}) for y in b[key]], key
     assert [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in a["cmd_vel"]] == \
         [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in b["cmd_vel"]]

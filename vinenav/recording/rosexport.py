@@ -9,15 +9,16 @@
 | ``gps/dgps`` | ``/gps/fix``; ``/vinenav/gps/dgps`` | ``sensor_msgs/NavSatFix``; ``vinenav_msgs/GnssFix`` (every field) |
 | ``odom`` | ``/odom``; ``/vinenav/odom`` | ``nav_msgs/Odometry``; ``vinenav_msgs/WheelOdometry`` (every field) |
 | ``cmd_vel`` | ``/cmd_vel`` | ``geometry_msgs/Twist`` (stamped by the bag's time) |
-| ``path/<cam>`` | ``/<cam>/path`` | ``nav_msgs/Path`` in ``base_link`` |
-| ``nav/state`` | ``/nav/state`` | ``std_msgs/String``: the NavState as JSON |
+| ``path/<cam>`` | ``/<cam>/path``; ``/vinenav/<cam>/path`` | ``nav_msgs/Path`` in ``base_link``; ``vinenav_msgs/DetectedPath`` (every field) |
+| ``nav/state`` | ``/nav/state`` | ``std_msgs/String``: the NavState as JSON (read back as it) |
 | (the robot description) | ``/tf_static`` | ``tf2_msgs/TFMessage``: ``base_link`` -> ``<cam>_optical`` |
 
 The names are the RealSense and NovAtel drivers' defaults, so ``vinenav import`` reads the bag back
 with no ``--map``: images bit for bit, stamps to the nanosecond, numbers exactly (the RTK fix's
 standard deviations are float32 in INSPVAX: read back as the shortest decimal of that float32, so
 0.01 comes back as 0.01). NavSatFix has no room for the DGPS fix's GGA quality, satellites, HDOP,
-speed and course, nor nav_msgs/Odometry for the wheels' travel: those two go out twice, as the
+speed and course, nor nav_msgs/Odometry for the wheels' travel, nor nav_msgs/Path for what the
+network said of the path (heading, offset, confidence, heatmap peaks): those three go out twice, as the
 standard type for ROS tools and as vinenav's own (``vinenav/data/ros/vinenav_msgs/``, its
 definition carried in the bag, so any ROS reader decodes it), which the import prefers.
 """
@@ -171,6 +172,15 @@ def _path(b: _Bag, m) -> None:
                                        orientation=b.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
              for x, y in zip(m.bev_x_m, m.bev_y_m)]
     b.put(f"/{m.camera}/path", b.Path(header=b.header(m.stamp_ns, "base_link"), poses=poses), m.stamp_ns)
+    f64, nan = np.float64, math.nan
+    b.put(f"/vinenav/{m.camera}/path", b.DetectedPath(
+        header=b.header(m.stamp_ns, m.frame_id), camera=m.camera, ref_stamp_ns=m.ref_stamp_ns,
+        u_px=np.array(m.u_px, f64), v_px=np.array(m.v_px, f64), score=np.array(m.score, f64),
+        bev_x_m=np.array(m.bev_x_m, f64), bev_y_m=np.array(m.bev_y_m, f64), heading_rad=m.heading_rad,
+        offset_m=m.offset_m, confidence=m.confidence, found=m.found, curvature_1pm=m.curvature_1pm,
+        near_fraction=m.near_fraction, structure_fraction=nan if m.structure_fraction is None else m.structure_fraction,
+        p_right=nan if m.p_right is None else m.p_right, floor=m.floor, slow_below=m.slow_below, valid=m.valid),
+        m.stamp_ns)
 
 
 def _mounts(b: _Bag, robot, t: int) -> None:

@@ -17,6 +17,8 @@ What each ROS topic becomes (its *kind*), by message type and, for images, by en
 | ``rtk`` | ``novatel_oem7_msgs/INSPVA``, ``INSPVAX`` (with its position type and standard deviations) | ``gps/rtk`` |
 | ``odom`` | ``nav_msgs/Odometry``, ``vinenav_msgs/WheelOdometry`` | ``odom`` (from ``nav_msgs/Odometry``: wheel travel integrated from the twist with the robot's track width) |
 | ``cmd`` | ``geometry_msgs/Twist``, ``TwistStamped`` | ``cmd_vel`` |
+| ``path`` | ``vinenav_msgs/DetectedPath`` | ``path/<cam>`` |
+| ``state`` | ``std_msgs/String`` on ``.../nav/state``: the NavState as JSON | ``nav/state`` |
 
 A colour frame and the depth frame of the same camera nearest in time (within ``pair_tol_s``)
 make one ``RGBD``; a colour frame without one gets an empty depth (as a camera without depth
@@ -44,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-KINDS = ("color", "depth", "info", "dgps", "rtk", "odom", "cmd", "skip")
+KINDS = ("color", "depth", "info", "dgps", "rtk", "odom", "cmd", "path", "state", "skip")
 CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left", "left"), ("right", "right"))
 ROS_MSG_DIR = Path(__file__).resolve().parents[1] / "data" / "ros"  # <package>/<Type>.msg: NovAtel's, vinenav's
 TYPE_KINDS = {
@@ -53,6 +55,7 @@ TYPE_KINDS = {
     "novatel_oem7_msgs/msg/INSPVA": "rtk", "novatel_oem7_msgs/msg/INSPVAX": "rtk", "nav_msgs/msg/Odometry": "odom",
     "geometry_msgs/msg/Twist": "cmd", "geometry_msgs/msg/TwistStamped": "cmd",
     "vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom",
+    "vinenav_msgs/msg/DetectedPath": "path",
 }
 #: vinenav's own types (what ``vinenav export`` writes beside the standard ones): every field of
 #: the vinenav message; where a bag has one, the standard topics of that kind are the same data
@@ -111,8 +114,10 @@ def default_route(topic: str, msgtype: str, first=None) -> Route | None:
         if enc in DEPTH_ENCODINGS or (not enc and "depth" in topic):
             return Route("depth", camera_of(topic))
         return Route("color", camera_of(topic))
+    if msgtype == "std_msgs/msg/String" and topic.rstrip("/").endswith("nav/state"):
+        return Route("state")  # what vinenav export writes: the NavState as JSON
     kind = TYPE_KINDS.get(msgtype)
-    return None if kind is None else Route(kind, camera_of(topic) if kind in ("color", "info") else "front")
+    return None if kind is None else Route(kind, camera_of(topic) if kind in ("color", "info", "path") else "front")
 
 
 def parse_maps(items: list[str] | None) -> dict[str, Route]:
@@ -305,6 +310,32 @@ class OdomIntegrator:
                         right_travel_m=self.right)
 
 
+def path_of(msg, t_ns: int):
+    """``vinenav_msgs/DetectedPath`` -> ``DetectedPath``: every field."""
+    from schemas import DetectedPath
+
+    def floats(a) -> list[float]:
+        return [float(v) for v in a]
+
+    return DetectedPath(stamp_ns=t_ns, frame_id=msg.header.frame_id, valid=bool(msg.valid), camera=msg.camera,
+                        ref_stamp_ns=int(msg.ref_stamp_ns), u_px=floats(msg.u_px), v_px=floats(msg.v_px),
+                        score=floats(msg.score), bev_x_m=floats(msg.bev_x_m), bev_y_m=floats(msg.bev_y_m),
+                        heading_rad=float(msg.heading_rad), offset_m=float(msg.offset_m),
+                        confidence=float(msg.confidence), found=bool(msg.found),
+                        curvature_1pm=float(msg.curvature_1pm), near_fraction=float(msg.near_fraction),
+                        structure_fraction=_opt(msg.structure_fraction), p_right=_opt(msg.p_right),
+                        floor=float(msg.floor), slow_below=float(msg.slow_below))
+
+
+def state_of(msg, t_ns: int):
+    """``std_msgs/String`` holding a NavState as JSON (what ``vinenav export`` writes) -> ``NavState``;
+    its own stamp where it has one."""
+    from schemas import NavState
+
+    st = NavState.model_validate_json(msg.data)
+    return st if st.stamp_ns else st.model_copy(update={"stamp_ns": t_ns})
+
+
 def cmd_of(msg, t_ns: int):
     from schemas import CmdVel
 
@@ -444,13 +475,14 @@ def routes_of(reader, maps: dict[str, Route]) -> dict[str, tuple[str, int, Route
 
 
 def _target(route: Route | None) -> str:
-    from schemas import CMD_VEL, DGPS, ODOM, RGBD_TOPIC, RTK
+    from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, RGBD_TOPIC, RTK
 
     if route is None:
         return "-"
     cam = RGBD_TOPIC.key(cam=route.camera)
     return {"color": f"{cam} (colour)", "depth": f"{cam} (depth)", "info": f"{cam} (intrinsics)",
-            "dgps": DGPS.key(), "rtk": RTK.key(), "odom": ODOM.key(), "cmd": CMD_VEL.key()}[route.kind]
+            "dgps": DGPS.key(), "rtk": RTK.key(), "odom": ODOM.key(), "cmd": CMD_VEL.key(),
+            "path": PATH.key(cam=route.camera), "state": NAV_STATE.key()}[route.kind]
 
 
 def list_bags(paths: list[str], maps: dict[str, Route]) -> str:
@@ -469,7 +501,7 @@ def list_bags(paths: list[str], maps: dict[str, Route]) -> str:
 
 
 def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, odom: OdomIntegrator, topic: str) -> None:
-    from schemas import CMD_VEL, DGPS, ODOM, RTK
+    from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, RTK
 
     if kind == "color":
         cams.on_color(route.camera, t, color_rgb(msg), topic)
@@ -485,6 +517,11 @@ def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, od
         out.put(ODOM.key(), odom(msg, t))
     elif kind == "cmd":
         out.put(CMD_VEL.key(), cmd_of(msg, t))
+    elif kind == "path":
+        p = path_of(msg, t)
+        out.put(PATH.key(cam=p.camera), p)
+    elif kind == "state":
+        out.put(NAV_STATE.key(), state_of(msg, t))
 
 
 def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = None, robot: str | None = None,
