@@ -114,7 +114,9 @@ def default_route(topic: str, msgtype: str, first=None) -> Route | None:
         if enc in DEPTH_ENCODINGS or (not enc and "depth" in topic):
             return Route("depth", camera_of(topic))
         return Route("color", camera_of(topic))
-    if msgtype == "std_msgs/msg/String" and topic.rstrip("/").endswith("nav/state"):
+    from schemas import NAV_STATE
+
+    if msgtype == "std_msgs/msg/String" and topic.rstrip("/").endswith(NAV_STATE.key()):
         return Route("state")  # what vinenav export writes: the NavState as JSON
     kind = TYPE_KINDS.get(msgtype)
     return None if kind is None else Route(kind, camera_of(topic) if kind in ("color", "info", "path") else "front")
