@@ -35,7 +35,7 @@ from vinenav.autonomy.control import ControlParams
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.persistence import resume_state, save_state
 from vinenav.runtime import Bus, run_service
-from vinenav.runtime.control import Output, Tick, run_controller
+from vinenav.runtime.control import ANNOUNCED_WAIT_S, Output, Tick, run_controller
 
 log = logging.getLogger("vinenav.planner")
 
@@ -122,7 +122,7 @@ class Supervise:
                 handler(m)
             need = tick.sim.inputs_ns.get(topic.key(), 0)  # this tick's samples may still be on their way
             if need and (sub.latest is None or sub.latest.stamp_ns < need):
-                m = await sub.recv_covering(need)
+                m = await sub.recv_covering(need, timeout_s=ANNOUNCED_WAIT_S)
                 if m is not None:
                     handler(m)
         got = {}

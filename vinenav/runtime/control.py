@@ -34,6 +34,11 @@ from vinenav.runtime.clock import SteppedClock
 log = logging.getLogger("vinenav.control")
 
 STATE_PERIOD_NS = 1_000_000_000  # nav/state at least this often (and on every change)
+#: lockstep: how long (wall time) a sample the tick announces is waited for. The simulator has
+#: published it, so it comes unless the transport dropped it; on a loaded machine it may take
+#: more than a second, and a controller that went on without it would leave the run's path
+#: (runs are reproducible only if every announced sample is waited for)
+ANNOUNCED_WAIT_S = 10.0
 
 
 @dataclass
@@ -54,7 +59,7 @@ class Tick:
         got = sub.poll() or latest
         need = self.sim.inputs_ns.get(key, 0) if self.sim is not None else 0
         if need and (got is None or got.stamp_ns < need):
-            got = await sub.recv_covering(need) or got
+            got = await sub.recv_covering(need, timeout_s=ANNOUNCED_WAIT_S) or got
         return got
 
 
