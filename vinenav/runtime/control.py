@@ -16,9 +16,10 @@ Output`` (its command, the state to publish and when it is done); the loop does 
 
 A command is only as valid as what it rests on: a controller may name its ``required`` inputs
 (``{name: (subscription, max_age_s)}``); the loop marks the command invalid (the base stops)
-while one of them is stale or its newest sample says it is not valid (``InputHealth``), logs why
-once, and counts each one's sequence gaps (samples lost on the way; odometry carries cumulative
-travel, so a lost sample loses no distance and a gap alone does not invalidate).
+while one of them is stale or its newest sample says it is not valid (``InputHealth``) and logs
+why once. Each subscription counts its sequence gaps (``Subscription.gaps``: samples lost on the
+way); a gap alone does not invalidate (odometry carries cumulative travel: a lost sample loses no
+distance).
 """
 
 from __future__ import annotations
@@ -89,14 +90,12 @@ class InputHealth:
     def __init__(self, required: dict[str, tuple[Subscription, float]]):
         self.required = required
         self.since_ns: int | None = None
-        self.gaps = {name: 0 for name in required}
 
     def check(self, now_ns: int) -> str:
         if self.since_ns is None:
             self.since_ns = now_ns
         why = []
         for name, (sub, max_age_s) in self.required.items():
-            self.gaps[name] = sub.gaps
             if sub.latest is None:
                 if (now_ns - self.since_ns) / 1e9 > max_age_s:
                     why.append(f"no {name} yet")
