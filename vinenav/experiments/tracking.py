@@ -134,6 +134,7 @@ class _Tracking:
         self.front_seen_ns: int | None = None
         self.intervened = False  # set by the simulator's tap: the base was put back, the limiter starts again
         self.finished = False
+        self.rendered: list[str] = []  # the cameras named last tick: those the simulator rendered this tick
 
     async def pace(self) -> None:
         raise RuntimeError("track-lane runs in lockstep with the simulator")
@@ -164,7 +165,7 @@ class _Tracking:
             self.front_seen_ns = ref
         return p
 
-    async def _look(self, x: float, now: int, named: list[str]):
+    async def _look(self, x: float, now: int):
         """(the path message of the camera in use, what the tracker steps on)."""
         from schemas import DetectedPath
         from vinenav.autonomy.supervisor import PathObs, front_helps_back
@@ -176,7 +177,7 @@ class _Tracking:
             return msg, msg
         active = self._uses(x)
         msg = step_in = await self._path(active, now)
-        if active == "back" and self.camera == "front+back" and "front" in named:
+        if active == "back" and self.camera == "front+back" and "front" in self.rendered:
             seen = self.front_seen_ns
             front = None if seen is None else PathObs(True, age_s=(now - seen) / 1e9)
             if front_helps_back(x - (self.L - STATE1_M), front, self.sp):  # the planner keeps the front camera too
@@ -208,7 +209,8 @@ class _Tracking:
         if x >= self.L:
             self.finished = True
             return Output(0.0, 0.0, now, state, key=(), now_ns=now, done="end of the lane")
-        msg, step_in = await self._look(x, now, named)
+        msg, step_in = await self._look(x, now)
+        self.rendered = named
         if self.reference != "truth":
             self._seen(msg)
         self.res.frames += 1
