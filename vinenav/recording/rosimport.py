@@ -468,8 +468,8 @@ def routes_of(reader, maps: dict[str, Route]) -> dict[str, tuple[str, int, Route
         elif route.kind == "skip":
             route, why = None, "skipped by --map"
         out[conn.topic] = (conn.msgtype, count, route, why)
-    full = {kind: topic for topic, (msgtype, _, route, _) in sorted(out.items())
-            if route is not None and FULL_TYPES.get(msgtype) == route.kind for kind in [route.kind]}
+    full = {route.kind: topic for topic, (msgtype, _, route, _) in sorted(out.items())
+            if route is not None and FULL_TYPES.get(msgtype) == route.kind}
     for topic, (msgtype, count, route, _) in out.items():
         if route is not None and route.kind in full and msgtype not in FULL_TYPES and topic not in maps:
             out[topic] = (msgtype, count, None, f"the same {route.kind} as {full[route.kind]}, which carries every field")
