@@ -3,6 +3,7 @@
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from schemas import LaneState as S
@@ -273,6 +274,12 @@ def test_distance_to_the_lane_end_from_the_low_cost_fix():
     p = lane.end - 12.0 * lane.direction
     assert distance_to_lane_end(fm, "L2", True, *p) == pytest.approx(12.0, abs=1e-6)
     assert distance_to_lane_end(fm, "L2", False, *p) == pytest.approx(lane.length_m - 12.0, abs=1e-6)
+    # along the lane: 2 m off the centre line changes nothing, and past the end it is negative
+    side = np.array([-lane.direction[1], lane.direction[0]])
+    assert distance_to_lane_end(fm, "L2", True, *(p + 2.0 * side)) == pytest.approx(12.0, abs=1e-6)
+    past = lane.end + 6.0 * lane.direction
+    assert distance_to_lane_end(fm, "L2", True, *past) == pytest.approx(-6.0, abs=1e-6)
+    assert distance_to_lane_end(fm, "L2", False, *(lane.start - 1.5 * lane.direction)) == pytest.approx(-1.5, abs=1e-6)
 
 
 def test_transit_holds_the_heading_the_side_camera_squares_and_turn_in_stops_at_a_quarter_turn():

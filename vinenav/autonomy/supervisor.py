@@ -69,9 +69,10 @@ class Params:
     spacing_tol_m: float = 0.4
     spacing_tol_fraction: float = 0.15
     back_speed_scale: float = 0.5  # the lane's last metres on the back camera, slower: the turn comes
-    # a depth rise is the turning point only this near the lane's surveyed end (by the gated GPS
-    # position): a D435 that loses the vines' depth in the sun or at thin trunks "rises" too, and
-    # a turn 7-13 m early goes into the vine line (measured on random vineyards with D435 depth)
+    # a depth rise is the turning point only from this far before the lane's surveyed end on (by
+    # the gated GPS position, along the lane; past the end always): a D435 that loses the vines'
+    # depth in the sun or at thin trunks "rises" too, and a turn 7-13 m early goes into the vine
+    # line (measured on random vineyards with D435 depth)
     rise_max_dist_m: float = 5.0
     heading_gain: float = 0.1  # TRANSIT: how much each side-camera view corrects the headland heading
     heading_min_confidence: float = 0.4
@@ -364,8 +365,10 @@ __all__ = ["Action", "Inputs", "Memory", "Params", "PathObs", "Plan", "centred",
 
 
 def distance_to_lane_end(fm: FieldMap, lane_id: str, forward: bool, e: float, n: float) -> float:
-    """Distance (m) from an ENU position (the low-cost GPS fix) to the surveyed end point the
-    robot is driving toward: the lane's end when ``forward``, its start otherwise."""
+    """How far (m) an ENU position (the low-cost GPS fix) is from the surveyed end point the
+    robot is driving toward (the lane's end when ``forward``, its start otherwise), along the
+    lane: negative once past it. (A straight-line distance grows again past the end: with a
+    fix 3 m behind, a robot 1.5 m past the end post read 5 m off and its depth rise was refused.)"""
     lane = fm.lane(lane_id)
-    end = lane.end if forward else lane.start
-    return float(math.hypot(end[0] - e, end[1] - n))
+    end, ahead = (lane.end, lane.direction) if forward else (lane.start, -lane.direction)
+    return float((end[0] - e) * ahead[0] + (end[1] - n) * ahead[1])
