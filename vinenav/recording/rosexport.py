@@ -138,15 +138,19 @@ def _rtk(b: _Bag, m) -> None:
 def _dgps(b: _Bag, m) -> None:
     status = -1 if not m.valid or m.quality == 0 else {1: 0, 2: 1}.get(m.quality, 2)
     fix = b.NavSatFix(header=b.header(m.stamp_ns, m.frame_id or "gps"), status=b.NavSatStatus(status=status, service=1),
-                      latitude=m.lat_deg, longitude=m.lon_deg, altitude=m.alt_m if m.alt_m is not None else math.nan,
+                      latitude=m.lat_deg, longitude=m.lon_deg, altitude=_nan(m.alt_m),
                       position_covariance=np.zeros(9), position_covariance_type=0)
     b.put("/gps/fix", fix, m.stamp_ns)
-    nan = math.nan
     b.put("/vinenav/gps/dgps", b.GnssFix(
         header=b.header(m.stamp_ns, m.frame_id), latitude=m.lat_deg, longitude=m.lon_deg,
-        altitude=nan if m.alt_m is None else m.alt_m, quality=m.quality, num_sats=m.num_sats, hdop=m.hdop,
-        speed=nan if m.speed_mps is None else m.speed_mps, course=nan if m.course_deg is None else m.course_deg,
-        heading=nan if m.heading_deg is None else m.heading_deg, valid=m.valid), m.stamp_ns)
+        altitude=_nan(m.alt_m), quality=m.quality, num_sats=m.num_sats, hdop=m.hdop,
+        speed=_nan(m.speed_mps), course=_nan(m.course_deg),
+        heading=_nan(m.heading_deg), valid=m.valid), m.stamp_ns)
+
+
+def _nan(v: float | None) -> float:
+    """An optional number as vinenav's own ROS types carry it: NaN for none (``rosimport._opt``)."""
+    return math.nan if v is None else v
 
 
 def _twist(b: _Bag, v: float, w: float):
@@ -172,14 +176,14 @@ def _path(b: _Bag, m) -> None:
                                        orientation=b.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
              for x, y in zip(m.bev_x_m, m.bev_y_m)]
     b.put(f"/{m.camera}/path", b.Path(header=b.header(m.stamp_ns, "base_link"), poses=poses), m.stamp_ns)
-    f64, nan = np.float64, math.nan
+    f64 = np.float64
     b.put(f"/vinenav/{m.camera}/path", b.DetectedPath(
         header=b.header(m.stamp_ns, m.frame_id), camera=m.camera, ref_stamp_ns=m.ref_stamp_ns,
         u_px=np.array(m.u_px, f64), v_px=np.array(m.v_px, f64), score=np.array(m.score, f64),
         bev_x_m=np.array(m.bev_x_m, f64), bev_y_m=np.array(m.bev_y_m, f64), heading_rad=m.heading_rad,
         offset_m=m.offset_m, confidence=m.confidence, found=m.found, curvature_1pm=m.curvature_1pm,
-        near_fraction=m.near_fraction, structure_fraction=nan if m.structure_fraction is None else m.structure_fraction,
-        p_right=nan if m.p_right is None else m.p_right, floor=m.floor, slow_below=m.slow_below, valid=m.valid),
+        near_fraction=m.near_fraction, structure_fraction=_nan(m.structure_fraction),
+        p_right=_nan(m.p_right), floor=m.floor, slow_below=m.slow_below, valid=m.valid),
         m.stamp_ns)
 
 
