@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from schemas import DetectedPath
-from vinenav.learning.calibrate import _levels, judge, lanes_in_view
+from vinenav.learning.calibrate import MONOTONE, _levels, fit_monotone, judge, lanes_in_view
 from vinenav.model.path import extract_path
 from vinenav.model.quality import FEATURES, Calibration, accepted, features, unsure
 
@@ -120,6 +120,26 @@ def test_floor_is_the_lowest_level_with_few_wrong_paths_above_it():
     assert 0.85 < t < 0.95
     assert _levels(p, np.zeros(5000, bool), 0.01) == 0.2  # never wrong: the lowest floor allowed
     assert _levels(p, np.ones(5000, bool), 0.01) == 0.95  # always wrong: the highest
+    # one wrong path among the very top says nothing yet: the share is judged over 100 paths on
+    top_wrong = np.zeros(5000, bool)
+    top_wrong[np.argmax(p)] = True
+    assert _levels(p, top_wrong, 0.01) == 0.2
+    assert _levels(p, top_wrong, 0.01, min_above=1) == 0.95
+
+
+def test_the_monotone_model_keeps_each_feature_to_its_direction():
+    # a feature that says "right" in truth, one that is noise, and one whose fitted sign would come
+    # out wrong on this sample (it follows the label backwards): held to 0, never the other way
+    rng = np.random.default_rng(1)
+    n = 4000
+    z = rng.normal(size=(n, 3))
+    y = rng.uniform(size=n) < 1 / (1 + np.exp(-(2.0 * z[:, 0] - 1.0 * z[:, 2])))
+    w, b = fit_monotone(z, y, [1, 0, 1])
+    assert w[0] > 1.5 and abs(w[1]) < 0.2
+    assert w[2] == 0.0  # it would be negative: held at the bound
+    w, b = fit_monotone(z, y, [1, 0, 0])
+    assert w[2] < -0.7  # free, it takes the sign the data give
+    assert set(MONOTONE) == set(FEATURES) and set(MONOTONE.values()) <= {-1, 0, 1}
 
 
 def test_paths_below_the_floor_are_refused_and_below_the_slow_down_slow_the_base():

@@ -50,6 +50,14 @@ from vinenav.model.quality import (
 WRONG_SHARE = 0.01  # at most this share of the accepted paths wrong, from the floor on
 NOT_RIGHT_SHARE = 0.05  # at most this share not right, from the slow-down on
 FLOOR_RANGE = (0.2, 0.95)
+MIN_ABOVE = 100  # a share is judged over at least this many paths (the top few say nothing yet)
+
+# the direction each feature may move p_right in (the monotone model): a path the network sees
+# more strongly, that its mirrored pass agrees with more, that lies straighter, reaches further
+# and lies nearer the robot's own lane can only be more likely right; 0: either way
+MONOTONE = {"confidence": 1, "rows": 1, "peak": 1, "flip_heading_deg": -1, "flip_offset_m": -1, "flip_corr": 1,
+            "spread": 1, "residual": -1, "extent": 1, "depth_valid": 0, "abs_heading_deg": -1, "abs_offset_m": -1}
+MODELS = ("monotone", "quadratic")
 
 
 def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float,
@@ -145,13 +153,15 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
     return out
 
 
-def _levels(p: np.ndarray, bad: np.ndarray, share: float) -> float:
-    """The lowest threshold t (one of the p values) such that for every t' >= t the share of
-    ``bad`` among the paths with p >= t' is at most ``share``."""
+def _levels(p: np.ndarray, bad: np.ndarray, share: float, min_above: int = MIN_ABOVE) -> float:
+    """The lowest threshold t (one of the p values) such that for every t' >= t with at least
+    ``min_above`` paths at or above it the share of ``bad`` among those is at most ``share`` (a
+    share of the first few paths is noise: one wrong path among the top ten is not 10 %)."""
     order = np.argsort(-p)
     ps, b = p[order], bad[order].astype(float)
     cum = np.cumsum(b) / np.arange(1, len(b) + 1)
     ok = cum <= share
+    ok[: min(min_above, len(ok)) - 1] = True
     if not ok.any():
         return FLOOR_RANGE[1]
     # the longest prefix (highest p first) that stays within the share at every step
@@ -192,7 +202,27 @@ def reliability_png(p: np.ndarray, right: np.ndarray, floor: float, slow: float,
     return out
 
 
-def fit(data: list[dict[str, np.ndarray]], n_fit: int) -> tuple[Calibration, dict]:
+def fit_monotone(z: np.ndarray, y: np.ndarray, signs: list[int], c: float = 0.3) -> tuple[np.ndarray, float]:
+    """Logistic regression of ``y`` on the standardized features ``z`` (L2, scikit-learn's C
+    convention) with each coefficient held to its sign (``signs``: +1, -1, 0 free): p can only
+    rise with a feature that says "right". L-BFGS-B with bounds (scipy)."""
+    from scipy.optimize import minimize
+
+    n, m = z.shape
+    yf = y.astype(float)
+
+    def loss(w):
+        t = z @ w[:m] + w[m]
+        g = 1.0 / (1.0 + np.exp(-t)) - yf
+        val = float(np.mean(np.logaddexp(0.0, t) - yf * t) + 0.5 / (c * n) * w[:m] @ w[:m])
+        return val, np.r_[z.T @ g / n + w[:m] / (c * n), g.mean()]
+
+    bounds = [(0.0, None) if s > 0 else (None, 0.0) if s < 0 else (None, None) for s in signs] + [(None, None)]
+    r = minimize(loss, np.zeros(m + 1), jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": 5000})
+    return r.x[:m], float(r.x[m])
+
+
+def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone") -> tuple[Calibration, dict]:
     from sklearn.linear_model import LogisticRegression
 
     def stack(parts):
@@ -207,9 +237,17 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int) -> tuple[Calibration, dic
     ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
     mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
-    terms = quadratic_terms(len(FEATURES))
-    lr = LogisticRegression(C=0.3, max_iter=5000).fit(expand((X - mean) / scale, terms), y)
-    cal = Calibration(list(FEATURES), mean.tolist(), scale.tolist(), lr.coef_[0].tolist(), float(lr.intercept_[0]),
+    if model == "quadratic":
+        terms = quadratic_terms(len(FEATURES))
+        lr = LogisticRegression(C=0.3, max_iter=5000).fit(expand((X - mean) / scale, terms), y)
+        coef, icpt = lr.coef_[0].tolist(), float(lr.intercept_[0])
+    elif model == "monotone":
+        terms = []
+        w, icpt = fit_monotone((X - mean) / scale, y, [MONOTONE[f] for f in FEATURES])
+        coef = w.tolist()
+    else:
+        raise ValueError(f"model {model!r} is not one of {', '.join(MODELS)}")
+    cal = Calibration(list(FEATURES), mean.tolist(), scale.tolist(), coef, icpt,
                       floor=0.5, slow_below=0.5, terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
     pv = np.array([cal.probability(dict(zip(FEATURES, x))) for x in dval["x"][fval]])
     rv, wv = dval["right"][fval].astype(bool), dval["wrong"][fval].astype(bool)
@@ -264,10 +302,10 @@ def main(args) -> int:
         np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), **d)
         data.append(d)
     n_fit = max(1, round(k * 2 / 3))
-    cal, res = fit(data, n_fit)
+    cal, res = fit(data, n_fit, args.model)
     cal.weights_sha256 = digest
     cal.fitted_on = {"seeds": f"{seeds[0]}-{seeds[n_fit - 1]}", "validated_on": f"{seeds[n_fit]}-{seeds[-1]}",
-                     "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240",
+                     "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240", "model": args.model,
                      "places": "mid-lane, 4 m before the lane end, outer lane; 360 deg in place; depth as rendered and zeroed"}
     cal.validation = res["validation"]
     dest = Path(args.out) if args.out else calibration_path(model.weights)
@@ -295,6 +333,8 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
     s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
     s.add_argument("--vineyards", type=int, default=12, metavar="K", help="how many (seeds 800000, 800001, ...; "
                    "two thirds fit, one third held out)")
+    s.add_argument("--model", choices=MODELS, default="monotone", help="monotone: logistic, each feature held to the "
+                   "direction it may move p_right in (default); quadratic: logistic of the features and their products")
     s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
     s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
