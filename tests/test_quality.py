@@ -43,7 +43,8 @@ def test_a_mirror_symmetric_heatmap_agrees_with_its_flip_and_a_lopsided_one_does
     sflip = np.ascontiguousarray(slant[:, ::-1])
     g = features(p, slant, extract_path(sflip), sflip, np.ones((120, 160)))
     assert g["flip_corr"] < 0.5 and g["depth_valid"] == 1.0
-    assert set(g) == set(FEATURES)
+    assert set(g) == set(FEATURES) - {"yaw_err_deg"}  # the turned pass is the model's (infer.py)
+    assert features(p, slant, extract_path(sflip), sflip, None, yaw_err_deg=2.5)["yaw_err_deg"] == 2.5
 
 
 def test_the_mirrored_pass_missing_counts_as_full_disagreement():
@@ -211,9 +212,17 @@ def test_the_model_scores_a_simulated_lane_and_leaves_unassessed_paths_alone(tmp
     p, _ = m.detect(rgb, depth, cam)
     assert p.found and set(p.features) == set(FEATURES) and p.p_right is None
     assert p.features["flip_heading_deg"] < 3.0 and p.features["flip_corr"] > 0.5  # a lane seen mirrors
+    assert p.features["yaw_err_deg"] < 3.0  # and turns with the view: 8 deg turned, about 8 deg
     m.calibration = _cal(coef=[4.0] + [0.0] * (len(FEATURES) - 1), intercept=0.0)
     q, _ = m.detect(rgb, depth, cam)
     assert q.p_right > 0.9 and (q.floor, q.slow_below) == (0.6, 0.8)
+    # a calibration without the turned pass's feature (made before it) runs without that pass
+    m.features = False
+    old = [n for n in FEATURES if n != "yaw_err_deg"]
+    m.calibration = _cal(features=old, mean=[0.0] * len(old), scale=[1.0] * len(old),
+                         coef=[4.0] + [0.0] * (len(old) - 1), intercept=0.0)
+    r, _ = m.detect(rgb, depth, cam)
+    assert "yaw_err_deg" not in r.features and r.p_right == pytest.approx(q.p_right)
     side, _ = m.detect(rgb, depth, cam, assess=False)
     assert side.p_right is None and side.features == {}
     assert (side.heading_rad, side.offset_m) == (q.heading_rad, q.offset_m)  # the path itself is the same

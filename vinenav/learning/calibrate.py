@@ -56,8 +56,12 @@ MIN_ABOVE = 100  # a share is judged over at least this many paths (the top few 
 # more strongly, that its mirrored pass agrees with more, that lies straighter, reaches further
 # and lies nearer the robot's own lane can only be more likely right; 0: either way
 MONOTONE = {"confidence": 1, "rows": 1, "peak": 1, "flip_heading_deg": -1, "flip_offset_m": -1, "flip_corr": 1,
-            "spread": 1, "residual": -1, "extent": 1, "depth_valid": 0, "abs_heading_deg": -1, "abs_offset_m": -1}
+            "spread": 1, "residual": -1, "extent": 1, "depth_valid": 0, "abs_heading_deg": -1, "abs_offset_m": -1,
+            "yaw_err_deg": -1}
 MODELS = ("monotone", "quadratic")
+# the views the navigator takes a front or back path in: facing along a lane within this (the
+# tracking states, and the end of the turn in, square to the lanes); the floor is set on them
+DOMAIN_DEG = 30.0
 
 
 def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float,
@@ -222,7 +226,16 @@ def fit_monotone(z: np.ndarray, y: np.ndarray, signs: list[int], c: float = 0.3)
     return r.x[:m], float(r.x[m])
 
 
-def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone") -> tuple[Calibration, dict]:
+def along_lane(rel_deg: np.ndarray, limit_deg: float) -> np.ndarray:
+    """Views facing along a lane (either way) within ``limit_deg``."""
+    return np.abs((np.asarray(rel_deg, float) + 90.0) % 180.0 - 90.0) <= limit_deg
+
+
+def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
+        domain_deg: float = DOMAIN_DEG, fit_domain: bool = False) -> tuple[Calibration, dict]:
+    """The model fitted on the first ``n_fit`` vineyards (all views, or with ``fit_domain`` the
+    navigator's only), the floor and slow-down set on the rest over the views the navigator
+    takes a front or back path in (facing along a lane within ``domain_deg``)."""
     from sklearn.linear_model import LogisticRegression
 
     def stack(parts):
@@ -235,6 +248,8 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone") 
     # the model is fitted where it applies: past the mirrored-pass gate (quality.Calibration)
     fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
     ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
+    if fit_domain:
+        ffit = ffit & along_lane(dfit["rel_deg"], domain_deg)
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
     mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
     if model == "quadratic":
@@ -251,22 +266,25 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone") 
                       floor=0.5, slow_below=0.5, terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
     pv = np.array([cal.probability(dict(zip(FEATURES, x))) for x in dval["x"][fval]])
     rv, wv = dval["right"][fval].astype(bool), dval["wrong"][fval].astype(bool)
-    cal.floor = _levels(pv, wv, WRONG_SHARE)
-    cal.slow_below = max(cal.floor, _levels(pv, ~rv, NOT_RIGHT_SHARE))
+    dom = along_lane(dval["rel_deg"][fval], domain_deg)
+    cal.floor = _levels(pv[dom], wv[dom], WRONG_SHARE)
+    cal.slow_below = max(cal.floor, _levels(pv[dom], ~rv[dom], NOT_RIGHT_SHARE))
     acc = pv >= cal.floor
+
     def central_of(rel, place):  # Table 1's central bin: mid-lane, facing along the lane either way
-        a = np.abs((rel + 90.0) % 180.0 - 90.0)
-        return (a < 5) & (place == 0)
+        return along_lane(rel, 5.0) & (place == 0)
 
     central = central_of(dval["rel_deg"][fval], dval["place"][fval])
     central_all = central_of(dval["rel_deg"], dval["place"])
-    val = {"paths": int(fval.sum()), "right": int(rv.sum()), "wrong": int(wv.sum()),
-           "accepted": int(acc.sum()), "wrong_accepted": int((acc & wv).sum()),
-           "wrong_accepted_share": round(float((acc & wv).sum() / max(acc.sum(), 1)), 4),
-           "right_refused": int((~acc & rv).sum()),
+    val = {"paths": int(dom.sum()), "right": int((rv & dom).sum()), "wrong": int((wv & dom).sum()),
+           "accepted": int((acc & dom).sum()), "wrong_accepted": int((acc & dom & wv).sum()),
+           "wrong_accepted_share": round(float((acc & dom & wv).sum() / max((acc & dom).sum(), 1)), 4),
+           "right_refused": int((~acc & dom & rv).sum()),
            "central_frames": int(central_all.sum()), "central_accepted": int((acc & central).sum()),
-           "wrong_accepted_raw_0.1": int(((dval["x"][fval][:, 0] >= 0.1) & wv).sum())}
-    return cal, {"validation": val, "p": pv, "right": rv, "wrong": wv}
+           "wrong_accepted_raw_0.1": int(((dval["x"][fval][:, 0] >= 0.1) & wv & dom).sum()),
+           "other_views": {"paths": int((~dom).sum()), "wrong": int((wv & ~dom).sum()),
+                           "accepted": int((acc & ~dom).sum()), "wrong_accepted": int((acc & ~dom & wv).sum())}}
+    return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom]}
 
 
 def main(args) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import math
 import os
 import sys
 from pathlib import Path as FsPath
@@ -23,7 +24,7 @@ from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
 from vinenav.model.net import normalize
 from vinenav.model.path import Path, PathParams, extract_path
-from vinenav.model.quality import Calibration, features, load_for, sha256_of
+from vinenav.model.quality import YAW_MISSING_DEG, YAW_TEST_DEG, Calibration, features, load_for, sha256_of
 
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
@@ -149,6 +150,30 @@ class PathModel:
     def heatmap(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
         return self._probabilities(*self.resize(rgb, depth_mm))
 
+    def _yaw_error(self, small_rgb: np.ndarray, small_depth: np.ndarray, small: CameraModel | None,
+                   heat: np.ndarray) -> float:
+        """The turned pass (quality.py): the frame as the camera would see it turned
+        ``YAW_TEST_DEG`` about the vertical through its centre (toward the path, so it stays in
+        view), run again; how far the path found there is from turning by as much (deg). Both
+        paths on the flat ground, so that depth (which the turn does not carry over) is left out."""
+        if small is None:
+            return YAW_MISSING_DEG
+        p0 = extract_path(heat, small, self.params, None)
+        if not p0.found:
+            return YAW_MISSING_DEG
+        d = math.radians(YAW_TEST_DEG) * (1.0 if p0.heading_rad >= 0 else -1.0)
+        c, s = math.cos(-d), math.sin(-d)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        H = small.K @ small.R_bc.T @ rz @ small.R_bc @ np.linalg.inv(small.K)
+        rgb2 = cv2.warpPerspective(small_rgb, H, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        dep2 = cv2.warpPerspective(small_depth, H, self.size, flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                                   borderValue=0)
+        p2 = extract_path(self._probabilities(np.ascontiguousarray(rgb2), np.ascontiguousarray(dep2)), small,
+                          self.params, None)
+        if not p2.found:
+            return YAW_MISSING_DEG
+        return abs(math.degrees(p2.heading_rad - p0.heading_rad + d))
+
     def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None,
                assess: bool = True) -> tuple[Path, np.ndarray]:
         """(path in the pixels of the *given* image and in base_link, heatmap). With a calibration
@@ -168,7 +193,10 @@ class PathModel:
             heat_f = np.ascontiguousarray(self._probabilities(np.ascontiguousarray(small_rgb[:, ::-1]),
                                                               np.ascontiguousarray(small_depth[:, ::-1]))[:, ::-1])
             path_f = extract_path(heat_f, small, self.params, depth_m)
-            path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px)
+            yaw_err = None
+            if self.features or (cal is not None and "yaw_err_deg" in cal.features):
+                yaw_err = self._yaw_error(small_rgb, small_depth, small, heat)
+            path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px, yaw_err)
             if cal is not None:
                 path.p_right = cal.probability(path.features)
                 if path.p_right < cal.floor:

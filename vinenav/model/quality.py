@@ -11,6 +11,11 @@ features that tell a lane the network knows from a frame unlike anything it was 
   guess is not (``flip_heading_deg``, ``flip_offset_m``, ``flip_corr`` of the two heatmaps).
   Disagreeing by more than a wrong path is off (5 deg, 0.25 m) is a refusal outright: one of
   the two is wrong;
+- **turn agreement** (``yaw_err_deg``): the frame turned by 8 deg about the vertical through the
+  camera's centre (an exact homography for a rotation), toward the path, and run again: a lane
+  seen turns with the view by just as much, a guess of the network's does not. The mirrored
+  pass cannot tell a guess straight ahead (its own mirror image) from a lane; this can. One more
+  pass of the network, made only when the calibration uses the feature;
 - ``spread``: how much of each row's heatmap mass lies near its peak (one sharp ridge or a haze);
 - ``residual``: how far the row peaks lie from the image line, per image width;
 - ``extent``: how far along the ground the path reaches (of 12 m);
@@ -45,15 +50,18 @@ import numpy as np
 log = logging.getLogger("vinenav.quality")
 
 FEATURES = ("confidence", "rows", "peak", "flip_heading_deg", "flip_offset_m", "flip_corr", "spread", "residual",
-            "extent", "depth_valid", "abs_heading_deg", "abs_offset_m")
+            "extent", "depth_valid", "abs_heading_deg", "abs_offset_m", "yaw_err_deg")
 RIGHT = {"heading_deg": 3.0, "offset_m": 0.15}  # what p_right is the probability of
 WRONG = {"heading_deg": 5.0, "offset_m": 0.25}  # a path this far off (or with no lane there) is wrong
 FLIP_MISSING_DEG, FLIP_MISSING_M = 30.0, 1.0  # the mirrored frame found no path
+YAW_TEST_DEG = 8.0  # the turned pass turns the view by this
+YAW_MISSING_DEG = 8.0  # the turned frame found no path: as far off as not turning at all
 
 
 def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
-             split_gap_px: int = 6) -> dict[str, float]:
-    """The features of one found ``path`` (in the heatmap's input pixels) and its mirrored twin."""
+             split_gap_px: int = 6, yaw_err_deg: float | None = None) -> dict[str, float]:
+    """The features of one found ``path`` (in the heatmap's input pixels) and its mirrored twin;
+    ``yaw_err_deg`` from the turned pass where it was made (left out otherwise)."""
     h, w = heat.shape
     if path_flip is not None and path_flip.found:
         dh = abs(math.degrees(path.heading_rad - path_flip.heading_rad))
@@ -81,7 +89,8 @@ def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm:
     return {"confidence": float(path.confidence), "rows": float(len(rows) / h), "peak": float(np.mean(path.score)) if len(path.score) else 0.0,
             "flip_heading_deg": float(min(dh, FLIP_MISSING_DEG)), "flip_offset_m": float(min(do, FLIP_MISSING_M)),
             "flip_corr": corr, "spread": spread, "residual": min(resid, 1.0), "extent": min(extent, 1.0), "depth_valid": dv,
-            "abs_heading_deg": abs(math.degrees(path.heading_rad)), "abs_offset_m": min(abs(path.offset_m), 5.0)}
+            "abs_heading_deg": abs(math.degrees(path.heading_rad)), "abs_offset_m": min(abs(path.offset_m), 5.0),
+            **({} if yaw_err_deg is None else {"yaw_err_deg": float(min(yaw_err_deg, 30.0))})}
 
 
 def vector(f: dict[str, float], names=FEATURES) -> np.ndarray:
