@@ -9,14 +9,21 @@ sun, a colour-only camera), and every found path is compared with the lanes in v
 when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wrong** when none is
 within 5 deg and 0.25 m (or no lane is in view at all). The first two thirds of the vineyards fit
 a logistic model of the path's features to "right"; the last third, held out, gives the
-reliability diagram and the navigator's two levels. The model: logistic regression on the
-standardized features and their pairwise products (scikit-learn, L2 with C = 0.3); on the first
-five calibration vineyards (three fitted, two held out) a linear one accepted 87 % of the
-central Table 1 frames at its floor where this one accepted 98 %, both with at most 1 % of the
-accepted paths wrong.
+reliability diagram and the navigator's two levels, over the views the navigator takes a front
+or back path in: facing along a lane within 30 deg (the tracking states, and the end of the
+turn in, square to the lanes; in the turns and the transit the side cameras steer).
+
+The model (``--model``): **monotone** (the default) is a logistic regression of the
+standardized features with each coefficient held to the direction the feature may move
+p_right in (``MONOTONE``: a stronger, more mirror- and turn-consistent, straighter, longer path
+nearer the robot's lane is never less likely right); **quadratic** adds every product of two
+features (scikit-learn, L2 with C = 0.3). The quadratic one fits the simulated vineyards as well,
+but on frames unlike them its products turn round: on the real frames it put right paths of
+0.83 confidence at p_right 0.14 and a false one at 0.76.
 
 - the **acceptance floor**: the lowest p_right from which on at most 1 % of the accepted paths
-  are wrong;
+  are wrong (the share judged over at least ``MIN_ABOVE`` paths: one wrong among the top ten is
+  not 10 %);
 - the **slow-down**: the lowest p_right from which on at most 5 % are not right.
 
 Writes ``<weights>.calibration.json`` beside the weights (or ``--out``), the features of every
