@@ -151,14 +151,15 @@ class PathModel:
         return self._probabilities(*self.resize(rgb, depth_mm))
 
     def _yaw_error(self, small_rgb: np.ndarray, small_depth: np.ndarray, small: CameraModel | None,
-                   heat: np.ndarray) -> float:
+                   heat: np.ndarray, flat: Path | None = None) -> float:
         """The turned pass (quality.py): the frame as the camera would see it turned
         ``YAW_TEST_DEG`` about the vertical through its centre (toward the path, so it stays in
         view), run again; how far the path found there is from turning by as much (deg). Both
-        paths on the flat ground, so that depth (which the turn does not carry over) is left out."""
+        paths on the flat ground, so that depth (which the turn does not carry over) is left out;
+        ``flat``: the path of ``heat`` on the flat ground where it was extracted so already."""
         if small is None:
             return YAW_MISSING_DEG
-        p0 = extract_path(heat, small, self.params, None)
+        p0 = flat if flat is not None else extract_path(heat, small, self.params, None)
         if not p0.found:
             return YAW_MISSING_DEG
         d = math.radians(YAW_TEST_DEG) * (1.0 if p0.heading_rad >= 0 else -1.0)
@@ -195,7 +196,7 @@ class PathModel:
             path_f = extract_path(heat_f, small, self.params, depth_m)
             yaw_err = None
             if self.features or (cal is not None and "yaw_err_deg" in cal.features):
-                yaw_err = self._yaw_error(small_rgb, small_depth, small, heat)
+                yaw_err = self._yaw_error(small_rgb, small_depth, small, heat, path if depth_m is None else None)
             path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px, yaw_err)
             if cal is not None:
                 path.p_right = cal.probability(path.features)
