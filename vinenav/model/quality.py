@@ -24,12 +24,14 @@ features that tell a lane the network knows from a frame unlike anything it was 
 - ``abs_heading_deg``, ``abs_offset_m``: where the path lies (a lane seen steeply from a
   headland is harder than the one the robot stands in).
 
-A logistic model of these features and their pairwise products, fitted by ``vinenav calibrate`` on simulated vineyards held
-out from training (calibration seeds 800000-800999), gives ``p_right``: the probability that the
-path is right, heading within 3 deg and offset within 0.15 m of a lane in view. The same run
-derives the acceptance floor (the lowest ``p_right`` above which at most 1 % of the accepted
-paths on the held-out vineyards are wrong: heading off by more than 5 deg or offset by more than
-0.25 m, or no lane there at all) and the slow-down (the lowest ``p_right`` above which at most
+A logistic model of these features (each held to the direction it may move p_right in; with
+``vinenav calibrate --model quadratic`` their pairwise products too), fitted by ``vinenav
+calibrate`` on simulated vineyards held out from training (calibration seeds 800000-899999),
+gives ``p_right``: the probability that the path is right, heading within 3 deg and offset
+within 0.15 m of a lane in view. The same run derives, over the views the navigator takes a
+front or back path in, the acceptance floor (the lowest ``p_right`` above which at most 1 % of
+the accepted paths on the held-out vineyards are wrong: heading off by more than 5 deg or offset
+by more than 0.25 m, or no lane there at all) and the slow-down (the lowest ``p_right`` above which at most
 5 % are not right). Both travel with every path message, so the planner refuses and slows by the
 calibration of the weights that made the path. The calibration lives beside the weights as
 ``<weights>.calibration.json`` and names the weights' sha256: weights retrained without a new
