@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 
 from schemas import DetectedPath
-from vinenav.learning.calibrate import MONOTONE, _levels, fit_monotone, judge, lanes_in_view
+from vinenav.learning.calibrate import (
+    MONOTONE,
+    _levels,
+    fit_monotone,
+    judge,
+    lanes_in_view,
+)
 from vinenav.model.path import extract_path
 from vinenav.model.quality import FEATURES, Calibration, accepted, features, unsure
 
@@ -135,10 +141,10 @@ def test_the_monotone_model_keeps_each_feature_to_its_direction():
     n = 4000
     z = rng.normal(size=(n, 3))
     y = rng.uniform(size=n) < 1 / (1 + np.exp(-(2.0 * z[:, 0] - 1.0 * z[:, 2])))
-    w, b = fit_monotone(z, y, [1, 0, 1])
+    w, _ = fit_monotone(z, y, [1, 0, 1])
     assert w[0] > 1.5 and abs(w[1]) < 0.2
     assert w[2] == 0.0  # it would be negative: held at the bound
-    w, b = fit_monotone(z, y, [1, 0, 0])
+    w, _ = fit_monotone(z, y, [1, 0, 0])
     assert w[2] < -0.7  # free, it takes the sign the data give
     assert set(MONOTONE) == set(FEATURES) and set(MONOTONE.values()) <= {-1, 0, 1}
 

@@ -24,7 +24,14 @@ from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
 from vinenav.model.net import normalize
 from vinenav.model.path import Path, PathParams, extract_path
-from vinenav.model.quality import YAW_MISSING_DEG, YAW_TEST_DEG, Calibration, features, load_for, sha256_of
+from vinenav.model.quality import (
+    YAW_MISSING_DEG,
+    YAW_TEST_DEG,
+    Calibration,
+    features,
+    load_for,
+    sha256_of,
+)
 
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
