@@ -239,10 +239,10 @@ def along_lane(rel_deg: np.ndarray, limit_deg: float) -> np.ndarray:
 
 
 def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
-        domain_deg: float = DOMAIN_DEG, fit_domain: bool = False) -> tuple[Calibration, dict]:
-    """The model fitted on the first ``n_fit`` vineyards (all views, or with ``fit_domain`` the
-    navigator's only), the floor and slow-down set on the rest over the views the navigator
-    takes a front or back path in (facing along a lane within ``domain_deg``)."""
+        domain_deg: float = DOMAIN_DEG) -> tuple[Calibration, dict]:
+    """The model fitted on the first ``n_fit`` vineyards (all views: the ones across the lanes
+    teach it what no lane looks like), the floor and slow-down set on the rest over the views the
+    navigator takes a front or back path in (facing along a lane within ``domain_deg``)."""
     from sklearn.linear_model import LogisticRegression
 
     def stack(parts):
@@ -255,8 +255,6 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
     # the model is fitted where it applies: past the mirrored-pass gate (quality.Calibration)
     fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
     ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
-    if fit_domain:
-        ffit = ffit & along_lane(dfit["rel_deg"], domain_deg)
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
     mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
     if model == "quadratic":
