@@ -59,6 +59,21 @@ def test_score_follows_off_and_no_path():
     assert s["wrong_confidences"] == [0.3, 0.5]
 
 
+def test_without_a_given_floor_each_path_is_judged_by_the_floor_it_carries():
+    """As the navigator takes it: a calibrated path by its own floor (the colour-only regime's
+    for these frames), an uncalibrated one by the navigator's constant floor."""
+    H = np.eye(3)
+    f = _lane_frame([319.5, 150.0], [319.5, 479.0])
+    sure = _path(conf=0.5)
+    sure.p_right, sure.floor = 0.9, 0.85
+    assert score_frame(f, sure, H, K, (640, 480), None).outcome == "follows"
+    sure.floor = 0.93
+    assert score_frame(f, sure, H, K, (640, 480), None).outcome == "no_path"
+    assert score_frame({"id": "n", "status": "none"}, sure, H, K, (640, 480), None).outcome == "no_path"
+    assert score_frame(f, _path(conf=0.12), H, K, (640, 480), None).outcome == "follows"  # over 0.1
+    assert score_frame(f, _path(conf=0.08), H, K, (640, 480), None).outcome == "no_path"
+
+
 def test_a_bad_index_is_named(tmp_path):
     with pytest.raises(ImagesError, match="no frames.json"):
         load_frames(tmp_path)

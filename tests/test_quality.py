@@ -117,6 +117,24 @@ def test_lanes_in_view_and_the_judgement_of_a_path():
     assert judge(0.0, 0.0, [])[1]  # a path where no lane is in view is wrong
 
 
+def test_own_lane_turned_by_half_the_field_of_view_is_still_in_view():
+    from vinenav.sim.field import Field
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec("crt")
+    fld = Field(spec)
+    y1 = fld.lane_center_y(1)
+    hfov = math.radians(55.7)
+    # turned 28.5 deg: the own centre line runs just outside the image edge, the lane between
+    # its rows is in view; the path the network reports there (-28.5 deg, 0 m) is right
+    views = lanes_in_view(fld, spec, 50.0, y1, math.radians(28.5), hfov)
+    assert any(abs(o) < 1e-9 and math.degrees(h) == pytest.approx(-28.5) for h, o in views)
+    assert judge(math.radians(-27.0), 0.03, views)[0]
+    # a narrow view straight ahead: the neighbours' corridors lie outside it
+    far = lanes_in_view(fld, spec, 50.0, y1, 0.0, math.radians(10))
+    assert [round(o, 6) for _, o in far] == [0.0]
+
+
 def test_floor_is_the_lowest_level_with_few_wrong_paths_above_it():
     rng = np.random.default_rng(0)
     p = rng.uniform(0, 1, 5000)
@@ -126,12 +144,16 @@ def test_floor_is_the_lowest_level_with_few_wrong_paths_above_it():
     assert wrong[above].mean() <= 0.05
     assert 0.85 < t < 0.95
     assert _levels(p, np.zeros(5000, bool), 0.01) == 0.2  # never wrong: the lowest floor allowed
-    assert _levels(p, np.ones(5000, bool), 0.01) == 0.95  # always wrong: the highest
+    assert _levels(p, np.ones(5000, bool), 0.01) == 1.0  # always wrong: every path refused
     # one wrong path among the very top says nothing yet: the share is judged over 100 paths on
     top_wrong = np.zeros(5000, bool)
     top_wrong[np.argmax(p)] = True
     assert _levels(p, top_wrong, 0.01) == 0.2
-    assert _levels(p, top_wrong, 0.01, min_above=1) == 0.95
+    assert _levels(p, top_wrong, 0.01, min_above=1) == 1.0
+    # over the share where it is first judged: no prefix is safe, not the top ones unjudged
+    half = np.zeros(5000, bool)
+    half[np.argsort(-p)[:100:2]] = True
+    assert _levels(p, half, 0.01) == 1.0
 
 
 def test_the_monotone_model_keeps_each_feature_to_its_direction():
@@ -232,3 +254,61 @@ def test_the_model_scores_a_simulated_lane_and_leaves_unassessed_paths_alone(tmp
     side, _ = m.detect(rgb, depth, cam, assess=False)
     assert side.p_right is None and side.features == {}
     assert (side.heading_rad, side.offset_m) == (q.heading_rad, q.offset_m)  # the path itself is the same
+
+
+def test_colour_only_frames_are_judged_by_their_own_model_and_floor(tmp_path):
+    n = len(FEATURES)
+    one = [1.0] + [0.0] * (n - 1)
+    cal = _cal(coef=one, intercept=0.0, floor=0.6, slow_below=0.8,
+               colour=_cal(coef=one, intercept=-2.0, floor=0.9, slow_below=0.95))
+    f = dict.fromkeys(FEATURES, 0.0) | {"confidence": 1.0}
+    with_depth, without = f | {"depth_valid": 0.4}, f | {"depth_valid": 0.0}
+    assert cal.regime(with_depth) is cal and cal.regime(without) is cal.colour
+    assert cal.probability(with_depth) == pytest.approx(1 / (1 + math.exp(-1.0)))
+    assert cal.probability(without) == pytest.approx(1 / (1 + math.exp(1.0)))
+    back = Calibration.load(cal.save(tmp_path / "c.json"))
+    assert back.colour.floor == 0.9 and back.probability(without) == pytest.approx(cal.probability(without))
+    assert _cal().regime(without).floor == 0.6  # without a colour-only model: one for all
+    d = json.loads((tmp_path / "c.json").read_text())
+    d["colour"]["floor"] = 2.0
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="colour.*floor"):
+        Calibration.load(tmp_path / "bad.json")
+    d["colour"] = [1, 2]
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="'colour' is not a calibration"):
+        Calibration.load(tmp_path / "bad.json")
+
+
+def test_the_fit_sets_a_floor_for_each_regime_from_its_own_wrong_paths():
+    """Two regimes of paths: with depth a strong path is right; colour-only, some strong paths
+    are wrong too (the network taking a turned lane for straight ahead). One floor over both
+    would be set by the colour-only wrongs; each regime gets its own."""
+    from vinenav.learning.calibrate import fit
+
+    rng = np.random.default_rng(3)
+
+    def vineyard(n=3000):
+        x = np.zeros((n, len(FEATURES)))
+        conf = rng.uniform(0, 1, n)
+        x[:, FEATURES.index("confidence")] = conf
+        x[:, FEATURES.index("peak")] = conf
+        colour = rng.uniform(size=n) < 0.5
+        x[:, FEATURES.index("depth_valid")] = np.where(colour, 0.0, 0.6)
+        # with depth a path over 0.3 is right; colour-only, a fifth of the strong ones are wrong too
+        right = (conf > 0.3) & ~(colour & (rng.uniform(size=n) < 0.2))
+        wrong = ~right
+        return {"x": x, "right": right, "wrong": wrong, "found": np.ones(n, bool), "rel_deg": np.zeros(n),
+                "place": np.zeros(n, int), "zero_depth": colour}
+
+    data = [vineyard() for _ in range(4)]
+    cal, res = fit(data, 2)
+    assert cal.colour is not None
+    reg = res["validation"]["regimes"]
+    assert set(reg) == {"depth", "colour"} and cal.floor < cal.colour.floor
+    for r in reg.values():
+        assert r["wrong_accepted"] <= 0.01 * max(r["accepted"], 100)
+    one, res1 = fit(data, 2, split=False)
+    assert one.colour is None and set(res1["validation"]["regimes"]) == {"depth"}
+    assert reg["depth"]["floor"] < 0.5 and reg["depth"]["accepted"] > 0.6 * reg["depth"]["paths"]
+    assert reg["colour"]["floor"] == 1.0 and reg["colour"]["accepted"] == 0  # a fifth wrong at any level

@@ -29,6 +29,7 @@ from vinenav.geometry.camera_model import CameraModel
 from vinenav.hardware.robot import load_robot
 from vinenav.model.infer import PathModel
 from vinenav.model.message import SIDE_CAMERAS, path_message
+from vinenav.model.quality import COLOUR_ONLY_BELOW
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.perception")
@@ -156,6 +157,9 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
                         "floor, not on a measured one", model.weights.name)
         else:
             log.info("calibrated: paths refused below p_right %.2f, slower below %.2f", cal.floor, cal.slow_below)
+            if cal.colour is not None:
+                log.info("colour-only frames (depth on under %.0f %% of the frame): refused below %.2f, slower below "
+                         "%.2f", 100 * COLOUR_ONLY_BELOW, cal.colour.floor, cal.colour.slow_below)
         await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz)
 
     return run_service("perception", run)

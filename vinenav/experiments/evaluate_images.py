@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinenav.model.quality import acceptance_floor, taken_confidence
+from vinenav.model.quality import UNCALIBRATED_FLOOR, acceptance_floor, taken_confidence
 
 HEADING_TOL_DEG = 5.0
 BOTTOM_TOL = 0.10  # of the image width
@@ -106,9 +106,13 @@ def _apply(H: np.ndarray, pts) -> np.ndarray:
     return p[:, :2] / p[:, 2:3]
 
 
-def score_frame(f: dict, path, H: np.ndarray, K: np.ndarray, size: tuple[int, int], floor: float) -> FrameScore:
+def score_frame(f: dict, path, H: np.ndarray, K: np.ndarray, size: tuple[int, int], floor: float | None) -> FrameScore:
+    """``floor``: the one to judge by; None: the one the path carries (its calibration's, of
+    its regime), as the navigator takes it."""
     w, h = size
     conf = taken_confidence(path)  # calibrated where the weights are
+    if floor is None:
+        floor = float(path.floor) if getattr(path, "p_right", None) is not None else UNCALIBRATED_FLOOR
     accepted = bool(path.found and conf >= floor)
     line = []
     if path.found and len(path.u_px):
@@ -200,7 +204,10 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
     size = (intr.width, intr.height)
     pitch = math.degrees(math.asin(float(np.clip(-robot.cameras["front"].rotation()[2, 2], -1, 1))))
     model = PathModel(weights, backend, calibration=calibration)
-    floor = acceptance_floor(model.calibration) if floor is None else float(floor)  # the navigator's by default
+    given = None if floor is None else float(floor)
+    cal = model.calibration
+    # the navigator's by default: these frames have no depth, so the colour-only one where there is one
+    floor = (acceptance_floor(cal) if cal is None else cal.regime({"depth_valid": 0.0}).floor) if given is None else given
     scores, images, marks = [], [], []
     for k, f in enumerate(frames, 1):
         img_path = root / f["image"]
@@ -211,7 +218,7 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
         rgb = cv2.warpPerspective(bgr[:, :, ::-1], H, size, flags=cv2.INTER_AREA if not level else cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         path, _ = model.detect(np.ascontiguousarray(rgb), np.zeros(size[::-1], np.uint16), cam)
-        s = score_frame(f, path, H, K, size, floor)
+        s = score_frame(f, path, H, K, size, given)
         scores.append(s)
         images.append(rgb)
         marks.append(tuple(_apply(H, [f["lane_centre"]["vanishing_point"], f["lane_centre"]["bottom"]]))

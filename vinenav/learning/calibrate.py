@@ -7,11 +7,18 @@ before that lane's end (the headland fills the view) and in the outer lane (the 
 Every front frame is run twice, with depth as rendered and with depth all zeros (a D435 in the
 sun, a colour-only camera), and every found path is compared with the lanes in view: **right**
 when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wrong** when none is
-within 5 deg and 0.25 m (or no lane is in view at all). The first two thirds of the vineyards fit
-a logistic model of the path's features to "right"; the last third, held out, gives the
-reliability diagram and the navigator's two levels, over the views the navigator takes a front
-or back path in: facing along a lane within 30 deg (the tracking states, and the end of the
-turn in, square to the lanes; in the turns and the transit the side cameras steer).
+within 5 deg and 0.25 m (or no lane is in view at all); a lane is in view when the middle half of
+its corridor is (``lanes_in_view``). The first two thirds of the vineyards fit a logistic model of
+the path's features to "right"; the last third, held out, gives the reliability diagram and the
+navigator's two levels, over the views the navigator takes a front or back path in: facing along
+a lane within 30 deg (the tracking states, and the end of the turn in, square to the lanes; in
+the turns and the transit the side cameras steer).
+
+Frames with depth and colour-only frames (depth on under ``COLOUR_ONLY_BELOW`` of the frame: a
+colour camera, a D435 in the sun) get a model and two levels each (``--one-floor``: one for
+both): without depth the network's confident wrong paths are others (a lane seen 20 deg turned
+taken for one nearly straight ahead, as sure of it as of a lane it sees right), and one floor
+set over both would be set by them for the robot with depth too.
 
 The model (``--model``): **monotone** (the default) is a logistic regression of the
 standardized features with each coefficient held to the direction the feature may move
@@ -23,7 +30,7 @@ but on frames unlike them its products turn round: on the real frames it put rig
 
 - the **acceptance floor**: the lowest p_right from which on at most 1 % of the accepted paths
   are wrong (the share judged over at least ``MIN_ABOVE`` paths: one wrong among the top ten is
-  not 10 %);
+  not 10 %; where the top ``MIN_ABOVE`` are already over it, 1: every path refused);
 - the **slow-down**: the lowest p_right from which on at most 5 % are not right.
 
 Writes ``<weights>.calibration.json`` beside the weights (or ``--out``), the features of every
@@ -42,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from vinenav.model.quality import (
+    COLOUR_ONLY_BELOW,
     FEATURES,
     RIGHT,
     WRONG,
@@ -56,7 +64,8 @@ from vinenav.model.quality import (
 
 WRONG_SHARE = 0.01  # at most this share of the accepted paths wrong, from the floor on
 NOT_RIGHT_SHARE = 0.05  # at most this share not right, from the slow-down on
-FLOOR_RANGE = (0.2, 0.95)
+LOWEST_FLOOR = 0.2  # never wrong: still no path from below this
+REFUSE_ALL = 1.0  # no level keeps to the share: every path of the regime refused (p_right < 1 always)
 MIN_ABOVE = 100  # a share is judged over at least this many paths (the top few say nothing yet)
 
 # the direction each feature may move p_right in (the monotone model): a path the network sees
@@ -69,14 +78,18 @@ MODELS = ("monotone", "quadratic")
 # the views the navigator takes a front or back path in: facing along a lane within this (the
 # tracking states, and the end of the turn in, square to the lanes); the floor is set on them
 DOMAIN_DEG = 30.0
+# how the collected frames were judged (lanes_in_view): frames judged otherwise are collected again
+LABELS = "corridor-in-view/2"
 
 
 def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float,
                   min_visible_m: float = 2.0) -> list[tuple[float, float]]:
-    """(heading, offset) in base_link of every lane centre line the front camera sees at least
-    ``min_visible_m`` of (1-12 m ahead, inside the field of view) from field pose (xf, yf, psi).
-    A lane's line is taken on past its end by 3 m: into the headland, the path along the lane
-    is still the lane's."""
+    """(heading, offset) in base_link of every lane the front camera sees: at least
+    ``min_visible_m`` (1-12 m ahead, inside the field of view) of its centre line or of a line
+    a quarter of the lane's width to either side of it (the middle half of the corridor: turned
+    by half the field of view, the robot's own centre line runs along the image's edge while the
+    lane between its rows is in plain view). A lane's line is taken on past its end by 3 m: into
+    the headland, the path along the lane is still the lane's."""
     out = []
     c, s = math.cos(psi), math.sin(psi)
     if abs(c) < math.cos(math.radians(60)):
@@ -85,11 +98,13 @@ def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float
     xs = np.arange(-3.0, spec.line_length_m + 3.01, 0.5)
     for j in range(spec.lanes):
         yc = field.lane_center_y(j)
-        dx, dy = xs - xf, yc - yf
-        xr, yr = c * dx + s * dy, -s * dx + c * dy
-        vis = (xr > 1.0) & (xr < 12.0) & (np.abs(np.arctan2(yr, xr)) < hfov_rad / 2)
-        if vis.sum() * 0.5 >= min_visible_m:
-            out.append((theta, (yc - yf) / c))
+        for side in (0.0, -0.25, 0.25):
+            dx, dy = xs - xf, yc + side * spec.lane_width_m - yf
+            xr, yr = c * dx + s * dy, -s * dx + c * dy
+            vis = (xr > 1.0) & (xr < 12.0) & (np.abs(np.arctan2(yr, xr)) < hfov_rad / 2)
+            if vis.sum() * 0.5 >= min_visible_m:
+                out.append((theta, (yc - yf) / c))
+                break
     return out
 
 
@@ -119,7 +134,8 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
     mid = spec.lanes // 2
     places = [("mid", mid, L / 2), ("end", mid, L - 4.0), ("outer", 0, L * 0.3)]
     rows: dict[str, list] = {"x": [], "right": [], "wrong": [], "found": [], "herr": [], "oerr": [], "rel_deg": [],
-                             "place": [], "zero_depth": [], "in_view": []}
+                             "place": [], "zero_depth": [], "in_view": [], "heading_rad": [], "offset_m": [],
+                             "pose": []}
     for pi, (name, lane, x0) in enumerate(places):
         sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=lane, start_x_m=x0))
         try:
@@ -142,6 +158,9 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
                     rows["zero_depth"].append(zero)
                     rows["rel_deg"].append(math.degrees(psi))  # robot heading to the lane, -180..180
                     rows["in_view"].append(len(truths))
+                    rows["pose"].append((xf, yf, psi))  # field frame: the labels can be made again
+                    rows["heading_rad"].append(path.heading_rad if path.found else math.nan)
+                    rows["offset_m"].append(path.offset_m if path.found else math.nan)
                     if path.found:
                         r, w, dh, do = judge(path.heading_rad, path.offset_m, truths)
                         rows["x"].append(vector(path.features))
@@ -167,42 +186,55 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
 def _levels(p: np.ndarray, bad: np.ndarray, share: float, min_above: int = MIN_ABOVE) -> float:
     """The lowest threshold t (one of the p values) such that for every t' >= t with at least
     ``min_above`` paths at or above it the share of ``bad`` among those is at most ``share`` (a
-    share of the first few paths is noise: one wrong path among the top ten is not 10 %)."""
+    share of the first few paths is noise: one wrong path among the top ten is not 10 %); never
+    below ``LOWEST_FLOOR``; ``REFUSE_ALL`` where the share is already over where it is first
+    judged (no level is safe, not even the top few, unjudged)."""
     order = np.argsort(-p)
     ps, b = p[order], bad[order].astype(float)
+    if not len(ps):
+        return REFUSE_ALL
     cum = np.cumsum(b) / np.arange(1, len(b) + 1)
     ok = cum <= share
     ok[: min(min_above, len(ok)) - 1] = True
-    if not ok.any():
-        return FLOOR_RANGE[1]
     # the longest prefix (highest p first) that stays within the share at every step
     k = len(ok) if ok.all() else int(np.argmin(ok))
-    t = float(ps[k - 1]) if k else FLOOR_RANGE[1]
-    return float(np.clip(t, *FLOOR_RANGE))
+    if k < min(min_above, len(ok)):
+        return REFUSE_ALL
+    return float(max(ps[k - 1], LOWEST_FLOOR))
 
 
-def reliability_png(p: np.ndarray, right: np.ndarray, floor: float, slow: float, out: Path, title: str) -> Path:
+def reliability_png(p: np.ndarray, right: np.ndarray, floor: float, slow: float, out: Path, title: str,
+                    colour: np.ndarray | None = None, colour_levels: tuple[float, float] | None = None) -> Path:
+    """The reliability diagram of the held-out paths: p_right against the share right, per
+    regime where ``colour`` marks the colour-only ones (with their own levels)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     edges = np.linspace(0, 1, 11)
-    idx = np.clip(np.digitize(p, edges) - 1, 0, 9)
-    mp = [p[idx == k].mean() if (idx == k).any() else np.nan for k in range(10)]
-    fr = [right[idx == k].mean() if (idx == k).any() else np.nan for k in range(10)]
-    n = [int((idx == k).sum()) for k in range(10)]
-    ece = float(np.nansum([abs(a - b) * c for a, b, c in zip(mp, fr, n)]) / max(sum(n), 1))
     fig, (ax, axh) = plt.subplots(2, 1, figsize=(6, 7), gridspec_kw={"height_ratios": [3, 1]}, sharex=True)
     ax.plot([0, 1], [0, 1], "--", color="grey", lw=1, label="perfectly calibrated")
-    ax.plot(mp, fr, "o-", color="C0", label=f"held-out vineyards (ECE {ece:.3f})")
-    ax.axvline(floor, color="C3", lw=1.5, label=f"acceptance floor {floor:.2f}")
-    ax.axvline(slow, color="C1", lw=1.5, ls=":", label=f"slow-down below {slow:.2f}")
+    groups = [("with depth", np.ones(len(p), bool) if colour is None else ~colour, "C0", floor, slow)]
+    if colour is not None and colour_levels is not None:
+        groups.append(("colour only", colour, "C2", *colour_levels))
+    for k, (name, m, c, fl, sl) in enumerate(groups):
+        pm, rm = p[m], right[m]
+        idx = np.clip(np.digitize(pm, edges) - 1, 0, 9)
+        mp = [pm[idx == b].mean() if (idx == b).any() else np.nan for b in range(10)]
+        fr = [rm[idx == b].mean() if (idx == b).any() else np.nan for b in range(10)]
+        n = [int((idx == b).sum()) for b in range(10)]
+        ece = float(np.nansum([abs(a - b) * c_ for a, b, c_ in zip(mp, fr, n)]) / max(sum(n), 1))
+        label = "held-out vineyards" + ("" if len(groups) == 1 else f", {name}")
+        ax.plot(mp, fr, "o-", color=c, label=f"{label} (ECE {ece:.3f})")
+        ax.axvline(fl, color=c, lw=1.5, label=f"acceptance floor {fl:.2f}" + ("" if len(groups) == 1 else f" ({name})"))
+        ax.axvline(sl, color=c, lw=1.5, ls=":", label=f"slow-down below {sl:.2f}")
+        w = 0.09 / len(groups)
+        axh.bar((edges[:-1] + edges[1:]) / 2 + (k - (len(groups) - 1) / 2) * w, n, width=w, color=c)
     ax.set_ylabel("share of paths right (3 deg, 0.15 m)")
     ax.set_title(title, fontsize=9)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper left", fontsize=7)
     ax.set_ylim(0, 1)
-    axh.bar((edges[:-1] + edges[1:]) / 2, n, width=0.09, color="C0")
     axh.set_yscale("log")
     axh.set_xlabel("calibrated p_right")
     axh.set_ylabel("paths")
@@ -238,12 +270,38 @@ def along_lane(rel_deg: np.ndarray, limit_deg: float) -> np.ndarray:
     return np.abs((np.asarray(rel_deg, float) + 90.0) % 180.0 - 90.0) <= limit_deg
 
 
+def _fit_model(X: np.ndarray, y: np.ndarray, model: str) -> Calibration:
+    """One logistic model of the found paths' features ``X`` to "right" ``y`` (levels unset)."""
+    from sklearn.linear_model import LogisticRegression
+
+    mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
+    if model == "quadratic":
+        terms = quadratic_terms(len(FEATURES))
+        lr = LogisticRegression(C=0.3, max_iter=5000).fit(expand((X - mean) / scale, terms), y)
+        coef, icpt = lr.coef_[0].tolist(), float(lr.intercept_[0])
+    elif model == "monotone":
+        terms = []
+        w, icpt = fit_monotone((X - mean) / scale, y, [MONOTONE[f] for f in FEATURES])
+        coef = w.tolist()
+    else:
+        raise ValueError(f"model {model!r} is not one of {', '.join(MODELS)}")
+    return Calibration(list(FEATURES), mean.tolist(), scale.tolist(), coef, icpt, floor=0.5, slow_below=0.5,
+                       terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
+
+
+def colour_only(x: np.ndarray) -> np.ndarray:
+    """Rows of features (found paths) from frames (nearly) without depth."""
+    return np.nan_to_num(x[:, FEATURES.index("depth_valid")], nan=1.0) < COLOUR_ONLY_BELOW
+
+
 def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
-        domain_deg: float = DOMAIN_DEG) -> tuple[Calibration, dict]:
+        domain_deg: float = DOMAIN_DEG, split: bool = True) -> tuple[Calibration, dict]:
     """The model fitted on the first ``n_fit`` vineyards (all views: the ones across the lanes
     teach it what no lane looks like), the floor and slow-down set on the rest over the views the
-    navigator takes a front or back path in (facing along a lane within ``domain_deg``)."""
-    from sklearn.linear_model import LogisticRegression
+    navigator takes a front or back path in (facing along a lane within ``domain_deg``). With
+    ``split`` the frames with depth and the colour-only ones (``COLOUR_ONLY_BELOW``) get a model
+    and levels each: without depth the network's confident wrong paths are others (a lane seen
+    20 deg turned taken for straight ahead), and one floor over both would be set by them."""
 
     def stack(parts):
         d = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -256,25 +314,33 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
     fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
     ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
-    mean, scale = X.mean(axis=0), X.std(axis=0) + 1e-6
-    if model == "quadratic":
-        terms = quadratic_terms(len(FEATURES))
-        lr = LogisticRegression(C=0.3, max_iter=5000).fit(expand((X - mean) / scale, terms), y)
-        coef, icpt = lr.coef_[0].tolist(), float(lr.intercept_[0])
-    elif model == "monotone":
-        terms = []
-        w, icpt = fit_monotone((X - mean) / scale, y, [MONOTONE[f] for f in FEATURES])
-        coef = w.tolist()
+    if split:
+        cx = colour_only(X)
+        if cx.sum() < 50 or (~cx).sum() < 50:
+            raise ValueError(f"too few found paths to fit both regimes ({int((~cx).sum())} with depth, "
+                             f"{int(cx.sum())} colour-only): more vineyards")
+        cal = _fit_model(X[~cx], y[~cx], model)
+        cal.colour = _fit_model(X[cx], y[cx], model)
     else:
-        raise ValueError(f"model {model!r} is not one of {', '.join(MODELS)}")
-    cal = Calibration(list(FEATURES), mean.tolist(), scale.tolist(), coef, icpt,
-                      floor=0.5, slow_below=0.5, terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
-    pv = np.array([cal.probability(dict(zip(FEATURES, x))) for x in dval["x"][fval]])
+        cal = _fit_model(X, y, model)
+    xv = dval["x"][fval]
+    pv = np.array([cal.probability(dict(zip(FEATURES, x))) for x in xv])
     rv, wv = dval["right"][fval].astype(bool), dval["wrong"][fval].astype(bool)
     dom = along_lane(dval["rel_deg"][fval], domain_deg)
-    cal.floor = _levels(pv[dom], wv[dom], WRONG_SHARE)
-    cal.slow_below = max(cal.floor, _levels(pv[dom], ~rv[dom], NOT_RIGHT_SHARE))
-    acc = pv >= cal.floor
+    cv = colour_only(xv) if split else np.zeros(len(xv), bool)
+    floor_of = np.zeros(len(xv))
+    regimes = {}
+    for name, reg, m in (("depth", cal, ~cv), ("colour", cal.colour, cv)):
+        if reg is None:
+            continue
+        mm = dom & m
+        reg.floor = _levels(pv[mm], wv[mm], WRONG_SHARE)
+        reg.slow_below = max(reg.floor, _levels(pv[mm], ~rv[mm], NOT_RIGHT_SHARE))
+        floor_of[m] = reg.floor
+        regimes[name] = {"paths": int(mm.sum()), "wrong": int((wv & mm).sum()), "floor": round(reg.floor, 4),
+                         "slow_below": round(reg.slow_below, 4), "accepted": int((mm & (pv >= reg.floor)).sum()),
+                         "wrong_accepted": int((mm & wv & (pv >= reg.floor)).sum())}
+    acc = pv >= floor_of
 
     def central_of(rel, place):  # Table 1's central bin: mid-lane, facing along the lane either way
         return along_lane(rel, 5.0) & (place == 0)
@@ -286,10 +352,11 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
            "wrong_accepted_share": round(float((acc & dom & wv).sum() / max((acc & dom).sum(), 1)), 4),
            "right_refused": int((~acc & dom & rv).sum()),
            "central_frames": int(central_all.sum()), "central_accepted": int((acc & central).sum()),
-           "wrong_accepted_raw_0.1": int(((dval["x"][fval][:, 0] >= 0.1) & wv & dom).sum()),
+           "wrong_accepted_raw_0.1": int(((xv[:, 0] >= 0.1) & wv & dom).sum()),
+           "regimes": regimes,
            "other_views": {"paths": int((~dom).sum()), "wrong": int((wv & ~dom).sum()),
                            "accepted": int((acc & ~dom).sum()), "wrong_accepted": int((acc & ~dom & wv).sum())}}
-    return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom]}
+    return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom], "colour": cv[dom]}
 
 
 def main(args) -> int:
@@ -316,16 +383,21 @@ def main(args) -> int:
         cache = out / f"frames-{seed}.npz"
         if cache.is_file():
             z = np.load(cache)
-            if str(z["weights_sha256"]) == digest and list(z["features"]) == list(FEATURES):
-                data.append({kk: z[kk] for kk in z.files if kk not in ("weights_sha256", "features")})
+            if (str(z["weights_sha256"]) == digest and list(z["features"]) == list(FEATURES)
+                    and str(z.get("labels", "")) == LABELS):
+                data.append({kk: z[kk] for kk in z.files if kk not in ("weights_sha256", "features", "labels")})
                 print(f"[{i}/{k}] random:{seed}: kept from {cache}", flush=True)
                 continue
         print(f"[{i}/{k}] random:{seed} ...", flush=True)
         d = collect_vineyard(seed, model)
-        np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), **d)
+        np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS, **d)
         data.append(d)
     n_fit = max(1, round(k * 2 / 3))
-    cal, res = fit(data, n_fit, args.model)
+    try:
+        cal, res = fit(data, n_fit, args.model, split=not args.one_floor)
+    except ValueError as e:
+        print(f"vinenav calibrate: {e}", file=sys.stderr)
+        return 2
     cal.weights_sha256 = digest
     cal.fitted_on = {"seeds": f"{seeds[0]}-{seeds[n_fit - 1]}", "validated_on": f"{seeds[n_fit]}-{seeds[-1]}",
                      "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240", "model": args.model,
@@ -333,15 +405,22 @@ def main(args) -> int:
     cal.validation = res["validation"]
     dest = Path(args.out) if args.out else calibration_path(model.weights)
     cal.save(dest)
+    col = cal.colour
     png = reliability_png(res["p"], res["right"], cal.floor, cal.slow_below, out / "reliability.png",
-                          f"{model.weights.name}: p_right on held-out vineyards {cal.fitted_on['validated_on']}")
+                          f"{model.weights.name}: p_right on held-out vineyards {cal.fitted_on['validated_on']}",
+                          res["colour"] if col is not None else None,
+                          (col.floor, col.slow_below) if col is not None else None)
     v = cal.validation
     print(f"\ncalibrated {model.weights.name} on {k} vineyards ({cal.fitted_on['frames']} frames, {time.time() - t0:.0f} s):"
-          f" floor {cal.floor:.2f}, slow-down below {cal.slow_below:.2f}")
+          f" floor {cal.floor:.2f}, slow-down below {cal.slow_below:.2f}"
+          + ("" if col is None else f"; colour-only frames: floor {col.floor:.2f}, slow-down below {col.slow_below:.2f}"))
     print(f"held out ({cal.fitted_on['validated_on']}): {v['paths']} paths, {v['right']} right, {v['wrong']} wrong; "
           f"accepted {v['accepted']}, of them wrong {v['wrong_accepted']} ({100 * v['wrong_accepted_share']:.1f} %); "
           f"central frames accepted {v['central_accepted']}/{v['central_frames']}; wrong at the old constant floor 0.1: "
           f"{v['wrong_accepted_raw_0.1']}")
+    for name, r in v["regimes"].items():
+        print(f"  {name}: {r['paths']} paths, {r['wrong']} wrong; floor {r['floor']:.2f}: accepted {r['accepted']}, "
+              f"of them wrong {r['wrong_accepted']}")
     print(f"calibration: {dest}; reliability diagram: {png}")
     if args.json:
         print(json.dumps({"calibrate": str(dest), "floor": cal.floor, "slow_below": cal.slow_below, **v}))
@@ -358,6 +437,8 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
                    "two thirds fit, one third held out)")
     s.add_argument("--model", choices=MODELS, default="monotone", help="monotone: logistic, each feature held to the "
                    "direction it may move p_right in (default); quadratic: logistic of the features and their products")
+    s.add_argument("--one-floor", action="store_true", help="one model and floor for frames with depth and "
+                   "colour-only ones alike (default: one each)")
     s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
     s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")

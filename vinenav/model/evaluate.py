@@ -49,7 +49,8 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     rows: list[tuple[float, float, bool, float]] = []
     judged: list[tuple[bool, bool]] = []
     cal = getattr(model, "calibration", None)
-    floor = acceptance_floor(cal)
+    # the floor of these frames' regime (colour-only where depth is zeroed and the calibration has one)
+    floor = acceptance_floor(cal) if cal is None else cal.regime({"depth_valid": 0.0 if zero_depth else 1.0}).floor
     keep: list[tuple[float, int, np.ndarray, np.ndarray, object, float]] = []
     turned = 0.0
     last = yaw0
@@ -72,7 +73,7 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
                 xf, yf = (float(v) for v in sim.field.to_field(s.e, s.n))
                 psi = float(wrap_angle(s.yaw - lane_yaw))
                 true_off = (sim.field.lane_center_y(k) - yf) / math.cos(psi)
-                acc = bool(path.found and taken_confidence(path) >= floor)
+                acc = bool(path.found and taken_confidence(path) >= acceptance_floor(cal, path))
                 bad = acc and (abs(det - h) > WRONG_DEG or abs(path.offset_m - true_off) > WRONG_M)
                 judged.append((acc, bad))
                 if worst and path.found:

@@ -206,9 +206,12 @@ class PathModel:
                 yaw_err = self._yaw_error(small_rgb, small_depth, small, heat, path if depth_m is None else None)
             path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px, yaw_err)
             if cal is not None:
-                path.p_right = cal.probability(path.features)
-                if path.p_right < cal.floor:
-                    path.reason = f"refused: p_right {path.p_right:.2f} below the calibrated floor {cal.floor:.2f}"
+                reg = cal.regime(path.features)  # colour-only frames by their own model and levels
+                path.p_right = reg.probability(path.features)
+                path.floor, path.slow_below = reg.floor, reg.slow_below
+                if path.p_right < reg.floor:
+                    kind = "colour-only floor" if reg is not cal else "calibrated floor"
+                    path.reason = f"refused: p_right {path.p_right:.2f} below the {kind} {reg.floor:.2f}"
         sx, sy = w / self.size[0], h / self.size[1]
         path.u_px = (path.u_px + 0.5) * sx - 0.5
         path.v_px = (path.v_px + 0.5) * sy - 0.5

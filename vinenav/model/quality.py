@@ -32,8 +32,10 @@ within 0.15 m of a lane in view. The same run derives, over the views the naviga
 front or back path in, the acceptance floor (the lowest ``p_right`` above which at most 1 % of
 the accepted paths on the held-out vineyards are wrong: heading off by more than 5 deg or offset
 by more than 0.25 m, or no lane there at all) and the slow-down (the lowest ``p_right`` above which at most
-5 % are not right). Both travel with every path message, so the planner refuses and slows by the
-calibration of the weights that made the path. The calibration lives beside the weights as
+5 % are not right). Colour-only frames (depth on under ``COLOUR_ONLY_BELOW`` of the frame) have
+a model and levels of their own (``Calibration.colour``). Both levels travel with every path
+message, so the planner refuses and slows by the calibration (and regime) of the weights and the
+frame that made the path. The calibration lives beside the weights as
 ``<weights>.calibration.json`` and names the weights' sha256: weights retrained without a new
 calibration run uncalibrated (the navigator's constant floor, a warning at start).
 """
@@ -58,6 +60,9 @@ WRONG = {"heading_deg": 5.0, "offset_m": 0.25}  # a path this far off (or with n
 FLIP_MISSING_DEG, FLIP_MISSING_M = 30.0, 1.0  # the mirrored frame found no path
 YAW_TEST_DEG = 8.0  # the turned pass turns the view by this
 YAW_MISSING_DEG = 8.0  # the turned frame found no path: as far off as not turning at all
+# depth on less of the frame than this: the colour-only regime (a colour camera, a D435 in the
+# sun), with a model and levels of its own where the calibration has them (``Calibration.colour``)
+COLOUR_ONLY_BELOW = 0.05
 
 
 def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
@@ -143,11 +148,25 @@ class Calibration:
     fitted_on: dict = field(default_factory=dict)
     validation: dict = field(default_factory=dict)
     format: str = "vinenav-calibration/1"
+    # the colour-only regime's own model, floor and slow-down (frames with depth on less than
+    # COLOUR_ONLY_BELOW of them): its wrong paths are not those of a frame with depth
+    colour: Calibration | None = None
+
+    def regime(self, f: dict[str, float]) -> Calibration:
+        """The calibration that judges a path of these features: the colour-only one for a frame
+        (nearly) without depth where there is one, this one otherwise."""
+        if self.colour is not None and f.get("depth_valid", 1.0) < COLOUR_ONLY_BELOW:
+            return self.colour
+        return self
 
     def probability(self, f: dict[str, float]) -> float:
         """p_right of a found path's features: 0 when the mirrored pass disagrees by more than
-        what counts as a wrong path (one of the two is wrong); the model's output otherwise, each
-        feature clipped to the range it had in the fit (a quadratic model must not extrapolate)."""
+        what counts as a wrong path (one of the two is wrong); the model (of the frame's regime)
+        otherwise, each feature clipped to the range it had in the fit (a quadratic model must
+        not extrapolate)."""
+        reg = self.regime(f)
+        if reg is not self:
+            return reg.probability(f)
         if mirror_refuses(f.get("flip_heading_deg", 0.0), f.get("flip_offset_m", 0.0)):
             return 0.0
         v = vector(f, self.features)
@@ -157,7 +176,7 @@ class Calibration:
         if self.terms:
             x = expand(x, self.terms)[0]
         z = float(np.dot(self.coef, x) + self.intercept)
-        return float(1.0 / (1.0 + math.exp(-max(-50.0, min(50.0, z)))))
+        return float(1.0 / (1.0 + math.exp(-max(-30.0, min(30.0, z)))))  # under 1: a floor of 1 refuses all
 
     def save(self, path: str | FsPath) -> FsPath:
         p = FsPath(path)
@@ -171,8 +190,17 @@ class Calibration:
             d = json.loads(FsPath(path).read_text())
         except (OSError, ValueError) as e:
             raise ValueError(f"{path}: not a calibration file ({e})") from None
-        if d.get("format") != "vinenav-calibration/1":
+        if not isinstance(d, dict) or d.get("format") != "vinenav-calibration/1":
             raise ValueError(f"{path}: field 'format' is not vinenav-calibration/1")
+        colour = d.get("colour")
+        if colour is not None:
+            if not isinstance(colour, dict):
+                raise ValueError(f"{path}: field 'colour' is not a calibration")
+            d = {**d, "colour": cls._of(colour, f"{path}: field 'colour'")}
+        return cls._of(d, str(path))
+
+    @classmethod
+    def _of(cls, d: dict, path: str) -> Calibration:
         for k in ("features", "mean", "scale", "coef", "intercept", "floor", "slow_below"):
             if k not in d:
                 raise ValueError(f"{path}: field '{k}' missing")
@@ -190,6 +218,8 @@ class Calibration:
         for k in ("floor", "slow_below"):
             if not 0.0 <= float(d[k]) <= 1.0:
                 raise ValueError(f"{path}: field '{k}' = {d[k]} is not within 0..1")
+        if d.get("colour") is not None and not isinstance(d["colour"], Calibration):
+            raise ValueError(f"{path}: field 'colour' is not a calibration")
         return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
 
@@ -224,10 +254,15 @@ def taken_confidence(path) -> float:
     return float(path.confidence if p is None else p)
 
 
-def acceptance_floor(cal: Calibration | None) -> float:
-    """The floor the navigator accepts paths from: the calibration's, or for uncalibrated weights
-    its constant ``UNCALIBRATED_FLOOR`` (``NavParams.min_confidence``)."""
-    return float(cal.floor) if cal is not None else UNCALIBRATED_FLOOR
+def acceptance_floor(cal: Calibration | None, path=None) -> float:
+    """The floor the navigator accepts paths from: the calibration's (of the regime a found
+    ``path`` was judged in: the floor it carries), or for uncalibrated weights its constant
+    ``UNCALIBRATED_FLOOR`` (``NavParams.min_confidence``)."""
+    if cal is None:
+        return UNCALIBRATED_FLOOR
+    if path is not None and getattr(path, "p_right", None) is not None and getattr(path, "found", False):
+        return float(path.floor)
+    return float(cal.floor)
 
 
 def accepted(msg) -> bool:
