@@ -312,3 +312,21 @@ def test_the_fit_sets_a_floor_for_each_regime_from_its_own_wrong_paths():
     assert one.colour is None and set(res1["validation"]["regimes"]) == {"depth"}
     assert reg["depth"]["floor"] < 0.5 and reg["depth"]["accepted"] > 0.6 * reg["depth"]["paths"]
     assert reg["colour"]["floor"] == 1.0 and reg["colour"]["accepted"] == 0  # a fifth wrong at any level
+
+
+def test_the_places_of_the_calibration_turns():
+    from vinenav.learning.calibrate import PLACES, place_of
+    from vinenav.sim.field import Field
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec("crt")
+    fld = Field(spec)
+    first, lane0 = float(fld.line_y[0]), fld.lane_center_y(0)
+    x, y = place_of(fld, spec, "outside")
+    # half a lane beyond the first vine line, on the side away from the lanes: in no lane
+    assert abs(y - first) == pytest.approx(abs(lane0 - first)) and (y - first) * (lane0 - first) < 0
+    assert int(fld.lane_at(x, y)) == -1
+    assert place_of(fld, spec, "mid") == (spec.line_length_m / 2, fld.lane_center_y(spec.lanes // 2))
+    assert PLACES[:3] == ("mid", "end", "outer")  # the indices older frames were stored with
+    with pytest.raises(ValueError, match="place 'roof'"):
+        place_of(fld, spec, "roof")

@@ -2,8 +2,10 @@
 to mean something (model/quality.py).
 
 On K simulated vineyards drawn from the calibration seeds (800000 on: never trained on, never
-benchmarked) the robot turns 360 deg in place at three places: mid-lane in the middle lane, 4 m
-before that lane's end (the headland fills the view) and in the outer lane (the field's edge).
+benchmarked) the robot turns 360 deg in place at each of ``--places`` (``PLACES``): mid-lane in
+the middle lane, 4 m before that lane's end (the headland fills the view), in the outer lane (the
+field's edge; these three by default) and half a lane outside the first vine line (vines on one
+side only: ``outside``).
 Every front frame is run twice, with depth as rendered and with depth all zeros (a D435 in the
 sun, a colour-only camera), and every found path is compared with the lanes in view: **right**
 when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wrong** when none is
@@ -34,7 +36,7 @@ but on frames unlike them its products turn round: on the real frames it put rig
 - the **slow-down**: the lowest p_right from which on at most 5 % are not right.
 
 Writes ``<weights>.calibration.json`` beside the weights (or ``--out``), the features of every
-frame (``frames.npz``, per vineyard: a stopped run resumes) and ``reliability.png`` under ``-o``.
+frame (``frames-SEED-PLACE.npz``: a stopped run resumes) and ``reliability.png`` under ``-o``.
 """
 
 from __future__ import annotations
@@ -78,6 +80,13 @@ MODELS = ("monotone", "quadratic")
 # the views the navigator takes a front or back path in: facing along a lane within this (the
 # tracking states, and the end of the turn in, square to the lanes); the floor is set on them
 DOMAIN_DEG = 30.0
+# where the robot turns in place in each vineyard: mid-lane in the middle lane, 4 m before that
+# lane's end (the headland fills the view), in the outer lane (the field's edge), and half a lane
+# outside the first vine line (vines on one side only: a strip beside a vine line is no lane)
+PLACES = ("mid", "end", "outer", "outside")
+# the packaged calibration's: with "outside" the floors rise to 0.93-0.94 (docs/perception.md: the
+# features cannot tell a strip beside one vine line from a lane), too high to drive on
+DEFAULT_PLACES = ("mid", "end", "outer")
 # how the collected frames were judged (lanes_in_view): frames judged otherwise are collected again
 LABELS = "corridor-in-view/2"
 
@@ -122,23 +131,39 @@ def judge(heading: float, offset: float, truths: list[tuple[float, float]]) -> t
     return right, wrong, dh, do
 
 
-def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5, say=print) -> dict[str, np.ndarray]:
-    """Features and judgements of every found path in the three in-place turns of one vineyard."""
+def place_of(field, spec, name: str) -> tuple[float, float]:
+    """Field point (x along the lanes, y across) of one of the ``PLACES`` of a vineyard."""
+    L, mid = spec.line_length_m, spec.lanes // 2
+    if name == "mid":
+        return L / 2, field.lane_center_y(mid)
+    if name == "end":
+        return L - 4.0, field.lane_center_y(mid)
+    if name == "outer":
+        return L * 0.3, field.lane_center_y(0)
+    if name == "outside":  # half a lane beyond the first vine line: vines on one side only
+        return L * 0.5, 2.0 * float(field.line_y[0]) - field.lane_center_y(0)
+    raise ValueError(f"place {name!r} is not one of {', '.join(PLACES)}")
+
+
+def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5, say=print,
+                     places: tuple[str, ...] = PLACES) -> dict[str, np.ndarray]:
+    """Features and judgements of every found path in the in-place turns of one vineyard, at
+    each of ``places`` (``place`` holds the index in ``PLACES``)."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
     spec = load_spec(f"random:{seed}")
-    L = spec.line_length_m
-    mid = spec.lanes // 2
-    places = [("mid", mid, L / 2), ("end", mid, L - 4.0), ("outer", 0, L * 0.3)]
     rows: dict[str, list] = {"x": [], "right": [], "wrong": [], "found": [], "herr": [], "oerr": [], "rel_deg": [],
                              "place": [], "zero_depth": [], "in_view": [], "heading_rad": [], "offset_m": [],
                              "pose": []}
-    for pi, (name, lane, x0) in enumerate(places):
-        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=lane, start_x_m=x0))
+    for name in places:
+        pi = PLACES.index(name)
+        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
         try:
+            x0, y0 = place_of(sim.field, spec, name)
+            sim.base.place(*(float(v) for v in sim.field.to_enu(x0, y0)), sim.field.yaw)
             cam = None
             turned, last = 0.0, sim.base.state.yaw
             while turned < 2 * math.pi:
@@ -178,8 +203,8 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
             sim.close()
     out = {k: np.asarray(v) for k, v in rows.items()}
     fnd = out["found"].astype(bool)
-    say(f"  random:{seed}: {len(fnd)} frames, {fnd.sum()} paths found, {out['right'][fnd].sum()} right, "
-        f"{out['wrong'][fnd].sum()} wrong")
+    say(f"  random:{seed} ({', '.join(places)}): {len(fnd)} frames, {fnd.sum()} paths found, "
+        f"{out['right'][fnd].sum()} right, {out['wrong'][fnd].sum()} wrong")
     return out
 
 
@@ -359,11 +384,30 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
     return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom], "colour": cv[dom]}
 
 
+def _kept(cache: Path, digest: str) -> dict[str, np.ndarray] | None:
+    """The frames of one vineyard's place collected before, when by these weights, with these
+    features and judged as now; None otherwise."""
+    if not cache.is_file():
+        return None
+    z = np.load(cache)
+    meta = ("weights_sha256", "features", "labels")
+    if not all(m in z.files for m in meta):
+        return None
+    if str(z["weights_sha256"]) != digest or list(z["features"]) != list(FEATURES) or str(z["labels"]) != LABELS:
+        return None
+    return {kk: z[kk] for kk in z.files if kk not in meta}
+
+
 def main(args) -> int:
     from vinenav.model.infer import PathModel
     from vinenav.sim.randomize import CALIBRATION_SEEDS
 
     k = int(args.vineyards)
+    places = tuple(p.strip() for p in str(args.places).split(",") if p.strip())
+    if not places or any(p not in PLACES for p in places) or len(set(places)) != len(places):
+        print(f"vinenav calibrate: --places {args.places!r}: a comma-separated list of {', '.join(PLACES)}",
+              file=sys.stderr)
+        return 2
     if not 3 <= k <= 300:
         print("vinenav calibrate: --vineyards must be 3..300", file=sys.stderr)
         return 2
@@ -380,18 +424,20 @@ def main(args) -> int:
     digest = sha256_of(model.weights)
     data = []
     for i, seed in enumerate(seeds, 1):
-        cache = out / f"frames-{seed}.npz"
-        if cache.is_file():
-            z = np.load(cache)
-            if (str(z["weights_sha256"]) == digest and list(z["features"]) == list(FEATURES)
-                    and str(z.get("labels", "")) == LABELS):
-                data.append({kk: z[kk] for kk in z.files if kk not in ("weights_sha256", "features", "labels")})
-                print(f"[{i}/{k}] random:{seed}: kept from {cache}", flush=True)
-                continue
-        print(f"[{i}/{k}] random:{seed} ...", flush=True)
-        d = collect_vineyard(seed, model)
-        np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS, **d)
-        data.append(d)
+        parts, kept = [], []
+        for name in places:
+            cache = out / f"frames-{seed}-{name}.npz"
+            d = _kept(cache, digest)
+            if d is None:
+                print(f"[{i}/{k}] random:{seed} {name} ...", flush=True)
+                d = collect_vineyard(seed, model, places=(name,))
+                np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS, **d)
+            else:
+                kept.append(name)
+            parts.append(d)
+        if kept:
+            print(f"[{i}/{k}] random:{seed}: {', '.join(kept)} kept from {out}", flush=True)
+        data.append({kk: np.concatenate([d[kk] for d in parts]) for kk in parts[0]})
     n_fit = max(1, round(k * 2 / 3))
     try:
         cal, res = fit(data, n_fit, args.model, split=not args.one_floor)
@@ -401,7 +447,7 @@ def main(args) -> int:
     cal.weights_sha256 = digest
     cal.fitted_on = {"seeds": f"{seeds[0]}-{seeds[n_fit - 1]}", "validated_on": f"{seeds[n_fit]}-{seeds[-1]}",
                      "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240", "model": args.model,
-                     "places": "mid-lane, 4 m before the lane end, outer lane; 360 deg in place; depth as rendered and zeroed"}
+                     "places": ",".join(places) + ": 360 deg in place; depth as rendered and zeroed"}
     cal.validation = res["validation"]
     dest = Path(args.out) if args.out else calibration_path(model.weights)
     cal.save(dest)
@@ -437,6 +483,8 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
                    "two thirds fit, one third held out)")
     s.add_argument("--model", choices=MODELS, default="monotone", help="monotone: logistic, each feature held to the "
                    "direction it may move p_right in (default); quadratic: logistic of the features and their products")
+    s.add_argument("--places", default=",".join(DEFAULT_PLACES), help="where the robot turns in each vineyard, of "
+                   f"{', '.join(PLACES)} (default {','.join(DEFAULT_PLACES)})")
     s.add_argument("--one-floor", action="store_true", help="one model and floor for frames with depth and "
                    "colour-only ones alike (default: one each)")
     s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
