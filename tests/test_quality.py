@@ -330,3 +330,20 @@ def test_the_places_of_the_calibration_turns():
     assert PLACES[:3] == ("mid", "end", "outer")  # the indices older frames were stored with
     with pytest.raises(ValueError, match="place 'roof'"):
         place_of(fld, spec, "roof")
+
+
+def test_the_packaged_weights_come_with_their_calibration():
+    """``vinenav/data/weights/pathnet_random.calibration.json`` (``vinenav calibrate --vineyards
+    30``): made for these weights, a floor for frames with depth and one for colour-only frames,
+    and held-out figures that keep to the share of wrong paths it was set by."""
+    from vinenav.learning.calibrate import WRONG_SHARE
+    from vinenav.model.infer import DEFAULT_WEIGHTS
+    from vinenav.model.quality import load_for
+
+    cal = load_for(DEFAULT_WEIGHTS)
+    assert cal is not None and cal.colour is not None
+    assert 0.2 <= cal.floor < 1.0 and 0.2 <= cal.colour.floor < 1.0
+    v = cal.validation
+    assert v["accepted"] > 0.5 * v["paths"] and v["wrong_accepted"] <= WRONG_SHARE * v["accepted"] + 1e-9
+    assert v["central_accepted"] >= 0.9 * v["central_frames"]
+    assert cal.fitted_on["places"].startswith("mid,end,outer:")

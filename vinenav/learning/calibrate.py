@@ -64,7 +64,7 @@ from vinenav.model.quality import (
     vector,
 )
 
-WRONG_SHARE = 0.01  # at most this share of the accepted paths wrong, from the floor on
+WRONG_SHARE = 0.003  # at most this share of the accepted paths wrong, from the floor on (1 in 333)
 NOT_RIGHT_SHARE = 0.05  # at most this share not right, from the slow-down on
 LOWEST_FLOOR = 0.2  # never wrong: still no path from below this
 REFUSE_ALL = 1.0  # no level keeps to the share: every path of the regime refused (p_right < 1 always)
