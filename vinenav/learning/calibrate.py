@@ -30,9 +30,10 @@ features (scikit-learn, L2 with C = 0.3). The quadratic one fits the simulated v
 but on frames unlike them its products turn round: on the real frames it put right paths of
 0.83 confidence at p_right 0.14 and a false one at 0.76.
 
-- the **acceptance floor**: the lowest p_right from which on at most 1 % of the accepted paths
-  are wrong (the share judged over at least ``MIN_ABOVE`` paths: one wrong among the top ten is
-  not 10 %; where the top ``MIN_ABOVE`` are already over it, 1: every path refused);
+- the **acceptance floor**: the lowest p_right from which on at most 0.3 % of the accepted paths
+  are wrong (``WRONG_SHARE``; the share judged over at least ``MIN_ABOVE`` paths: one wrong
+  among the top ten is not 10 %; where the top ``MIN_ABOVE`` are already over it, 1: every path
+  refused);
 - the **slow-down**: the lowest p_right from which on at most 5 % are not right.
 
 Writes ``<weights>.calibration.json`` beside the weights (or ``--out``), the features of every
@@ -84,7 +85,7 @@ DOMAIN_DEG = 30.0
 # lane's end (the headland fills the view), in the outer lane (the field's edge), and half a lane
 # outside the first vine line (vines on one side only: a strip beside a vine line is no lane)
 PLACES = ("mid", "end", "outer", "outside")
-# the packaged calibration's: with "outside" the floors rise to 0.93-0.94 (docs/perception.md: the
+# the packaged calibration's: with "outside" the floors rise to 0.94-0.95 (docs/perception.md: the
 # features cannot tell a strip beside one vine line from a lane), too high to drive on
 DEFAULT_PLACES = ("mid", "end", "outer")
 # how the collected frames were judged (lanes_in_view): frames judged otherwise are collected again

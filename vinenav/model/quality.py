@@ -29,7 +29,7 @@ A logistic model of these features (each held to the direction it may move p_rig
 calibrate`` on simulated vineyards held out from training (calibration seeds 800000-899999),
 gives ``p_right``: the probability that the path is right, heading within 3 deg and offset
 within 0.15 m of a lane in view. The same run derives, over the views the navigator takes a
-front or back path in, the acceptance floor (the lowest ``p_right`` above which at most 1 % of
+front or back path in, the acceptance floor (the lowest ``p_right`` above which at most 0.3 % of
 the accepted paths on the held-out vineyards are wrong: heading off by more than 5 deg or offset
 by more than 0.25 m, or no lane there at all) and the slow-down (the lowest ``p_right`` above which at most
 5 % are not right). Colour-only frames (depth on under ``COLOUR_ONLY_BELOW`` of the frame) have
