@@ -66,3 +66,24 @@ def test_adapt_runs_the_four_steps_and_writes_the_card(tmp_path, fake_steps, cap
 def test_adapt_refuses_missing_base_weights(tmp_path, fake_steps, capsys):
     assert ad.adapt("crt", str(tmp_path), init=str(tmp_path / "none.pt")) == 2
     assert "none.pt: no such file" in capsys.readouterr().err and not fake_steps
+
+
+def test_adapt_calibrates_the_adapted_weights_when_asked(tmp_path, fake_steps, monkeypatch, capsys):
+    seen = []
+
+    def calibrate(args):
+        seen.append((args.weights, args.vineyards, args.output, args.out))
+        return 0
+
+    monkeypatch.setattr("vinenav.learning.calibrate.main", calibrate)
+    out = tmp_path / "adapt"
+    assert ad.adapt("random:17", str(out), epochs=1, calibrate=4) == 0
+    assert seen == [(str(out / "adapted.pt"), 4, str(out / "calibrate"), None)]  # beside the weights
+    assert "adapted.calibration.json" in (out / "adapted.md").read_text()
+    assert "[5/5] calibrate" in capsys.readouterr().out
+    # a calibration that fails says so, and the adapted weights stay
+    monkeypatch.setattr("vinenav.learning.calibrate.main", lambda args: 2)
+    assert ad.adapt("random:17", str(out), epochs=1, calibrate=4) == 2
+    assert "runs uncalibrated" in capsys.readouterr().err and (out / "adapted.pt").is_file()
+    assert ad.adapt("random:17", str(out), calibrate=2) == 2  # too few vineyards to fit and hold out
+    assert "--calibrate must be" in capsys.readouterr().err

@@ -9,7 +9,12 @@ new field, in one command.
    the training where it stopped and skips the steps already done);
 4. **package** the best epoch as ``adapted.pt`` (fp16) with its model card ``adapted.md`` beside
    it: the base weights, the drive, the frames, the training, the validation figures and the wall
-   time of each step.
+   time of each step;
+5. with ``--calibrate K``, **calibrate** the adapted weights on K of the calibration vineyards
+   (``vinenav calibrate``, about 80 s a vineyard; the features under ``OUT/calibrate``, resumable):
+   ``adapted.calibration.json`` beside them, so that the navigator takes its floors from them.
+   Without it the adapted weights run uncalibrated (the navigator's constant floor, a warning):
+   a calibration belongs to the weights it was made for.
 
 Then ``vinenav navigate --vineyard SPEC --weights OUT/adapted.pt`` (or ``demo``, or
 ``PERCEPTION_WEIGHTS=OUT/adapted.pt`` for a compose file) drives on it.
@@ -28,7 +33,7 @@ from vinenav import cliargs
 
 def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
           size: tuple[int, int] = (320, 240), cameras: tuple[str, ...] = ("front", "back"), lr: float = 3e-4,
-          robot: bool = False, field: str | None = None, threads: int = 0, say=print) -> int:
+          robot: bool = False, field: str | None = None, threads: int = 0, calibrate: int = 0, say=print) -> int:
     from vinenav.learning.annotate import annotate
     from vinenav.learning.collect import collect
     from vinenav.model.infer import weights_path
@@ -38,6 +43,9 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
         base = weights_path(init)
     except ValueError as e:
         print(f"vinenav adapt: --init {e}", file=sys.stderr)
+        return 2
+    if calibrate and not 3 <= calibrate <= 300:
+        print("vinenav adapt: --calibrate must be 0 (none) or 3..300 vineyards", file=sys.stderr)
         return 2
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -84,9 +92,30 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     (root / "adapted.md").write_text(card)
     (root / "adapted.json").write_text(json.dumps({"weights": info, "base": str(base), "vineyard": vineyard,
                                                    "lanes": lanes, "history": hist, "wall_s": walls}, indent=1))
+    steps = 5 if calibrate else 4
+    say(f"[4/{steps}] {info['file']} ({info['bytes'] / 1e6:.1f} MB) and its card {root / 'adapted.md'}")
+    if calibrate:
+        # 5. the confidence of the adapted weights, calibrated on vineyards none of them saw
+        from vinenav.learning import calibrate as cal
+        from vinenav.model.quality import calibration_path
+
+        t0 = time.monotonic()
+        say(f"[5/5] calibrate: {calibrate} calibration vineyards -> {root / 'calibrate'}")
+        parser = argparse.ArgumentParser()
+        cal.arguments_calibrate(parser)
+        code = cal.main(parser.parse_args(["--weights", str(info["file"]), "--vineyards", str(calibrate),
+                                           "-o", str(root / "calibrate")]))
+        walls["calibrate"] = time.monotonic() - t0
+        if code:
+            print(f"vinenav adapt: the calibration failed (exit {code}); {info['file']} runs uncalibrated",
+                  file=sys.stderr)
+            return code
+        with open(root / "adapted.md", "a") as fh:
+            fh.write(f"- **Calibration**: `vinenav calibrate --weights {info['file']} --vineyards {calibrate} -o "
+                     f"{root / 'calibrate'}` ({walls['calibrate'] / 60:.1f} min): "
+                     f"`{calibration_path(info['file']).name}` beside the weights.\n")
     total = time.monotonic() - t_all
-    say(f"[4/4] {info['file']} ({info['bytes'] / 1e6:.1f} MB) and its card {root / 'adapted.md'}; "
-        f"{total / 60:.1f} min in all")
+    say(f"done: {total / 60:.1f} min in all")
     say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
     return 0
 
@@ -130,7 +159,7 @@ The path network fine-tuned on one RTK drive of {where} by `vinenav adapt`.
 
 def main(args) -> int:
     return adapt(args.vineyard, args.output, args.lanes, args.epochs, args.init, args.size, tuple(args.cameras),
-                 robot=args.robot, field=args.field, threads=args.threads)
+                 robot=args.robot, field=args.field, threads=args.threads, calibrate=args.calibrate)
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -147,6 +176,8 @@ def arguments_adapt(s: argparse.ArgumentParser) -> None:
     s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers")
     s.add_argument("--field", help="FIELD.geojson (required with --robot)")
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    s.add_argument("--calibrate", type=int, default=0, metavar="K", help="then calibrate the adapted weights on K "
+                   "calibration vineyards (3..300, about 80 s each; default 0: uncalibrated)")
 
 
 def run_adapt(args: argparse.Namespace) -> int:
