@@ -95,28 +95,35 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     steps = 5 if calibrate else 4
     say(f"[4/{steps}] {info['file']} ({info['bytes'] / 1e6:.1f} MB) and its card {root / 'adapted.md'}")
     if calibrate:
-        # 5. the confidence of the adapted weights, calibrated on vineyards none of them saw
-        from vinenav.learning import calibrate as cal
-        from vinenav.model.quality import calibration_path
-
-        t0 = time.monotonic()
-        say(f"[5/5] calibrate: {calibrate} calibration vineyards -> {root / 'calibrate'}")
-        parser = argparse.ArgumentParser()
-        cal.arguments_calibrate(parser)
-        code = cal.main(parser.parse_args(["--weights", str(info["file"]), "--vineyards", str(calibrate),
-                                           "-o", str(root / "calibrate")]))
-        walls["calibrate"] = time.monotonic() - t0
+        code = _calibrate(info, root, calibrate, walls, say)
         if code:
-            print(f"vinenav adapt: the calibration failed (exit {code}); {info['file']} runs uncalibrated",
-                  file=sys.stderr)
             return code
-        with open(root / "adapted.md", "a") as fh:
-            fh.write(f"- **Calibration**: `vinenav calibrate --weights {info['file']} --vineyards {calibrate} -o "
-                     f"{root / 'calibrate'}` ({walls['calibrate'] / 60:.1f} min): "
-                     f"`{calibration_path(info['file']).name}` beside the weights.\n")
     total = time.monotonic() - t_all
     say(f"done: {total / 60:.1f} min in all")
     say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
+    return 0
+
+
+def _calibrate(info: dict, root: Path, k: int, walls: dict[str, float], say=print) -> int:
+    """Step 5: the confidence of the adapted weights calibrated on ``k`` vineyards none of them
+    saw (``vinenav calibrate``), the calibration beside them and a line in their card."""
+    from vinenav.learning import calibrate as cal
+    from vinenav.model.quality import calibration_path
+
+    t0 = time.monotonic()
+    say(f"[5/5] calibrate: {k} calibration vineyards -> {root / 'calibrate'}")
+    parser = argparse.ArgumentParser()
+    cal.arguments_calibrate(parser)
+    code = cal.main(parser.parse_args(["--weights", str(info["file"]), "--vineyards", str(k),
+                                       "-o", str(root / "calibrate")]))
+    walls["calibrate"] = time.monotonic() - t0
+    if code:
+        print(f"vinenav adapt: the calibration failed (exit {code}); {info['file']} runs uncalibrated", file=sys.stderr)
+        return code
+    with open(root / "adapted.md", "a") as fh:
+        fh.write(f"- **Calibration**: `vinenav calibrate --weights {info['file']} --vineyards {k} -o "
+                 f"{root / 'calibrate'}` ({walls['calibrate'] / 60:.1f} min): "
+                 f"`{calibration_path(info['file']).name}` beside the weights.\n")
     return 0
 
 
