@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinenav.model.quality import UNCALIBRATED_FLOOR, acceptance_floor, taken_confidence
+from vinenav.model.quality import acceptance_floor, taken_confidence
 
 HEADING_TOL_DEG = 5.0
 BOTTOM_TOL = 0.10  # of the image width
@@ -112,7 +112,7 @@ def score_frame(f: dict, path, H: np.ndarray, K: np.ndarray, size: tuple[int, in
     w, h = size
     conf = taken_confidence(path)  # calibrated where the weights are
     if floor is None:
-        floor = float(path.floor) if getattr(path, "p_right", None) is not None else UNCALIBRATED_FLOOR
+        floor = acceptance_floor(None, path)
     accepted = bool(path.found and conf >= floor)
     line = []
     if path.found and len(path.u_px):

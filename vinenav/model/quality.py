@@ -255,14 +255,12 @@ def taken_confidence(path) -> float:
 
 
 def acceptance_floor(cal: Calibration | None, path=None) -> float:
-    """The floor the navigator accepts paths from: the calibration's (of the regime a found
-    ``path`` was judged in: the floor it carries), or for uncalibrated weights its constant
+    """The floor the navigator accepts paths from: the one a calibrated ``path`` carries (of the
+    regime it was judged in), else the calibration's, or for uncalibrated weights the constant
     ``UNCALIBRATED_FLOOR`` (``NavParams.min_confidence``)."""
-    if cal is None:
-        return UNCALIBRATED_FLOOR
-    if path is not None and getattr(path, "p_right", None) is not None and getattr(path, "found", False):
+    if path is not None and getattr(path, "p_right", None) is not None:
         return float(path.floor)
-    return float(cal.floor)
+    return UNCALIBRATED_FLOOR if cal is None else float(cal.floor)
 
 
 def accepted(msg) -> bool:
