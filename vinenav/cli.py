@@ -19,6 +19,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("collect", "vinenav.learning.collect", "drive lanes on RTK with heading excursions, recorded for annotation"),
     ("annotate", "vinenav.learning.annotate", "label every frame of an RTK drive with its lane (heatmap dataset)"),
     ("label-quality", "vinenav.learning.labelcheck", "auto labels vs the simulator's true lane centre line"),
+    ("collect-negatives", "vinenav.learning.negatives", "views with no lane (outside the outer vine lines), labelled no path"),
     ("dataset", "vinenav.learning.dataset", "annotated datasets"),
     ("train", "vinenav.model.train", "train the path network on annotated datasets"),
     ("adapt", "vinenav.learning.adapt", "one RTK drive of a new field -> weights fine-tuned for it"),
@@ -73,8 +74,7 @@ def _attr(module: str, command: str, what: str):
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """The whole command line, or with ``only`` the options of that one command alone (the rest
-    listed by name and help, their modules not imported)."""
+    """The whole command line; with ``only``, that command's options alone (no other module imported)."""
     p = argparse.ArgumentParser(prog="vinenav", description="Camera-only vineyard navigation over Zenoh.")
     p.add_argument("--version", action="version", version=f"vinenav {__version__}")
     z = p.add_argument_group("zenoh (default: peer on loopback, multicast scouting off)")

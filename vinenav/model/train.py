@@ -111,7 +111,7 @@ def validate(model: nn.Module, batches, loss_fn) -> dict:
     from vinenav.model.path import extract_path
 
     model.eval()
-    tot, n, col_err, found, frames, vis = 0.0, 0, [], 0, 0, 0
+    tot, n, col_err, found, frames, vis, false_paths = 0.0, 0, [], 0, 0, 0, 0
     with torch.no_grad():
         for x, y in batches:
             logit = model(x)
@@ -124,6 +124,7 @@ def validate(model: nn.Module, batches, loss_fn) -> dict:
                 has = t.max() > 0.5
                 vis += has
                 path = extract_path(p)
+                false_paths += bool(path.found and not has)
                 if has and path.found:
                     found += 1
                     rows = (path.v_px + 0.5) / 2 - 0.5
@@ -133,7 +134,9 @@ def validate(model: nn.Module, batches, loss_fn) -> dict:
                         col_err.append(np.abs((path.u_px[ok] + 0.5) / 2 - 0.5 - t[r[ok]].argmax(axis=1)).mean())
     model.train()
     return {"val_loss": tot / max(n, 1), "val_col_err_px": float(np.mean(col_err)) if col_err else float("nan"),
-            "val_found": float(found / max(vis, 1))}
+            "val_found": float(found / max(vis, 1)),
+            # frames whose label has no path (the lane out of view, negatives) on which one is found
+            "val_false_path": float(false_paths / (frames - vis)) if frames > vis else float("nan")}
 
 
 def plot_losses(rows: list[dict], png: Path) -> None:
@@ -295,7 +298,9 @@ def train(cfg: TrainConfig) -> dict:
             log.flush()
             plot_losses(history, out / "loss.png")
             say(f"epoch {epoch + 1}: train {row['train_loss']:.4f}, val {row['val_loss']:.4f}, column error "
-                f"{row['val_col_err_px']:.2f} px, found {100 * row['val_found']:.0f} %" + ("  (best)" if improved else ""))
+                f"{row['val_col_err_px']:.2f} px, found {100 * row['val_found']:.0f} %"
+                + (f", a path on {100 * row['val_false_path']:.0f} % of the frames with none" if math.isfinite(row["val_false_path"]) else "")
+                + ("  (best)" if improved else ""))
     if log:
         log.close()
     if ddp:

@@ -1,0 +1,51 @@
+"""``vinenav collect-negatives``: views outside the outer vine lines, every label empty."""
+
+import numpy as np
+import pytest
+
+from vinenav.learning import negatives
+from vinenav.learning.dataset import Dataset
+from vinenav.sim.field import Field
+from vinenav.sim.spec import load_spec
+
+
+def test_places_lie_outside_the_outer_vine_lines_on_both_sides():
+    spec = load_spec("random:217")
+    field = Field(spec)
+    got = negatives.places(spec, field, 6, np.random.default_rng(0))
+    assert [s for s, _, _ in got] == ["first", "last"] * 3
+    lo, hi = float(field.line_y[0]), float(field.line_y[-1])
+    for side, x, y in got:
+        beyond = lo - y if side == "first" else y - hi
+        assert 0.4 * spec.lane_width_m - 1e-9 <= beyond <= min(spec.lane_width_m, spec.headland_m - 1.0) + 1e-9
+        assert 0.1 * spec.line_length_m <= x <= 0.9 * spec.line_length_m
+        assert field.lane_at(x, y) == -1  # in no lane
+
+
+@pytest.mark.parametrize("seed", [0, 800_000, 900_003])
+def test_only_training_seeds(seed, tmp_path, capsys):
+    assert negatives.collect_negatives(str(tmp_path), 1, seed) == 2
+    assert "training seeds" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_at_least_two_turns(tmp_path, capsys):
+    assert negatives.collect_negatives(str(tmp_path), 1, 217, turns=1) == 2
+    assert "--turns" in capsys.readouterr().err
+
+
+@pytest.mark.integration
+def test_a_vineyard_becomes_a_dataset_of_empty_labels(tmp_path):
+    out = tmp_path / "random-217" / "dataset"
+    counts = negatives.collect_vineyard(217, out, (64, 48), turns=2, step_deg=45.0, say=lambda m: None)
+    assert counts == {"train": 8, "val": 8}
+    ds = Dataset(out)
+    assert len(ds) == 16 and len(ds.frames("train")) == 8 and len(ds.frames("val")) == 8
+    assert ds.info["width"] == 64 and ds.info["label_width"] == 32 and ds.info["camera"] == "front"
+    s = ds.sample(0)
+    assert s.rgb.shape == (48, 64, 3) and s.depth_mm.shape == (48, 64) and s.label.shape == (24, 32)
+    assert all(ds.sample(i).label.max() == 0 for i in range(len(ds)))  # no path anywhere
+    assert all(not m["visible"] for m in ds.meta)
+    assert s.rgb.std() > 5  # a rendered view, not a blank image
+    yaws = [m["yaw_to_lines_rad"] for m in ds.meta[:8]]
+    assert np.ptp(np.unwrap(yaws)) > np.radians(300)  # a full turn

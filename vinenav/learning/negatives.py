@@ -1,0 +1,156 @@
+"""``vinenav collect-negatives``: views with no lane to follow, labelled "no path".
+
+An RTK drive teaches the network what a lane looks like: every frame of it is labelled with the
+lane the robot drives in. It never shows the network what is *not* a lane, and the network draws
+a confident straight path wherever the ground runs ahead between green: on the strip beside the
+field's outer vine line (vines on one side only, a hedge or open ground on the other), the
+navigator would drive it. This collects such views in random training vineyards and writes them
+as a dataset whose every label is empty, to be trained on beside the annotated drives.
+
+In each vineyard (``--random N --random-from SEED``, training seeds only) the robot is put down
+beside the outer vine lines, outside the field (both sides; ``--turns`` places, at a random point
+along the line, a random 0.4-1.0 lane widths beyond it) and turns in place through a full
+circle, one frame every ``--step-deg``: along the vine line, facing away from the field, facing
+its side. Nowhere there is a lane between two vine lines (the lane beyond the outer line lies
+behind its canopy, and the robot is not in it), so the label of every frame is "no path". On a
+real field the same views come from driving once around the outside of the field; here the
+simulator's pose stands in for the RTK fix.
+
+Layout: ``OUT/random-S/dataset/``, a vinenav dataset (``dataset.py``) of the front camera, the
+last place of each vineyard its validation split; ``vinenav dataset info`` reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from vinenav import cliargs
+
+# how far beyond the outer vine line the robot is put down, in lane widths: from the strip right
+# beside the canopy to a lane width out
+BEYOND_LANES = (0.4, 1.0)
+ALONG = (0.1, 0.9)  # where along the vine line, as a share of its length
+
+
+def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str, float, float]]:
+    """(side, x, y) in the field frame of ``turns`` places outside the outer vine lines, the
+    sides taken in turn; never farther out than the headland's ground reaches."""
+    out = []
+    room = max(0.5, spec.headland_m - 1.0)
+    for k in range(turns):
+        side = ("first", "last")[k % 2]
+        d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, room)
+        x = rng.uniform(*ALONG) * spec.line_length_m
+        y = float(field.line_y[0]) - d if side == "first" else float(field.line_y[-1]) + d
+        out.append((side, float(x), y))
+    return out
+
+
+def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, step_deg: float,
+                     say=print) -> dict:
+    """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
+    from vinenav.learning.annotate import LabelParams
+    from vinenav.learning.dataset import FORMAT, ShardWriter
+    from vinenav.mapping.geo import wrap_angle
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec(f"random:{seed}")
+    rng = np.random.default_rng(seed)
+    w, h = size
+    out.mkdir(parents=True, exist_ok=True)
+    writer = ShardWriter(out, (w, h), (w // 2, h // 2))
+    empty = np.zeros((h // 2, w // 2), np.uint8)
+    counts: Counter = Counter()
+    sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0))
+    n, intr = 0, None
+    try:
+        where = places(spec, sim.field, turns, rng)
+        with open(out / "frames.jsonl", "w") as meta:
+            for k, (side, x, y) in enumerate(where):
+                split = "val" if k == len(where) - 1 else "train"
+                e, nn_ = (float(v) for v in sim.field.to_enu(x, y))
+                start = rng.uniform(0, 2 * math.pi)
+                for yaw in start + np.radians(np.arange(0.0, 360.0, step_deg)):
+                    sim.base.place(e, nn_, float(yaw))
+                    (f,) = sim.frames(["front"])
+                    intr = f.intrinsics
+                    shard, row = writer.append(f.rgb.array(), f.depth.array(), empty)
+                    psi = float(wrap_angle(yaw - sim.field.yaw))
+                    meta.write(json.dumps({"i": n, "shard": shard, "row": row, "lane": f"outside-{side}",
+                                           "split": split, "visible": False, "visible_px": 0.0,
+                                           "x_m": round(x, 2), "y_m": round(y, 2), "yaw_to_lines_rad": round(psi, 4),
+                                           "offset_m": 0.0, "heading_rad": 0.0, "path_px": []}) + "\n")
+                    counts[split] += 1
+                    n += 1
+                say(f"  random:{seed} place {k + 1}/{len(where)}: {side} line, x {x:.1f} m, "
+                    f"{abs(y - (sim.field.line_y[0] if side == 'first' else sim.field.line_y[-1])):.2f} m beyond it")
+    finally:
+        sim.close()
+    shards = writer.close()
+    index = {"format": FORMAT, "source": f"random:{seed} (simulated: in-place turns outside the outer vine lines)",
+             "field": f"random:{seed}", "camera": "front", "robot": sim.robot.name,
+             "mount": sim.robot.cameras["front"].model_dump(), "width": w, "height": h,
+             "label_width": w // 2, "label_height": h // 2,
+             "sigma_px": LabelParams().sigma_for(w // 2), "intrinsics": intr.model_dump() if intr else None,
+             "kind": "negatives: no lane in view, every label empty",
+             "places": [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where],
+             "step_deg": step_deg,
+             "split": {"rule": "last place", "describe": "the last place of the vineyard is validation"},
+             "frames": n, "counts": {f"{s}_out_of_view": c for s, c in sorted(counts.items())},
+             "skipped": {}, "shards": shards, "lanes": {}}
+    (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
+    return dict(counts)
+
+
+def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
+                      turns: int = 4, step_deg: float = 3.0) -> int:
+    from vinenav.sim.randomize import TRAIN_SEEDS
+
+    seeds = list(range(first_seed, first_seed + count))
+    bad = [s for s in seeds if s not in TRAIN_SEEDS]
+    if count < 1 or bad:
+        print(f"vinenav collect-negatives --random {count} --random-from {first_seed}: training seeds are "
+              f"{TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (the others are held for calibration and evaluation)",
+              file=sys.stderr)
+        return 2
+    if turns < 2:
+        print(f"vinenav collect-negatives: --turns {turns}: at least 2 (one of them validation)", file=sys.stderr)
+        return 2
+    if not 0.5 <= step_deg <= 90:
+        print(f"vinenav collect-negatives: --step-deg {step_deg:g}: within 0.5..90", file=sys.stderr)
+        return 2
+    root = Path(out)
+    total: Counter = Counter()
+    for k, s in enumerate(seeds, 1):
+        print(f"[{k}/{count}] random:{s}", flush=True)
+        total.update(collect_vineyard(s, root / f"random-{s}" / "dataset", size, turns, step_deg,
+                                      say=lambda m: print(m, flush=True)))
+    print(f"\n{count} vineyards: {total['train']} training and {total['val']} validation frames with no lane, "
+          f"under {root}/random-*/dataset")
+    print(f"next: vinenav train <annotated datasets> {root}/random-*/dataset -o runs/NAME --init <weights>")
+    return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", required=True, help="folder: each vineyard's dataset in OUT/random-<seed>/dataset")
+    s.add_argument("--random", type=int, default=4, metavar="N", help="random training vineyards (default 4)")
+    s.add_argument("--random-from", type=int, default=1, metavar="SEED", help="the first vineyard's seed")
+    s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
+    s.add_argument("--turns", type=int, default=4, help="places a vineyard, each a full turn (default 4; the last "
+                   "is validation)")
+    s.add_argument("--step-deg", type=float, default=3.0, help="one frame every this many degrees of the turn (default 3)")
+
+
+def run_collect_negatives(args: argparse.Namespace) -> int:
+    return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg)
