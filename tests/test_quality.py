@@ -19,7 +19,7 @@ from vinenav.learning.calibrate import (
     lanes_in_view,
 )
 from vinenav.model.path import extract_path
-from vinenav.model.quality import FEATURES, Calibration, accepted, features, unsure
+from vinenav.model.quality import FEATURES, Calibration, accepted, features, sha256_of, unsure
 
 
 def _ridge(h=60, w=80, col=lambda r: 40.0, sigma=1.5) -> np.ndarray:
@@ -347,3 +347,24 @@ def test_the_packaged_weights_come_with_their_calibration():
     assert v["accepted"] > 0.5 * v["paths"] and v["wrong_accepted"] <= WRONG_SHARE * v["accepted"] + 1e-9
     assert v["central_accepted"] >= 0.9 * v["central_frames"]
     assert cal.fitted_on["places"].startswith("mid,end,outer:")
+
+
+@pytest.mark.integration
+def test_calibrate_jobs_take_each_vineyard_in_order_and_keep_what_was_collected(tmp_path):
+    """``--jobs 2``: vineyards in worker processes, the frames returned in the seeds' order; a
+    vineyard collected before (by these weights, judged as now) is read back, not collected."""
+    from types import SimpleNamespace
+
+    from vinenav.learning import calibrate as cal
+    from vinenav.model.infer import DEFAULT_WEIGHTS
+
+    digest = sha256_of(DEFAULT_WEIGHTS)
+    seeds = [800000, 800001, 800002]
+    for s in seeds:
+        np.savez_compressed(tmp_path / f"frames-{s}-mid.npz", weights_sha256=digest, features=np.array(FEATURES),
+                            labels=cal.LABELS, found=np.array([True] * (s - 799999)), pose=np.full((s - 799999, 3), s))
+    model = SimpleNamespace(weights=DEFAULT_WEIGHTS, backend="onnx")
+    data = cal._collect_all(seeds, ("mid",), tmp_path, model, digest, jobs=2)
+    assert [len(d["found"]) for d in data] == [1, 2, 3]
+    assert [int(d["pose"][0, 0]) for d in data] == seeds
+    assert not list(tmp_path.glob("*.tmp.npz"))

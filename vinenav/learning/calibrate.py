@@ -399,6 +399,51 @@ def _kept(cache: Path, digest: str) -> dict[str, np.ndarray] | None:
     return {kk: z[kk] for kk in z.files if kk not in meta}
 
 
+def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: str, tag: str) -> dict[str, np.ndarray]:
+    """The frames of one vineyard at ``places``, each place from its kept file where it holds
+    these weights' frames, else collected and kept."""
+    parts, kept = [], []
+    for name in places:
+        cache = out / f"frames-{seed}-{name}.npz"
+        d = _kept(cache, digest)
+        if d is None:
+            print(f"{tag} random:{seed} {name} ...", flush=True)
+            d = collect_vineyard(seed, model, places=(name,))
+            tmp = cache.with_suffix(".tmp.npz")
+            np.savez_compressed(tmp, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS, **d)
+            tmp.replace(cache)  # a killed run leaves no half-written file
+        else:
+            kept.append(name)
+        parts.append(d)
+    if kept:
+        print(f"{tag} random:{seed}: {', '.join(kept)} kept from {out}", flush=True)
+    return {kk: np.concatenate([d[kk] for d in parts]) for kk in parts[0]}
+
+
+def _worker_seed(weights: str, backend: str, seed: int, places, out: Path, digest: str, tag: str):
+    """One vineyard in a worker process (its own network session and renderer)."""
+    from vinenav.model.infer import PathModel
+
+    model = PathModel(weights, backend, calibrated=False, threads=1)
+    model.features = True
+    return _collect_seed(seed, places, out, model, digest, tag)
+
+
+def _collect_all(seeds: list[int], places, out: Path, model, digest: str, jobs: int) -> list[dict[str, np.ndarray]]:
+    """Every vineyard's frames, in order; with ``jobs`` > 1 that many vineyards at once, each in a
+    process of its own."""
+    k = len(seeds)
+    if jobs <= 1:
+        return [_collect_seed(s, places, out, model, digest, f"[{i}/{k}]") for i, s in enumerate(seeds, 1)]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futs = [pool.submit(_worker_seed, str(model.weights), model.backend, s, places, out, digest, f"[{i}/{k}]")
+                for i, s in enumerate(seeds, 1)]
+        return [f.result() for f in futs]
+
+
 def main(args) -> int:
     from vinenav.model.infer import PathModel
     from vinenav.sim.randomize import CALIBRATION_SEEDS
@@ -423,22 +468,7 @@ def main(args) -> int:
     seeds = [CALIBRATION_SEEDS.start + i for i in range(k)]
     t0 = time.time()
     digest = sha256_of(model.weights)
-    data = []
-    for i, seed in enumerate(seeds, 1):
-        parts, kept = [], []
-        for name in places:
-            cache = out / f"frames-{seed}-{name}.npz"
-            d = _kept(cache, digest)
-            if d is None:
-                print(f"[{i}/{k}] random:{seed} {name} ...", flush=True)
-                d = collect_vineyard(seed, model, places=(name,))
-                np.savez_compressed(cache, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS, **d)
-            else:
-                kept.append(name)
-            parts.append(d)
-        if kept:
-            print(f"[{i}/{k}] random:{seed}: {', '.join(kept)} kept from {out}", flush=True)
-        data.append({kk: np.concatenate([d[kk] for d in parts]) for kk in parts[0]})
+    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)))
     n_fit = max(1, round(k * 2 / 3))
     try:
         cal, res = fit(data, n_fit, args.model, split=not args.one_floor)
@@ -488,6 +518,8 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
                    f"{', '.join(PLACES)} (default {','.join(DEFAULT_PLACES)})")
     s.add_argument("--one-floor", action="store_true", help="one model and floor for frames with depth and "
                    "colour-only ones alike (default: one each)")
+    s.add_argument("--jobs", type=int, default=1, metavar="N", help="vineyards collected at once, each in a process "
+                   "of its own (default 1; one a core)")
     s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
     s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
