@@ -49,3 +49,15 @@ def test_a_vineyard_becomes_a_dataset_of_empty_labels(tmp_path):
     assert s.rgb.std() > 5  # a rendered view, not a blank image
     yaws = [m["yaw_to_lines_rad"] for m in ds.meta[:8]]
     assert np.ptp(np.unwrap(yaws)) > np.radians(300)  # a full turn
+
+
+def test_negatives_come_only_from_vineyards_whose_lines_hide_the_lane_beyond():
+    """Through a winter or budbreak line the lane beyond is in view: no negative there."""
+    seeds = negatives.seeds_from(217, 3)
+    assert len(seeds) == 3 and seeds == sorted(seeds) and seeds[0] >= 217
+    for s in seeds:
+        spec = load_spec(f"random:{s}")
+        assert spec.canopy == "leafy" and spec.canopy_density >= negatives.MIN_DENSITY
+    skipped = [s for s in range(217, seeds[-1]) if s not in seeds]
+    assert skipped and all(not negatives.occludes(load_spec(f"random:{s}")) for s in skipped)
+    assert negatives.seeds_from(799_999, 5) == ([799_999] if negatives.occludes(load_spec("random:799999")) else [])

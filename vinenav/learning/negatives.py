@@ -7,10 +7,18 @@ field's outer vine line (vines on one side only, a hedge or open ground on the o
 navigator would drive it. This collects such views in random training vineyards and writes them
 as a dataset whose every label is empty, to be trained on beside the annotated drives.
 
-In each vineyard (``--random N --random-from SEED``, training seeds only) the robot is put down
+Only beside vine lines whose canopy hides what lies beyond (``occludes``: leafy, at least
+``MIN_DENSITY`` dense). Through a winter or budbreak line, posts and trunks with gaps between
+them, the lane beyond the line is in plain view, and a path found along it is no error: labelled
+"no path", those views teach the network to refuse the lanes of sparse vineyards too (a first
+version collected beside every kind of line: the path found in the central frames of held-out
+vineyards fell from 99 % to 81 %, to none in some winter and budbreak ones).
+
+In each vineyard (``--random N --random-from SEED``: the first N training seeds from SEED whose
+lines occlude) the robot is put down
 beside the outer vine lines, outside the field (both sides; ``--turns`` places, at a random point
 along the line, a random 0.4-1.0 lane widths beyond it) and turns in place through a full
-circle, one frame every ``--step-deg``: along the vine line, facing away from the field, facing
+circle, one frame every ``--step-deg`` (5): along the vine line, facing away from the field, facing
 its side. Nowhere there is a lane between two vine lines (the lane beyond the outer line lies
 behind its canopy, and the robot is not in it), so the label of every frame is "no path". On a
 real field the same views come from driving once around the outside of the field; here the
@@ -37,6 +45,25 @@ from vinenav import cliargs
 # beside the canopy to a lane width out
 BEYOND_LANES = (0.4, 1.0)
 ALONG = (0.1, 0.9)  # where along the vine line, as a share of its length
+MIN_DENSITY = 0.5  # a leafy canopy at least this dense hides the lane beyond its line
+
+
+def occludes(spec) -> bool:
+    """Does this vineyard's canopy hide the lane beyond a vine line (leafy and dense)?"""
+    return spec.canopy == "leafy" and spec.canopy_density >= MIN_DENSITY
+
+
+def seeds_from(first: int, count: int) -> list[int]:
+    """The first ``count`` training seeds from ``first`` on whose vine lines occlude."""
+    from vinenav.sim.randomize import TRAIN_SEEDS
+    from vinenav.sim.spec import load_spec
+
+    out, s = [], first
+    while len(out) < count and s in TRAIN_SEEDS:
+        if occludes(load_spec(f"random:{s}")):
+            out.append(s)
+        s += 1
+    return out
 
 
 def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str, float, float]]:
@@ -111,12 +138,10 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
 
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
-                      turns: int = 4, step_deg: float = 3.0) -> int:
+                      turns: int = 4, step_deg: float = 5.0) -> int:
     from vinenav.sim.randomize import TRAIN_SEEDS
 
-    seeds = list(range(first_seed, first_seed + count))
-    bad = [s for s in seeds if s not in TRAIN_SEEDS]
-    if count < 1 or bad:
+    if count < 1 or first_seed not in TRAIN_SEEDS:
         print(f"vinenav collect-negatives --random {count} --random-from {first_seed}: training seeds are "
               f"{TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (the others are held for calibration and evaluation)",
               file=sys.stderr)
@@ -127,6 +152,12 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
     if not 0.5 <= step_deg <= 90:
         print(f"vinenav collect-negatives: --step-deg {step_deg:g}: within 0.5..90", file=sys.stderr)
         return 2
+    seeds = seeds_from(first_seed, count)
+    if len(seeds) < count:
+        print(f"vinenav collect-negatives: only {len(seeds)} training seeds from {first_seed} have leafy lines",
+              file=sys.stderr)
+        return 2
+    print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
     root = Path(out)
     total: Counter = Counter()
     for k, s in enumerate(seeds, 1):
@@ -149,7 +180,7 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
     s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
     s.add_argument("--turns", type=int, default=4, help="places a vineyard, each a full turn (default 4; the last "
                    "is validation)")
-    s.add_argument("--step-deg", type=float, default=3.0, help="one frame every this many degrees of the turn (default 3)")
+    s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees of the turn (default 5)")
 
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
