@@ -20,6 +20,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("annotate", "vinenav.learning.annotate", "label every frame of an RTK drive with its lane (heatmap dataset)"),
     ("label-quality", "vinenav.learning.labelcheck", "auto labels vs the simulator's true lane centre line"),
     ("collect-negatives", "vinenav.learning.negatives", "views with no lane (outside the outer vine lines), labelled no path"),
+    ("collect-lane-views", "vinenav.learning.laneviews", "views along the lanes of many vineyards, labelled from the pose"),
     ("dataset", "vinenav.learning.dataset", "annotated datasets"),
     ("train", "vinenav.model.train", "train the path network on annotated datasets"),
     ("adapt", "vinenav.learning.adapt", "one RTK drive of a new field -> weights fine-tuned for it"),

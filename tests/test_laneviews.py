@@ -1,0 +1,80 @@
+"""``vinenav collect-lane-views``: views along the lanes, labelled from the simulator's pose."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vinenav.learning import laneviews
+from vinenav.learning.dataset import Dataset
+from vinenav.sim.field import Field
+from vinenav.sim.spec import load_spec
+
+
+def test_places_lie_inside_the_lanes_near_their_centre_lines():
+    spec = load_spec("random:300")
+    field = Field(spec)
+    got = laneviews.places(spec, field, 40, np.random.default_rng(0))
+    assert len({k for k, _, _ in got}) > 1  # more than one lane
+    for k, x, y in got:
+        assert field.lane_at(x, y) == k
+        assert abs(y - field.lane_center_y(k)) <= laneviews.OFF_CENTRE * spec.lane_width_m + 1e-9
+        assert 0.1 * spec.line_length_m <= x <= 0.9 * spec.line_length_m
+
+
+def test_headings_look_along_the_lane_both_ways_within_the_turn():
+    yaw = np.degrees(laneviews.headings(np.random.default_rng(1), 5.0))
+    fwd, back = yaw[: len(yaw) // 2], yaw[len(yaw) // 2:] - 180.0
+    for half in (fwd, back):
+        assert np.all(np.abs(half) <= laneviews.TURNED_DEG + 2.5 + 1e-9)
+        assert np.ptp(half) >= 2 * laneviews.TURNED_DEG - 1e-9
+    np.testing.assert_allclose(np.diff(fwd), 5.0)
+
+
+def test_the_lane_geometry_follows_the_rendered_ground():
+    spec = load_spec("random:301")
+    field = Field(spec)
+    g = laneviews.lane_geometries(field)[1]
+    a, b = field.lane_ends(1)
+    np.testing.assert_allclose(g.pts[0, :2], a)
+    np.testing.assert_allclose(g.pts[-1, :2], b)
+    fx, fy = field.to_field(g.pts[:, 0], g.pts[:, 1])
+    np.testing.assert_allclose(g.pts[:, 2], field.terrain.height(fx, fy))
+    np.testing.assert_allclose(fy, field.lane_center_y(1), atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 800_000, 900_003])
+def test_only_training_seeds(seed, tmp_path, capsys):
+    assert laneviews.collect_lane_views(str(tmp_path), 1, seed) == 2
+    assert "training seeds" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_at_least_two_places_and_a_step_within_the_turn(tmp_path, capsys):
+    assert laneviews.collect_lane_views(str(tmp_path), 1, 300, per_vineyard=1) == 2
+    assert "--places" in capsys.readouterr().err
+    assert laneviews.collect_lane_views(str(tmp_path), 1, 300, step_deg=40.0) == 2
+    assert "--step-deg" in capsys.readouterr().err
+
+
+@pytest.mark.integration
+def test_a_vineyard_becomes_a_dataset_of_its_lanes_labelled_where_they_run(tmp_path):
+    out = tmp_path / "random-300" / "dataset"
+    counts = laneviews.collect_vineyard(300, out, (64, 48), count=2, step_deg=25.0, say=lambda m: None)
+    assert counts == {"train": 6, "val": 6}
+    ds = Dataset(out)
+    assert len(ds) == 12 and ds.info["label_width"] == 32 and ds.info["camera"] == "front"
+    seen = [m for m in ds.meta if m["visible"]]
+    assert len(seen) >= 8  # looking along its lane, the robot sees it
+    for i, m in enumerate(ds.meta):
+        s = ds.sample(i)
+        assert (s.label.max() > 0) == m["visible"]
+        assert abs(m["offset_m"]) <= laneviews.OFF_CENTRE * load_spec("random:300").lane_width_m + 1e-3
+        # the label's heading to the lane is the turn the robot was put down at (either way along it)
+        turned = math.degrees(m["yaw_to_lines_rad"])
+        assert abs(abs(math.degrees(m["heading_rad"])) - min(abs(turned), abs(180 - abs(turned)))) < 0.5
+    # straight along the lane from near its centre, the label runs up the middle of the image
+    m0 = min(seen, key=lambda m: abs(m["heading_rad"]) + abs(m["offset_m"]))
+    lab = ds.sample(m0["i"]).label
+    cols = np.argmax(lab[lab.shape[0] // 2:], axis=1)
+    assert abs(float(np.median(cols)) - lab.shape[1] / 2) < lab.shape[1] * 0.25

@@ -1,0 +1,183 @@
+"""``vinenav collect-lane-views``: views inside the lanes of many vineyards, labelled from the pose.
+
+An RTK drive (``collect`` + ``annotate``) labels a few lanes of one field well; it takes minutes
+a vineyard. Fine-tuning a model on a handful of fields (the views with no lane of
+``collect-negatives`` beside them) lets it forget the lanes of the kinds it no longer sees: a
+first try, fine-tuned on seven vineyards and their negatives, found the path in the central
+frames of held-out winter and budbreak vineyards in a fifth of them, where it had found it in
+all. This puts the robot down in the lanes of many random training vineyards at once, cheaply,
+so that a fine-tune keeps seeing every kind of lane: at ``--places`` random points a vineyard
+(a random lane, 10-90 % along it, up to a fifth of its width off its centre line) it looks along
+the lane both ways, turned -25..+25 deg from it, one frame every ``--step-deg``; each frame is
+labelled with the centre line of the lane it stands in, projected from the simulator's pose
+onto the ground as rendered (terrain heights), the way ``annotate`` labels a frame from the RTK
+pose (the same projection, clipping and heatmap). About 10 s a vineyard here.
+
+Layout: ``OUT/random-S/dataset/``, a vinenav dataset (``dataset.py``) of the front camera, the
+last place of each vineyard its validation split; ``vinenav dataset info`` reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from vinenav import cliargs
+
+ALONG = (0.1, 0.9)  # where along the lane, as a share of its length
+OFF_CENTRE = 0.2  # up to this share of the lane's width off its centre line
+TURNED_DEG = 25.0  # looking along the lane turned up to this either way (Table 1's widest bins)
+
+
+def lane_geometries(field, step_m: float = 0.25) -> list:
+    """Each lane's centre line (annotate.LaneGeometry) in ENU, on the ground as rendered."""
+    from vinenav.learning.annotate import LaneGeometry
+    from vinenav.mapping.fieldmap import Lane
+
+    spec = field.spec
+    out = []
+    for k in range(spec.lanes):
+        a, b = field.lane_ends(k)
+        lane = Lane(f"L{k + 1}", k + 1, a, b, spec.lane_width_m)
+        s = np.linspace(0.0, lane.length_m, max(2, int(math.ceil(lane.length_m / step_m)) + 1))
+        xy = a[None, :] + s[:, None] * lane.direction[None, :]
+        fx, fy = field.to_field(xy[:, 0], xy[:, 1])
+        out.append(LaneGeometry(lane, spec.lane_width_m, s, np.column_stack([xy, field.terrain.height(fx, fy)]), 1.0))
+    return out
+
+
+def places(spec, field, count: int, rng: np.random.Generator) -> list[tuple[int, float, float]]:
+    """(lane, x, y) in the field frame of ``count`` random points inside the lanes."""
+    out = []
+    for _ in range(count):
+        k = int(rng.integers(spec.lanes))
+        x = rng.uniform(*ALONG) * spec.line_length_m
+        y = field.lane_center_y(k) + rng.uniform(-OFF_CENTRE, OFF_CENTRE) * spec.lane_width_m
+        out.append((k, float(x), float(y)))
+    return out
+
+
+def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
+    """Yaw to the lines (rad) of one place: along the lane both ways, -30..+30 deg turned from it."""
+    off = np.arange(-TURNED_DEG, TURNED_DEG + 1e-9, step_deg) + rng.uniform(-step_deg / 2, step_deg / 2)
+    return np.radians(np.concatenate([off, 180.0 + off]))
+
+
+def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print) -> dict:
+    """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
+    from vinenav.learning.dataset import ShardWriter
+    from vinenav.mapping.geo import wrap_angle
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec(f"random:{seed}")
+    rng = np.random.default_rng((seed, 7))
+    w, h = size
+    out.mkdir(parents=True, exist_ok=True)
+    writer = ShardWriter(out, (w, h), (w // 2, h // 2))
+    params = LabelParams()
+    heat = HeatmapRenderer(w // 2, h // 2, params.sigma_for(w // 2), w, h)
+    counts: Counter = Counter()
+    sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0))
+    n, intr, cam = 0, None, None
+    try:
+        lanes = lane_geometries(sim.field)
+        where = places(spec, sim.field, count, rng)
+        with open(out / "frames.jsonl", "w") as meta:
+            for k, (lane, x, y) in enumerate(where):
+                split = "val" if k == len(where) - 1 else "train"
+                e, nn_ = (float(v) for v in sim.field.to_enu(x, y))
+                for psi in headings(rng, step_deg):
+                    sim.base.place(e, nn_, float(sim.field.yaw + psi))
+                    (f,) = sim.frames(["front"])
+                    if cam is None:
+                        intr = f.intrinsics
+                        cam = CameraModel.of(intr, sim.robot.cameras["front"])
+                    st = sim.base.state
+                    lab = label_frame(cam, lanes, np.array([st.e, st.n, st.z]), np.array([st.roll, st.pitch, st.yaw]),
+                                      params)
+                    shard, row = writer.append(f.rgb.array(), f.depth.array(), heat.render(lab.pieces))
+                    meta.write(json.dumps({"i": n, "shard": shard, "row": row, "lane": f"L{lane + 1}", "split": split,
+                                           "visible": lab.visible, "visible_px": round(lab.visible_px, 1),
+                                           "x_m": round(x, 2), "y_m": round(y, 2),
+                                           "yaw_to_lines_rad": round(float(wrap_angle(psi)), 4),
+                                           "offset_m": round(lab.offset_m, 3), "heading_rad": round(lab.heading_rad, 5),
+                                           "path_px": [np.round(p, 1).tolist() for p in lab.pieces]}) + "\n")
+                    counts[(split, lab.visible)] += 1
+                    n += 1
+        say(f"  random:{seed} ({spec.canopy}, density {spec.canopy_density:.2f}): {n} views at {len(where)} places, "
+            f"{sum(c for (_, v), c in counts.items() if v)} with the lane in view")
+    finally:
+        sim.close()
+    _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close())
+    return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
+
+
+def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg, n, counts, shards) -> None:
+    from vinenav.learning.dataset import FORMAT
+
+    w, h = size
+    index = {"format": FORMAT, "source": f"random:{seed} (simulated: views along the lanes, labelled from the pose)",
+             "field": f"random:{seed}", "camera": "front", "robot": sim.robot.name,
+             "mount": sim.robot.cameras["front"].model_dump(), "width": w, "height": h,
+             "label_width": w // 2, "label_height": h // 2, "sigma_px": params.sigma_for(w // 2),
+             "intrinsics": intr.model_dump() if intr else None,
+             "kind": "lane views: the lane the robot stands in, labelled from the simulator's pose",
+             "places": [{"lane": f"L{k + 1}", "x_m": round(x, 2), "y_m": round(y, 2)} for k, x, y in where],
+             "step_deg": step_deg,
+             "split": {"rule": "last place", "describe": "the last place of the vineyard is validation"},
+             "frames": n, "counts": {f"{s}_{'visible' if v else 'out_of_view'}": c for (s, v), c in sorted(counts.items())},
+             "skipped": {}, "shards": shards, "lanes": {}}
+    (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
+
+
+def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
+                       per_vineyard: int = 6, step_deg: float = 5.0) -> int:
+    from vinenav.sim.randomize import TRAIN_SEEDS
+
+    if count < 1 or first_seed not in TRAIN_SEEDS or first_seed + count - 1 not in TRAIN_SEEDS:
+        print(f"vinenav collect-lane-views --random {count} --random-from {first_seed}: training seeds are "
+              f"{TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (the others are held for calibration and evaluation)",
+              file=sys.stderr)
+        return 2
+    if per_vineyard < 2:
+        print(f"vinenav collect-lane-views: --places {per_vineyard}: at least 2 (one of them validation)", file=sys.stderr)
+        return 2
+    if not 0.5 <= step_deg <= TURNED_DEG:
+        print(f"vinenav collect-lane-views: --step-deg {step_deg:g}: within 0.5..{TURNED_DEG:g}", file=sys.stderr)
+        return 2
+    root = Path(out)
+    total: Counter = Counter()
+    for k, s in enumerate(range(first_seed, first_seed + count), 1):
+        print(f"[{k}/{count}] random:{s}", flush=True)
+        total.update(collect_vineyard(s, root / f"random-{s}" / "dataset", size, per_vineyard, step_deg,
+                                      say=lambda m: print(m, flush=True)))
+    print(f"\n{count} vineyards: {total['train']} training and {total['val']} validation views along the lanes, "
+          f"under {root}/random-*/dataset")
+    print(f"next: vinenav train <datasets> {root}/random-*/dataset -o runs/NAME --init <weights>")
+    return 0
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
+    s.add_argument("-o", "--output", required=True, help="folder: each vineyard's dataset in OUT/random-<seed>/dataset")
+    s.add_argument("--random", type=int, default=20, metavar="N", help="random training vineyards (default 20)")
+    s.add_argument("--random-from", type=int, default=1, metavar="SEED", help="the first vineyard's seed")
+    s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
+    s.add_argument("--places", type=int, default=6, help="places a vineyard (default 6; the last is validation)")
+    s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees, -30..+30 deg "
+                   "from the lane both ways (default 5)")
+
+
+def run_collect_lane_views(args: argparse.Namespace) -> int:
+    return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg)
