@@ -1,8 +1,7 @@
-"""The ``vinenav`` command: a table of commands, each beside its code.
-
-Every command lives in the module that does its work, which holds ``arguments_<command>(parser)``
-and ``run_<command>(args) -> int`` (a process's in ``services/<name>/main.py``); only the module of
-the command given is imported, so ``vinenav --help`` and every command start fast."""
+"""The ``vinenav`` command: a table of commands, each beside its code. Every command lives in the
+module that does its work, which holds ``arguments_<command>(parser)`` and ``run_<command>(args)
+-> int`` (a process's in ``services/<name>/main.py``); only the module of the command given is
+imported, so ``vinenav --help`` and every command start fast."""
 
 from __future__ import annotations
 
