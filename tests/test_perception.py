@@ -310,3 +310,37 @@ def test_training_drops_depth_in_whole_or_in_part():
     label = np.zeros((60, 80), np.uint8)
     outs = [augment(rgb, depth, label, np.random.default_rng(s))[1] for s in range(200)]
     assert sum((o == 0).all() for o in outs) > 20 and sum((o > 0).all() for o in outs) < 200
+
+
+class _StraightAhead:
+    """A path network that always draws its path straight ahead of the robot, sure of it: what a
+    network that has only seen the robot on the lane's centre line learns."""
+
+    calibration = None
+    input, backend = "stub", "stub"
+
+    def detect(self, rgb, depth_mm, cam):
+        from vinenav.model.path import Path
+
+        return Path(True, heading_rad=0.0, offset_m=0.0, confidence=0.9), np.zeros((2, 2))
+
+
+def test_off_the_centre_line_a_path_straight_ahead_is_as_far_off_and_counted_wrong():
+    """``evaluate-detection --off-centre``: the robot turns 0.4 m left of the centre line, where a
+    path straight ahead of it is 0.4 m off the lane's; every one of them accepted is wrong."""
+    from vinenav.model.evaluate import evaluate
+
+    r = evaluate("crt", _StraightAhead(), rate_radps=1.0, size=(64, 48), off_centre_m=0.4)
+    assert r["off_centre_m"] == 0.4 and r["frames"][2] >= 3
+    assert r["mean_abs_offset_err_m"][2] == pytest.approx(0.4, abs=0.02)  # within 5 deg of the lane: 0.4 / cos
+    assert r["accepted"] == [1.0] * 5 and r["wrong_accepted"] == r["frames"]
+    on = evaluate("crt", _StraightAhead(), rate_radps=1.0, size=(64, 48))
+    assert on["mean_abs_offset_err_m"][2] < 0.01  # on the centre line straight ahead is right
+    assert on["wrong_accepted"][2] == 0
+
+
+def test_off_centre_beyond_the_lane_is_refused_by_name():
+    from vinenav.model.evaluate import evaluate
+
+    with pytest.raises(ValueError, match="--off-centre 2"):
+        evaluate("crt", _StraightAhead(), size=(64, 48), off_centre_m=2.0)

@@ -31,9 +31,11 @@ def _bin(h_deg: float) -> int:
 
 
 def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = None, size=(640, 480),
-             worst: int = 0, out_dir: str | None = None, zero_depth: bool = False) -> dict:
+             worst: int = 0, out_dir: str | None = None, zero_depth: bool = False, off_centre_m: float = 0.0) -> dict:
     """Table 1 on one vineyard; ``zero_depth``: the network is given depth all zeros (a D435 that
-    lost depth in the sun)."""
+    lost depth in the sun); ``off_centre_m``: the robot turns that far left of the lane's centre
+    line (negative: right) instead of on it, where a path drawn straight ahead of the robot is off
+    by as much."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.mapping.geo import wrap_angle
     from vinenav.model.quality import acceptance_floor, taken_confidence
@@ -44,9 +46,16 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     k = lane if lane is not None else spec.lanes // 2
     sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=k, start_x_m=spec.line_length_m / 2))
     lane_yaw = sim.field.yaw
+    if off_centre_m:
+        if abs(off_centre_m) > spec.lane_width_m / 2 - 0.5:
+            sim.close()
+            raise ValueError(f"--off-centre {off_centre_m:g} m: the lane is {spec.lane_width_m:.2f} m wide (at most "
+                             f"{spec.lane_width_m / 2 - 0.5:.2f} m off its centre line, clear of the vines)")
+        e, n = sim.field.to_enu(spec.line_length_m / 2, sim.field.lane_center_y(k) + off_centre_m)
+        sim.base.place(float(e), float(n), lane_yaw)
     yaw0 = sim.base.state.yaw
     cam = None
-    rows: list[tuple[float, float, bool, float]] = []
+    rows: list[tuple[float, float, bool, float, float]] = []
     judged: list[tuple[bool, bool]] = []
     cal = getattr(model, "calibration", None)
     # the floor of these frames' regime (colour-only where depth is zeroed and the calibration has one)
@@ -68,11 +77,11 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
                 depth = f.depth.array()
                 path, heat = model.detect(f.rgb.array(), np.zeros_like(depth) if zero_depth else depth, cam)
                 det = -math.degrees(path.heading_rad) if path.found else float("nan")
-                rows.append((h, det, path.found, path.confidence))
                 # as the navigator takes it: at or above the floor; wrong: 5 deg or 0.25 m off
                 xf, yf = (float(v) for v in sim.field.to_field(s.e, s.n))
                 psi = float(wrap_angle(s.yaw - lane_yaw))
                 true_off = (sim.field.lane_center_y(k) - yf) / math.cos(psi)
+                rows.append((h, det, path.found, path.confidence, path.offset_m - true_off if path.found else math.nan))
                 acc = bool(path.found and taken_confidence(path) >= acceptance_floor(cal, path))
                 bad = acc and (abs(det - h) > WRONG_DEG or abs(path.offset_m - true_off) > WRONG_M)
                 judged.append((acc, bad))
@@ -86,23 +95,33 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
             last = sim.base.state.yaw
     finally:
         sim.close()
-    arr = np.array([(h, d, fnd, c) for h, d, fnd, c in rows], dtype=float) if rows else np.zeros((0, 4))
-    out = {"vineyard": spec.name, "lane": f"L{k + 1}", "bins": BIN_NAMES, "mean_abs_dev_deg": [], "frames": [],
-           "found": [], "input": getattr(model, "input", ""), "backend": getattr(model, "backend", ""),
+    out = {"vineyard": spec.name, "lane": f"L{k + 1}", "off_centre_m": off_centre_m,
+           "input": getattr(model, "input", ""), "backend": getattr(model, "backend", ""),
            "depth": "zeroed" if zero_depth else "as rendered", "floor": round(float(floor), 3),
-           "calibrated": cal is not None, "accepted": [], "wrong_accepted": []}
+           "calibrated": cal is not None, **_per_bin(rows, judged)}
+    if worst and out_dir:
+        out["worst"] = _write_worst(keep, Path(out_dir), spec.name)
+    return out
+
+
+def _per_bin(rows: list[tuple[float, float, bool, float, float]], judged: list[tuple[bool, bool]]) -> dict:
+    """Per bin of the true heading: the mean absolute heading deviation of the paths found (deg),
+    their mean absolute offset error (m), the frames, and the shares found and accepted, and the
+    wrong paths accepted."""
+    arr = np.array(rows, dtype=float) if rows else np.zeros((0, 5))
     jj = np.array(judged, dtype=bool).reshape(-1, 2)
+    out: dict = {"bins": BIN_NAMES, "mean_abs_dev_deg": [], "mean_abs_offset_err_m": [], "frames": [], "found": [],
+                 "accepted": [], "wrong_accepted": []}
     for b in range(len(BINS)):
         sel = np.array([_bin(h) == b for h in arr[:, 0]], bool) if len(arr) else np.zeros(0, bool)
         found = sel & (arr[:, 2] > 0) if len(arr) else sel
         dev = np.abs(arr[found, 1] - arr[found, 0]) if found.any() else np.array([np.nan])
         out["mean_abs_dev_deg"].append(round(float(np.nanmean(dev)), 2) if found.any() else None)
+        out["mean_abs_offset_err_m"].append(round(float(np.nanmean(np.abs(arr[found, 4]))), 3) if found.any() else None)
         out["frames"].append(int(sel.sum()))
         out["found"].append(round(float(found.sum() / max(sel.sum(), 1)), 3))
         out["accepted"].append(round(float(jj[sel, 0].sum() / max(sel.sum(), 1)), 3) if len(jj) else 0.0)
         out["wrong_accepted"].append(int(jj[sel, 1].sum()) if len(jj) else 0)
-    if worst and out_dir:
-        out["worst"] = _write_worst(keep, Path(out_dir), spec.name)
     return out
 
 
@@ -136,6 +155,10 @@ def render(results: list[dict]) -> str:
         cells = [f"{'-' if v is None else f'{v:.2f}'} ({100 * fnd:.0f}%)" for v, fnd in zip(r["mean_abs_dev_deg"], r["found"])]
         lines.append(f"{r['vineyard']:<9}" + "".join(f"{c:>16}" for c in cells))
     for r in results:
+        if r.get("off_centre_m"):
+            lines.append(f"{r['vineyard']}: {r['off_centre_m']:+g} m off the centre line; mean absolute offset error (m) "
+                         + ", ".join("-" if v is None else f"{v:.2f}" for v in r["mean_abs_offset_err_m"]))
+    for r in results:
         if "accepted" in r:
             lines.append(f"{r['vineyard']}: accepted at the {'calibrated' if r['calibrated'] else 'constant'} floor "
                          f"{r['floor']:g} in " + ", ".join(f"{100 * a:.0f}%" for a in r["accepted"])
@@ -145,7 +168,7 @@ def render(results: list[dict]) -> str:
 
 
 def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool, worst: int = 0,
-         out_dir: str | None = None, rate: float = 0.25, zero_depth: bool = False) -> int:
+         out_dir: str | None = None, rate: float = 0.25, zero_depth: bool = False, off_centre_m: float = 0.0) -> int:
     from vinenav.model.infer import PathModel
     from vinenav.sim.spec import SpecError
 
@@ -154,7 +177,8 @@ def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool,
         results = []
         for v in vineyards:
             print(f"evaluate-detection: {v} ...", file=sys.stderr, flush=True)
-            results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir, zero_depth=zero_depth))
+            results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir, zero_depth=zero_depth,
+                                    off_centre_m=off_centre_m))
     except (SpecError, FileNotFoundError, ValueError) as e:
         print(f"vinenav evaluate-detection: {e}", file=sys.stderr)
         return 2
@@ -179,6 +203,8 @@ def arguments_evaluate_detection(s: argparse.ArgumentParser) -> None:
     s.add_argument("-o", "--output", help="folder for the worst-case overlays")
     s.add_argument("--json", action="store_true", help="also print the results as JSON (last line)")
     s.add_argument("--zero-depth", action="store_true", help="give the network depth all zeros (depth lost outdoors)")
+    s.add_argument("--off-centre", type=float, default=0.0, metavar="M", help="turn M metres left of the lane's centre "
+                   "line (negative: right) instead of on it: a path drawn straight ahead is off by as much")
 
 
 def run_evaluate_detection(args: argparse.Namespace) -> int:
@@ -187,4 +213,4 @@ def run_evaluate_detection(args: argparse.Namespace) -> int:
     if args.worst and not args.output:
         args.parser.error("--worst needs -o FOLDER")
     return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
-                    args.json, args.worst, args.output, args.rate, args.zero_depth)
+                    args.json, args.worst, args.output, args.rate, args.zero_depth, args.off_centre)
