@@ -327,7 +327,14 @@ def test_the_places_of_the_calibration_turns():
     assert abs(y - first) == pytest.approx(abs(lane0 - first)) and (y - first) * (lane0 - first) < 0
     assert int(fld.lane_at(x, y)) == -1
     assert place_of(fld, spec, "mid") == (spec.line_length_m / 2, fld.lane_center_y(spec.lanes // 2))
-    assert PLACES[:3] == ("mid", "end", "outer")  # the indices older frames were stored with
+    assert PLACES[:4] == ("mid", "end", "outer", "outside")  # the indices older frames were stored with
+    mid = spec.lanes // 2
+    for seed in (800000, 800001):  # off the centre line of the middle lane, left or right by the seed
+        sp = spec.model_copy(update={"seed": seed})
+        x, y = place_of(fld, sp, "off")
+        d = y - fld.lane_center_y(mid)
+        assert abs(d) == pytest.approx(min(0.35, spec.lane_width_m / 2 - 0.6)) and (d > 0) == (seed % 2 == 0)
+        assert int(fld.lane_at(x, y)) == mid
     with pytest.raises(ValueError, match="place 'roof'"):
         place_of(fld, spec, "roof")
 

@@ -4,8 +4,9 @@ to mean something (model/quality.py).
 On K simulated vineyards drawn from the calibration seeds (800000 on: never trained on, never
 benchmarked) the robot turns 360 deg in place at each of ``--places`` (``PLACES``): mid-lane in
 the middle lane, 4 m before that lane's end (the headland fills the view), in the outer lane (the
-field's edge; these three by default) and half a lane outside the first vine line (vines on one
-side only: ``outside``).
+field's edge; these three by default), half a lane outside the first vine line (vines on one
+side only: ``outside``) and mid-lane 0.35 m off the centre line (``off``: a path drawn straight
+ahead of the robot is right on the centre line and 0.35 m off here).
 Every front frame is run twice, with depth as rendered and with depth all zeros (a D435 in the
 sun, a colour-only camera), and every found path is compared with the lanes in view: **right**
 when a lane's centre line is within 3 deg of heading and 0.15 m of offset, **wrong** when none is
@@ -84,7 +85,11 @@ DOMAIN_DEG = 30.0
 # where the robot turns in place in each vineyard: mid-lane in the middle lane, 4 m before that
 # lane's end (the headland fills the view), in the outer lane (the field's edge), and half a lane
 # outside the first vine line (vines on one side only: a strip beside a vine line is no lane)
-PLACES = ("mid", "end", "outer", "outside")
+# and, with "off", mid-lane in the middle lane 0.35 m off its centre line (left in even seeds, right in
+# odd ones): a network that draws its path straight ahead of the robot is right on the centre line
+# and 0.35 m off here
+PLACES = ("mid", "end", "outer", "outside", "off")
+OFF_CENTRE_M = 0.35
 # the packaged calibration's: with "outside" the floors rise to 0.94-0.95 (docs/perception.md: the
 # features cannot tell a strip beside one vine line from a lane), too high to drive on
 DEFAULT_PLACES = ("mid", "end", "outer")
@@ -143,6 +148,9 @@ def place_of(field, spec, name: str) -> tuple[float, float]:
         return L * 0.3, field.lane_center_y(0)
     if name == "outside":  # half a lane beyond the first vine line: vines on one side only
         return L * 0.5, 2.0 * float(field.line_y[0]) - field.lane_center_y(0)
+    if name == "off":  # mid-lane, off the centre line (clear of the vines in a narrow lane)
+        d = min(OFF_CENTRE_M, spec.lane_width_m / 2 - 0.6)
+        return L * 0.6, field.lane_center_y(mid) + (d if spec.seed % 2 == 0 else -d)
     raise ValueError(f"place {name!r} is not one of {', '.join(PLACES)}")
 
 
