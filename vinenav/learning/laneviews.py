@@ -64,7 +64,7 @@ def places(spec, field, count: int, rng: np.random.Generator) -> list[tuple[int,
 
 
 def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
-    """Yaw to the lines (rad) of one place: along the lane both ways, -30..+30 deg turned from it."""
+    """Yaw to the lines (rad) of one place: along the lane both ways, -25..+25 deg turned from it."""
     off = np.arange(-TURNED_DEG, TURNED_DEG + 1e-9, step_deg) + rng.uniform(-step_deg / 2, step_deg / 2)
     return np.radians(np.concatenate([off, 180.0 + off]))
 
@@ -122,20 +122,12 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
 
 
 def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg, n, counts, shards) -> None:
-    from vinenav.learning.dataset import FORMAT
+    from vinenav.learning.negatives import sim_index
 
-    w, h = size
-    index = {"format": FORMAT, "source": f"random:{seed} (simulated: views along the lanes, labelled from the pose)",
-             "field": f"random:{seed}", "camera": "front", "robot": sim.robot.name,
-             "mount": sim.robot.cameras["front"].model_dump(), "width": w, "height": h,
-             "label_width": w // 2, "label_height": h // 2, "sigma_px": params.sigma_for(w // 2),
-             "intrinsics": intr.model_dump() if intr else None,
-             "kind": "lane views: the lane the robot stands in, labelled from the simulator's pose",
-             "places": [{"lane": f"L{k + 1}", "x_m": round(x, 2), "y_m": round(y, 2)} for k, x, y in where],
-             "step_deg": step_deg,
-             "split": {"rule": "last place", "describe": "the last place of the vineyard is validation"},
-             "frames": n, "counts": {f"{s}_{'visible' if v else 'out_of_view'}": c for (s, v), c in sorted(counts.items())},
-             "skipped": {}, "shards": shards, "lanes": {}}
+    index = sim_index(seed, sim, intr, size, params.sigma_for(size[0] // 2), "views along the lanes, labelled from the pose",
+                      "lane views: the lane the robot stands in, labelled from the simulator's pose",
+                      [{"lane": f"L{k + 1}", "x_m": round(x, 2), "y_m": round(y, 2)} for k, x, y in where], step_deg, n,
+                      {f"{s}_{'visible' if v else 'out_of_view'}": c for (s, v), c in sorted(counts.items())}, shards)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
 
 
@@ -154,16 +146,11 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
     if not 0.5 <= step_deg <= TURNED_DEG:
         print(f"vinenav collect-lane-views: --step-deg {step_deg:g}: within 0.5..{TURNED_DEG:g}", file=sys.stderr)
         return 2
-    root = Path(out)
-    total: Counter = Counter()
-    for k, s in enumerate(range(first_seed, first_seed + count), 1):
-        print(f"[{k}/{count}] random:{s}", flush=True)
-        total.update(collect_vineyard(s, root / f"random-{s}" / "dataset", size, per_vineyard, step_deg,
-                                      say=lambda m: print(m, flush=True)))
-    print(f"\n{count} vineyards: {total['train']} training and {total['val']} validation views along the lanes, "
-          f"under {root}/random-*/dataset")
-    print(f"next: vinenav train <datasets> {root}/random-*/dataset -o runs/NAME --init <weights>")
-    return 0
+    from vinenav.learning.negatives import collect_each
+
+    return collect_each(Path(out), list(range(first_seed, first_seed + count)),
+                        lambda s, d, say: collect_vineyard(s, d, size, per_vineyard, step_deg, say=say),
+                        "views along the lanes")
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -175,7 +162,7 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
     s.add_argument("--random-from", type=int, default=1, metavar="SEED", help="the first vineyard's seed")
     s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT (default 320x240)")
     s.add_argument("--places", type=int, default=6, help="places a vineyard (default 6; the last is validation)")
-    s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees, -30..+30 deg "
+    s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees, -25..+25 deg "
                    "from the lane both ways (default 5)")
 
 

@@ -84,7 +84,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                      say=print) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
-    from vinenav.learning.dataset import FORMAT, ShardWriter
+    from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
@@ -122,17 +122,10 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     finally:
         sim.close()
     shards = writer.close()
-    index = {"format": FORMAT, "source": f"random:{seed} (simulated: in-place turns outside the outer vine lines)",
-             "field": f"random:{seed}", "camera": "front", "robot": sim.robot.name,
-             "mount": sim.robot.cameras["front"].model_dump(), "width": w, "height": h,
-             "label_width": w // 2, "label_height": h // 2,
-             "sigma_px": LabelParams().sigma_for(w // 2), "intrinsics": intr.model_dump() if intr else None,
-             "kind": "negatives: no lane in view, every label empty",
-             "places": [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where],
-             "step_deg": step_deg,
-             "split": {"rule": "last place", "describe": "the last place of the vineyard is validation"},
-             "frames": n, "counts": {f"{s}_out_of_view": c for s, c in sorted(counts.items())},
-             "skipped": {}, "shards": shards, "lanes": {}}
+    index = sim_index(seed, sim, intr, (w, h), LabelParams().sigma_for(w // 2),
+                      "in-place turns outside the outer vine lines", "negatives: no lane in view, every label empty",
+                      [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where], step_deg, n,
+                      {f"{s}_out_of_view": c for s, c in sorted(counts.items())}, shards)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
     return dict(counts)
 
@@ -158,16 +151,36 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
               file=sys.stderr)
         return 2
     print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
-    root = Path(out)
+    return collect_each(Path(out), seeds, lambda s, d, say: collect_vineyard(s, d, size, turns, step_deg, say=say),
+                        "frames with no lane")
+
+
+def collect_each(root: Path, seeds: list[int], collect, what: str) -> int:
+    """Each vineyard of ``seeds`` into ``root/random-<seed>/dataset`` by ``collect(seed, folder,
+    say)`` (its frames per split), with progress and a summary of ``what`` was collected."""
     total: Counter = Counter()
     for k, s in enumerate(seeds, 1):
-        print(f"[{k}/{count}] random:{s}", flush=True)
-        total.update(collect_vineyard(s, root / f"random-{s}" / "dataset", size, turns, step_deg,
-                                      say=lambda m: print(m, flush=True)))
-    print(f"\n{count} vineyards: {total['train']} training and {total['val']} validation frames with no lane, "
+        print(f"[{k}/{len(seeds)}] random:{s}", flush=True)
+        total.update(collect(s, root / f"random-{s}" / "dataset", lambda m: print(m, flush=True)))
+    print(f"\n{len(seeds)} vineyards: {total['train']} training and {total['val']} validation {what}, "
           f"under {root}/random-*/dataset")
     print(f"next: vinenav train <annotated datasets> {root}/random-*/dataset -o runs/NAME --init <weights>")
     return 0
+
+
+def sim_index(seed: int, sim, intr, size: tuple[int, int], sigma_px: float, source: str, kind: str, places: list,
+              step_deg: float, n: int, counts: dict, shards: list) -> dict:
+    """``dataset.json`` of a dataset of simulated views of the front camera (one random vineyard,
+    the last place its validation split)."""
+    from vinenav.learning.dataset import FORMAT
+
+    w, h = size
+    return {"format": FORMAT, "source": f"random:{seed} (simulated: {source})", "field": f"random:{seed}",
+            "camera": "front", "robot": sim.robot.name, "mount": sim.robot.cameras["front"].model_dump(),
+            "width": w, "height": h, "label_width": w // 2, "label_height": h // 2, "sigma_px": sigma_px,
+            "intrinsics": intr.model_dump() if intr else None, "kind": kind, "places": places, "step_deg": step_deg,
+            "split": {"rule": "last place", "describe": "the last place of the vineyard is validation"},
+            "frames": n, "counts": counts, "skipped": {}, "shards": shards, "lanes": {}}
 
 
 # ---------------------------------------------------------------------------- the command line
