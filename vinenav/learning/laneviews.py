@@ -133,18 +133,11 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                        per_vineyard: int = 6, step_deg: float = 5.0) -> int:
-    from vinenav.sim.randomize import TRAIN_SEEDS
+    from vinenav.learning.negatives import request_error
 
-    if count < 1 or first_seed not in TRAIN_SEEDS or first_seed + count - 1 not in TRAIN_SEEDS:
-        print(f"vinenav collect-lane-views --random {count} --random-from {first_seed}: training seeds are "
-              f"{TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (the others are held for calibration and evaluation)",
-              file=sys.stderr)
-        return 2
-    if per_vineyard < 2:
-        print(f"vinenav collect-lane-views: --places {per_vineyard}: at least 2 (one of them validation)", file=sys.stderr)
-        return 2
-    if not 0.5 <= step_deg <= TURNED_DEG:
-        print(f"vinenav collect-lane-views: --step-deg {step_deg:g}: within 0.5..{TURNED_DEG:g}", file=sys.stderr)
+    err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG)
+    if err:
+        print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
     from vinenav.learning.negatives import collect_each
 

@@ -132,18 +132,9 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                       turns: int = 4, step_deg: float = 5.0) -> int:
-    from vinenav.sim.randomize import TRAIN_SEEDS
-
-    if count < 1 or first_seed not in TRAIN_SEEDS:
-        print(f"vinenav collect-negatives --random {count} --random-from {first_seed}: training seeds are "
-              f"{TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (the others are held for calibration and evaluation)",
-              file=sys.stderr)
-        return 2
-    if turns < 2:
-        print(f"vinenav collect-negatives: --turns {turns}: at least 2 (one of them validation)", file=sys.stderr)
-        return 2
-    if not 0.5 <= step_deg <= 90:
-        print(f"vinenav collect-negatives: --step-deg {step_deg:g}: within 0.5..90", file=sys.stderr)
+    err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0)
+    if err:
+        print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
     seeds = seeds_from(first_seed, count)
     if len(seeds) < count:
@@ -153,6 +144,23 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
     print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
     return collect_each(Path(out), seeds, lambda s, d, say: collect_vineyard(s, d, size, turns, step_deg, say=say),
                         "frames with no lane")
+
+
+def request_error(count: int, first_seed: int, last_seed: int, places_flag: str, places: int, step_deg: float,
+                  step_max: float) -> str:
+    """What is wrong with a request for simulated views (the text after the command's name), or
+    "": training seeds only (``first_seed`` .. ``last_seed``), at least two places a vineyard (the
+    last is validation), a step within 0.5 deg .. ``step_max``."""
+    from vinenav.sim.randomize import TRAIN_SEEDS
+
+    if count < 1 or first_seed not in TRAIN_SEEDS or last_seed not in TRAIN_SEEDS:
+        return (f" --random {count} --random-from {first_seed}: training seeds are {TRAIN_SEEDS.start}-"
+                f"{TRAIN_SEEDS.stop - 1} (the others are held for calibration and evaluation)")
+    if places < 2:
+        return f": {places_flag} {places}: at least 2 (one of them validation)"
+    if not 0.5 <= step_deg <= step_max:
+        return f": --step-deg {step_deg:g}: within 0.5..{step_max:g}"
+    return ""
 
 
 def collect_each(root: Path, seeds: list[int], collect, what: str) -> int:
