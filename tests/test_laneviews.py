@@ -22,6 +22,17 @@ def test_places_lie_inside_the_lanes_near_their_centre_lines():
         assert 0.1 * spec.line_length_m <= x <= 0.9 * spec.line_length_m
 
 
+def test_off_centre_bounds_how_far_from_the_centre_line():
+    spec = load_spec("random:302")
+    field = Field(spec)
+    near = laneviews.places(spec, field, 40, np.random.default_rng(3), off_centre=0.05)
+    far = laneviews.places(spec, field, 40, np.random.default_rng(3), off_centre=0.3)
+    d_near = [abs(y - field.lane_center_y(k)) for k, _, y in near]
+    d_far = [abs(y - field.lane_center_y(k)) for k, _, y in far]
+    assert max(d_near) <= 0.05 * spec.lane_width_m + 1e-9
+    assert max(d_far) > 0.05 * spec.lane_width_m  # it is not always near the line
+
+
 def test_headings_look_along_the_lane_both_ways_within_the_turn():
     yaw = np.degrees(laneviews.headings(np.random.default_rng(1), 5.0))
     fwd, back = yaw[: len(yaw) // 2], yaw[len(yaw) // 2:] - 180.0
@@ -55,6 +66,9 @@ def test_at_least_two_places_and_a_step_within_the_turn(tmp_path, capsys):
     assert "--places" in capsys.readouterr().err
     assert laneviews.collect_lane_views(str(tmp_path), 1, 300, step_deg=40.0) == 2
     assert "--step-deg" in capsys.readouterr().err
+    assert laneviews.collect_lane_views(str(tmp_path), 1, 300, off_centre=0.5) == 2
+    assert "--off-centre" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
 
 
 @pytest.mark.integration

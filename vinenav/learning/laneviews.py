@@ -52,13 +52,15 @@ def lane_geometries(field, step_m: float = 0.25) -> list:
     return out
 
 
-def places(spec, field, count: int, rng: np.random.Generator) -> list[tuple[int, float, float]]:
-    """(lane, x, y) in the field frame of ``count`` random points inside the lanes."""
+def places(spec, field, count: int, rng: np.random.Generator,
+           off_centre: float = OFF_CENTRE) -> list[tuple[int, float, float]]:
+    """(lane, x, y) in the field frame of ``count`` random points inside the lanes, up to
+    ``off_centre`` of the lane's width off its centre line."""
     out = []
     for _ in range(count):
         k = int(rng.integers(spec.lanes))
         x = rng.uniform(*ALONG) * spec.line_length_m
-        y = field.lane_center_y(k) + rng.uniform(-OFF_CENTRE, OFF_CENTRE) * spec.lane_width_m
+        y = field.lane_center_y(k) + rng.uniform(-off_centre, off_centre) * spec.lane_width_m
         out.append((k, float(x), float(y)))
     return out
 
@@ -69,7 +71,8 @@ def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
     return np.radians(np.concatenate([off, 180.0 + off]))
 
 
-def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print) -> dict:
+def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print,
+                     off_centre: float = OFF_CENTRE) -> dict:
     """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
@@ -90,7 +93,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     n, intr, cam = 0, None, None
     try:
         lanes = lane_geometries(sim.field)
-        where = places(spec, sim.field, count, rng)
+        where = places(spec, sim.field, count, rng, off_centre)
         with open(out / "frames.jsonl", "w") as meta:
             for k, (lane, x, y) in enumerate(where):
                 split = "val" if k == len(where) - 1 else "train"
@@ -132,17 +135,20 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
 
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
-                       per_vineyard: int = 6, step_deg: float = 5.0) -> int:
+                       per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG)
+    if not err and not 0.0 <= off_centre <= 0.4:
+        err = f": --off-centre {off_centre} is not a share of the lane's width in 0..0.4"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
     from vinenav.learning.negatives import collect_each
 
     return collect_each(Path(out), list(range(first_seed, first_seed + count)),
-                        lambda s, d, say: collect_vineyard(s, d, size, per_vineyard, step_deg, say=say),
+                        lambda s, d, say: collect_vineyard(s, d, size, per_vineyard, step_deg, say=say,
+                                                                         off_centre=off_centre),
                         "views along the lanes")
 
 
@@ -157,7 +163,10 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
     s.add_argument("--places", type=int, default=6, help="places a vineyard (default 6; the last is validation)")
     s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees, -25..+25 deg "
                    "from the lane both ways (default 5)")
+    s.add_argument("--off-centre", type=float, default=OFF_CENTRE, metavar="SHARE",
+                   help=f"up to this share of the lane's width off its centre line (default {OFF_CENTRE}; 0: on it)")
 
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
-    return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg)
+    return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
+                              args.off_centre)
