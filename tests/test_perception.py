@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
@@ -115,6 +116,40 @@ def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
     assert r.returncode == 0, r.stderr
     c = PathModel(out, "onnx")
     assert c.input == "320x240" and c.heatmap(rgb, depth).shape == (120, 160)
+
+
+def test_two_exports_of_the_same_weights_at_once_both_get_the_model(tmp_path, monkeypatch):
+    # A calibration and an evaluation of new weights started together both export them into
+    # the cache: neither may lose its file to the other's rename. Both exports write, then both
+    # rename (a barrier between), the order that once lost one of them its file.
+    import threading
+
+    from vinenav.model import infer
+
+    w = _save_random(tmp_path)
+    out = tmp_path / "cache" / "m.onnx"
+    both_written = threading.Barrier(2, timeout=60)
+
+    def export(model, args, f, **kw):
+        FsPath(f).write_bytes(b"onnx of " + FsPath(f).name.encode())
+        both_written.wait()
+
+    monkeypatch.setattr(torch.onnx, "export", export)
+    errors = []
+
+    def run():
+        try:
+            infer.export_onnx(w, out)
+        except Exception as e:  # noqa: BLE001 - the test reports what either export raised
+            errors.append(e)
+
+    threads = [threading.Thread(target=run) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert not errors, errors
+    assert out.is_file() and not list(out.parent.glob("*.tmp.onnx"))
 
 
 @pytest.fixture(scope="module")
