@@ -32,6 +32,7 @@ from vinenav import cliargs
 
 ALONG = (0.1, 0.9)  # where along the lane, as a share of its length
 OFF_CENTRE = 0.2  # up to this share of the lane's width off its centre line
+MAX_OFF_CENTRE = 0.4  # beyond it the camera stands among the vines of the line
 TURNED_DEG = 25.0  # looking along the lane turned up to this either way (Table 1's widest bins)
 
 
@@ -139,17 +140,17 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG)
-    if not err and not 0.0 <= off_centre <= 0.4:
-        err = f": --off-centre {off_centre} is not a share of the lane's width in 0..0.4"
+    if not err and not 0.0 <= off_centre <= MAX_OFF_CENTRE:
+        err = f": --off-centre {off_centre:g} is not a share of the lane's width within 0..{MAX_OFF_CENTRE:g}"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
     from vinenav.learning.negatives import collect_each
 
-    return collect_each(Path(out), list(range(first_seed, first_seed + count)),
-                        lambda s, d, say: collect_vineyard(s, d, size, per_vineyard, step_deg, say=say,
-                                                                         off_centre=off_centre),
-                        "views along the lanes")
+    def one(seed: int, folder: Path, say) -> dict:
+        return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre)
+
+    return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes")
 
 
 # ---------------------------------------------------------------------------- the command line

@@ -15,7 +15,6 @@ import hashlib
 import math
 import os
 import sys
-import threading
 from pathlib import Path as FsPath
 
 import cv2
@@ -66,16 +65,20 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
     model.eval()
     out = FsPath(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    # A name of this process's own: two processes exporting the same weights into the cache at
-    # once (a calibration beside an evaluation) each write their own file, and the last rename wins.
-    tmp = out.with_name(f"{out.stem}.{os.getpid()}.{threading.get_ident()}.tmp.onnx")
+    # A file of this export's own: two processes exporting the same weights into the cache at
+    # once (a calibration beside an evaluation) each write their own, and the last rename wins.
+    import tempfile
     import warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
-        torch.onnx.export(model, (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"], output_names=["logits"],
-                          opset_version=17, dynamo=False)
+    fd, name = tempfile.mkstemp(dir=out.parent, prefix=f"{out.stem}.", suffix=".tmp.onnx")
+    os.close(fd)
+    tmp = FsPath(name)
     try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
+            torch.onnx.export(model, (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"],
+                              output_names=["logits"], opset_version=17, dynamo=False)
+        tmp.chmod(0o644)  # mkstemp's file is the owner's alone; a model file is for all to read
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
