@@ -78,6 +78,7 @@ def test_a_vineyard_becomes_a_dataset_of_its_lanes_labelled_where_they_run(tmp_p
     assert counts == {"train": 6, "val": 6}
     ds = Dataset(out)
     assert len(ds) == 12 and ds.info["label_width"] == 32 and ds.info["camera"] == "front"
+    assert ds.info["off_centre"] == laneviews.OFF_CENTRE  # how far off the line the views were drawn
     seen = [m for m in ds.meta if m["visible"]]
     assert len(seen) >= 8  # looking along its lane, the robot sees it
     for i, m in enumerate(ds.meta):

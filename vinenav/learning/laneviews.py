@@ -121,17 +121,19 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
             f"{sum(c for (_, v), c in counts.items() if v)} with the lane in view")
     finally:
         sim.close()
-    _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close())
+    _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(), off_centre)
     return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
 
 
-def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg, n, counts, shards) -> None:
+def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg, n, counts, shards,
+                 off_centre: float) -> None:
     from vinenav.learning.negatives import sim_index
 
     index = sim_index(seed, sim, intr, size, params.sigma_for(size[0] // 2), "views along the lanes, labelled from the pose",
                       "lane views: the lane the robot stands in, labelled from the simulator's pose",
                       [{"lane": f"L{k + 1}", "x_m": round(x, 2), "y_m": round(y, 2)} for k, x, y in where], step_deg, n,
                       {f"{s}_{'visible' if v else 'out_of_view'}": c for (s, v), c in sorted(counts.items())}, shards)
+    index["off_centre"] = off_centre  # the places' spread, a share of the lane's width: how the views were drawn
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
 
 
