@@ -61,3 +61,38 @@ def test_negatives_come_only_from_vineyards_whose_lines_hide_the_lane_beyond():
     skipped = [s for s in range(217, seeds[-1]) if s not in seeds]
     assert skipped and all(not negatives.occludes(load_spec(f"random:{s}")) for s in skipped)
     assert negatives.seeds_from(799_999, 5) == ([799_999] if negatives.occludes(load_spec("random:799999")) else [])
+
+
+def test_along_the_strip_faces_along_the_vine_line_beyond_it():
+    """--along: a drive along the strip beside the place's vine line, either way along it."""
+    spec = load_spec("random:217")
+    field = Field(spec)
+    rng = np.random.default_rng(3)
+    lo, hi = float(field.line_y[0]), float(field.line_y[-1])
+    for place in negatives.places(spec, field, 2, rng):
+        poses = negatives.poses_at(place, 40, True, spec, field, rng, 9.0)
+        assert len(poses) == 40
+        xs = [x for x, _, _ in poses]
+        assert np.ptp(xs) > 0.3 * spec.line_length_m  # spread along the line, not one spot
+        for x, y, psi in poses:
+            beyond = lo - y if place[0] == "first" else y - hi
+            assert 0.4 * spec.lane_width_m - 1e-9 <= beyond <= min(spec.lane_width_m, spec.headland_m - 1.0) + 1e-9
+            assert field.lane_at(x, y) == -1
+            along = abs(np.degrees((psi + np.pi / 2) % np.pi - np.pi / 2))  # off the line's direction, either way
+            assert along <= 2.5 * negatives.ALONG_SPREAD_DEG + 1e-9
+        ways = [np.cos(psi) > 0 for _, _, psi in poses]
+        assert 0 < sum(ways) < len(ways)  # both ways along the line
+    turn = negatives.poses_at(("first", 10.0, lo - 1.0), 8, False, spec, field, rng, 45.0)
+    assert {(x, y) for x, y, _ in turn} == {(10.0, lo - 1.0)}  # a turn stays on the spot
+    assert np.ptp(np.unwrap([p for _, _, p in turn])) == pytest.approx(np.radians(315))
+
+
+@pytest.mark.integration
+def test_along_the_strip_becomes_a_dataset_that_says_so(tmp_path):
+    out = tmp_path / "random-217" / "dataset"
+    counts = negatives.collect_vineyard(217, out, (64, 48), turns=2, step_deg=45.0, say=lambda m: None, along=True)
+    assert counts == {"train": 8, "val": 8}
+    ds = Dataset(out)
+    assert ds.info["along"] is True and "along the strips" in ds.info["source"]
+    assert all(ds.sample(i).label.max() == 0 for i in range(len(ds)))
+    assert len({m["x_m"] for m in ds.meta}) > 8  # frames from many points along the line

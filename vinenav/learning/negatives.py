@@ -24,6 +24,13 @@ behind its canopy, and the robot is not in it), so the label of every frame is "
 real field the same views come from driving once around the outside of the field; here the
 simulator's pose stands in for the RTK fix.
 
+With ``--along`` the robot drives the strip instead of turning: each place's frames lie at random
+points along the vine line and 0.4-1.0 lane widths beyond it, facing along the line (either way,
+within ``ALONG_SPREAD_DEG``). A full turn holds only a few such views (5 deg steps: 2-4 of 72), yet
+they are the ones that look most like a lane: the ground runs ahead beside a wall of vines, and
+the network draws a path there with the confidence of a lane (a mown strip beside one vine line
+of a real vineyard: p_right 0.85-0.86, docs/perception.md).
+
 Layout: ``OUT/random-S/dataset/``, a vinenav dataset (``dataset.py``) of the front camera, the
 last place of each vineyard its validation split; ``vinenav dataset info`` reads it.
 """
@@ -46,6 +53,8 @@ from vinenav import cliargs
 BEYOND_LANES = (0.4, 1.0)
 ALONG = (0.1, 0.9)  # where along the vine line, as a share of its length
 MIN_DENSITY = 0.5  # a leafy canopy at least this dense hides the lane beyond its line
+# --along: how far the heading strays from the vine line's direction (normal, this sigma, cut at 2.5 sigma)
+ALONG_SPREAD_DEG = 8.0
 
 
 def occludes(spec) -> bool:
@@ -80,8 +89,28 @@ def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str,
     return out
 
 
+def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, rng: np.random.Generator,
+             step_deg: float) -> list[tuple[float, float, float]]:
+    """(x, y, heading to the vine lines) in the field frame of the frames taken at one place: a
+    full turn on the spot (``n`` steps of ``step_deg``), or with ``along`` ``n`` points of a drive
+    along the strip beside that place's vine line, facing along it either way."""
+    side, x, y = place
+    if not along:  # a turn from a random heading (drawn in ENU, as the first version of this did)
+        start = rng.uniform(0, 2 * math.pi) - field.yaw
+        return [(x, y, float(start + a)) for a in np.radians(np.arange(n) * step_deg)]
+    room = max(0.5, spec.headland_m - 1.0)
+    line = float(field.line_y[0]) if side == "first" else float(field.line_y[-1])
+    out = []
+    for k in range(n):
+        d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, room)
+        spread = np.clip(rng.normal(0.0, ALONG_SPREAD_DEG), -2.5 * ALONG_SPREAD_DEG, 2.5 * ALONG_SPREAD_DEG)
+        out.append((float(rng.uniform(*ALONG) * spec.line_length_m), line - d if side == "first" else line + d,
+                    float(math.pi * (k % 2) + math.radians(spread))))
+    return out
+
+
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, step_deg: float,
-                     say=print) -> dict:
+                     say=print, along: bool = False) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
     from vinenav.learning.dataset import ShardWriter
@@ -98,40 +127,43 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     counts: Counter = Counter()
     sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0))
     n, intr = 0, None
+    steps = len(np.arange(0.0, 360.0, step_deg))  # frames a place: a full turn's, or as many along the strip
     try:
         where = places(spec, sim.field, turns, rng)
         with open(out / "frames.jsonl", "w") as meta:
             for k, (side, x, y) in enumerate(where):
                 split = "val" if k == len(where) - 1 else "train"
-                e, nn_ = (float(v) for v in sim.field.to_enu(x, y))
-                start = rng.uniform(0, 2 * math.pi)
-                for yaw in start + np.radians(np.arange(0.0, 360.0, step_deg)):
-                    sim.base.place(e, nn_, float(yaw))
+                for xp, yp, psi in poses_at((side, x, y), steps, along, spec, sim.field, rng, step_deg):
+                    e, nn_ = (float(v) for v in sim.field.to_enu(xp, yp))
+                    sim.base.place(e, nn_, float(sim.field.yaw + psi))
                     (f,) = sim.frames(["front"])
                     intr = f.intrinsics
                     shard, row = writer.append(f.rgb.array(), f.depth.array(), empty)
-                    psi = float(wrap_angle(yaw - sim.field.yaw))
                     meta.write(json.dumps({"i": n, "shard": shard, "row": row, "lane": f"outside-{side}",
                                            "split": split, "visible": False, "visible_px": 0.0,
-                                           "x_m": round(x, 2), "y_m": round(y, 2), "yaw_to_lines_rad": round(psi, 4),
+                                           "x_m": round(xp, 2), "y_m": round(yp, 2),
+                                           "yaw_to_lines_rad": round(float(wrap_angle(psi)), 4),
                                            "offset_m": 0.0, "heading_rad": 0.0, "path_px": []}) + "\n")
                     counts[split] += 1
                     n += 1
-                say(f"  random:{seed} place {k + 1}/{len(where)}: {side} line, x {x:.1f} m, "
-                    f"{abs(y - (sim.field.line_y[0] if side == 'first' else sim.field.line_y[-1])):.2f} m beyond it")
+                say(f"  random:{seed} place {k + 1}/{len(where)}: {side} line, " + (
+                    f"{steps} views along it" if along else f"x {x:.1f} m, "
+                    f"{abs(y - (sim.field.line_y[0] if side == 'first' else sim.field.line_y[-1])):.2f} m beyond it"))
     finally:
         sim.close()
     shards = writer.close()
     index = sim_index(seed, sim, intr, (w, h), LabelParams().sigma_for(w // 2),
+                      "drives along the strips outside the outer vine lines" if along else
                       "in-place turns outside the outer vine lines", "negatives: no lane in view, every label empty",
                       [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where], step_deg, n,
                       {f"{s}_out_of_view": c for s, c in sorted(counts.items())}, shards)
+    index["along"] = along  # drives along the strips, or turns on the spot
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
     return dict(counts)
 
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
-                      turns: int = 4, step_deg: float = 5.0) -> int:
+                      turns: int = 4, step_deg: float = 5.0, along: bool = False) -> int:
     err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0)
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
@@ -142,8 +174,11 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
               file=sys.stderr)
         return 2
     print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
-    return collect_each(Path(out), seeds, lambda s, d, say: collect_vineyard(s, d, size, turns, step_deg, say=say),
-                        "frames with no lane")
+
+    def collect(s, d, say):
+        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along)
+
+    return collect_each(Path(out), seeds, collect, "frames with no lane")
 
 
 def request_error(count: int, first_seed: int, last_seed: int, places_flag: str, places: int, step_deg: float,
@@ -202,7 +237,10 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
     s.add_argument("--turns", type=int, default=4, help="places a vineyard, each a full turn (default 4; the last "
                    "is validation)")
     s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees of the turn (default 5)")
+    s.add_argument("--along", action="store_true", help="drive along the strip beside each place's vine line, facing "
+                   "along it, instead of turning (as many frames a place as a turn's)")
 
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
-    return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg)
+    return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg,
+                             args.along)
