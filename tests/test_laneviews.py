@@ -68,6 +68,8 @@ def test_at_least_two_places_and_a_step_within_the_turn(tmp_path, capsys):
     assert "--step-deg" in capsys.readouterr().err
     assert laneviews.collect_lane_views(str(tmp_path), 1, 300, off_centre=0.5) == 2
     assert "--off-centre" in capsys.readouterr().err
+    assert laneviews.collect_lane_views(str(tmp_path), 1, 300, sward=-0.1) == 2
+    assert "--sward -0.1" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
 
 
@@ -79,6 +81,7 @@ def test_a_vineyard_becomes_a_dataset_of_its_lanes_labelled_where_they_run(tmp_p
     ds = Dataset(out)
     assert len(ds) == 12 and ds.info["label_width"] == 32 and ds.info["camera"] == "front"
     assert ds.info["off_centre"] == laneviews.OFF_CENTRE  # how far off the line the views were drawn
+    assert ds.info["sward"] is False  # the floor as drawn (no --sward)
     seen = [m for m in ds.meta if m["visible"]]
     assert len(seen) >= 8  # looking along its lane, the robot sees it
     for i, m in enumerate(ds.meta):

@@ -90,9 +90,17 @@ def test_along_the_strip_faces_along_the_vine_line_beyond_it():
 @pytest.mark.integration
 def test_along_the_strip_becomes_a_dataset_that_says_so(tmp_path):
     out = tmp_path / "random-217" / "dataset"
-    counts = negatives.collect_vineyard(217, out, (64, 48), turns=2, step_deg=45.0, say=lambda m: None, along=True)
+    counts = negatives.collect_vineyard(217, out, (64, 48), turns=2, step_deg=45.0, say=lambda m: None, along=True,
+                                        sward=1.0)
     assert counts == {"train": 8, "val": 8}
     ds = Dataset(out)
     assert ds.info["along"] is True and "along the strips" in ds.info["source"]
+    assert ds.info["sward"] is True  # every vineyard grassed at a share of 1
     assert all(ds.sample(i).label.max() == 0 for i in range(len(ds)))
     assert len({m["x_m"] for m in ds.meta}) > 8  # frames from many points along the line
+
+
+def test_a_sward_share_outside_0_1_is_refused_by_name(tmp_path, capsys):
+    assert negatives.collect_negatives(str(tmp_path), 1, 217, sward=1.5) == 2
+    assert "--sward 1.5" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

@@ -144,3 +144,27 @@ def test_the_benchmark_resumes_where_it_stopped(tmp_path, monkeypatch):
     assert ran == [900_001, 900_002]  # the first was kept
     rows = json.loads((tmp_path / "generalization.json").read_text())["rows"]
     assert [r["seed"] for r in rows] == [900_000, 900_001, 900_002]
+
+
+def test_a_sward_goes_to_its_share_of_the_vineyards_and_greens_only_the_floor():
+    """``--sward SHARE``: the same vineyards each time, about SHARE of them, the soil's colour a
+    green (what else was drawn stays); the vineyards drawn before are not changed by it."""
+    import colorsys
+
+    from vinenav.sim.randomize import SWARD_GREEN, has_sward, with_sward
+    from vinenav.sim.spec import load_spec
+
+    seeds = range(600, 1000)
+    half = [s for s in seeds if has_sward(s, 0.5)]
+    assert 0.4 * len(seeds) < len(half) < 0.6 * len(seeds)
+    assert half == [s for s in seeds if has_sward(s, 0.5)]  # drawn the same each time
+    assert not any(has_sward(s, 0.0) for s in seeds) and all(has_sward(s, 1.0) for s in seeds)
+    assert set(half) <= {s for s in seeds if has_sward(s, 0.8)}  # a larger share keeps the smaller one's
+    spec = load_spec("random:600")
+    green = with_sward(spec)
+    assert green.colors.soil != spec.colors.soil
+    hue = colorsys.rgb_to_hsv(*green.colors.soil)[0]
+    assert abs(hue - colorsys.rgb_to_hsv(*SWARD_GREEN)[0]) <= 0.06 + 1e-9
+    assert green.model_dump(exclude={"colors"}) == spec.model_dump(exclude={"colors"})
+    assert green.colors.model_dump(exclude={"soil"}) == spec.colors.model_dump(exclude={"soil"})
+    assert load_spec("random:600") == spec  # drawing a sward leaves the vineyard as drawn

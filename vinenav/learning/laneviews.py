@@ -73,7 +73,7 @@ def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print,
-                     off_centre: float = OFF_CENTRE) -> dict:
+                     off_centre: float = OFF_CENTRE, sward: float = 0.0) -> dict:
     """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
@@ -82,7 +82,10 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
-    spec = load_spec(f"random:{seed}")
+    from vinenav.sim.randomize import has_sward, with_sward
+
+    grassed = has_sward(seed, sward)
+    spec = with_sward(load_spec(f"random:{seed}")) if grassed else load_spec(f"random:{seed}")
     rng = np.random.default_rng((seed, 7))
     w, h = size
     out.mkdir(parents=True, exist_ok=True)
@@ -121,36 +124,42 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
             f"{sum(c for (_, v), c in counts.items() if v)} with the lane in view")
     finally:
         sim.close()
-    _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(), off_centre)
+    _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(),
+                 {"off_centre": off_centre, "sward": grassed})
     return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
 
 
 def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg, n, counts, shards,
-                 off_centre: float) -> None:
+                 drawn: dict) -> None:
     from vinenav.learning.negatives import sim_index
 
     index = sim_index(seed, sim, intr, size, params.sigma_for(size[0] // 2), "views along the lanes, labelled from the pose",
                       "lane views: the lane the robot stands in, labelled from the simulator's pose",
                       [{"lane": f"L{k + 1}", "x_m": round(x, 2), "y_m": round(y, 2)} for k, x, y in where], step_deg, n,
                       {f"{s}_{'visible' if v else 'out_of_view'}": c for (s, v), c in sorted(counts.items())}, shards)
-    index["off_centre"] = off_centre  # the places' spread, a share of the lane's width: how the views were drawn
+    # how the views were drawn: the places' spread off the centre line (a share of the lane's
+    # width), and whether the floor was a sward
+    index.update(drawn)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
 
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
-                       per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE) -> int:
+                       per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE,
+                       sward: float = 0.0) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG)
     if not err and not 0.0 <= off_centre <= MAX_OFF_CENTRE:
         err = f": --off-centre {off_centre:g} is not a share of the lane's width within 0..{MAX_OFF_CENTRE:g}"
+    if not err and not 0.0 <= sward <= 1.0:
+        err = f": --sward {sward:g} is not a share of the vineyards within 0..1"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
     from vinenav.learning.negatives import collect_each
 
     def one(seed: int, folder: Path, say) -> dict:
-        return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre)
+        return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward)
 
     return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes")
 
@@ -168,8 +177,10 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
                    "from the lane both ways (default 5)")
     s.add_argument("--off-centre", type=float, default=OFF_CENTRE, metavar="SHARE",
                    help=f"up to this share of the lane's width off its centre line (default {OFF_CENTRE}; 0: on it)")
+    s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the vineyards grassed over, lanes and strips alike (default 0)")
 
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
     return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
-                              args.off_centre)
+                              args.off_centre, args.sward)

@@ -110,7 +110,7 @@ def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, 
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, step_deg: float,
-                     say=print, along: bool = False) -> dict:
+                     say=print, along: bool = False, sward: float = 0.0) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
     from vinenav.learning.dataset import ShardWriter
@@ -118,7 +118,10 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
-    spec = load_spec(f"random:{seed}")
+    from vinenav.sim.randomize import has_sward, with_sward
+
+    grassed = has_sward(seed, sward)
+    spec = with_sward(load_spec(f"random:{seed}")) if grassed else load_spec(f"random:{seed}")
     rng = np.random.default_rng(seed)
     w, h = size
     out.mkdir(parents=True, exist_ok=True)
@@ -157,14 +160,16 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                       "in-place turns outside the outer vine lines", "negatives: no lane in view, every label empty",
                       [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where], step_deg, n,
                       {f"{s}_out_of_view": c for s, c in sorted(counts.items())}, shards)
-    index["along"] = along  # drives along the strips, or turns on the spot
+    index.update(along=along, sward=grassed)  # drives along the strips or turns on the spot; a grassed floor
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
     return dict(counts)
 
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
-                      turns: int = 4, step_deg: float = 5.0, along: bool = False) -> int:
+                      turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0) -> int:
     err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0)
+    if not err and not 0.0 <= sward <= 1.0:
+        err = f": --sward {sward:g} is not a share of the vineyards within 0..1"
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
@@ -176,7 +181,7 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
     print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
 
     def collect(s, d, say):
-        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along)
+        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward)
 
     return collect_each(Path(out), seeds, collect, "frames with no lane")
 
@@ -239,8 +244,10 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
     s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees of the turn (default 5)")
     s.add_argument("--along", action="store_true", help="drive along the strip beside each place's vine line, facing "
                    "along it, instead of turning (as many frames a place as a turn's)")
+    s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the vineyards grassed over, the strips outside included (default 0)")
 
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
     return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg,
-                             args.along)
+                             args.along, args.sward)

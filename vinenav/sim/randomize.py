@@ -142,3 +142,22 @@ def _appearance(rng: np.random.Generator) -> dict:
                           "sun_dropout": 0.0 if rng.random() < 0.4 else round(float(u(0.1, 0.6)), 2),
                           "flying_pixels": round(float(u(0, 0.3)), 2), "noise_k": round(float(u(0.001, 0.006)), 4)},
     }
+
+
+# A sward over the whole floor, lanes, strips and headlands alike (mown grass, a cover crop):
+# many real vineyards are grassed between their rows, where every random vineyard's floor is
+# soil with weeds. Not drawn by ``random_fields`` (the vineyards drawn before stay as they were):
+# the collectors give it to a share of their vineyards (``--sward SHARE``).
+SWARD_GREEN = (0.24, 0.40, 0.12)
+
+
+def has_sward(seed: int, share: float) -> bool:
+    """Does vineyard ``seed`` get a sward when ``share`` of the vineyards do (the same draw each time)?"""
+    return share > 0 and float(np.random.default_rng([seed, 0x53574152]).random()) < share
+
+
+def with_sward(spec):
+    """``spec`` with its floor a sward: the soil's colour a green drawn around ``SWARD_GREEN`` per seed."""
+    rng = np.random.default_rng([spec.seed, 0x53574152, 1])
+    return spec.model_copy(update={"colors": spec.colors.model_copy(update={"soil": _jitter(SWARD_GREEN, rng)})})
+
