@@ -80,12 +80,9 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
-    from vinenav.sim.spec import load_spec
+    from vinenav.sim.randomize import spec_with_sward
 
-    from vinenav.sim.randomize import has_sward, with_sward
-
-    grassed = has_sward(seed, sward)
-    spec = with_sward(load_spec(f"random:{seed}")) if grassed else load_spec(f"random:{seed}")
+    spec, grassed = spec_with_sward(seed, sward)
     rng = np.random.default_rng((seed, 7))
     w, h = size
     out.mkdir(parents=True, exist_ok=True)
@@ -148,11 +145,10 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
                        sward: float = 0.0) -> int:
     from vinenav.learning.negatives import request_error
 
-    err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG)
+    err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG,
+                        sward)
     if not err and not 0.0 <= off_centre <= MAX_OFF_CENTRE:
         err = f": --off-centre {off_centre:g} is not a share of the lane's width within 0..{MAX_OFF_CENTRE:g}"
-    if not err and not 0.0 <= sward <= 1.0:
-        err = f": --sward {sward:g} is not a share of the vineyards within 0..1"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2

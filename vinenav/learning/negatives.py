@@ -116,12 +116,9 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
-    from vinenav.sim.spec import load_spec
+    from vinenav.sim.randomize import spec_with_sward
 
-    from vinenav.sim.randomize import has_sward, with_sward
-
-    grassed = has_sward(seed, sward)
-    spec = with_sward(load_spec(f"random:{seed}")) if grassed else load_spec(f"random:{seed}")
+    spec, grassed = spec_with_sward(seed, sward)
     rng = np.random.default_rng(seed)
     w, h = size
     out.mkdir(parents=True, exist_ok=True)
@@ -167,9 +164,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                       turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0) -> int:
-    err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0)
-    if not err and not 0.0 <= sward <= 1.0:
-        err = f": --sward {sward:g} is not a share of the vineyards within 0..1"
+    err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward)
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
@@ -187,10 +182,10 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
 
 
 def request_error(count: int, first_seed: int, last_seed: int, places_flag: str, places: int, step_deg: float,
-                  step_max: float) -> str:
+                  step_max: float, sward: float = 0.0) -> str:
     """What is wrong with a request for simulated views (the text after the command's name), or
     "": training seeds only (``first_seed`` .. ``last_seed``), at least two places a vineyard (the
-    last is validation), a step within 0.5 deg .. ``step_max``."""
+    last is validation), a step within 0.5 deg .. ``step_max``, a sward share within 0..1."""
     from vinenav.sim.randomize import TRAIN_SEEDS
 
     if count < 1 or first_seed not in TRAIN_SEEDS or last_seed not in TRAIN_SEEDS:
@@ -200,6 +195,8 @@ def request_error(count: int, first_seed: int, last_seed: int, places_flag: str,
         return f": {places_flag} {places}: at least 2 (one of them validation)"
     if not 0.5 <= step_deg <= step_max:
         return f": --step-deg {step_deg:g}: within 0.5..{step_max:g}"
+    if not 0.0 <= sward <= 1.0:
+        return f": --sward {sward:g} is not a share of the vineyards within 0..1"
     return ""
 
 
