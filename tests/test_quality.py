@@ -356,6 +356,24 @@ def test_the_packaged_weights_come_with_their_calibration():
     assert cal.fitted_on["places"].startswith("mid,end,outer:")
 
 
+def test_the_candidate_weights_come_with_their_calibration_at_the_strip_too():
+    """``pathnet_c3.pt`` beside the packaged weights: its calibration made for it (the sha), fitted
+    with the strip outside the first vine line among its places, its held-out figures within the
+    share of wrong paths it was set by and the central frames still accepted."""
+    from vinenav.learning.calibrate import WRONG_SHARE
+    from vinenav.model.infer import DEFAULT_WEIGHTS
+    from vinenav.model.quality import load_for
+
+    weights = DEFAULT_WEIGHTS.parent / "pathnet_c3.pt"
+    cal = load_for(weights)
+    assert cal is not None and cal.colour is not None and cal.weights_sha256 == sha256_of(weights)
+    assert cal.fitted_on["places"].startswith("mid,end,outer,outside:")
+    v = cal.validation
+    assert v["wrong_accepted"] <= WRONG_SHARE * v["accepted"] + 1e-9
+    assert v["central_accepted"] >= 0.9 * v["central_frames"]
+    assert (weights.parent / "pathnet_c3.md").read_text().count(sha256_of(weights)) == 1
+
+
 @pytest.mark.integration
 def test_calibrate_jobs_take_each_vineyard_in_order_and_keep_what_was_collected(tmp_path):
     """``--jobs 2``: vineyards in worker processes, the frames returned in the seeds' order; a
