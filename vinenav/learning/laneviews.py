@@ -79,8 +79,8 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
     from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
+    from vinenav.learning.negatives import spec_with_sward
     from vinenav.sim.core import SimOptions, Simulator
-    from vinenav.sim.randomize import spec_with_sward
 
     spec, grassed = spec_with_sward(seed, sward)
     rng = np.random.default_rng((seed, 7))

@@ -75,6 +75,17 @@ def seeds_from(first: int, count: int) -> list[int]:
     return out
 
 
+def spec_with_sward(seed: int, share: float):
+    """(random vineyard ``seed``, whether it got a sward) when ``share`` of the vineyards do
+    (``--sward``, both collectors)."""
+    from vinenav.sim.randomize import has_sward, with_sward
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec(f"random:{seed}")
+    grassed = has_sward(seed, share)
+    return (with_sward(spec) if grassed else spec), grassed
+
+
 def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str, float, float]]:
     """(side, x, y) in the field frame of ``turns`` places outside the outer vine lines, the
     sides taken in turn; never farther out than the headland's ground reaches."""
@@ -116,7 +127,6 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
-    from vinenav.sim.randomize import spec_with_sward
 
     spec, grassed = spec_with_sward(seed, sward)
     rng = np.random.default_rng(seed)

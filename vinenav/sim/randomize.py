@@ -160,13 +160,3 @@ def with_sward(spec):
     """``spec`` with its floor a sward: the soil's colour a green drawn around ``SWARD_GREEN`` per seed."""
     rng = np.random.default_rng([spec.seed, 0x53574152, 1])
     return spec.model_copy(update={"colors": spec.colors.model_copy(update={"soil": _jitter(SWARD_GREEN, rng)})})
-
-
-def spec_with_sward(seed: int, share: float):
-    """(random vineyard ``seed``, whether it got a sward) when ``share`` of the vineyards do."""
-    from vinenav.sim.spec import load_spec
-
-    spec = load_spec(f"random:{seed}")
-    grassed = has_sward(seed, share)
-    return (with_sward(spec) if grassed else spec), grassed
-
