@@ -156,9 +156,9 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                                            "offset_m": 0.0, "heading_rad": 0.0, "path_px": []}) + "\n")
                     counts[split] += 1
                     n += 1
-                say(f"  random:{seed} place {k + 1}/{len(where)}: {side} line, " + (
-                    f"{steps} views along it" if along else f"x {x:.1f} m, "
-                    f"{abs(y - (sim.field.line_y[0] if side == 'first' else sim.field.line_y[-1])):.2f} m beyond it"))
+                line_y = sim.field.line_y[0] if side == "first" else sim.field.line_y[-1]
+                where_k = f"{steps} views along it" if along else f"x {x:.1f} m, {abs(y - line_y):.2f} m beyond it"
+                say(f"  random:{seed} place {k + 1}/{len(where)}: {side} line, {where_k}")
     finally:
         sim.close()
     shards = writer.close()

@@ -149,14 +149,15 @@ def _appearance(rng: np.random.Generator) -> dict:
 # soil with weeds. Not drawn by ``random_fields`` (the vineyards drawn before stay as they were):
 # the collectors give it to a share of their vineyards (``--sward SHARE``).
 SWARD_GREEN = (0.24, 0.40, 0.12)
+SWARD_STREAM = 0x53574152  # "SWAR": the sward's draws, apart from the vineyard's own
 
 
 def has_sward(seed: int, share: float) -> bool:
     """Does vineyard ``seed`` get a sward when ``share`` of the vineyards do (the same draw each time)?"""
-    return share > 0 and float(np.random.default_rng([seed, 0x53574152]).random()) < share
+    return share > 0 and float(np.random.default_rng([seed, SWARD_STREAM]).random()) < share
 
 
 def with_sward(spec):
     """``spec`` with its floor a sward: the soil's colour a green drawn around ``SWARD_GREEN`` per seed."""
-    rng = np.random.default_rng([spec.seed, 0x53574152, 1])
+    rng = np.random.default_rng([spec.seed, SWARD_STREAM, 1])
     return spec.model_copy(update={"colors": spec.colors.model_copy(update={"soil": _jitter(SWARD_GREEN, rng)})})
