@@ -72,13 +72,14 @@ def test_adapt_calibrates_the_adapted_weights_when_asked(tmp_path, fake_steps, m
     seen = []
 
     def calibrate(args):
-        seen.append((args.weights, args.vineyards, args.output, args.out))
+        seen.append((args.weights, args.vineyards, args.output, args.out, args.jobs, args.places))
         return 0
 
     monkeypatch.setattr("vinenav.learning.calibrate.main", calibrate)
     out = tmp_path / "adapt"
-    assert ad.adapt("random:17", str(out), epochs=1, calibrate=4) == 0
-    assert seen == [(str(out / "adapted.pt"), 4, str(out / "calibrate"), None)]  # beside the weights
+    assert ad.adapt("random:17", str(out), epochs=1, calibrate=4, jobs=2) == 0
+    # beside the weights, at the places the packaged calibration was made at (the strip included)
+    assert seen == [(str(out / "adapted.pt"), 4, str(out / "calibrate"), None, 2, "mid,end,outer,outside")]
     assert "adapted.calibration.json" in (out / "adapted.md").read_text()
     assert "[5/5] calibrate" in capsys.readouterr().out
     # a calibration that fails says so, and the adapted weights stay

@@ -33,7 +33,8 @@ from vinenav import cliargs
 
 def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
           size: tuple[int, int] = (320, 240), cameras: tuple[str, ...] = ("front", "back"), lr: float = 3e-4,
-          robot: bool = False, field: str | None = None, threads: int = 0, calibrate: int = 0, say=print) -> int:
+          robot: bool = False, field: str | None = None, threads: int = 0, calibrate: int = 0, jobs: int = 1,
+          say=print) -> int:
     from vinenav.learning.annotate import annotate
     from vinenav.learning.collect import collect
     from vinenav.model.infer import weights_path
@@ -95,7 +96,7 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     steps = 5 if calibrate else 4
     say(f"[4/{steps}] {info['file']} ({info['bytes'] / 1e6:.1f} MB) and its card {root / 'adapted.md'}")
     if calibrate:
-        code = _calibrate(info, root, calibrate, walls, say)
+        code = _calibrate(info, root, calibrate, walls, say, jobs)
         if code:
             return code
     total = time.monotonic() - t_all
@@ -104,7 +105,7 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     return 0
 
 
-def _calibrate(info: dict, root: Path, k: int, walls: dict[str, float], say=print) -> int:
+def _calibrate(info: dict, root: Path, k: int, walls: dict[str, float], say=print, jobs: int = 1) -> int:
     """Step 5: the confidence of the adapted weights calibrated on ``k`` vineyards none of them
     saw (``vinenav calibrate``), the calibration beside them and a line in their card."""
     from vinenav.learning import calibrate as cal
@@ -114,15 +115,15 @@ def _calibrate(info: dict, root: Path, k: int, walls: dict[str, float], say=prin
     say(f"[5/5] calibrate: {k} calibration vineyards -> {root / 'calibrate'}")
     parser = argparse.ArgumentParser()
     cal.arguments_calibrate(parser)
-    code = cal.main(parser.parse_args(["--weights", str(info["file"]), "--vineyards", str(k),
+    code = cal.main(parser.parse_args(["--weights", str(info["file"]), "--vineyards", str(k), "--jobs", str(jobs),
                                        "-o", str(root / "calibrate")]))
     walls["calibrate"] = time.monotonic() - t0
     if code:
         print(f"vinenav adapt: the calibration failed (exit {code}); {info['file']} runs uncalibrated", file=sys.stderr)
         return code
     with open(root / "adapted.md", "a") as fh:
-        fh.write(f"- **Calibration**: `vinenav calibrate --weights {info['file']} --vineyards {k} -o "
-                 f"{root / 'calibrate'}` ({walls['calibrate'] / 60:.1f} min): "
+        fh.write(f"- **Calibration**: `vinenav calibrate --weights {info['file']} --vineyards {k} --jobs {jobs} -o "
+                 f"{root / 'calibrate'}` (places {','.join(cal.DEFAULT_PLACES)}; {walls['calibrate'] / 60:.1f} min): "
                  f"`{calibration_path(info['file']).name}` beside the weights.\n")
     return 0
 
@@ -166,7 +167,7 @@ The path network fine-tuned on one RTK drive of {where} by `vinenav adapt`.
 
 def main(args) -> int:
     return adapt(args.vineyard, args.output, args.lanes, args.epochs, args.init, args.size, tuple(args.cameras),
-                 robot=args.robot, field=args.field, threads=args.threads, calibrate=args.calibrate)
+                 robot=args.robot, field=args.field, threads=args.threads, calibrate=args.calibrate, jobs=args.jobs)
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -184,7 +185,9 @@ def arguments_adapt(s: argparse.ArgumentParser) -> None:
     s.add_argument("--field", help="FIELD.geojson (required with --robot)")
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
     s.add_argument("--calibrate", type=int, default=0, metavar="K", help="then calibrate the adapted weights on K "
-                   "calibration vineyards (3..300, about 80 s each; default 0: uncalibrated)")
+                   "calibration vineyards (3..300, about 100 s each on one core; default 0: uncalibrated)")
+    s.add_argument("--jobs", type=int, default=1, metavar="N", help="with --calibrate: vineyards calibrated at once, "
+                   "each in a process")
 
 
 def run_adapt(args: argparse.Namespace) -> int:

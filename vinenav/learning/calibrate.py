@@ -90,9 +90,10 @@ DOMAIN_DEG = 30.0
 # and 0.35 m off here
 PLACES = ("mid", "end", "outer", "outside", "off")
 OFF_CENTRE_M = 0.35
-# the packaged calibration's: with "outside" the floors rise to 0.94-0.95 (docs/perception.md: the
-# features cannot tell a strip beside one vine line from a lane), too high to drive on
-DEFAULT_PLACES = ("mid", "end", "outer")
+# the packaged calibration's: the strip outside the first vine line among them, since a strip
+# beside one vine line looks to the features like a lane (docs/perception.md: "What it cannot
+# tell"); weights trained on such strips keep floors there that they still drive on (0.93 / 0.90)
+DEFAULT_PLACES = ("mid", "end", "outer", "outside")
 # how the collected frames were judged (lanes_in_view): frames judged otherwise are collected again
 LABELS = "corridor-in-view/2"
 
