@@ -88,3 +88,26 @@ def test_adapt_calibrates_the_adapted_weights_when_asked(tmp_path, fake_steps, m
     assert "runs uncalibrated" in capsys.readouterr().err and (out / "adapted.pt").is_file()
     assert ad.adapt("random:17", str(out), calibrate=2) == 2  # too few vineyards to fit and hold out
     assert "--calibrate must be" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("floor, warned", [(1.0, True), (0.8, False)])
+def test_adapt_says_so_when_the_calibration_refuses_every_path(tmp_path, fake_steps, monkeypatch, capsys,
+                                                              floor, warned):
+    """Adapted weights fitted to one field can lose the lane on the calibration vineyards: a
+    calibration with every floor at 1 would have the navigator refuse every path, on the field too."""
+    from vinenav.model.quality import Calibration, calibration_path, sha256_of
+
+    def calibrate(args):
+        c = Calibration(features=["confidence"], mean=[0.0], scale=[1.0], coef=[1.0], intercept=0.0, floor=floor,
+                        slow_below=floor, weights_sha256=sha256_of(args.weights))
+        c.colour = Calibration(features=["confidence"], mean=[0.0], scale=[1.0], coef=[1.0], intercept=0.0,
+                               floor=1.0, slow_below=1.0, weights_sha256=c.weights_sha256)
+        c.save(calibration_path(args.weights))
+        return 0
+
+    monkeypatch.setattr("vinenav.learning.calibrate.main", calibrate)
+    out = tmp_path / "adapt"
+    assert ad.adapt("random:17", str(out), epochs=1, calibrate=4) == 0
+    err = capsys.readouterr().err
+    assert ("refuses every path" in err) == warned
+    assert ("refuses every path" in (out / "adapted.md").read_text()) == warned

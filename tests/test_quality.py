@@ -340,38 +340,23 @@ def test_the_places_of_the_calibration_turns():
 
 
 def test_the_packaged_weights_come_with_their_calibration():
-    """``vinenav/data/weights/pathnet_random.calibration.json`` (``vinenav calibrate --vineyards
-    30``): made for these weights, a floor for frames with depth and one for colour-only frames,
-    and held-out figures that keep to the share of wrong paths it was set by."""
+    """``vinenav/data/weights/pathnet_random.calibration.json`` (``vinenav calibrate --vineyards 30
+    --places mid,end,outer,outside``): made for these weights (the sha), a floor for frames with
+    depth and one for colour-only frames, fitted with the strip outside the first vine line among
+    its places, and held-out figures that keep to the share of wrong paths it was set by with the
+    central frames still accepted; the model card names the same file."""
     from vinenav.learning.calibrate import WRONG_SHARE
     from vinenav.model.infer import DEFAULT_WEIGHTS
     from vinenav.model.quality import load_for
 
     cal = load_for(DEFAULT_WEIGHTS)
-    assert cal is not None and cal.colour is not None
+    assert cal is not None and cal.colour is not None and cal.weights_sha256 == sha256_of(DEFAULT_WEIGHTS)
     assert 0.2 <= cal.floor < 1.0 and 0.2 <= cal.colour.floor < 1.0
+    assert cal.fitted_on["places"].startswith("mid,end,outer,outside:")
     v = cal.validation
     assert v["accepted"] > 0.5 * v["paths"] and v["wrong_accepted"] <= WRONG_SHARE * v["accepted"] + 1e-9
     assert v["central_accepted"] >= 0.9 * v["central_frames"]
-    assert cal.fitted_on["places"].startswith("mid,end,outer:")
-
-
-def test_the_candidate_weights_come_with_their_calibration_at_the_strip_too():
-    """``pathnet_c3.pt`` beside the packaged weights: its calibration made for it (the sha), fitted
-    with the strip outside the first vine line among its places, its held-out figures within the
-    share of wrong paths it was set by and the central frames still accepted."""
-    from vinenav.learning.calibrate import WRONG_SHARE
-    from vinenav.model.infer import DEFAULT_WEIGHTS
-    from vinenav.model.quality import load_for
-
-    weights = DEFAULT_WEIGHTS.parent / "pathnet_c3.pt"
-    cal = load_for(weights)
-    assert cal is not None and cal.colour is not None and cal.weights_sha256 == sha256_of(weights)
-    assert cal.fitted_on["places"].startswith("mid,end,outer,outside:")
-    v = cal.validation
-    assert v["wrong_accepted"] <= WRONG_SHARE * v["accepted"] + 1e-9
-    assert v["central_accepted"] >= 0.9 * v["central_frames"]
-    assert (weights.parent / "pathnet_c3.md").read_text().count(sha256_of(weights)) == 1
+    assert (DEFAULT_WEIGHTS.parent / "pathnet_random.md").read_text().count(sha256_of(DEFAULT_WEIGHTS)) == 1
 
 
 @pytest.mark.integration

@@ -121,11 +121,30 @@ def _calibrate(info: dict, root: Path, k: int, walls: dict[str, float], say=prin
     if code:
         print(f"vinenav adapt: the calibration failed (exit {code}); {info['file']} runs uncalibrated", file=sys.stderr)
         return code
+    note = _refuses_everywhere(info["file"])
+    if note:
+        print(f"vinenav adapt: {note}", file=sys.stderr)
     with open(root / "adapted.md", "a") as fh:
         fh.write(f"- **Calibration**: `vinenav calibrate --weights {info['file']} --vineyards {k} --jobs {jobs} -o "
                  f"{root / 'calibrate'}` (places {','.join(cal.DEFAULT_PLACES)}; {walls['calibrate'] / 60:.1f} min): "
-                 f"`{calibration_path(info['file']).name}` beside the weights.\n")
+                 f"`{calibration_path(info['file']).name}` beside the weights.{' ' + note if note else ''}\n")
     return 0
+
+
+def _refuses_everywhere(weights) -> str:
+    """What to tell the user when the calibration beside ``weights`` refuses every path (each
+    regime's floor at 1): the calibration vineyards are not the field the weights were fitted to,
+    and on them the adapted weights lost the lane; with it the navigator refuses every path, on
+    the field too. Empty when it accepts some."""
+    from vinenav.model.quality import calibration_path, load_for
+
+    c = load_for(weights)
+    if c is None or any(r.floor < 1.0 for r in (c, c.colour) if r is not None):
+        return ""
+    return (f"the calibration refuses every path (floor 1.00): on the calibration vineyards, none of them this field, "
+            f"the adapted weights are not right often enough to accept any. With {calibration_path(weights).name} "
+            f"beside them the navigator refuses every path, on this field too; without it (move it away, or adapt "
+            f"without --calibrate) they run with the navigator's constant floor, for this field only.")
 
 
 def _card(vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets, robot, field) -> str:
