@@ -366,3 +366,18 @@ def test_transit_with_the_map_counts_an_unseen_skipped_lane_by_its_spacing():
         assert mem.state == S.TRANSIT, dist
     mem, _ = step(mem, Inputs(**{**BASE, "side": GOOD, "odom_dist_m": 5.5}), P, plan)
     assert mem.state == S.TURN_IN and mem.passed == 2
+
+
+def test_a_lane_just_turned_into_is_crept_into_before_asking_for_help():
+    """The turn in ended on an accepted path; the front camera's paths are refused since: straight
+    on at the slow speed on the entry heading for ``entry_creep_m``, then help. Not in the first
+    lane (the robot starts there, no turn in before)."""
+    entered = Memory(state=S.TRACK_FRONT, lane=1, entry_yaw=0.02, entry_dist=10.0)
+    blind = {**BASE, "front": STALE4, "back": None}
+    mem, act = step(entered, Inputs(**{**blind, "odom_dist_m": 10.5}), P, PLAN)
+    assert mem.state == S.TRACK_FRONT and act.mode == "straight" and act.yaw_target == 0.02
+    assert act.speed_scale == P.slow_scale and "creeping" in act.reason
+    mem, act = step(entered, Inputs(**{**blind, "odom_dist_m": 10.0 + P.entry_creep_m}), P, PLAN)
+    assert mem.state == S.HELP and act.mode == "stop"
+    mem, act = step(replace(entered, lane=0), Inputs(**{**blind, "odom_dist_m": 10.5}), P, PLAN)
+    assert mem.state == S.HELP and act.mode == "stop"

@@ -78,6 +78,11 @@ class Params:
     heading_min_confidence: float = 0.4
     heading_max_offset_m: float = 0.3
     turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
+    # TRACK_FRONT in a lane just turned into (the turn in ended on an accepted front path, square to
+    # the lanes): when the front camera's paths are refused there (entered off the centre line,
+    # they can fall below the calibrated floor, and standing still the view never changes), creep
+    # straight on the entry heading this far for a view it accepts before asking for help
+    entry_creep_m: float = 2.0
     support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
     support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
     front_support_m: float = 0.0  # TRACK_BACK: the front camera's paths are fused too over the state's
@@ -209,6 +214,9 @@ def _track_front(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) ->
     if support and inp.back is not None and (best is None or inp.back.age_s < best.age_s):
         best = inp.back
     help_ = _track(mem, best, "front", cams, prm, inp)
+    if help_ and mem.lane > 0 and k.moved < prm.entry_creep_m:
+        return mem, Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=cams,
+                           reason="no path accepted since the turn in: creeping straight", yaw_target=mem.entry_yaw)
     if help_:
         return help_
     slow = best is None or best.age_s > prm.slow_after_s
