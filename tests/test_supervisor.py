@@ -370,14 +370,17 @@ def test_transit_with_the_map_counts_an_unseen_skipped_lane_by_its_spacing():
 
 def test_a_lane_just_turned_into_is_crept_into_before_asking_for_help():
     """The turn in ended on an accepted path; the front camera's paths are refused since: straight
-    on at the slow speed on the entry heading for ``entry_creep_m``, then help. Not in the first
-    lane (the robot starts there, no turn in before)."""
-    entered = Memory(state=S.TRACK_FRONT, lane=1, entry_yaw=0.02, entry_dist=10.0)
+    on at the slow speed on the entry heading for ``entry_creep_m``, then help. Not in a lane the
+    robot started in or was put back on (no turn in before)."""
+    turning = Memory(state=S.TURN_IN, lane=0, yaw_ref=math.radians(90))
+    entered, _ = step(turning, Inputs(**{**BASE, "odom_yaw_rad": math.radians(89.5), "odom_dist_m": 10.0}), P, PLAN)
+    assert entered.state == S.TRACK_FRONT and entered.turned_in and entered.lane == 1
+    entered = replace(entered, entry_yaw=0.02)
     blind = {**BASE, "front": STALE4, "back": None}
     mem, act = step(entered, Inputs(**{**blind, "odom_dist_m": 10.5}), P, PLAN)
     assert mem.state == S.TRACK_FRONT and act.mode == "straight" and act.yaw_target == 0.02
     assert act.speed_scale == P.slow_scale and "creeping" in act.reason
     mem, act = step(entered, Inputs(**{**blind, "odom_dist_m": 10.0 + P.entry_creep_m}), P, PLAN)
     assert mem.state == S.HELP and act.mode == "stop"
-    mem, act = step(replace(entered, lane=0), Inputs(**{**blind, "odom_dist_m": 10.5}), P, PLAN)
-    assert mem.state == S.HELP and act.mode == "stop"
+    mem, act = step(replace(entered, turned_in=False), Inputs(**{**blind, "odom_dist_m": 10.5}), P, PLAN)
+    assert mem.state == S.HELP and act.mode == "stop" and not mem.turned_in

@@ -279,7 +279,7 @@ class Navigator:
                 self._resume_since = now_ns
             elif now_ns - self._resume_since >= self.p.resume_s * 1e9:
                 self.mem = replace(self.mem, state=LaneState.TRACK_FRONT, lane=self.help_lane,
-                                   reason="put back on the lane: carrying on")
+                                   reason="put back on the lane: carrying on", turned_in=False)
                 self.transitions.append((now_ns, self.mem.state, self.lane_id(), self.mem.reason))
                 self.tracker.reset()
                 self._resume_since = None

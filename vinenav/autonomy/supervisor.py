@@ -122,6 +122,7 @@ class Memory:
     yaw_ref: float | None = None  # odometry yaw to hold in TRANSIT, or to reach in TURN_IN
     support: bool = False  # TRACK_FRONT: the back camera helps while the front one sees no lane
     front_ok: int = 0  # ticks in a row with a front path
+    turned_in: bool = False  # the state was entered from TURN_IN (TRACK_FRONT's entry creep)
     reason: str = ""
 
 
@@ -149,8 +150,9 @@ def centred(p: PathObs | None, prm: Params) -> bool:
             and abs(math.degrees(p.heading_rad)) <= prm.centred_heading_deg)
 
 
-def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, **kw) -> Memory:
-    return replace(mem, state=state, entry_yaw=inp.odom_yaw_rad, entry_dist=inp.odom_dist_m, reason=reason, **kw)
+def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, turned_in: bool = False, **kw) -> Memory:
+    return replace(mem, state=state, entry_yaw=inp.odom_yaw_rad, entry_dist=inp.odom_dist_m, reason=reason,
+                   turned_in=turned_in, **kw)
 
 
 def _side(plan: Plan, lane: int) -> str:
@@ -214,7 +216,7 @@ def _track_front(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) ->
     if support and inp.back is not None and (best is None or inp.back.age_s < best.age_s):
         best = inp.back
     help_ = _track(mem, best, "front", cams, prm, inp)
-    if help_ and mem.lane > 0 and k.moved < prm.entry_creep_m:
+    if help_ and mem.turned_in and k.moved < prm.entry_creep_m:
         return mem, Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=cams,
                            reason="no path accepted since the turn in: creeping straight", yaw_target=mem.entry_yaw)
     if help_:
@@ -320,13 +322,14 @@ def _turn_in(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
         if to_go <= math.radians(prm.turn_tol_deg):
             f = inp.front
             if f is not None and f.found and abs(f.offset_m) <= 2 * prm.centred_offset_m:
-                mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None)
+                mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None,
+                             turned_in=True)
                 return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
             if f is not None and f.age_s > prm.stop_after_s:
                 mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
                 return mem, Action("stop", reason=mem.reason)
     elif turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
-        mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1)
+        mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, turned_in=True)
         return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
     return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason, yaw_target=mem.yaw_ref)
 
