@@ -170,10 +170,15 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     import yaml
 
     from vinenav.experiments.trials import drive_inprocess
+    from vinenav.model.infer import DEFAULT_WEIGHTS, PathModel
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump(SMALL))
-    res = drive_inprocess(str(spec), "L1", 2, skip=1, max_s=250.0, size=(320, 240))
+    # the state machine's test, on the weights trained on crt (uncalibrated: the constant floor).
+    # The packaged weights' calibration refuses L3's entrance of these 30 m lanes and the robot
+    # asks for help there (docs/navigation.md, "The presets with the packaged weights now")
+    model = PathModel(str(DEFAULT_WEIGHTS.parent / "pathnet_crt.pt"), "onnx")
+    res = drive_inprocess(str(spec), "L1", 2, skip=1, max_s=250.0, size=(320, 240), model=model)
     assert res.lanes == ("L1", "L3")
     states = [s for _, s, _, _ in res.transitions]
     assert states == ["TRACK_BACK", "TURN_OUT", "TRANSIT", "TURN_IN", "TRACK_FRONT", "TRACK_BACK", "DONE"], \

@@ -307,9 +307,11 @@ def test_transit_holds_the_heading_the_side_camera_squares_and_turn_in_stops_at_
     # there, the front camera sees the lane ahead: tracking the next lane
     m5, _ = step(mem, Inputs(**{**BASE, "odom_yaw_rad": math.radians(179)}), P, PLAN)
     assert m5.state == S.TRACK_FRONT and m5.lane == 1
-    # there, but no lane ahead for 3 s: help
-    m6, a6 = step(mem, Inputs(**{**BASE, "front": PathObs(False, age_s=3.5), "odom_yaw_rad": math.radians(180)}),
-                  P, PLAN)
+    # there, but no lane ahead for 3 s: nearer the lane's mouth first, then help
+    lost = {**BASE, "front": PathObs(False, age_s=3.5), "odom_yaw_rad": math.radians(180)}
+    m6, a6 = step(mem, Inputs(**{**lost, "odom_dist_m": 3.0}), P, PLAN)
+    assert m6.state == S.TURN_IN and a6.mode == "straight"
+    m6, a6 = step(mem, Inputs(**{**lost, "odom_dist_m": 3.0 + P.entry_creep_m}), P, PLAN)
     assert m6.state == H and a6.mode == "stop"
 
 
@@ -384,3 +386,15 @@ def test_a_lane_just_turned_into_is_crept_into_before_asking_for_help():
     assert mem.state == S.HELP and act.mode == "stop"
     mem, act = step(replace(entered, turned_in=False), Inputs(**{**blind, "odom_dist_m": 10.5}), P, PLAN)
     assert mem.state == S.HELP and act.mode == "stop" and not mem.turned_in
+
+
+def test_the_end_of_a_turn_in_creeps_toward_the_lane_before_asking_for_help():
+    """Square to the lanes with the front camera's paths refused: straight on the lane's heading at
+    the slow speed for ``entry_creep_m``, then help."""
+    turning = Memory(state=S.TURN_IN, lane=0, yaw_ref=math.radians(90), entry_dist=5.0)
+    square = {**BASE, "front": PathObs(False, age_s=3.5), "back": None, "odom_yaw_rad": math.radians(89.5)}
+    mem, act = step(turning, Inputs(**{**square, "odom_dist_m": 5.5}), P, PLAN)
+    assert mem.state == S.TURN_IN and act.mode == "straight" and act.yaw_target == math.radians(90)
+    assert act.speed_scale == P.slow_scale
+    mem, act = step(turning, Inputs(**{**square, "odom_dist_m": 5.0 + P.entry_creep_m}), P, PLAN)
+    assert mem.state == S.HELP and act.mode == "stop"

@@ -78,10 +78,10 @@ class Params:
     heading_min_confidence: float = 0.4
     heading_max_offset_m: float = 0.3
     turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
-    # TRACK_FRONT in a lane just turned into (the turn in ended on an accepted front path, square to
-    # the lanes): when the front camera's paths are refused there (entered off the centre line,
-    # they can fall below the calibrated floor, and standing still the view never changes), creep
-    # straight on the entry heading this far for a view it accepts before asking for help
+    # the end of TURN_IN (square to the lanes, centred by the side camera) and TRACK_FRONT in a lane
+    # just turned into: when the front camera's paths are refused there (entered off the centre
+    # line, they can fall below the calibrated floor, and standing still the view never changes),
+    # creep straight on the lane's heading this far for a view it accepts before asking for help
     entry_creep_m: float = 2.0
     support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
     support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
@@ -325,6 +325,11 @@ def _turn_in(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
                 mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None,
                              turned_in=True)
                 return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
+            if f is not None and f.age_s > prm.stop_after_s and k.moved < prm.entry_creep_m:
+                # square to the lanes, centred by the side camera: nearer the lane's mouth for a
+                # view the front camera's paths are accepted in, as TRACK_FRONT does on entry
+                return mem, Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=("front",),
+                                   reason="turned in, no path accepted yet: creeping straight", yaw_target=mem.yaw_ref)
             if f is not None and f.age_s > prm.stop_after_s:
                 mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
                 return mem, Action("stop", reason=mem.reason)
