@@ -155,6 +155,13 @@ def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, turned_in: b
                    turned_in=turned_in, **kw)
 
 
+def _creep(why: str, yaw: float, cams: tuple[str, ...], prm: Params) -> Action:
+    """At a lane's entrance with the front camera's paths refused: straight on ``yaw`` at the slow
+    speed (``entry_creep_m`` at most, counted by the caller) for a view the floor accepts."""
+    return Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=cams,
+                  reason=f"{why}: creeping straight", yaw_target=yaw)
+
+
 def _side(plan: Plan, lane: int) -> str:
     return "left" if plan.turn_left[min(lane, len(plan.turn_left) - 1)] else "right"
 
@@ -217,8 +224,7 @@ def _track_front(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) ->
         best = inp.back
     help_ = _track(mem, best, "front", cams, prm, inp)
     if help_ and mem.turned_in and k.moved < prm.entry_creep_m:
-        return mem, Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=cams,
-                           reason="no path accepted since the turn in: creeping straight", yaw_target=mem.entry_yaw)
+        return mem, _creep("no path accepted since the turn in", mem.entry_yaw, cams, prm)
     if help_:
         return help_
     slow = best is None or best.age_s > prm.slow_after_s
@@ -325,12 +331,11 @@ def _turn_in(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
                 mem = _enter(mem, LaneState.TRACK_FRONT, inp, "in the next lane", lane=mem.lane + 1, yaw_ref=None,
                              turned_in=True)
                 return mem, Action("track", "front", active_cameras=("front",), reason=mem.reason)
-            if f is not None and f.age_s > prm.stop_after_s and k.moved < prm.entry_creep_m:
-                # square to the lanes, centred by the side camera: nearer the lane's mouth for a
-                # view the front camera's paths are accepted in, as TRACK_FRONT does on entry
-                return mem, Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=("front",),
-                                   reason="turned in, no path accepted yet: creeping straight", yaw_target=mem.yaw_ref)
             if f is not None and f.age_s > prm.stop_after_s:
+                if k.moved < prm.entry_creep_m:
+                    # square to the lanes, centred by the side camera: nearer the lane's mouth for
+                    # a view the front camera's paths are accepted in, as TRACK_FRONT does on entry
+                    return mem, _creep("turned in, no path accepted yet", mem.yaw_ref, ("front",), prm)
                 mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
                 return mem, Action("stop", reason=mem.reason)
     elif turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
