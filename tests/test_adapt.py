@@ -3,6 +3,7 @@ the adapted model's card beside it (the steps are the tested commands; here thei
 
 import json
 
+import numpy as np
 import pytest
 
 import vinenav.learning.adapt as ad
@@ -40,6 +41,27 @@ def fake_steps(monkeypatch, tmp_path):
                 for e in range(cfg.epochs)]
         return {"history": hist, "best_val_loss": 0.09, "out": cfg.out}
 
+    def fit_for_datasets(weights, datasets, looks="train", max_frames=40, out=None, say=print):
+        calls.append(("novelty", tuple(datasets), looks))
+        from vinenav.model.novelty import fit, novelty_path
+        from vinenav.model.quality import sha256_of
+
+        nov = fit(np.random.default_rng(0).standard_normal((200, 8)))
+        nov.weights_sha256 = sha256_of(weights)
+        return nov, nov.save(novelty_path(weights))
+
+    def calibrate_on_drive(weights, datasets, out, say=print):
+        calls.append(("calibrate-drive", tuple(datasets)))
+        from vinenav.model.quality import FEATURES, Calibration, calibration_path, sha256_of
+
+        n = len(FEATURES)
+        cal = Calibration(list(FEATURES), [0.0] * n, [1.0] * n, [0.0] * n, 0.0, floor=0.7, slow_below=0.8,
+                          weights_sha256=sha256_of(weights), fitted_on={"frames": 400, "paths": 380},
+                          validation={"paths": 190, "wrong": 12, "accepted": 150, "wrong_accepted": 0})
+        return cal, cal.save(calibration_path(weights)), out / "reliability.png"
+
+    monkeypatch.setattr("vinenav.model.novelty.fit_for_datasets", fit_for_datasets)
+    monkeypatch.setattr("vinenav.learning.fieldcal.calibrate_on_drive", calibrate_on_drive)
     monkeypatch.setattr("vinenav.learning.collect.collect", collect)
     monkeypatch.setattr("vinenav.learning.annotate.annotate", annotate)
     monkeypatch.setattr("vinenav.model.train.train", train)
@@ -50,17 +72,21 @@ def test_adapt_runs_the_four_steps_and_writes_the_card(tmp_path, fake_steps, cap
     out = tmp_path / "adapt"
     assert ad.adapt("random:17", str(out), epochs=2) == 0
     kinds = [c[0] for c in fake_steps]
-    assert kinds == ["collect", "annotate", "annotate", "train"]
+    assert kinds == ["collect", "annotate", "annotate", "train", "novelty", "calibrate-drive"]
+    # calibrated on the drive's own front frames, novelty over its frames as trained (no new looks)
+    assert fake_steps[4][2] == "none" and fake_steps[5][1] == (f"{out}/dataset-front",)
+    assert (out / "adapted.calibration.json").is_file() and (out / "adapted.novelty.npz").is_file()
     assert fake_steps[0] == ("collect", "random:17", ("L1", "L2", "L3"), ("front", "back"))
     assert fake_steps[3][1] == f"{out}/dataset-front,{out}/dataset-back" and fake_steps[3][2].endswith("pathnet_random.pt")
     card = (out / "adapted.md").read_text()
     assert "random:17" in card and "sha256" in card and "front 321, back 321" in card and "| 2 |" in card
+    assert "held-out segments" in card and "floor 0.70" in card
     assert (out / "adapted.pt").is_file() and json.loads((out / "adapted.json").read_text())["lanes"] == ["L1", "L2", "L3"]
     assert "--weights" in capsys.readouterr().out
     # again: the drive and the labels are kept, the training resumes
     fake_steps.clear()
     assert ad.adapt("random:17", str(out), epochs=3) == 0
-    assert [c[0] for c in fake_steps] == ["train"] and fake_steps[0][4].endswith("last.pt")
+    assert [c[0] for c in fake_steps] == ["train", "novelty", "calibrate-drive"] and fake_steps[0][4].endswith("last.pt")
 
 
 def test_adapt_refuses_missing_base_weights(tmp_path, fake_steps, capsys):

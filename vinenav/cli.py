@@ -28,6 +28,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("perception", "services.perception.main", "perception service: the path network -> path/<cam>"),
     ("evaluate-images", "vinenav.experiments.evaluate_images", "the path network on hand-marked real frames"),
     ("calibrate", "vinenav.learning.calibrate", "calibrate the path confidence on held-out vineyards"),
+    ("novelty", "vinenav.experiments.novelty", "novelty of frames to the network: fit its statistics, show them"),
     ("evaluate-detection", "vinenav.model.evaluate", "the paper's Table 1 in sim: detected vs true heading"),
     ("evaluate-turning-point", "vinenav.experiments.turning_point", "where the side camera's depth rises vs the line ends"),
     ("planner", "services.planner.main", "planner service: lane state machine + controller -> cmd_vel"),
@@ -60,7 +61,6 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
     ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),
 ]
-
 # the global options: every Zenoh session of this process and of the services it launches
 ZENOH_OPTIONS = (
     ("--connect", "ENDPOINTS", "VINENAV_ZENOH_CONNECT", "comma-separated endpoints to connect to, e.g. tcp/10.0.0.2:7447"),
@@ -69,7 +69,7 @@ ZENOH_OPTIONS = (
 )
 
 
-def _attr(module: str, command: str, what: str):
+def _attr(module: str, command: str, what: str):  # arguments_<command> / run_<command> of its module
     return getattr(importlib.import_module(module), f"{what}_{command.replace('-', '_')}")
 
 

@@ -59,6 +59,7 @@ class FrameScore:
     bottom_err_frac: float | None = None
     reason: str = ""
     line: list[float] = field(default_factory=list)  # detected u = a v + b in the delivered image
+    novelty: float | None = None  # how unlike the training the frame is (model/novelty.py), where known
 
 
 def load_frames(where: str | Path) -> tuple[Path, list[dict]]:
@@ -186,30 +187,26 @@ def overlay_grid(images: list[np.ndarray], scores: list[FrameScore], marks: list
     return out
 
 
-def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx", floor: float | None = None,
-                    level: bool = False, out: str = "runs/evaluate-images", say=print,
-                    calibration: str | None = None) -> dict:
-    import cv2
-
+def packaged_camera():
+    """(camera model, K, (w, h), pitch deg) of the robot description's front camera at 640x480, as
+    the simulator and the network know it: what every frame is delivered as."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.hardware.robot import load_robot
-    from vinenav.model.infer import PathModel
     from vinenav.sim.world import sim_intrinsics
 
-    root, frames = load_frames(where)
     robot = load_robot()
-    intr = sim_intrinsics(robot, 640, 480)  # the packaged camera as the simulator and the network know it
+    intr = sim_intrinsics(robot, 640, 480)
     cam = CameraModel.of(intr, robot.cameras["front"])
-    K = cam.K
-    size = (intr.width, intr.height)
     pitch = math.degrees(math.asin(float(np.clip(-robot.cameras["front"].rotation()[2, 2], -1, 1))))
-    model = PathModel(weights, backend, calibration=calibration)
-    given = None if floor is None else float(floor)
-    cal = model.calibration
-    # the navigator's by default: these frames have no depth, so the colour-only one where there is one
-    floor = (acceptance_floor(cal) if cal is None else cal.regime({"depth_valid": 0.0}).floor) if given is None else given
-    scores, images, marks = [], [], []
-    for k, f in enumerate(frames, 1):
+    return cam, cam.K, (intr.width, intr.height), pitch
+
+
+def delivered(root: Path, frames: list[dict], K: np.ndarray, pitch: float, size: tuple[int, int], level: bool):
+    """Each frame as a driver for its camera delivers it in the packaged camera's view: (frame,
+    RGB, the homography from its pixels)."""
+    import cv2
+
+    for f in frames:
         img_path = root / f["image"]
         bgr = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
         if bgr is None:
@@ -217,13 +214,33 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
         H = delivery(f["camera"], K, pitch, level)
         rgb = cv2.warpPerspective(bgr[:, :, ::-1], H, size, flags=cv2.INTER_AREA if not level else cv2.INTER_LINEAR,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        path, _ = model.detect(np.ascontiguousarray(rgb), np.zeros(size[::-1], np.uint16), cam)
+        yield f, np.ascontiguousarray(rgb), H
+
+
+def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx", floor: float | None = None,
+                    level: bool = False, out: str = "runs/evaluate-images", say=print,
+                    calibration: str | None = None) -> dict:
+    from vinenav.model.infer import PathModel
+
+    root, frames = load_frames(where)
+    cam, K, size, pitch = packaged_camera()
+    model = PathModel(weights, backend, calibration=calibration)
+    given = None if floor is None else float(floor)
+    cal = model.calibration
+    # the navigator's by default: these frames have no depth, so the colour-only one where there is one
+    floor = (acceptance_floor(cal) if cal is None else cal.regime({"depth_valid": 0.0}).floor) if given is None else given
+    scores, images, marks = [], [], []
+    for k, (f, rgb, H) in enumerate(delivered(root, frames, K, pitch, size, level), 1):
+        path, _ = model.detect(rgb, np.zeros(size[::-1], np.uint16), cam)
         s = score_frame(f, path, H, K, size, given)
+        s.novelty = None if model.last_novelty is None else round(float(model.last_novelty), 3)
         scores.append(s)
         images.append(rgb)
         marks.append(tuple(_apply(H, [f["lane_centre"]["vanishing_point"], f["lane_centre"]["bottom"]]))
                      if "lane_centre" in f else None)
         extra = "" if s.heading_err_deg is None else f", heading {s.heading_err_deg:.1f} deg, bottom {100 * s.bottom_err_frac:.0f} %"
+        if s.novelty is not None:
+            extra += f", novelty {s.novelty:.1f}"
         say(f"  [{k}/{len(frames)}] {f['id']} ({f['status']}): {s.outcome.replace('_', ' ')}, confidence {s.confidence:.2f}{extra}")
     summ = summarize(scores, floor)
     o = Path(out)

@@ -10,11 +10,14 @@ new field, in one command.
 4. **package** the best epoch as ``adapted.pt`` (fp16) with its model card ``adapted.md`` beside
    it: the base weights, the drive, the frames, the training, the validation figures and the wall
    time of each step;
-5. with ``--calibrate K``, **calibrate** the adapted weights on K of the calibration vineyards
-   (``vinenav calibrate``, about 80 s a vineyard; the features under ``OUT/calibrate``, resumable):
-   ``adapted.calibration.json`` beside them, so that the navigator takes its floors from them.
-   Without it the adapted weights run uncalibrated (the navigator's constant floor, a warning):
-   a calibration belongs to the weights it was made for.
+5. **calibrate** the adapted weights on the drive itself (learning/fieldcal.py): the novelty
+   statistics over its training frames (``adapted.novelty.npz``) and p_right fitted and its
+   floors set on the segments held out of the fine-tune (``adapted.calibration.json``), so that
+   the navigator takes its floors from them and never runs them with the constant floor. With
+   ``--calibrate K`` instead on K of the random calibration vineyards (``vinenav calibrate``,
+   about 80 s a vineyard; the features under ``OUT/calibrate``, resumable): fitted to one field,
+   adapted weights often lose the others, and that calibration then refuses every path (it says
+   so).
 
 Then ``vinenav navigate --vineyard SPEC --weights OUT/adapted.pt`` (or ``demo``, or
 ``PERCEPTION_WEIGHTS=OUT/adapted.pt`` for a compose file) drives on it.
@@ -59,9 +62,9 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     t0 = time.monotonic()
     datasets = {cam: root / f"dataset-{cam}" for cam in cameras}
     if all((d / "dataset.json").is_file() for d in datasets.values()):
-        say(f"[1/4] collect: done before ({', '.join(str(d) for d in datasets.values())})")
+        say(f"[1/5] collect: done before ({', '.join(str(d) for d in datasets.values())})")
     else:
-        say(f"[1/4] collect: the RTK drive of {vineyard}, lanes {','.join(lanes)}, cameras {','.join(cameras)}")
+        say(f"[1/5] collect: the RTK drive of {vineyard}, lanes {','.join(lanes)}, cameras {','.join(cameras)}")
         code = collect(str(mcap), vineyard, lanes, size, robot=robot, field=field, cameras=cameras)
         if not mcap.is_file():
             print(f"vinenav adapt: the collection wrote no recording (exit {code})", file=sys.stderr)
@@ -70,7 +73,7 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
         # 2. labels from the RTK track
         t0 = time.monotonic()
         for cam, d in datasets.items():
-            say(f"[2/4] annotate: {cam} camera -> {d}")
+            say(f"[2/5] annotate: {cam} camera -> {d}")
             if d.exists():
                 import shutil
 
@@ -83,7 +86,7 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     cfg = TrainConfig(dataset=",".join(str(d) for d in datasets.values()), out=str(tdir), epochs=epochs, lr=lr,
                       init=str(base), resume=str(tdir / "last.pt") if (tdir / "last.pt").is_file() else None,
                       threads=threads)
-    say(f"[3/4] train: {epochs} epochs from {base.name}" + (" (resuming)" if cfg.resume else ""))
+    say(f"[3/5] train: {epochs} epochs from {base.name}" + (" (resuming)" if cfg.resume else ""))
     r = train(cfg)
     walls["train"] = time.monotonic() - t0
     # 4. the weights and their card
@@ -93,15 +96,60 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     (root / "adapted.md").write_text(card)
     (root / "adapted.json").write_text(json.dumps({"weights": info, "base": str(base), "vineyard": vineyard,
                                                    "lanes": lanes, "history": hist, "wall_s": walls}, indent=1))
-    steps = 5 if calibrate else 4
+    steps = 5
     say(f"[4/{steps}] {info['file']} ({info['bytes'] / 1e6:.1f} MB) and its card {root / 'adapted.md'}")
     if calibrate:
         code = _calibrate(info, root, calibrate, walls, say, jobs)
         if code:
             return code
+    else:
+        code = _calibrate_on_drive(info, root, datasets, walls, say)
+        if code:
+            return code
     total = time.monotonic() - t_all
     say(f"done: {total / 60:.1f} min in all")
     say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
+    return 0
+
+
+def _calibrate_on_drive(info: dict, root: Path, datasets: dict[str, Path], walls: dict[str, float], say=print) -> int:
+    """Step 5 (default): the novelty statistics of the adapted weights over the drive's training
+    frames, and their confidence calibrated on the drive's own held-out segments (fieldcal.py):
+    the adapted weights then run with a floor of their own, never with the constant one."""
+    from vinenav.learning import fieldcal
+    from vinenav.model import novelty
+
+    t0 = time.monotonic()
+    weights = Path(info["file"])
+    say(f"[5/5] calibrate on the drive: novelty over its training frames, p_right on its held-out segments "
+        f"-> {root / 'calibrate'}")
+    nov, npath = novelty.fit_for_datasets(weights, [str(d) for d in datasets.values()], looks="none",
+                                          max_frames=None, say=say)
+    front = [str(d) for cam, d in datasets.items() if cam == "front"] or [str(d) for d in datasets.values()][:1]
+    try:
+        cal, dest, png = fieldcal.calibrate_on_drive(weights, front, root / "calibrate", say=say)
+    except ValueError as e:  # too few paths in the held-out segments to fit both regimes
+        npath.unlink(missing_ok=True)
+        print(f"vinenav adapt: the calibration on the drive failed ({e}): drive more lanes; {weights} is not "
+              f"fit to run", file=sys.stderr)
+        return 2
+    walls["calibrate"] = time.monotonic() - t0
+    v = cal.validation
+    col = cal.colour
+    levels = (f"floor {cal.floor:.2f}, slow-down below {cal.slow_below:.2f}"
+              + ("" if col is None else f"; colour-only frames: floor {col.floor:.2f}, slow-down below {col.slow_below:.2f}"))
+    say(f"  calibrated on the drive ({cal.fitted_on['frames']} held-out frames, {cal.fitted_on['paths']} paths): {levels}; "
+        f"levels' half: {v['paths']} paths, {v['wrong']} wrong, accepted {v['accepted']}, of them wrong "
+        f"{v['wrong_accepted']}; {dest.name}, {npath.name}; reliability diagram {png}")
+    note = _refuses_everywhere(weights)
+    if note:
+        print(f"vinenav adapt: {note}", file=sys.stderr)
+    with open(root / "adapted.md", "a") as fh:
+        fh.write(f"- **Calibration** (on the drive's own held-out segments, `vinenav/learning/fieldcal.py`; "
+                 f"{walls['calibrate'] / 60:.1f} min): {levels}. On the levels' half of the held-out frames "
+                 f"{v['paths']} paths in the navigator's views, {v['wrong']} wrong; accepted {v['accepted']}, of "
+                 f"them wrong {v['wrong_accepted']}. Novelty statistics over the drive's {nov.frames} training "
+                 f"frames: `{npath.name}`. `{dest.name}` beside the weights.{' ' + note if note else ''}\n")
     return 0
 
 

@@ -77,7 +77,7 @@ MIN_ABOVE = 100  # a share is judged over at least this many paths (the top few 
 # and lies nearer the robot's own lane can only be more likely right; 0: either way
 MONOTONE = {"confidence": 1, "rows": 1, "peak": 1, "flip_heading_deg": -1, "flip_offset_m": -1, "flip_corr": 1,
             "spread": 1, "residual": -1, "extent": 1, "depth_valid": 0, "abs_heading_deg": -1, "abs_offset_m": -1,
-            "yaw_err_deg": -1}
+            "yaw_err_deg": -1, "novelty": -1}
 MODELS = ("monotone", "quadratic")
 # the views the navigator takes a front or back path in: facing along a lane within this (the
 # tracking states, and the end of the turn in, square to the lanes); the floor is set on them
@@ -156,9 +156,14 @@ def place_of(field, spec, name: str) -> tuple[float, float]:
 
 
 def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5, say=print,
-                     places: tuple[str, ...] = PLACES) -> dict[str, np.ndarray]:
+                     places: tuple[str, ...] = PLACES, looks_every: int = 0) -> dict[str, np.ndarray]:
     """Features and judgements of every found path in the in-place turns of one vineyard, at
-    each of ``places`` (``place`` holds the index in ``PLACES``)."""
+    each of ``places`` (``place`` holds the index in ``PLACES``). With ``looks_every`` N, every
+    N-th frame is also run in a look no training drew (model/style.py ``held_out_look``: other
+    texture families and camera pipeline, depth as rendered; ``look`` 1): what a frame unlike the
+    training gives, so that the fit learns what the novelty score says of it."""
+    from vinenav.model.style import held_out_look
+
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
@@ -167,7 +172,9 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
     spec = load_spec(f"random:{seed}")
     rows: dict[str, list] = {"x": [], "right": [], "wrong": [], "found": [], "herr": [], "oerr": [], "rel_deg": [],
                              "place": [], "zero_depth": [], "in_view": [], "heading_rad": [], "offset_m": [],
-                             "pose": []}
+                             "pose": [], "look": []}
+    look_rng = np.random.default_rng([seed, 0x4C4F4F4B])
+    k = 0
     for name in places:
         pi = PLACES.index(name)
         sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
@@ -186,11 +193,16 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
                 psi = float(wrap_angle(st.yaw - sim.field.yaw))
                 truths = lanes_in_view(sim.field, spec, xf, yf, psi, hfov)
                 rgb, depth = f.rgb.array(), f.depth.array()
-                for zero in (False, True):
-                    path, _ = model.detect(rgb, np.zeros_like(depth) if zero else depth, cam)
+                k += 1
+                passes = [(rgb, False, 0), (rgb, True, 0)]
+                if looks_every and k % looks_every == 0:
+                    passes.append((held_out_look(rgb, look_rng), False, 1))
+                for img, zero, look in passes:
+                    path, _ = model.detect(img, np.zeros_like(depth) if zero else depth, cam)
                     rows["found"].append(path.found)
                     rows["place"].append(pi)
                     rows["zero_depth"].append(zero)
+                    rows["look"].append(look)
                     rows["rel_deg"].append(math.degrees(psi))  # robot heading to the lane, -180..180
                     rows["in_view"].append(len(truths))
                     rows["pose"].append((xf, yf, psi))  # field frame: the labels can be made again
@@ -391,35 +403,43 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
            "regimes": regimes,
            "other_views": {"paths": int((~dom).sum()), "wrong": int((wv & ~dom).sum()),
                            "accepted": int((acc & ~dom).sum()), "wrong_accepted": int((acc & ~dom & wv).sum())}}
+    if "look" in dval:  # the frames run in a look no training drew (--held-out-looks)
+        lk = dval["look"][fval].astype(bool) & dom
+        val["held_out_looks"] = {"paths": int(lk.sum()), "wrong": int((lk & wv).sum()),
+                                 "accepted": int((lk & acc).sum()), "wrong_accepted": int((lk & acc & wv).sum())}
     return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom], "colour": cv[dom]}
 
 
-def _kept(cache: Path, digest: str) -> dict[str, np.ndarray] | None:
+def _kept(cache: Path, digest: str, looks_every: int = 0) -> dict[str, np.ndarray] | None:
     """The frames of one vineyard's place collected before, when by these weights, with these
-    features and judged as now; None otherwise."""
+    features, held-out looks and judged as now; None otherwise."""
     if not cache.is_file():
         return None
     z = np.load(cache)
-    meta = ("weights_sha256", "features", "labels")
+    meta = ("weights_sha256", "features", "labels", "looks_every")
     if not all(m in z.files for m in meta):
         return None
     if str(z["weights_sha256"]) != digest or list(z["features"]) != list(FEATURES) or str(z["labels"]) != LABELS:
         return None
+    if int(z["looks_every"]) != looks_every:
+        return None
     return {kk: z[kk] for kk in z.files if kk not in meta}
 
 
-def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: str, tag: str) -> dict[str, np.ndarray]:
+def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: str, tag: str,
+                  looks_every: int = 0) -> dict[str, np.ndarray]:
     """The frames of one vineyard at ``places``, each place from its kept file where it holds
     these weights' frames, else collected and kept."""
     parts, kept = [], []
     for name in places:
         cache = out / f"frames-{seed}-{name}.npz"
-        d = _kept(cache, digest)
+        d = _kept(cache, digest, looks_every)
         if d is None:
             print(f"{tag} random:{seed} {name} ...", flush=True)
-            d = collect_vineyard(seed, model, places=(name,))
+            d = collect_vineyard(seed, model, places=(name,), looks_every=looks_every)
             tmp = cache.with_suffix(".tmp.npz")
-            np.savez_compressed(tmp, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS, **d)
+            np.savez_compressed(tmp, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS,
+                                looks_every=looks_every, **d)
             tmp.replace(cache)  # a killed run leaves no half-written file
         else:
             kept.append(name)
@@ -429,26 +449,29 @@ def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: 
     return {kk: np.concatenate([d[kk] for d in parts]) for kk in parts[0]}
 
 
-def _worker_seed(weights: str, backend: str, seed: int, places, out: Path, digest: str, tag: str):
+def _worker_seed(weights: str, backend: str, seed: int, places, out: Path, digest: str, tag: str,
+                 looks_every: int = 0):
     """One vineyard in a worker process (its own network session and renderer)."""
     from vinenav.model.infer import PathModel
 
     model = PathModel(weights, backend, calibrated=False, threads=1)
     model.features = True
-    return _collect_seed(seed, places, out, model, digest, tag)
+    return _collect_seed(seed, places, out, model, digest, tag, looks_every)
 
 
-def _collect_all(seeds: list[int], places, out: Path, model, digest: str, jobs: int) -> list[dict[str, np.ndarray]]:
+def _collect_all(seeds: list[int], places, out: Path, model, digest: str, jobs: int,
+                 looks_every: int = 0) -> list[dict[str, np.ndarray]]:
     """Every vineyard's frames, in order; with ``jobs`` > 1 that many vineyards at once, each in a
     process of its own."""
     k = len(seeds)
     if jobs <= 1:
-        return [_collect_seed(s, places, out, model, digest, f"[{i}/{k}]") for i, s in enumerate(seeds, 1)]
+        return [_collect_seed(s, places, out, model, digest, f"[{i}/{k}]", looks_every) for i, s in enumerate(seeds, 1)]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        futs = [pool.submit(_worker_seed, str(model.weights), model.backend, s, places, out, digest, f"[{i}/{k}]")
+        futs = [pool.submit(_worker_seed, str(model.weights), model.backend, s, places, out, digest, f"[{i}/{k}]",
+                            looks_every)
                 for i, s in enumerate(seeds, 1)]
         return [f.result() for f in futs]
 
@@ -477,7 +500,11 @@ def main(args) -> int:
     seeds = [CALIBRATION_SEEDS.start + i for i in range(k)]
     t0 = time.time()
     digest = sha256_of(model.weights)
-    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)))
+    looks_every = int(getattr(args, "held_out_looks", 0) or 0)
+    if looks_every < 0:
+        print("vinenav calibrate: --held-out-looks must be 0 (none) or N >= 1 (every N-th frame)", file=sys.stderr)
+        return 2
+    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)), looks_every)
     n_fit = max(1, round(k * 2 / 3))
     try:
         cal, res = fit(data, n_fit, args.model, split=not args.one_floor)
@@ -487,7 +514,9 @@ def main(args) -> int:
     cal.weights_sha256 = digest
     cal.fitted_on = {"seeds": f"{seeds[0]}-{seeds[n_fit - 1]}", "validated_on": f"{seeds[n_fit]}-{seeds[-1]}",
                      "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240", "model": args.model,
-                     "places": ",".join(places) + ": 360 deg in place; depth as rendered and zeroed"}
+                     "places": ",".join(places) + ": 360 deg in place; depth as rendered and zeroed"
+                     + (f"; every {looks_every}th frame also in a held-out look" if looks_every else ""),
+                     "novelty": model.novelty is not None}
     cal.validation = res["validation"]
     dest = Path(args.out) if args.out else calibration_path(model.weights)
     cal.save(dest)
@@ -504,6 +533,10 @@ def main(args) -> int:
           f"accepted {v['accepted']}, of them wrong {v['wrong_accepted']} ({100 * v['wrong_accepted_share']:.1f} %); "
           f"central frames accepted {v['central_accepted']}/{v['central_frames']}; wrong at the old constant floor 0.1: "
           f"{v['wrong_accepted_raw_0.1']}")
+    if v.get("held_out_looks", {}).get("paths"):
+        hl = v["held_out_looks"]
+        print(f"  in held-out looks: {hl['paths']} paths, {hl['wrong']} wrong; accepted {hl['accepted']}, "
+              f"of them wrong {hl['wrong_accepted']}")
     for name, r in v["regimes"].items():
         print(f"  {name}: {r['paths']} paths, {r['wrong']} wrong; floor {r['floor']:.2f}: accepted {r['accepted']}, "
               f"of them wrong {r['wrong_accepted']}")
@@ -529,6 +562,9 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
                    "colour-only ones alike (default: one each)")
     s.add_argument("--jobs", type=int, default=1, metavar="N", help="vineyards collected at once, each in a process "
                    "of its own (default 1; one a core)")
+    s.add_argument("--held-out-looks", type=int, default=0, metavar="N", help="every N-th frame also run in a look "
+                   "no training drew (model/style.py HELD_OUT_LOOKS; default 0: none): the fit meets frames unlike "
+                   "the training, and what their novelty says")
     s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
     s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")

@@ -146,8 +146,16 @@ def degrade(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return rgb
 
 
-def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator):
-    """One training sample's augmentation (numpy, uint8/uint16 in and out)."""
+def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator,
+            looks: str = "none"):
+    """One training sample's augmentation (numpy, uint8/uint16 in and out); ``looks="train"``
+    first draws a new look for it (model/style.py: texture, style, another camera's pipeline)."""
+    if looks == "train":
+        from vinenav.model.style import TRAIN_LOOKS, new_look
+
+        rgb, depth_mm, label = new_look(rgb, depth_mm, label, rng, TRAIN_LOOKS)
+    elif looks != "none":
+        raise ValueError(f"looks {looks!r} is not none or train")
     if rng.random() < GEOMETRY_P:
         h, w = rgb.shape[:2]
         H = camera_homography(w, h, rng.uniform(*PITCH_DEG), rng.uniform(-ROLL_DEG, ROLL_DEG),
@@ -189,8 +197,9 @@ def to_batch(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray | None = None
 class Batches:
     """Shuffled (training) or ordered batches of a FrameCache; a subset for one DDP rank."""
 
-    def __init__(self, cache: FrameCache, batch: int, train: bool, seed: int, rank: int = 0, world: int = 1):
-        self.cache, self.batch, self.train = cache, batch, train
+    def __init__(self, cache: FrameCache, batch: int, train: bool, seed: int, rank: int = 0, world: int = 1,
+                 looks: str = "none"):
+        self.cache, self.batch, self.train, self.looks = cache, batch, train, looks
         self.seed, self.rank, self.world = seed, rank, world
         self.epoch = 0
 
@@ -208,7 +217,8 @@ class Batches:
         for k in range(0, len(order), self.batch):
             sel = order[k:k + self.batch]
             if self.train:
-                parts = [augment(self.cache.rgb[i], self.cache.depth[i], self.cache.label[i], aug) for i in sel]
+                parts = [augment(self.cache.rgb[i], self.cache.depth[i], self.cache.label[i], aug, self.looks)
+                         for i in sel]
                 rgb = np.stack([p[0] for p in parts])
                 depth = np.stack([p[1] for p in parts])
                 label = np.stack([p[2] for p in parts])

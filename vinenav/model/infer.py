@@ -23,6 +23,8 @@ import numpy as np
 from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
 from vinenav.model.net import normalize
+from vinenav.model.novelty import load_for as novelty_for
+from vinenav.model.novelty import novelty_path
 from vinenav.model.path import Path, PathParams, extract_path
 from vinenav.model.quality import (
     YAW_MISSING_DEG,
@@ -54,8 +56,9 @@ def cache_dir() -> FsPath:
 
 
 def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[int, int] | None = None) -> FsPath:
-    """The network of ``weights`` as ONNX with a fixed (1, 4, H, W) input named ``rgbd`` and a
-    (1, 1, H/2, W/2) output of logits named ``logits``."""
+    """The network of ``weights`` as ONNX with a fixed (1, 4, H, W) input named ``rgbd``, a
+    (1, 1, H/2, W/2) output of logits named ``logits`` and the encoder's description of the frame,
+    (1, 512), named ``pooled`` (the novelty score's input)."""
     import torch
 
     from vinenav.model.train import load_weights
@@ -76,13 +79,28 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
-            torch.onnx.export(model, (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"],
-                              output_names=["logits"], opset_version=17, dynamo=False)
+            torch.onnx.export(_WithPool(model), (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"],
+                              output_names=["logits", "pooled"], opset_version=17, dynamo=False)
         tmp.chmod(0o644)  # mkstemp's file is the owner's alone; a model file is for all to read
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
     return out
+
+
+def _WithPool(model):
+    """The network as a module whose forward gives the logits and the pooled description."""
+    import torch
+
+    class WithPool(torch.nn.Module):
+        def __init__(self, net):
+            super().__init__()
+            self.net = net
+
+        def forward(self, x):
+            return self.net.forward_with_pool(x)
+
+    return WithPool(model).eval()
 
 
 class PathModel:
@@ -98,11 +116,17 @@ class PathModel:
             raise FileNotFoundError(f"{path}: no such weights file")
         self.weights = path
         self.calibration = load_for(path) if calibrated else None
+        self.novelty = novelty_for(path)  # the encoder's statistics over the training frames (novelty.py)
+        self._pooled = None  # the last pass's pooled description
+        self.last_novelty: float | None = None  # the novelty of the frame detect() was given last
         self.features = False  # the features of each found path even without a calibration (vinenav calibrate)
         if calibration:  # a calibration file named outright (made for these weights)
             self.calibration = Calibration.load(calibration)
             if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
                 raise ValueError(f"calibration {calibration} was made for other weights than {path.name}")
+        if self.calibration is not None and "novelty" in self.calibration.features and self.novelty is None:
+            raise ValueError(f"the calibration of {path.name} judges paths by their novelty, and "
+                             f"{novelty_path(path).name} (vinenav novelty fit) is not beside the weights")
         if path.suffix == ".onnx":
             if backend != "onnx":
                 raise ValueError(f"{path}: an ONNX file runs on the onnx backend")
@@ -125,7 +149,7 @@ class PathModel:
             _, ck = load_weights(path)
             self.size = tuple(size or ck.get("input", (160, 120)))
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}.onnx"
+            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}-pooled.onnx"
             if not onnx.is_file():
                 export_onnx(path, onnx, self.size)
             self._open_onnx(onnx, threads)
@@ -155,9 +179,19 @@ class PathModel:
 
     def logits(self, x: np.ndarray) -> np.ndarray:
         if self.backend == "onnx":
-            return self._sess.run(None, {"rgbd": x})[0]
+            outs = self._sess.run(None, {"rgbd": x})
+            self._pooled = outs[1] if len(outs) > 1 else None  # an .onnx of another export may lack it
+            return outs[0]
         with self._torch.inference_mode():
-            return self._model(self._torch.from_numpy(x)).numpy()
+            z, pooled = self._model.forward_with_pool(self._torch.from_numpy(x))
+            self._pooled = pooled.numpy()
+            return z.numpy()
+
+    def frame_novelty(self) -> float | None:
+        """The novelty (novelty.py) of the frame of the last pass, where the weights have statistics."""
+        if self.novelty is None or self._pooled is None:
+            return None
+        return self.novelty.score(self._pooled[0])
 
     def _probabilities(self, small_rgb: np.ndarray, small_depth: np.ndarray) -> np.ndarray:
         z = self.logits(normalize(small_rgb, small_depth)[None])[0, 0]
@@ -197,6 +231,7 @@ class PathModel:
         and ``assess`` the path gets its ``p_right`` (a second, mirrored pass of the network)."""
         small_rgb, small_depth = self.resize(rgb, depth_mm)
         heat = self._probabilities(small_rgb, small_depth)
+        novelty = self.last_novelty = self.frame_novelty()  # of this pass, before the mirrored and turned ones
         h, w = rgb.shape[:2]
         small = cam.scaled(*self.size) if cam is not None else None
         depth_m = small_depth.astype(np.float32) / 1000.0 if self.params.bev == "depth" else None
@@ -213,7 +248,8 @@ class PathModel:
             yaw_err = None
             if self.features or (cal is not None and "yaw_err_deg" in cal.features):
                 yaw_err = self._yaw_error(small_rgb, small_depth, small, heat, path if depth_m is None else None)
-            path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px, yaw_err)
+            path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px, yaw_err,
+                                     novelty)
             if cal is not None:
                 reg = cal.regime(path.features)  # colour-only frames by their own model and levels
                 path.p_right = reg.probability(path.features)

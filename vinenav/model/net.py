@@ -74,12 +74,23 @@ class PathNet(nn.Module):
             if isinstance(blk, BasicBlock):
                 nn.init.zeros_(blk.bn2.weight)  # each residual block starts as the identity
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2] // 2, x.shape[-1] // 2
+    def encode(self, x: torch.Tensor) -> torch.Tensor:
+        """The encoder's last stage, (N, 512, H/32, W/32)."""
         y = self.maxpool(self.relu(self.bn1(self.conv1(x))))
-        y = self.layer4(self.layer3(self.layer2(self.layer1(y))))
-        y = self.head(self.up2(self.up1(y)))
-        return y[..., :h, :w]
+        return self.layer4(self.layer3(self.layer2(self.layer1(y))))
+
+    def forward_with_pool(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The logits and the encoder's description of the frame: its last stage averaged over the
+        image, (N, 512) (the novelty score's input, model/novelty.py)."""
+        h, w = x.shape[-2] // 2, x.shape[-1] // 2
+        e = self.encode(x)
+        return self.head(self.up2(self.up1(e)))[..., :h, :w], e.mean(dim=(2, 3))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.forward_with_pool(x)[0]
+
+    def pooled(self, x: torch.Tensor) -> torch.Tensor:
+        return self.encode(x).mean(dim=(2, 3))
 
 
 def normalize(rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:

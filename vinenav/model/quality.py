@@ -22,7 +22,10 @@ features that tell a lane the network knows from a frame unlike anything it was 
 - ``depth_valid``: the share of the frame with depth (none on a D435 in the sun, none on a
   colour-only camera): the calibration learns how far colour alone is to be trusted;
 - ``abs_heading_deg``, ``abs_offset_m``: where the path lies (a lane seen steeply from a
-  headland is harder than the one the robot stands in).
+  headland is harder than the one the robot stands in);
+- ``novelty``: how unlike the training frames the frame is to the network's encoder
+  (model/novelty.py; not from the heatmap): a confident path on a frame unlike anything trained
+  on is not to be believed.
 
 A logistic model of these features (each held to the direction it may move p_right in; with
 ``vinenav calibrate --model quadratic`` their pairwise products too), fitted by ``vinenav
@@ -54,7 +57,7 @@ import numpy as np
 log = logging.getLogger("vinenav.quality")
 
 FEATURES = ("confidence", "rows", "peak", "flip_heading_deg", "flip_offset_m", "flip_corr", "spread", "residual",
-            "extent", "depth_valid", "abs_heading_deg", "abs_offset_m", "yaw_err_deg")
+            "extent", "depth_valid", "abs_heading_deg", "abs_offset_m", "yaw_err_deg", "novelty")
 RIGHT = {"heading_deg": 3.0, "offset_m": 0.15}  # what p_right is the probability of
 WRONG = {"heading_deg": 5.0, "offset_m": 0.25}  # a path this far off (or with no lane there) is wrong
 FLIP_MISSING_DEG, FLIP_MISSING_M = 30.0, 1.0  # the mirrored frame found no path
@@ -63,12 +66,16 @@ YAW_MISSING_DEG = 8.0  # the turned frame found no path: as far off as not turni
 # depth on less of the frame than this: the colour-only regime (a colour camera, a D435 in the
 # sun), with a model and levels of its own where the calibration has them (``Calibration.colour``)
 COLOUR_ONLY_BELOW = 0.05
+NOVELTY_MAX = 20.0  # a frame this unlike the training (novelty.py) or more: all the same
 
 
 def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
-             split_gap_px: int = 6, yaw_err_deg: float | None = None) -> dict[str, float]:
+             split_gap_px: int = 6, yaw_err_deg: float | None = None,
+             novelty: float | None = None) -> dict[str, float]:
     """The features of one found ``path`` (in the heatmap's input pixels) and its mirrored twin;
-    ``yaw_err_deg`` from the turned pass where it was made (left out otherwise)."""
+    ``yaw_err_deg`` from the turned pass where it was made (left out otherwise); ``novelty`` of the
+    frame where the weights have its statistics (0 otherwise: a calibration fitted without them
+    holds the feature to 0, and weights whose calibration uses it refuse to start without them)."""
     h, w = heat.shape
     if path_flip is not None and path_flip.found:
         dh = abs(math.degrees(path.heading_rad - path_flip.heading_rad))
@@ -97,7 +104,8 @@ def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm:
             "flip_heading_deg": float(min(dh, FLIP_MISSING_DEG)), "flip_offset_m": float(min(do, FLIP_MISSING_M)),
             "flip_corr": corr, "spread": spread, "residual": min(resid, 1.0), "extent": min(extent, 1.0), "depth_valid": dv,
             "abs_heading_deg": abs(math.degrees(path.heading_rad)), "abs_offset_m": min(abs(path.offset_m), 5.0),
-            **({} if yaw_err_deg is None else {"yaw_err_deg": float(min(yaw_err_deg, 30.0))})}
+            **({} if yaw_err_deg is None else {"yaw_err_deg": float(min(yaw_err_deg, 30.0))}),
+            "novelty": float(min(novelty, NOVELTY_MAX)) if novelty is not None else 0.0}
 
 
 def vector(f: dict[str, float], names=FEATURES) -> np.ndarray:

@@ -58,6 +58,7 @@ class TrainConfig:
     threads: int = 0
     max_train_frames: int | None = None
     max_val_frames: int | None = None
+    looks: str = "none"  # "train": new looks drawn per training frame (model/style.py TRAIN_LOOKS)
 
 
 def save_weights(model: nn.Module, path: Path, cfg: TrainConfig, extra: dict | None = None, half: bool = False) -> None:
@@ -277,7 +278,7 @@ def train(cfg: TrainConfig) -> dict:
     if ddp:
         net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     loss_fn = nn.BCEWithLogitsLoss()
-    batches = Batches(tr, cfg.batch // world if ddp else cfg.batch, True, cfg.seed, rank, world)
+    batches = Batches(tr, cfg.batch // world if ddp else cfg.batch, True, cfg.seed, rank, world, looks=cfg.looks)
     val_batches = Batches(va, 64, False, cfg.seed)
     log = open(out / "metrics.jsonl", "a") if main_proc else None
     for epoch in range(start_epoch, cfg.epochs):
@@ -318,7 +319,7 @@ def main(args) -> int:
                       batch=args.batch if args.batch is not None else rec["batch"], schedule=rec["schedule"],
                       warmup_epochs=rec["warmup_epochs"], width=args.input[0], height=args.input[1], seed=args.seed,
                       init=args.init, resume=args.resume, threads=args.threads,
-                      max_train_frames=args.max_train_frames)
+                      max_train_frames=args.max_train_frames, looks=args.looks)
     from vinenav.learning.dataset import DatasetError
 
     try:
@@ -353,6 +354,9 @@ def arguments_train(s: argparse.ArgumentParser) -> None:
     s.add_argument("--resume", metavar="LAST.pt", help="continue a run from its last.pt")
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
     s.add_argument("--max-train-frames", type=int, help="use at most this many training frames of each dataset (evenly spread)")
+    s.add_argument("--looks", choices=["none", "train"], default="none", help="train: each training frame given a "
+                   "new look in 70 %% of the draws (texture families, random convolution, colour statistics, other "
+                   "cameras' pipelines; model/style.py); none: as rendered (default)")
 
 
 def run_train(args: argparse.Namespace) -> int:

@@ -1,0 +1,151 @@
+"""New looks for training frames (model/style.py) and the novelty score (model/novelty.py)."""
+
+import numpy as np
+import torch
+import pytest
+
+from vinenav.model import style
+from vinenav.model.novelty import Novelty, fit, novelty_path
+
+
+def _scene(w=160, h=120):
+    """A flat render: sky, two vine walls, soil, and the lane's centre line as a bright stripe
+    with its label at half the resolution."""
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[: h // 3] = (150, 180, 220)
+    rgb[h // 3:] = (120, 90, 60)
+    rgb[h // 3:, : w // 5] = (40, 100, 30)
+    rgb[h // 3:, -w // 5:] = (40, 100, 30)
+    depth = np.full((h, w), 5000, np.uint16)
+    depth[: h // 3] = 0
+    label = np.zeros((h // 2, w // 2), np.uint8)
+    label[:, w // 4 - 1: w // 4 + 1] = 255
+    rgb[:, w // 2 - 2: w // 2 + 2] = 255
+    return rgb, depth, label
+
+
+def test_the_held_out_looks_are_never_drawn_in_training():
+    assert not set(style.TRAIN_LOOKS["textures"]) & set(style.HELD_OUT_LOOKS["textures"])
+    assert not set(style.TRAIN_LOOKS["pipelines"]) & set(style.HELD_OUT_LOOKS["pipelines"])
+    assert set(style.TRAIN_LOOKS["textures"]) | set(style.HELD_OUT_LOOKS["textures"]) == set(style.TEXTURES)
+    assert set(style.TRAIN_LOOKS["pipelines"]) | set(style.HELD_OUT_LOOKS["pipelines"]) == set(style.PIPELINES)
+
+
+@pytest.mark.parametrize("kind", style.TEXTURES)
+def test_every_texture_family_is_zero_mean_unit_variance_and_not_flat(kind):
+    t = style.texture(kind, (120, 160), np.random.default_rng(1))
+    assert t.shape == (120, 160) and t.dtype == np.float32
+    assert abs(float(t.mean())) < 1e-3 and float(t.std()) == pytest.approx(1.0, abs=1e-2)
+    # high frequencies: neighbouring pixels differ (a texture, not a gradient)
+    assert float(np.abs(np.diff(t, axis=1)).mean()) > 0.02
+    with pytest.raises(ValueError, match="not one of"):
+        style.texture("marble", (8, 8), np.random.default_rng(0))
+
+
+def test_surfaces_of_a_flat_render_are_its_colours():
+    rgb, _, _ = _scene()
+    seg = style.surfaces(rgb, 4, np.random.default_rng(0))
+    # sky, soil and vines each one surface
+    assert len(np.unique(seg[:30, 40:70])) == 1 and len(np.unique(seg[60:, 40:70])) == 1
+    assert seg[10, 50] != seg[80, 50] != seg[80, 10]
+
+
+def test_retexture_adds_texture_where_the_render_was_flat():
+    rgb, _, _ = _scene()
+    out = style.retexture(rgb, np.random.default_rng(3))
+    assert out.shape == rgb.shape and out.dtype == np.uint8
+    def spread(a):  # the largest spatial standard deviation of a channel
+        return float(a.reshape(-1, 3).astype(float).std(axis=0).max())
+
+    assert spread(rgb[60:, 40:70]) == 0 and spread(rgb[:30, 40:70]) == 0
+    # a surface is left as it was in a fifth of the draws: the soil or the sky textured
+    assert max(spread(out[60:, 40:70]), spread(out[:30, 40:70])) > 2
+
+
+def test_a_camera_pipeline_moves_image_depth_and_label_together():
+    rgb, depth, label = _scene()
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        img, d, lab = style.camera_pipeline(rgb, depth, label, rng, ("webcam",))  # the most distorted of them
+        assert img.shape == rgb.shape and d.shape == depth.shape and lab.shape == label.shape
+        assert d.dtype == np.uint16 and lab.dtype == np.uint8
+        # the stripe's column in the image and the label's peak column agree on every row
+        for v in (10, 30, 50):
+            u_img = float(np.argmax(img[2 * v + 1].astype(int).sum(axis=1) * (img[2 * v + 1].min(axis=1) > 200)))
+            u_lab = float(np.argmax(lab[v]))
+            assert abs(u_img / 2 - u_lab) <= 1.5
+
+
+def test_new_looks_keep_types_and_the_rate_they_are_drawn_at():
+    rgb, depth, label = _scene()
+    rng = np.random.default_rng(0)
+    changed = 0
+    for _ in range(60):
+        r, d, lab = style.new_look(rgb, depth, label, rng)
+        assert r.dtype == np.uint8 and d.dtype == np.uint16 and lab.dtype == np.uint8
+        changed += not np.array_equal(r, rgb)
+    assert 0.5 * 60 < changed < 0.9 * 60  # STYLE_P of the frames, about
+    held = style.held_out_look(rgb, np.random.default_rng(1))
+    assert held.shape == rgb.shape and not np.array_equal(held, rgb)
+
+
+def test_the_novelty_score_is_about_one_on_the_training_frames_and_high_off_them(tmp_path):
+    rng = np.random.default_rng(0)
+    base = rng.standard_normal((1, 32))
+    train = base + 0.3 * rng.standard_normal((2000, 32))
+    nov = fit(train)
+    s = nov.score(train)
+    assert np.quantile(s, 0.95) == pytest.approx(1.0, abs=1e-6)
+    assert nov.score(base[0] + 0.3 * rng.standard_normal(32)) < 2.0
+    assert nov.score(base[0] + 3.0 * rng.standard_normal(32)) > 5.0  # a frame unlike the training
+    nov.weights_sha256 = "ab" * 32
+    p = nov.save(novelty_path(tmp_path / "w.pt"))
+    assert p.name == "w.novelty.npz"
+    back = Novelty.load(p)
+    assert back.weights_sha256 == "ab" * 32 and back.frames == 2000
+    assert np.allclose(back.score(train[:10]), s[:10], rtol=1e-4)
+    np.savez(tmp_path / "bad.npz", format="vinenav-novelty/1", mean=np.zeros(3), precision=np.eye(2), scale=1.0)
+    with pytest.raises(ValueError, match="'precision'"):
+        Novelty.load(tmp_path / "bad.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a file")
+    with pytest.raises(ValueError, match="not a novelty file"):
+        Novelty.load(tmp_path / "junk.npz")
+
+
+def test_the_novelty_of_a_frame_travels_with_its_path_on_both_backends(tmp_path, monkeypatch):
+    from test_perception import _save_random
+    from test_quality import _cal
+
+    from vinenav.model.infer import PathModel
+    from vinenav.model.quality import FEATURES, sha256_of
+    from vinenav.model.train import load_weights
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    w = _save_random(tmp_path)
+    net, _ = load_weights(w)
+    net.eval()
+    rng = np.random.default_rng(0)
+    x = torch.from_numpy(rng.standard_normal((300, 4, 120, 160)).astype(np.float32) * 0.5)
+    with torch.no_grad():
+        pooled = net.pooled(x).numpy()
+    nov = fit(pooled)
+    nov.weights_sha256 = sha256_of(w)
+    rgb = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    depth = rng.integers(0, 12000, (480, 640), dtype=np.uint16)
+    a = PathModel(w, "torch")
+    assert a.novelty is None and a.frame_novelty() is None  # no statistics beside the weights yet
+    nov.save(novelty_path(w))
+    a, b = PathModel(w, "torch"), PathModel(w, "onnx")
+    assert a.novelty is not None and b.novelty is not None
+    a.heatmap(rgb, depth)
+    b.heatmap(rgb, depth)
+    assert a.frame_novelty() == pytest.approx(b.frame_novelty(), rel=1e-3)  # the ONNX export carries the pool
+    # statistics of other weights are not used
+    nov.weights_sha256 = "0" * 64
+    nov.save(novelty_path(w))
+    assert PathModel(w, "torch").novelty is None
+    # a calibration that judges by novelty does not start without the statistics
+    cal = _cal(weights_sha256=sha256_of(w)).save(tmp_path / "c.json")
+    assert "novelty" in FEATURES
+    with pytest.raises(ValueError, match="novelty"):
+        PathModel(w, "torch", calibration=cal)

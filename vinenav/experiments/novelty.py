@@ -1,0 +1,169 @@
+"""``vinenav novelty fit DATASET... [--weights W]``: the novelty statistics of weights over the
+frames they were trained on (model/novelty.py), written beside them; ``vinenav novelty show``:
+the novelty of simulated frames of the reserved vineyards and of hand-marked real frames, as a
+PNG (how unlike the training the network finds each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vinenav.model.novelty import QUANTILE, fit_for_datasets, novelty_path
+
+
+def main_fit(args) -> int:
+    import torch
+
+    from vinenav.learning.dataset import DatasetError
+    from vinenav.model.infer import weights_path
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    t0 = time.time()
+    try:
+        w = weights_path(args.weights)
+        nov, dest = fit_for_datasets(w, args.dataset, args.looks, args.max_frames, args.out,
+                                     say=lambda m: print(m, flush=True))
+    except (DatasetError, ValueError, FileNotFoundError) as e:
+        print(f"vinenav novelty fit: {e}", file=sys.stderr)
+        return 2
+    print(f"novelty of {w.name} fitted on {nov.frames} training frames ({len(args.dataset)} datasets, looks "
+          f"{args.looks}, {time.time() - t0:.0f} s): distance at the {int(QUANTILE * 100)}th percentile {nov.scale:.2f}; "
+          f"wrote {dest}")
+    return 0
+
+
+def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), size=(320, 240), say=print) -> np.ndarray:
+    """The novelty of front frames of simulated vineyards ``seeds``: mid-lane in the middle lane,
+    the robot turned by each of ``turns_deg`` from the lane's heading, depth as rendered."""
+    import math
+
+    from vinenav.learning.calibrate import place_of
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    out = []
+    for k, seed in enumerate(seeds, 1):
+        spec = load_spec(f"random:{seed}")
+        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
+        try:
+            x0, y0 = place_of(sim.field, spec, "mid")
+            e, n = (float(v) for v in sim.field.to_enu(x0, y0))
+            for t in turns_deg:
+                sim.base.place(e, n, sim.field.yaw + math.radians(t))
+                (f,) = sim.frames(["front"])
+                model.heatmap(f.rgb.array(), f.depth.array())
+                out.append(model.frame_novelty())
+        finally:
+            sim.close()
+        say(f"  [{k}/{len(seeds)}] random:{seed}: novelty median {np.median(out[-len(turns_deg):]):.2f}")
+    return np.asarray(out, float)
+
+
+def real_novelty(where: str) -> tuple[list[str], list[str], np.ndarray, object]:
+    """The frames of a hand-marked folder (evaluate-images' format) as delivered: ids, status, and a
+    function of a model giving their novelty."""
+    from vinenav.experiments.evaluate_images import (
+        delivered,
+        load_frames,
+        packaged_camera,
+    )
+
+    root, frames = load_frames(where)
+    _, K, size, pitch = packaged_camera()
+
+    def of(model) -> np.ndarray:
+        vals = []
+        for _, rgb, _ in delivered(root, frames, K, pitch, size, False):
+            model.heatmap(rgb, np.zeros(size[::-1], np.uint16))
+            vals.append(model.frame_novelty())
+        return np.asarray(vals, float)
+
+    return [f["id"] for f in frames], [f["status"] for f in frames], of
+
+
+def plot(groups: dict[str, np.ndarray], out: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    top = max(float(np.nanmax(v)) for v in groups.values() if len(v))
+    bins = np.linspace(0, max(top * 1.05, 2.0), 40)
+    for k, (name, v) in enumerate(groups.items()):
+        ax.hist(v, bins=bins, alpha=0.55, color=f"C{k}", label=f"{name} (n {len(v)}, median {np.median(v):.2f})")
+    ax.axvline(1.0, color="grey", ls="--", lw=1, label="the training frames' 95th percentile")
+    ax.set_xlabel("novelty (Mahalanobis distance of the encoder's description / training 95th percentile)")
+    ax.set_ylabel("frames")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main_show(args) -> int:
+    from vinenav.model.infer import PathModel
+
+    try:
+        model = PathModel(args.weights, "onnx", calibrated=False)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"vinenav novelty show: {e}", file=sys.stderr)
+        return 2
+    if model.novelty is None:
+        print(f"vinenav novelty show: {novelty_path(model.weights)}: no novelty statistics for these weights "
+              "(vinenav novelty fit)", file=sys.stderr)
+        return 2
+    a, _, b = (int(v) for v in args.sim.partition("-"))
+    groups: dict[str, np.ndarray] = {}
+    print(f"simulated vineyards random:{a}-{b}, mid-lane, turned -20..20 deg:")
+    groups[f"simulated random:{a}-{b}"] = sim_novelty(model, list(range(a, b + 1)))
+    res = {"sim_median": float(np.median(groups[f"simulated random:{a}-{b}"]))}
+    for where in args.real:
+        ids, status, of = real_novelty(where)
+        v = of(model)
+        name = Path(where).name or where
+        for st in ("lane", "none"):
+            m = np.array([s == st for s in status])
+            if m.any():
+                groups[f"real {name} ({st})"] = v[m]
+        res[f"real_median:{name}"] = float(np.median(v))
+        for i, s, x in zip(ids, status, v):
+            print(f"  {i} ({s}): novelty {x:.2f}")
+    png = plot(groups, Path(args.output), f"{model.weights.name}: novelty of simulated and real frames")
+    for k, v in groups.items():
+        print(f"{k}: {len(v)} frames, novelty median {np.median(v):.2f}, 5-95 % {np.quantile(v, 0.05):.2f}-"
+              f"{np.quantile(v, 0.95):.2f}")
+    print(f"wrote {png}")
+    print(json.dumps({"novelty_show": str(png), **{k: round(v, 3) for k, v in res.items()}}))
+    return 0
+
+
+def arguments_novelty(s: argparse.ArgumentParser) -> None:
+    sub = s.add_subparsers(dest="novelty_cmd", metavar="NOVELTYCOMMAND", required=True)
+    t = sub.add_parser("fit", help="the encoder's statistics over the training frames, beside the weights")
+    t.add_argument("dataset", nargs="+", help="the DATASET folders the weights were trained on")
+    t.add_argument("--weights", help="WEIGHTS.pt (default: the packaged weights)")
+    t.add_argument("--looks", choices=["none", "train"], default="train", help="the looks the weights were trained "
+                   "with (vinenav train --looks; default train)")
+    t.add_argument("--max-frames", type=int, default=40, help="frames of each dataset (evenly spread; default 40)")
+    t.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    t.add_argument("--out", help="the novelty file (default: WEIGHTS.novelty.npz beside the weights)")
+    t = sub.add_parser("show", help="the novelty of simulated and real frames, as a PNG")
+    t.add_argument("--weights", help="WEIGHTS.pt (default: the packaged weights)")
+    t.add_argument("--sim", default="900000-900009", help="random vineyards A-B (default the reserved 900000-900009)")
+    t.add_argument("--real", nargs="*", default=[], help="hand-marked frame folders (evaluate-images' format)")
+    t.add_argument("-o", "--output", default="runs/novelty.png", help="the PNG (default runs/novelty.png)")
+
+
+def run_novelty(args: argparse.Namespace) -> int:
+    return main_fit(args) if args.novelty_cmd == "fit" else main_show(args)

@@ -1,0 +1,150 @@
+"""How unlike its training a frame is to the network: a novelty score that does not come from the
+path heatmap.
+
+The network's encoder (the last residual stage, averaged over the image: 512 numbers) describes
+what it sees. Over the frames it was trained on (with the looks it was trained with) those
+descriptions fill a region; a frame of a kind it never met lands outside it, however confident
+the heatmap drawn from it. The score is the Mahalanobis distance of the frame's description from
+the training frames' (mean and a Ledoit-Wolf shrunk covariance, scikit-learn), divided by its
+95th percentile over the training frames themselves: about 1 or below for a frame like the
+training, several for one unlike it.
+
+It is stored beside the weights as ``<weights>.novelty.npz`` (the weights' sha256 in it, so that
+retrained weights do not use another network's statistics), made by ``vinenav novelty fit``, and
+travels into the calibration as the feature ``novelty`` (model/quality.py): a more novel frame
+can only lower p_right.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "vinenav-novelty/1"
+QUANTILE = 0.95  # the training frames' distance at this quantile is a novelty of 1
+
+
+def novelty_path(weights: str | Path) -> Path:
+    w = Path(weights)
+    return w.with_name(w.stem + ".novelty.npz")
+
+
+@dataclass
+class Novelty:
+    mean: np.ndarray  # (d,)
+    precision: np.ndarray  # (d, d)
+    scale: float  # the training frames' distance at QUANTILE
+    weights_sha256: str = ""
+    frames: int = 0
+    looks: str = ""
+
+    def score(self, pooled: np.ndarray) -> np.ndarray | float:
+        """Novelty of one pooled description (d,) or of several (n, d)."""
+        x = np.atleast_2d(np.asarray(pooled, np.float64)) - self.mean
+        m = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", x, self.precision, x), 0.0)) / self.scale
+        return float(m[0]) if np.ndim(pooled) == 1 else m
+
+    def save(self, path: str | Path) -> Path:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(p.name + ".tmp.npz")
+        np.savez_compressed(tmp, format=FORMAT, mean=self.mean.astype(np.float32),
+                            precision=self.precision.astype(np.float32), scale=self.scale,
+                            weights_sha256=self.weights_sha256, frames=self.frames, looks=self.looks)
+        tmp.replace(p)
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> Novelty:
+        try:
+            z = np.load(path)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"{path}: not a novelty file ({e})") from None
+        for k in ("format", "mean", "precision", "scale"):
+            if k not in z.files:
+                raise ValueError(f"{path}: field '{k}' missing")
+        if str(z["format"]) != FORMAT:
+            raise ValueError(f"{path}: field 'format' is not {FORMAT}")
+        mean, prec = z["mean"].astype(np.float64), z["precision"].astype(np.float64)
+        if prec.shape != (len(mean), len(mean)):
+            raise ValueError(f"{path}: field 'precision' is not {len(mean)}x{len(mean)}")
+        if not float(z["scale"]) > 0:
+            raise ValueError(f"{path}: field 'scale' is not positive")
+        return cls(mean, prec, float(z["scale"]), str(z["weights_sha256"]) if "weights_sha256" in z.files else "",
+                   int(z["frames"]) if "frames" in z.files else 0, str(z["looks"]) if "looks" in z.files else "")
+
+
+def load_for(weights: str | Path) -> Novelty | None:
+    """The novelty statistics beside ``weights`` when made for them, else None."""
+    from vinenav.model.quality import sha256_of
+
+    p = novelty_path(weights)
+    if not p.is_file():
+        return None
+    nov = Novelty.load(p)
+    if nov.weights_sha256 and nov.weights_sha256 != sha256_of(weights):
+        import logging
+
+        logging.getLogger("vinenav.novelty").warning("%s was made for other weights: no novelty score", p.name)
+        return None
+    return nov
+
+
+def fit(pooled: np.ndarray) -> Novelty:
+    """Mean and shrunk covariance of the training frames' descriptions (n, d)."""
+    from sklearn.covariance import LedoitWolf
+
+    x = np.asarray(pooled, np.float64)
+    lw = LedoitWolf().fit(x)
+    nov = Novelty(lw.location_, lw.precision_, 1.0)
+    d = nov.score(x)
+    nov.scale = float(np.quantile(d, QUANTILE))
+    nov.frames = len(x)
+    return nov
+
+
+def pooled_of_cache(model, cache, looks: str, seed: int = 0, batch: int = 64) -> np.ndarray:
+    """The pooled descriptions of a FrameCache's frames as training shows them (augmented, with
+    ``looks``), through the torch network."""
+    import torch
+
+    from vinenav.model.data import augment, to_batch
+
+    rng = np.random.default_rng(seed)
+    out = []
+    with torch.inference_mode():
+        for k in range(0, len(cache), batch):
+            parts = [augment(cache.rgb[i], cache.depth[i], cache.label[i], rng, looks)
+                     for i in range(k, min(k + batch, len(cache)))]
+            x, _ = to_batch(np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts]),
+                            np.stack([p[2] for p in parts]))
+            out.append(model.pooled(x).numpy())
+    return np.concatenate(out)
+
+
+def fit_for_datasets(weights: str | Path, datasets: list, looks: str = "train", max_frames: int | None = 40,
+                     out: str | Path | None = None, say=print) -> tuple[Novelty, Path]:
+    """The novelty statistics of ``weights`` over the training split of ``datasets`` (as training
+    showed them, with ``looks``), written beside the weights (or to ``out``)."""
+    from vinenav.learning.dataset import Dataset
+    from vinenav.model.data import FrameCache
+    from vinenav.model.quality import sha256_of
+    from vinenav.model.train import load_weights
+
+    model, ck = load_weights(weights)
+    model.eval()
+    size = tuple(ck.get("input", (160, 120)))
+    parts = []
+    for k, d in enumerate(datasets, 1):
+        cache = FrameCache(Dataset(d), "train", size, max_frames=max_frames)
+        parts.append(pooled_of_cache(model, cache, looks, seed=k))
+        if k % 10 == 0 or k == len(datasets):
+            say(f"  [{k}/{len(datasets)}] {sum(len(p) for p in parts)} frames described")
+    nov = fit(np.concatenate(parts))
+    nov.weights_sha256 = sha256_of(weights)
+    nov.looks = looks
+    dest = Path(out) if out else novelty_path(weights)
+    nov.save(dest)
+    return nov, dest
