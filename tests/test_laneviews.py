@@ -33,6 +33,23 @@ def test_off_centre_bounds_how_far_from_the_centre_line():
     assert max(d_far) > 0.05 * spec.lane_width_m  # it is not always near the line
 
 
+def test_entrance_places_stand_at_a_lane_end_in_the_headland_or_just_inside():
+    spec = load_spec("random:301")
+    field = Field(spec)
+    got = laneviews.places(spec, field, 200, np.random.default_rng(2), off_centre=0.05, entrances=0.5)
+    L = spec.line_length_m
+    ends = [(k, x, y) for k, x, y in got if x < laneviews.ALONG[0] * L or x > laneviews.ALONG[1] * L]
+    assert 60 < len(ends) < 140  # about half
+    lo, hi = laneviews.ENTRANCE_M
+    for k, x, y in ends:
+        d = -x if x < L / 2 else x - L  # metres before the lane's end, into the headland
+        assert lo - 1e-9 <= d <= hi + 1e-9
+        assert abs(y - field.lane_center_y(k)) <= 0.05 * spec.lane_width_m + 1e-9
+    assert {x < L / 2 for _, x, _ in ends} == {True, False}  # both ends
+    assert laneviews.places(spec, field, 50, np.random.default_rng(2)) == laneviews.places(
+        spec, field, 50, np.random.default_rng(2), entrances=0.0)
+
+
 def test_headings_look_along_the_lane_both_ways_within_the_turn():
     yaw = np.degrees(laneviews.headings(np.random.default_rng(1), 5.0))
     fwd, back = yaw[: len(yaw) // 2], yaw[len(yaw) // 2:] - 180.0
@@ -70,6 +87,8 @@ def test_at_least_two_places_and_a_step_within_the_turn(tmp_path, capsys):
     assert "--off-centre" in capsys.readouterr().err
     assert laneviews.collect_lane_views(str(tmp_path), 1, 300, sward=-0.1) == 2
     assert "--sward -0.1" in capsys.readouterr().err
+    assert laneviews.collect_lane_views(str(tmp_path), 1, 300, entrances=1.5) == 2
+    assert "--entrances 1.5" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
 
 

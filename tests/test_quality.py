@@ -335,6 +335,17 @@ def test_the_places_of_the_calibration_turns():
         d = y - fld.lane_center_y(mid)
         assert abs(d) == pytest.approx(min(0.35, spec.lane_width_m / 2 - 0.6)) and (d > 0) == (seed % 2 == 0)
         assert int(fld.lane_at(x, y)) == mid
+    # at the middle lane's entrance: in the headland before its start, on its centre line, and the
+    # lane ahead is in view of the front camera facing in
+    from vinenav.learning.calibrate import lanes_in_view
+
+    for seed in (800000, 800001):  # 0.2 m off the centre line, as a turn in leaves the robot
+        sp = spec.model_copy(update={"seed": seed})
+        x, y = place_of(fld, sp, "entry")
+        d = y - fld.lane_center_y(mid)
+        assert x < 0 and abs(d) == pytest.approx(0.2) and (d > 0) == (seed % 2 == 0) and PLACES.index("off") == 4
+        seen = lanes_in_view(fld, sp, x, y, 0.0, math.radians(56))
+        assert any(abs(h) < 1e-9 and abs(o + d) < 1e-9 for h, o in seen)  # its lane ahead, d beside the robot
     with pytest.raises(ValueError, match="place 'roof'"):
         place_of(fld, spec, "roof")
 

@@ -87,9 +87,14 @@ DOMAIN_DEG = 30.0
 # outside the first vine line (vines on one side only: a strip beside a vine line is no lane)
 # and, with "off", mid-lane in the middle lane 0.35 m off its centre line (left in even seeds, right in
 # odd ones): a network that draws its path straight ahead of the robot is right on the centre line
-# and 0.35 m off here
-PLACES = ("mid", "end", "outer", "outside", "off")
+# and 0.35 m off here; with "entry", 1.5 m before the middle lane's start in the headland and 0.2 m
+# off its centre line (the lane entrance, where a turn in ends)
+PLACES = ("mid", "end", "outer", "outside", "off", "entry")
 OFF_CENTRE_M = 0.35
+# "entry": this far before the middle lane's start, in the headland, where a turn in ends, and this
+# far off the centre line (left in even seeds, right in odd ones): where the turn in leaves the
+# robot (the demo's lane 5: 0.18 m off), the centre-line places never stand
+ENTRY_M, ENTRY_OFF_M = 1.5, 0.2
 # the packaged calibration's: the strip outside the first vine line among them, since a strip
 # beside one vine line looks to the features like a lane (docs/perception.md: "What it cannot
 # tell"); weights trained on such strips keep floors there that they still drive on (0.93 / 0.90)
@@ -138,6 +143,21 @@ def judge(heading: float, offset: float, truths: list[tuple[float, float]]) -> t
     return right, wrong, dh, do
 
 
+def add_judged(rows: dict[str, list], path, truths: list[tuple[float, float]]) -> None:
+    """One frame's path into ``rows``: its features (NaN when none was found) and how it is judged
+    against the lanes in view (right, wrong, heading and offset errors)."""
+    if path.found:
+        r, w, dh, do = judge(path.heading_rad, path.offset_m, truths)
+        rows["x"].append(vector(path.features))
+    else:
+        r, w, dh, do = False, False, math.nan, math.nan
+        rows["x"].append(np.full(len(FEATURES), np.nan))
+    rows["right"].append(r)
+    rows["wrong"].append(w)
+    rows["herr"].append(dh)
+    rows["oerr"].append(do)
+
+
 def place_of(field, spec, name: str) -> tuple[float, float]:
     """Field point (x along the lanes, y across) of one of the ``PLACES`` of a vineyard."""
     L, mid = spec.line_length_m, spec.lanes // 2
@@ -149,6 +169,9 @@ def place_of(field, spec, name: str) -> tuple[float, float]:
         return L * 0.3, field.lane_center_y(0)
     if name == "outside":  # half a lane beyond the first vine line: vines on one side only
         return L * 0.5, 2.0 * float(field.line_y[0]) - field.lane_center_y(0)
+    if name == "entry":  # the middle lane's entrance, in the headland, off the centre line as a turn in leaves it
+        d = min(ENTRY_OFF_M, spec.lane_width_m / 2 - 0.6)
+        return -ENTRY_M, field.lane_center_y(mid) + (d if spec.seed % 2 == 0 else -d)
     if name == "off":  # mid-lane, off the centre line (clear of the vines in a narrow lane)
         d = min(OFF_CENTRE_M, spec.lane_width_m / 2 - 0.6)
         return L * 0.6, field.lane_center_y(mid) + (d if spec.seed % 2 == 0 else -d)
@@ -162,10 +185,9 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
     N-th frame is also run in a look no training drew (model/style.py ``held_out_look``: other
     texture families and camera pipeline, depth as rendered; ``look`` 1): what a frame unlike the
     training gives, so that the fit learns what the novelty score says of it."""
-    from vinenav.model.style import held_out_look
-
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.mapping.geo import wrap_angle
+    from vinenav.model.style import held_out_look
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
@@ -208,16 +230,7 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
                     rows["pose"].append((xf, yf, psi))  # field frame: the labels can be made again
                     rows["heading_rad"].append(path.heading_rad if path.found else math.nan)
                     rows["offset_m"].append(path.offset_m if path.found else math.nan)
-                    if path.found:
-                        r, w, dh, do = judge(path.heading_rad, path.offset_m, truths)
-                        rows["x"].append(vector(path.features))
-                    else:
-                        r, w, dh, do = False, False, math.nan, math.nan
-                        rows["x"].append(np.full(len(FEATURES), np.nan))
-                    rows["right"].append(r)
-                    rows["wrong"].append(w)
-                    rows["herr"].append(dh)
-                    rows["oerr"].append(do)
+                    add_judged(rows, path, truths)
                 sim.tick(0.0, rate_radps)
                 turned += abs(float(wrap_angle(sim.base.state.yaw - last)))
                 last = sim.base.state.yaw

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vinenav.learning.calibrate import judge
-from vinenav.model.quality import FEATURES, vector
+from vinenav.learning.calibrate import add_judged
 
 BLOCK = 40  # held-out frames dealt to the fit or the levels together (neighbouring frames are alike)
 
@@ -64,16 +63,7 @@ def collect(model, dataset: str | Path, split: str = "val", say=print) -> dict[s
             rows["place"].append(0)
             rows["in_view"].append(len(truths))
             rows["block"].append(j // BLOCK)
-            if path.found:
-                r, w, dh, do = judge(path.heading_rad, path.offset_m, truths)
-                rows["x"].append(vector(path.features))
-            else:
-                r, w, dh, do = False, False, math.nan, math.nan
-                rows["x"].append(np.full(len(FEATURES), np.nan))
-            rows["right"].append(r)
-            rows["wrong"].append(w)
-            rows["herr"].append(dh)
-            rows["oerr"].append(do)
+            add_judged(rows, path, truths)
         if (j + 1) % 200 == 0:
             say(f"  {j + 1}/{len(idx)} held-out frames of {dataset}")
     return {k: np.asarray(v) for k, v in rows.items()}
@@ -99,7 +89,7 @@ def calibrate_on_drive(weights: str | Path, datasets: list[str | Path], out: str
     cal, res = fit([fit_part, level_part], 1)
     cal.weights_sha256 = sha256_of(weights)
     n = int(d["found"].sum())
-    cal.fitted_on = {"drive": ", ".join(str(x) for x in datasets), "frames": int(len(d["found"])), "paths": n,
+    cal.fitted_on = {"drive": ", ".join(str(x) for x in datasets), "frames": len(d["found"]), "paths": n,
                      "model": "monotone", "novelty": model.novelty is not None,
                      "places": f"the drive's held-out blocks, dealt in turn ({BLOCK} frames a block) to the fit "
                                "and to the levels; depth as recorded and zeroed"}

@@ -34,6 +34,9 @@ ALONG = (0.1, 0.9)  # where along the lane, as a share of its length
 OFF_CENTRE = 0.2  # up to this share of the lane's width off its centre line
 MAX_OFF_CENTRE = 0.4  # beyond it the camera stands among the vines of the line
 TURNED_DEG = 25.0  # looking along the lane turned up to this either way (Table 1's widest bins)
+# a lane entrance: this far before a lane's end into the headland (positive) or inside it (negative),
+# where the turn in ends (the first posts beside the robot or just ahead of it)
+ENTRANCE_M = (-1.5, 2.5)
 
 
 def lane_geometries(field, step_m: float = 0.25) -> list:
@@ -53,14 +56,19 @@ def lane_geometries(field, step_m: float = 0.25) -> list:
     return out
 
 
-def places(spec, field, count: int, rng: np.random.Generator,
-           off_centre: float = OFF_CENTRE) -> list[tuple[int, float, float]]:
+def places(spec, field, count: int, rng: np.random.Generator, off_centre: float = OFF_CENTRE,
+           entrances: float = 0.0) -> list[tuple[int, float, float]]:
     """(lane, x, y) in the field frame of ``count`` random points inside the lanes, up to
-    ``off_centre`` of the lane's width off its centre line."""
+    ``off_centre`` of the lane's width off its centre line; ``entrances`` of them at a lane's
+    entrance instead (``ENTRANCE_M`` from either end: in the headland before the first post, or
+    just inside), where a robot that has just turned in stands."""
     out = []
     for _ in range(count):
         k = int(rng.integers(spec.lanes))
         x = rng.uniform(*ALONG) * spec.line_length_m
+        if entrances > 0 and rng.random() < entrances:
+            d = rng.uniform(*ENTRANCE_M)
+            x = -d if rng.random() < 0.5 else spec.line_length_m + d
         y = field.lane_center_y(k) + rng.uniform(-off_centre, off_centre) * spec.lane_width_m
         out.append((k, float(x), float(y)))
     return out
@@ -73,7 +81,7 @@ def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print,
-                     off_centre: float = OFF_CENTRE, sward: float = 0.0) -> dict:
+                     off_centre: float = OFF_CENTRE, sward: float = 0.0, entrances: float = 0.0) -> dict:
     """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
@@ -94,7 +102,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     n, intr, cam = 0, None, None
     try:
         lanes = lane_geometries(sim.field)
-        where = places(spec, sim.field, count, rng, off_centre)
+        where = places(spec, sim.field, count, rng, off_centre, entrances)
         with open(out / "frames.jsonl", "w") as meta:
             for k, (lane, x, y) in enumerate(where):
                 split = "val" if k == len(where) - 1 else "train"
@@ -122,7 +130,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     finally:
         sim.close()
     _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(),
-                 {"off_centre": off_centre, "sward": grassed})
+                 {"off_centre": off_centre, "sward": grassed, "entrances": entrances})
     return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
 
 
@@ -142,20 +150,23 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                        per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE,
-                       sward: float = 0.0) -> int:
+                       sward: float = 0.0, entrances: float = 0.0) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG,
                         sward)
     if not err and not 0.0 <= off_centre <= MAX_OFF_CENTRE:
         err = f": --off-centre {off_centre:g} is not a share of the lane's width within 0..{MAX_OFF_CENTRE:g}"
+    if not err and not 0.0 <= entrances <= 1.0:
+        err = f": --entrances {entrances:g} is not a share of the places within 0..1"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
     from vinenav.learning.negatives import collect_each
 
     def one(seed: int, folder: Path, say) -> dict:
-        return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward)
+        return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward,
+                                entrances=entrances)
 
     return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes")
 
@@ -175,8 +186,11 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
                    help=f"up to this share of the lane's width off its centre line (default {OFF_CENTRE}; 0: on it)")
     s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
                    help="this share of the vineyards grassed over, lanes and strips alike (default 0)")
+    s.add_argument("--entrances", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the places at a lane's entrance, 1.5 m inside to 2.5 m before its end, "
+                        "where a turn in ends (default 0)")
 
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
     return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
-                              args.off_centre, args.sward)
+                              args.off_centre, args.sward, args.entrances)
