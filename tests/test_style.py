@@ -125,7 +125,7 @@ def test_the_novelty_of_a_frame_travels_with_its_path_on_both_backends(tmp_path,
     net, _ = load_weights(w)
     net.eval()
     rng = np.random.default_rng(0)
-    x = torch.from_numpy(rng.standard_normal((300, 4, 120, 160)).astype(np.float32) * 0.5)
+    x = torch.from_numpy(rng.standard_normal((64, 4, 48, 64)).astype(np.float32) * 0.5)  # any 512-d descriptions
     with torch.no_grad():
         pooled = net.pooled(x).numpy()
     nov = fit(pooled)

@@ -416,6 +416,15 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
            "regimes": regimes,
            "other_views": {"paths": int((~dom).sum()), "wrong": int((wv & ~dom).sum()),
                            "accepted": int((acc & ~dom).sum()), "wrong_accepted": int((acc & ~dom & wv).sum())}}
+    pl = dval["place"][fval]
+    val["places"] = {}
+    for i in sorted(set(pl.tolist())):  # each place's own figures, over the navigator's views
+        m = dom & (pl == i)
+        if "look" in dval:
+            m = m & (dval["look"][fval] == 0)
+        val["places"][PLACES[int(i)]] = {"paths": int(m.sum()), "right": int((m & rv).sum()), "wrong": int((m & wv).sum()),
+                                         "accepted": int((m & acc).sum()), "right_accepted": int((m & acc & rv).sum()),
+                                         "wrong_accepted": int((m & acc & wv).sum())}
     if "look" in dval:  # the frames run in a look no training drew (--held-out-looks)
         lk = dval["look"][fval].astype(bool) & dom
         val["held_out_looks"] = {"paths": int(lk.sum()), "wrong": int((lk & wv).sum()),
@@ -550,6 +559,9 @@ def main(args) -> int:
         hl = v["held_out_looks"]
         print(f"  in held-out looks: {hl['paths']} paths, {hl['wrong']} wrong; accepted {hl['accepted']}, "
               f"of them wrong {hl['wrong_accepted']}")
+    for name, r in v.get("places", {}).items():
+        print(f"  at {name}: {r['paths']} paths, {r['right']} right, {r['wrong']} wrong; accepted {r['accepted']} "
+              f"({r['right_accepted']} right, {r['wrong_accepted']} wrong)")
     for name, r in v["regimes"].items():
         print(f"  {name}: {r['paths']} paths, {r['wrong']} wrong; floor {r['floor']:.2f}: accepted {r['accepted']}, "
               f"of them wrong {r['wrong_accepted']}")
