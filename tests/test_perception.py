@@ -109,7 +109,7 @@ def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
     b = PathModel(w, "onnx").heatmap(rgb, depth)
     assert a.shape == b.shape == (60, 80)
     assert np.abs(a - b).max() < 1e-4
-    assert list((tmp_path / "cache" / "onnx").glob("*-160x120.onnx"))  # exported once, then reused
+    assert list((tmp_path / "cache" / "onnx").glob("*-160x120-pooled.onnx"))  # exported once (with the pooled output), then reused
     out = tmp_path / "m.onnx"
     r = subprocess.run([sys.executable, "-m", "vinenav", "export-onnx", str(w), "-o", str(out), "--input", "320x240"],
                        capture_output=True, text=True, timeout=120)

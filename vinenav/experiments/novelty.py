@@ -123,7 +123,11 @@ def main_show(args) -> int:
         print(f"vinenav novelty show: {novelty_path(model.weights)}: no novelty statistics for these weights "
               "(vinenav novelty fit)", file=sys.stderr)
         return 2
-    a, _, b = (int(v) for v in args.sim.partition("-"))
+    try:
+        a, b = (int(v) for v in str(args.sim).split("-"))
+    except ValueError:
+        print(f"vinenav novelty show: --sim {args.sim!r} is not a seed range A-B", file=sys.stderr)
+        return 2
     groups: dict[str, np.ndarray] = {}
     print(f"simulated vineyards random:{a}-{b}, mid-lane, turned -20..20 deg:")
     groups[f"simulated random:{a}-{b}"] = sim_novelty(model, list(range(a, b + 1)))
