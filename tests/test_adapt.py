@@ -20,7 +20,7 @@ def fake_steps(monkeypatch, tmp_path):
         Path(mcap).write_bytes(b"mcap")
         return 0
 
-    def annotate(mcap, field, out, camera="front", stride=1):
+    def annotate(mcap, field, out, camera="front", stride=1, split=None):
         calls.append(("annotate", camera, stride))
         from pathlib import Path
 

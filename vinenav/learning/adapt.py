@@ -32,6 +32,12 @@ import time
 from pathlib import Path
 
 from vinenav import cliargs
+from vinenav.learning.annotate import SplitRule
+
+# the drive's frames held out of the fine-tune, for its validation and its calibration (fieldcal.py):
+# every 4th block of 10 s, spread over every lane and excursion (20 s blocks, every 5th, left a drive
+# of 3 lanes with 56 front frames held out, most of them in the turns: too few to calibrate on)
+HOLD_OUT = SplitRule(rule="segment", val_fraction=0.25, segment_s=10.0)
 
 
 def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
@@ -78,7 +84,7 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
                 import shutil
 
                 shutil.rmtree(d)
-            annotate(str(mcap), str(field_path), str(d), camera=cam, stride=2)
+            annotate(str(mcap), str(field_path), str(d), camera=cam, stride=2, split=HOLD_OUT)
         walls["annotate"] = time.monotonic() - t0
     # 3. fine-tuning
     t0 = time.monotonic()
