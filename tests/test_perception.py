@@ -105,10 +105,12 @@ def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
     depth = rng.integers(0, 12000, (480, 640), dtype=np.uint16)
-    a = PathModel(w, "torch").heatmap(rgb, depth)
-    b = PathModel(w, "onnx").heatmap(rgb, depth)
+    ma, mb = PathModel(w, "torch"), PathModel(w, "onnx")
+    a, b = ma.heatmap(rgb, depth), mb.heatmap(rgb, depth)
     assert a.shape == b.shape == (60, 80)
     assert np.abs(a - b).max() < 1e-4
+    # the export carries the encoder's pooled description too (the novelty score's input)
+    assert mb._pooled.shape == (1, 512) and np.abs(ma._pooled - mb._pooled).max() < 1e-3
     assert list((tmp_path / "cache" / "onnx").glob("*-160x120-pooled.onnx"))  # exported once (with the pooled output), then reused
     out = tmp_path / "m.onnx"
     r = subprocess.run([sys.executable, "-m", "vinenav", "export-onnx", str(w), "-o", str(out), "--input", "320x240"],

@@ -112,7 +112,7 @@ def test_the_novelty_score_is_about_one_on_the_training_frames_and_high_off_them
         Novelty.load(tmp_path / "junk.npz")
 
 
-def test_the_novelty_of_a_frame_travels_with_its_path_on_both_backends(tmp_path, monkeypatch):
+def test_the_novelty_of_a_frame_comes_from_the_statistics_beside_the_weights(tmp_path, monkeypatch):
     from test_perception import _save_random
     from test_quality import _cal
 
@@ -135,11 +135,10 @@ def test_the_novelty_of_a_frame_travels_with_its_path_on_both_backends(tmp_path,
     a = PathModel(w, "torch")
     assert a.novelty is None and a.frame_novelty() is None  # no statistics beside the weights yet
     nov.save(novelty_path(w))
-    a, b = PathModel(w, "torch"), PathModel(w, "onnx")
-    assert a.novelty is not None and b.novelty is not None
+    a = PathModel(w, "torch")
+    assert a.novelty is not None
     a.heatmap(rgb, depth)
-    b.heatmap(rgb, depth)
-    assert a.frame_novelty() == pytest.approx(b.frame_novelty(), rel=1e-3)  # the ONNX export carries the pool
+    assert a.frame_novelty() == pytest.approx(nov.score(a._pooled[0]))  # the ONNX export's pool: test_perception
     # statistics of other weights are not used
     nov.weights_sha256 = "0" * 64
     nov.save(novelty_path(w))
