@@ -389,3 +389,8 @@ def test_calibrate_jobs_take_each_vineyard_in_order_and_keep_what_was_collected(
     assert [len(d["found"]) for d in data] == [1, 2, 3]
     assert [int(d["pose"][0, 0]) for d in data] == seeds
     assert not list(tmp_path.glob("*.tmp.npz"))
+    # frames collected with held-out looks are kept only for a run that asks for the same looks
+    f = tmp_path / "frames-800003-mid.npz"
+    np.savez_compressed(f, weights_sha256=digest, features=np.array(FEATURES), labels=cal.LABELS, looks_every=3,
+                        found=np.array([True]))
+    assert cal._kept(f, digest, 0) is None and set(cal._kept(f, digest, 3)) == {"found"}

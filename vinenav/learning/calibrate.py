@@ -438,14 +438,15 @@ def _kept(cache: Path, digest: str, looks_every: int = 0) -> dict[str, np.ndarra
     if not cache.is_file():
         return None
     z = np.load(cache)
-    meta = ("weights_sha256", "features", "labels", "looks_every")
+    meta = ("weights_sha256", "features", "labels")
     if not all(m in z.files for m in meta):
         return None
     if str(z["weights_sha256"]) != digest or list(z["features"]) != list(FEATURES) or str(z["labels"]) != LABELS:
         return None
-    if int(z["looks_every"]) != looks_every:
+    # files from before the held-out looks have none: collected without them
+    if (int(z["looks_every"]) if "looks_every" in z.files else 0) != looks_every:
         return None
-    return {kk: z[kk] for kk in z.files if kk not in meta}
+    return {kk: z[kk] for kk in z.files if kk not in (*meta, "looks_every")}
 
 
 def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: str, tag: str,
