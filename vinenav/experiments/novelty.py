@@ -66,26 +66,18 @@ def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), siz
     return np.asarray(out, float)
 
 
-def real_novelty(where: str) -> tuple[list[str], list[str], np.ndarray, object]:
-    """The frames of a hand-marked folder (evaluate-images' format) as delivered: ids, status, and a
-    function of a model giving their novelty."""
-    from vinenav.experiments.evaluate_images import (
-        delivered,
-        load_frames,
-        packaged_camera,
-    )
+def real_novelty(model, where: str) -> tuple[list[str], list[str], np.ndarray]:
+    """Ids, status and novelty of the frames of a hand-marked folder (evaluate-images' format), as
+    delivered in the packaged camera's view: scored only, never trained on."""
+    from vinenav.experiments.evaluate_images import delivered, load_frames, packaged_camera
 
     root, frames = load_frames(where)
     _, K, size, pitch = packaged_camera()
-
-    def of(model) -> np.ndarray:
-        vals = []
-        for _, rgb, _ in delivered(root, frames, K, pitch, size, False):
-            model.heatmap(rgb, np.zeros(size[::-1], np.uint16))
-            vals.append(model.frame_novelty())
-        return np.asarray(vals, float)
-
-    return [f["id"] for f in frames], [f["status"] for f in frames], of
+    vals = []
+    for _, rgb, _ in delivered(root, frames, K, pitch, size, False):
+        model.heatmap(rgb, np.zeros(size[::-1], np.uint16))
+        vals.append(model.frame_novelty())
+    return [f["id"] for f in frames], [f["status"] for f in frames], np.asarray(vals, float)
 
 
 def plot(groups: dict[str, np.ndarray], out: Path, title: str) -> Path:
@@ -133,8 +125,7 @@ def main_show(args) -> int:
     groups[f"simulated random:{a}-{b}"] = sim_novelty(model, list(range(a, b + 1)))
     res = {"sim_median": float(np.median(groups[f"simulated random:{a}-{b}"]))}
     for where in args.real:
-        ids, status, of = real_novelty(where)
-        v = of(model)
+        ids, status, v = real_novelty(model, where)
         name = Path(where).name or where
         for st in ("lane", "none"):
             m = np.array([s == st for s in status])

@@ -131,9 +131,9 @@ def _calibrate_on_drive(info: dict, root: Path, datasets: dict[str, Path], walls
         f"-> {root / 'calibrate'}")
     nov, npath = novelty.fit_for_datasets(weights, [str(d) for d in datasets.values()], looks="none",
                                           max_frames=None, say=say)
-    front = [str(d) for cam, d in datasets.items() if cam == "front"] or [str(d) for d in datasets.values()][:1]
+    front = datasets.get("front", next(iter(datasets.values())))  # the navigator's camera, where it was recorded
     try:
-        cal, dest, png = fieldcal.calibrate_on_drive(weights, front, root / "calibrate", say=say)
+        cal, dest, png = fieldcal.calibrate_on_drive(weights, [str(front)], root / "calibrate", say=say)
     except ValueError as e:  # too few paths in the held-out segments to fit both regimes
         npath.unlink(missing_ok=True)
         print(f"vinenav adapt: the calibration on the drive failed ({e}): drive more lanes; {weights} is not "

@@ -40,7 +40,7 @@ HELD_OUT_LOOKS = {"textures": ("cells", "photo:brick"), "pipelines": ("phone",)}
 STYLE_P = 0.7  # share of training frames given a new look at all (the rest stay as rendered)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _photo(name: str) -> np.ndarray:
     """A scikit-image photo texture as zero-mean, unit-variance float32 luminance."""
     import skimage.data
@@ -188,12 +188,9 @@ def lens_and_shutter_maps(w: int, h: int, k1: float, shear: float) -> tuple[np.n
     return mx.astype(np.float32), my.astype(np.float32)
 
 
-def camera_pipeline(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray, rng: np.random.Generator,
-                    pipelines=TRAIN_LOOKS["pipelines"]):
-    """The frame as one of ``pipelines`` would give it: tone curve, sharpening, chroma noise, lens
-    distortion and rolling shutter (the last two on depth and label as well)."""
-    kind = str(rng.choice(pipelines))
-    tone, sharp, chroma, k1r, shr = PIPELINE_PARAMS[kind]
+def pipeline_colour(rgb: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
+    """The colour part of camera pipeline ``kind``: tone curve, sharpening and chroma noise."""
+    tone, sharp, chroma, _, _ = PIPELINE_PARAMS[kind]
     x = _tone(rgb.astype(np.float32) / 255.0, tone, rng)
     amt = rng.uniform(*sharp)
     if amt > 0:
@@ -205,7 +202,17 @@ def camera_pipeline(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray, rng: 
     if n > 0:
         small = rng.standard_normal((max(2, h // 4), max(2, w // 4), 2)).astype(np.float32) * n
         ycc[..., 1:] += cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-    img = cv2.cvtColor(np.clip(ycc, 0, 255).astype(np.uint8), cv2.COLOR_YCrCb2RGB)
+    return cv2.cvtColor(np.clip(ycc, 0, 255).astype(np.uint8), cv2.COLOR_YCrCb2RGB)
+
+
+def camera_pipeline(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray, rng: np.random.Generator,
+                    pipelines=TRAIN_LOOKS["pipelines"]):
+    """The frame as one of ``pipelines`` would give it: tone curve, sharpening, chroma noise, lens
+    distortion and rolling shutter (the last two on depth and label as well)."""
+    kind = str(rng.choice(pipelines))
+    _, _, _, k1r, shr = PIPELINE_PARAMS[kind]
+    img = pipeline_colour(rgb, kind, rng)
+    h, w = img.shape[:2]
     k1 = rng.uniform(*k1r)
     shear = rng.uniform(*shr) * (1 if rng.random() < 0.5 else -1)
     if abs(k1) > 1e-3 or abs(shear) > 1e-3:
@@ -241,8 +248,5 @@ def held_out_look(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     pipeline, always both), for the calibration; colour only, the geometry left as rendered so
     that the frame's truth stays the simulator's."""
     rgb = retexture(rgb, rng, HELD_OUT_LOOKS["textures"])
-    kind = HELD_OUT_LOOKS["pipelines"][int(rng.integers(0, len(HELD_OUT_LOOKS["pipelines"])))]
-    tone, sharp, chroma, _, _ = PIPELINE_PARAMS[kind]
-    x = _tone(rgb.astype(np.float32) / 255.0, tone, rng)
-    x = np.clip(x + rng.uniform(*sharp) * (x - cv2.GaussianBlur(x, (0, 0), 1.0)), 0, 1)
-    return colour_statistics((x * 255).astype(np.uint8), rng)
+    kind = str(rng.choice(HELD_OUT_LOOKS["pipelines"]))
+    return colour_statistics(pipeline_colour(rgb, kind, rng), rng)
