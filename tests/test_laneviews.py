@@ -115,3 +115,38 @@ def test_a_vineyard_becomes_a_dataset_of_its_lanes_labelled_where_they_run(tmp_p
     lab = ds.sample(m0["i"]).label
     cols = np.argmax(lab[lab.shape[0] // 2:], axis=1)
     assert abs(float(np.median(cols)) - lab.shape[1] / 2) < lab.shape[1] * 0.25
+
+
+def test_a_view_from_the_headland_into_a_lane_is_labelled_with_that_lane():
+    """Two metres before a lane's first post, facing into it: the lane runs ahead, and the label
+    says so although the robot stands outside the lane's strip (further out than the
+    annotator's margin, which once labelled these entrance views "no lane")."""
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.learning.annotate import LabelParams, label_frame, lane_of
+    from vinenav.sim.core import SimOptions, Simulator
+
+    spec = load_spec("random:301")
+    sim = Simulator(spec, SimOptions(width=160, height=120, start_lane=0, start_x_m=1.0))
+    try:
+        lanes = laneviews.lane_geometries(sim.field)
+        y = sim.field.lane_center_y(1) + 0.2
+        params = LabelParams()
+        for x, yaw in ((-2.0, 0.0), (spec.line_length_m + 2.0, math.pi)):  # both ends, facing in
+            e, n = (float(v) for v in sim.field.to_enu(x, y))
+            sim.base.place(e, n, float(sim.field.yaw + yaw))
+            (f,) = sim.frames(["front"])
+            cam = CameraModel.of(f.intrinsics, sim.robot.cameras["front"])
+            st = sim.base.state
+            p, rpy = np.array([st.e, st.n, st.z]), np.array([st.roll, st.pitch, st.yaw])
+            assert lane_of(lanes, p[:2], params.lane_margin_m)[0] == -1  # outside every lane's strip
+            lab = label_frame(cam, lanes, p, rpy, params, lane=1)
+            assert lab.visible and lab.lane == 1
+            assert abs(abs(lab.offset_m) - 0.2) < 0.02 and abs(lab.heading_rad) < 0.02
+            # facing out into the headland from there: no lane
+            sim.base.place(e, n, float(sim.field.yaw + yaw + math.pi))
+            st = sim.base.state
+            out = label_frame(cam, lanes, np.array([st.e, st.n, st.z]), np.array([st.roll, st.pitch, st.yaw]),
+                              params, lane=1)
+            assert not out.visible
+    finally:
+        sim.close()

@@ -109,9 +109,9 @@ def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
     a, b = ma.heatmap(rgb, depth), mb.heatmap(rgb, depth)
     assert a.shape == b.shape == (60, 80)
     assert np.abs(a - b).max() < 1e-4
-    # the export carries the encoder's pooled description too (the novelty score's input)
-    assert mb._pooled.shape == (1, 512) and np.abs(ma._pooled - mb._pooled).max() < 1e-3
-    assert list((tmp_path / "cache" / "onnx").glob("*-160x120-pooled.onnx"))  # exported once (with the pooled output), then reused
+    # the export carries the encoder's description of the frame too (the novelty score's input)
+    assert mb._description.shape == (1, 256) and np.abs(ma._description - mb._description).max() < 1e-3
+    assert list((tmp_path / "cache" / "onnx").glob("*-160x120-described.onnx"))  # exported once (with it), then reused
     out = tmp_path / "m.onnx"
     r = subprocess.run([sys.executable, "-m", "vinenav", "export-onnx", str(w), "-o", str(out), "--input", "320x240"],
                        capture_output=True, text=True, timeout=120)

@@ -91,22 +91,28 @@ def test_new_looks_keep_types_and_the_rate_they_are_drawn_at():
 
 def test_the_novelty_score_is_about_one_on_the_training_frames_and_high_off_them(tmp_path):
     rng = np.random.default_rng(0)
-    base = rng.standard_normal((1, 32))
-    train = base + 0.3 * rng.standard_normal((2000, 32))
+    base = rng.standard_normal((1, 256))  # a frame's description: 256 numbers (net.py describe)
+    train = base + 0.3 * rng.standard_normal((2000, 256))
     nov = fit(train)
     s = nov.score(train)
     assert np.quantile(s, 0.95) == pytest.approx(1.0, abs=1e-6)
-    assert nov.score(base[0] + 0.3 * rng.standard_normal(32)) < 2.0
-    assert nov.score(base[0] + 3.0 * rng.standard_normal(32)) > 5.0  # a frame unlike the training
+    assert nov.score(base[0] + 0.3 * rng.standard_normal(256)) < 2.0
+    assert nov.score(base[0] + 3.0 * rng.standard_normal(256)) > 5.0  # a frame unlike the training
     nov.weights_sha256 = "ab" * 32
     p = nov.save(novelty_path(tmp_path / "w.pt"))
     assert p.name == "w.novelty.npz"
     back = Novelty.load(p)
     assert back.weights_sha256 == "ab" * 32 and back.frames == 2000
     assert np.allclose(back.score(train[:10]), s[:10], rtol=1e-4)
-    np.savez(tmp_path / "bad.npz", format="vinenav-novelty/1", mean=np.zeros(3), precision=np.eye(2), scale=1.0)
+    np.savez(tmp_path / "bad.npz", format="vinenav-novelty/2", mean=np.zeros(256), precision=np.eye(2), scale=1.0)
     with pytest.raises(ValueError, match="'precision'"):
         Novelty.load(tmp_path / "bad.npz")
+    np.savez(tmp_path / "short.npz", format="vinenav-novelty/2", mean=np.zeros(512), precision=np.eye(512), scale=1.0)
+    with pytest.raises(ValueError, match="'mean' has 512 numbers"):
+        Novelty.load(tmp_path / "short.npz")
+    np.savez(tmp_path / "old.npz", format="vinenav-novelty/1", mean=np.zeros(512), precision=np.eye(512), scale=1.0)
+    with pytest.raises(ValueError, match="fit again"):  # the first version described frames otherwise
+        Novelty.load(tmp_path / "old.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a file")
     with pytest.raises(ValueError, match="not a novelty file"):
         Novelty.load(tmp_path / "junk.npz")
@@ -125,10 +131,11 @@ def test_the_novelty_of_a_frame_comes_from_the_statistics_beside_the_weights(tmp
     net, _ = load_weights(w)
     net.eval()
     rng = np.random.default_rng(0)
-    x = torch.from_numpy(rng.standard_normal((64, 4, 48, 64)).astype(np.float32) * 0.5)  # any 512-d descriptions
+    x = torch.from_numpy(rng.standard_normal((64, 4, 48, 64)).astype(np.float32) * 0.5)  # any frames' descriptions
     with torch.no_grad():
-        pooled = net.pooled(x).numpy()
-    nov = fit(pooled)
+        desc = net.description(x).numpy()
+    assert desc.shape == (64, 256)
+    nov = fit(desc)
     nov.weights_sha256 = sha256_of(w)
     rgb = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
     depth = rng.integers(0, 12000, (480, 640), dtype=np.uint16)
@@ -138,7 +145,7 @@ def test_the_novelty_of_a_frame_comes_from_the_statistics_beside_the_weights(tmp
     a = PathModel(w, "torch")
     assert a.novelty is not None
     a.heatmap(rgb, depth)
-    assert a.frame_novelty() == pytest.approx(nov.score(a._pooled[0]))  # the ONNX export's pool: test_perception
+    assert a.frame_novelty() == pytest.approx(nov.score(a._description[0]))  # the ONNX export's: test_perception
     # statistics of other weights are not used
     nov.weights_sha256 = "0" * 64
     nov.save(novelty_path(w))

@@ -1,7 +1,7 @@
 """``vinenav novelty fit DATASET... [--weights W]``: the novelty statistics of weights over the
 frames they were trained on (model/novelty.py), written beside them; ``vinenav novelty show``:
-the novelty of simulated frames of the reserved vineyards and of hand-marked real frames, as a
-PNG (how unlike the training the network finds each).
+the novelty of simulated frames of the reserved vineyards (as rendered and in looks no training
+drew) and of hand-marked real frames, as a PNG (how unlike the training the network finds each).
 """
 
 from __future__ import annotations
@@ -39,16 +39,20 @@ def main_fit(args) -> int:
     return 0
 
 
-def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), size=(320, 240), say=print) -> np.ndarray:
+def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), size=(320, 240),
+                say=print) -> tuple[np.ndarray, np.ndarray]:
     """The novelty of front frames of simulated vineyards ``seeds``: mid-lane in the middle lane,
-    the robot turned by each of ``turns_deg`` from the lane's heading, depth as rendered."""
+    the robot turned by each of ``turns_deg`` from the lane's heading, depth as rendered; and of
+    the same frames in a look no training drew (style.py ``held_out_look``)."""
     import math
 
     from vinenav.learning.calibrate import place_of
+    from vinenav.model.style import held_out_look
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
-    out = []
+    rendered, looks = [], []
+    rng = np.random.default_rng(0)
     for k, seed in enumerate(seeds, 1):
         spec = load_spec(f"random:{seed}")
         sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
@@ -58,12 +62,16 @@ def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), siz
             for t in turns_deg:
                 sim.base.place(e, n, sim.field.yaw + math.radians(t))
                 (f,) = sim.frames(["front"])
-                model.heatmap(f.rgb.array(), f.depth.array())
-                out.append(model.frame_novelty())
+                rgb, depth = f.rgb.array(), f.depth.array()
+                model.heatmap(rgb, depth)
+                rendered.append(model.frame_novelty())
+                model.heatmap(held_out_look(rgb, rng), depth)
+                looks.append(model.frame_novelty())
         finally:
             sim.close()
-        say(f"  [{k}/{len(seeds)}] random:{seed}: novelty median {np.median(out[-len(turns_deg):]):.2f}")
-    return np.asarray(out, float)
+        say(f"  [{k}/{len(seeds)}] random:{seed}: novelty median {np.median(rendered[-len(turns_deg):]):.2f}, "
+            f"in held-out looks {np.median(looks[-len(turns_deg):]):.2f}")
+    return np.asarray(rendered, float), np.asarray(looks, float)
 
 
 def real_novelty(model, where: str) -> tuple[list[str], list[str], np.ndarray]:
@@ -122,8 +130,10 @@ def main_show(args) -> int:
         return 2
     groups: dict[str, np.ndarray] = {}
     print(f"simulated vineyards random:{a}-{b}, mid-lane, turned -20..20 deg:")
-    groups[f"simulated random:{a}-{b}"] = sim_novelty(model, list(range(a, b + 1)))
-    res = {"sim_median": float(np.median(groups[f"simulated random:{a}-{b}"]))}
+    rendered, looks = sim_novelty(model, list(range(a, b + 1)))
+    groups[f"simulated random:{a}-{b}"] = rendered
+    groups[f"simulated random:{a}-{b}, held-out looks"] = looks
+    res = {"sim_median": float(np.median(rendered)), "sim_held_out_looks_median": float(np.median(looks))}
     for where in args.real:
         ids, status, v = real_novelty(model, where)
         name = Path(where).name or where

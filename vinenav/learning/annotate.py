@@ -262,8 +262,15 @@ def project_lane(cam: CameraModel, g: LaneGeometry, p_base: np.ndarray, R_wb: np
 
 
 def label_frame(cam: CameraModel, lanes: list[LaneGeometry], p_base: np.ndarray, rpy: np.ndarray,
-                params: LabelParams) -> FrameLabel:
-    k, along, lat = lane_of(lanes, p_base[:2], params.lane_margin_m)
+                params: LabelParams, lane: int | None = None) -> FrameLabel:
+    """The label of one frame: the lane whose strip holds the robot (``params.lane_margin_m``
+    beyond its ends at most), or ``lane`` where the caller knows which lane the view is of (a
+    view from the headland into a lane, further out than the margin: the lane is ahead all the
+    same)."""
+    if lane is None:
+        k, along, lat = lane_of(lanes, p_base[:2], params.lane_margin_m)
+    else:
+        k, (along, lat) = lane, lanes[lane].locate(p_base[:2])
     if k < 0:
         return FrameLabel(-1)
     R = rpy_matrix(*rpy)

@@ -115,7 +115,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
                         cam = CameraModel.of(intr, sim.robot.cameras["front"])
                     st = sim.base.state
                     lab = label_frame(cam, lanes, np.array([st.e, st.n, st.z]), np.array([st.roll, st.pitch, st.yaw]),
-                                      params)
+                                      params, lane=lane)  # the place's lane: at an entrance the robot may stand outside it
                     shard, row = writer.append(f.rgb.array(), f.depth.array(), heat.render(lab.pieces))
                     meta.write(json.dumps({"i": n, "shard": shard, "row": row, "lane": f"L{lane + 1}", "split": split,
                                            "visible": lab.visible, "visible_px": round(lab.visible_px, 1),

@@ -58,7 +58,7 @@ def cache_dir() -> FsPath:
 def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[int, int] | None = None) -> FsPath:
     """The network of ``weights`` as ONNX with a fixed (1, 4, H, W) input named ``rgbd``, a
     (1, 1, H/2, W/2) output of logits named ``logits`` and the encoder's description of the frame,
-    (1, 512), named ``pooled`` (the novelty score's input)."""
+    (1, 256), named ``description`` (the novelty score's input, net.py ``describe``)."""
     import torch
 
     from vinenav.model.train import load_weights
@@ -79,8 +79,8 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
-            torch.onnx.export(_WithPool(model), (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"],
-                              output_names=["logits", "pooled"], opset_version=17, dynamo=False)
+            torch.onnx.export(_WithDescription(model), (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"],
+                              output_names=["logits", "description"], opset_version=17, dynamo=False)
         tmp.chmod(0o644)  # mkstemp's file is the owner's alone; a model file is for all to read
         os.replace(tmp, out)
     finally:
@@ -88,19 +88,19 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
     return out
 
 
-def _WithPool(model):
-    """The network as a module whose forward gives the logits and the pooled description."""
+def _WithDescription(model):
+    """The network as a module whose forward gives the logits and the frame's description."""
     import torch
 
-    class WithPool(torch.nn.Module):
+    class WithDescription(torch.nn.Module):
         def __init__(self, net):
             super().__init__()
             self.net = net
 
         def forward(self, x):
-            return self.net.forward_with_pool(x)
+            return self.net.forward_with_description(x)
 
-    return WithPool(model).eval()
+    return WithDescription(model).eval()
 
 
 class PathModel:
@@ -117,7 +117,7 @@ class PathModel:
         self.weights = path
         self.calibration = load_for(path) if calibrated else None
         self.novelty = novelty_for(path)  # the encoder's statistics over the training frames (novelty.py)
-        self._pooled = None  # the last pass's pooled description
+        self._description = None  # the last pass's description of its frame (net.py)
         self.last_novelty: float | None = None  # the novelty of the frame detect() was given last
         self.features = False  # the features of each found path even without a calibration (vinenav calibrate)
         if calibration:  # a calibration file named outright (made for these weights)
@@ -149,7 +149,7 @@ class PathModel:
             _, ck = load_weights(path)
             self.size = tuple(size or ck.get("input", (160, 120)))
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}-pooled.onnx"
+            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}-described.onnx"
             if not onnx.is_file():
                 export_onnx(path, onnx, self.size)
             self._open_onnx(onnx, threads)
@@ -180,18 +180,18 @@ class PathModel:
     def logits(self, x: np.ndarray) -> np.ndarray:
         if self.backend == "onnx":
             outs = self._sess.run(None, {"rgbd": x})
-            self._pooled = outs[1] if len(outs) > 1 else None  # an .onnx of another export may lack it
+            self._description = outs[1] if len(outs) > 1 else None  # an .onnx of another export may lack it
             return outs[0]
         with self._torch.inference_mode():
-            z, pooled = self._model.forward_with_pool(self._torch.from_numpy(x))
-            self._pooled = pooled.numpy()
+            z, desc = self._model.forward_with_description(self._torch.from_numpy(x))
+            self._description = desc.numpy()
             return z.numpy()
 
     def frame_novelty(self) -> float | None:
         """The novelty (novelty.py) of the frame of the last pass, where the weights have statistics."""
-        if self.novelty is None or self._pooled is None:
+        if self.novelty is None or self._description is None:
             return None
-        return self.novelty.score(self._pooled[0])
+        return self.novelty.score(self._description[0])
 
     def _probabilities(self, small_rgb: np.ndarray, small_depth: np.ndarray) -> np.ndarray:
         z = self.logits(normalize(small_rgb, small_depth)[None])[0, 0]

@@ -74,23 +74,39 @@ class PathNet(nn.Module):
             if isinstance(blk, BasicBlock):
                 nn.init.zeros_(blk.bn2.weight)  # each residual block starts as the identity
 
+    def second_stage(self, x: torch.Tensor) -> torch.Tensor:
+        """The encoder's second stage, (N, 128, H/8, W/8)."""
+        return self.layer2(self.layer1(self.maxpool(self.relu(self.bn1(self.conv1(x))))))
+
+    def stages(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The encoder's second stage and its last, (N, 512, H/32, W/32)."""
+        y = self.second_stage(x)
+        return y, self.layer4(self.layer3(y))
+
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """The encoder's last stage, (N, 512, H/32, W/32)."""
-        y = self.maxpool(self.relu(self.bn1(self.conv1(x))))
-        return self.layer4(self.layer3(self.layer2(self.layer1(y))))
+        return self.stages(x)[1]
 
-    def forward_with_pool(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The logits and the encoder's description of the frame: its last stage averaged over the
-        image, (N, 512) (the novelty score's input, model/novelty.py)."""
+    def forward_with_description(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The logits and the encoder's description of the frame: the mean and the standard
+        deviation over the image of each channel of its second stage, (N, 256) (the novelty
+        score's input, model/novelty.py ``DESCRIPTION_DIM``): statistics of texture and colour,
+        which is where a frame unlike the training differs."""
         h, w = x.shape[-2] // 2, x.shape[-1] // 2
-        e = self.encode(x)
-        return self.head(self.up2(self.up1(e)))[..., :h, :w], e.mean(dim=(2, 3))
+        mid, e = self.stages(x)
+        return self.head(self.up2(self.up1(e)))[..., :h, :w], describe(mid)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.forward_with_pool(x)[0]
+        h, w = x.shape[-2] // 2, x.shape[-1] // 2
+        return self.head(self.up2(self.up1(self.encode(x))))[..., :h, :w]
 
-    def pooled(self, x: torch.Tensor) -> torch.Tensor:
-        return self.encode(x).mean(dim=(2, 3))
+    def description(self, x: torch.Tensor) -> torch.Tensor:
+        return describe(self.second_stage(x))
+
+
+def describe(stage: torch.Tensor) -> torch.Tensor:
+    """(N, C, h, w) -> (N, 2C): each channel's mean and standard deviation over the image."""
+    return torch.cat([stage.mean(dim=(2, 3)), stage.std(dim=(2, 3))], 1)
 
 
 def normalize(rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:

@@ -1,13 +1,21 @@
 """How unlike its training a frame is to the network: a novelty score that does not come from the
 path heatmap.
 
-The network's encoder (the last residual stage, averaged over the image: 512 numbers) describes
-what it sees. Over the frames it was trained on (with the looks it was trained with) those
-descriptions fill a region; a frame of a kind it never met lands outside it, however confident
-the heatmap drawn from it. The score is the Mahalanobis distance of the frame's description from
+The network's encoder describes what it sees: each channel of its second residual stage, its mean
+and its standard deviation over the image (256 numbers, net.py ``describe``): statistics of
+texture and colour, where rendered frames, other looks and real cameras differ. Over the frames
+it was trained on (with the looks it was trained with) those descriptions fill a region; a frame
+of a kind it never met lands outside it, however confident the heatmap drawn from it. The score is the Mahalanobis distance of the frame's description from
 the training frames' (mean and a Ledoit-Wolf shrunk covariance, scikit-learn), divided by its
 95th percentile over the training frames themselves: about 1 or below for a frame like the
 training, several for one unlike it.
+
+Why this description (chosen on simulated frames only: the calibration vineyards 800020-800029,
+mid-lane and at the lane end, as rendered against in the looks no training drew,
+``style.HELD_OUT_LOOKS``; the packaged c4 candidate, 100 frames each, 1360 training frames): the
+area under the ROC curve of rendered against held-out looks was 0.85 for the last stage's average
+(the first version of this score), 0.77-0.79 for its nearest neighbours (cosine, k 1-20), 0.96
+for the third stage's statistics and 0.98 for the second's (docs/perception.md).
 
 It is stored beside the weights as ``<weights>.novelty.npz`` (the weights' sha256 in it, so that
 retrained weights do not use another network's statistics), made by ``vinenav novelty fit``, and
@@ -22,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT = "vinenav-novelty/1"
+FORMAT = "vinenav-novelty/2"  # /1 described the frame by the last stage's average: fit again
+DESCRIPTION_DIM = 256  # net.py describe: the second stage's 128 channels, mean and standard deviation
 QUANTILE = 0.95  # the training frames' distance at this quantile is a novelty of 1
 
 
@@ -40,11 +49,11 @@ class Novelty:
     frames: int = 0
     looks: str = ""
 
-    def score(self, pooled: np.ndarray) -> np.ndarray | float:
-        """Novelty of one pooled description (d,) or of several (n, d)."""
-        x = np.atleast_2d(np.asarray(pooled, np.float64)) - self.mean
+    def score(self, description: np.ndarray) -> np.ndarray | float:
+        """Novelty of one frame's description (d,) or of several (n, d)."""
+        x = np.atleast_2d(np.asarray(description, np.float64)) - self.mean
         m = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", x, self.precision, x), 0.0)) / self.scale
-        return float(m[0]) if np.ndim(pooled) == 1 else m
+        return float(m[0]) if np.ndim(description) == 1 else m
 
     def save(self, path: str | Path) -> Path:
         p = Path(path)
@@ -66,8 +75,11 @@ class Novelty:
             if k not in z.files:
                 raise ValueError(f"{path}: field '{k}' missing")
         if str(z["format"]) != FORMAT:
-            raise ValueError(f"{path}: field 'format' is not {FORMAT}")
+            raise ValueError(f"{path}: field 'format' is {str(z['format'])!r}, not {FORMAT} "
+                             "(made for another description of the frame: vinenav novelty fit again)")
         mean, prec = z["mean"].astype(np.float64), z["precision"].astype(np.float64)
+        if len(mean) != DESCRIPTION_DIM:
+            raise ValueError(f"{path}: field 'mean' has {len(mean)} numbers, not the description's {DESCRIPTION_DIM}")
         if prec.shape != (len(mean), len(mean)):
             raise ValueError(f"{path}: field 'precision' is not {len(mean)}x{len(mean)}")
         if not float(z["scale"]) > 0:
@@ -92,11 +104,11 @@ def load_for(weights: str | Path) -> Novelty | None:
     return nov
 
 
-def fit(pooled: np.ndarray) -> Novelty:
+def fit(descriptions: np.ndarray) -> Novelty:
     """Mean and shrunk covariance of the training frames' descriptions (n, d)."""
     from sklearn.covariance import LedoitWolf
 
-    x = np.asarray(pooled, np.float64)
+    x = np.asarray(descriptions, np.float64)
     lw = LedoitWolf().fit(x)
     nov = Novelty(lw.location_, lw.precision_, 1.0)
     d = nov.score(x)
@@ -105,8 +117,8 @@ def fit(pooled: np.ndarray) -> Novelty:
     return nov
 
 
-def pooled_of_cache(model, cache, looks: str, seed: int = 0, batch: int = 64) -> np.ndarray:
-    """The pooled descriptions of a FrameCache's frames as training shows them (augmented, with
+def descriptions_of_cache(model, cache, looks: str, seed: int = 0, batch: int = 64) -> np.ndarray:
+    """The descriptions of a FrameCache's frames as training shows them (augmented, with
     ``looks``), through the torch network."""
     import torch
 
@@ -120,7 +132,7 @@ def pooled_of_cache(model, cache, looks: str, seed: int = 0, batch: int = 64) ->
                      for i in range(k, min(k + batch, len(cache)))]
             x, _ = to_batch(np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts]),
                             np.stack([p[2] for p in parts]))
-            out.append(model.pooled(x).numpy())
+            out.append(model.description(x).numpy())
     return np.concatenate(out)
 
 
@@ -139,7 +151,7 @@ def fit_for_datasets(weights: str | Path, datasets: list, looks: str = "train", 
     parts = []
     for k, d in enumerate(datasets, 1):
         cache = FrameCache(Dataset(d), "train", size, max_frames=max_frames)
-        parts.append(pooled_of_cache(model, cache, looks, seed=k))
+        parts.append(descriptions_of_cache(model, cache, looks, seed=k))
         if k % 10 == 0 or k == len(datasets):
             say(f"  [{k}/{len(datasets)}] {sum(len(p) for p in parts)} frames described")
     nov = fit(np.concatenate(parts))
