@@ -56,6 +56,15 @@ def test_status_lists_live_services(spawn):
     assert names == ["camera"]
 
 
+def test_status_with_a_config_that_cannot_connect_says_so_without_a_traceback(tmp_path):
+    cfg = tmp_path / "client.json5"
+    cfg.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:1"] } }')  # nothing listens there
+    out = subprocess.run(vinenav_cmd("--zenoh-config", str(cfg), "status"), capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "vinenav status: cannot open zenoh session: Unable to connect" in out.stderr
+    assert "tcp/127.0.0.1:1" in out.stderr and "Traceback" not in out.stderr and ".cargo" not in out.stderr
+
+
 def test_recorder_killed_with_sigkill_loses_at_most_one_second(spawn, tmp_path):
     out = tmp_path / "kill.mcap"
     spawn("camera", "--cams", "front,back,left,right", "--size", "320x240", "--rate", "15")

@@ -119,7 +119,9 @@ def open_session(opts: ZenohOptions | None = None) -> zenoh.Session:
         try:
             return zenoh.open(conf)
         except zenoh.ZError as e:
-            raise ZenohConfigError(f"cannot open zenoh session: {e}") from None
+            # zenoh's message ends with the place in its own source ("... at /root/.cargo/..."): not the user's
+            why = str(e).split("  at /")[0].rstrip(". ")
+            raise ZenohConfigError(f"cannot open zenoh session: {why}") from None
     try:
         session = zenoh.open(build_config(opts, [opts.hub], []))
         log.debug("listening on the hub endpoint %s", opts.hub)

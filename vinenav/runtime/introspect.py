@@ -8,7 +8,7 @@ import json
 import sys
 
 from schemas import TOPICS, DecodeError, Image, decode
-from vinenav.runtime import Bus, ZenohBus, open_session, run_service
+from vinenav.runtime import Bus, ZenohBus, ZenohConfigError, open_session, run_service
 from vinenav.runtime.bus import SequenceGaps
 
 
@@ -21,7 +21,11 @@ def status(timeout_s: float = 1.0, as_json: bool = False) -> int:
         finally:
             bus.close()
 
-    names = asyncio.run(query())
+    try:
+        names = asyncio.run(query())
+    except ZenohConfigError as e:  # a config that cannot connect (no router there, a bad certificate)
+        print(f"vinenav status: {e}", file=sys.stderr)
+        return 2
     if as_json:
         print(json.dumps({"services": names}))
     elif names:
