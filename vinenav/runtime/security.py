@@ -149,11 +149,15 @@ def access_control(commanders: list[str], observers: list[str]) -> dict:
                          {"rules": ["observe", "stop"], "subjects": ["observers"]}]}
 
 
-def robot_profile(out: Path, hub: str = "tcp/127.0.0.1:7447", tls_listen: str = ROBOT_TLS,
-                  commanders: tuple[str, ...] = ("planner",), observers: tuple[str, ...] = ("basestation",)) -> dict:
+def _check_hub(hub: str) -> None:
     if not hub.startswith("tcp/127.0.0.1:"):
         raise CertError(f"the gateway's hub {hub!r} must stay on loopback (tcp/127.0.0.1:PORT): only local "
                         "services may reach it without a certificate")
+
+
+def robot_profile(out: Path, hub: str = "tcp/127.0.0.1:7447", tls_listen: str = ROBOT_TLS,
+                  commanders: tuple[str, ...] = ("planner",), observers: tuple[str, ...] = ("basestation",)) -> dict:
+    _check_hub(hub)
     return {"mode": "router", "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
             "listen": {"endpoints": [hub, tls_listen]}, "transport": {"link": {"tls": _tls(out, "robot")}},
             "access_control": access_control(list(commanders), list(observers))}
@@ -173,6 +177,7 @@ def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, hub: str =
                         "(--overwrite to start again)")
     if not robot_hosts:
         raise CertError("name the robot's address(es) with --robot-host (the base station connects to it)")
+    _check_hub(hub)  # before anything is written
     out.mkdir(parents=True, exist_ok=True)
     ca_key, ca_cert = make_ca(out)
     made = [out / "ca.pem"]
@@ -188,9 +193,14 @@ def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, hub: str =
     return made
 
 
-def main_certs(out: str, robot_hosts: list[str], tls_port: int, overwrite: bool) -> int:
+def main_certs(out: str, robot_hosts: list[str], tls_port: int, overwrite: bool, hub: str | None = None) -> int:
+    import os
+
+    from vinenav.runtime.config import DEFAULT_HUB
+
+    hub = hub or os.environ.get("VINENAV_ZENOH_HUB") or DEFAULT_HUB  # the hub the robot's services use
     try:
-        made = certs(out, robot_hosts, tls_port, overwrite=overwrite)
+        made = certs(out, robot_hosts, tls_port, hub, overwrite=overwrite)
     except CertError as e:
         print(f"vinenav certs: {e}", file=sys.stderr)
         return 2
@@ -228,10 +238,12 @@ def arguments_certs(s: argparse.ArgumentParser) -> None:
     s.add_argument("--robot-host", action="append", default=[], help="the robot's address as the base station reaches it (repeatable)")
     s.add_argument("--tls-port", type=int, default=7448)
     s.add_argument("--overwrite", action="store_true", help="make a new CA even if the folder has one")
+    s.add_argument("--hub", metavar="ENDPOINT", help="the loopback endpoint the robot's own services meet on, which "
+                   "the gateway listens on too (default: VINENAV_ZENOH_HUB, else tcp/127.0.0.1:7447)")
 
 
 def run_certs(args: argparse.Namespace) -> int:
-    return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite)
+    return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite, args.hub)
 
 
 def arguments_gateway(s: argparse.ArgumentParser) -> None:
