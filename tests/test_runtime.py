@@ -363,3 +363,5 @@ def test_a_command_is_not_valid_while_the_odometry_it_rests_on_is_stale(caplog):
     assert valid[:15] == [True] * 15  # 0.5 s of grace after the last sample (tick 9)
     assert valid[15:25] == [False] * 10 and valid[25:] == [True] * 15
     assert "not valid: odom stale" in caplog.text and "valid again" in caplog.text
+    # said once as it went stale, not again on each of the ten ticks its age grew
+    assert caplog.text.count("not valid: odom stale") == 1 and caplog.text.count("valid again") == 1

@@ -25,6 +25,7 @@ distance).
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -106,6 +107,11 @@ class InputHealth:
         return ", ".join(why)
 
 
+def _kind(why: str) -> str:
+    """What a reason says without the ages in it ("odom stale (0.6 s)" -> "odom stale")."""
+    return re.sub(r" \([0-9.]+ s\)", "", why)
+
+
 class Controller(Protocol):
     async def pace(self) -> None: ...
 
@@ -130,7 +136,7 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
             nav_pub.publish(out.state)  # before the command: the simulator serves the cameras it names
             last_key, last_ns = out.key, out.now_ns
         why = health.check(out.now_ns)
-        if why != last_why:
+        if _kind(why) != _kind(last_why):  # once a change, not each tick of a growing age
             (log.warning if why else log.info)("command %s", f"not valid: {why} (the base stops)" if why else
                                                "valid again: its inputs hold")
             last_why = why
