@@ -92,13 +92,15 @@ class PathNet(nn.Module):
         deviation over the image of each channel of its second stage, (N, 256) (the novelty
         score's input, model/novelty.py ``DESCRIPTION_DIM``): statistics of texture and colour,
         which is where a frame unlike the training differs."""
-        h, w = x.shape[-2] // 2, x.shape[-1] // 2
         mid, e = self.stages(x)
-        return self.head(self.up2(self.up1(e)))[..., :h, :w], describe(mid)
+        return self._decode(e, x), describe(mid)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2] // 2, x.shape[-1] // 2
-        return self.head(self.up2(self.up1(self.encode(x))))[..., :h, :w]
+        return self._decode(self.encode(x), x)
+
+    def _decode(self, e: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """The heatmap's logits from the last stage, cropped to half the input ``x``."""
+        return self.head(self.up2(self.up1(e)))[..., : x.shape[-2] // 2, : x.shape[-1] // 2]
 
     def description(self, x: torch.Tensor) -> torch.Tensor:
         return describe(self.second_stage(x))

@@ -5,10 +5,10 @@ The network's encoder describes what it sees: each channel of its second residua
 and its standard deviation over the image (256 numbers, net.py ``describe``): statistics of
 texture and colour, where rendered frames, other looks and real cameras differ. Over the frames
 it was trained on (with the looks it was trained with) those descriptions fill a region; a frame
-of a kind it never met lands outside it, however confident the heatmap drawn from it. The score is the Mahalanobis distance of the frame's description from
-the training frames' (mean and a Ledoit-Wolf shrunk covariance, scikit-learn), divided by its
-95th percentile over the training frames themselves: about 1 or below for a frame like the
-training, several for one unlike it.
+of a kind it never met lands outside it, however confident the heatmap drawn from it. The score
+is the Mahalanobis distance of the frame's description from the training frames' (mean and a
+Ledoit-Wolf shrunk covariance, scikit-learn), divided by its 95th percentile over the training
+frames themselves: about 1 or below for a frame like the training, several for one unlike it.
 
 Why this description (chosen on simulated frames only: the calibration vineyards 800020-800029,
 mid-lane and at the lane end, as rendered against in the looks no training drew,

@@ -25,7 +25,6 @@ distance).
 from __future__ import annotations
 
 import logging
-import re
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -91,25 +90,25 @@ class InputHealth:
     def __init__(self, required: dict[str, tuple[Subscription, float]]):
         self.required = required
         self.since_ns: int | None = None
+        self.failing: tuple[tuple[str, str], ...] = ()  # (input, what is wrong) of the last check, ages left out
 
     def check(self, now_ns: int) -> str:
         if self.since_ns is None:
             self.since_ns = now_ns
-        why = []
+        why, failing = [], []
         for name, (sub, max_age_s) in self.required.items():
             if sub.latest is None:
                 if (now_ns - self.since_ns) / 1e9 > max_age_s:
                     why.append(f"no {name} yet")
+                    failing.append((name, "none yet"))
             elif sub.age_s() > max_age_s:
                 why.append(f"{name} stale ({sub.age_s():.1f} s)")
+                failing.append((name, "stale"))
             elif getattr(sub.latest, "valid", True) is False:
                 why.append(f"{name} not valid")
+                failing.append((name, "not valid"))
+        self.failing = tuple(failing)
         return ", ".join(why)
-
-
-def _kind(why: str) -> str:
-    """What a reason says without the ages in it ("odom stale (0.6 s)" -> "odom stale")."""
-    return re.sub(r" \([0-9.]+ s\)", "", why)
 
 
 class Controller(Protocol):
@@ -123,7 +122,7 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
     ticks = bus.subscribe(CLOCK, depth=4) if isinstance(bus.clock, SteppedClock) else None
     cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
     health = InputHealth(getattr(ctl, "required", None) or {})
-    last_key, last_ns, last_why = None, -(10**18), ""
+    last_key, last_ns, last_failing = None, -(10**18), ()
     while True:
         if ticks is not None:
             sim = await ticks.recv()
@@ -136,10 +135,10 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
             nav_pub.publish(out.state)  # before the command: the simulator serves the cameras it names
             last_key, last_ns = out.key, out.now_ns
         why = health.check(out.now_ns)
-        if _kind(why) != _kind(last_why):  # once a change, not each tick of a growing age
+        if health.failing != last_failing:  # once a change, not each tick of a growing age
             (log.warning if why else log.info)("command %s", f"not valid: {why} (the base stops)" if why else
                                                "valid again: its inputs hold")
-            last_why = why
+            last_failing = health.failing
         cmd_pub.publish(CmdVel(linear_mps=out.v, angular_radps=out.w, ref_stamp_ns=out.ref_ns,
                                valid=out.valid and not why))
         if out.done is not None:

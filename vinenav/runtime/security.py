@@ -194,14 +194,12 @@ def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, hub: str =
 
 
 def main_certs(out: str, robot_hosts: list[str], tls_port: int, overwrite: bool, hub: str | None = None) -> int:
-    import os
+    from vinenav.runtime.config import ZenohConfigError, ZenohOptions
 
-    from vinenav.runtime.config import DEFAULT_HUB
-
-    hub = hub or os.environ.get("VINENAV_ZENOH_HUB") or DEFAULT_HUB  # the hub the robot's services use
     try:
+        hub = hub or ZenohOptions.from_env().hub  # the hub the robot's services use (VINENAV_ZENOH_HUB)
         made = certs(out, robot_hosts, tls_port, hub, overwrite=overwrite)
-    except CertError as e:
+    except (CertError, ZenohConfigError) as e:
         print(f"vinenav certs: {e}", file=sys.stderr)
         return 2
     for p in made:
