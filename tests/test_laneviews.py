@@ -150,3 +150,54 @@ def test_a_view_from_the_headland_into_a_lane_is_labelled_with_that_lane():
             assert not out.visible
     finally:
         sim.close()
+
+
+def test_other_mounts_are_drawn_per_vineyard_within_their_ranges():
+    from vinenav.hardware.robot import load_robot
+    from vinenav.learning.negatives import robot_with_mount
+    from vinenav.sim.randomize import MOUNT_HEIGHT_M, MOUNT_PITCH_DEG, has_other_mount
+
+    ours = load_robot()
+    assert robot_with_mount(1300, 0.0) == (ours, False)
+    drawn = [robot_with_mount(s, 1.0) for s in range(1300, 1340)]
+    assert all(other for _, other in drawn)
+    fronts = [r.cameras["front"] for r, _ in drawn]
+    assert all(MOUNT_HEIGHT_M[0] <= m.z_m <= MOUNT_HEIGHT_M[1] for m in fronts)
+    assert all(MOUNT_PITCH_DEG[0] <= m.pitch_deg <= MOUNT_PITCH_DEG[1] for m in fronts)
+    assert np.ptp([m.z_m for m in fronts]) > 0.6 and np.ptp([m.pitch_deg for m in fronts]) > 12  # spread
+    assert all(r.cameras["back"] == ours.cameras["back"] for r, _ in drawn)  # only the front camera moves
+    assert robot_with_mount(1305, 1.0) == drawn[5]  # the same draw every time
+    share = np.mean([has_other_mount(s, 0.3) for s in range(1, 2001)])
+    assert 0.25 < share < 0.35
+
+
+def test_a_view_from_another_mount_is_labelled_in_that_camera():
+    """From another robot's camera (higher or lower, pitched otherwise) the label is the lane's
+    centre line as that camera sees it: straight along the lane from its centre it runs up the
+    middle to the horizon, which lies where that camera's pitch puts it."""
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.learning.annotate import LabelParams, label_frame
+    from vinenav.learning.negatives import robot_with_mount
+    from vinenav.sim.core import SimOptions, Simulator
+
+    spec = load_spec("random:1300")
+    robot, _ = robot_with_mount(1300, 1.0)
+    front = robot.cameras["front"]
+    sim = Simulator(spec, SimOptions(width=160, height=120, start_lane=0, start_x_m=1.0), robot=robot)
+    try:
+        lanes = laneviews.lane_geometries(sim.field)
+        e, n = (float(v) for v in sim.field.to_enu(spec.line_length_m / 2, sim.field.lane_center_y(1)))
+        sim.base.place(e, n, float(sim.field.yaw))
+        (f,) = sim.frames(["front"])
+        cam = CameraModel.of(f.intrinsics, front)
+        st = sim.base.state
+        lab = label_frame(cam, lanes, np.array([st.e, st.n, st.z]), np.array([st.roll, st.pitch, st.yaw]),
+                          LabelParams(), lane=1)
+    finally:
+        sim.close()
+    assert lab.visible and abs(lab.offset_m) < 0.05 and abs(lab.heading_rad) < 0.02
+    pts = np.concatenate([np.asarray(p) for p in lab.pieces])
+    top = pts[np.argmin(pts[:, 1])]
+    horizon = f.intrinsics.cy - f.intrinsics.fy * math.tan(math.radians(front.pitch_deg))
+    assert abs(top[0] - f.intrinsics.cx) < 3 and abs(top[1] - horizon) < 6  # up the middle, to the horizon
+    assert pts[:, 1].max() > 0.95 * f.intrinsics.height  # from the bottom row

@@ -104,3 +104,9 @@ def test_a_sward_share_outside_0_1_is_refused_by_name(tmp_path, capsys):
     assert negatives.collect_negatives(str(tmp_path), 1, 217, sward=1.5) == 2
     assert "--sward 1.5" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_a_mount_share_outside_0_1_is_refused_by_name(tmp_path, capsys):
+    assert negatives.collect_negatives(str(tmp_path), 1, 217, mounts=-0.5) == 2
+    assert "--mounts -0.5" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

@@ -393,4 +393,9 @@ def test_calibrate_jobs_take_each_vineyard_in_order_and_keep_what_was_collected(
     f = tmp_path / "frames-800003-mid.npz"
     np.savez_compressed(f, weights_sha256=digest, features=np.array(FEATURES), labels=cal.LABELS, looks_every=3,
                         found=np.array([True]))
-    assert cal._kept(f, digest, 0) is None and set(cal._kept(f, digest, 3)) == {"found"}
+    assert cal._kept(f, digest) is None and set(cal._kept(f, digest, cal.Draws(looks_every=3))) == {"found"}
+    # and frames from other camera mounts only for a run that asks for the same share
+    np.savez_compressed(f, weights_sha256=digest, features=np.array(FEATURES), labels=cal.LABELS, looks_every=3,
+                        mounts=0.5, found=np.array([True]))
+    assert cal._kept(f, digest, cal.Draws(looks_every=3)) is None
+    assert set(cal._kept(f, digest, cal.Draws(looks_every=3, mounts=0.5))) == {"found"}

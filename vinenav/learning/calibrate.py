@@ -48,10 +48,12 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from vinenav.learning.negatives import mounts_argument
 from vinenav.model.quality import (
     COLOUR_ONLY_BELOW,
     FEATURES,
@@ -178,14 +180,25 @@ def place_of(field, spec, name: str) -> tuple[float, float]:
     raise ValueError(f"place {name!r} is not one of {', '.join(PLACES)}")
 
 
+@dataclass(frozen=True)
+class Draws:
+    """What a calibration's frames are drawn with beyond the vineyards' own looks."""
+
+    looks_every: int = 0  # every N-th frame also in a held-out look (0: none)
+    mounts: float = 0.0  # this share of the vineyards seen from another robot's front camera mount
+
+
 def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5, say=print,
-                     places: tuple[str, ...] = PLACES, looks_every: int = 0) -> dict[str, np.ndarray]:
+                     places: tuple[str, ...] = PLACES, draws: Draws = Draws()) -> dict[str, np.ndarray]:
     """Features and judgements of every found path in the in-place turns of one vineyard, at
     each of ``places`` (``place`` holds the index in ``PLACES``). With ``looks_every`` N, every
     N-th frame is also run in a look no training drew (model/style.py ``held_out_look``: other
     texture families and camera pipeline, depth as rendered; ``look`` 1): what a frame unlike the
-    training gives, so that the fit learns what the novelty score says of it."""
+    training gives, so that the fit learns what the novelty score says of it. With ``mounts`` a
+    share of the vineyards is seen from another robot's camera (``learning/negatives.py``
+    ``robot_with_mount``): paths judged in that camera's geometry."""
     from vinenav.geometry.camera_model import CameraModel
+    from vinenav.learning.negatives import robot_with_mount
     from vinenav.mapping.geo import wrap_angle
     from vinenav.model.style import held_out_look
     from vinenav.sim.core import SimOptions, Simulator
@@ -196,10 +209,12 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
                              "place": [], "zero_depth": [], "in_view": [], "heading_rad": [], "offset_m": [],
                              "pose": [], "look": []}
     look_rng = np.random.default_rng([seed, 0x4C4F4F4B])
+    looks_every = draws.looks_every
+    robot, _ = robot_with_mount(seed, draws.mounts)
     k = 0
     for name in places:
         pi = PLACES.index(name)
-        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
+        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0), robot=robot)
         try:
             x0, y0 = place_of(sim.field, spec, name)
             sim.base.place(*(float(v) for v in sim.field.to_enu(x0, y0)), sim.field.yaw)
@@ -432,9 +447,9 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
     return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom], "colour": cv[dom]}
 
 
-def _kept(cache: Path, digest: str, looks_every: int = 0) -> dict[str, np.ndarray] | None:
+def _kept(cache: Path, digest: str, draws: Draws = Draws()) -> dict[str, np.ndarray] | None:
     """The frames of one vineyard's place collected before, when by these weights, with these
-    features, held-out looks and judged as now; None otherwise."""
+    features, held-out looks and mounts, and judged as now; None otherwise."""
     if not cache.is_file():
         return None
     z = np.load(cache)
@@ -444,25 +459,27 @@ def _kept(cache: Path, digest: str, looks_every: int = 0) -> dict[str, np.ndarra
     if str(z["weights_sha256"]) != digest or list(z["features"]) != list(FEATURES) or str(z["labels"]) != LABELS:
         return None
     # files from before the held-out looks have none: collected without them
-    if (int(z["looks_every"]) if "looks_every" in z.files else 0) != looks_every:
+    if (int(z["looks_every"]) if "looks_every" in z.files else 0) != draws.looks_every:
         return None
-    return {kk: z[kk] for kk in z.files if kk not in (*meta, "looks_every")}
+    if (float(z["mounts"]) if "mounts" in z.files else 0.0) != draws.mounts:
+        return None
+    return {kk: z[kk] for kk in z.files if kk not in (*meta, "looks_every", "mounts")}
 
 
 def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: str, tag: str,
-                  looks_every: int = 0) -> dict[str, np.ndarray]:
+                  draws: Draws = Draws()) -> dict[str, np.ndarray]:
     """The frames of one vineyard at ``places``, each place from its kept file where it holds
     these weights' frames, else collected and kept."""
     parts, kept = [], []
     for name in places:
         cache = out / f"frames-{seed}-{name}.npz"
-        d = _kept(cache, digest, looks_every)
+        d = _kept(cache, digest, draws)
         if d is None:
             print(f"{tag} random:{seed} {name} ...", flush=True)
-            d = collect_vineyard(seed, model, places=(name,), looks_every=looks_every)
+            d = collect_vineyard(seed, model, places=(name,), draws=draws)
             tmp = cache.with_suffix(".tmp.npz")
             np.savez_compressed(tmp, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS,
-                                looks_every=looks_every, **d)
+                                looks_every=draws.looks_every, mounts=draws.mounts, **d)
             tmp.replace(cache)  # a killed run leaves no half-written file
         else:
             kept.append(name)
@@ -473,28 +490,28 @@ def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: 
 
 
 def _worker_seed(weights: str, backend: str, seed: int, places, out: Path, digest: str, tag: str,
-                 looks_every: int = 0):
+                 draws: Draws = Draws()):
     """One vineyard in a worker process (its own network session and renderer)."""
     from vinenav.model.infer import PathModel
 
     model = PathModel(weights, backend, calibrated=False, threads=1)
     model.features = True
-    return _collect_seed(seed, places, out, model, digest, tag, looks_every)
+    return _collect_seed(seed, places, out, model, digest, tag, draws)
 
 
 def _collect_all(seeds: list[int], places, out: Path, model, digest: str, jobs: int,
-                 looks_every: int = 0) -> list[dict[str, np.ndarray]]:
+                 draws: Draws = Draws()) -> list[dict[str, np.ndarray]]:
     """Every vineyard's frames, in order; with ``jobs`` > 1 that many vineyards at once, each in a
     process of its own."""
     k = len(seeds)
     if jobs <= 1:
-        return [_collect_seed(s, places, out, model, digest, f"[{i}/{k}]", looks_every) for i, s in enumerate(seeds, 1)]
+        return [_collect_seed(s, places, out, model, digest, f"[{i}/{k}]", draws) for i, s in enumerate(seeds, 1)]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
         futs = [pool.submit(_worker_seed, str(model.weights), model.backend, s, places, out, digest, f"[{i}/{k}]",
-                            looks_every)
+                            draws)
                 for i, s in enumerate(seeds, 1)]
         return [f.result() for f in futs]
 
@@ -527,7 +544,12 @@ def main(args) -> int:
     if looks_every < 0:
         print("vinenav calibrate: --held-out-looks must be 0 (none) or N >= 1 (every N-th frame)", file=sys.stderr)
         return 2
-    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)), looks_every)
+    mounts = float(getattr(args, "mounts", 0.0) or 0.0)
+    if not 0.0 <= mounts <= 1.0:
+        print(f"vinenav calibrate: --mounts {mounts:g} is not a share of the vineyards within 0..1", file=sys.stderr)
+        return 2
+    draws = Draws(looks_every, mounts)
+    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)), draws)
     n_fit = max(1, round(k * 2 / 3))
     try:
         cal, res = fit(data, n_fit, args.model, split=not args.one_floor)
@@ -538,7 +560,8 @@ def main(args) -> int:
     cal.fitted_on = {"seeds": f"{seeds[0]}-{seeds[n_fit - 1]}", "validated_on": f"{seeds[n_fit]}-{seeds[-1]}",
                      "frames": int(sum(len(d["found"]) for d in data)), "size": "320x240", "model": args.model,
                      "places": ",".join(places) + ": 360 deg in place; depth as rendered and zeroed"
-                     + (f"; every {looks_every}th frame also in a held-out look" if looks_every else ""),
+                     + (f"; every {looks_every}th frame also in a held-out look" if looks_every else "")
+                     + (f"; {mounts:g} of the vineyards from another camera mount" if mounts else ""),
                      "novelty": model.novelty is not None}
     cal.validation = res["validation"]
     dest = Path(args.out) if args.out else calibration_path(model.weights)
@@ -591,6 +614,7 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
     s.add_argument("--held-out-looks", type=int, default=0, metavar="N", help="every N-th frame also run in a look "
                    "no training drew (model/style.py HELD_OUT_LOOKS; default 0: none): the fit meets frames unlike "
                    "the training, and what their novelty says")
+    mounts_argument(s)
     s.add_argument("--out", help="the calibration file (default: WEIGHTS.calibration.json beside the weights)")
     s.add_argument("-o", "--output", default="runs/calibrate", help="folder for the per-vineyard features and reliability.png")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")

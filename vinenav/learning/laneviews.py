@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from vinenav import cliargs
+from vinenav.learning.negatives import mounts_argument
 
 ALONG = (0.1, 0.9)  # where along the lane, as a share of its length
 OFF_CENTRE = 0.2  # up to this share of the lane's width off its centre line
@@ -81,16 +82,18 @@ def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print,
-                     off_centre: float = OFF_CENTRE, sward: float = 0.0, entrances: float = 0.0) -> dict:
+                     off_centre: float = OFF_CENTRE, sward: float = 0.0, entrances: float = 0.0,
+                     mounts: float = 0.0) -> dict:
     """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
     from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
-    from vinenav.learning.negatives import spec_with_sward
+    from vinenav.learning.negatives import robot_with_mount, spec_with_sward
     from vinenav.sim.core import SimOptions, Simulator
 
     spec, grassed = spec_with_sward(seed, sward)
+    robot, other_mount = robot_with_mount(seed, mounts)
     rng = np.random.default_rng((seed, 7))
     w, h = size
     out.mkdir(parents=True, exist_ok=True)
@@ -98,7 +101,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     params = LabelParams()
     heat = HeatmapRenderer(w // 2, h // 2, params.sigma_for(w // 2), w, h)
     counts: Counter = Counter()
-    sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0))
+    sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0), robot=robot)
     n, intr, cam = 0, None, None
     try:
         lanes = lane_geometries(sim.field)
@@ -130,7 +133,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     finally:
         sim.close()
     _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(),
-                 {"off_centre": off_centre, "sward": grassed, "entrances": entrances})
+                 {"off_centre": off_centre, "sward": grassed, "entrances": entrances, "other_mount": other_mount})
     return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
 
 
@@ -143,18 +146,18 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
                       [{"lane": f"L{k + 1}", "x_m": round(x, 2), "y_m": round(y, 2)} for k, x, y in where], step_deg, n,
                       {f"{s}_{'visible' if v else 'out_of_view'}": c for (s, v), c in sorted(counts.items())}, shards)
     # how the views were drawn: the places' spread off the centre line (a share of the lane's
-    # width), and whether the floor was a sward
+    # width), whether the floor was a sward, whether another robot's camera mount took the views
     index.update(drawn)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
 
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                        per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE,
-                       sward: float = 0.0, entrances: float = 0.0) -> int:
+                       sward: float = 0.0, entrances: float = 0.0, mounts: float = 0.0) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG,
-                        sward)
+                        sward, mounts)
     if not err and not 0.0 <= off_centre <= MAX_OFF_CENTRE:
         err = f": --off-centre {off_centre:g} is not a share of the lane's width within 0..{MAX_OFF_CENTRE:g}"
     if not err and not 0.0 <= entrances <= 1.0:
@@ -166,7 +169,7 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
 
     def one(seed: int, folder: Path, say) -> dict:
         return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward,
-                                entrances=entrances)
+                                entrances=entrances, mounts=mounts)
 
     return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes")
 
@@ -189,8 +192,9 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
     s.add_argument("--entrances", type=float, default=0.0, metavar="SHARE",
                    help="this share of the places at a lane's entrance, 1.5 m inside to 2.5 m before its end, "
                         "where a turn in ends (default 0)")
+    mounts_argument(s)
 
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
     return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
-                              args.off_centre, args.sward, args.entrances)
+                              args.off_centre, args.sward, args.entrances, args.mounts)

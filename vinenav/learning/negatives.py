@@ -86,6 +86,16 @@ def spec_with_sward(seed: int, share: float):
     return (with_sward(spec) if grassed else spec), grassed
 
 
+def robot_with_mount(seed: int, share: float):
+    """(the robot whose front camera takes vineyard ``seed``'s views, whether its mount was drawn)
+    when ``share`` of the vineyards are seen from another mount (``--mounts``, both collectors)."""
+    from vinenav.hardware.robot import load_robot
+    from vinenav.sim.randomize import has_other_mount, with_other_mount
+
+    robot, other = load_robot(), has_other_mount(seed, share)
+    return (with_other_mount(robot, seed) if other else robot), other
+
+
 def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str, float, float]]:
     """(side, x, y) in the field frame of ``turns`` places outside the outer vine lines, the
     sides taken in turn; never farther out than the headland's ground reaches."""
@@ -121,7 +131,7 @@ def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, 
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, step_deg: float,
-                     say=print, along: bool = False, sward: float = 0.0) -> dict:
+                     say=print, along: bool = False, sward: float = 0.0, mounts: float = 0.0) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
     from vinenav.learning.dataset import ShardWriter
@@ -129,13 +139,14 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     from vinenav.sim.core import SimOptions, Simulator
 
     spec, grassed = spec_with_sward(seed, sward)
+    robot, other_mount = robot_with_mount(seed, mounts)
     rng = np.random.default_rng(seed)
     w, h = size
     out.mkdir(parents=True, exist_ok=True)
     writer = ShardWriter(out, (w, h), (w // 2, h // 2))
     empty = np.zeros((h // 2, w // 2), np.uint8)
     counts: Counter = Counter()
-    sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0))
+    sim = Simulator(spec, SimOptions(width=w, height=h, start_lane=0, start_x_m=1.0), robot=robot)
     n, intr = 0, None
     steps = len(np.arange(0.0, 360.0, step_deg))  # frames a place: a full turn's, or as many along the strip
     try:
@@ -167,14 +178,16 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                       "in-place turns outside the outer vine lines", "negatives: no lane in view, every label empty",
                       [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where], step_deg, n,
                       {f"{s}_out_of_view": c for s, c in sorted(counts.items())}, shards)
-    index.update(along=along, sward=grassed)  # drives along the strips or turns on the spot; a grassed floor
+    # drives along the strips or turns on the spot; a grassed floor; another robot's camera mount
+    index.update(along=along, sward=grassed, other_mount=other_mount)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
     return dict(counts)
 
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
-                      turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0) -> int:
-    err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward)
+                      turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0,
+                      mounts: float = 0.0) -> int:
+    err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward, mounts)
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
@@ -186,16 +199,16 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
     print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
 
     def collect(s, d, say):
-        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward)
+        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward, mounts=mounts)
 
     return collect_each(Path(out), seeds, collect, "frames with no lane")
 
 
 def request_error(count: int, first_seed: int, last_seed: int, places_flag: str, places: int, step_deg: float,
-                  step_max: float, sward: float = 0.0) -> str:
+                  step_max: float, sward: float = 0.0, mounts: float = 0.0) -> str:
     """What is wrong with a request for simulated views (the text after the command's name), or
     "": training seeds only (``first_seed`` .. ``last_seed``), at least two places a vineyard (the
-    last is validation), a step within 0.5 deg .. ``step_max``, a sward share within 0..1."""
+    last is validation), a step within 0.5 deg .. ``step_max``, sward and mount shares within 0..1."""
     from vinenav.sim.randomize import TRAIN_SEEDS
 
     if count < 1 or first_seed not in TRAIN_SEEDS or last_seed not in TRAIN_SEEDS:
@@ -207,6 +220,8 @@ def request_error(count: int, first_seed: int, last_seed: int, places_flag: str,
         return f": --step-deg {step_deg:g}: within 0.5..{step_max:g}"
     if not 0.0 <= sward <= 1.0:
         return f": --sward {sward:g} is not a share of the vineyards within 0..1"
+    if not 0.0 <= mounts <= 1.0:
+        return f": --mounts {mounts:g} is not a share of the vineyards within 0..1"
     return ""
 
 
@@ -241,6 +256,15 @@ def sim_index(seed: int, sim, intr, size: tuple[int, int], sigma_px: float, sour
 # ---------------------------------------------------------------------------- the command line
 
 
+def mounts_argument(s: argparse.ArgumentParser) -> None:
+    from vinenav.sim.randomize import MOUNT_HEIGHT_M, MOUNT_PITCH_DEG
+
+    (lo, hi), (plo, phi) = MOUNT_HEIGHT_M, MOUNT_PITCH_DEG
+    s.add_argument("--mounts", type=float, default=0.0, metavar="SHARE",
+                   help=f"this share of the vineyards seen from another robot's front camera: {lo:g}-{hi:g} m high, "
+                        f"{plo:g}..{phi:g} deg down, drawn per vineyard (default 0: the robot description's)")
+
+
 def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
     s.add_argument("-o", "--output", required=True, help="folder: each vineyard's dataset in OUT/random-<seed>/dataset")
     s.add_argument("--random", type=int, default=4, metavar="N", help="random training vineyards (default 4)")
@@ -253,8 +277,9 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
                    "along it, instead of turning (as many frames a place as a turn's)")
     s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
                    help="this share of the vineyards grassed over, the strips outside included (default 0)")
+    mounts_argument(s)
 
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
     return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg,
-                             args.along, args.sward)
+                             args.along, args.sward, args.mounts)

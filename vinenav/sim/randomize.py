@@ -157,6 +157,28 @@ def has_sward(seed: int, share: float) -> bool:
     return share > 0 and float(np.random.default_rng([seed, SWARD_STREAM]).random()) < share
 
 
+# another robot's front camera (the collectors' ``--mounts SHARE``): a vineyard's views taken from a
+# camera at another height and pitch, drawn per seed. Robots in vineyards carry their cameras from
+# knee to head height, level or tilted well down; ours is at 1.0 m, 12 deg down.
+MOUNT_HEIGHT_M = (0.5, 1.8)
+MOUNT_PITCH_DEG = (-2.0, 25.0)
+MOUNT_STREAM = 0x4D4F554E  # "MOUN": the mount's draws, apart from the vineyard's own
+
+
+def has_other_mount(seed: int, share: float) -> bool:
+    """Does vineyard ``seed`` get another front camera mount when ``share`` of the vineyards do?"""
+    return share > 0 and float(np.random.default_rng([seed, MOUNT_STREAM]).random()) < share
+
+
+def with_other_mount(robot, seed: int):
+    """``robot`` (a RobotDescription) with its front camera at a height and pitch drawn for ``seed``
+    (``MOUNT_HEIGHT_M``, ``MOUNT_PITCH_DEG``); the other cameras as they were."""
+    rng = np.random.default_rng([seed, MOUNT_STREAM, 1])
+    front = robot.cameras["front"].model_copy(update={"z_m": round(float(rng.uniform(*MOUNT_HEIGHT_M)), 3),
+                                                      "pitch_deg": round(float(rng.uniform(*MOUNT_PITCH_DEG)), 2)})
+    return robot.model_copy(update={"cameras": {**robot.cameras, "front": front}})
+
+
 def with_sward(spec):
     """``spec`` with its floor a sward: the soil's colour a green drawn around ``SWARD_GREEN`` per seed."""
     rng = np.random.default_rng([spec.seed, SWARD_STREAM, 1])
