@@ -12,7 +12,7 @@ services:
     depends_on:
       prepare: {condition: service_completed_successfully}
   recorder:
-    command: vinenav record -o ${FAULT_OUT:-runs/faults/run}/run.mcap sim/* nav/state cmd_vel gps/* odom clock
+    command: vinenav record -o ${FAULT_OUT:-runs/faults/run}/run.mcap sim/* nav/state cmd_vel estop basestation/heartbeat gps/* odom clock
     environment:
       VINENAV_CLOCK: monotonic
       VINENAV_LOG: WARNING

@@ -1,6 +1,6 @@
 """Message models for every topic of the registry.
 
-Rules (docs/backbone.md, "Messages"; ``tests/golden/v1_payloads.json`` holds older payloads):
+Rules (docs/backbone.md, "Messages"; ``tests/golden/v*_payloads.json`` hold older payloads):
 - every message starts with the common header: ``stamp_ns``, ``seq``, ``frame_id``, ``valid``;
 - units are SI or named in the field (``_m``, ``_mps``, ``_rad``, ``_deg``, ``_mm``);
 - fields are only ever added, always with a default, so payloads from older versions decode;
@@ -284,6 +284,8 @@ class NavState(Message):
     reason: str = ""
     lane_forward: bool | None = Field(None, description="the lane is driven from its surveyed start to its end "
                                                         "(False: the other way; None: not said)")
+    estop: list[str] = Field(default_factory=list, description="the sources whose e-stop holds the robot (none: "
+                                                               "not stopped)")
 
 
 class CmdVel(Message):
@@ -300,6 +302,13 @@ class EStop(Message):
     engaged: bool = True
     source: str = ""
     reason: str = ""
+
+
+class Heartbeat(Message):
+    """``basestation/heartbeat``: the base station is there (a robot run with ``--deadman S`` stops
+    when none comes for S seconds)."""
+
+    source: str = ""
 
 
 class SimClock(Message):

@@ -20,6 +20,7 @@ from schemas.messages import (
     DetectedPath,
     EStop,
     GnssFix,
+    Heartbeat,
     Message,
     NavState,
     Odometry,
@@ -30,7 +31,7 @@ from schemas.messages import (
 )
 
 #: Bumped when a topic is added or its QoS changes; written into every recording.
-REGISTRY_VERSION = "2"
+REGISTRY_VERSION = "3"
 
 #: Zenoh encoding string used on the wire and as the MCAP message encoding.
 WIRE_ENCODING = "msgpack"
@@ -145,6 +146,8 @@ CMD_VEL = Topic("cmd_vel", CmdVel, 15.0, congestion=Congestion.BLOCK, priority=P
                 doc="velocity command")
 ESTOP = Topic("estop", EStop, None, congestion=Congestion.BLOCK, priority=Priority.REAL_TIME, express=True,
               queue=QueuePolicy.DROP_OLDEST, depth=32, doc="stop request")
+HEARTBEAT = Topic("basestation/heartbeat", Heartbeat, 2.0, congestion=Congestion.BLOCK, priority=Priority.REAL_TIME,
+                  express=True, queue=QueuePolicy.DROP_OLDEST, depth=4, doc="the base station is there (dead-man)")
 # same priority as the sensor streams and no express: Zenoh keeps one session's messages of one
 # priority in order, so in lockstep a controller that sees tick k has seen every sample before it
 CLOCK = Topic("clock", SimClock, 15.0, congestion=Congestion.BLOCK, priority=Priority.DATA_HIGH,
@@ -153,8 +156,8 @@ SIM_TRUTH = Topic("sim/truth", SimTruth, 15.0, queue=QueuePolicy.DROP_OLDEST, de
 SIM_EVENT = Topic("sim/event", SimEvent, None, congestion=Congestion.BLOCK, queue=QueuePolicy.DROP_OLDEST, depth=64,
                   doc="collisions and interventions (evaluation only)")
 
-TOPICS: tuple[Topic, ...] = (RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, PATH, NAV_STATE, CMD_VEL, ESTOP, CLOCK,
-                             SIM_TRUTH, SIM_EVENT)
+TOPICS: tuple[Topic, ...] = (RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, PATH, NAV_STATE, CMD_VEL, ESTOP, HEARTBEAT,
+                             CLOCK, SIM_TRUTH, SIM_EVENT)
 
 #: Liveliness tokens, one per running service (not a message topic).
 HEALTH_PATTERN = "health/{service}"

@@ -25,7 +25,8 @@ from schemas import (
 )
 from schemas.registry import UnknownTopic, health_key, schema_fingerprint
 
-GOLDEN = Path(__file__).with_name("golden") / "v1_payloads.json"
+# the frozen generations of payloads, oldest first (tests/golden/make_payloads.py)
+GOLDEN = sorted(Path(__file__).with_name("golden").glob("v*_payloads.json"), key=lambda p: int(p.name[1:].split("_")[0]))
 
 
 @pytest.mark.parametrize("topic", TOPICS, ids=lambda t: t.pattern)
@@ -71,15 +72,19 @@ def test_images_decode_to_numpy_without_copies():
 
 
 def test_payload_from_older_schema_decodes():
-    """The frozen v1 payloads keep decoding to the values they were made from."""
-    golden = json.loads(GOLDEN.read_text())
-    assert set(golden) == {t.keys()[0] for t in TOPICS}, "a topic was added: freeze its payload in a new generation"
+    """Every frozen generation of payloads keeps decoding to the values it was made from, and the
+    newest holds every topic."""
+    assert [p.name for p in GOLDEN][:1] == ["v1_payloads.json"]
+    newest = json.loads(GOLDEN[-1].read_text())
+    assert set(newest) == {t.keys()[0] for t in TOPICS}, "a topic was added: freeze its payload in a new generation"
     ex = examples()
-    for key, entry in golden.items():
-        msg = decode(key, bytes.fromhex(entry["hex"]))
-        assert type(msg).__name__ == entry["model"]
-        assert msg.model_dump(mode="json", exclude={"rgb", "depth"}) | entry["json"] == msg.model_dump(mode="json", exclude={"rgb", "depth"})
-        assert msg == ex[type(msg)]
+    for path in GOLDEN:
+        for key, entry in json.loads(path.read_text()).items():
+            msg = decode(key, bytes.fromhex(entry["hex"]))
+            assert type(msg).__name__ == entry["model"]
+            dumped = msg.model_dump(mode="json", exclude={"rgb", "depth"})
+            assert dumped | entry["json"] == dumped, f"{path.name} {key}"
+            assert msg == ex[type(msg)], f"{path.name} {key}"
 
 
 @pytest.mark.parametrize("topic", TOPICS, ids=lambda t: t.pattern)

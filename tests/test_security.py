@@ -11,7 +11,7 @@ import pytest
 import zenoh
 from conftest import free_port
 
-from schemas import CMD_VEL, ESTOP, RGBD_TOPIC
+from schemas import CMD_VEL, DGPS, ESTOP, HEARTBEAT, ODOM, PATH, RGBD_TOPIC
 from vinenav.runtime.security import (
     CertError,
     certs,
@@ -39,10 +39,14 @@ def robot(tmp_path_factory):
     from vinenav.runtime import ZenohOptions, open_session
 
     local = open_session(ZenohOptions(hub=f"tcp/127.0.0.1:{hub}"))
-    got = {CMD_VEL.key(): 0, ESTOP.key(): 0}
+    got = {CMD_VEL.key(): 0, ESTOP.key(): 0, HEARTBEAT.key(): 0, PATH.key(cam="front"): 0, ODOM.key(): 0,
+           DGPS.key(): 0}
     subs = [local.declare_subscriber(k, lambda s, k=k: got.__setitem__(k, got[k] + 1)) for k in list(got)]
     cam = local.declare_publisher(CAM)
-    yield d, tls_port, local, got, cam
+    tokens = []
+    subs.append(local.liveliness().declare_subscriber("health/*", lambda s: tokens.append(
+        (str(s.key_expr), s.kind == zenoh.SampleKind.PUT))))
+    yield d, tls_port, local, got, cam, tokens
     for s in subs:
         s.undeclare()
     local.close()
@@ -51,26 +55,35 @@ def robot(tmp_path_factory):
 
 def probe(robot, conf: dict) -> dict:
     """Connect with ``conf``, try to move the robot and stop it, watch a camera."""
-    d, tls_port, local, got, cam = robot
-    before = dict(got)
+    d, tls_port, local, got, cam, tokens = robot
+    before, seen = dict(got), len(tokens)
     try:
         peer = _open(conf)
     except zenoh.ZError:
         return {"connected": False, "cmd_vel": 0, "estop": 0, "frames": 0}
     frames = [0]
+    token = peer.liveliness().declare_token("health/planner")
     sub = peer.declare_subscriber(CAM, lambda s: frames.__setitem__(0, frames[0] + 1))
     time.sleep(1.0)
     for _ in range(10):
         peer.put(CMD_VEL.key(), b"go")
         peer.put(ESTOP.key(), b"stop")
+        for forged in (HEARTBEAT.key(), PATH.key(cam="front"), ODOM.key(), DGPS.key()):
+            peer.put(forged, b"forged")
         cam.put(b"frame")
         time.sleep(0.03)
     time.sleep(0.5)
     connected = bool(list(peer.info.routers_zid()))
+    token.undeclare()
     sub.undeclare()
     peer.close()
+    time.sleep(0.2)
+    PROBED.update({k: got[k] - before[k] for k in got}, token=[t for t in tokens[seen:] if t[0] == "health/planner"])
     return {"connected": connected, "cmd_vel": got[CMD_VEL.key()] - before[CMD_VEL.key()],
             "estop": got[ESTOP.key()] - before[ESTOP.key()], "frames": frames[0]}
+
+
+PROBED: dict = {}  # what the last probe's puts and token did on the robot's side, key by key
 
 
 def ep(robot) -> str:
@@ -81,12 +94,17 @@ def ep(robot) -> str:
 def test_the_planner_identity_may_move_the_robot(robot):
     r = probe(robot, client_profile(robot[0], "planner", ep(robot)))
     assert r == {"connected": True, "cmd_vel": 10, "estop": 10, "frames": 10}
+    assert PROBED[PATH.key(cam="front")] == 10 and ("health/planner", True) in PROBED["token"]
 
 
 @pytest.mark.integration
 def test_the_base_station_watches_and_may_stop_but_cannot_move_the_robot(robot):
     r = probe(robot, client_profile(robot[0], "basestation", ep(robot)))
     assert r == {"connected": True, "cmd_vel": 0, "estop": 10, "frames": 10}
+    # it owns its heartbeat; it cannot forge a path, odometry, a fix or a service's liveliness
+    assert PROBED[HEARTBEAT.key()] == 10
+    assert PROBED[PATH.key(cam="front")] == PROBED[ODOM.key()] == PROBED[DGPS.key()] == 0
+    assert PROBED["token"] == []
 
 
 @pytest.mark.integration

@@ -1,7 +1,6 @@
-"""The ``vinenav`` command: a table of commands, each beside its code. Every command lives in the
-module that does its work, which holds ``arguments_<command>(parser)`` and ``run_<command>(args)
--> int`` (a process's in ``services/<name>/main.py``); only the module of the command given is
-imported, so ``vinenav --help`` and every command start fast."""
+"""The ``vinenav`` command: a table of commands, each beside its code, in the module that does its work
+(``arguments_<command>(parser)``, ``run_<command>(args) -> int``; a process's in ``services/<name>/main.py``).
+Only the module of the command given is imported, so ``vinenav --help`` and every command start fast."""
 
 from __future__ import annotations
 
@@ -57,6 +56,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("soak", "vinenav.experiments.soak", "the whole stack in the real-time sim for minutes: memory, gaps, drops"),
     ("certs", "vinenav.runtime.security", "a CA, certificates and Zenoh profiles for mutual TLS"),
     ("gateway", "vinenav.runtime.security", "the robot's Zenoh gateway: hub + mutual TLS, access control"),
+    ("estop", "vinenav.runtime.estop", "stop the robot from any machine, or release it; the dead-man's heartbeat"),
     ("rtk-nav", "services.rtk_nav.main", "RTK waypoint navigation along the surveyed lanes"),
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
     ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),

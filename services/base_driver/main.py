@@ -13,6 +13,9 @@ battery, e-stop and MCU safety flags, currents, the link's counters, connected o
 - **Watchdog**: no fresh ``cmd_vel`` for ``watchdog_s`` (0.5 s), and the base is commanded to
   zero speed (and the MCU's own timeout stops it if the driver dies). The planner's liveliness
   token going away (a killed planner) stops it at once.
+- **E-stop**: an ``estop`` engaged by any source holds the wheels at zero, whatever ``cmd_vel``
+  says, until the same source releases it (``runtime/estop.py``); ``--deadman S`` also stops the
+  base when the base station's heartbeat is missing for S seconds. Checked every 20 ms.
 - **Reconnect**: when the port fails or goes away the driver says so in ``base/status``
   (``connected: false``) and opens it again every ``reconnect_s`` until it is back.
 """
@@ -27,16 +30,17 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from schemas import BASE_STATUS, CMD_VEL, ODOM, BaseStatus, Odometry
+from schemas import BASE_STATUS, CMD_VEL, ESTOP, HEARTBEAT, ODOM, BaseStatus, Odometry
 from vinenav.hardware import horizon as hz
 from vinenav.hardware.robot import load_robot
 from vinenav.runtime import Bus, run_service
+from vinenav.runtime.estop import StopGuard, deadman_argument
 
 log = logging.getLogger("vinenav.base_driver")
 
 # the topics this process takes and gives (commands in, odometry and health out); ``vinenav topics --graph`` wires them
-INPUTS = (CMD_VEL,)
-OUTPUTS = (ODOM, BASE_STATUS)
+INPUTS = (CMD_VEL, ESTOP, HEARTBEAT)
+OUTPUTS = (ODOM, BASE_STATUS, ESTOP)
 
 
 class NoAck(OSError):
@@ -339,7 +343,7 @@ def params_from_robot(robot_path: str | None = None, **over) -> BaseParams:
                       max_accel_mps2=rob.max_accel_mps2, **over)
 
 
-async def drive(bus: Bus, port: str, params: BaseParams, baud: int = 115200) -> None:
+async def drive(bus: Bus, port: str, params: BaseParams, baud: int = 115200, deadman_s: float | None = None) -> None:
     loop = asyncio.get_running_loop()
     pubs = {t.key(): bus.publisher(t) for t in (ODOM, BASE_STATUS)}
 
@@ -349,13 +353,16 @@ async def drive(bus: Bus, port: str, params: BaseParams, baud: int = 115200) -> 
     drv = HuskyDriver(port, bus.clock, emit, params, baud).start()
     cmds = bus.subscribe(CMD_VEL)
     services = bus.watch_services()
+    guard = StopGuard(bus, deadman_s, "base_driver")
     try:
         while True:
             try:
                 c = await asyncio.wait_for(cmds.recv(), 0.02)
             except TimeoutError:
                 c = None
-            if services.lost("planner"):  # the planner died: stop now, not when its last command goes stale
+            if guard.check():  # an e-stop holds: zero, whatever cmd_vel says
+                drv.command(0.0, 0.0, bus.clock.now_ns())
+            elif services.lost("planner"):  # the planner died: stop now, not when its last command goes stale
                 drv.command(0.0, 0.0, bus.clock.now_ns())
             elif c is not None and c.valid:
                 drv.command(c.linear_mps, c.angular_radps, bus.clock.now_ns())
@@ -363,15 +370,17 @@ async def drive(bus: Bus, port: str, params: BaseParams, baud: int = 115200) -> 
         drv.stop()
 
 
-def main(port: str, baud: int = 115200, robot: str | None = None) -> int:
+def main(port: str, baud: int = 115200, robot: str | None = None, deadman_s: float | None = None) -> int:
     try:
         params = params_from_robot(robot)
+        if deadman_s is not None and not deadman_s > 0:
+            raise ValueError(f"--deadman {deadman_s:g}: the seconds without a heartbeat must be > 0")
     except Exception as e:  # noqa: BLE001 - a bad robot description: say so and stop
         print(f"vinenav base-driver: {e}")
         return 2
 
     async def run(bus: Bus) -> None:
-        await drive(bus, port, params, baud)
+        await drive(bus, port, params, baud, deadman_s)
 
     return run_service("base_driver", run)
 
@@ -383,7 +392,8 @@ def arguments_base_driver(s: argparse.ArgumentParser) -> None:
     s.add_argument("--port", required=True, help="serial device of the MCU, e.g. /dev/husky (udev) or /dev/ttyUSB0")
     s.add_argument("--baud", type=int, default=115200)
     s.add_argument("--robot", help="robot description YAML (track, wheel radius, limits; default: the packaged Husky)")
+    deadman_argument(s)
 
 
 def run_base_driver(args: argparse.Namespace) -> int:
-    return main(args.port, args.baud, args.robot)
+    return main(args.port, args.baud, args.robot, args.deadman)

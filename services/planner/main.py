@@ -59,6 +59,9 @@ class TrackLane:
     async def pace(self) -> None:  # on the robot: every path is answered
         self.path = await self.paths.recv()
 
+    def hold(self) -> None:  # an e-stop holds the base: start again from zero
+        self.tracker.lim.reset()
+
     async def step(self, tick: Tick) -> Output:
         if tick.sim is not None:
             ref = tick.sim.stamp_ns
@@ -108,6 +111,9 @@ class Supervise:
         self.services = bus.watch_services() if require else None
         self.held = ""
         self.last = (None, None)  # (state, lane) last logged
+
+    def hold(self) -> None:  # an e-stop holds the base: start again from zero
+        self.nav.tracker.lim.reset()
 
     async def pace(self) -> None:  # on the robot: the path of the camera in use, at most one control period
         nav = self.nav

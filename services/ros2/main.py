@@ -15,7 +15,8 @@ read by the ``rosbags`` type system (no ROS install):
 The keys come from the compose file (``compose/ros2.yaml``). A malformed sample is counted,
 logged and dropped; the service goes on. No command from the planner for ``stale_s`` and the
 gateway sends zero twists (one every ``stale_s``), so the ROS base stops even if its own timeout
-is long.
+is long. An ``estop`` (and with ``--deadman S`` the base station's heartbeat missing for S s)
+holds the robot at zero twists until the same source releases it.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from schemas import CMD_VEL, DGPS, ODOM, RGBD, RGBD_TOPIC, Image
+from schemas import CMD_VEL, DGPS, ESTOP, HEARTBEAT, ODOM, RGBD, RGBD_TOPIC, Image
 from vinenav.recording.rosimport import (
     OdomIntegrator,
     color_rgb,
@@ -37,11 +38,12 @@ from vinenav.recording.rosimport import (
     typestore,
 )
 from vinenav.runtime import Bus, run_service
+from vinenav.runtime.estop import StopGuard, deadman_argument
 
 log = logging.getLogger("vinenav.ros2")
 
-INPUTS = (CMD_VEL,)
-OUTPUTS = (ODOM, DGPS, RGBD_TOPIC)
+INPUTS = (CMD_VEL, ESTOP, HEARTBEAT)
+OUTPUTS = (ODOM, DGPS, RGBD_TOPIC, ESTOP)
 
 # what comes in from the robot, by the gateway's name for it
 ROS_TYPES = {"odom": "nav_msgs/msg/Odometry", "fix": "sensor_msgs/msg/NavSatFix", "color": "sensor_msgs/msg/Image",
@@ -55,6 +57,10 @@ class GatewayMap:
     fix: str | None = None
     cameras: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # cam -> colour, depth, info keys
     stale_s: float = 0.5  # no cmd_vel this long: zero twists, one every stale_s while it lasts
+    deadman_s: float | None = None  # the base station's heartbeat missing this long: an e-stop (off: None)
+
+
+ESTOP_REPEAT_S = 0.05  # while an e-stop holds, a zero twist at least this often
 
 
 def parse_camera(text: str) -> tuple[str, tuple[str, str, str]]:
@@ -178,15 +184,28 @@ async def bridge(bus: Bus, m: GatewayMap, track_m: float, max_samples: int | Non
 
 async def _to_ros(bus: Bus, gw: Gateway, m: GatewayMap) -> None:
     """vinenav ``cmd_vel`` -> the robot's Twist; none for ``stale_s``: a zero twist, and again
-    every ``stale_s`` while none comes."""
+    every ``stale_s`` while none comes. While an e-stop holds (``runtime/estop.py``): a zero twist
+    for every command and every ``ESTOP_REPEAT_S`` between them, whatever ``cmd_vel`` says."""
     sub = bus.subscribe(CMD_VEL, depth=4)
+    guard = StopGuard(bus, m.deadman_s, "ros2")
+    loop = asyncio.get_running_loop()  # the waits' own time, as wait_for's timeouts run on it
+    last_cmd = last_sent = loop.time()
     while True:
         try:
-            c = await asyncio.wait_for(sub.recv(), m.stale_s)
-            v, w = (c.linear_mps, c.angular_radps) if c.valid else (0.0, 0.0)
-            gw.command(v, w)
+            c = await asyncio.wait_for(sub.recv(), ESTOP_REPEAT_S)
         except TimeoutError:
-            gw.command(0.0, 0.0)
+            c = None
+        now, stopped = loop.time(), bool(guard.check())
+        if c is not None:
+            last_cmd = now
+            v, w = (c.linear_mps, c.angular_radps) if c.valid and not stopped else (0.0, 0.0)
+        elif (stopped and now - last_sent >= ESTOP_REPEAT_S) or (
+                now - last_cmd >= m.stale_s and now - last_sent >= m.stale_s):
+            v = w = 0.0
+        else:
+            continue
+        gw.command(v, w)
+        last_sent = now
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -200,12 +219,15 @@ def arguments_ros2(s: argparse.ArgumentParser) -> None:
                    help="a camera's colour Image, aligned 16UC1 depth Image and CameraInfo keys; repeatable")
     s.add_argument("--robot", help="robot description YAML (its track integrates the wheel travel)")
     s.add_argument("--stale", type=float, default=0.5, help="no cmd_vel this long: zero twists (default 0.5 s)")
+    deadman_argument(s)
 
 
 def run_ros2(args: argparse.Namespace) -> int:
     from vinenav.hardware.robot import load_robot
 
-    m = GatewayMap(args.cmd_vel, args.odom, args.fix, dict(args.camera or []), args.stale)
+    m = GatewayMap(args.cmd_vel, args.odom, args.fix, dict(args.camera or []), args.stale, args.deadman)
+    if m.deadman_s is not None and not m.deadman_s > 0:
+        args.parser.error(f"--deadman {m.deadman_s:g}: the seconds without a heartbeat must be > 0")
     if not (m.cmd_vel or m.odom or m.fix or m.cameras):
         args.parser.error("nothing to carry: give --cmd-vel, --odom, --fix or --camera")
     track = load_robot(args.robot).track_m

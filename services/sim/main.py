@@ -16,6 +16,11 @@ Faults on purpose (``--fault KIND@START:SECONDS``, sim time; ``vinenav faults`` 
 ``gps/dgps``), ``gnss-jump`` (``gps/dgps`` 10 m east of the truth). START is seconds of sim time,
 or ``end-M``: the first moment the robot, in a lane, is M metres from the end it drives toward
 (``gnss-jump@end-15:30``: a jump 15 m before the lane end, for 30 s).
+
+E-stop: the base holds its wheels at zero while an ``estop`` holds (``runtime/estop.py``
+``StopGuard``: latched per source; with ``--deadman S`` also when the base station's heartbeat is
+missing for S seconds), braking at the motors' rate rather than the commanded one, whatever
+``cmd_vel`` says; a ``sim/event`` note says when it holds and when it is released.
 """
 
 from __future__ import annotations
@@ -32,6 +37,8 @@ from schemas import (
     CLOCK,
     CMD_VEL,
     DGPS,
+    ESTOP,
+    HEARTBEAT,
     NAV_STATE,
     ODOM,
     RGBD_TOPIC,
@@ -42,13 +49,14 @@ from schemas import (
     SimEvent,
 )
 from vinenav.runtime import Bus, MonotonicClock, run_service
+from vinenav.runtime.estop import StopGuard
 from vinenav.sim.core import SimOptions, Simulator, lane_index
 from vinenav.sim.spec import SpecError, VineyardSpec, load_spec
 
 log = logging.getLogger("vinenav.sim")
 
 # the topics this process takes and gives (the simulator: the base's commands and the active cameras in; clock, cameras, receivers, odometry, truth out); ``vinenav topics --graph`` wires them
-INPUTS = (CMD_VEL, NAV_STATE)
+INPUTS = (CMD_VEL, NAV_STATE, ESTOP, HEARTBEAT)
 OUTPUTS = (CLOCK, RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, SIM_TRUTH, SIM_EVENT)
 
 CMD_TIMEOUT_S = 0.5
@@ -135,8 +143,10 @@ def _jumped(msg, sim, east_m: float = 10.0):
 class _SimLoop:
     """The simulator's publishers and subscriptions, and what one tick needs of them."""
 
-    def __init__(self, bus: Bus, sim: Simulator, mode: str, always_cams: tuple[str, ...], faults: list[ScheduledFault]):
+    def __init__(self, bus: Bus, sim: Simulator, mode: str, always_cams: tuple[str, ...], faults: list[ScheduledFault],
+                 deadman_s: float | None = None):
         self.bus, self.sim, self.mode, self.always_cams, self.faults = bus, sim, mode, always_cams, faults
+        self.guard, self.stopped_why = StopGuard(bus, deadman_s, "simulator"), ""
         self.lockstep = mode == "lockstep"
         self.services = bus.watch_services() if mode == "realtime" else None
         self.stopped_for_planner = False
@@ -197,7 +207,18 @@ class _SimLoop:
                     log.info("lockstep: waiting for a cmd_vel covering tick %d (%.0f s)", sim.k, waited)
         self.waited_log = 0.0
         await asyncio.sleep(0)  # let in-process peers run even when the command was already there
-        return (self.cmd.linear_mps, self.cmd.angular_radps) if self.cmd.valid else (0.0, 0.0)
+        return self.held((self.cmd.linear_mps, self.cmd.angular_radps) if self.cmd.valid else (0.0, 0.0))
+
+    def held(self, cmd: tuple[float, float]) -> tuple[float, float]:
+        """The command as the e-stops leave it: zero (and the base braking) while one holds."""
+        why = self.guard.check()
+        self.sim.base.braking = bool(why)
+        if why != self.stopped_why:
+            self.stopped_why = why
+            self.publish(SIM_EVENT, {}, SimEvent(stamp_ns=self.sim.now_ns, frame_id="enu", kind="note",
+                                                 detail=f"e-stop: base stopped ({why})" if why else "e-stop released",
+                                                 x_m=self.sim.base.state.e, y_m=self.sim.base.state.n))
+        return (0.0, 0.0) if why else cmd
 
     async def realtime_command(self) -> tuple[float, float]:
         """At the tick's wall time, the newest command if fresh; none, or the planner gone: stop."""
@@ -217,7 +238,7 @@ class _SimLoop:
             self.publish(SIM_EVENT, {}, SimEvent(stamp_ns=sim.now_ns, frame_id="enu", kind="note",
                                                  detail="planner gone: base stopped" if gone else "planner back",
                                                  x_m=sim.base.state.e, y_m=sim.base.state.n))
-        return v, w
+        return self.held((v, w))
 
     def advance(self, v: float, w: float) -> None:
         """One tick of physics with the command, and everything due in it published."""
@@ -234,10 +255,11 @@ class _SimLoop:
 
 
 async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: float | None = None,
-                  always_cams: tuple[str, ...] = (), faults: list[ScheduledFault] | None = None) -> Simulator:
+                  always_cams: tuple[str, ...] = (), faults: list[ScheduledFault] | None = None,
+                  deadman_s: float | None = None) -> Simulator:
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
-    loop = _SimLoop(bus, sim, mode, always_cams, faults or [])
+    loop = _SimLoop(bus, sim, mode, always_cams, faults or [], deadman_s)
     t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
     loop.publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
     log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
@@ -254,7 +276,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
 
 def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
          always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None,
-         start_x_m: float = 1.0) -> int:
+         start_x_m: float = 1.0, deadman_s: float | None = None) -> int:
     try:
         planned = parse_faults(faults)
     except ValueError as e:
@@ -265,7 +287,7 @@ def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: flo
         sim = Simulator(spec, SimOptions(width=width, height=height, start_lane=start_lane, seed=seed,
                                               start_x_m=start_x_m))
         try:
-            await run_sim(bus, sim, mode, duration_s, always_cams, planned)
+            await run_sim(bus, sim, mode, duration_s, always_cams, planned, deadman_s)
         finally:
             sim.close()
 
@@ -274,7 +296,7 @@ def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: flo
 
 def run_cli(spec_arg: str, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
         always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None,
-        start_x_m: float = 1.0) -> int:
+        start_x_m: float = 1.0, deadman_s: float | None = None) -> int:
     """``vinenav sim run``: the spec loaded and the start checked, then the service."""
     try:
         spec = load_spec(spec_arg)
@@ -282,7 +304,9 @@ def run_cli(spec_arg: str, mode: str, width: int, height: int, duration_s: float
             raise SpecError(f"--start-lane {start_lane + 1}: the vineyard has lanes 1..{spec.lanes}")
         if not 0 <= start_x_m <= spec.line_length_m:
             raise SpecError(f"--start-x {start_x_m:g}: the lanes are {spec.line_length_m:g} m long")
+        if deadman_s is not None and not deadman_s > 0:
+            raise SpecError(f"--deadman {deadman_s:g}: the seconds without a heartbeat must be > 0")
     except SpecError as e:
         print(f"vinenav sim run: {e}", file=sys.stderr)
         return 2
-    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults, start_x_m)
+    return main(spec, mode, width, height, duration_s, start_lane, always_cams, seed, faults, start_x_m, deadman_s)

@@ -17,13 +17,17 @@ so that the row switch into lane 2 happens under the fault):
 | perception starved to 2 Hz | it slows down or stops |
 | a 10 m DGPS jump 15 m before the lane end, for 30 s | the jump is refused against odometry: it switches rows with 0 interventions |
 | DGPS lost from 25 m before the lane end, for 45 s | the lane end comes on odometry: it switches rows with 0 interventions |
+| ``estop``: a stop from the base station while tracking, released 5 s later | the base holds zero from within 100 ms of the message, whatever the planner commands, until the release; then it carries on, 0 interventions |
+| ``deadman``: the simulator run with ``--deadman 2``, the base station's heartbeat lost for 6 s | stopped within 2.2 s of the last heartbeat; carries on after heartbeats return and a person releases it |
 
 and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
 intervention, a robot that stood 20 s asking for help and was put back, is reported but is not a
 failure: asking for help is what it should do). The runner listens on the
 same Zenoh network: the stop latency is the time from the kill to the first sign of the stop
 (``sim/event`` "planner gone" for the planner, the first zero ``cmd_vel`` for perception) as
-the runner receives it. It prints the table (fault, expected, observed, stop latency) and
+the runner receives it; for the stops, from the runner's ``estop`` (or its last heartbeat) to the
+simulator's ``e-stop: base stopped`` event. The runner plays the base station: it sends the stop,
+the heartbeat and the releases on the same network. It prints the table (fault, expected, observed, stop latency) and
 writes ``faults.json`` and each fault's recording under ``-o``.
 """
 
@@ -54,6 +58,8 @@ class Fault:
     stop_within_ms: float | None = None
     seconds: float | None = None  # how long the run lasts (default: main's)
     switch: bool = False  # it must switch into lane 2 with no intervention at all
+    stop: str = ""  # the base station's part: "estop" (a stop, released after hold_s) or "deadman" (heartbeats lost)
+    hold_s: float = 5.0
 
 
 AT_S = 15.0
@@ -71,6 +77,9 @@ FAULTS = [
           sim=f"{NEAR_END} --fault gnss-jump@end-15:30", seconds=120, switch=True),
     Fault("DGPS lost across the lane end", "switches rows, 0 interventions",
           sim=f"{NEAR_END} --fault dgps-loss@end-25:45", seconds=120, switch=True),
+    Fault("estop", "held at zero within 100 ms until the release, then carries on", stop="estop", stop_within_ms=100),
+    Fault("deadman", "stops within 2.2 s of the last heartbeat, carries on once released", sim="--deadman 2",
+          stop="deadman", stop_within_ms=2200, hold_s=6.0),
 ]
 
 
@@ -85,6 +94,42 @@ class Watch:
     states: list = field(default_factory=list)  # (t, state, reason)
     sim_s: float = 0.0
     lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class BaseStation:
+    """The runner's part as the base station, on its own session: the stop, the heartbeat (every
+    0.5 s while ``beating``) and the releases."""
+
+    def __init__(self, session):
+        self.session = session
+        self.beating = threading.Event()
+        self.last_beat: float | None = None
+        self.released_at: float | None = None
+        self._end = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._thread.start()
+
+    def _beat(self) -> None:
+        from schemas import HEARTBEAT, Heartbeat, encode
+
+        while not self._end.is_set():
+            if self.beating.is_set():
+                self.session.put(HEARTBEAT.key(), encode(Heartbeat(source="basestation")))
+                self.last_beat = time.monotonic()
+            self._end.wait(0.5)
+
+    def estop(self, engaged: bool, source: str = "basestation") -> float:
+        from schemas import ESTOP, EStop, encode
+
+        self.session.put(ESTOP.key(), encode(EStop(engaged=engaged, source=source, reason="vinenav faults")))
+        t = time.monotonic()
+        if not engaged:
+            self.released_at = t
+        return t
+
+    def close(self) -> None:
+        self._end.set()
+        self._thread.join(2.0)
 
 
 def _listen(session, w: Watch):
@@ -139,6 +184,9 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
     session = open_session(ZenohOptions(hub=hub))
     w = Watch()
     subs = _listen(session, w)
+    station = BaseStation(session)
+    if f.stop == "deadman":
+        station.beating.set()  # the base station is there from the start
     res = {"fault": f.name, "expected": f.expected}
     try:
         t_start = time.monotonic()
@@ -151,10 +199,15 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
         if f.kill:
             os.kill(pids[f.kill], signal.SIGKILL)
             say(f"  {f.name}: killed pid {pids[f.kill]} at sim {w.sim_s:.1f} s")
+        elif f.stop:
+            t_fault = _strike(f, station, say, w)
         while time.monotonic() - t_fault < seconds - AT_S:
+            if f.stop and station.released_at is None and time.monotonic() - t_fault >= f.hold_s:
+                _release(f, station, say)
             time.sleep(0.1)
-        return _judge(f, w, t_fault, res, log_lines)
+        return _judge(f, w, t_fault, res, log_lines, station.released_at)
     finally:
+        station.close()
         for s in subs:
             s.undeclare()
         session.close()
@@ -162,7 +215,38 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
         (out / "launcher.log").write_text("\n".join(log_lines) + "\n")
 
 
-def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) -> dict:
+def _strike(f: Fault, station: BaseStation, say, w: Watch) -> float:
+    """The base station's stop, or its heartbeat falling silent; returns when it struck."""
+    if f.stop == "estop":
+        t = station.estop(True)
+        say(f"  {f.name}: e-stop from the base station at sim {w.sim_s:.1f} s")
+        return t
+    station.beating.clear()
+    say(f"  {f.name}: the base station's heartbeat stops at sim {w.sim_s:.1f} s")
+    return station.last_beat or time.monotonic()
+
+
+def _release(f: Fault, station: BaseStation, say) -> None:
+    if f.stop == "deadman":  # the link back first, then a person releases the robot
+        station.beating.set()
+        time.sleep(1.0)
+    station.estop(False, "deadman" if f.stop == "deadman" else "basestation")
+    say(f"  {f.name}: released")
+
+
+def _stop_figures(f: Fault, events, speeds, t_fault: float, released: float | None, parts: list) -> tuple:
+    """(latency ms, held at zero until the release) of a stop fault; what was seen into ``parts``."""
+    stopped = [t for t, k, d in events if t >= t_fault - 0.05 and d.startswith("e-stop: base stopped")]
+    latency = (stopped[0] - t_fault) * 1000 if stopped else None
+    settle = 0.5 if f.stop == "estop" else (f.stop_within_ms or 0) / 1000 + 0.5
+    held = [v for t, v in speeds if t_fault + settle < t < (released or float("inf"))]
+    top = max(held, default=None)
+    parts.append("never stopped" if latency is None else
+                 f"held at {top:.2f} m/s at most until the release" if top is not None else "no speed seen while held")
+    return latency, top is not None and top < 0.02
+
+
+def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str], released: float | None = None) -> dict:
     with w.lock:
         speeds, cmds, events, states = list(w.speeds), list(w.cmds), list(w.events), list(w.states)
     after = [(t, v) for t, v in speeds if t >= t_fault]
@@ -178,6 +262,10 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     elif f.kill == "perception":
         zero = [t for t, v, om in cmds if t >= t_fault and v == 0.0 and om == 0.0]
         latency = (zero[0] - t_fault) * 1000 if zero else None
+    held = True
+    stop_parts: list[str] = []
+    if f.stop:
+        latency, held = _stop_figures(f, events, speeds, t_fault, released, stop_parts)
     v_before = [v for t, v in speeds if t_fault - 3 <= t < t_fault]
     v_min = min((v for _, v in after[: max(1, len(after) // 2)]), default=None)
     v_end = [v for t, v in after if t >= after[-1][0] - 3] if after else []
@@ -191,6 +279,7 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
     if v_min is not None:
         parts.append(f"slowest {v_min:.2f} m/s after")
     parts.append("moving again at the end" if moving_end else "standing at the end")
+    parts += stop_parts
     if helped:
         parts.append(f"asked for help ({helped[0]})")
     if f.kill:
@@ -211,6 +300,8 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str]) 
         ok = ok and switched and not touched and not helped
     elif f.kill:
         ok = ok and (moving_end or bool(helped)) and f"{f.kill} restarted" in parts
+    elif f.stop:
+        ok = ok and held and moving_end and not touched
     elif "carries on" in f.expected:
         ok = ok and moving_end
     if "slows" in f.expected and v_min is not None:
@@ -247,7 +338,8 @@ def table(rows: list[dict]) -> str:
 
 def main(out: str = "runs/faults", only: list[str] | None = None, seconds: float = 45.0) -> int:
     root = Path(out)
-    chosen = [f for f in FAULTS if not only or any(o.lower() in f.name.lower() for o in only)]
+    exact = [f for f in FAULTS if only and f.name.lower() in {o.lower() for o in only}]
+    chosen = exact or [f for f in FAULTS if not only or any(o.lower() in f.name.lower() for o in only)]
     if not chosen:
         print(f"vinenav faults: no fault matches {only}; faults: {', '.join(f.name for f in FAULTS)}", file=sys.stderr)
         return 2

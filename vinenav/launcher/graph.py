@@ -2,7 +2,7 @@
 ``INPUTS``/``OUTPUTS`` (``services/<name>/main.py``) say the topics it takes and gives; a
 service run with ``VINENAV_CLOCK: sim`` also takes the simulator's ``clock``. The recorder takes
 the key expressions it is given, a replay gives every topic a recording can hold; neither needs
-a producer. A compose file that runs beside another on the same network (``x-beside: FILE``,
+a producer; nor do the stop and the base station's heartbeat (``FROM_OUTSIDE``). A compose file that runs beside another on the same network (``x-beside: FILE``,
 e.g. the collection drive beside the robot's drivers) counts that file's producers too.
 
 ``vinenav topics --graph compose/FILE.yaml`` prints the edges and every input without a
@@ -19,7 +19,11 @@ from pathlib import Path
 
 import yaml
 
-from schemas import CLOCK, TOPICS
+from schemas import CLOCK, ESTOP, HEARTBEAT, TOPICS
+
+# inputs a person or the base station gives (``vinenav estop``), from outside any compose file: a
+# service takes them when they come and needs no producer beside it
+FROM_OUTSIDE = {ESTOP.keyexpr, HEARTBEAT.keyexpr}
 
 # the command's process, where it is not the command's own module (vinenav/cli.py's table)
 SUBCOMMAND_PROCESS = {("sim", "run"): "services.sim.main"}
@@ -101,7 +105,7 @@ def compose_graph(path: str | Path) -> Graph:
         for key in c.inputs:
             fed = [p for p in nodes + beside if p is not c and any(_intersects(key, o) for o in p.outputs)]
             edges += [(p.service, c.service, key) for p in fed]
-            if not fed and c.needs_producer:
+            if not fed and c.needs_producer and key not in FROM_OUTSIDE:
                 missing.append((c.service, key))
     return Graph(path, nodes, beside, edges, missing)
 

@@ -150,6 +150,14 @@ class Subscription(Generic[M]):
             newest = self._take(s).msg
         return newest
 
+    def drain(self) -> list[M]:
+        """Every pending sample decoded, in order (non-blocking): for topics where each message
+        counts, not only the newest (a stop and a release from two sources)."""
+        out = []
+        while (s := self._inbox.get_nowait()) is not None:
+            out.append(self._take(s).msg)
+        return out
+
     async def recv_covering(self, stamp_ns: int, timeout_s: float = 1.0) -> M | None:
         """The newest sample stamped ``stamp_ns`` or later: from what is pending, else the next
         ones to arrive. In lockstep a clock tick says which samples exist before it

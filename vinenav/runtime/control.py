@@ -20,6 +20,12 @@ while one of them is stale or its newest sample says it is not valid (``InputHea
 why once. Each subscription counts its sequence gaps (``Subscription.gaps``: samples lost on the
 way); a gap alone does not invalidate (odometry carries cumulative travel: a lost sample loses no
 distance).
+
+The loop also holds the robot's e-stops (``runtime/estop.py`` ``StopLatch`` on ``estop``): while
+one holds, every command is zero and ``nav/state`` names the sources (``estop``) and why; the
+controller's ``hold()`` (where it has one) is called each such tick, so that after the release it
+starts again from zero speed within its rate limits. The bases hold the wheels at zero on their
+own as well: this is what the planner shows and how it starts again.
 """
 
 from __future__ import annotations
@@ -28,9 +34,10 @@ import logging
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from schemas import CLOCK, CMD_VEL, NAV_STATE, CmdVel, NavState, SimClock
+from schemas import CLOCK, CMD_VEL, ESTOP, NAV_STATE, CmdVel, NavState, SimClock
 from vinenav.runtime.bus import Bus, Subscription
 from vinenav.runtime.clock import SteppedClock
+from vinenav.runtime.estop import StopLatch
 
 log = logging.getLogger("vinenav.control")
 
@@ -116,12 +123,26 @@ class Controller(Protocol):
 
     async def step(self, tick: Tick) -> Output: ...
 
+    # optional: ``hold()``, the base is held at zero by an e-stop (the next command starts from zero)
+
+
+def held_by_stop(out: Output, latch: StopLatch, ctl) -> Output:
+    """``out`` as an e-stop leaves it: zero, the state saying who stopped the robot and why."""
+    hold = getattr(ctl, "hold", None)
+    if hold is not None:
+        hold()
+    why = latch.why()
+    state = out.state.model_copy(update={"estop": latch.sources(), "reason": f"e-stop ({why}): stopped until released"})
+    return Output(0.0, 0.0, out.ref_ns, state, key=(*out.key, "estop", why), now_ns=out.now_ns, valid=out.valid,
+                  done=out.done, state_at_end=out.state_at_end)
+
 
 async def run_controller(bus: Bus, ctl: Controller) -> Any:
     """Run ``ctl`` until its step says it is done; returns what it said."""
     ticks = bus.subscribe(CLOCK, depth=4) if isinstance(bus.clock, SteppedClock) else None
     cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
     health = InputHealth(getattr(ctl, "required", None) or {})
+    stops, latch = bus.subscribe(ESTOP, depth=ESTOP.depth), StopLatch()
     last_key, last_ns, last_failing = None, -(10**18), ()
     while True:
         if ticks is not None:
@@ -131,6 +152,12 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
             await ctl.pace()
             tick = Tick(None, bus.clock.now_ns())
         out = await ctl.step(tick)
+        for m in stops.drain():
+            if latch.apply(m):
+                (log.warning if m.engaged else log.info)("e-stop %s by %s%s", "engaged" if m.engaged else "released",
+                                                         m.source or "unnamed", f" ({m.reason})" if m.reason else "")
+        if latch.stopped:
+            out = held_by_stop(out, latch, ctl)
         if out.key != last_key or out.now_ns - last_ns >= STATE_PERIOD_NS:
             nav_pub.publish(out.state)  # before the command: the simulator serves the cameras it names
             last_key, last_ns = out.key, out.now_ns

@@ -17,7 +17,7 @@ station watches over a network:
   |---|---|
   | local services (tcp, loopback) | everything |
   | ``planner`` | everything, ``cmd_vel`` included |
-  | ``basestation`` | receive cameras, GNSS, odometry, paths, states, status, health; send ``estop`` |
+  | ``basestation`` | receive cameras, GNSS, odometry, paths, states, status, health; send ``estop`` and its heartbeat (``basestation/heartbeat``), nothing else: no data, no liveliness token |
   | any other identity | nothing |
 
 - On the base station, every vinenav command takes ``--zenoh-config certs/basestation.json5``
@@ -40,6 +40,7 @@ from schemas import (
     DGPS,
     ESTOP,
     HEALTH_KEYEXPR,
+    HEARTBEAT,
     NAV_STATE,
     ODOM,
     PATH,
@@ -50,8 +51,11 @@ from schemas import (
 ROBOT_TLS = "tls/0.0.0.0:7448"
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
                 "declare_liveliness_subscriber", "liveliness_query"]
-OBSERVE_MESSAGES = ["put", "declare_subscriber", "query", "reply", "liveliness_token", "declare_liveliness_subscriber",
-                    "liveliness_query"]
+# an observer may ask for what it watches (ingress), and what it watches reaches it (egress); it
+# puts nothing on those keys and holds no liveliness token there: no forged path, odometry, fix,
+# state or service health
+OBSERVE_ASK = ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"]
+OBSERVE_GET = ["put", "reply", "liveliness_token"]
 
 
 def _glob(topic) -> str:
@@ -62,6 +66,8 @@ def _glob(topic) -> str:
 
 
 OBSERVED = [_glob(t) for t in (RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, PATH, NAV_STATE, CLOCK)] + [HEALTH_KEYEXPR]
+#: the keys the base station owns: it may put on these and on nothing else
+BASE_STATION_KEYS = [ESTOP.key(), HEARTBEAT.key()]
 
 
 class CertError(ValueError):
@@ -140,13 +146,17 @@ def _tls(out: Path, name: str) -> dict:
 def access_control(commanders: list[str], observers: list[str]) -> dict:
     return {"enabled": True, "default_permission": "deny",
             "rules": [{"id": "everything", "permission": "allow", "messages": ALL_MESSAGES, "key_exprs": ["**"]},
-                      {"id": "observe", "permission": "allow", "messages": OBSERVE_MESSAGES, "key_exprs": OBSERVED},
-                      {"id": "stop", "permission": "allow", "messages": ["put"], "key_exprs": [ESTOP.key()]}],
+                      {"id": "observe", "permission": "allow", "flows": ["ingress"], "messages": OBSERVE_ASK,
+                       "key_exprs": OBSERVED},
+                      {"id": "watched", "permission": "allow", "flows": ["egress"], "messages": OBSERVE_GET,
+                       "key_exprs": OBSERVED},
+                      {"id": "base station", "permission": "allow", "flows": ["ingress", "egress"],
+                       "messages": ["put", "declare_subscriber"], "key_exprs": BASE_STATION_KEYS}],
             "subjects": [{"id": "local", "link_protocols": ["tcp"]},
                          {"id": "commanders", "cert_common_names": commanders},
                          {"id": "observers", "cert_common_names": observers}],
             "policies": [{"rules": ["everything"], "subjects": ["local", "commanders"]},
-                         {"rules": ["observe", "stop"], "subjects": ["observers"]}]}
+                         {"rules": ["observe", "watched", "base station"], "subjects": ["observers"]}]}
 
 
 def _check_hub(hub: str) -> None:

@@ -13,6 +13,7 @@ import yaml
 
 from vinenav import cliargs
 from vinenav.hardware.robot import load_robot
+from vinenav.runtime.estop import deadman_argument
 from vinenav.runtime import MonotonicClock
 from vinenav.sim.field import Field
 from vinenav.sim.spec import SpecError, load_spec
@@ -193,6 +194,7 @@ def arguments_sim(s: argparse.ArgumentParser) -> None:
     t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
                    help="inject a fault: frames-stop, depth-zero, dgps-loss or gnss-jump, from START (sim seconds, "
                    "or end-M: M metres before a lane end) for SECONDS")
+    deadman_argument(t)
     t = simsub.add_parser("random-vineyard", help="a vineyard drawn at random from wide distributions, built")
     t.add_argument("--seed", type=int, required=True, help="which one (900000-900999 are reserved for evaluation)")
     t.add_argument("-o", "--output", required=True, help="folder for world.xml, field.geojson, spec.yaml")
@@ -232,5 +234,5 @@ def run_sim(args: argparse.Namespace) -> int:
         run_cli = process_entry("sim", "run_cli")
 
         return run_cli(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
-                            tuple(args.always_render), args.seed, args.fault, args.start_x)
+                            tuple(args.always_render), args.seed, args.fault, args.start_x, args.deadman)
     return simtools.snapshot(args.spec, args.output, args.pose, *args.size)

@@ -38,6 +38,10 @@ def _toward(x: float, target: float, max_step: float) -> float:
     return target if abs(target - x) <= max_step else x + math.copysign(max_step, target - x)
 
 
+#: deceleration of a base whose e-stop holds (the motors braking: from 1 m/s to standstill in a third of a second)
+BRAKE_MPS2 = 3.0
+
+
 class DiffDriveBase:
     """``step(v, omega, dt)`` advances the base. Slip: each side's ground speed differs from its
     wheel speed by a slowly wandering fraction (``slip_std``); in-place turns scrub, so the
@@ -52,6 +56,7 @@ class DiffDriveBase:
         self.skid = skid
         self._slip = np.zeros(2)
         self._cmd = (0.0, 0.0)  # accel-limited command being executed
+        self.braking = False  # an e-stop holds: the motors brake at BRAKE_MPS2, not at the commanded rate
         self.state = BaseState(e, n, yaw)
         self._settle()
 
@@ -71,8 +76,9 @@ class DiffDriveBase:
         v_cmd = float(np.clip(v_cmd, -r.max_speed_mps, r.max_speed_mps))
         omega_cmd = float(np.clip(omega_cmd, -r.max_yaw_rate_radps, r.max_yaw_rate_radps))
         v, w = self._cmd
-        v = _toward(v, v_cmd, r.max_accel_mps2 * dt)
-        w = _toward(w, omega_cmd, r.max_yaw_accel_radps2 * dt)
+        brake = BRAKE_MPS2 / r.max_accel_mps2 if self.braking else 1.0  # harder, never softer
+        v = _toward(v, v_cmd, max(1.0, brake) * r.max_accel_mps2 * dt)
+        w = _toward(w, omega_cmd, max(1.0, brake) * r.max_yaw_accel_radps2 * dt)
         self._cmd = (v, w)
         half = r.track_m / 2
         wl, wr = v - w * half, v + w * half  # wheel surface speeds the MCU drives
