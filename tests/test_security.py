@@ -147,19 +147,20 @@ def test_certs_refuse_to_replace_a_ca_and_the_hub_stays_on_loopback(robot, tmp_p
     assert prof["mode"] == "client" and prof["transport"]["link"]["tls"]["enable_mtls"] is True
 
 
-def test_certs_take_the_hub_from_the_option_or_the_environment(tmp_path, monkeypatch, capsys):
+def test_certs_take_the_gateway_endpoint_from_the_option_or_the_environment(tmp_path, monkeypatch, capsys):
     from vinenav.runtime.security import main_certs
 
-    def hub_of(folder):
+    def local_of(folder):
         return json.loads((folder / "robot.json5").read_text())["listen"]["endpoints"][0]
 
-    monkeypatch.delenv("VINENAV_ZENOH_HUB", raising=False)
+    for var in ("VINENAV_ZENOH_HUB", "VINENAV_ZENOH_GATEWAY"):
+        monkeypatch.delenv(var, raising=False)
     assert main_certs(str(tmp_path / "a"), ["127.0.0.1"], 7448, False) == 0
-    assert hub_of(tmp_path / "a") == "tcp/127.0.0.1:7447"
-    monkeypatch.setenv("VINENAV_ZENOH_HUB", "tcp/127.0.0.1:17447")
+    assert local_of(tmp_path / "a") == "tcp/127.0.0.1:7449"
+    monkeypatch.setenv("VINENAV_ZENOH_GATEWAY", "tcp/127.0.0.1:17449")
     assert main_certs(str(tmp_path / "b"), ["127.0.0.1"], 7448, False) == 0
-    assert hub_of(tmp_path / "b") == "tcp/127.0.0.1:17447"
-    assert main_certs(str(tmp_path / "c"), ["127.0.0.1"], 7448, False, hub="tcp/127.0.0.1:27447") == 0
-    assert hub_of(tmp_path / "c") == "tcp/127.0.0.1:27447"
-    assert main_certs(str(tmp_path / "d"), ["127.0.0.1"], 7448, False, hub="tcp/0.0.0.0:7447") == 2
+    assert local_of(tmp_path / "b") == "tcp/127.0.0.1:17449"
+    assert main_certs(str(tmp_path / "c"), ["127.0.0.1"], 7448, False, local="tcp/127.0.0.1:27449") == 0
+    assert local_of(tmp_path / "c") == "tcp/127.0.0.1:27449"
+    assert main_certs(str(tmp_path / "d"), ["127.0.0.1"], 7448, False, local="tcp/0.0.0.0:7449") == 2
     assert "must stay on loopback" in capsys.readouterr().err and not (tmp_path / "d").exists()  # nothing written

@@ -18,6 +18,7 @@ so that the row switch into lane 2 happens under the fault):
 | a 10 m DGPS jump 15 m before the lane end, for 30 s | the jump is refused against odometry: it switches rows with 0 interventions |
 | DGPS lost from 25 m before the lane end, for 45 s | the lane end comes on odometry: it switches rows with 0 interventions |
 | ``estop``: a stop from the base station while tracking, released 5 s later | the base holds zero from within 100 ms of the message, whatever the planner commands, until the release; then it carries on, 0 interventions |
+| ``estop-unauthorized``: a stop from a certificate of the robot's CA without the base-station identity | refused: it drives on, 0 interventions |
 | ``deadman``: the simulator run with ``--deadman 2``, the base station's heartbeat lost for 6 s | stopped within 2.2 s of the last heartbeat; carries on after heartbeats return and a person releases it |
 
 and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
@@ -26,8 +27,11 @@ failure: asking for help is what it should do). The runner listens on the
 same Zenoh network: the stop latency is the time from the kill to the first sign of the stop
 (``sim/event`` "planner gone" for the planner, the first zero ``cmd_vel`` for perception) as
 the runner receives it; for the stops, from the runner's ``estop`` (or its last heartbeat) to the
-simulator's ``e-stop: base stopped`` event. The runner plays the base station: it sends the stop,
-the heartbeat and the releases on the same network. It prints the table (fault, expected, observed, stop latency) and
+simulator's ``e-stop: base stopped`` event. For the three stop faults the launch runs behind the
+robot's gateway (``vinenav certs`` into the fault's folder, ``vinenav gateway`` on a loopback
+endpoint of its own) and the runner plays the base station over mutual TLS: the stop, the
+heartbeat and the releases come from the ``basestation`` certificate, the refused stop from a
+``visitor`` one. It prints the table (fault, expected, observed, stop latency) and
 writes ``faults.json`` and each fault's recording under ``-o``.
 """
 
@@ -58,7 +62,9 @@ class Fault:
     stop_within_ms: float | None = None
     seconds: float | None = None  # how long the run lasts (default: main's)
     switch: bool = False  # it must switch into lane 2 with no intervention at all
-    stop: str = ""  # the base station's part: "estop" (a stop, released after hold_s) or "deadman" (heartbeats lost)
+    # the base station's part: "estop" (a stop, released after hold_s), "unauthorized" (a stop from
+    # another identity) or "deadman" (heartbeats lost)
+    stop: str = ""
     hold_s: float = 5.0
 
 
@@ -78,6 +84,7 @@ FAULTS = [
     Fault("DGPS lost across the lane end", "switches rows, 0 interventions",
           sim=f"{NEAR_END} --fault dgps-loss@end-25:45", seconds=120, switch=True),
     Fault("estop", "held at zero within 100 ms until the release, then carries on", stop="estop", stop_within_ms=100),
+    Fault("estop-unauthorized", "refused: drives on", stop="unauthorized"),
     Fault("deadman", "stops within 2.2 s of the last heartbeat, carries on once released", sim="--deadman 2",
           stop="deadman", stop_within_ms=2200, hold_s=6.0),
 ]
@@ -157,6 +164,30 @@ def _listen(session, w: Watch):
                                                           NAV_STATE.key())]
 
 
+def _secure_link(out: Path, env: dict, identity: str):
+    """The robot's gateway for a stop fault, with certificates made in ``out/certs``: (the
+    gateway's process, a session of the base station with ``identity``'s certificate). ``env``
+    (the launch's) gets the gateway's local endpoint."""
+    import shutil
+
+    import zenoh
+
+    from vinenav.runtime.security import certs, client_profile, make_ca_identity
+
+    d = out / "certs"
+    shutil.rmtree(d, ignore_errors=True)
+    local, tls = free_local_endpoint(), int(free_local_endpoint().rsplit(":", 1)[1])
+    certs(str(d), ["127.0.0.1"], tls_port=tls, local=local)
+    if identity != "basestation":
+        make_ca_identity(d, identity)
+    env["VINENAV_ZENOH_GATEWAY"] = local
+    gw = subprocess.Popen([sys.executable, "-m", "vinenav", "gateway", "--profile", str(d / "robot.json5")], env=env,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    time.sleep(1.0)
+    conf = client_profile(d, identity, f"tls/127.0.0.1:{tls}")
+    return gw, zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
+
+
 def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
     from vinenav.launcher.run import find_compose
     from vinenav.runtime import ZenohOptions, open_session
@@ -167,7 +198,9 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
             p.unlink()
     hub = free_local_endpoint()
     env = dict(os.environ, FAULT_OUT=str(out), FAULT_SECONDS=f"{seconds + 15:.0f}", FAULT_SIM=f.sim,
-               FAULT_PERCEPTION=f.perception, VINENAV_ZENOH_HUB=hub, PYTHONUNBUFFERED="1")
+               FAULT_PERCEPTION=f.perception, VINENAV_ZENOH_HUB=hub, VINENAV_ZENOH_GATEWAY="", PYTHONUNBUFFERED="1")
+    gateway, link = _secure_link(out, env, "visitor" if f.stop == "unauthorized" else "basestation") if f.stop else (
+        None, None)
     proc = subprocess.Popen([sys.executable, "-m", "vinenav", "up", str(find_compose("faults.yaml"))], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     pids: dict[str, int] = {}
@@ -184,7 +217,7 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
     session = open_session(ZenohOptions(hub=hub))
     w = Watch()
     subs = _listen(session, w)
-    station = BaseStation(session)
+    station = BaseStation(link or session)
     if f.stop == "deadman":
         station.beating.set()  # the base station is there from the start
     res = {"fault": f.name, "expected": f.expected}
@@ -202,7 +235,7 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
         elif f.stop:
             t_fault = _strike(f, station, say, w)
         while time.monotonic() - t_fault < seconds - AT_S:
-            if f.stop and station.released_at is None and time.monotonic() - t_fault >= f.hold_s:
+            if f.stop in ("estop", "deadman") and station.released_at is None and time.monotonic() - t_fault >= f.hold_s:
                 _release(f, station, say)
             time.sleep(0.1)
         return _judge(f, w, t_fault, res, log_lines, station.released_at)
@@ -212,14 +245,20 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
             s.undeclare()
         session.close()
         stop_launch(proc)
+        if gateway is not None:
+            link.close()
+            stop_launch(gateway)
         (out / "launcher.log").write_text("\n".join(log_lines) + "\n")
 
 
 def _strike(f: Fault, station: BaseStation, say, w: Watch) -> float:
     """The base station's stop, or its heartbeat falling silent; returns when it struck."""
-    if f.stop == "estop":
+    if f.stop in ("estop", "unauthorized"):
         t = station.estop(True)
-        say(f"  {f.name}: e-stop from the base station at sim {w.sim_s:.1f} s")
+        for _ in range(9):  # a refused stop is refused every time
+            station.estop(True)
+        say(f"  {f.name}: e-stop from {'another identity' if f.stop == 'unauthorized' else 'the base station'} "
+            f"at sim {w.sim_s:.1f} s")
         return t
     station.beating.clear()
     say(f"  {f.name}: the base station's heartbeat stops at sim {w.sim_s:.1f} s")
@@ -264,7 +303,11 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str], 
         latency = (zero[0] - t_fault) * 1000 if zero else None
     held = True
     stop_parts: list[str] = []
-    if f.stop:
+    if f.stop == "unauthorized":
+        refused = not [t for t, k, d in events if t >= t_fault and d.startswith("e-stop: base stopped")]
+        stop_parts.append("refused: never stopped" if refused else "NOT refused: the base stopped")
+        held = refused
+    elif f.stop:
         latency, held = _stop_figures(f, events, speeds, t_fault, released, stop_parts)
     v_before = [v for t, v in speeds if t_fault - 3 <= t < t_fault]
     v_min = min((v for _, v in after[: max(1, len(after) // 2)]), default=None)

@@ -7,6 +7,13 @@ connects to it. Gossip then meshes the peers directly, so the first process may 
 others keep talking; whoever starts next takes the free well-known port over and the others
 reconnect to it.
 
+**The gateway's endpoint.** Every such session also connects, in the background, to the loopback
+endpoint where the robot's gateway to a base station listens for the robot's own services
+(``VINENAV_ZENOH_GATEWAY``, default ``tcp/127.0.0.1:7449`` beside the default hub; none beside
+another hub unless it is set). The gateway (``vinenav gateway``, ``runtime/security.py``) never
+takes the hub: whichever starts first, the services reach it when it comes (a retry every second)
+and it sees every service's topics directly.
+
 Multi-machine use names endpoints explicitly (``--connect``/``--listen`` or the
 ``VINENAV_ZENOH_CONNECT``/``VINENAV_ZENOH_LISTEN`` variables, comma separated) or a full Zenoh
 config file (``--zenoh-config``/``VINENAV_ZENOH_CONFIG``); with explicit endpoints nothing is
@@ -26,6 +33,7 @@ import zenoh
 log = logging.getLogger("vinenav.zenoh")
 
 DEFAULT_HUB = "tcp/127.0.0.1:7447"
+DEFAULT_GATEWAY = "tcp/127.0.0.1:7449"  # beside the hub (7447) and the gateway's TLS port (7448)
 EPHEMERAL = "tcp/127.0.0.1:0"
 
 
@@ -40,6 +48,7 @@ class ZenohOptions:
     connect: list[str] = field(default_factory=list)
     config_file: str | None = None
     hub: str = DEFAULT_HUB
+    gateway: str | None = None  # the robot gateway's local endpoint, reached in the background (None: none)
 
     @property
     def explicit(self) -> bool:
@@ -52,17 +61,19 @@ class ZenohOptions:
         def split(name: str) -> list[str]:
             return [e.strip() for e in env.get(name, "").split(",") if e.strip()]
 
+        hub = env.get("VINENAV_ZENOH_HUB", DEFAULT_HUB)
         return cls(
             mode=env.get("VINENAV_ZENOH_MODE", "peer"),
             listen=split("VINENAV_ZENOH_LISTEN"),
             connect=split("VINENAV_ZENOH_CONNECT"),
             config_file=env.get("VINENAV_ZENOH_CONFIG") or None,
-            hub=env.get("VINENAV_ZENOH_HUB", DEFAULT_HUB),
+            hub=hub,
+            gateway=env.get("VINENAV_ZENOH_GATEWAY", DEFAULT_GATEWAY if hub == DEFAULT_HUB else "") or None,
         )
 
     def to_env(self) -> dict[str, str]:
         """Environment that gives a child process the same options."""
-        out = {"VINENAV_ZENOH_MODE": self.mode, "VINENAV_ZENOH_HUB": self.hub}
+        out = {"VINENAV_ZENOH_MODE": self.mode, "VINENAV_ZENOH_HUB": self.hub, "VINENAV_ZENOH_GATEWAY": self.gateway or ""}
         if self.listen:
             out["VINENAV_ZENOH_LISTEN"] = ",".join(self.listen)
         if self.connect:
@@ -101,8 +112,9 @@ def build_config(opts: ZenohOptions, listen: list[str], connect: list[str]) -> z
         conf.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(connect))
-        # keep retrying in the background: services may start in any order
-        conf.insert_json5("connect/timeout_ms", "0")
+        # keep retrying in the background: services may start in any order (a timeout of 0 would
+        # mean one try; after this one the session opens and the retries go on)
+        conf.insert_json5("connect/timeout_ms", "100")
         conf.insert_json5("connect/exit_on_failure", "false")
         conf.insert_json5(
             "connect/retry",
@@ -122,13 +134,14 @@ def open_session(opts: ZenohOptions | None = None) -> zenoh.Session:
             # zenoh's message ends with the place in its own source ("... at /root/.cargo/..."): not the user's
             why = str(e).split("  at /")[0].rstrip(". ")
             raise ZenohConfigError(f"cannot open zenoh session: {why}") from None
+    gateway = [opts.gateway] if opts.gateway and opts.gateway != opts.hub else []
     try:
-        session = zenoh.open(build_config(opts, [opts.hub], []))
+        session = zenoh.open(build_config(opts, [opts.hub], gateway))
         log.debug("listening on the hub endpoint %s", opts.hub)
         return session
     except zenoh.ZError:
         pass  # someone already holds the hub port: join it
-    return zenoh.open(build_config(opts, [EPHEMERAL], [opts.hub]))
+    return zenoh.open(build_config(opts, [EPHEMERAL], [opts.hub, *gateway]))
 
 
 def env_int(name: str, value: str, lo: int, hi: int) -> int:

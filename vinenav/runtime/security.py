@@ -9,8 +9,10 @@ station watches over a network:
   ``robot.json5`` for the gateway, ``basestation.json5`` and ``planner.json5`` for the others.
   Keep ``ca.key`` off the robot.
 - On the robot, ``vinenav gateway --profile certs/robot.json5`` (``compose/gateway.yaml``)
-  is a Zenoh router on the local hub endpoint (``tcp/127.0.0.1:7447``, where every local service
-  connects as always) and on ``tls/0.0.0.0:7448`` for the network, with mutual TLS (a peer
+  is a Zenoh router on its own loopback endpoint (``tcp/127.0.0.1:7449``, which every local
+  service connects to in the background, ``runtime/config.py``: started before the stack or
+  after it, it sees every service directly, and the services keep their own mesh on the hub)
+  and on ``tls/0.0.0.0:7448`` for the network, with mutual TLS (a peer
   without a certificate from this CA cannot even connect) and access control by certificate:
 
   | who | may |
@@ -47,6 +49,7 @@ from schemas import (
     RGBD_TOPIC,
     RTK,
 )
+from vinenav.runtime.config import DEFAULT_GATEWAY
 
 ROBOT_TLS = "tls/0.0.0.0:7448"
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
@@ -135,6 +138,16 @@ def make_identity(out: Path, ca_key, ca_cert, name: str, hosts: list[str], days:
     return out / f"{name}.pem"
 
 
+def make_ca_identity(out: Path, name: str, hosts: list[str] | None = None) -> Path:
+    """Another certificate from the CA in ``out`` (its ``ca.key`` and ``ca.pem``)."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import serialization
+
+    ca_key = serialization.load_pem_private_key((out / "ca.key").read_bytes(), None)
+    ca_cert = x509.load_pem_x509_certificate((out / "ca.pem").read_bytes())
+    return make_identity(out, ca_key, ca_cert, name, hosts or [])
+
+
 def _tls(out: Path, name: str) -> dict:
     d = out.resolve()
     return {"root_ca_certificate": str(d / "ca.pem"), "enable_mtls": True,
@@ -159,17 +172,21 @@ def access_control(commanders: list[str], observers: list[str]) -> dict:
                          {"rules": ["observe", "watched", "base station"], "subjects": ["observers"]}]}
 
 
-def _check_hub(hub: str) -> None:
-    if not hub.startswith("tcp/127.0.0.1:"):
-        raise CertError(f"the gateway's hub {hub!r} must stay on loopback (tcp/127.0.0.1:PORT): only local "
-                        "services may reach it without a certificate")
+def _check_local(local: str) -> None:
+    if not local.startswith("tcp/127.0.0.1:"):
+        raise CertError(f"the gateway's local endpoint {local!r} must stay on loopback (tcp/127.0.0.1:PORT): only "
+                        "local services may reach it without a certificate")
 
 
-def robot_profile(out: Path, hub: str = "tcp/127.0.0.1:7447", tls_listen: str = ROBOT_TLS,
+def robot_profile(out: Path, local: str = DEFAULT_GATEWAY, tls_listen: str = ROBOT_TLS,
                   commanders: tuple[str, ...] = ("planner",), observers: tuple[str, ...] = ("basestation",)) -> dict:
-    _check_hub(hub)
-    return {"mode": "router", "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-            "listen": {"endpoints": [hub, tls_listen]}, "transport": {"link": {"tls": _tls(out, "robot")}},
+    """The gateway's Zenoh config: a router on ``local`` (the robot's services connect to it) and on
+    ``tls_listen``. Gossip stays on for the local peers (a router brokers between peers only with
+    it); clients, as the base station is, take no part in gossip."""
+    _check_local(local)
+    return {"mode": "router", "scouting": {"multicast": {"enabled": False},
+                                           "gossip": {"enabled": True, "multihop": False, "autoconnect": {"router": []}}},
+            "listen": {"endpoints": [local, tls_listen]}, "transport": {"link": {"tls": _tls(out, "robot")}},
             "access_control": access_control(list(commanders), list(observers))}
 
 
@@ -179,7 +196,7 @@ def client_profile(out: Path, name: str, robot_tls: str) -> dict:
             "transport": {"link": {"tls": _tls(out, name)}}}
 
 
-def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, hub: str = "tcp/127.0.0.1:7447",
+def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, local: str = DEFAULT_GATEWAY,
           overwrite: bool = False) -> list[Path]:
     out = Path(out_dir)
     if (out / "ca.pem").exists() and not overwrite:
@@ -187,14 +204,14 @@ def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, hub: str =
                         "(--overwrite to start again)")
     if not robot_hosts:
         raise CertError("name the robot's address(es) with --robot-host (the base station connects to it)")
-    _check_hub(hub)  # before anything is written
+    _check_local(local)  # before anything is written
     out.mkdir(parents=True, exist_ok=True)
     ca_key, ca_cert = make_ca(out)
     made = [out / "ca.pem"]
     for name in ("robot", "planner", "basestation"):
         made.append(make_identity(out, ca_key, ca_cert, name, robot_hosts if name == "robot" else []))
     robot_ep = f"tls/{robot_hosts[0]}:{tls_port}"
-    profiles = {"robot.json5": robot_profile(out, hub, f"tls/0.0.0.0:{tls_port}"),
+    profiles = {"robot.json5": robot_profile(out, local, f"tls/0.0.0.0:{tls_port}"),
                 "basestation.json5": client_profile(out, "basestation", robot_ep),
                 "planner.json5": client_profile(out, "planner", robot_ep)}
     for fname, conf in profiles.items():
@@ -203,12 +220,13 @@ def certs(out_dir: str, robot_hosts: list[str], tls_port: int = 7448, hub: str =
     return made
 
 
-def main_certs(out: str, robot_hosts: list[str], tls_port: int, overwrite: bool, hub: str | None = None) -> int:
+def main_certs(out: str, robot_hosts: list[str], tls_port: int, overwrite: bool, local: str | None = None) -> int:
     from vinenav.runtime.config import ZenohConfigError, ZenohOptions
 
     try:
-        hub = hub or ZenohOptions.from_env().hub  # the hub the robot's services use (VINENAV_ZENOH_HUB)
-        made = certs(out, robot_hosts, tls_port, hub, overwrite=overwrite)
+        # where the robot's services look for the gateway (VINENAV_ZENOH_GATEWAY)
+        local = local or ZenohOptions.from_env().gateway or DEFAULT_GATEWAY
+        made = certs(out, robot_hosts, tls_port, local, overwrite=overwrite)
     except (CertError, ZenohConfigError) as e:
         print(f"vinenav certs: {e}", file=sys.stderr)
         return 2
@@ -246,12 +264,12 @@ def arguments_certs(s: argparse.ArgumentParser) -> None:
     s.add_argument("--robot-host", action="append", default=[], help="the robot's address as the base station reaches it (repeatable)")
     s.add_argument("--tls-port", type=int, default=7448)
     s.add_argument("--overwrite", action="store_true", help="make a new CA even if the folder has one")
-    s.add_argument("--hub", metavar="ENDPOINT", help="the loopback endpoint the robot's own services meet on, which "
-                   "the gateway listens on too (default: VINENAV_ZENOH_HUB, else tcp/127.0.0.1:7447)")
+    s.add_argument("--local", metavar="ENDPOINT", help="the loopback endpoint the gateway listens on for the robot's "
+                   f"own services (default: VINENAV_ZENOH_GATEWAY, else {DEFAULT_GATEWAY})")
 
 
 def run_certs(args: argparse.Namespace) -> int:
-    return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite, args.hub)
+    return main_certs(args.output, args.robot_host, args.tls_port, args.overwrite, args.local)
 
 
 def arguments_gateway(s: argparse.ArgumentParser) -> None:
