@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import math
 import re
 from pathlib import Path
@@ -14,9 +15,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from schemas import DGPS
 from services.gnss import nmea, novatel
 from services.gnss.lines import LineSplitter
 from services.gnss.main import SourceError, parse_source
+from vinenav.runtime import MemoryBus
 
 DATA = Path(__file__).with_name("data") / "gnss"
 NOVATEL = (DATA / "novatel-ascii-logs.txt").read_text().splitlines()
@@ -571,3 +574,63 @@ def test_fuzz_byte_streams_frame_without_error(chunks):
         for line in sp.feed(c):
             assert "\n" not in line and len(line) <= 256
             sane(dec.feed(line, 0))
+
+
+def test_a_tcp_stream_that_stalls_is_reported_down_and_opened_again(caplog):
+    """A receiver's TCP stream that stays open but stops sending is a source gone quiet: reported
+    DOWN as stalled and connected again, not waited on forever."""
+    from services.gnss.main import Source, SourceHealth, read_source
+
+    connections = []
+
+    async def scenario():
+        async def handle(reader, writer):
+            connections.append(1)
+            writer.write((gga() + "\r\n").encode())
+            await writer.drain()
+            await asyncio.sleep(30)  # open, silent
+
+        server = await asyncio.start_server(handle, "127.0.0.1", 0)
+        src = Source("tcp", "127.0.0.1", server.sockets[0].getsockname()[1])
+        bus, stop = MemoryBus(), asyncio.Event()
+        health = SourceHealth(src, DGPS, nmea.DuroDecoder())
+        task = asyncio.ensure_future(read_source(bus, src, health.decoder, DGPS, stop, 0.1, health=health,
+                                                 stall_s=0.4))
+        await asyncio.sleep(1.5)
+        stop.set()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        server.close()
+        return bus.messages(DGPS), health
+
+    with caplog.at_level(logging.WARNING, logger="vinenav.gnss"):
+        fixes, health = asyncio.run(scenario())
+    assert len(connections) >= 2  # opened again after the stall
+    assert "stalled, no data for 0.4 s" in caplog.text and "DOWN" in caplog.text
+    assert len(fixes) >= 2 and health.fixes == len(fixes)  # each connection's fix still came through
+
+
+def test_a_receiver_log_plays_as_a_source_in_a_loop(tmp_path):
+    from services.gnss.main import read_source
+
+    log_file = tmp_path / "duro.log"
+    log_file.write_text(gga() + "\r\n" + gga(lat="4807.100") + "\r\n")
+    src = parse_source(f"file:{log_file}@50")
+    assert (src.kind, src.rate) == ("file", 50)
+    with pytest.raises(SourceError, match="file:LOG"):
+        parse_source("file:x@fast")
+
+    async def scenario():
+        bus, stop = MemoryBus(), asyncio.Event()
+        task = asyncio.ensure_future(read_source(bus, src, nmea.DuroDecoder(), DGPS, stop))
+        await asyncio.sleep(0.5)
+        stop.set()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        return bus.messages(DGPS)
+
+    fixes = asyncio.run(scenario())
+    assert len(fixes) >= 8  # about 25 lines in 0.5 s, both again and again
+    assert len({round(f.lat_deg, 5) for f in fixes}) == 2

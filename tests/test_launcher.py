@@ -150,3 +150,30 @@ services:
     assert "main    | saw True" in text
     assert "never   | [vinenav up] not started: broken did not complete successfully" in text
     assert "should not run" not in text
+
+
+def test_a_service_waiting_for_one_that_does_not_come_up_is_told_why(tmp_path, spawn):
+    """The camera keeps failing (no device): the launcher says, while perception waits for it,
+    that it has exited and restarted, with its code and the last line it printed."""
+    compose = tmp_path / "nodevice.yaml"
+    compose.write_text(f"""
+services:
+  camera:
+    command: ["{sys.executable}", "-c", "print('no RealSense camera found'); raise SystemExit(2)"]
+    restart: always
+  perception:
+    command: ["{sys.executable}", "-c", "print('up')"]
+    depends_on:
+      camera: {{condition: service_healthy}}
+""")
+    up = spawn("up", str(compose))
+    lines = Lines(up)
+    try:
+        said = lines.wait_for(r"perception \| \[vinenav up\] waiting \d+ s for camera to be healthy", timeout=20)
+    finally:
+        up.send_signal(signal.SIGINT)
+        up.wait(timeout=10)
+    assert said, lines.text()
+    assert re.search(r"waiting \d+ s for camera to be healthy: started \d+ times, last exit code 2: "
+                     r"'no RealSense camera found'", lines.text())
+    assert "perception | up" not in lines.text()

@@ -6,8 +6,11 @@ serial port or a TCP stream. Outputs: ``gps/rtk`` (one per INSPVA / INSPVAX, or 
 without an INS), ``gps/dgps`` (one per GGA), stamped on arrival with the injected clock.
 
 SOURCE is ``/dev/ttyUSB0`` or ``serial:/dev/ttyUSB0@115200`` (pyserial, 8N1), ``tcp:HOST:PORT``
-(a receiver's or an NTRIP caster's port). A source that fails or goes away is opened again with
-a backoff; every line is counted by what it became (fix, no fix, kept, ignored, unknown, bad
+(a receiver's or an NTRIP caster's port), or ``file:LOG[@LINES_PER_S]``: a receiver's log played
+in a loop at that many lines a second (default 20), for a robot stack with no receiver attached
+(``compose/robot.yaml``'s emulated profile). A source that fails or goes away, or that stalls (no
+byte for ``STALL_S``: a TCP stream or a port that stays open but says nothing), is reported down
+and opened again with a backoff; every line is counted by what it became (fix, no fix, kept, ignored, unknown, bad
 checksum, bad field, out of range, garbage; ``counts.OUTCOMES``), the first of each refused kind
 logged, and a summary per source logged every 10 s (up or down and why, lines, fixes, counts; a
 warning when lines arrive but no position comes of them). Nothing is lost silently, and a dead
@@ -37,23 +40,35 @@ OUTPUTS = (RTK, DGPS)
 
 
 
+STALL_S = 5.0  # no byte from an open source for this long: it has stalled (receivers talk at 10-20 Hz)
+FILE_LINES_PER_S = 20
+
+
 class SourceError(ValueError):
     pass
 
 
 @dataclass(frozen=True)
 class Source:
-    kind: str  # serial | tcp
-    target: str  # device path or host
-    rate: int = 115200  # baud (serial) or port (tcp)
+    kind: str  # serial | tcp | file
+    target: str  # device path, host or log file
+    rate: int = 115200  # baud (serial), port (tcp) or lines a second (file)
 
     def __str__(self) -> str:
+        if self.kind == "file":
+            return f"file:{self.target}@{self.rate}"
         return f"{self.target}@{self.rate}" if self.kind == "serial" else f"tcp:{self.target}:{self.rate}"
 
 
 def parse_source(text: str) -> Source:
-    """``/dev/ttyUSB0``, ``serial:/dev/ttyUSB0@115200`` or ``tcp:HOST:PORT``; SourceError otherwise."""
+    """``/dev/ttyUSB0``, ``serial:/dev/ttyUSB0@115200``, ``tcp:HOST:PORT`` or ``file:LOG[@LINES_PER_S]``;
+    SourceError otherwise."""
     t = text.strip()
+    if t.startswith("file:"):
+        path, _, rate = t[5:].rpartition("@") if "@" in t[5:] else (t[5:], "", "")
+        if not path or (rate and not (rate.isdigit() and int(rate) > 0)):
+            raise SourceError(f"{text!r}: expected file:LOG[@LINES_PER_S]")
+        return Source("file", path, int(rate or FILE_LINES_PER_S))
     if t.startswith("tcp:"):
         host, _, port = t[4:].rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
@@ -71,13 +86,37 @@ def parse_source(text: str) -> Source:
 
 
 
-async def _chunks(src: Source, stop: asyncio.Event):
-    """Raw bytes of one source until it fails (raises OSError) or ``stop`` is set."""
+async def _played(src: Source, stop: asyncio.Event):
+    """A log file's lines, ``src.rate`` a second, from its start again at its end."""
+    from pathlib import Path
+
+    try:
+        lines = Path(src.target).read_bytes().splitlines(keepends=True)
+    except OSError as e:
+        raise OSError(f"{src}: {e.strerror or e}") from None
+    if not lines:
+        raise OSError(f"{src}: the log is empty")
+    k = 0
+    while not stop.is_set():
+        yield lines[k % len(lines)]
+        k += 1
+        await asyncio.sleep(1.0 / src.rate)
+
+
+async def _chunks(src: Source, stop: asyncio.Event, stall_s: float = STALL_S):
+    """Raw bytes of one source until it fails or stalls (raises OSError) or ``stop`` is set."""
+    if src.kind == "file":
+        async for data in _played(src, stop):
+            yield data
+        return
     if src.kind == "tcp":
         reader, writer = await asyncio.open_connection(src.target, src.rate)
         try:
             while not stop.is_set():
-                data = await reader.read(4096)
+                try:
+                    data = await asyncio.wait_for(reader.read(4096), stall_s)
+                except TimeoutError:
+                    raise OSError(f"{src}: stalled, no data for {stall_s:g} s (the connection stays open)") from None
                 if not data:
                     raise OSError(f"{src}: connection closed")
                 yield data
@@ -104,7 +143,10 @@ async def _chunks(src: Source, stop: asyncio.Event):
     th.start()
     try:
         while not stop.is_set():
-            item = await q.get()
+            try:
+                item = await asyncio.wait_for(q.get(), stall_s)
+            except TimeoutError:
+                raise OSError(f"{src}: stalled, no data for {stall_s:g} s (the port is open)") from None
             if isinstance(item, Exception):
                 raise OSError(f"{src}: {item}")
             yield item
@@ -133,7 +175,7 @@ class SourceHealth:
 
 
 async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event, backoff_max_s: float = 5.0,
-                      health: SourceHealth | None = None, report_s: float = 10.0) -> None:
+                      health: SourceHealth | None = None, report_s: float = 10.0, stall_s: float = STALL_S) -> None:
     """Decode one source into ``topic`` until ``stop``; reopen it with a backoff when it fails.
 
     Never raises (but for cancellation): a source that fails in any way is logged, marked down
@@ -148,7 +190,7 @@ async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event
     fixes_at_report = 0
     while not stop.is_set():
         try:
-            async for data in _chunks(src, stop):
+            async for data in _chunks(src, stop, stall_s):
                 if not h.up:
                     log.info("%s: up", src)
                 h.up, h.down_since_ns, backoff = True, None, 0.5
@@ -215,8 +257,10 @@ def main(rtk: str | None, dgps: str | None) -> int:
 
 
 def arguments_gnss(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
-    s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD or tcp:HOST:PORT")
+    s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD, tcp:HOST:PORT "
+                   "or file:LOG[@LINES_PER_S] (a log played in a loop)")
+    s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD, tcp:HOST:PORT "
+                   "or file:LOG[@LINES_PER_S]")
     s.add_argument("--check", nargs="+", metavar="LOG", help="decode receiver log files offline and count every line by outcome")
     s.add_argument("--json", action="store_true", help="with --check: one JSON line with every file's counts")
 

@@ -3,6 +3,9 @@
 - starts services in ``depends_on`` order (``service_healthy`` waits for the dependency's
   liveliness token ``health/<name>``);
 - prefixes every line a service prints with its name;
+- says, every ``WAITING_SAY_S`` while a service waits for a dependency to be healthy, why that
+  one is not: not started, started without a health token yet, or exiting and restarting (with
+  its exit code and the last line it printed);
 - restarts per ``restart:`` with exponential backoff (0.5 s doubling to 10 s, reset after 10 s
   of healthy running);
 - on Ctrl-C / SIGTERM sends SIGTERM to every service at once and SIGKILL to whatever is left
@@ -35,6 +38,7 @@ BACKOFF_START_S = 0.5
 BACKOFF_MAX_S = 10.0
 STABLE_S = 10.0
 HEALTHY_TIMEOUT_S = 60.0
+WAITING_SAY_S = 5.0
 
 _COLOURS = ["36", "33", "35", "32", "34", "31", "96", "93", "95", "92"]
 
@@ -54,6 +58,7 @@ class ServiceState:
     proc: asyncio.subprocess.Process | None = None
     starts: int = 0
     last_code: int | None = None
+    last_line: str = ""  # the last line it printed
     started: asyncio.Event = field(default_factory=asyncio.Event)
     ended: asyncio.Event = field(default_factory=asyncio.Event)
 
@@ -112,24 +117,47 @@ class Launcher:
                 line = await proc.stdout.read(65536)
             if not line:
                 return
-            self.say(st.name, line.decode(errors="replace").rstrip("\n"))
+            text = line.decode(errors="replace").rstrip("\n")
+            if text.strip():
+                st.last_line = text.strip()
+            self.say(st.name, text)
 
-    async def _wait_healthy(self, name: str) -> None:
+    def _why_not_healthy(self, name: str) -> str:
+        dep = self.states[name]
+        if dep.proc is None:
+            return "not started yet" + (": it waits for " + ", ".join(dep.spec.depends_on) if dep.spec.depends_on else "")
+        if dep.proc.returncode is None and dep.starts <= 1:
+            return f"running (pid {dep.proc.pid}) but no health token yet"
+        said = f": {dep.last_line[:160]!r}" if dep.last_line else ""
+        return f"started {dep.starts} times, last exit code {dep.last_code}{said}"
+
+    async def _wait_healthy(self, name: str, waiter: str = "") -> None:
         assert self.bus is not None
         loop = asyncio.get_running_loop()
-        deadline = loop.time() + HEALTHY_TIMEOUT_S
+        t0 = loop.time()
+        deadline, next_say = t0 + HEALTHY_TIMEOUT_S, t0 + WAITING_SAY_S
         while name not in await self.bus.live_services(0.3):
             if self._stopping.is_set():
                 return
             if loop.time() > deadline:
-                raise TimeoutError(f"{name} did not become healthy within {HEALTHY_TIMEOUT_S:.0f} s")
+                raise TimeoutError(f"{name} did not become healthy within {HEALTHY_TIMEOUT_S:.0f} s "
+                                   f"({self._why_not_healthy(name)})")
+            if waiter and loop.time() >= next_say:
+                next_say += WAITING_SAY_S
+                self.say(waiter, f"[vinenav up] waiting {loop.time() - t0:.0f} s for {name} to be healthy: "
+                                 f"{self._why_not_healthy(name)}")
             await asyncio.sleep(0.1)
 
     async def _supervise(self, st: ServiceState) -> None:
         for dep, cond in st.spec.depends_on.items():
             await self.states[dep].started.wait()
             if cond.condition == "service_healthy":
-                await self._wait_healthy(dep)
+                try:
+                    await self._wait_healthy(dep, st.name)
+                except TimeoutError as e:  # said now, not when the rest of the launch ends
+                    self.say(st.name, f"[vinenav up] not started: {e}")
+                    st.ended.set()
+                    return
             elif cond.condition == "service_completed_successfully":
                 await self.states[dep].ended.wait()
                 if self.states[dep].last_code != 0:
