@@ -5,8 +5,21 @@
 #   FIELD=fields/crt.geojson LANES=1-4 vinenav up compose/robot.yaml
 # PERCEPTION_WEIGHTS=adapted.pt runs other weights than the packaged ones (vinenav train).
 # Nothing here talks to a simulator; the base stops by itself (driver watchdog, MCU timeout)
-# when the planner or the link dies.
+# when the planner or the link dies. The planner stops the base when perception or the camera
+# dies and picks its sequence up where it stood when it is restarted (STATE_FILE).
+#
+# No hardware (a laptop, a CI machine): the same services on a Husky emulator (a pty), the
+# camera's test pattern and the receivers' logs played in a loop, a field map made for crt:
+#   vinenav up compose/robot.yaml --env-file compose/emulated.env
+# The robot then stands and says why (no path on a test pattern); everything else runs as on
+# the robot: status, listen, record, the base station, the e-stop.
 services:
+  husky_emulator:  # no hardware: a Husky MCU on a pseudo-terminal at HUSKY_PORT
+    command: vinenav husky-emulator --link ${HUSKY_PORT:-/dev/husky}
+    profiles: [emulated]
+  field:  # no hardware: a field map to plan on
+    command: vinenav sim make-vineyard ${VINEYARD:-crt} -o ${EMULATED_OUT:-runs/emulated}/vineyard
+    profiles: [emulated]
   base_driver:
     command: vinenav base-driver --port ${HUSKY_PORT:-/dev/husky} --baud 115200
     environment:
@@ -18,7 +31,7 @@ services:
       VINENAV_CLOCK: monotonic
     restart: always
   camera:
-    command: vinenav camera --source realsense --serials ${CAM_SERIALS:?CAM_SERIALS=front=SERIAL,back=SERIAL,left=SERIAL,right=SERIAL} --rate 15 --size 640x480
+    command: vinenav camera --source ${CAMERA:-realsense} --serials=${CAM_SERIALS:-} --rate ${CAM_RATE:-15} --size ${CAM_SIZE:-640x480}
     environment:
       VINENAV_CLOCK: monotonic
     restart: always
@@ -32,10 +45,10 @@ services:
     depends_on:
       camera: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0}
+    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0} --require perception,camera --state-file ${STATE_FILE:-runs/robot/planner-state.json}
     environment:
       VINENAV_CLOCK: monotonic
-    restart: on-failure:3
+    restart: always
     depends_on:
       perception: {condition: service_healthy}
       base_driver: {condition: service_healthy}

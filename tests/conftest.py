@@ -20,7 +20,7 @@ def zenoh_env(monkeypatch) -> dict[str, str]:
     """An isolated local Zenoh network: a private hub port for this test's processes."""
     hub = f"tcp/127.0.0.1:{free_port()}"
     monkeypatch.setenv("VINENAV_ZENOH_HUB", hub)
-    for k in ("VINENAV_ZENOH_CONNECT", "VINENAV_ZENOH_LISTEN", "VINENAV_ZENOH_CONFIG"):
+    for k in ("VINENAV_ZENOH_CONNECT", "VINENAV_ZENOH_LISTEN", "VINENAV_ZENOH_CONFIG", "VINENAV_ZENOH_GATEWAY"):
         monkeypatch.delenv(k, raising=False)
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"

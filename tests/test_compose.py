@@ -118,3 +118,51 @@ def test_a_trial_launch_sets_only_what_the_compose_files_read():
     assert env["NAV_MAX_S"] == "900" and env["NAV_START_LANE"] == "2" and env["NAV_SKIP"] == "1"
     read = (COMPOSE / "sim.yaml").read_text() + (COMPOSE / "rtk.yaml").read_text()
     assert [k for k in env if "${" + k not in read] == []
+
+
+def test_profiles_run_only_when_active_and_their_variables_are_not_read():
+    text = """
+services:
+  always:
+    command: vinenav listen odom
+  emulator:
+    command: vinenav husky-emulator --link ${NEEDED:?only the emulated profile needs it}
+    profiles: [emulated]
+"""
+    c = parse_compose(text, env={})
+    assert list(c.services) == ["always"]  # and NEEDED was not asked for
+    c = parse_compose(text, env={"COMPOSE_PROFILES": "emulated", "NEEDED": "/tmp/h"})
+    assert list(c.services) == ["always", "emulator"] and c.services["emulator"].command[-1] == "/tmp/h"
+    assert list(parse_compose(text, env={"NEEDED": "x"}, profiles=["emulated"]).services) == ["always", "emulator"]
+    with pytest.raises(ComposeError, match="NEEDED"):
+        parse_compose(text, env={"COMPOSE_PROFILES": "emulated"})
+
+
+def test_an_env_file_is_read_as_docker_compose_reads_it(tmp_path):
+    from vinenav.launcher.compose import read_env_file
+
+    f = tmp_path / "x.env"
+    f.write_text("# a comment\n\nCAMERA=testpattern\nFIELD = 'runs/f.geojson'\n")
+    assert read_env_file(f) == {"CAMERA": "testpattern", "FIELD": "runs/f.geojson"}
+    f.write_text("CAMERA testpattern\n")
+    with pytest.raises(ComposeError, match="x.env:1: expected NAME=value"):
+        read_env_file(f)
+
+
+def test_the_robot_file_runs_without_hardware_in_its_emulated_profile():
+    """compose/robot.yaml with compose/emulated.env: the emulator and the field map join the
+    robot's services, the camera is the test pattern, the receivers play their logs, and the
+    planner drives on perception and the camera with a state file."""
+    from vinenav.launcher.compose import load_compose, read_env_file
+
+    env = read_env_file(COMPOSE / "emulated.env")
+    c = load_compose(COMPOSE / "robot.yaml", env=env)
+    assert {"husky_emulator", "field", "base_driver", "gnss", "camera", "perception", "planner"} <= set(c.services)
+    assert c.services["camera"].command[:4] == ["vinenav", "camera", "--source", "testpattern"]
+    assert "file:tests/data/gnss/novatel-ascii-logs.txt@40" in c.services["gnss"].command
+    for log in ("novatel-ascii-logs.txt", "gpsd-nmea-rtk.log"):
+        assert (COMPOSE.parent / "tests" / "data" / "gnss" / log).is_file()
+    planner = c.services["planner"].command
+    assert planner[planner.index("--require") + 1] == "perception,camera" and "--state-file" in planner
+    hardware = load_compose(COMPOSE / "robot.yaml", env={"CAM_SERIALS": "front=1", "FIELD": "f.geojson"})
+    assert "husky_emulator" not in hardware.services and "realsense" in hardware.services["camera"].command

@@ -177,3 +177,33 @@ services:
     assert re.search(r"waiting \d+ s for camera to be healthy: started \d+ times, last exit code 2: "
                      r"'no RealSense camera found'", lines.text())
     assert "perception | up" not in lines.text()
+
+
+@pytest.mark.slow
+def test_the_robot_stack_runs_with_no_hardware(tmp_path, spawn, zenoh_env):
+    """``vinenav up compose/robot.yaml --env-file compose/emulated.env`` as a user runs it: every
+    robot service comes up on the emulator, the test pattern and the played receiver logs; the
+    base reports, the receivers give fixes, and the planner stands, saying why."""
+    em = tmp_path / "em"
+    env = dict(zenoh_env, HUSKY_PORT=str(tmp_path / "husky"), EMULATED_OUT=str(em),
+               FIELD=str(em / "vineyard" / "field.geojson"), RUN_MCAP=str(em / "run.mcap"),
+               STATE_FILE=str(em / "state.json"), CAM_SIZE="160x120", CAM_RATE="5")
+    up = spawn("up", "compose/robot.yaml", "--env-file", "compose/emulated.env", env=env, cwd=ROOT)
+    lines = Lines(up)
+    try:
+        assert lines.wait_for(r"planner\s+\| \[vinenav up\] started", timeout=120), lines.text()
+        time.sleep(6)
+        status = subprocess.run(vinenav_cmd("status", "--json"), env=env, capture_output=True, text=True, timeout=30)
+        got = {}
+        for key in ("odom", "gps/rtk", "gps/dgps", "base/status", "nav/state"):
+            r = subprocess.run(vinenav_cmd("listen", key, "--count", "2", "--echo"), env=env, capture_output=True,
+                               text=True, timeout=30)
+            got[key] = r.stdout
+    finally:
+        up.send_signal(signal.SIGINT)
+        up.wait(timeout=20)
+    live = set(json.loads(status.stdout)["services"])
+    assert {"base_driver", "gnss", "camera", "perception", "planner"} <= live, status.stdout
+    assert all("received 2 messages" in got[k] for k in got), got
+    assert '"connected": true' in got["base/status"].replace("'", '"').replace("True", "true")
+    assert "no path" in got["nav/state"] or "HELP" in got["nav/state"], got["nav/state"]

@@ -33,7 +33,7 @@ CONTAINER_ONLY_KEYS = frozenset({
     "container_name", "labels", "logging", "healthcheck", "stop_grace_period", "stop_signal", "user",
     "ulimits", "cap_add", "cap_drop", "group_add", "init", "tty", "stdin_open", "deploy", "hostname",
     "extra_hosts", "shm_size", "platform", "runtime", "security_opt", "env_file", "ports", "expose",
-    "profiles", "pull_policy", "entrypoint", "tmpfs", "sysctls", "mem_limit", "cpus",
+    "pull_policy", "entrypoint", "tmpfs", "sysctls", "mem_limit", "cpus",
 })
 
 
@@ -207,7 +207,28 @@ def _describe(err: ValidationError, path: str) -> str:
     return "\n".join(lines)
 
 
-def parse_compose(text: str, path: str = "<compose>", env: dict[str, str] | None = None) -> ComposeFile:
+def active_profiles(env: dict[str, str] | None = None, given: list[str] | None = None) -> set[str]:
+    """The profiles a launch runs: those given, else ``COMPOSE_PROFILES`` (comma separated), as
+    docker compose takes them."""
+    if given:
+        return {p.strip() for p in given if p.strip()}
+    env = os.environ if env is None else env
+    return {p.strip() for p in env.get("COMPOSE_PROFILES", "").split(",") if p.strip()}
+
+
+def _in_profiles(spec: dict, active: set[str]) -> bool:
+    """docker compose's rule: a service without ``profiles`` always runs, one with them only
+    when one of them is active."""
+    named = spec.pop("profiles", None)
+    if named is None:
+        return True
+    if isinstance(named, str):
+        named = [named]
+    return bool(set(map(str, named)) & active)
+
+
+def parse_compose(text: str, path: str = "<compose>", env: dict[str, str] | None = None,
+                  profiles: list[str] | None = None) -> ComposeFile:
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as e:
@@ -217,6 +238,10 @@ def parse_compose(text: str, path: str = "<compose>", env: dict[str, str] | None
     raw = {k: v for k, v in raw.items() if not str(k).startswith("x-")}
     services = raw.get("services")
     if isinstance(services, dict):
+        active = active_profiles(env, profiles)
+        # a service of a profile not run is left out before its variables are read
+        raw["services"] = services = {n: sp for n, sp in services.items()
+                                      if not isinstance(sp, dict) or _in_profiles(sp, active)}
         for name, spec in services.items():
             if isinstance(spec, dict):
                 services[name] = {k: v for k, v in spec.items()
@@ -233,8 +258,26 @@ def parse_compose(text: str, path: str = "<compose>", env: dict[str, str] | None
         raise ComposeError(_describe(e, path)) from None
 
 
-def load_compose(path: str | os.PathLike, env: dict[str, str] | None = None) -> ComposeFile:
+def load_compose(path: str | os.PathLike, env: dict[str, str] | None = None,
+                 profiles: list[str] | None = None) -> ComposeFile:
     p = Path(path)
     if not p.is_file():
         raise ComposeError(f"{p}: no such compose file")
-    return parse_compose(p.read_text(), str(p), env)
+    return parse_compose(p.read_text(), str(p), env, profiles)
+
+
+def read_env_file(path: str | os.PathLike) -> dict[str, str]:
+    """docker compose's ``--env-file``: ``NAME=value`` lines, ``#`` comments, blank lines."""
+    p = Path(path)
+    if not p.is_file():
+        raise ComposeError(f"{p}: no such env file")
+    out = {}
+    for k, line in enumerate(p.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        name, sep, value = line.partition("=")
+        if not sep or not re.fullmatch(r"[A-Za-z_]\w*", name.strip()):
+            raise ComposeError(f"{p}:{k}: expected NAME=value, got {line!r}")
+        out[name.strip()] = value.strip().strip('"').strip("'")
+    return out

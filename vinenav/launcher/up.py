@@ -262,11 +262,14 @@ class Launcher:
         return self.exit_code
 
 
-def up(path: str, abort_on_exit: bool = False) -> int:
-    from vinenav.launcher.compose import ComposeError, load_compose
+def up(path: str, abort_on_exit: bool = False, profiles: list[str] | None = None, env_file: str | None = None) -> int:
+    from vinenav.launcher.compose import ComposeError, load_compose, read_env_file
 
     try:
-        compose = load_compose(path)
+        if env_file:  # as docker compose: what the shell sets wins over the file
+            for name, value in read_env_file(env_file).items():
+                os.environ.setdefault(name, value)
+        compose = load_compose(path, profiles=profiles)
     except ComposeError as e:
         print(f"vinenav up: {e}", file=sys.stderr)
         return 2
@@ -279,7 +282,10 @@ def up(path: str, abort_on_exit: bool = False) -> int:
 def arguments_up(s: argparse.ArgumentParser) -> None:
     s.add_argument("compose", help="compose/FILE.yaml")
     s.add_argument("--abort-on-exit", action="store_true", help="stop everything when one service exits for good")
+    s.add_argument("--profile", action="append", metavar="NAME", help="also run the services of this profile "
+                   "(repeatable; default: COMPOSE_PROFILES); services without profiles always run")
+    s.add_argument("--env-file", metavar="FILE", help="NAME=value lines for the file's variables (the shell's win)")
 
 
 def run_up(args: argparse.Namespace) -> int:
-    return up(args.compose, args.abort_on_exit)
+    return up(args.compose, args.abort_on_exit, args.profile, args.env_file)
