@@ -1,6 +1,6 @@
 # The fault suite's stack (vinenav faults): the simulated vineyard in real time, perception and
 # the planner restarted by the launcher when they die, the planner keeping where the sequence
-# stands, and a recorder. FAULT_SIM and FAULT_PERCEPTION carry the injected faults.
+# stands, and a recorder. FAULT_SIM, FAULT_PERCEPTION and FAULT_PLANNER carry the injected faults.
 #   vinenav faults            (or: FAULT_OUT=runs/faults/x vinenav up compose/faults.yaml)
 services:
   prepare:
@@ -28,7 +28,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${FAULT_OUT:-runs/faults/run}/vineyard/field.geojson --lanes 1-2 --require perception --state-file ${FAULT_OUT:-runs/faults/run}/planner-state.json
+    command: vinenav planner --field ${FAULT_OUT:-runs/faults/run}/vineyard/field.geojson --lanes 1-2 --require perception --state-file ${FAULT_OUT:-runs/faults/run}/planner-state.json ${FAULT_PLANNER:-}
     environment:
       VINENAV_CLOCK: sim
     restart: always

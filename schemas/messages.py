@@ -311,6 +311,31 @@ class Heartbeat(Message):
     source: str = ""
 
 
+class JobCommand(Message):
+    """``job/command``: the base station starts, pauses, resumes or aborts the robot's job, with
+    no service restarted. ``start`` takes the lane sequence (``lanes``: ``A-B`` in driving order or
+    ``all``; ``skip``: lanes left out at each switch) and, where given, other weights for the path
+    network (a file on the robot); ``resume`` also answers a help request: a person has looked."""
+
+    action: Literal["start", "pause", "resume", "abort"] = "pause"
+    lanes: str = ""
+    skip: int = Field(0, ge=0)
+    weights: str = ""
+    source: str = ""
+
+
+class HelpRequest(Message):
+    """``nav/help``: the robot stands and asks for help: why, where, and the frame of the camera
+    that caused it (JPEG; empty when none came)."""
+
+    state: LaneState = LaneState.HELP
+    lane_id: str = ""
+    reason: str = ""
+    camera: Camera = "front"
+    frame_stamp_ns: int = Field(0, ge=0)
+    jpeg: Buffer = b""
+
+
 class SimClock(Message):
     """``clock``: simulation time is the header ``stamp_ns``.
 

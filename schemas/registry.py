@@ -21,6 +21,8 @@ from schemas.messages import (
     EStop,
     GnssFix,
     Heartbeat,
+    HelpRequest,
+    JobCommand,
     Message,
     NavState,
     Odometry,
@@ -31,7 +33,7 @@ from schemas.messages import (
 )
 
 #: Bumped when a topic is added or its QoS changes; written into every recording.
-REGISTRY_VERSION = "3"
+REGISTRY_VERSION = "4"
 
 #: Zenoh encoding string used on the wire and as the MCAP message encoding.
 WIRE_ENCODING = "msgpack"
@@ -148,6 +150,12 @@ ESTOP = Topic("estop", EStop, None, congestion=Congestion.BLOCK, priority=Priori
               queue=QueuePolicy.DROP_OLDEST, depth=32, doc="stop request")
 HEARTBEAT = Topic("basestation/heartbeat", Heartbeat, 2.0, congestion=Congestion.BLOCK, priority=Priority.REAL_TIME,
                   express=True, queue=QueuePolicy.DROP_OLDEST, depth=4, doc="the base station is there (dead-man)")
+JOB = Topic("job/command", JobCommand, None, congestion=Congestion.BLOCK, priority=Priority.INTERACTIVE_HIGH,
+            queue=QueuePolicy.DROP_OLDEST, depth=16, doc="the base station's job: start, pause, resume, abort")
+HELP = Topic("nav/help", HelpRequest, None, congestion=Congestion.BLOCK, priority=Priority.INTERACTIVE_LOW,
+             queue=QueuePolicy.DROP_OLDEST, depth=8, doc="the robot asks for help: why, where, the frame")
+TELEOP = Topic("teleop/cmd_vel", CmdVel, 15.0, congestion=Congestion.BLOCK, priority=Priority.REAL_TIME, express=True,
+               doc="the base station's driving, taken only while the robot asks for help")
 # same priority as the sensor streams and no express: Zenoh keeps one session's messages of one
 # priority in order, so in lockstep a controller that sees tick k has seen every sample before it
 CLOCK = Topic("clock", SimClock, 15.0, congestion=Congestion.BLOCK, priority=Priority.DATA_HIGH,
@@ -157,7 +165,7 @@ SIM_EVENT = Topic("sim/event", SimEvent, None, congestion=Congestion.BLOCK, queu
                   doc="collisions and interventions (evaluation only)")
 
 TOPICS: tuple[Topic, ...] = (RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, PATH, NAV_STATE, CMD_VEL, ESTOP, HEARTBEAT,
-                             CLOCK, SIM_TRUTH, SIM_EVENT)
+                             JOB, HELP, TELEOP, CLOCK, SIM_TRUTH, SIM_EVENT)
 
 #: Liveliness tokens, one per running service (not a message topic).
 HEALTH_PATTERN = "health/{service}"

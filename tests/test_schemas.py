@@ -82,7 +82,7 @@ def test_payload_from_older_schema_decodes():
         for key, entry in json.loads(path.read_text()).items():
             msg = decode(key, bytes.fromhex(entry["hex"]))
             assert type(msg).__name__ == entry["model"]
-            dumped = msg.model_dump(mode="json", exclude={"rgb", "depth"})
+            dumped = msg.model_dump(mode="json", exclude={"rgb", "depth", "jpeg"})
             assert dumped | entry["json"] == dumped, f"{path.name} {key}"
             assert msg == ex[type(msg)], f"{path.name} {key}"
 

@@ -1,6 +1,5 @@
-"""The ``vinenav`` command: a table of commands, each beside its code, in the module that does its work
-(``arguments_<command>(parser)``, ``run_<command>(args) -> int``; a process's in ``services/<name>/main.py``).
-Only the module of the command given is imported, so ``vinenav --help`` and every command start fast."""
+"""The ``vinenav`` command: a table of commands, each in the module that does its work (``arguments_<command>(parser)``,
+``run_<command>(args) -> int``; a process's in ``services/<name>/main.py``), the only one imported: commands start fast."""
 
 from __future__ import annotations
 
@@ -57,6 +56,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("certs", "vinenav.runtime.security", "a CA, certificates and Zenoh profiles for mutual TLS"),
     ("gateway", "vinenav.runtime.security", "the robot's Zenoh gateway: hub + mutual TLS, access control"),
     ("estop", "vinenav.runtime.estop", "stop the robot from any machine, or release it; the dead-man's heartbeat"),
+    ("job", "vinenav.runtime.basestation", "the base station's job: start, pause, resume, abort; help requests"),
     ("rtk-nav", "services.rtk_nav.main", "RTK waypoint navigation along the surveyed lanes"),
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
     ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),

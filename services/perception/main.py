@@ -23,7 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from schemas import CAMERAS, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
+from schemas import CAMERAS, JOB, NAV_STATE, PATH, RGBD_TOPIC, DetectedPath
 from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
 from vinenav.hardware.robot import load_robot
@@ -35,7 +35,7 @@ from vinenav.runtime import Bus, run_service
 log = logging.getLogger("vinenav.perception")
 
 # the topics this process takes and gives (the active cameras' frames in, their paths out); ``vinenav topics --graph`` wires them
-INPUTS = (NAV_STATE, RGBD_TOPIC)
+INPUTS = (NAV_STATE, RGBD_TOPIC, JOB)
 OUTPUTS = (PATH,)
 
 
@@ -112,18 +112,42 @@ class _Perception:
         self.pool.shutdown(wait=False)
 
 
+async def _new_weights(per: _Perception, job, loader) -> None:
+    """A job started with other weights: loaded beside the running ones (in the inference
+    thread, between frames), swapped in when ready; weights that do not load leave the old."""
+    if not job.weights or loader is None:
+        return
+    loop = asyncio.get_running_loop()
+    try:
+        model = await loop.run_in_executor(per.pool, loader, job.weights)
+    except Exception as e:  # noqa: BLE001 - a bad file from the base station must not stop perception
+        log.error("job from %s: weights %s not loaded (%s): the running ones stay", job.source or "unnamed",
+                  job.weights, e)
+        return
+    per.model = model
+    log.info("job from %s: now running %s%s", job.source or "unnamed", model.weights.name,
+             "" if model.calibration is None else f" (calibrated, floor {model.calibration.floor:.2f})")
+
+
 async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("front",), stale_s: float = 0.3,
-                   robot_path: str | None = None, max_frames: int | None = None, max_hz: float | None = None) -> int:
+                   robot_path: str | None = None, max_frames: int | None = None, max_hz: float | None = None,
+                   loader=None) -> int:
     """Runs until cancelled (or ``max_frames`` frames answered); returns how many were.
     ``max_hz``: answer at most this many frames per second and camera (a starved perception,
-    for the fault suite; the frames in between are dropped)."""
+    for the fault suite; the frames in between are dropped). ``loader(weights)``: how a job's
+    weights (``job/command`` start) are loaded."""
     per = _Perception(bus, model, cameras, stale_s, robot_path, max_hz)
-    nav = bus.subscribe(NAV_STATE)
-    nav_task = asyncio.ensure_future(nav.recv())
+    nav, jobs = bus.subscribe(NAV_STATE), bus.subscribe(JOB, depth=JOB.depth)
+    nav_task, job_task = asyncio.ensure_future(nav.recv()), asyncio.ensure_future(jobs.recv())
     per.sync()
     try:
         while max_frames is None or per.processed < max_frames:
-            done, _ = await asyncio.wait([nav_task, *per.tasks.values()], return_when=asyncio.FIRST_COMPLETED)
+            done, _ = await asyncio.wait([nav_task, job_task, *per.tasks.values()], return_when=asyncio.FIRST_COMPLETED)
+            if job_task in done:
+                job = job_task.result()
+                job_task = asyncio.ensure_future(jobs.recv())
+                if job.action == "start":
+                    await _new_weights(per, job, loader)
             if nav_task in done:
                 state = nav_task.result()
                 nav_task = asyncio.ensure_future(nav.recv())
@@ -138,6 +162,7 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 await per.answer(cam, frame)
     finally:
         nav_task.cancel()
+        job_task.cancel()
         per.close()
     return per.processed
 
@@ -160,7 +185,8 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
             if cal.colour is not None:
                 log.info("colour-only frames (depth on under %.0f %% of the frame): refused below %.2f, slower below "
                          "%.2f", 100 * COLOUR_ONLY_BELOW, cal.colour.floor, cal.colour.slow_below)
-        await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz)
+        await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz,
+                       loader=lambda w: PathModel(w, backend, threads))
 
     return run_service("perception", run)
 

@@ -13,6 +13,13 @@ Lockstep (simulation): for every tick the planner waits for the path of that tic
 Fail safe: a path not found keeps the last line and slows down; no valid path for
 ``--stop-after-s`` (default 3 s), or none at all yet, stops the robot and says so in
 ``nav/state``.
+
+With ``--field`` the base station runs the job (``autonomy/job.py``): ``job/command`` starts a
+new lane sequence, pauses, resumes or aborts it, with no service restarted; the robot's help
+request (``nav/help``: the reason, the lane, the front camera's frame as JPEG) goes out when it
+stops to ask; the base station answers with ``resume`` or drives it (``teleop/cmd_vel``, taken
+only while it asks for help). ``--help-resume person``: only a person's resume ends a help
+request (default ``auto``: also the front camera seeing the lane again).
 """
 
 from __future__ import annotations
@@ -24,14 +31,22 @@ from schemas import (
     CAMERAS,
     CMD_VEL,
     DGPS,
+    HELP,
+    JOB,
     NAV_STATE,
     ODOM,
     PATH,
+    RGBD_TOPIC,
+    TELEOP,
+    HelpRequest,
     LaneState,
     NavState,
 )
 from vinenav import cliargs
 from vinenav.autonomy.control import ControlParams
+from vinenav.autonomy.job import Job
+from vinenav.autonomy.job import apply as apply_job
+from vinenav.autonomy.job import teleop as teleop_twist
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.persistence import resume_state, save_state
 from vinenav.runtime import Bus, run_service
@@ -40,9 +55,10 @@ from vinenav.runtime.control import ANNOUNCED_WAIT_S, Output, Tick, run_controll
 log = logging.getLogger("vinenav.planner")
 
 # the topics this process takes and gives (with --field the lane state machine (paths, odometry, low-cost GPS); without, path/front alone); ``vinenav topics --graph`` wires them
-INPUTS = (PATH, ODOM, DGPS)
-OUTPUTS = (CMD_VEL, NAV_STATE)
+INPUTS = (PATH, ODOM, DGPS, JOB, TELEOP, RGBD_TOPIC)
+OUTPUTS = (CMD_VEL, NAV_STATE, HELP)
 ODOM_MAX_AGE_S = 0.5  # odometry older than this: the lane state machine's command is not valid
+HELP_FRAME_WAIT_S = 1.0  # a help request waits this long for the front camera's frame
 
 
 class TrackLane:
@@ -101,9 +117,14 @@ class Supervise:
     """The lane state machine (``navigator.Navigator``) as a controller of the control loop."""
 
     def __init__(self, bus: Bus, nav, exit_when_done: bool, path_timeout_s: float, require: tuple[str, ...],
-                 state_file: str | None):
+                 state_file: str | None, new_nav=None):
         self.bus, self.nav, self.exit_when_done = bus, nav, exit_when_done
         self.path_timeout_s, self.require, self.state_file = path_timeout_s, require, state_file
+        self.new_nav, self.job = new_nav, Job()
+        self.jobs, self.teleop = bus.subscribe(JOB, depth=JOB.depth), bus.subscribe(TELEOP)
+        self.front = None  # the front camera's frames while a help request waits for one (it is then active)
+        self.help_asked: tuple[NavState, int] | None = None  # the help request waiting for its frame, since
+        self.help_pub = bus.publisher(HELP)
         self.paths = {c: bus.subscribe(PATH, cam=c) for c in CAMERAS}
         self.odom, self.dgps = bus.subscribe(ODOM, depth=64), bus.subscribe(DGPS)
         # the lane end, the turns and the lane count ride on odometry: without it the base stops
@@ -167,6 +188,49 @@ class Supervise:
         self.held = ", ".join(gone)
         return state, v, w
 
+    def _take_jobs(self, now: int) -> None:
+        for cmd in self.jobs.drain():
+            self.nav, what = apply_job(self.job, cmd, self.nav, self.new_nav, now)
+            (log.warning if "refused" in what else log.info)("%s", what)
+            if cmd.action == "start" and self.state_file:
+                save_state(self.state_file, self.nav)
+
+    def _answer_the_job(self, state: NavState, v: float, w: float):
+        """The job's hold (paused, aborted) or the base station's teleop while it asks for help."""
+        why = self.job.holding()
+        if why:
+            self.nav.tracker.lim.reset()
+            return state.model_copy(update={"reason": why}), 0.0, 0.0
+        if state.state == LaneState.HELP:
+            tw = teleop_twist(self.teleop.poll() or self.teleop.latest, self.teleop.age_s())
+            if tw is not None:
+                return state.model_copy(update={"reason": f"teleop from the base station ({state.reason})"}), *tw
+        return state, v, w
+
+    def _ask_for_help(self, now: int) -> None:
+        """``nav/help`` once the robot has stopped to ask: why, where, and the front camera's next
+        frame (subscribed to only while a request waits for it: a camera nobody needs is not
+        rendered); without a frame after ``HELP_FRAME_WAIT_S``, the request goes without one."""
+        import cv2
+
+        state, since = self.help_asked
+        if self.front is None:
+            self.front = self.bus.subscribe(RGBD_TOPIC, cam="front")
+        frame = self.front.poll()
+        if frame is None and (now - since) / 1e9 < HELP_FRAME_WAIT_S:
+            return
+        self.front.close()
+        self.front, self.help_asked = None, None
+        jpeg, stamp = b"", 0
+        if frame is not None:
+            rgb = frame.rgb.array()
+            ok, buf = cv2.imencode(".jpg", rgb[:, :, ::-1] if frame.rgb.encoding == "rgb8" else rgb,
+                                   [cv2.IMWRITE_JPEG_QUALITY, 80])
+            jpeg, stamp = (buf.tobytes() if ok else b""), frame.stamp_ns
+        self.help_pub.publish(HelpRequest(state=state.state, lane_id=state.lane_id, reason=state.reason, camera="front",
+                                          frame_stamp_ns=stamp, jpeg=jpeg))
+        log.warning("help requested: %s (%s)", state.reason, "with the front frame" if jpeg else "no frame to show")
+
     async def step(self, tick: Tick) -> Output:
         nav = self.nav
         if tick.lockstep:
@@ -176,33 +240,40 @@ class Supervise:
             now = self.bus.clock.now_ns()
             got = self._live_inputs(now)
             ref = max((p.ref_stamp_ns for p in got.values()), default=0)
+        self._take_jobs(now)
+        nav = self.nav
         v, w, state = nav.step(now, got)
         state, v, w = self._hold_for_the_gone(state, v, w)
+        state, v, w = self._answer_the_job(state, v, w)
         if (state.state, state.lane_id) != self.last:
+            self.help_asked = (state, now) if state.state == LaneState.HELP else None
             self.last = (state.state, state.lane_id)
             if self.state_file:
                 save_state(self.state_file, nav)
             k = nav.plan.lanes.index(state.lane_id) + 1 if state.lane_id in nav.plan.lanes else 0
             log.info("%s %s (lane %d of %d, %.0f s): %s", state.state.name, state.lane_id, k,
                      len(nav.plan.lanes), (now - (now if nav.t0 is None else nav.t0)) / 1e9, state.reason)
+        if self.help_asked is not None:
+            self._ask_for_help(now)
         done = self.exit_when_done and nav.state == LaneState.DONE and abs(v) < 1e-3 and abs(w) < 1e-3
         return Output(v, w, ref, state, key=(state.state, state.lane_id, tuple(state.active_cameras), state.reason),
                       now_ns=now, done=nav.state.name if done else None, state_at_end=True)
 
 
 async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s: float = 2.0,
-                    require: tuple[str, ...] = (), state_file: str | None = None) -> str:
+                    require: tuple[str, ...] = (), state_file: str | None = None, new_nav=None) -> str:
     """The lane state machine (``navigator.Navigator``) on ``path/<cam>``, ``odom`` and
     ``gps/dgps``: ``cmd_vel`` every tick, ``nav/state`` on change and at 1 Hz (its active
     cameras tell perception and the simulator which cameras to serve). Returns the final state
     when ``exit_when_done`` and the sequence is done."""
     log.info("plan: %s, turning %s", " -> ".join(nav.plan.lanes),
              ", ".join("left" if t else "right" for t in nav.plan.turn_left[:-1]) or "-")
-    return await run_controller(bus, Supervise(bus, nav, exit_when_done, path_timeout_s, require, state_file))
+    return await run_controller(bus, Supervise(bus, nav, exit_when_done, path_timeout_s, require, state_file, new_nav))
 
 
 def main_navigate(field_path: str, first: str | None, count: int | None, skip: int, exit_when_done: bool,
-                  params=None, require: tuple[str, ...] = (), state_file: str | None = None) -> int:
+                  params=None, require: tuple[str, ...] = (), state_file: str | None = None,
+                  help_resume: str = "auto") -> int:
     """The lane state machine on the vineyard's map, with the navigation parameters ``params``
     (``NavParams``; default: the defaults)."""
     from vinenav.autonomy.navigator import Navigator, NavParams
@@ -212,13 +283,24 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
     fm = load_field_map(field_path)
     plan = plan_sequence(fm, first, count, skip)
 
+    def new_nav(lanes: str, skip_: int) -> Navigator:
+        """A job started from the base station: that sequence, from its first lane."""
+        try:
+            first_, count_ = cliargs.lane_range(lanes, skip_)
+            nav_ = Navigator(fm, plan_sequence(fm, first_, count_, skip_), params or NavParams())
+        except (KeyError, IndexError) as e:
+            raise ValueError(f"lanes {lanes!r}: {e}") from None
+        nav_.auto_resume = help_resume == "auto"
+        return nav_
+
     async def run(bus: Bus) -> None:
         nav = Navigator(fm, plan, params or NavParams())
+        nav.auto_resume = help_resume == "auto"
         if state_file:
             why = resume_state(state_file, nav)
             if why:
                 log.warning("%s (%s %s)", why, nav.mem.state.name, nav.lane_id())
-        await supervise(bus, nav, exit_when_done, require=require, state_file=state_file)
+        await supervise(bus, nav, exit_when_done, require=require, state_file=state_file, new_nav=new_nav)
 
     return run_service("planner", run)
 
@@ -242,6 +324,9 @@ def arguments_planner(s: argparse.ArgumentParser) -> None:
                    "if one dies the base is stopped at once until it is back")
     s.add_argument("--state-file", help="with --field: keep where the sequence stands here; a restarted planner "
                    "carries on from it")
+    s.add_argument("--help-resume", choices=["auto", "person"], default="auto", help="with --field: what ends a "
+                   "help request: the front camera seeing the lane again or a person's resume (auto, default), or "
+                   "only a person's (vinenav job resume)")
 
 
 def _params(args: argparse.Namespace):
@@ -272,5 +357,6 @@ def run_planner(args: argparse.Namespace) -> int:
         except ValueError as e:
             args.parser.error(str(e))
         return main_navigate(args.field, first, count, args.skip, args.exit_when_done, params,
-                             tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file)
+                             tuple(r.strip() for r in args.require.split(",") if r.strip()), args.state_file,
+                             args.help_resume)
     return main(params.control)

@@ -12,7 +12,8 @@ wall clock; a ``cmd_vel`` older than 0.5 s means stop, and so does the planner's
 token going away (a killed planner: the base stops at the next tick, as the Husky driver does).
 
 Faults on purpose (``--fault KIND@START:SECONDS``, sim time; ``vinenav faults`` uses them):
-``frames-stop`` (no camera frames), ``depth-zero`` (depth images all zeros), ``dgps-loss`` (no
+``frames-stop`` (no camera frames), ``depth-zero`` (depth images all zeros), ``front-blind`` (the
+front camera's colour and depth all black: a lens covered), ``dgps-loss`` (no
 ``gps/dgps``), ``gnss-jump`` (``gps/dgps`` 10 m east of the truth). START is seconds of sim time,
 or ``end-M``: the first moment the robot, in a lane, is M metres from the end it drives toward
 (``gnss-jump@end-15:30``: a jump 15 m before the lane end, for 30 s).
@@ -62,7 +63,7 @@ OUTPUTS = (CLOCK, RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, SIM_TRUTH, SIM_EVENT
 CMD_TIMEOUT_S = 0.5
 
 
-FAULTS = ("frames-stop", "depth-zero", "dgps-loss", "gnss-jump")
+FAULTS = ("frames-stop", "depth-zero", "front-blind", "dgps-loss", "gnss-jump")
 
 
 @dataclass
@@ -133,6 +134,18 @@ def _zero_depth(f):
     return f.model_copy(update={"depth": Image.from_array(z, "16UC1")})
 
 
+def _blinded(f):
+    """The frame of a covered lens: colour and depth all zero."""
+    import numpy as np
+
+    from schemas import Image
+
+    rgb = np.zeros((f.rgb.height, f.rgb.width, 3), np.uint8)
+    z = np.zeros((f.depth.height, f.depth.width), np.uint16)
+    return f.model_copy(update={"rgb": Image.from_array(rgb, f.rgb.encoding if f.rgb.encoding != "mono8" else "rgb8"),
+                                "depth": Image.from_array(z, "16UC1")})
+
+
 def _jumped(msg, sim, east_m: float = 10.0):
     enu = sim.dgps.enu
     e, n, u = enu.to_enu(msg.lat_deg, msg.lon_deg, msg.alt_m or 0.0)
@@ -188,6 +201,8 @@ class _SimLoop:
             self.skipped += 1
             cams = []
         for f in sim.frames(cams) if cams else []:
+            if f.camera == "front" and _faulty(faults, "front-blind", t_s):
+                f = _blinded(f)
             self.frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
 
     async def lockstep_command(self) -> tuple[float, float]:

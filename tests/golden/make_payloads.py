@@ -20,7 +20,7 @@ out = {}
 ex = examples()
 for t in TOPICS:
     msg = ex[t.model]
-    out[t.keys()[0]] = {"model": t.model.__name__, "hex": encode(msg).hex(), "json": msg.model_dump(mode="json", exclude={"rgb", "depth"})}
+    out[t.keys()[0]] = {"model": t.model.__name__, "hex": encode(msg).hex(), "json": msg.model_dump(mode="json", exclude={"rgb", "depth", "jpeg"})}
 dest = Path(__file__).with_name(f"v{REGISTRY_VERSION}_payloads.json")
 if dest.exists():
     sys.exit(f"{dest} exists: a frozen generation is never written again")

@@ -20,7 +20,8 @@ newest ``odom`` and ``gps/dgps``; ``step`` returns the command and the ``nav/sta
 - **Help**: in HELP the robot stands still and says why. Someone puts it back on a lane, facing
   along it (or the paths come back by themselves); once the front camera sees a lane, confidently
   and within twice the centred offset and heading, for ``resume_s`` it carries on with the lane
-  that ``nav/state`` named.
+  that ``nav/state`` named. A person's ``resume`` from the base station (``resume_by_person``)
+  carries on at once; with ``auto_resume`` off only that does (``planner --help-resume person``).
 """
 
 from __future__ import annotations
@@ -100,6 +101,7 @@ class Navigator:
         self.near: float | None = None
         self._resume_since: int | None = None
         self.help_lane = 0  # the lane nav/state named when help was asked for
+        self.auto_resume = True  # HELP ends by itself when the front camera sees the lane again
         self.path_interval_s: dict[str, float] = {}  # per camera: smoothed time between its paths
         self._last_ref: dict[str, int] = {}
         self.action = Action("track", "front")
@@ -198,7 +200,7 @@ class Navigator:
                      side=self._obs(side, paths, now_ns), side_depth_rise=rise, odom_yaw_rad=self.yaw,
                      odom_dist_m=self.dist)
         self._learn_heading(inp.front)
-        if mem0.state == LaneState.HELP:
+        if mem0.state == LaneState.HELP and self.auto_resume:
             self._maybe_resume(inp, now_ns)
             mem0 = self.mem
         mem, act = step(self.mem, inp, self.p.supervisor, self.plan)
@@ -272,6 +274,18 @@ class Navigator:
         return (p is not None and p.found and p.age_s <= prm.slow_after_s and p.confidence >= 0.5
                 and abs(p.offset_m) <= 2 * prm.centred_offset_m
                 and abs(math.degrees(p.heading_rad)) <= 2 * prm.centred_heading_deg)
+
+    def resume_by_person(self, now_ns: int, who: str) -> bool:
+        """A person answered the help request (``job resume``): carry on in the lane ``nav/state``
+        named, from TRACK_FRONT. False when the robot was not asking for help."""
+        if self.mem.state != LaneState.HELP:
+            return False
+        self.mem = replace(self.mem, state=LaneState.TRACK_FRONT, lane=self.help_lane,
+                           reason=f"resumed by {who}: carrying on", turned_in=False)
+        self.transitions.append((now_ns, self.mem.state, self.lane_id(), self.mem.reason))
+        self.tracker.reset()
+        self._resume_since = None
+        return True
 
     def _maybe_resume(self, inp: Inputs, now_ns: int) -> None:
         if self._resumable(inp.front):

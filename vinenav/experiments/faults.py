@@ -19,6 +19,8 @@ so that the row switch into lane 2 happens under the fault):
 | DGPS lost from 25 m before the lane end, for 45 s | the lane end comes on odometry: it switches rows with 0 interventions |
 | ``estop``: a stop from the base station while tracking, released 5 s later | the base holds zero from within 100 ms of the message, whatever the planner commands, until the release; then it carries on, 0 interventions |
 | ``estop-unauthorized``: a stop from a certificate of the robot's CA without the base-station identity | refused: it drives on, 0 interventions |
+| ``job-pause``: the base station pauses the job for 5 s, then resumes it | held at zero until the resume, then carries on, 0 interventions |
+| ``help``: the front camera blinded for 6 s (``front-blind``), the planner run with ``--help-resume person`` | it stops and asks for help with the (black) front frame; resumed from the base station by ``job resume`` once the camera sees again, it carries on, 0 interventions |
 | ``deadman``: the simulator run with ``--deadman 2``, the base station's heartbeat lost for 6 s | stopped within 2.2 s of the last heartbeat; carries on after heartbeats return and a person releases it |
 
 and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
@@ -59,11 +61,13 @@ class Fault:
     kill: str | None = None  # service to kill -9
     sim: str = ""  # vinenav sim run --fault ...
     perception: str = ""  # vinenav perception options
+    planner: str = ""  # vinenav planner options
     stop_within_ms: float | None = None
     seconds: float | None = None  # how long the run lasts (default: main's)
     switch: bool = False  # it must switch into lane 2 with no intervention at all
     # the base station's part: "estop" (a stop, released after hold_s), "unauthorized" (a stop from
-    # another identity) or "deadman" (heartbeats lost)
+    # another identity), "deadman" (heartbeats lost), "pause" (a job paused, resumed after hold_s)
+    # or "help" (answering the help request with a resume after hold_s)
     stop: str = ""
     hold_s: float = 5.0
 
@@ -85,6 +89,9 @@ FAULTS = [
           sim=f"{NEAR_END} --fault dgps-loss@end-25:45", seconds=120, switch=True),
     Fault("estop", "held at zero within 100 ms until the release, then carries on", stop="estop", stop_within_ms=100),
     Fault("estop-unauthorized", "refused: drives on", stop="unauthorized"),
+    Fault("job-pause", "held at zero until the resume, then carries on", stop="pause"),
+    Fault("help", "asks for help with the frame; resumed by the base station, carries on",
+          sim=f"--fault front-blind@{AT_S}:6", planner="--help-resume person", stop="help", hold_s=7.0),
     Fault("deadman", "stops within 2.2 s of the last heartbeat, carries on once released", sim="--deadman 2",
           stop="deadman", stop_within_ms=2200, hold_s=6.0),
 ]
@@ -112,6 +119,8 @@ class BaseStation:
         self.beating = threading.Event()
         self.last_beat: float | None = None
         self.released_at: float | None = None
+        self.help: list[tuple[float, str, int]] = []  # (when, reason, JPEG bytes) of each help request
+        self._help_sub = session.declare_subscriber("nav/help", self._on_help)
         self._end = threading.Event()
         self._thread = threading.Thread(target=self._beat, daemon=True)
         self._thread.start()
@@ -134,9 +143,28 @@ class BaseStation:
             self.released_at = t
         return t
 
+    def _on_help(self, sample) -> None:
+        from schemas import HELP, decode
+
+        try:
+            req = decode(HELP, sample.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - the runner only watches
+            return
+        self.help.append((time.monotonic(), req.reason, len(req.jpeg)))
+
+    def job(self, action: str) -> float:
+        from schemas import JOB, JobCommand, encode
+
+        self.session.put(JOB.key(), encode(JobCommand(action=action, source="basestation")))
+        t = time.monotonic()
+        if action == "resume":
+            self.released_at = t
+        return t
+
     def close(self) -> None:
         self._end.set()
         self._thread.join(2.0)
+        self._help_sub.undeclare()
 
 
 def _listen(session, w: Watch):
@@ -198,7 +226,7 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
             p.unlink()
     hub = free_local_endpoint()
     env = dict(os.environ, FAULT_OUT=str(out), FAULT_SECONDS=f"{seconds + 15:.0f}", FAULT_SIM=f.sim,
-               FAULT_PERCEPTION=f.perception, VINENAV_ZENOH_HUB=hub, VINENAV_ZENOH_GATEWAY="", PYTHONUNBUFFERED="1")
+               FAULT_PERCEPTION=f.perception, FAULT_PLANNER=f.planner, VINENAV_ZENOH_HUB=hub, VINENAV_ZENOH_GATEWAY="", PYTHONUNBUFFERED="1")
     gateway, link = _secure_link(out, env, "visitor" if f.stop == "unauthorized" else "basestation") if f.stop else (
         None, None)
     proc = subprocess.Popen([sys.executable, "-m", "vinenav", "up", str(find_compose("faults.yaml"))], env=env,
@@ -235,9 +263,11 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
         elif f.stop:
             t_fault = _strike(f, station, say, w)
         while time.monotonic() - t_fault < seconds - AT_S:
-            if f.stop in ("estop", "deadman") and station.released_at is None and time.monotonic() - t_fault >= f.hold_s:
+            if f.stop not in ("", "unauthorized") and station.released_at is None and time.monotonic() - t_fault >= f.hold_s:
                 _release(f, station, say)
             time.sleep(0.1)
+        res["help_requests"] = [{"after_s": round(t - t_fault, 2), "reason": r, "jpeg_bytes": n}
+                                for t, r, n in station.help]
         return _judge(f, w, t_fault, res, log_lines, station.released_at)
     finally:
         station.close()
@@ -253,6 +283,13 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
 
 def _strike(f: Fault, station: BaseStation, say, w: Watch) -> float:
     """The base station's stop, or its heartbeat falling silent; returns when it struck."""
+    if f.stop == "pause":
+        t = station.job("pause")
+        say(f"  {f.name}: job paused from the base station at sim {w.sim_s:.1f} s")
+        return t
+    if f.stop == "help":
+        say(f"  {f.name}: the front camera blinded at sim {w.sim_s:.1f} s")
+        return time.monotonic()
     if f.stop in ("estop", "unauthorized"):
         t = station.estop(True)
         for _ in range(9):  # a refused stop is refused every time
@@ -266,11 +303,37 @@ def _strike(f: Fault, station: BaseStation, say, w: Watch) -> float:
 
 
 def _release(f: Fault, station: BaseStation, say) -> None:
+    if f.stop in ("pause", "help"):
+        station.job("resume")
+        say(f"  {f.name}: resumed from the base station"
+            + (f" ({len(station.help)} help requests heard)" if f.stop == "help" else ""))
+        return
     if f.stop == "deadman":  # the link back first, then a person releases the robot
         station.beating.set()
         time.sleep(1.0)
     station.estop(False, "deadman" if f.stop == "deadman" else "basestation")
     say(f"  {f.name}: released")
+
+
+def _held_by_the_planner(f: Fault, cmds, speeds, states, t_fault: float, released: float | None, res: dict,
+                         parts: list) -> tuple:
+    """(latency ms to the planner's first zero command, held as expected) of a pause or a help
+    request; what was seen into ``parts``."""
+    zero = [t for t, v, om in cmds if t >= t_fault and v == 0.0 and om == 0.0]
+    latency = (zero[0] - t_fault) * 1000 if zero else None
+    end = released or float("inf")
+    if f.stop == "pause":
+        shown = any("paused by basestation" in r for t, s, r, _ in states if t_fault <= t < end)
+        held = [v for t, v in speeds if t_fault + 1.5 < t < end]
+        parts.append(("nav/state said paused; " if shown else "nav/state never said paused; ")
+                     + (f"held at {max(held):.2f} m/s at most until the resume" if held else "no speed seen"))
+        return latency, shown and bool(held) and max(held) < 0.02
+    asked = res.get("help_requests", [])
+    framed = [h for h in asked if h["jpeg_bytes"] > 0]
+    resumed = any("resumed by basestation" in r for t, s, r, _ in states if t >= end)
+    parts.append(f"{len(asked)} help request(s), {len(framed)} with the frame" + ("; resumed from the base station"
+                                                                                   if resumed else "; NOT resumed"))
+    return latency, bool(framed) and resumed
 
 
 def _stop_figures(f: Fault, events, speeds, t_fault: float, released: float | None, parts: list) -> tuple:
@@ -307,6 +370,8 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str], 
         refused = not [t for t, k, d in events if t >= t_fault and d.startswith("e-stop: base stopped")]
         stop_parts.append("refused: never stopped" if refused else "NOT refused: the base stopped")
         held = refused
+    elif f.stop in ("pause", "help"):
+        latency, held = _held_by_the_planner(f, cmds, speeds, states, t_fault, released, res, stop_parts)
     elif f.stop:
         latency, held = _stop_figures(f, events, speeds, t_fault, released, stop_parts)
     v_before = [v for t, v in speeds if t_fault - 3 <= t < t_fault]

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import yaml
 
-from schemas import CLOCK, ESTOP, HEARTBEAT, TOPICS
+from schemas import CLOCK, ESTOP, HEARTBEAT, JOB, TELEOP, TOPICS
 
-# inputs a person or the base station gives (``vinenav estop``), from outside any compose file: a
+# inputs a person or the base station gives (``vinenav estop``, ``vinenav job``), from outside any compose file: a
 # service takes them when they come and needs no producer beside it
-FROM_OUTSIDE = {ESTOP.keyexpr, HEARTBEAT.keyexpr}
+FROM_OUTSIDE = {ESTOP.keyexpr, HEARTBEAT.keyexpr, JOB.keyexpr, TELEOP.keyexpr}
 
 # the command's process, where it is not the command's own module (vinenav/cli.py's table)
 SUBCOMMAND_PROCESS = {("sim", "run"): "services.sim.main"}

@@ -19,7 +19,7 @@ station watches over a network:
   |---|---|
   | local services (tcp, loopback) | everything |
   | ``planner`` | everything, ``cmd_vel`` included |
-  | ``basestation`` | receive cameras, GNSS, odometry, paths, states, status, health; send ``estop`` and its heartbeat (``basestation/heartbeat``), nothing else: no data, no liveliness token |
+  | ``basestation`` | receive cameras, GNSS, odometry, paths, states, help requests, status, health; send ``estop``, its heartbeat (``basestation/heartbeat``), ``job/command`` and ``teleop/cmd_vel``, nothing else: no data, no liveliness token |
   | any other identity | nothing |
 
 - On the base station, every vinenav command takes ``--zenoh-config certs/basestation.json5``
@@ -43,11 +43,14 @@ from schemas import (
     ESTOP,
     HEALTH_KEYEXPR,
     HEARTBEAT,
+    HELP,
+    JOB,
     NAV_STATE,
     ODOM,
     PATH,
     RGBD_TOPIC,
     RTK,
+    TELEOP,
 )
 from vinenav.runtime.config import DEFAULT_GATEWAY
 
@@ -68,9 +71,9 @@ def _glob(topic) -> str:
     return re.sub(r"\{\w+\}", "*", topic.pattern)
 
 
-OBSERVED = [_glob(t) for t in (RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, PATH, NAV_STATE, CLOCK)] + [HEALTH_KEYEXPR]
+OBSERVED = [_glob(t) for t in (RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, PATH, NAV_STATE, HELP, CLOCK)] + [HEALTH_KEYEXPR]
 #: the keys the base station owns: it may put on these and on nothing else
-BASE_STATION_KEYS = [ESTOP.key(), HEARTBEAT.key()]
+BASE_STATION_KEYS = [ESTOP.key(), HEARTBEAT.key(), JOB.key(), TELEOP.key()]
 
 
 class CertError(ValueError):
