@@ -86,8 +86,8 @@ def parse_source(text: str) -> Source:
 
 
 
-async def _played(src: Source, stop: asyncio.Event):
-    """A log file's lines, ``src.rate`` a second, from its start again at its end."""
+async def _played(src: Source, stop: asyncio.Event, clock):
+    """A log file's lines, ``src.rate`` a second (on ``clock``), from its start again at its end."""
     from pathlib import Path
 
     try:
@@ -100,13 +100,13 @@ async def _played(src: Source, stop: asyncio.Event):
     while not stop.is_set():
         yield lines[k % len(lines)]
         k += 1
-        await asyncio.sleep(1.0 / src.rate)
+        await clock.sleep(1.0 / src.rate)
 
 
-async def _chunks(src: Source, stop: asyncio.Event, stall_s: float = STALL_S):
+async def _chunks(src: Source, stop: asyncio.Event, stall_s: float = STALL_S, clock=None):
     """Raw bytes of one source until it fails or stalls (raises OSError) or ``stop`` is set."""
     if src.kind == "file":
-        async for data in _played(src, stop):
+        async for data in _played(src, stop, clock):
             yield data
         return
     if src.kind == "tcp":
@@ -190,7 +190,7 @@ async def read_source(bus: Bus, src: Source, decoder, topic, stop: asyncio.Event
     fixes_at_report = 0
     while not stop.is_set():
         try:
-            async for data in _chunks(src, stop, stall_s):
+            async for data in _chunks(src, stop, stall_s, bus.clock):
                 if not h.up:
                     log.info("%s: up", src)
                 h.up, h.down_since_ns, backoff = True, None, 0.5

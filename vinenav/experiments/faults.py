@@ -120,7 +120,9 @@ class BaseStation:
         self.last_beat: float | None = None
         self.released_at: float | None = None
         self.help: list[tuple[float, str, int]] = []  # (when, reason, JPEG bytes) of each help request
-        self._help_sub = session.declare_subscriber("nav/help", self._on_help)
+        from schemas import HELP
+
+        self._help_sub = session.declare_subscriber(HELP.key(), self._on_help)
         self._end = threading.Event()
         self._thread = threading.Thread(target=self._beat, daemon=True)
         self._thread.start()
