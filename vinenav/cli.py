@@ -47,6 +47,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("evaluate", "vinenav.experiments.metrics", "trajectory analysis of recordings, the paper's Table 2"),
     ("report", "vinenav.experiments.report", "one HTML page: tables, trajectory plot, frames with the path"),
     ("export", "vinenav.recording.export", "a recording in Foxglove's schemas (cameras, map, poses, path)"),
+    ("live", "vinenav.recording.live", "the running robot in Foxglove, live (WebSocket): cameras, map, state, health"),
     ("process-replay", "vinenav.experiments.process_replay", "a recorded segment through the stack vs the references"),
     ("gnss", "services.gnss.main", "GNSS service: NovAtel SPAN -> gps/rtk, Duro (NMEA) -> gps/dgps"),
     ("base-driver", "services.base_driver.main", "Husky A200 base driver: cmd_vel -> the MCU; odom"),
@@ -61,8 +62,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
     ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),
 ]
-# the global options: every Zenoh session of this process and of the services it launches
-ZENOH_OPTIONS = (
+ZENOH_OPTIONS = (  # the global options: every Zenoh session of this process and of the services it launches
     ("--connect", "ENDPOINTS", "VINENAV_ZENOH_CONNECT", "comma-separated endpoints to connect to, e.g. tcp/10.0.0.2:7447"),
     ("--listen", "ENDPOINTS", "VINENAV_ZENOH_LISTEN", "comma-separated endpoints to listen on"),
     ("--zenoh-config", "FILE", "VINENAV_ZENOH_CONFIG", "a full Zenoh JSON5 config file"),

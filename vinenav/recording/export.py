@@ -87,22 +87,27 @@ def _jsonable(msg) -> dict:
 class _Foxglove:
     """The Foxglove channels of one export and how each vinenav message becomes their messages."""
 
-    def __init__(self, ctx, rob, lever: np.ndarray, enu, jpeg: bool):
+    def __init__(self, ctx, rob, lever: np.ndarray, enu, jpeg: bool, depth: bool = True, jpeg_width: int | None = None,
+                 quality: int = 85):
         import foxglove
         from foxglove import channels as ch
         from foxglove import messages as fm_
 
         self.fg, self.ch, self.fm_ = foxglove, ch, fm_
         self.ctx, self.rob, self.lever, self.enu, self.jpeg = ctx, rob, lever, enu, jpeg
+        # a live view over a field link: colour only, smaller and more compressed (vinenav live)
+        self.depth, self.jpeg_width, self.quality = depth, jpeg_width, quality
         self.counts: dict[str, int] = {}
+        self.bytes: dict[str, int] = {}  # JPEG bytes per image topic
         self.chans: dict[str, object] = {}
         self.paths_by_frame: dict[tuple[str, int], object] = {}
 
     def chan(self, topic: str, kind, model=None):
         c = self.chans.get(topic)
         if c is None:
-            if kind is self.fg.Channel:  # JSON, with the message's JSON schema
-                c = kind(topic, schema=model.model_json_schema(), context=self.ctx)
+            if kind is self.fg.Channel:  # JSON, with the message's JSON schema (a plain object's without one)
+                schema = model.model_json_schema() if model is not None else {"type": "object"}
+                c = kind(topic, schema=schema, context=self.ctx)
             else:
                 c = kind(topic, context=self.ctx)
             self.chans[topic] = c
@@ -126,28 +131,34 @@ class _Foxglove:
         ch, fm_, log = self.ch, self.fm_, self.log
         cam = msg.camera
         rgb, depth, k = msg.rgb, msg.depth, msg.intrinsics
+        scale = 1.0
         if self.jpeg:
             import cv2
 
-            arr = rgb.array()
-            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_RGB2BGR),
-                                   [cv2.IMWRITE_JPEG_QUALITY, 85])
+            arr = np.ascontiguousarray(rgb.array())
+            if self.jpeg_width and arr.shape[1] > self.jpeg_width:
+                scale = self.jpeg_width / arr.shape[1]
+                arr = cv2.resize(arr, (self.jpeg_width, round(arr.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(arr, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.quality])
             log(f"/cams/{cam}/rgb", ch.CompressedImageChannel, fm_.CompressedImage(
                 timestamp=_ts(t), frame_id=cam, data=buf.tobytes(), format="jpeg"), t)
+            self.bytes[f"/cams/{cam}/rgb"] = self.bytes.get(f"/cams/{cam}/rgb", 0) + len(buf)
         else:
             log(f"/cams/{cam}/rgb", ch.RawImageChannel, fm_.RawImage(
                 timestamp=_ts(t), frame_id=cam, width=rgb.width, height=rgb.height, encoding=rgb.encoding,
                 step=rgb.width * 3, data=bytes(rgb.data)), t)
-        log(f"/cams/{cam}/depth", ch.RawImageChannel, fm_.RawImage(
-            timestamp=_ts(t), frame_id=cam, width=depth.width, height=depth.height, encoding="16UC1",
-            step=depth.width * 2, data=bytes(depth.data)), t)
+        if self.depth:
+            log(f"/cams/{cam}/depth", ch.RawImageChannel, fm_.RawImage(
+                timestamp=_ts(t), frame_id=cam, width=depth.width, height=depth.height, encoding="16UC1",
+                step=depth.width * 2, data=bytes(depth.data)), t)
+        fx, fy, cx, cy = k.fx * scale, k.fy * scale, k.cx * scale, k.cy * scale
         log(f"/cams/{cam}/calibration", ch.CameraCalibrationChannel, fm_.CameraCalibration(
-            timestamp=_ts(t), frame_id=cam, width=k.width, height=k.height, distortion_model="plumb_bob",
-            D=[0.0] * 5, K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
-            R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), t)
+            timestamp=_ts(t), frame_id=cam, width=round(k.width * scale), height=round(k.height * scale),
+            distortion_model="plumb_bob", D=[0.0] * 5, K=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]), t)
         p = self.paths_by_frame.pop((cam, msg.stamp_ns), None)
         if p is not None:
-            _annotate(log, ch, fm_, f"/cams/{cam}/path", p, t)
+            _annotate(log, ch, fm_, f"/cams/{cam}/path", p, t, scale)
 
     def path(self, msg, t: int) -> None:
         ch, fm_ = self.ch, self.fm_
@@ -280,8 +291,8 @@ def export_foxglove(src: str | Path, out: str | Path, field_map: str | None = No
     return {"messages_in": n, "undecodable": bad, "complete": rec.complete, "topics": fox.counts}
 
 
-def _annotate(log, ch, fm_, topic: str, p, t: int) -> None:
-    pts = [fm_.Point2(x=float(u), y=float(v)) for u, v in zip(p.u_px, p.v_px)]
+def _annotate(log, ch, fm_, topic: str, p, t: int, scale: float = 1.0) -> None:
+    pts = [fm_.Point2(x=float(u) * scale, y=float(v) * scale) for u, v in zip(p.u_px, p.v_px)]
     cols = [fm_.Color(r=float(1 - s), g=float(s), b=0.0, a=1.0) for s in p.score]
     anns = [fm_.PointsAnnotation(timestamp=_ts(t), type=fm_.PointsAnnotationType.Points, points=pts,
                                  outline_colors=cols, thickness=5.0)]
