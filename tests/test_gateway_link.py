@@ -16,7 +16,7 @@ import pytest
 import zenoh
 from conftest import free_port, vinenav_cmd
 
-from schemas import ESTOP, ODOM, PATH
+from schemas import DGPS, ESTOP, ODOM, PATH
 from vinenav.runtime.security import certs, client_profile
 
 # a robot-side service: publishes odom for a while, counts what it hears on the other keys
@@ -26,7 +26,14 @@ from vinenav.runtime import open_session
 role, seconds = sys.argv[1], float(sys.argv[2])
 s = open_session()
 got = {}
-subs = [s.declare_subscriber(k, lambda x, k=k: got.__setitem__(k, got.get(k, 0) + 1)) for k in ("odom", "estop", "path/front")]
+
+def seen(k, x):
+    got[k] = got.get(k, 0) + 1
+    if x.payload.to_bytes() == b"forged":
+        got["forged " + k] = got.get("forged " + k, 0) + 1
+
+subs = [s.declare_subscriber(k, lambda x, k=k: seen(k, x)) for k in ("odom", "estop", "path/front", "gps/dgps")]
+subs.append(s.liveliness().declare_subscriber("health/*", lambda x: got.__setitem__(str(x.key_expr), 1)))
 t0 = time.time()
 while time.time() - t0 < seconds:
     if role == "talker":
@@ -67,11 +74,14 @@ def test_the_stack_behind_the_gateway_in_either_order(tmp_path, gateway_first):
         seen = [0]
         sub = station.declare_subscriber(ODOM.key(), lambda s: seen.__setitem__(0, seen[0] + 1))
         time.sleep(1.5)
+        token = station.liveliness().declare_token("health/planner")
         for _ in range(10):
             station.put(ESTOP.key(), b"stop")
-            station.put(PATH.key(cam="front"), b"forged")
+            for key in (PATH.key(cam="front"), ODOM.key(), DGPS.key()):
+                station.put(key, b"forged")
             time.sleep(0.05)
         time.sleep(1.0)
+        token.undeclare()
         sub.undeclare()
         station.close()
         heard = json.loads(listener.communicate(timeout=20)[0].strip().splitlines()[-1])
@@ -83,4 +93,6 @@ def test_the_stack_behind_the_gateway_in_either_order(tmp_path, gateway_first):
     assert heard.get("odom", 0) >= 60  # the robot's services hear each other (10 Hz for about 7 s)
     assert seen[0] >= 10  # the base station watches
     assert heard.get("estop", 0) == 10  # its stop reaches the robot's services
-    assert heard.get("path/front", 0) == 0  # a forged path does not
+    # what it may not send reaches nobody: a path, odometry, a fix, a service's liveliness
+    assert heard.get("path/front", 0) == heard.get("gps/dgps", 0) == heard.get("forged odom", 0) == 0
+    assert "health/planner" not in heard
