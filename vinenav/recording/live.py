@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from foxglove.websocket import ServerListener
 
 from schemas import CAMERAS, DGPS, ESTOP, HELP, JOB, NAV_STATE, PATH, RGBD_TOPIC, RTK, TELEOP, CmdVel, EStop, JobCommand
 
@@ -71,9 +72,10 @@ def publishing_allowed(host: str, config_file: str | None) -> bool:
         return False
 
 
-class _Listener:
+class _Listener(ServerListener):
     """What a Foxglove client publishes, as the base station's messages on the bus (from the
-    server's threads onto the loop). Malformed JSON is counted and dropped."""
+    server's threads onto the loop). Malformed JSON is counted and dropped. (The other callbacks
+    of ``ServerListener``, subscriptions and the like, keep its defaults.)"""
 
     def __init__(self, loop, bus, allowed: bool):
         self.loop, self.allowed = loop, allowed
