@@ -230,7 +230,8 @@ async def serve_live(bus, host: str = "127.0.0.1", port: int = 8765, rates: Live
 
 
 def main(args: argparse.Namespace) -> int:
-    from vinenav.runtime import ZenohBus, ZenohConfigError, ZenohOptions, open_session
+    from vinenav.runtime import ZenohOptions
+    from vinenav.runtime.service import run_tool
 
     rates = LiveRates(camera_hz=args.camera_hz, width=args.width, quality=args.quality)
     if not (0 < rates.camera_hz <= 15 and 64 <= rates.width <= 1920 and 10 <= rates.quality <= 95):
@@ -238,22 +239,12 @@ def main(args: argparse.Namespace) -> int:
         return 2
     allowed = publishing_allowed(args.host, ZenohOptions.from_env().config_file)
 
-    async def run() -> dict:
-        bus = ZenohBus(open_session())
-        try:
-            return await serve_live(bus, args.host, args.port, rates, args.field, allowed, args.duration)
-        finally:
-            bus.close()
-
-    try:
-        res = asyncio.run(run())
-    except ZenohConfigError as e:
-        print(f"vinenav live: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+    async def run(bus) -> int:
+        res = await serve_live(bus, args.host, args.port, rates, args.field, allowed, args.duration)
+        print(json.dumps({"live": res}))
         return 0
-    print(json.dumps({"live": res}))
-    return 0
+
+    return run_tool("live", run)
 
 
 def arguments_live(s: argparse.ArgumentParser) -> None:

@@ -78,36 +78,26 @@ async def watch(bus, out: Path | None, count: int | None = None, say=print) -> i
 
 
 def main(args: argparse.Namespace) -> int:
-    from vinenav.runtime import ZenohBus, ZenohConfigError, open_session
+    from vinenav.runtime.service import run_tool
 
     if args.action == "start" and args.skip < 0:
         print(f"vinenav job start: --skip {args.skip}: must be 0 or more", file=sys.stderr)
         return 2
 
-    async def run() -> int:
-        bus = ZenohBus(open_session())
-        try:
-            if args.action == "watch":
-                print("waiting for help requests (Ctrl-C ends it)", flush=True)
-                await watch(bus, Path(args.output) if args.output else None, args.count)
-                return 0
-            cmd = JobCommand(action=args.action, source=args.source, lanes=getattr(args, "lanes", "") or "",
-                             skip=getattr(args, "skip", 0) or 0, weights=getattr(args, "weights", "") or "")
-            said = await send(bus, cmd, args.wait)
-            print(f"job {args.action} from {args.source} sent on {JOB.key()}; "
-                  + (f"nav/state: {said}" if said else f"no nav/state showed it within {args.wait:g} s "
-                     "(no planner with --field running, or not reached)"))
-            return 0 if said else 1
-        finally:
-            bus.close()
+    async def run(bus) -> int:
+        if args.action == "watch":
+            print("waiting for help requests (Ctrl-C ends it)", flush=True)
+            await watch(bus, Path(args.output) if args.output else None, args.count)
+            return 0
+        cmd = JobCommand(action=args.action, source=args.source, lanes=getattr(args, "lanes", "") or "",
+                         skip=getattr(args, "skip", 0) or 0, weights=getattr(args, "weights", "") or "")
+        said = await send(bus, cmd, args.wait)
+        print(f"job {args.action} from {args.source} sent on {JOB.key()}; "
+              + (f"nav/state: {said}" if said else f"no nav/state showed it within {args.wait:g} s "
+                 "(no planner with --field running, or not reached)"))
+        return 0 if said else 1
 
-    try:
-        return asyncio.run(run())
-    except ZenohConfigError as e:
-        print(f"vinenav job: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 0
+    return run_tool("job", run)
 
 
 def arguments_job(s: argparse.ArgumentParser) -> None:

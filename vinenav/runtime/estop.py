@@ -166,35 +166,26 @@ async def heartbeat(bus, source: str, rate_hz: float, count: int | None = None) 
 
 
 def main(args: argparse.Namespace) -> int:
-    from vinenav.runtime import ZenohBus, ZenohConfigError, open_session
+    from vinenav.runtime.service import run_tool
 
     source = args.source.strip()
     if not source or "/" in source:
         print(f"vinenav estop: --source {args.source!r}: a name without '/'", file=sys.stderr)
         return 2
 
-    async def run() -> int:
-        bus = ZenohBus(open_session())
-        try:
-            if args.heartbeat:
-                print(f"heartbeat of {source} at {HEARTBEAT.rate_hz:g} Hz on {HEARTBEAT.key()} (Ctrl-C ends it; "
-                      "a robot with --deadman then stops)", flush=True)
-                return await heartbeat(bus, source, HEARTBEAT.rate_hz, args.count)
-            shown = await send(bus, not args.release, source, args.reason, args.wait)
-            what = "release" if args.release else "stop"
-            print(f"{what} from {source} sent on {ESTOP.key()}; " + (f"nav/state: {shown}" if shown else
-                  f"no nav/state showed it within {args.wait:g} s (no planner running, or not reached)"))
-            return 0 if shown or args.wait == 0 else 1
-        finally:
-            bus.close()
+    async def run(bus) -> int:
+        if args.heartbeat:
+            print(f"heartbeat of {source} at {HEARTBEAT.rate_hz:g} Hz on {HEARTBEAT.key()} (Ctrl-C ends it; "
+                  "a robot with --deadman then stops)", flush=True)
+            await heartbeat(bus, source, HEARTBEAT.rate_hz, args.count)
+            return 0
+        shown = await send(bus, not args.release, source, args.reason, args.wait)
+        what = "release" if args.release else "stop"
+        print(f"{what} from {source} sent on {ESTOP.key()}; " + (f"nav/state: {shown}" if shown else
+              f"no nav/state showed it within {args.wait:g} s (no planner running, or not reached)"))
+        return 0 if shown or args.wait == 0 else 1
 
-    try:
-        return asyncio.run(run())
-    except ZenohConfigError as e:
-        print(f"vinenav estop: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 0
+    return run_tool("estop", run)
 
 
 def arguments_estop(s: argparse.ArgumentParser) -> None:

@@ -147,3 +147,24 @@ def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | 
     finally:
         bus.close()
     return code
+
+
+def run_tool(command: str, main: Callable[[Bus], Awaitable[int]]) -> int:
+    """A command that is not a service (``vinenav estop``, ``job``, ``live``): ``main(bus)`` on a
+    session of its own (no liveliness token), its exit code; a config that cannot connect is
+    said in one line (exit 2), Ctrl-C ends it (exit 0)."""
+
+    async def amain() -> int:
+        bus = ZenohBus(open_session())
+        try:
+            return await main(bus)
+        finally:
+            bus.close()
+
+    try:
+        return asyncio.run(amain())
+    except ZenohConfigError as e:
+        print(f"vinenav {command}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 0
