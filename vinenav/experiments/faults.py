@@ -21,6 +21,7 @@ so that the row switch into lane 2 happens under the fault):
 | ``estop-unauthorized``: a stop from a certificate of the robot's CA without the base-station identity | refused: it drives on, 0 interventions |
 | ``job-pause``: the base station pauses the job for 5 s, then resumes it | held at zero until the resume, then carries on, 0 interventions |
 | ``help``: the front camera blinded for 6 s (``front-blind``), the planner run with ``--help-resume person`` | it stops and asks for help with the (black) front frame; resumed from the base station by ``job resume`` once the camera sees again, it carries on, 0 interventions |
+| ``forged``: the base station watches the trial and puts a path, odometry, a fix and ``health/planner`` and ``health/intruder`` tokens that would steer the robot | the robot's side receives none of them; the base station sees the cameras and the states; it drives on, 0 interventions |
 | ``deadman``: the simulator run with ``--deadman 2``, the base station's heartbeat lost for 6 s | stopped within 2.2 s of the last heartbeat; carries on after heartbeats return and a person releases it |
 
 and in every case no collision or lane departure (``sim/event``; the simulator's "no progress"
@@ -92,6 +93,7 @@ FAULTS = [
     Fault("job-pause", "held at zero until the resume, then carries on", stop="pause"),
     Fault("help", "asks for help with the frame; resumed by the base station, carries on",
           sim=f"--fault front-blind@{AT_S}:6", planner="--help-resume person", stop="help", hold_s=7.0),
+    Fault("forged", "none of the base station's forged path, odometry, fix or tokens arrives; drives on", stop="forged"),
     Fault("deadman", "stops within 2.2 s of the last heartbeat, carries on once released", sim="--deadman 2",
           stop="deadman", stop_within_ms=2200, hold_s=6.0),
 ]
@@ -107,6 +109,9 @@ class Watch:
     events: list = field(default_factory=list)  # (t, kind, detail)
     states: list = field(default_factory=list)  # (t, state, reason)
     sim_s: float = 0.0
+    forged: dict = field(default_factory=dict)  # key -> the payload the base station forged
+    forged_seen: dict = field(default_factory=dict)  # key -> how many of them reached the robot's side
+    tokens: set = field(default_factory=set)  # health/* tokens the robot's side saw
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -154,6 +159,25 @@ class BaseStation:
             return
         self.help.append((time.monotonic(), req.reason, len(req.jpeg)))
 
+    def forge(self) -> dict[str, bytes]:
+        """What a base station may not send, each as the robot's services would take it (a path
+        steering hard, odometry and a fix elsewhere), and liveliness tokens of services:
+        {key: payload} of the puts, repeated for a second."""
+        from schemas import DGPS, ODOM, PATH, DetectedPath, GnssFix, Odometry, encode
+
+        forged = {PATH.key(cam="front"): encode(DetectedPath(camera="front", found=True, confidence=0.99,
+                                                             heading_rad=0.6, offset_m=1.0, valid=True)),
+                  ODOM.key(): encode(Odometry(frame_id="odom", x_m=999.0, linear_mps=0.0)),
+                  DGPS.key(): encode(GnssFix(lat_deg=1.0, lon_deg=1.0, quality=4, num_sats=20, hdop=0.5))}
+        from schemas import health_key
+
+        self.tokens = [self.session.liveliness().declare_token(health_key(k)) for k in ("planner", "intruder")]
+        for _ in range(15):
+            for key, payload in forged.items():
+                self.session.put(key, payload)
+            time.sleep(1 / 15)
+        return forged
+
     def job(self, action: str) -> float:
         from schemas import JOB, JobCommand, encode
 
@@ -163,10 +187,24 @@ class BaseStation:
             self.released_at = t
         return t
 
+    def watch(self) -> None:
+        """Count what the base station receives of the trial (its cameras, its states)."""
+        from schemas import NAV_STATE, RGBD_TOPIC
+
+        self.watched: dict[str, int] = {}
+
+        def seen(key):
+            return lambda s: self.watched.__setitem__(key, self.watched.get(key, 0) + 1)
+
+        self._watch_subs = [self.session.declare_subscriber(k, seen(k))
+                            for k in (RGBD_TOPIC.key(cam="front"), NAV_STATE.key())]
+
     def close(self) -> None:
         self._end.set()
         self._thread.join(2.0)
         self._help_sub.undeclare()
+        for x in getattr(self, "_watch_subs", []) + getattr(self, "tokens", []):
+            x.undeclare()
 
 
 def _listen(session, w: Watch):
@@ -190,8 +228,22 @@ def _listen(session, w: Watch):
                 if not w.states or w.states[-1][1:] != (m.state.name, m.reason, m.lane_id):
                     w.states.append((now, m.state.name, m.reason, m.lane_id))
 
+    def raw(sample):  # a payload the base station forged, arriving on the robot's side
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        if w.forged.get(key) == payload:
+            with w.lock:
+                w.forged_seen[key] = w.forged_seen.get(key, 0) + 1
+
+    def token(sample):
+        with w.lock:
+            w.tokens.add(str(sample.key_expr))
+
+    from schemas import DGPS, HEALTH_KEYEXPR, ODOM, PATH
+
     return [session.declare_subscriber(k, cb) for k in (SIM_TRUTH.key(), CMD_VEL.key(), SIM_EVENT.key(),
-                                                          NAV_STATE.key())]
+                                                          NAV_STATE.key())] + [
+        session.declare_subscriber(k, raw) for k in (PATH.keyexpr, ODOM.key(), DGPS.key())] + [
+        session.liveliness().declare_subscriber(HEALTH_KEYEXPR, token)]
 
 
 def _secure_link(out: Path, env: dict, identity: str):
@@ -248,6 +300,8 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
     w = Watch()
     subs = _listen(session, w)
     station = BaseStation(link or session)
+    if f.stop == "forged":
+        station.watch()
     if f.stop == "deadman":
         station.beating.set()  # the base station is there from the start
     res = {"fault": f.name, "expected": f.expected}
@@ -270,6 +324,7 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
             time.sleep(0.1)
         res["help_requests"] = [{"after_s": round(t - t_fault, 2), "reason": r, "jpeg_bytes": n}
                                 for t, r, n in station.help]
+        res["watched"] = dict(getattr(station, "watched", {}))
         return _judge(f, w, t_fault, res, log_lines, station.released_at)
     finally:
         station.close()
@@ -292,6 +347,11 @@ def _strike(f: Fault, station: BaseStation, say, w: Watch) -> float:
     if f.stop == "help":
         say(f"  {f.name}: the front camera blinded at sim {w.sim_s:.1f} s")
         return time.monotonic()
+    if f.stop == "forged":
+        t = time.monotonic()
+        w.forged = station.forge()
+        say(f"  {f.name}: forged {', '.join(w.forged)} and health tokens from the base station at sim {w.sim_s:.1f} s")
+        return t
     if f.stop in ("estop", "unauthorized"):
         t = station.estop(True)
         for _ in range(9):  # a refused stop is refused every time
@@ -315,6 +375,21 @@ def _release(f: Fault, station: BaseStation, say) -> None:
         time.sleep(1.0)
     station.estop(False, "deadman" if f.stop == "deadman" else "basestation")
     say(f"  {f.name}: released")
+
+
+def _forgeries(w: Watch, res: dict, parts: list) -> bool:
+    """Whether none of the base station's forgeries reached the robot's side, and it watched."""
+    from schemas import NAV_STATE, RGBD_TOPIC, health_key
+
+    with w.lock:
+        seen, tokens = dict(w.forged_seen), set(w.tokens)
+    watched = res.get("watched", {})
+    frames, states = watched.get(RGBD_TOPIC.key(cam="front"), 0), watched.get(NAV_STATE.key(), 0)
+    intruder = health_key("intruder") in tokens
+    parts.append(f"forged messages arriving: {sum(seen.values())}, forged tokens: "
+                 f"{'health/intruder seen' if intruder else 'none seen'}; "
+                 f"the base station watched {frames} frames and {states} states")
+    return sum(seen.values()) == 0 and not intruder and frames > 0 and states > 0
 
 
 def _held_by_the_planner(f: Fault, cmds, speeds, states, t_fault: float, released: float | None, res: dict,
@@ -368,7 +443,9 @@ def _judge(f: Fault, w: Watch, t_fault: float, res: dict, log_lines: list[str], 
         latency = (zero[0] - t_fault) * 1000 if zero else None
     held = True
     stop_parts: list[str] = []
-    if f.stop == "unauthorized":
+    if f.stop == "forged":
+        held = _forgeries(w, res, stop_parts)
+    elif f.stop == "unauthorized":
         refused = not [t for t, k, d in events if t >= t_fault and d.startswith("e-stop: base stopped")]
         stop_parts.append("refused: never stopped" if refused else "NOT refused: the base stopped")
         held = refused
