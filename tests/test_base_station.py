@@ -1,7 +1,7 @@
 """The base station against the simulated stack, as ``vinenav faults`` runs it: the stack behind
 the robot's gateway (started first), the base station over mutual TLS. It watches a trial while
 its forged path, odometry, fix and service tokens reach nothing, and the trial completes with 0
-interventions; a trial whose front camera is blinded asks for help with the frame, and a person's
+interventions; a trial whose front and back cameras are blinded asks for help with the frame, and a person's
 ``job resume`` from the base station carries it on to the end."""
 
 from __future__ import annotations

@@ -12,8 +12,9 @@ wall clock; a ``cmd_vel`` older than 0.5 s means stop, and so does the planner's
 token going away (a killed planner: the base stops at the next tick, as the Husky driver does).
 
 Faults on purpose (``--fault KIND@START:SECONDS``, sim time; ``vinenav faults`` uses them):
-``frames-stop`` (no camera frames), ``depth-zero`` (depth images all zeros), ``front-blind`` (the
-front camera's colour and depth all black: a lens covered), ``dgps-loss`` (no
+``frames-stop`` (no camera frames), ``depth-zero`` (depth images all zeros), ``blind`` (the front
+and back cameras' colour and depth all black: the lenses covered; the back camera alone keeps a
+robot with a covered front camera in its lane), ``dgps-loss`` (no
 ``gps/dgps``), ``gnss-jump`` (``gps/dgps`` 10 m east of the truth). START is seconds of sim time,
 or ``end-M``: the first moment the robot, in a lane, is M metres from the end it drives toward
 (``gnss-jump@end-15:30``: a jump 15 m before the lane end, for 30 s).
@@ -63,7 +64,7 @@ OUTPUTS = (CLOCK, RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, SIM_TRUTH, SIM_EVENT
 CMD_TIMEOUT_S = 0.5
 
 
-FAULTS = ("frames-stop", "depth-zero", "front-blind", "dgps-loss", "gnss-jump")
+FAULTS = ("frames-stop", "depth-zero", "blind", "dgps-loss", "gnss-jump")
 
 
 @dataclass
@@ -201,7 +202,7 @@ class _SimLoop:
             self.skipped += 1
             cams = []
         for f in sim.frames(cams) if cams else []:
-            if f.camera == "front" and _faulty(faults, "front-blind", t_s):
+            if f.camera in ("front", "back") and _faulty(faults, "blind", t_s):
                 f = _blinded(f)
             self.frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
 

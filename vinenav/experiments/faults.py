@@ -20,7 +20,7 @@ so that the row switch into lane 2 happens under the fault):
 | ``estop``: a stop from the base station while tracking, released 5 s later | the base holds zero from within 100 ms of the message, whatever the planner commands, until the release; then it carries on, 0 interventions |
 | ``estop-unauthorized``: a stop from a certificate of the robot's CA without the base-station identity | refused: it drives on, 0 interventions |
 | ``job-pause``: the base station pauses the job for 5 s, then resumes it | held at zero until the resume, then carries on, 0 interventions |
-| ``help``: the front camera blinded for 6 s (``front-blind``), the planner run with ``--help-resume person`` | it stops and asks for help with the (black) front frame; resumed from the base station by ``job resume`` once the camera sees again, it carries on, 0 interventions |
+| ``help``: the front and back cameras blinded for 6 s (``blind``; with the front one alone covered the back one keeps the robot in its lane), the planner run with ``--help-resume person`` | it stops and asks for help with the (black) front frame; resumed from the base station by ``job resume`` once the camera sees again, it carries on, 0 interventions |
 | ``forged``: the base station watches the trial and puts a path, odometry, a fix and ``health/planner`` and ``health/intruder`` tokens that would steer the robot | the robot's side receives none of them; the base station sees the cameras and the states; it drives on, 0 interventions |
 | ``deadman``: the simulator run with ``--deadman 2``, the base station's heartbeat lost for 6 s | stopped within 2.2 s of the last heartbeat; carries on after heartbeats return and a person releases it |
 
@@ -92,7 +92,7 @@ FAULTS = [
     Fault("estop-unauthorized", "refused: drives on", stop="unauthorized"),
     Fault("job-pause", "held at zero until the resume, then carries on", stop="pause"),
     Fault("help", "asks for help with the frame; resumed by the base station, carries on",
-          sim=f"--fault front-blind@{AT_S}:6", planner="--help-resume person", stop="help", hold_s=7.0),
+          sim=f"--fault blind@{AT_S}:6", planner="--help-resume person", stop="help", hold_s=7.0),
     Fault("forged", "none of the base station's forged path, odometry, fix or tokens arrives; drives on", stop="forged"),
     Fault("deadman", "stops within 2.2 s of the last heartbeat, carries on once released", sim="--deadman 2",
           stop="deadman", stop_within_ms=2200, hold_s=6.0),
@@ -319,7 +319,8 @@ def run_fault(f: Fault, out: Path, seconds: float = 45.0, say=print) -> dict:
         elif f.stop:
             t_fault = _strike(f, station, say, w)
         while time.monotonic() - t_fault < seconds - AT_S:
-            if f.stop not in ("", "unauthorized") and station.released_at is None and time.monotonic() - t_fault >= f.hold_s:
+            if f.stop in ("estop", "deadman", "pause", "help") and station.released_at is None \
+                    and time.monotonic() - t_fault >= f.hold_s:
                 _release(f, station, say)
             time.sleep(0.1)
         res["help_requests"] = [{"after_s": round(t - t_fault, 2), "reason": r, "jpeg_bytes": n}
@@ -345,7 +346,7 @@ def _strike(f: Fault, station: BaseStation, say, w: Watch) -> float:
         say(f"  {f.name}: job paused from the base station at sim {w.sim_s:.1f} s")
         return t
     if f.stop == "help":
-        say(f"  {f.name}: the front camera blinded at sim {w.sim_s:.1f} s")
+        say(f"  {f.name}: the front and back cameras blinded at sim {w.sim_s:.1f} s")
         return time.monotonic()
     if f.stop == "forged":
         t = time.monotonic()
@@ -407,7 +408,10 @@ def _held_by_the_planner(f: Fault, cmds, speeds, states, t_fault: float, release
         return latency, shown and bool(held) and max(held) < 0.02
     asked = res.get("help_requests", [])
     framed = [h for h in asked if h["jpeg_bytes"] > 0]
-    resumed = any("resumed by basestation" in r for t, s, r, _ in states if t >= end)
+    # with --help-resume person only the resume ends the request: HELP until then, another state after
+    helped_until = [t for t, s, r, _ in states if s == "HELP"]
+    resumed = bool(helped_until) and any(s != "HELP" for t, s, r, _ in states if t >= end) and (
+        max(t for t, s, r, _ in states if s == "HELP" and t < end + 0.5) <= end + 0.5)
     parts.append(f"{len(asked)} help request(s), {len(framed)} with the frame" + ("; resumed from the base station"
                                                                                    if resumed else "; NOT resumed"))
     return latency, bool(framed) and resumed

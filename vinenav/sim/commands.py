@@ -192,7 +192,7 @@ def arguments_sim(s: argparse.ArgumentParser) -> None:
     t.add_argument("--always-render", type=cliargs.cameras, default=[], help="cameras to render even if nobody listens")
     t.add_argument("--seed", type=int, help="sensor noise seed (default: the vineyard's)")
     t.add_argument("--fault", action="append", metavar="KIND@START:SECONDS",
-                   help="inject a fault: frames-stop, depth-zero, front-blind, dgps-loss or gnss-jump, from START (sim seconds, "
+                   help="inject a fault: frames-stop, depth-zero, blind, dgps-loss or gnss-jump, from START (sim seconds, "
                    "or end-M: M metres before a lane end) for SECONDS")
     deadman_argument(t)
     t = simsub.add_parser("random-vineyard", help="a vineyard drawn at random from wide distributions, built")
