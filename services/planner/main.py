@@ -133,7 +133,7 @@ class Supervise:
         self.held = ""
         self.last = (None, None)  # (state, lane) last logged
 
-    def hold(self) -> None:  # an e-stop holds the base: start again from zero
+    def hold(self) -> None:  # the base is held at zero (an e-stop, a pause, a service gone): start again from zero
         self.nav.tracker.lim.reset()
 
     async def pace(self) -> None:  # on the robot: the path of the camera in use, at most one control period
@@ -179,7 +179,7 @@ class Supervise:
         gone = [r for r in self.require if self.services.lost(r)] if self.services is not None else []
         if gone:
             v = w = 0.0
-            self.nav.tracker.lim.reset()
+            self.hold()
             state = state.model_copy(update={"reason": f"{', '.join(gone)} gone: stopped until it is back"})
             if not self.held:
                 log.warning("%s gone: stopping the base", ", ".join(gone))
@@ -199,7 +199,7 @@ class Supervise:
         """The job's hold (paused, aborted) or the base station's teleop while it asks for help."""
         why = self.job.holding()
         if why:
-            self.nav.tracker.lim.reset()
+            self.hold()
             return state.model_copy(update={"reason": why}), 0.0, 0.0
         if state.state == LaneState.HELP:
             tw = teleop_twist(self.teleop.poll() or self.teleop.latest, self.teleop.age_s())
@@ -211,7 +211,7 @@ class Supervise:
         """``nav/help`` once the robot has stopped to ask: why, where, and the front camera's next
         frame (subscribed to only while a request waits for it: a camera nobody needs is not
         rendered); without a frame after ``HELP_FRAME_WAIT_S``, the request goes without one."""
-        import cv2
+        from vinenav.recording.export import jpeg
 
         state, since = self.help_asked
         if self.front is None:
@@ -221,15 +221,14 @@ class Supervise:
             return
         self.front.close()
         self.front, self.help_asked = None, None
-        jpeg, stamp = b"", 0
+        data, stamp = b"", 0
         if frame is not None:
             rgb = frame.rgb.array()
-            ok, buf = cv2.imencode(".jpg", rgb[:, :, ::-1] if frame.rgb.encoding == "rgb8" else rgb,
-                                   [cv2.IMWRITE_JPEG_QUALITY, 80])
-            jpeg, stamp = (buf.tobytes() if ok else b""), frame.stamp_ns
+            data, _ = jpeg(rgb if frame.rgb.encoding == "rgb8" else rgb[:, :, ::-1], quality=80)
+            stamp = frame.stamp_ns
         self.help_pub.publish(HelpRequest(state=state.state, lane_id=state.lane_id, reason=state.reason, camera="front",
-                                          frame_stamp_ns=stamp, jpeg=jpeg))
-        log.warning("help requested: %s (%s)", state.reason, "with the front frame" if jpeg else "no frame to show")
+                                          frame_stamp_ns=stamp, jpeg=data))
+        log.warning("help requested: %s (%s)", state.reason, "with the front frame" if data else "no frame to show")
 
     async def step(self, tick: Tick) -> Output:
         nav = self.nav

@@ -56,7 +56,7 @@ def apply(job: Job, cmd, nav, new_nav: Callable[[str, int], object] | None, now_
     if new_nav is None:
         return nav, f"start from {who} refused: the planner runs no lane sequence (no --field)"
     try:
-        started = new_nav(cmd.lanes or "all", cmd.skip) if cmd.lanes or cmd.skip else new_nav("all", 0)
+        started = new_nav(cmd.lanes or "all", cmd.skip)
     except ValueError as e:
         return nav, f"start from {who} refused: {e}"
     job.paused_by = job.aborted_by = ""

@@ -280,22 +280,21 @@ class Navigator:
         named, from TRACK_FRONT. False when the robot was not asking for help."""
         if self.mem.state != LaneState.HELP:
             return False
-        self.mem = replace(self.mem, state=LaneState.TRACK_FRONT, lane=self.help_lane,
-                           reason=f"resumed by {who}: carrying on", turned_in=False)
+        self._carry_on(now_ns, f"resumed by {who}: carrying on")
+        return True
+
+    def _carry_on(self, now_ns: int, reason: str) -> None:
+        """Out of HELP into TRACK_FRONT, in the lane ``nav/state`` named when help was asked for."""
+        self.mem = replace(self.mem, state=LaneState.TRACK_FRONT, lane=self.help_lane, reason=reason, turned_in=False)
         self.transitions.append((now_ns, self.mem.state, self.lane_id(), self.mem.reason))
         self.tracker.reset()
         self._resume_since = None
-        return True
 
     def _maybe_resume(self, inp: Inputs, now_ns: int) -> None:
         if self._resumable(inp.front):
             if self._resume_since is None:
                 self._resume_since = now_ns
             elif now_ns - self._resume_since >= self.p.resume_s * 1e9:
-                self.mem = replace(self.mem, state=LaneState.TRACK_FRONT, lane=self.help_lane,
-                                   reason="put back on the lane: carrying on", turned_in=False)
-                self.transitions.append((now_ns, self.mem.state, self.lane_id(), self.mem.reason))
-                self.tracker.reset()
-                self._resume_since = None
+                self._carry_on(now_ns, "put back on the lane: carrying on")
         else:
             self._resume_since = None

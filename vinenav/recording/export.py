@@ -61,6 +61,19 @@ def _yaw_quat(yaw: float):
     return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
 
 
+def jpeg(rgb: np.ndarray, quality: int = 85, width: int | None = None) -> tuple[bytes, float]:
+    """An RGB image as JPEG (at most ``width`` pixels wide: scaled down by area); (bytes, the scale).
+    The export's, the live view's and the help request's frames are made here."""
+    import cv2
+
+    arr, scale = np.ascontiguousarray(rgb), 1.0
+    if width and arr.shape[1] > width:
+        scale = width / arr.shape[1]
+        arr = cv2.resize(arr, (width, round(arr.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(arr, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return (buf.tobytes() if ok else b""), scale
+
+
 def _ts(ns: int):
     from foxglove.messages import Timestamp
 
@@ -133,16 +146,10 @@ class _Foxglove:
         rgb, depth, k = msg.rgb, msg.depth, msg.intrinsics
         scale = 1.0
         if self.jpeg:
-            import cv2
-
-            arr = np.ascontiguousarray(rgb.array())
-            if self.jpeg_width and arr.shape[1] > self.jpeg_width:
-                scale = self.jpeg_width / arr.shape[1]
-                arr = cv2.resize(arr, (self.jpeg_width, round(arr.shape[0] * scale)), interpolation=cv2.INTER_AREA)
-            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(arr, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.quality])
+            data, scale = jpeg(rgb.array(), self.quality, self.jpeg_width)
             log(f"/cams/{cam}/rgb", ch.CompressedImageChannel, fm_.CompressedImage(
-                timestamp=_ts(t), frame_id=cam, data=buf.tobytes(), format="jpeg"), t)
-            self.bytes[f"/cams/{cam}/rgb"] = self.bytes.get(f"/cams/{cam}/rgb", 0) + len(buf)
+                timestamp=_ts(t), frame_id=cam, data=data, format="jpeg"), t)
+            self.bytes[f"/cams/{cam}/rgb"] = self.bytes.get(f"/cams/{cam}/rgb", 0) + len(data)
         else:
             log(f"/cams/{cam}/rgb", ch.RawImageChannel, fm_.RawImage(
                 timestamp=_ts(t), frame_id=cam, width=rgb.width, height=rgb.height, encoding=rgb.encoding,

@@ -38,6 +38,7 @@ import numpy as np
 from foxglove.websocket import ServerListener
 
 from schemas import CAMERAS, DGPS, ESTOP, HELP, JOB, NAV_STATE, PATH, RGBD_TOPIC, RTK, TELEOP, CmdVel, EStop, JobCommand
+from vinenav.recording.export import _Foxglove, _ts
 
 log = logging.getLogger("vinenav.live")
 
@@ -169,22 +170,16 @@ class _Live:
             fox.other(NAV_STATE.key(), st, t)
             self.watch(tuple(st.active_cameras) or ("front",))
         for h in self.helps.drain():
-            fox.log("/nav/help", fox.ch.LogChannel, fox.fm_.Log(timestamp=fox_ts(t), level=fox.fm_.LogLevel.Warning,
+            fox.log("/nav/help", fox.ch.LogChannel, fox.fm_.Log(timestamp=_ts(t), level=fox.fm_.LogLevel.Warning,
                                                               name="planner", message=f"HELP {h.lane_id}: {h.reason}"), t)
             if h.jpeg:
                 fox.log("/nav/help/frame", fox.ch.CompressedImageChannel, fox.fm_.CompressedImage(
-                    timestamp=fox_ts(t), frame_id=h.camera, data=bytes(h.jpeg), format="jpeg"), t)
+                    timestamp=_ts(t), frame_id=h.camera, data=bytes(h.jpeg), format="jpeg"), t)
         if self._due("health", 1.0, now):
             fox.log("/health", fox.fg.Channel, {"services": sorted(self.services.alive),
                                                 "lost": sorted(self.services.lost_at)}, t)
         if self.field_path is not None and self._due("field", 1.0 / r.field_every_s, now):
             fox.log("/field", fox.ch.GeoJsonChannel, fox.fm_.GeoJson(geojson=self.field_path.read_text()), t)
-
-
-def fox_ts(t: int):
-    from vinenav.recording.export import _ts
-
-    return _ts(t)
 
 
 async def serve_live(bus, host: str = "127.0.0.1", port: int = 8765, rates: LiveRates | None = None,
@@ -195,8 +190,6 @@ async def serve_live(bus, host: str = "127.0.0.1", port: int = 8765, rates: Live
 
     from vinenav.hardware.robot import load_robot
     from vinenav.mapping.fieldmap import load_field_map
-    from vinenav.recording.export import _Foxglove
-
     rates = rates or LiveRates()
     allowed = publishing_allowed(host, None) if allowed is None else allowed
     field_path = Path(field) if field else None

@@ -14,14 +14,10 @@ a help request. What the planner does with each: ``vinenav/autonomy/job.py``.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import sys
-import time
 from pathlib import Path
 
-from schemas import HELP, JOB, NAV_STATE, JobCommand, LaneState
-
-ACTIONS = ("start", "pause", "resume", "abort")
+from schemas import HELP, JOB, JobCommand, LaneState
 
 
 def shown(cmd: JobCommand, st) -> bool:
@@ -43,19 +39,9 @@ def shown(cmd: JobCommand, st) -> bool:
 async def send(bus, cmd: JobCommand, wait_s: float) -> str:
     """Send ``cmd`` (once: a start is not repeated) and wait up to ``wait_s`` for ``nav/state`` to
     show it; returns what it said ("" when nothing did)."""
-    states = bus.subscribe(NAV_STATE, depth=16)
-    pub = bus.publisher(JOB)
-    await asyncio.sleep(0.3)  # let the session join the mesh before the put
-    pub.publish(cmd)
-    deadline = time.monotonic() + wait_s
-    while (left := deadline - time.monotonic()) > 0:
-        try:
-            st = await asyncio.wait_for(states.recv(), left)
-        except TimeoutError:
-            break
-        if shown(cmd, st):
-            return f"{st.state.name} {st.lane_id}: {st.reason}"
-    return ""
+    from vinenav.runtime.estop import put_until_shown
+
+    return await put_until_shown(bus, JOB, cmd, lambda st: shown(cmd, st), wait_s)
 
 
 async def watch(bus, out: Path | None, count: int | None = None, say=print) -> int:

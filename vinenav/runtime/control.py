@@ -21,7 +21,7 @@ why once. Each subscription counts its sequence gaps (``Subscription.gaps``: sam
 way); a gap alone does not invalidate (odometry carries cumulative travel: a lost sample loses no
 distance).
 
-The loop also holds the robot's e-stops (``runtime/estop.py`` ``StopLatch`` on ``estop``): while
+The loop also holds the robot's e-stops (``runtime/estop.py`` ``StopGuard``, as the bases do): while
 one holds, every command is zero and ``nav/state`` names the sources (``estop``) and why; the
 controller's ``hold()`` (where it has one) is called each such tick, so that after the release it
 starts again from zero speed within its rate limits. The bases hold the wheels at zero on their
@@ -34,10 +34,10 @@ import logging
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from schemas import CLOCK, CMD_VEL, ESTOP, NAV_STATE, CmdVel, NavState, SimClock
+from schemas import CLOCK, CMD_VEL, NAV_STATE, CmdVel, NavState, SimClock
 from vinenav.runtime.bus import Bus, Subscription
 from vinenav.runtime.clock import SteppedClock
-from vinenav.runtime.estop import StopLatch
+from vinenav.runtime.estop import StopGuard, StopLatch
 
 log = logging.getLogger("vinenav.control")
 
@@ -142,7 +142,7 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
     ticks = bus.subscribe(CLOCK, depth=4) if isinstance(bus.clock, SteppedClock) else None
     cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
     health = InputHealth(getattr(ctl, "required", None) or {})
-    stops, latch = bus.subscribe(ESTOP, depth=ESTOP.depth), StopLatch()
+    stops = StopGuard(bus, name="planner")
     last_key, last_ns, last_failing = None, -(10**18), ()
     while True:
         if ticks is not None:
@@ -152,12 +152,8 @@ async def run_controller(bus: Bus, ctl: Controller) -> Any:
             await ctl.pace()
             tick = Tick(None, bus.clock.now_ns())
         out = await ctl.step(tick)
-        for m in stops.drain():
-            if latch.apply(m):
-                (log.warning if m.engaged else log.info)("e-stop %s by %s%s", "engaged" if m.engaged else "released",
-                                                         m.source or "unnamed", f" ({m.reason})" if m.reason else "")
-        if latch.stopped:
-            out = held_by_stop(out, latch, ctl)
+        if stops.check():
+            out = held_by_stop(out, stops.latch, ctl)
         if out.key != last_key or out.now_ns - last_ns >= STATE_PERIOD_NS:
             nav_pub.publish(out.state)  # before the command: the simulator serves the cameras it names
             last_key, last_ns = out.key, out.now_ns

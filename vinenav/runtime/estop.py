@@ -132,27 +132,35 @@ def deadman_argument(s: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------------------- the command
 
 
-async def send(bus, engaged: bool, source: str, reason: str, wait_s: float) -> str:
-    """Send the stop (or its release) and wait up to ``wait_s`` for ``nav/state`` to show it;
-    returns what the planner said ("" when nothing came)."""
-    states = bus.subscribe(NAV_STATE)
-    pub = bus.publisher(ESTOP)
-    msg = EStop(engaged=engaged, source=source, reason=reason)
-    deadline = time.monotonic() + wait_s
-    await asyncio.sleep(0.2)  # let the session join the mesh before the first put
-    shown = ""
-    while True:
-        pub.publish(msg)  # again every 0.2 s while waiting: a latch takes the same message once
+async def put_until_shown(bus, topic, msg, shown, wait_s: float, repeat_s: float | None = None) -> str:
+    """Publish ``msg`` on ``topic`` (again every ``repeat_s`` while waiting, where the receiver takes
+    a repeat once) and wait up to ``wait_s`` for a ``nav/state`` for which ``shown(state)``; returns
+    what that state said ("" when none came). ``vinenav estop`` and ``vinenav job`` both wait so."""
+    states = bus.subscribe(NAV_STATE, depth=16)
+    pub = bus.publisher(topic)
+    await asyncio.sleep(0.3)  # let the session join the mesh before the first put
+    pub.publish(msg)
+    deadline = next_put = time.monotonic() + wait_s
+    if repeat_s:
+        next_put = time.monotonic() + repeat_s
+    while (left := deadline - time.monotonic()) > 0:
         try:
-            st = await asyncio.wait_for(states.recv(), 0.2)
-            if (source in st.estop) == engaged:
-                shown = f"{st.state.name} {st.lane_id}: {st.reason}"
-                break
+            st = await asyncio.wait_for(states.recv(), min(left, max(next_put - time.monotonic(), 0.01)))
+            if shown(st):
+                return f"{st.state.name} {st.lane_id}: {st.reason}"
         except TimeoutError:
             pass
-        if time.monotonic() >= deadline:
-            break
-    return shown
+        if repeat_s and time.monotonic() >= next_put:
+            pub.publish(msg)
+            next_put = time.monotonic() + repeat_s
+    return ""
+
+
+async def send(bus, engaged: bool, source: str, reason: str, wait_s: float) -> str:
+    """Send the stop (or its release; again every 0.2 s while waiting: a latch takes the same
+    message once) and wait up to ``wait_s`` for ``nav/state`` to show it."""
+    return await put_until_shown(bus, ESTOP, EStop(engaged=engaged, source=source, reason=reason),
+                                 lambda st: (source in st.estop) == engaged, wait_s, repeat_s=0.2)
 
 
 async def heartbeat(bus, source: str, rate_hz: float, count: int | None = None) -> int:
