@@ -142,9 +142,7 @@ def _blinded(f):
     from schemas import Image
 
     rgb = np.zeros((f.rgb.height, f.rgb.width, 3), np.uint8)
-    z = np.zeros((f.depth.height, f.depth.width), np.uint16)
-    return f.model_copy(update={"rgb": Image.from_array(rgb, f.rgb.encoding if f.rgb.encoding != "mono8" else "rgb8"),
-                                "depth": Image.from_array(z, "16UC1")})
+    return _zero_depth(f).model_copy(update={"rgb": Image.from_array(rgb, "rgb8")})
 
 
 def _jumped(msg, sim, east_m: float = 10.0):

@@ -409,9 +409,9 @@ def _held_by_the_planner(f: Fault, cmds, speeds, states, t_fault: float, release
     asked = res.get("help_requests", [])
     framed = [h for h in asked if h["jpeg_bytes"] > 0]
     # with --help-resume person only the resume ends the request: HELP until then, another state after
-    helped_until = [t for t, s, r, _ in states if s == "HELP"]
-    resumed = bool(helped_until) and any(s != "HELP" for t, s, r, _ in states if t >= end) and (
-        max(t for t, s, r, _ in states if s == "HELP" and t < end + 0.5) <= end + 0.5)
+    asked_at = [t for t, s, r, _ in states if s == "HELP" and t < end]
+    left_at = [t for t, s, r, _ in states if asked_at and t > asked_at[-1] and s != "HELP"]
+    resumed = bool(left_at) and left_at[0] >= end  # it left HELP only after the base station's resume
     parts.append(f"{len(asked)} help request(s), {len(framed)} with the frame" + ("; resumed from the base station"
                                                                                    if resumed else "; NOT resumed"))
     return latency, bool(framed) and resumed
