@@ -6,10 +6,11 @@ import argparse
 
 def arguments_bench(s: argparse.ArgumentParser) -> None:
     s.add_argument("name", choices=["bus", "sim", "annotate", "perception", "bev", "import"])
-    s.add_argument("--weights", help="perception: WEIGHTS.pt (default: the packaged crt weights)")
+    s.add_argument("--weights", help="perception: WEIGHTS.pt (default: the packaged weights)")
+    s.add_argument("--backend", choices=["onnx", "int8"], default="int8", help="perception: the deployed backend")
     s.add_argument("--frames", type=int, default=300, help="frames per path in the latency phase (bus, perception)")
     s.add_argument("--rate", type=float, default=30.0, help="Hz per path in the latency phase")
-    s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase")
+    s.add_argument("--seconds", type=float, default=3.0, help="length of the throughput phase (bus; perception: of the four cameras at 15 Hz)")
     s.add_argument("--no-options", action="store_true", help="sim: leave out the cost of each option of the look")
     s.add_argument("--bag-seconds", type=float, default=20.0, help="import: length of the bag (default 20 s)")
     s.add_argument("--runs", type=int, default=3, help="import: read and import runs, the median reported (default 3)")
@@ -27,7 +28,7 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.name == "perception":
         from bench.perception import main as bench_perception
 
-        return bench_perception(args.weights, args.frames)
+        return bench_perception(args.weights, args.frames, args.backend, args.seconds)
     if args.name == "import":
         from bench.rosimport import main as bench_import
 

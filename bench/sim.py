@@ -9,8 +9,13 @@
   rendered and published at 15 Hz each over an in-memory bus, and a trivial controller that
   answers every tick.
 
-Absolute numbers for this machine (bars: >= 100 renders/s at 640x480, factor >= 1.5). The last
-line printed is one JSON object.
+- the baseline, in the same run: MuJoCo's own renderer (``mujoco.Renderer``) alone drawing the
+  same scene from the same four cameras at the same sizes, colour only (no depth read back, no
+  culling, no conversion); ``ratio_to_baseline_640`` (and ``_320``) is the simulator's renders/s
+  over it: the simulator's RGB-D frames against what MuJoCo draws on this machine at all, a
+  figure that does not wander with the machine as the absolute one does.
+
+The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -45,16 +50,34 @@ def _spec(extra: dict | None = None):
     return VineyardSpec.model_validate({**PRESETS["crt"], **(extra or {})})
 
 
-def _renders_per_s(width: int, height: int, frames: int, spec=None) -> tuple[float, float]:
+def _renders_per_s(width: int, height: int, frames: int, spec=None,
+                   baseline: list | None = None) -> tuple[float, float]:
     """(renders/s as the simulator renders a tick: the four cameras in one call, renders/s one
-    camera per call); each the median of three batches, as this machine's speed wanders."""
+    camera per call); each the median of three batches, as this machine's speed wanders.
+    ``baseline``: a list to append renders/s of MuJoCo's own renderer alone (``mujoco.Renderer``,
+    colour only, no post-processing) to, drawing the same scene from the same cameras at the
+    same size, a batch of it beside each batch of the simulator's."""
     from vinenav.sim.core import SimOptions, Simulator
 
     sim = Simulator(spec or _spec(), SimOptions(width=width, height=height, start_lane=2, start_x_m=30.0))
     cams = ["front", "back", "left", "right"]
     sim.frames(cams)  # warm up
+    plain = None
+    if baseline is not None:
+        import mujoco
+
+        plain = mujoco.Renderer(sim._model, height, width)
+        plain.update_scene(sim._data, camera=cams[0])
+        plain.render()
     batch, single = [], []
     for _ in range(3):
+        if plain is not None:
+            t0 = time.perf_counter()
+            for _ in range(frames // 12):
+                for c in cams:
+                    plain.update_scene(sim._data, camera=c)
+                    plain.render()
+            baseline.append(4 * (frames // 12) / (time.perf_counter() - t0))
         t0 = time.perf_counter()
         for _ in range(frames // 12):
             sim.frames(cams)
@@ -63,6 +86,8 @@ def _renders_per_s(width: int, height: int, frames: int, spec=None) -> tuple[flo
         for i in range(frames // 3):
             sim.frames([cams[i % 4]])
         single.append((frames // 3) / (time.perf_counter() - t0))
+    if plain is not None:
+        plain.close()
     sim.close()
     return sorted(batch)[1], sorted(single)[1]
 
@@ -118,10 +143,15 @@ def _option_costs(frames: int) -> dict[str, dict]:
 def main(frames: int = 120, seconds: float = 10.0, options: bool = True) -> int:
     print(f"bench sim: {frames} renders at 640x480 and at 320x240, then {seconds:g} s of lockstep with four "
           "cameras at 640x480", file=sys.stderr, flush=True)
-    r640, s640 = _renders_per_s(640, 480, frames)
-    print(f"  {r640:.1f} renders/s at 640x480 (four cameras a call; {s640:.1f} one camera a call)", file=sys.stderr, flush=True)
-    r320, s320 = _renders_per_s(320, 240, frames)
-    print(f"  {r320:.1f} renders/s at 320x240 (four cameras a call; {s320:.1f} one camera a call)", file=sys.stderr, flush=True)
+    b640, b320 = [], []
+    r640, s640 = _renders_per_s(640, 480, frames, baseline=b640)
+    m640 = sorted(b640)[1]
+    print(f"  {r640:.1f} renders/s at 640x480 (four cameras a call; {s640:.1f} one camera a call); MuJoCo's renderer "
+          f"alone, colour only, beside it: {m640:.1f} (ratio {r640 / m640:.2f})", file=sys.stderr, flush=True)
+    r320, s320 = _renders_per_s(320, 240, frames, baseline=b320)
+    m320 = sorted(b320)[1]
+    print(f"  {r320:.1f} renders/s at 320x240 (four cameras a call; {s320:.1f} one camera a call); MuJoCo's renderer "
+          f"alone beside it: {m320:.1f} (ratio {r320 / m320:.2f})", file=sys.stderr, flush=True)
     factor = _lockstep_factor(seconds, 640, 480)
     print(f"  lockstep: {factor:.2f}x real time", file=sys.stderr, flush=True)
     costs = {}
@@ -130,6 +160,9 @@ def main(frames: int = 120, seconds: float = 10.0, options: bool = True) -> int:
         costs = _option_costs(max(frames // 3, 24))
     print(json.dumps({"bench": "sim", "preset": "crt", "look": "default", "renders_per_s_640": round(r640, 1),
                       "renders_per_s_320": round(r320, 1), "renders_per_s_640_single": round(s640, 1),
-                      "renders_per_s_320_single": round(s320, 1), "lockstep_realtime_factor": round(factor, 3),
+                      "renders_per_s_320_single": round(s320, 1), "baseline": "mujoco.Renderer alone, colour",
+                      "baseline_renders_per_s_640": round(m640, 1), "baseline_renders_per_s_320": round(m320, 1),
+                      "ratio_to_baseline_640": round(r640 / m640, 3), "ratio_to_baseline_320": round(r320 / m320, 3),
+                      "lockstep_realtime_factor": round(factor, 3),
                       "lockstep_cameras": 4, "lockstep_seconds": seconds, "options": costs}), flush=True)
     return 0

@@ -211,3 +211,15 @@ def test_soak_control_figures_count_missed_ticks_and_gaps():
     assert c["over_watchdog"] == 1 and c["over_bound"] == 1
     assert c["gap_max_ms"] == pytest.approx((27 - 19) * period * 1e3, abs=0.5)
     assert c["tick_gap_max_ms"] == pytest.approx(period * 1e3, abs=0.1)
+
+
+def test_soak_frame_to_command_latency_from_the_frames_capture_stamp():
+    """`vinenav soak`: each command's age since the capture of the frame it steered by; p99 and max
+    come out of the tail, and no command to measure says so."""
+    from vinenav.experiments.soak import frame_to_cmd
+
+    lat = [0.030] * 98 + [0.080, 0.250]
+    f = frame_to_cmd(lat)
+    assert f["frame_to_cmd_n"] == 100 and f["frame_to_cmd_p50_ms"] == pytest.approx(30.0)
+    assert 30.0 < f["frame_to_cmd_p99_ms"] <= 250.0 and f["frame_to_cmd_max_ms"] == pytest.approx(250.0)
+    assert frame_to_cmd([]) == {"frame_to_cmd_n": 0}

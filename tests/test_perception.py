@@ -111,7 +111,7 @@ def test_onnx_and_torch_backends_agree(tmp_path, monkeypatch):
     assert np.abs(a - b).max() < 1e-4
     # the export carries the encoder's description of the frame too (the novelty score's input)
     assert mb._description.shape == (1, 256) and np.abs(ma._description - mb._description).max() < 1e-3
-    assert list((tmp_path / "cache" / "onnx").glob("*-160x120-described.onnx"))  # exported once (with it), then reused
+    assert list((tmp_path / "cache" / "onnx").glob("*-160x120-batched.onnx"))  # exported once (with it), then reused
     out = tmp_path / "m.onnx"
     r = subprocess.run([sys.executable, "-m", "vinenav", "export-onnx", str(w), "-o", str(out), "--input", "320x240"],
                        capture_output=True, text=True, timeout=120)
@@ -291,12 +291,15 @@ def test_packaged_weights_find_the_lane_without_depth(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_perception_benchmark_reports(tmp_path):
     env = dict(os.environ, VINENAV_CACHE=str(tmp_path / "cache"))
-    r = subprocess.run([sys.executable, "-m", "vinenav", "bench", "perception", "--frames", "20"], capture_output=True,
-                       text=True, timeout=300, env=env)
+    r = subprocess.run([sys.executable, "-m", "vinenav", "bench", "perception", "--frames", "20", "--seconds", "2"],
+                       capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(r.stdout.strip().splitlines()[-1])
-    assert {"bench", "fps", "p50_ms", "p99_ms", "input", "backend", "baseline_fps"} <= set(res)
-    assert res["bench"] == "perception" and res["backend"] == "onnx" and res["fps"] > 0
+    assert {"bench", "fps", "p50_ms", "p99_ms", "input", "backend", "baseline_fps", "plain_ms", "plain_fp32_ms"} <= set(res)
+    assert res["bench"] == "perception" and res["backend"] == "int8" and res["fps"] > 0 and res["assessed"]
+    # the assessment's three passes cost more than one, and the 8-bit pass less than the fp32 one
+    assert res["assessment_over_plain"] > 1.0 and res["plain_ms"] < res["plain_fp32_ms"]
+    assert 0 < res["cpu_share_4x15hz"] <= 1.0 and 0 < res["rate_4x15hz"] <= 16
 
 
 @pytest.mark.parametrize("camera,heading,offset", [("back", 8.0, 0.3), ("back", -5.0, -0.2), ("left", 4.0, 0.2),

@@ -399,3 +399,80 @@ def test_calibrate_jobs_take_each_vineyard_in_order_and_keep_what_was_collected(
                         mounts=0.5, found=np.array([True]))
     assert cal._kept(f, digest, cal.Draws(looks_every=3)) is None
     assert set(cal._kept(f, digest, cal.Draws(looks_every=3, mounts=0.5))) == {"found"}
+
+
+def _sim_frames(cams=("front", "back", "left")):
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    out = []
+    for spec, lane, x in (("crt", 2, 40.0), ("vg3", 1, 3.0)):
+        sim = Simulator(load_spec(spec), SimOptions(width=320, height=240, start_lane=lane, start_x_m=x))
+        try:
+            for c, f in zip(cams, sim.frames(list(cams))):
+                out.append((f.rgb.array(), f.depth.array(), CameraModel.of(f.intrinsics, sim.robot.cameras[c]), c))
+        finally:
+            sim.close()
+    return out
+
+
+@pytest.mark.integration
+def test_one_call_for_a_ticks_cameras_gives_the_paths_of_one_frame_at_a_time(tmp_path, monkeypatch):
+    """``detect_many`` runs every camera's frame and the passes that judge its path in one call,
+    guessing from each stream's last frame which passes are needed; a wrong guess (here: a key
+    whose last frame had its path on the other side, or none) costs a second call, never another
+    result."""
+    from vinenav.model.infer import PathModel
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    frames = _sim_frames()
+    one = PathModel(None, "onnx", calibrated=False)
+    one.features = True
+    alone = [one.detect(rgb, dep, cam, c != "left", key=f"fresh{i}")[0] for i, (rgb, dep, cam, c) in enumerate(frames)]
+    assert sum(p.found for p in alone) >= 4 and any(p.features for p in alone)
+    many = PathModel(None, "onnx", calibrated=False)
+    many.features = True
+    calls = []
+    run = many._sess.run
+    many._sess.run = lambda *a, **k: calls.append(a[1]["rgbd"].shape[0]) or run(*a, **k)
+    for guess in ({}, {c: (True, -1.0) for c in ("front", "back", "left")}, {c: (False, 1.0) for c in ("front", "back")}):
+        many._expect = dict(guess)
+        calls.clear()
+        got = many.detect_many([(rgb, dep, cam, c != "left", c) for rgb, dep, cam, c in frames])
+        assert len(calls) in (1, 2)
+        for (p, _), q in zip(got, alone):
+            assert p.found == q.found and set(p.features) == set(q.features)
+            assert p.heading_rad == pytest.approx(q.heading_rad, abs=1e-6)
+            for k, v in q.features.items():
+                assert p.features[k] == pytest.approx(v, abs=1e-4), k
+    # the streams' last frames now guess right: the next tick is one call, its passes all in it
+    calls.clear()
+    many.detect_many([(rgb, dep, cam, c != "left", c) for rgb, dep, cam, c in frames[3:]])
+    assert len(calls) == 1 and calls[0] == 3 + 2 * sum(p.found for p, (*_, c) in zip(alone[3:], frames[3:]) if c != "left")
+
+
+def test_the_8_bit_network_stays_near_the_32_bit_one(tmp_path, monkeypatch):
+    """``--backend int8``: the network quantized (weights per channel, activations per tensor);
+    on frames like its calibration frames its heatmap stays near the fp32 one, and it is made
+    once into the cache."""
+    from tests.test_perception import _save_random
+    from vinenav.model import quantize
+    from vinenav.model.infer import PathModel
+    from vinenav.model.net import normalize
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    rng = np.random.default_rng(3)
+    frames = [(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8), rng.integers(0, 9000, (120, 160), dtype=np.uint16))
+              for _ in range(6)]
+    made = []
+    monkeypatch.setattr(quantize, "calibration_frames", lambda size: made.append(size) or [
+        normalize(r, d)[None] for r, d in frames[:4]])
+    w = _save_random(tmp_path)
+    fp32, int8 = PathModel(w, "onnx"), PathModel(w, "int8")
+    assert made == [(160, 120)] and int8.onnx_path.name.endswith("-int8.onnx")
+    for rgb, dep in frames[4:]:
+        a, b = fp32.heatmap(rgb, dep), int8.heatmap(rgb, dep)
+        assert a.shape == b.shape and 0 < np.abs(a - b).max() < 0.1
+    PathModel(w, "int8")
+    assert made == [(160, 120)]  # from the cache the second time

@@ -222,3 +222,15 @@ def test_bad_robot_description_names_every_field(tmp_path):
         load_robot(p)
     assert f"{p}: field 'max_speed_mps': Input should be greater than 0" in str(err.value)
     assert f"{p}: field 'bogus': unknown field" in str(err.value)
+
+
+@pytest.mark.integration
+def test_the_sim_benchmark_measures_mujocos_own_renderer_beside_its_own():
+    """``vinenav bench sim`` draws the same scene with ``mujoco.Renderer`` alone, batch for batch
+    beside the simulator's RGB-D renders, so its ratio does not wander with the machine."""
+    from bench.sim import _renders_per_s
+
+    base: list[float] = []
+    four, single = _renders_per_s(160, 120, 24, baseline=base)
+    assert len(base) == 3 and min(base) > 0 and four > 0 and single > 0
+    assert 0.05 < four / sorted(base)[1] < 20

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+BACKENDS = ("onnx", "int8", "torch")  # the path network's: ONNX Runtime fp32 and 8-bit (model/quantize.py), torch eager
+
 
 def cameras(text: str) -> list[str]:
     from schemas import CAMERAS

@@ -1,4 +1,4 @@
-"""``vinenav perception [--weights W] [--backend onnx|torch]``: the path of each active camera.
+"""``vinenav perception [--weights W] [--backend onnx|int8|torch]``: the path of each active camera.
 
 Inputs: ``nav/state`` (which cameras are active; before the first one arrives, ``--cameras``),
 ``cams/<cam>/rgbd`` of the active cameras only: a camera nobody needs is not subscribed, so the
@@ -8,7 +8,9 @@ frame's stamp, with the frame's near-depth share (``near_fraction``: the turning
 
 Always the newest frame: each camera's subscription keeps only the newest frame (the registry's
 keep-newest queue), and inference runs on a worker thread while newer frames replace older ones,
-so no queue of stale frames builds up. A frame older than ``--stale-s`` when inference starts,
+so no queue of stale frames builds up. The newest frames of every camera that has one go
+through the network together, with the mirrored and turned passes that judge their paths: one
+call (``PathModel.detect_many``), whatever the number of cameras. A frame older than ``--stale-s`` when inference starts,
 or one marked invalid, gives a path marked invalid (and not found): the planner must not steer
 on it.
 """
@@ -71,38 +73,52 @@ class _Perception:
             self.tasks[c] = asyncio.ensure_future(self.subs[c].recv())
             log.info("camera %s active", c)
 
-    async def answer(self, cam: str, frame) -> None:
-        """The path of one frame, published; a stale or invalid frame gives a path marked invalid."""
-        if self.max_hz and frame.stamp_ns - self.last_ns.get(cam, -(10**18)) < 1e9 / self.max_hz:
-            return
-        self.last_ns[cam] = frame.stamp_ns
+    def _invalid(self, cam: str, frame) -> bool:
+        """A stale or invalid frame is answered at once with a path marked invalid."""
         age = (self.bus.clock.now_ns() - frame.stamp_ns) / 1e9
-        if not frame.valid or age > self.stale_s:
-            self.pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
-                                                ref_stamp_ns=frame.stamp_ns, valid=False, found=False))
-            log.debug("%s: frame %s (age %.2f s): path marked invalid", cam,
-                      "invalid" if not frame.valid else "stale", age)
-            self.processed += 1
-            return
+        if frame.valid and age <= self.stale_s:
+            return False
+        self.pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
+                                            ref_stamp_ns=frame.stamp_ns, valid=False, found=False))
+        log.debug("%s: frame %s (age %.2f s): path marked invalid", cam, "invalid" if not frame.valid else "stale", age)
+        self.processed += 1
+        return True
+
+    def _camera_model(self, cam: str, frame) -> CameraModel:
         key = (cam, frame.intrinsics.width, frame.intrinsics.height, frame.intrinsics.fx, frame.intrinsics.cx)
         cm = self.cams_models.get(key)
         if cm is None:
             cm = self.cams_models[key] = CameraModel.of(frame.intrinsics, self.robot.cameras[cam])
-        rgb, depth = frame.rgb.array(), frame.depth.array()
-        if frame.rgb.encoding == "bgr8":
-            rgb = rgb[:, :, ::-1]
-        # the calibration is of cameras looking along a lane (front, back): a side camera's path
-        # is judged by the lane state machine, not by it
+        return cm
+
+    async def answer(self, frames: list) -> None:
+        """The paths of the newest frames ``(camera, frame)`` of the cameras that have one, all
+        through the network in one call (``PathModel.detect_many``), each published."""
+        todo = []
+        for cam, frame in frames:
+            if self.max_hz and frame.stamp_ns - self.last_ns.get(cam, -(10**18)) < 1e9 / self.max_hz:
+                continue
+            self.last_ns[cam] = frame.stamp_ns
+            if self._invalid(cam, frame):
+                continue
+            rgb, depth = frame.rgb.array(), frame.depth.array()
+            if frame.rgb.encoding == "bgr8":
+                rgb = rgb[:, :, ::-1]
+            # the calibration is of cameras looking along a lane (front, back): a side camera's
+            # path is judged by the lane state machine, not by it
+            todo.append((cam, frame, depth, (rgb, depth, self._camera_model(cam, frame), cam not in SIDE_CAMERAS, cam)))
+        if not todo:
+            return
         loop = asyncio.get_running_loop()
-        path, _ = await loop.run_in_executor(self.pool, self.model.detect, rgb, depth, cm, cam not in SIDE_CAMERAS)
-        # the depth statistics (near share, standing structure) are the turning-point cue of the
-        # side cameras only
-        self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None, cm))
-        self.processed += 1
-        if self.processed % 150 == 0:
-            log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", self.processed, cam,
-                     "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
-                     path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
+        paths = await loop.run_in_executor(self.pool, self.model.detect_many, [t[3] for t in todo])
+        for (cam, frame, depth, job), (path, _) in zip(todo, paths):
+            # the depth statistics (near share, standing structure) are the side cameras' turning-point cue only
+            self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None, job[2]))
+            self.processed += 1
+            if self.processed % 150 == 0:
+                log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", self.processed, cam,
+                         "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
+                         path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
 
     def close(self) -> None:
         for t in self.tasks.values():
@@ -154,12 +170,14 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 if set(state.active_cameras) != per.active:
                     per.active = set(state.active_cameras)
                     per.sync()
+            ready = []
             for cam, t in list(per.tasks.items()):
                 if t not in done:
                     continue
-                frame = per.subs[cam].poll() or t.result()  # a frame that arrived meanwhile replaces it
+                ready.append((cam, per.subs[cam].poll() or t.result()))  # a frame that arrived meanwhile replaces it
                 per.tasks[cam] = asyncio.ensure_future(per.subs[cam].recv())
-                await per.answer(cam, frame)
+            if ready:
+                await per.answer(ready)
     finally:
         nav_task.cancel()
         job_task.cancel()
@@ -196,7 +214,7 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
 
 def arguments_perception(s: argparse.ArgumentParser) -> None:
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
-    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
     s.add_argument("--cameras", type=cliargs.cameras, default=["front"], help="active cameras until nav/state says otherwise")
     s.add_argument("--threads", type=int, default=0, help="inference threads (default: the backend's)")
     s.add_argument("--stale-s", type=float, default=0.3, help="frames older than this give invalid paths")

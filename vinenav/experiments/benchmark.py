@@ -168,7 +168,7 @@ def arguments_benchmark(s: argparse.ArgumentParser) -> None:
                         "evaluation seeds")
     t.add_argument("--vineyards", type=int, default=10, metavar="K", help="how many (seeds 900000, 900001, ...)")
     t.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx for Table 1 and the trials (default: the packaged weights)")
-    t.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    t.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
     t.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT of the trials")
     t.add_argument("--no-navigate", action="store_true", help="Table 1 only")
     t.add_argument("-o", "--output", default="runs/benchmark", help="folder for the results and the trials")

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vinenav import cliargs
 from vinenav.model.quality import acceptance_floor, taken_confidence
 
 HEADING_TOL_DEG = 5.0
@@ -278,7 +279,7 @@ def main(args) -> int:
 def arguments_evaluate_images(s: argparse.ArgumentParser) -> None:
     s.add_argument("frames", help="DIR with frames.json (or the frames.json itself)")
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
-    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
     s.add_argument("--floor", type=float, help="acceptance floor (default: the navigator's: the calibration's)")
     s.add_argument("--calibration", help="a calibration file for the weights (default: the one beside them)")
     s.add_argument("--level", action="store_true", help="also turn each frame to the packaged camera's pitch")

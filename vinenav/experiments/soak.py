@@ -11,9 +11,13 @@ memory (RSS) and, from the bus, the control loop:
 - the gaps between consecutive ``cmd_vel`` against 200 ms and the base's 500 ms watchdog, and
   the gaps between clock ticks (the simulator drops a tick's frames rather than fall behind
   real time, and says how many);
-- the recorder's count of messages dropped by a full queue.
+- the recorder's count of messages dropped by a full queue;
+- from frame to command: for each ``cmd_vel``, the time from the capture stamp of the newest
+  frame whose path it used (its ``ref_stamp_ns``; the simulator stamps frames on this machine's
+  monotonic clock) to its arrival here: p50, p99 and max.
 At the end it prints the RSS of each service at the start and the end and its slope over the
-second half (MB/min), the control figures, the recorder's drops, and writes ``soak.json`` and
+second half (MB/min), the control figures, the recorder's drops; its last line is one JSON object
+with ``frame_to_cmd_p99_ms`` and ``max_cmd_gap_ms`` beside the rest; and it writes ``soak.json`` and
 ``soak.png`` (RSS over time).
 The recording is deleted at the end unless ``--keep``: four cameras fill gigabytes.
 """
@@ -68,10 +72,51 @@ def control_figures(ticks, cmds) -> dict:
     return out
 
 
+class _Listener:
+    """On the stack's Zenoh: the arrival of each clock tick and ``cmd_vel`` (monotonic s), and each
+    command's time since the capture of the frame whose path it used."""
+
+    def __init__(self, session):
+        from schemas import CLOCK, CMD_VEL
+
+        self.session, self.ticks, self.cmds = session, [], []
+        self.latency: list[tuple[float, float]] = []  # (arrival, arrival - its frame's capture stamp), s
+        self.subs = [session.declare_subscriber(CMD_VEL.key(), self.on_cmd),
+                     session.declare_subscriber(CLOCK.key(), lambda s: self.ticks.append(time.monotonic()))]
+
+    def on_cmd(self, sample) -> None:
+        from schemas import CMD_VEL, decode
+
+        now = time.monotonic_ns()
+        self.cmds.append(now / 1e9)
+        try:
+            ref = decode(CMD_VEL, sample.payload.to_bytes()).ref_stamp_ns
+        except Exception:  # noqa: BLE001 - a command that does not decode has no latency to give
+            return
+        if ref:  # the sim stamps frames on this machine's monotonic clock (VINENAV_CLOCK in soak.yaml)
+            self.latency.append((now / 1e9, (now - ref) / 1e9))
+
+    def close(self) -> None:
+        for s in self.subs:
+            s.undeclare()
+        self.session.close()
+
+
+def frame_to_cmd(lat) -> dict:
+    """From each command's time since the capture of the frame whose path it used (s): p50, p99
+    and max in ms (``frame_to_cmd_*``), and how many commands there were to measure."""
+    import numpy as np
+
+    lat = np.asarray(lat, float)
+    if not len(lat):
+        return {"frame_to_cmd_n": 0}
+    return {"frame_to_cmd_n": int(len(lat)), "frame_to_cmd_p50_ms": _ms(np.percentile(lat, 50)),
+            "frame_to_cmd_p99_ms": _ms(np.percentile(lat, 99)), "frame_to_cmd_max_ms": _ms(lat.max())}
+
+
 def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", keep: bool = False) -> int:
     import psutil
 
-    from schemas import CLOCK, CMD_VEL
     from vinenav.experiments.faults import stop_launch
     from vinenav.launcher.run import find_compose
     from vinenav.runtime import ZenohOptions, free_local_endpoint, open_session
@@ -103,11 +148,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
                     frames_dropped[0] = int(m.group(1))
 
     threading.Thread(target=reader, daemon=True).start()
-    session = open_session(ZenohOptions(hub=hub))
-    stamps: list[float] = []
-    tick_times: list[float] = []
-    sub = session.declare_subscriber(CMD_VEL.key(), lambda s: stamps.append(time.monotonic()))
-    clock_sub = session.declare_subscriber(CLOCK.key(), lambda s: tick_times.append(time.monotonic()))
+    listen = _Listener(open_session(ZenohOptions(hub=hub)))
     samples: list[dict] = []
     t0 = time.monotonic()
     try:
@@ -125,15 +166,14 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
                                                          if k not in ("t_s", "recorder_dropped"))
                   + f"  recorder drops {drops[0]}", flush=True)
     finally:
-        sub.undeclare()
-        clock_sub.undeclare()
-        session.close()
+        listen.close()
         stop_launch(proc)
     # skip the first 30 s (start-up, model loading)
     t_stop = t0 + seconds + 20  # the stack is being stopped after this
-    control = control_figures([t for t in tick_times if t0 + 30 < t < t_stop],
-                              [t for t in stamps if t0 + 30 < t < t_stop + 1])
+    control = control_figures([t for t in listen.ticks if t0 + 30 < t < t_stop],
+                              [t for t in listen.cmds if t0 + 30 < t < t_stop + 1])
     control["sim_ticks_frames_dropped"] = frames_dropped[0]
+    control.update(frame_to_cmd([lat for t, lat in listen.latency if t0 + 30 < t < t_stop]))
     services = sorted({k for r in samples for k in r if k not in ("t_s", "recorder_dropped", "prepare")})
     rss = rss_figures(samples, services)
     report = {"minutes": minutes, "size": size, "rss": rss, "samples": samples,
@@ -177,8 +217,12 @@ def _say(report: dict) -> None:
           f"{c['over_bound']} over {c['bound_ms']:.0f} ms, {c['over_watchdog']} over the {c['watchdog_ms']:.0f} ms "
           f"watchdog; clock tick gaps p99 {c.get('tick_gap_p99_ms')} ms, max {c.get('tick_gap_max_ms')} ms "
           f"(frames of {c['sim_ticks_frames_dropped']} ticks dropped to keep real time)")
+    print(f"frame to command: p50 {c.get('frame_to_cmd_p50_ms')} ms, p99 {c.get('frame_to_cmd_p99_ms')} ms, max "
+          f"{c.get('frame_to_cmd_max_ms')} ms over {c['frame_to_cmd_n']} commands (from the capture stamp of the frame "
+          f"whose path a command used to its arrival)")
     print(f"recorder dropped {report['recorder_dropped']} messages")
-    print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"}}))
+    print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"},
+                      "frame_to_cmd_p99_ms": c.get("frame_to_cmd_p99_ms"), "max_cmd_gap_ms": c.get("gap_max_ms")}))
 
 
 def _plot(samples, services, png: Path) -> None:

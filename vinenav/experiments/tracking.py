@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vinenav import cliargs
 from vinenav.autonomy.control import ControlParams
 from vinenav.mapping.geo import wrap_angle
 
@@ -371,7 +372,7 @@ def arguments_track_lane(s: argparse.ArgumentParser) -> None:
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
     s.add_argument("--reference", default="perception", help="truth, perception or truth,perception")
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
-    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
     s.add_argument("--offset", type=float, default=0.0, help="lateral setpoint, m left of the lane centre")
     s.add_argument("--camera", choices=["front", "back", "front+back"], default="front",
                    help="the camera perception tracks with; front+back: the front until 12 m before the lane's end, "

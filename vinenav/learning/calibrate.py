@@ -53,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vinenav import cliargs
 from vinenav.learning.negatives import mounts_argument
 from vinenav.model.quality import (
     COLOUR_ONLY_BELOW,
@@ -600,7 +601,7 @@ def main(args) -> int:
 
 def arguments_calibrate(s: argparse.ArgumentParser) -> None:
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
-    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
     s.add_argument("--vineyards", type=int, default=12, metavar="K", help="how many (seeds 800000, 800001, ...; "
                    "two thirds fit, one third held out)")
     s.add_argument("--model", choices=MODELS, default="monotone", help="monotone: logistic, each feature held to the "

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vinenav import cliargs
+
 BINS = [(-25, -15), (-15, -5), (-5, 5), (5, 15), (15, 25)]
 BIN_NAMES = ["[-25,-15)", "[-15,-5)", "[-5,5)", "[5,15)", "[15,25]"]
 WRONG_DEG, WRONG_M = 5.0, 0.25  # a path accepted this far off is a wrong path the robot would drive
@@ -197,7 +199,7 @@ def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool,
 def arguments_evaluate_detection(s: argparse.ArgumentParser) -> None:
     s.add_argument("--vineyard", default="crt", help="preset(s) or spec file(s), comma-separated (default crt)")
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged weights)")
-    s.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    s.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
     s.add_argument("--rate", type=float, default=0.15, help="turn rate, rad/s (default 0.15)")
     s.add_argument("--worst", type=int, default=0, metavar="N", help="write overlays of the N worst frames to -o")
     s.add_argument("-o", "--output", help="folder for the worst-case overlays")

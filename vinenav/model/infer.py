@@ -2,7 +2,8 @@
 
 - ``torch``: the network in eager mode (any device torch has);
 - ``onnx``: ONNX Runtime on the CPU, from an ``.onnx`` file or exported on first use from the
-  weights into a cache (``~/.cache/vinenav/onnx/<hash of the weights>-<W>x<H>.onnx``).
+  weights into a cache (``~/.cache/vinenav/onnx/<hash of the weights>-<W>x<H>-batched.onnx``);
+- ``int8``: the same quantized to 8 bits (quantize.py), cached beside it.
 ``PathModel.heatmap(rgb, depth_mm)`` resizes a frame to the network input (RGB by area, depth by
 nearest neighbour), normalizes it (net.normalize), runs it and returns the heatmap of
 probabilities at half the input resolution. ``PathModel.detect`` adds the path (path.py).
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import logging
 import math
 import os
 import sys
@@ -35,6 +37,9 @@ from vinenav.model.quality import (
     sha256_of,
 )
 
+BACKENDS = cliargs.BACKENDS
+log = logging.getLogger("vinenav.infer")
+
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
 
 
@@ -56,9 +61,10 @@ def cache_dir() -> FsPath:
 
 
 def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[int, int] | None = None) -> FsPath:
-    """The network of ``weights`` as ONNX with a fixed (1, 4, H, W) input named ``rgbd``, a
-    (1, 1, H/2, W/2) output of logits named ``logits`` and the encoder's description of the frame,
-    (1, 256), named ``description`` (the novelty score's input, net.py ``describe``)."""
+    """The network of ``weights`` as ONNX with an (N, 4, H, W) input named ``rgbd`` (any batch N,
+    a fixed frame size), an (N, 1, H/2, W/2) output of logits named ``logits`` and the encoder's
+    description of each frame, (N, 256), named ``description`` (the novelty score's input, net.py
+    ``describe``)."""
     import torch
 
     from vinenav.model.train import load_weights
@@ -80,7 +86,8 @@ def export_onnx(weights: str | os.PathLike, out: str | os.PathLike, size: tuple[
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
             torch.onnx.export(_WithDescription(model), (torch.zeros(1, 4, h, w),), str(tmp), input_names=["rgbd"],
-                              output_names=["logits", "description"], opset_version=17, dynamo=False)
+                              output_names=["logits", "description"], opset_version=17, dynamo=False,
+                              dynamic_axes={n: {0: "batch"} for n in ("rgbd", "logits", "description")})
         tmp.chmod(0o644)  # mkstemp's file is the owner's alone; a model file is for all to read
         os.replace(tmp, out)
     finally:
@@ -107,8 +114,8 @@ class PathModel:
     def __init__(self, weights: str | os.PathLike | None = None, backend: str = "onnx", threads: int = 0,
                  size: tuple[int, int] | None = None, params: PathParams | None = None, calibrated: bool = True,
                  calibration: str | os.PathLike | None = None):
-        if backend not in ("onnx", "torch"):
-            raise ValueError(f"backend must be onnx or torch, got {backend!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self.backend = backend
         self.params = params or PathParams()
         path = FsPath(weights) if weights else DEFAULT_WEIGHTS
@@ -120,6 +127,8 @@ class PathModel:
         self._description = None  # the last pass's description of its frame (net.py)
         self.last_novelty: float | None = None  # the novelty of the frame detect() was given last
         self.features = False  # the features of each found path even without a calibration (vinenav calibrate)
+        self._expect: dict[str, tuple[bool, float]] = {}  # per stream: (a path found, its side) in its last frame
+        self._batch_of_one = False  # an .onnx of another export, with a fixed batch of one
         if calibration:  # a calibration file named outright (made for these weights)
             self.calibration = Calibration.load(calibration)
             if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
@@ -128,9 +137,9 @@ class PathModel:
             raise ValueError(f"the calibration of {path.name} judges paths by their novelty, and "
                              f"{novelty_path(path).name} (vinenav novelty fit) is not beside the weights")
         if path.suffix == ".onnx":
-            if backend != "onnx":
-                raise ValueError(f"{path}: an ONNX file runs on the onnx backend")
-            self._open_onnx(path, threads)
+            if backend == "torch":
+                raise ValueError(f"{path}: an ONNX file runs on the onnx or int8 backend")
+            self._open_onnx(self._int8_of(path) if backend == "int8" else path, threads)
             return
         if backend == "torch":
             import torch
@@ -149,21 +158,41 @@ class PathModel:
             _, ck = load_weights(path)
             self.size = tuple(size or ck.get("input", (160, 120)))
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}-described.onnx"
+            onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}-batched.onnx"
             if not onnx.is_file():
                 export_onnx(path, onnx, self.size)
-            self._open_onnx(onnx, threads)
+            self._open_onnx(self._int8_of(onnx) if backend == "int8" else onnx, threads)
+
+    @staticmethod
+    def _int8_of(onnx: FsPath) -> FsPath:
+        """The 8-bit model of an fp32 ``.onnx`` (quantize.py), made once into the cache."""
+        digest = hashlib.sha256(onnx.read_bytes()).hexdigest()[:16]
+        out = cache_dir() / f"{digest}-int8.onnx"
+        if not out.is_file():
+            from vinenav.model.quantize import quantize
+
+            log.info("quantizing %s to 8 bits (once, about 20 s)", onnx.name)
+            quantize(onnx, out)
+        return out
 
     def _open_onnx(self, path: FsPath, threads: int) -> None:
         import onnxruntime as ort
 
+        # for a robot's computer: the threads asked for, one call at a time (no inter-op pool),
+        # every graph optimization, and threads that sleep between calls instead of spinning
+        # (a spinning pool burns a core's share between camera frames for nothing); the memory
+        # arena stays, so the buffers of a frame size are allocated once
         so = ort.SessionOptions()
         if threads:
             so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
+        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self._sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
         shape = self._sess.get_inputs()[0].shape
         self.size = (int(shape[3]), int(shape[2]))
+        self._batch_of_one = shape[0] == 1
         self.onnx_path = path
 
     @property
@@ -178,8 +207,15 @@ class PathModel:
         return rgb, depth_mm
 
     def logits(self, x: np.ndarray) -> np.ndarray:
-        if self.backend == "onnx":
-            outs = self._sess.run(None, {"rgbd": x})
+        """Logits of a batch (N, 4, H, W) of normalized frames in one call of the network (views
+        one by one where an ``.onnx`` of another export takes a batch of one); the batch's
+        descriptions (N, 256) are kept for ``frame_novelty``."""
+        if self.backend != "torch":
+            if self._batch_of_one and len(x) > 1:
+                outs = [self._sess.run(None, {"rgbd": x[i: i + 1]}) for i in range(len(x))]
+                outs = [np.concatenate([o[k] for o in outs]) for k in range(len(outs[0]))]
+            else:
+                outs = self._sess.run(None, {"rgbd": x})
             self._description = outs[1] if len(outs) > 1 else None  # an .onnx of another export may lack it
             return outs[0]
         with self._torch.inference_mode():
@@ -187,69 +223,149 @@ class PathModel:
             self._description = desc.numpy()
             return z.numpy()
 
-    def frame_novelty(self) -> float | None:
-        """The novelty (novelty.py) of the frame of the last pass, where the weights have statistics."""
+    def frame_novelty(self, index: int = 0) -> float | None:
+        """The novelty (novelty.py) of frame ``index`` of the last call, where the weights have statistics."""
         if self.novelty is None or self._description is None:
             return None
-        return self.novelty.score(self._description[0])
+        return self.novelty.score(self._description[index])
+
+    def _probabilities_of(self, views: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+        """Heatmaps of probabilities (N, h, w) of several (small RGB, small depth) views, one call."""
+        z = self.logits(np.stack([normalize(rgb, dep) for rgb, dep in views]))[:, 0]
+        return 1.0 / (1.0 + np.exp(-z))
 
     def _probabilities(self, small_rgb: np.ndarray, small_depth: np.ndarray) -> np.ndarray:
-        z = self.logits(normalize(small_rgb, small_depth)[None])[0, 0]
-        return 1.0 / (1.0 + np.exp(-z))
+        return self._probabilities_of([(small_rgb, small_depth)])[0]
 
     def heatmap(self, rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:
         return self._probabilities(*self.resize(rgb, depth_mm))
 
-    def _yaw_error(self, small_rgb: np.ndarray, small_depth: np.ndarray, small: CameraModel | None,
-                   heat: np.ndarray, flat: Path | None = None) -> float:
-        """The turned pass (quality.py): the frame as the camera would see it turned
-        ``YAW_TEST_DEG`` about the vertical through its centre (toward the path, so it stays in
-        view), run again; how far the path found there is from turning by as much (deg). Both
-        paths on the flat ground, so that depth (which the turn does not carry over) is left out;
-        ``flat``: the path of ``heat`` on the flat ground where it was extracted so already."""
-        if small is None:
-            return YAW_MISSING_DEG
-        p0 = flat if flat is not None else extract_path(heat, small, self.params, None)
-        if not p0.found:
-            return YAW_MISSING_DEG
-        d = math.radians(YAW_TEST_DEG) * (1.0 if p0.heading_rad >= 0 else -1.0)
+    def _turned(self, small_rgb: np.ndarray, small_depth: np.ndarray, small: CameraModel,
+                sign: float) -> tuple[np.ndarray, np.ndarray]:
+        """The frame as the camera would see it turned ``YAW_TEST_DEG`` about the vertical through
+        its centre, toward ``sign`` (an exact homography for a rotation)."""
+        d = math.radians(YAW_TEST_DEG) * sign
         c, s = math.cos(-d), math.sin(-d)
         rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         H = small.K @ small.R_bc.T @ rz @ small.R_bc @ np.linalg.inv(small.K)
         rgb2 = cv2.warpPerspective(small_rgb, H, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         dep2 = cv2.warpPerspective(small_depth, H, self.size, flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                                    borderValue=0)
-        p2 = extract_path(self._probabilities(np.ascontiguousarray(rgb2), np.ascontiguousarray(dep2)), small,
-                          self.params, None)
-        if not p2.found:
-            return YAW_MISSING_DEG
-        return abs(math.degrees(p2.heading_rad - p0.heading_rad + d))
+        return np.ascontiguousarray(rgb2), np.ascontiguousarray(dep2)
 
     def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None,
-               assess: bool = True) -> tuple[Path, np.ndarray]:
+               assess: bool = True, key: str = "") -> tuple[Path, np.ndarray]:
         """(path in the pixels of the *given* image and in base_link, heatmap). With a calibration
-        and ``assess`` the path gets its ``p_right`` (a second, mirrored pass of the network)."""
-        small_rgb, small_depth = self.resize(rgb, depth_mm)
-        heat = self._probabilities(small_rgb, small_depth)
-        novelty = self.last_novelty = self.frame_novelty()  # of this pass, before the mirrored and turned ones
-        h, w = rgb.shape[:2]
-        small = cam.scaled(*self.size) if cam is not None else None
-        depth_m = small_depth.astype(np.float32) / 1000.0 if self.params.bev == "depth" else None
-        path = extract_path(heat, small, self.params, depth_m)
-        cal = self.calibration if assess else None
+        and ``assess`` the path gets its ``p_right`` (the mirrored and turned passes, quality.py).
+        ``key``: the stream the frame is of (a camera), for guessing which passes it will need."""
+        return self.detect_many([(rgb, depth_mm, cam, assess, key)])[0]
+
+    def detect_many(self, frames) -> list[tuple[Path, np.ndarray]]:
+        """``detect`` of several frames ``(rgb, depth_mm, cam, assess, key)`` (each tick's active
+        cameras): every pass their assessment needs goes through the network in one call.
+
+        Which passes a frame needs shows only after its own: the mirrored and the turned pass
+        where a path is found, turned toward the path's side. Each stream's last frame says
+        which to expect (``_Assessment``); the call carries the frames and those expected
+        passes together. A guess that was wrong costs one more call with the passes missing,
+        never another result: the paths are those of one frame at a time."""
+        jobs = [_Assessment(self, *f) for f in frames]
+        views = [v for j in jobs for v in j.views()]
+        heats = self._probabilities_of(views)
+        novelty = [self.frame_novelty(i) for i in range(len(views))]
+        at = 0
+        for j in jobs:
+            at = j.take(heats, novelty, at)
+        missing = [v for j in jobs for v in j.missing()]
+        if missing:
+            heats = self._probabilities_of(missing)
+            at = 0
+            for j in jobs:
+                at = j.take_missing(heats, at)
+        return [j.result() for j in jobs]
+
+
+class _Assessment:
+    """One frame through ``PathModel.detect_many``: its views, its path and its features."""
+
+    def __init__(self, model: PathModel, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None,
+                 assess: bool, key: str):
+        self.m, self.key, self.shape = model, key, rgb.shape[:2]
+        self.rgb, self.depth = model.resize(rgb, depth_mm)
+        self.small = cam.scaled(*model.size) if cam is not None else None
+        self.cal = model.calibration if assess else None
+        self.assessed = self.cal is not None or (assess and model.features)
+        self.yaw = model.features or (self.cal is not None and "yaw_err_deg" in self.cal.features)
+        self.turn = self.yaw and self.small is not None
+        guess = model._expect.get(key) if self.assessed else None  # (found, side) of the stream's last frame
+        self.want_flip = guess is not None and guess[0]
+        self.want_side = guess[1] if self.want_flip and self.turn else None
+        self.heat_f = self.heat_t = None
+
+    def views(self) -> list:
+        v = [(self.rgb, self.depth)]
+        if self.want_flip:
+            v.append((np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])))
+        if self.want_side is not None:
+            v.append(self.m._turned(self.rgb, self.depth, self.small, self.want_side))
+        return v
+
+    def take(self, heats: np.ndarray, novelty: list, at: int) -> int:
+        m, p = self.m, self.m.params
+        self.heat, self.novelty = heats[at], novelty[at]
+        m.last_novelty = self.novelty  # of this frame's own pass, not of its mirrored or turned one
+        self.depth_m = self.depth.astype(np.float32) / 1000.0 if p.bev == "depth" else None
+        self.path = extract_path(self.heat, self.small, p, self.depth_m)
+        at += 1
+        if self.want_flip:
+            self.heat_f, at = heats[at], at + 1
+        if self.want_side is not None:
+            self.heat_t, at = heats[at], at + 1
+        self.need = self.assessed and self.path.found
+        self.side = None
+        if self.need and self.turn:
+            # the turned pass: both paths on the flat ground (depth does not turn with the view)
+            self.flat = self.path if self.depth_m is None else extract_path(self.heat, self.small, p, None)
+            self.side = (1.0 if self.flat.heading_rad >= 0 else -1.0) if self.flat.found else None
+        if self.assessed:
+            m._expect[self.key] = (self.path.found, self.side if self.side is not None else 1.0)
+        return at
+
+    def missing(self) -> list:
+        v = []
+        if self.need and self.heat_f is None:
+            v.append((np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])))
+        if self.need and self.side is not None and self.want_side != self.side:
+            v.append(self.m._turned(self.rgb, self.depth, self.small, self.side))
+        return v
+
+    def take_missing(self, heats: np.ndarray, at: int) -> int:
+        if self.need and self.heat_f is None:
+            self.heat_f, at = heats[at], at + 1
+        if self.need and self.side is not None and self.want_side != self.side:
+            self.heat_t, at = heats[at], at + 1
+        return at
+
+    def _yaw_error(self) -> float:
+        """How far the turned pass's path is from turning with the view by ``YAW_TEST_DEG`` (deg)."""
+        if self.small is None or self.side is None:
+            return YAW_MISSING_DEG
+        d = math.radians(YAW_TEST_DEG) * self.side
+        p2 = extract_path(self.heat_t, self.small, self.m.params, None)
+        return YAW_MISSING_DEG if not p2.found else abs(math.degrees(p2.heading_rad - self.flat.heading_rad + d))
+
+    def result(self) -> tuple[Path, np.ndarray]:
+        path, cal, p = self.path, self.cal, self.m.params
         if cal is not None:
             path.floor, path.slow_below = cal.floor, cal.slow_below
             path.p_right = 0.0
-        if (cal is not None or (assess and self.features)) and path.found:
+        if self.need:
             # the mirrored frame: a lane seen is mirrored with the image, a guess is not
-            heat_f = np.ascontiguousarray(self._probabilities(np.ascontiguousarray(small_rgb[:, ::-1]),
-                                                              np.ascontiguousarray(small_depth[:, ::-1]))[:, ::-1])
-            path_f = extract_path(heat_f, small, self.params, depth_m)
-            yaw_err = None
-            if self.features or (cal is not None and "yaw_err_deg" in cal.features):
-                yaw_err = self._yaw_error(small_rgb, small_depth, small, heat, path if depth_m is None else None)
-            path.features = features(path, heat, path_f, heat_f, small_depth, self.params.split_gap_px, yaw_err,
-                                     novelty)
+            heat_f = np.ascontiguousarray(self.heat_f[:, ::-1])
+            path_f = extract_path(heat_f, self.small, p, self.depth_m)
+            yaw_err = self._yaw_error() if self.yaw else None
+            path.features = features(path, self.heat, path_f, heat_f, self.depth, p.split_gap_px, yaw_err,
+                                     self.novelty)
             if cal is not None:
                 reg = cal.regime(path.features)  # colour-only frames by their own model and levels
                 path.p_right = reg.probability(path.features)
@@ -257,10 +373,11 @@ class PathModel:
                 if path.p_right < reg.floor:
                     kind = "colour-only floor" if reg is not cal else "calibrated floor"
                     path.reason = f"refused: p_right {path.p_right:.2f} below the {kind} {reg.floor:.2f}"
-        sx, sy = w / self.size[0], h / self.size[1]
+        h, w = self.shape
+        sx, sy = w / self.m.size[0], h / self.m.size[1]
         path.u_px = (path.u_px + 0.5) * sx - 0.5
         path.v_px = (path.v_px + 0.5) * sy - 0.5
-        return path, heat
+        return path, self.heat
 
 
 # ---------------------------------------------------------------------------- the command line
