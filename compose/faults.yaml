@@ -19,7 +19,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   perception:
-    command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx} ${FAULT_PERCEPTION:-}
+    command: vinenav perception --backend ${PERCEPTION_BACKEND:-int8} ${FAULT_PERCEPTION:-}
     environment:
       VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: sim

@@ -15,7 +15,7 @@ services:
       VINENAV_CLOCK: monotonic
     restart: always
   perception:
-    command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
+    command: vinenav perception --backend ${PERCEPTION_BACKEND:-int8}
     environment:
       VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: monotonic

@@ -24,7 +24,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   perception:
-    command: vinenav perception --backend ${PERCEPTION_BACKEND:-onnx}
+    command: vinenav perception --backend ${PERCEPTION_BACKEND:-int8}
     environment:
       VINENAV_WEIGHTS: ${PERCEPTION_WEIGHTS:-}
       VINENAV_CLOCK: sim

@@ -214,7 +214,8 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
 
 def arguments_perception(s: argparse.ArgumentParser) -> None:
     s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
-    s.add_argument("--backend", choices=cliargs.BACKENDS, default="onnx")
+    s.add_argument("--backend", choices=cliargs.BACKENDS, default="int8",
+                   help="int8 (default): the network in 8 bits (model/quantize.py); onnx: in fp32; torch: eager")
     s.add_argument("--cameras", type=cliargs.cameras, default=["front"], help="active cameras until nav/state says otherwise")
     s.add_argument("--threads", type=int, default=0, help="inference threads (default: the backend's)")
     s.add_argument("--stale-s", type=float, default=0.3, help="frames older than this give invalid paths")

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from vinenav import cliargs
+from vinenav.runtime.cluster import ray_argument
 
 CENTRAL = (1, 2, 3)  # bins -15..-5, -5..5, 5..15 deg
 
@@ -55,6 +56,15 @@ def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav:
             row["navigate"] = {"completed": False, "interventions": None, "help_requests": None, "exit": code,
                                "not_measured": [f"the trial wrote no results (launcher exit {code})"]}
     return row
+
+
+def _row_task(seed: int, weights: str | None, backend: str, out: str, size: tuple[int, int], lanes: int,
+              nav: bool) -> dict:
+    """``run_one`` as a Ray task: its own network, its progress in its worker's log."""
+    from vinenav.model.infer import PathModel
+
+    return run_one(seed, PathModel(weights, backend), Path(out), size, lanes, nav,
+                   say=lambda m: print(f"  {m}", flush=True), weights=weights)
 
 
 def _central_share(t1: dict, key: str) -> float:
@@ -117,8 +127,9 @@ def render(rows: list[dict], summ: dict) -> str:
 
 def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx", out: str = "runs/benchmark",
          size: tuple[int, int] = (320, 240), lanes: int = 3, nav: bool = True, as_json: bool = False,
-         first: int = 0, resume: bool = False) -> int:
+         first: int = 0, resume: bool = False, ray: str | None = None) -> int:
     from vinenav.model.infer import PathModel
+    from vinenav.runtime.cluster import ClusterError, as_completed
     from vinenav.sim.randomize import EVAL_SEEDS
 
     if not 1 <= vineyards <= len(EVAL_SEEDS) - first:
@@ -131,7 +142,6 @@ def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx",
         return 2
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    rows = []
     done: dict[int, dict] = {}
     if resume and (root / "generalization.json").is_file():  # a run stopped part way goes on where it was
         try:
@@ -140,16 +150,27 @@ def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx",
         except (ValueError, KeyError, TypeError) as e:
             print(f"vinenav benchmark generalization --resume: {root / 'generalization.json'} unreadable ({e}): "
                   "starting again", file=sys.stderr)
-    for k in range(vineyards):
-        seed = EVAL_SEEDS[first + k]
-        if seed in done:
+    seeds = [EVAL_SEEDS[first + k] for k in range(vineyards)]
+    got = {s: done[s] for s in seeds if s in done}
+    for k, seed in enumerate(seeds):
+        if seed in got:
             print(f"vineyard {k + 1}/{vineyards}: random:{seed}: done before (--resume)", flush=True)
-            rows.append(done[seed])
-            continue
-        print(f"vineyard {k + 1}/{vineyards}: random:{seed}", flush=True)
-        rows.append(run_one(seed, model, root, size, lanes, nav, say=lambda s: print("  " + s, flush=True),
-                            weights=weights))
-        (root / "generalization.json").write_text(json.dumps({"rows": rows, "summary": summarize(rows)}, indent=1))
+    todo = [s for s in seeds if s not in got]
+    if ray:
+        calls = [(s, weights, backend, str(root), size, lanes, nav) for s in todo]
+    else:  # here: one network for all, each vineyard's progress as it goes
+        calls = [(s, model, root, size, lanes, nav, lambda m: print("  " + m, flush=True), weights) for s in todo]
+    try:
+        # a trial is a stack of processes (simulator, perception, planner): two CPUs a task
+        for i, row in as_completed(_row_task if ray else run_one, calls, ray, cpus=2.0 if nav else 1.0):
+            got[todo[i]] = row
+            print(f"vineyard {seeds.index(todo[i]) + 1}/{vineyards}: random:{todo[i]} done", flush=True)
+            rows = [got[s] for s in seeds if s in got]  # in the seeds' order, whatever finished first
+            (root / "generalization.json").write_text(json.dumps({"rows": rows, "summary": summarize(rows)}, indent=1))
+    except ClusterError as e:
+        print(f"vinenav benchmark generalization: {e}", file=sys.stderr)
+        return 2
+    rows = [got[s] for s in seeds]
     summ = summarize(rows)
     print()
     print(render(rows, summ))
@@ -174,8 +195,9 @@ def arguments_benchmark(s: argparse.ArgumentParser) -> None:
     t.add_argument("-o", "--output", default="runs/benchmark", help="folder for the results and the trials")
     t.add_argument("--json", action="store_true", help="the summary as one JSON line last")
     t.add_argument("--resume", action="store_true", help="keep the vineyards already measured under -o, run the rest")
+    ray_argument(t)
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
     return main(args.vineyards, args.weights, args.backend, args.output, args.size, 3,
-                not args.no_navigate, args.json, resume=args.resume)
+                not args.no_navigate, args.json, resume=args.resume, ray=args.ray)

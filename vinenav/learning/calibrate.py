@@ -501,10 +501,15 @@ def _worker_seed(weights: str, backend: str, seed: int, places, out: Path, diges
 
 
 def _collect_all(seeds: list[int], places, out: Path, model, digest: str, jobs: int,
-                 draws: Draws = Draws()) -> list[dict[str, np.ndarray]]:
+                 draws: Draws = Draws(), ray: str | None = None) -> list[dict[str, np.ndarray]]:
     """Every vineyard's frames, in order; with ``jobs`` > 1 that many vineyards at once, each in a
-    process of its own."""
+    process of its own; with ``ray`` each a Ray task (runtime/cluster.py)."""
     k = len(seeds)
+    if ray:
+        from vinenav.runtime.cluster import run_tasks
+
+        return run_tasks(_worker_seed, [(str(model.weights), model.backend, s, places, out.resolve(), digest,
+                                         f"[{i}/{k}]", draws) for i, s in enumerate(seeds, 1)], ray)
     if jobs <= 1:
         return [_collect_seed(s, places, out, model, digest, f"[{i}/{k}]", draws) for i, s in enumerate(seeds, 1)]
     import multiprocessing as mp
@@ -550,7 +555,8 @@ def main(args) -> int:
         print(f"vinenav calibrate: --mounts {mounts:g} is not a share of the vineyards within 0..1", file=sys.stderr)
         return 2
     draws = Draws(looks_every, mounts)
-    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)), draws)
+    data = _collect_all(seeds, places, out, model, digest, max(1, int(getattr(args, "jobs", 1) or 1)), draws,
+                        getattr(args, "ray", None))
     n_fit = max(1, round(k * 2 / 3))
     try:
         cal, res = fit(data, n_fit, args.model, split=not args.one_floor)
@@ -612,6 +618,9 @@ def arguments_calibrate(s: argparse.ArgumentParser) -> None:
                    "colour-only ones alike (default: one each)")
     s.add_argument("--jobs", type=int, default=1, metavar="N", help="vineyards collected at once, each in a process "
                    "of its own (default 1; one a core)")
+    from vinenav.runtime.cluster import ray_argument
+
+    ray_argument(s, "each vineyard's collection")
     s.add_argument("--held-out-looks", type=int, default=0, metavar="N", help="every N-th frame also run in a look "
                    "no training drew (model/style.py HELD_OUT_LOOKS; default 0: none): the fit meets frames unlike "
                    "the training, and what their novelty says")

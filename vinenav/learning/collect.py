@@ -107,7 +107,7 @@ def collect(out: str, vineyard: str = "crt", lanes: list[str] | None = None, siz
 
 def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] | None = None,
                    size: tuple[int, int] = (640, 480), every_m: float = 30.0, amp_deg: float = 30.0,
-                   exc_s: float = 10.0, seed: int = 0, cameras: tuple[str, ...] = ("front",)) -> int:
+                   exc_s: float = 10.0, seed: int = 0, cameras: tuple[str, ...] = ("front",), ray: str | None = None) -> int:
     """``vinenav collect --random N -o DIR``: the RTK collection drive in N random vineyards
     (seeds ``first_seed`` on, never the ones reserved for evaluation), one recording each."""
     from vinenav.sim.randomize import CALIBRATION_SEEDS, EVAL_SEEDS, TRAIN_SEEDS
@@ -128,13 +128,28 @@ def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] |
         print(f"vinenav collect --random: -o {out}: a folder (each vineyard gets random-<seed>/run.mcap)",
               file=sys.stderr)
         return 2
+    from vinenav.runtime.cluster import ClusterError, as_completed
+
     done, codes = [], {}
-    for k, s in enumerate(seeds, 1):
-        print(f"[{k}/{count}] random:{s}", flush=True)
-        mcap = root / f"random-{s}" / "run.mcap"
-        codes[s] = collect(str(mcap), f"random:{s}", lanes, size, every_m, amp_deg, exc_s, seed, cameras=cameras)
-        if mcap.is_file():
-            done.append(mcap)
+    base = root.resolve() if ray else root  # a task's paths hold on the node it runs on
+    calls = [(str(base / f"random-{s}" / "run.mcap"), f"random:{s}", lanes, size, every_m, amp_deg, exc_s, seed, False,
+              None, cameras) for s in seeds]
+    if not ray:
+        print(f"[1/{count}] random:{seeds[0]}", flush=True)
+    try:
+        # a drive is a stack of processes (simulator, RTK, recorder): two CPUs a task
+        for n, (i, code) in enumerate(as_completed(collect, calls, ray, cpus=2.0), 1):
+            s = seeds[i]
+            codes[s] = code
+            if Path(calls[i][0]).is_file():
+                done.append(Path(calls[i][0]))
+            if not ray and n < count:
+                print(f"[{n + 1}/{count}] random:{seeds[n]}", flush=True)
+            elif ray:
+                print(f"[{n}/{count}] random:{s} done (exit {code})", flush=True)
+    except ClusterError as e:
+        print(f"vinenav collect --random: {e}", file=sys.stderr)
+        return 2
     print(f"\n{len(done)}/{count} random vineyards recorded under {root}/; then, for each:")
     print(f"  vinenav annotate {root}/random-S/run.mcap --field {root}/random-S/vineyard/field.geojson "
           f"-o {root}/random-S/dataset")
@@ -157,6 +172,9 @@ def arguments_collect(s: argparse.ArgumentParser) -> None:
     s.add_argument("--random", type=int, metavar="N", help="N random vineyards (training seeds from --random-from), "
                    "each recorded to OUT/random-<seed>/run.mcap; -o is then a folder")
     s.add_argument("--random-from", type=int, default=1, metavar="SEED", help="the first random vineyard's seed")
+    from vinenav.runtime.cluster import ray_argument
+
+    ray_argument(s, "each random vineyard's drive (--random)")
 
 
 def run_collect(args: argparse.Namespace) -> int:
@@ -166,6 +184,6 @@ def run_collect(args: argparse.Namespace) -> int:
 
         return collect_random(args.output, args.random, args.random_from, args.lanes, args.size,
                               args.excursion_every_m, args.excursion_deg, args.excursion_s, args.seed,
-                              tuple(args.cameras))
+                              tuple(args.cameras), args.ray)
     return collect(args.output, args.vineyard, args.lanes, args.size, args.excursion_every_m, args.excursion_deg,
                    args.excursion_s, args.seed, args.robot, args.field, tuple(args.cameras))

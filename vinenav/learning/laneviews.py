@@ -88,8 +88,8 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
     from vinenav.learning.dataset import ShardWriter
-    from vinenav.mapping.geo import wrap_angle
     from vinenav.learning.negatives import robot_with_mount, spec_with_sward
+    from vinenav.mapping.geo import wrap_angle
     from vinenav.sim.core import SimOptions, Simulator
 
     spec, grassed = spec_with_sward(seed, sward)
@@ -153,7 +153,7 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                        per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE,
-                       sward: float = 0.0, entrances: float = 0.0, mounts: float = 0.0) -> int:
+                       sward: float = 0.0, entrances: float = 0.0, mounts: float = 0.0, ray: str | None = None) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG,
@@ -171,7 +171,7 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
         return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward,
                                 entrances=entrances, mounts=mounts)
 
-    return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes")
+    return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes", ray)
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -193,8 +193,11 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
                    help="this share of the places at a lane's entrance, 1.5 m inside to 2.5 m before its end, "
                         "where a turn in ends (default 0)")
     mounts_argument(s)
+    from vinenav.runtime.cluster import ray_argument
+
+    ray_argument(s)
 
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
     return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
-                              args.off_centre, args.sward, args.entrances, args.mounts)
+                              args.off_centre, args.sward, args.entrances, args.mounts, args.ray)

@@ -186,7 +186,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                       turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0,
-                      mounts: float = 0.0) -> int:
+                      mounts: float = 0.0, ray: str | None = None) -> int:
     err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward, mounts)
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
@@ -201,7 +201,7 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
     def collect(s, d, say):
         return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward, mounts=mounts)
 
-    return collect_each(Path(out), seeds, collect, "frames with no lane")
+    return collect_each(Path(out), seeds, collect, "frames with no lane", ray)
 
 
 def request_error(count: int, first_seed: int, last_seed: int, places_flag: str, places: int, step_deg: float,
@@ -225,13 +225,30 @@ def request_error(count: int, first_seed: int, last_seed: int, places_flag: str,
     return ""
 
 
-def collect_each(root: Path, seeds: list[int], collect, what: str) -> int:
+def _say(m: str) -> None:
+    print(m, flush=True)
+
+
+def collect_each(root: Path, seeds: list[int], collect, what: str, ray: str | None = None) -> int:
     """Each vineyard of ``seeds`` into ``root/random-<seed>/dataset`` by ``collect(seed, folder,
-    say)`` (its frames per split), with progress and a summary of ``what`` was collected."""
+    say)`` (its frames per split), with progress and a summary of ``what`` was collected; with
+    ``ray`` each vineyard a Ray task (runtime/cluster.py), its dataset written where it runs."""
+    from vinenav.runtime.cluster import ClusterError, as_completed
+
     total: Counter = Counter()
-    for k, s in enumerate(seeds, 1):
-        print(f"[{k}/{len(seeds)}] random:{s}", flush=True)
-        total.update(collect(s, root / f"random-{s}" / "dataset", lambda m: print(m, flush=True)))
+    calls = [(s, (root.resolve() if ray else root) / f"random-{s}" / "dataset", _say) for s in seeds]
+    if not ray:
+        for k, s in enumerate(seeds, 1):
+            print(f"[{k}/{len(seeds)}] random:{s}", flush=True)
+            total.update(collect(*calls[k - 1]))
+    else:
+        try:
+            for n, (i, counts) in enumerate(as_completed(collect, calls, ray), 1):
+                print(f"[{n}/{len(seeds)}] random:{seeds[i]} done", flush=True)
+                total.update(counts)
+        except ClusterError as e:
+            print(f"vinenav: {e}", file=sys.stderr)
+            return 2
     print(f"\n{len(seeds)} vineyards: {total['train']} training and {total['val']} validation {what}, "
           f"under {root}/random-*/dataset")
     print(f"next: vinenav train <annotated datasets> {root}/random-*/dataset -o runs/NAME --init <weights>")
@@ -278,8 +295,11 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
     s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
                    help="this share of the vineyards grassed over, the strips outside included (default 0)")
     mounts_argument(s)
+    from vinenav.runtime.cluster import ray_argument
+
+    ray_argument(s)
 
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
     return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg,
-                             args.along, args.sward, args.mounts)
+                             args.along, args.sward, args.mounts, args.ray)

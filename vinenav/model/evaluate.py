@@ -169,19 +169,37 @@ def render(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool, worst: int = 0,
-         out_dir: str | None = None, rate: float = 0.25, zero_depth: bool = False, off_centre_m: float = 0.0) -> int:
+def _evaluate_task(v: str, weights: str | None, backend: str, rate: float, worst: int, out_dir: str | None,
+                   zero_depth: bool, off_centre_m: float) -> dict:
+    """Table 1 of one vineyard as a Ray task (its own network)."""
     from vinenav.model.infer import PathModel
-    from vinenav.sim.spec import SpecError
+
+    print(f"evaluate-detection: {v} ...", file=sys.stderr, flush=True)
+    return evaluate(v, PathModel(weights, backend), rate, worst=worst, out_dir=out_dir, zero_depth=zero_depth,
+                    off_centre_m=off_centre_m)
+
+
+def main(vineyards: list[str], weights: str | None, backend: str, as_json: bool, worst: int = 0,
+         out_dir: str | None = None, rate: float = 0.25, zero_depth: bool = False, off_centre_m: float = 0.0,
+         ray: str | None = None) -> int:
+    from vinenav.model.infer import PathModel
+    from vinenav.runtime.cluster import ClusterError, run_tasks
+    from vinenav.sim.spec import SpecError, load_spec
 
     try:
         model = PathModel(weights, backend)
-        results = []
-        for v in vineyards:
-            print(f"evaluate-detection: {v} ...", file=sys.stderr, flush=True)
-            results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir, zero_depth=zero_depth,
-                                    off_centre_m=off_centre_m))
-    except (SpecError, FileNotFoundError, ValueError) as e:
+        if ray:  # every vineyard a task: the specs checked here first
+            for v in vineyards:
+                load_spec(v)
+            results = run_tasks(_evaluate_task, [(v, weights, backend, rate, worst, out_dir, zero_depth, off_centre_m)
+                                                 for v in vineyards], ray)
+        else:
+            results = []
+            for v in vineyards:
+                print(f"evaluate-detection: {v} ...", file=sys.stderr, flush=True)
+                results.append(evaluate(v, model, rate, worst=worst, out_dir=out_dir, zero_depth=zero_depth,
+                                        off_centre_m=off_centre_m))
+    except (SpecError, FileNotFoundError, ValueError, ClusterError) as e:
         print(f"vinenav evaluate-detection: {e}", file=sys.stderr)
         return 2
     print(render(results) + ("\n(depth zeroed)" if zero_depth else ""))
@@ -207,6 +225,9 @@ def arguments_evaluate_detection(s: argparse.ArgumentParser) -> None:
     s.add_argument("--zero-depth", action="store_true", help="give the network depth all zeros (depth lost outdoors)")
     s.add_argument("--off-centre", type=float, default=0.0, metavar="M", help="turn M metres left of the lane's centre "
                    "line (negative: right) instead of on it: a path drawn straight ahead is off by as much")
+    from vinenav.runtime.cluster import ray_argument
+
+    ray_argument(s)
 
 
 def run_evaluate_detection(args: argparse.Namespace) -> int:
@@ -215,4 +236,4 @@ def run_evaluate_detection(args: argparse.Namespace) -> int:
     if args.worst and not args.output:
         args.parser.error("--worst needs -o FOLDER")
     return evaluate([v.strip() for v in args.vineyard.split(",") if v.strip()], args.weights, args.backend,
-                    args.json, args.worst, args.output, args.rate, args.zero_depth, args.off_centre)
+                    args.json, args.worst, args.output, args.rate, args.zero_depth, args.off_centre, args.ray)

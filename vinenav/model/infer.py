@@ -172,7 +172,12 @@ class PathModel:
             from vinenav.model.quantize import quantize
 
             log.info("quantizing %s to 8 bits (once, about 20 s)", onnx.name)
-            quantize(onnx, out)
+            try:
+                quantize(onnx, out)
+            except Exception as e:  # noqa: BLE001 - no renderer for the calibration frames: fp32 still sees the lane
+                log.error("8 bits: %s not quantized (%s: %s; the calibration frames are rendered, MUJOCO_GL=egl): "
+                          "running it in fp32", onnx.name, type(e).__name__, e)
+                return onnx
         return out
 
     def _open_onnx(self, path: FsPath, threads: int) -> None:
