@@ -214,12 +214,16 @@ def test_soak_control_figures_count_missed_ticks_and_gaps():
 
 
 def test_soak_frame_to_command_latency_from_the_frames_capture_stamp():
-    """`vinenav soak`: each command's age since the capture of the frame it steered by; p99 and max
-    come out of the tail, and no command to measure says so."""
+    """`vinenav soak`: each command's age since the capture of the frame it steered by, simulation
+    time put on the local clock by the least delayed clock tick; p99 and max come out of the
+    tail, and no command to measure says so."""
     from vinenav.experiments.soak import frame_to_cmd
 
+    offset = 3600.0  # the machine's clock against simulation time
+    ticks = [(offset + k / 15 + (0.0004 if k % 2 else 0.002), round(k / 15 * 1e9)) for k in range(100)]
     lat = [0.030] * 98 + [0.080, 0.250]
-    f = frame_to_cmd(lat)
-    assert f["frame_to_cmd_n"] == 100 and f["frame_to_cmd_p50_ms"] == pytest.approx(30.0)
-    assert 30.0 < f["frame_to_cmd_p99_ms"] <= 250.0 and f["frame_to_cmd_max_ms"] == pytest.approx(250.0)
-    assert frame_to_cmd([]) == {"frame_to_cmd_n": 0}
+    refs = [(offset + k / 15 + lat[k], round(k / 15 * 1e9)) for k in range(100)]
+    f = frame_to_cmd(refs, ticks)
+    assert f["frame_to_cmd_n"] == 100 and f["frame_to_cmd_p50_ms"] == pytest.approx(29.6, abs=0.05)
+    assert 29.6 < f["frame_to_cmd_p99_ms"] <= 249.6 and f["frame_to_cmd_max_ms"] == pytest.approx(249.6, abs=0.05)
+    assert frame_to_cmd([], ticks) == {"frame_to_cmd_n": 0}

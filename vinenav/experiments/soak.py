@@ -13,8 +13,8 @@ memory (RSS) and, from the bus, the control loop:
   real time, and says how many);
 - the recorder's count of messages dropped by a full queue;
 - from frame to command: for each ``cmd_vel``, the time from the capture stamp of the newest
-  frame whose path it used (its ``ref_stamp_ns``; the simulator stamps frames on this machine's
-  monotonic clock) to its arrival here: p50, p99 and max.
+  frame whose path it used (its ``ref_stamp_ns``, simulation time, put on this machine's clock by
+  the clock ticks) to its arrival here: p50, p99 and max.
 At the end it prints the RSS of each service at the start and the end and its slope over the
 second half (MB/min), the control figures, the recorder's drops; its last line is one JSON object
 with ``frame_to_cmd_p99_ms`` and ``max_cmd_gap_ms`` beside the rest; and it writes ``soak.json`` and
@@ -73,28 +73,31 @@ def control_figures(ticks, cmds) -> dict:
 
 
 class _Listener:
-    """On the stack's Zenoh: the arrival of each clock tick and ``cmd_vel`` (monotonic s), and each
-    command's time since the capture of the frame whose path it used."""
+    """On the stack's Zenoh: the arrival of each clock tick and ``cmd_vel`` (monotonic s), each
+    tick's simulation stamp and each command's frame stamp (``ref_stamp_ns``)."""
 
     def __init__(self, session):
         from schemas import CLOCK, CMD_VEL
 
         self.session, self.ticks, self.cmds = session, [], []
-        self.latency: list[tuple[float, float]] = []  # (arrival, arrival - its frame's capture stamp), s
-        self.subs = [session.declare_subscriber(CMD_VEL.key(), self.on_cmd),
-                     session.declare_subscriber(CLOCK.key(), lambda s: self.ticks.append(time.monotonic()))]
+        self.tick_stamps: list[tuple[float, int]] = []  # (arrival, the tick's sim stamp ns)
+        self.refs: list[tuple[float, int]] = []  # (arrival, the stamp of the frame the command used)
+        self.subs = [session.declare_subscriber(CMD_VEL.key(), lambda s: self._on(CMD_VEL, s, self.cmds, self.refs)),
+                     session.declare_subscriber(CLOCK.key(), lambda s: self._on(CLOCK, s, self.ticks, self.tick_stamps))]
 
-    def on_cmd(self, sample) -> None:
-        from schemas import CMD_VEL, decode
+    @staticmethod
+    def _on(topic, sample, arrivals: list, stamps: list) -> None:
+        from schemas import decode
 
-        now = time.monotonic_ns()
-        self.cmds.append(now / 1e9)
+        now = time.monotonic()
+        arrivals.append(now)
         try:
-            ref = decode(CMD_VEL, sample.payload.to_bytes()).ref_stamp_ns
-        except Exception:  # noqa: BLE001 - a command that does not decode has no latency to give
+            msg = decode(topic, sample.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - a message that does not decode has no stamp to give
             return
-        if ref:  # the sim stamps frames on this machine's monotonic clock (VINENAV_CLOCK in soak.yaml)
-            self.latency.append((now / 1e9, (now - ref) / 1e9))
+        stamp = msg.ref_stamp_ns if hasattr(msg, "ref_stamp_ns") else msg.stamp_ns
+        if stamp:
+            stamps.append((now, int(stamp)))
 
     def close(self) -> None:
         for s in self.subs:
@@ -102,14 +105,18 @@ class _Listener:
         self.session.close()
 
 
-def frame_to_cmd(lat) -> dict:
-    """From each command's time since the capture of the frame whose path it used (s): p50, p99
-    and max in ms (``frame_to_cmd_*``), and how many commands there were to measure."""
+def frame_to_cmd(refs, tick_stamps) -> dict:
+    """Each command's time from the capture of the frame whose path it used (its ``ref_stamp_ns``,
+    simulation time) to its arrival here: p50, p99 and max in ms (``frame_to_cmd_*``). Simulation
+    time runs with the wall clock in real time; its offset to this machine's monotonic clock is
+    the least delayed clock tick's (arrival minus stamp: the offset plus that tick's delivery,
+    under a millisecond on loopback)."""
     import numpy as np
 
-    lat = np.asarray(lat, float)
-    if not len(lat):
+    if not len(refs) or not len(tick_stamps):
         return {"frame_to_cmd_n": 0}
+    offset = min(t - s / 1e9 for t, s in tick_stamps)
+    lat = np.array([t - (r / 1e9 + offset) for t, r in refs])
     return {"frame_to_cmd_n": int(len(lat)), "frame_to_cmd_p50_ms": _ms(np.percentile(lat, 50)),
             "frame_to_cmd_p99_ms": _ms(np.percentile(lat, 99)), "frame_to_cmd_max_ms": _ms(lat.max())}
 
@@ -173,7 +180,7 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     control = control_figures([t for t in listen.ticks if t0 + 30 < t < t_stop],
                               [t for t in listen.cmds if t0 + 30 < t < t_stop + 1])
     control["sim_ticks_frames_dropped"] = frames_dropped[0]
-    control.update(frame_to_cmd([lat for t, lat in listen.latency if t0 + 30 < t < t_stop]))
+    control.update(frame_to_cmd([(t, r) for t, r in listen.refs if t0 + 30 < t < t_stop], listen.tick_stamps))
     services = sorted({k for r in samples for k in r if k not in ("t_s", "recorder_dropped", "prepare")})
     rss = rss_figures(samples, services)
     report = {"minutes": minutes, "size": size, "rss": rss, "samples": samples,
