@@ -634,3 +634,67 @@ def test_a_receiver_log_plays_as_a_source_in_a_loop(tmp_path):
     fixes = asyncio.run(scenario())
     assert len(fixes) >= 8  # about 25 lines in 0.5 s, both again and again
     assert len({round(f.lat_deg, 5) for f in fixes}) == 2
+
+
+def test_a_gga_with_00_satellites_takes_the_count_from_its_epochs_gsa():
+    """Furuno GN-80: GGA says 00 satellites, GSA lists those used; a DGPS fix is a fix. GSAs of
+    several constellations add up; a GSA of no fix (mode 1) gives no count."""
+    gsa_gp = nmea_sentence("GPGSA,A,3,02,05,12,15,25,29,,,,,,,1.8,1.0,1.5")
+    gsa_gl = nmea_sentence("GLGSA,A,3,66,67,,,,,,,,,,,1.8,1.0,1.5")
+    gga = nmea_sentence("GPGGA,123519.00,4807.038,N,01131.000,E,2,00,1.0,545.4,M,46.9,M,,")
+    dec = nmea.DuroDecoder()
+    fixes = feed_all(dec, [gsa_gp, gsa_gl, gga])
+    assert len(fixes) == 1 and fixes[0].valid and fixes[0].num_sats == 8
+    assert dec.counts["fix"] == 1 and dec.counts["aux"] == 2 and dec.bad == 0
+    # GSA after GGA in the epoch: the next GGA takes the last epoch's count
+    dec = nmea.DuroDecoder()
+    fixes = feed_all(dec, [gga, gsa_gp, gga], step_ns=10**8)
+    assert [f.valid for f in fixes] == [False, True] and fixes[1].num_sats == 6
+    # a GSA of no fix: 00 stays 00, no fix
+    dec = nmea.DuroDecoder()
+    fixes = feed_all(dec, [nmea_sentence("GPGSA,A,1,,,,,,,,,,,,,99.9,99.9,99.9"), gga])
+    assert not fixes[0].valid and dec.counts["no_fix"] == 1
+
+
+def test_proprietary_text_sentences_without_a_checksum_are_ignored_not_bad():
+    dec = nmea.DuroDecoder()
+    feed_all(dec, ["$PSRFTXT,Version: GSW3.2.4_3.1.00.12-SDK003P1.00a", "$PSRFTXT,TOW:  258712",
+                   "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"])  # the last: no checksum
+    assert dec.counts["ignored"] == 2 and dec.counts["bad_checksum"] == 1 and dec.types["PSRFTXT"] == 2
+
+
+def test_novatel_logs_without_a_solution_at_0_0_are_no_fix_not_out_of_range():
+    """An INS aligning and a receiver without enough observations log 0, 0: no solution yet, not
+    a broken field; a solved log at 0, 0 still is one."""
+    ins = novatel_log("INSPVAA,COM1,0,90.0,FINESTEERING,2100,150000.000,02000000,54e2,16809;2100,150000.000,"
+                      "0.00000000000,0.00000000000,0.0000,0.0000,0.0000,0.0000,0.000000000,0.000000000,0.000000000,"
+                      "INS_ALIGNING")
+    best = novatel_log("BESTPOSA,COM1,0,80.0,UNKNOWN,0,0.000,02000000,b1f6,16809;INSUFFICIENT_OBS,NONE,0.00000000000,"
+                       "0.00000000000,0.0000,0.0000,WGS84,0.0000,0.0000,0.0000,\"\",0.000,0.000,0,0,0,0,0,00,00,00")
+    solved = novatel_log("BESTPOSA,COM1,0,80.0,FINESTEERING,2100,150001.000,02000000,b1f6,16809;SOL_COMPUTED,SINGLE,"
+                         "0.00000000000,0.00000000000,0.0000,0.0000,WGS84,1.0,1.0,1.0,\"\",0.000,0.000,8,8,8,8,0,06,00,03")
+    dec = novatel.NovatelDecoder()
+    fixes = feed_all(dec, [best, ins])
+    assert dec.counts["no_fix"] == 2 and dec.bad == 0 and not any(f.valid for f in fixes)
+    feed_all(dec, [solved])
+    assert dec.counts["out_of_range"] == 1
+
+
+def test_check_chooses_the_decoder_per_line_whatever_the_comments_and_binary_say(tmp_path):
+    """gpsd's logs open with '#' comment lines; binary between lines holds '#' and '%' bytes. An
+    NMEA capture goes to the NMEA decoder, a NovAtel log to the NovAtel one, line by line."""
+    from services.gnss.check import check_file
+
+    gga = nmea_sentence("GPGGA,123519.00,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+    log = tmp_path / "furuno.log"
+    log.write_bytes(b"# Name: a receiver\n# Description: # % ## %% #\n#\n" + b"\x00#%#%\xff##\n" * 20
+                    + (gga + "\r\n").encode() * 3)
+    r = check_file(log)
+    assert r["decoder"] == "nmea" and r["published"] == 3 and r["valid"] == 3 and r["lines_by_decoder"] == {"nmea": 3}
+    mixed = tmp_path / "mixed.log"
+    nov = novatel_log("BESTPOSA,COM1,0,80.0,FINESTEERING,2100,150001.000,02000000,b1f6,16809;SOL_COMPUTED,SINGLE,"
+                      "51.1,-114.0,1064.9,-16.3,WGS84,1.7,1.4,3.6,\"\",0.000,0.000,8,8,8,8,0,06,00,03")
+    mixed.write_text("\n".join([nov, nov, gga]) + "\n")
+    r = check_file(mixed)
+    assert r["decoder"] == "nmea+novatel" and r["published"] == 3 and r["lines_by_decoder"] == {"nmea": 1, "novatel": 2}
+    assert check_file(mixed, "novatel")["decoder"] == "novatel"

@@ -149,3 +149,22 @@ def test_camera_options_are_checked():
     assert parse_camera("left=a,b,c") == ("left", ("a", "b", "c"))
     with pytest.raises(argparse.ArgumentTypeError, match="CAM=COLOR_KEY"):
         parse_camera("top=a,b,c")
+
+
+def test_ros_topic_names_become_the_bridges_keys():
+    """zenoh-bridge-ros2dds carries /a200_0000/cmd_vel on a200_0000/cmd_vel: a ROS name is taken as
+    the user writes it; a name that is no key even without its slashes is refused by name."""
+    import argparse
+    import subprocess
+    import sys
+
+    from services.ros2.main import parse_camera, ros_key
+
+    assert ros_key("/a200_0000/cmd_vel") == ros_key("a200_0000/cmd_vel") == "a200_0000/cmd_vel"
+    assert parse_camera("front=/camera/color/image_raw,/camera/aligned_depth_to_color/image_raw,"
+                        "/camera/color/camera_info")[1][0] == "camera/color/image_raw"
+    with pytest.raises(argparse.ArgumentTypeError, match="not a topic name"):
+        ros_key("/a200_0000//cmd_vel")
+    r = subprocess.run([sys.executable, "-m", "vinenav", "ros2", "--cmd-vel", "/robot//cmd_vel"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "--cmd-vel" in r.stderr and "Traceback" not in r.stderr

@@ -263,11 +263,13 @@ def arguments_gnss(s: argparse.ArgumentParser) -> None:
                    "or file:LOG[@LINES_PER_S]")
     s.add_argument("--check", nargs="+", metavar="LOG", help="decode receiver log files offline and count every line by outcome")
     s.add_argument("--json", action="store_true", help="with --check: one JSON line with every file's counts")
+    s.add_argument("--format", choices=["nmea", "novatel"], help="with --check: this decoder for every line (default: "
+                   "each line's own, by its sentence or log start)")
 
 
 def run_gnss(args: argparse.Namespace) -> int:
     if args.check:
         from services.gnss.check import main as check
 
-        return check(args.check, args.json)
+        return check(args.check, args.json, args.format)
     return main(args.rtk, args.dgps)

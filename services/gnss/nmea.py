@@ -6,7 +6,10 @@ checked, and every candidate is counted by outcome (``counts.OUTCOMES``). Fields
 position and range-checked: ``ddmm.mmmm`` with decimals and minutes below 60, hemispheres
 ``N``/``S``/``E``/``W``, finite decimal numbers only. A GGA is a valid fix only for a real solution
 (quality 1-5, at least one satellite when the count is given; ``QUALITY`` below); other
-qualities are published as not valid. Altitude and speed are None when the receiver leaves them
+qualities are published as not valid. A GGA whose satellite count is ``00`` or empty takes the
+count of satellites used from the GSAs of its epoch or the last (some receivers, the Furuno
+GN-80 among them, count them there only). Proprietary sentences are ignored, those without a
+checksum too (SiRF's ``$PSRFTXT`` text). Altitude and speed are None when the receiver leaves them
 empty.
 
 Speed and course (RMC, VTG in its NMEA 2.3 and 2.0 forms, knots or km/h) and true heading (HDT,
@@ -27,6 +30,7 @@ from services.gnss.counts import FieldError, Outcomes, number, optional
 
 KNOT_MPS = 1852.0 / 3600.0
 FRESH_S = 0.2  # a course or heading older than this (receiver time, else arrival) is not attached
+GSA_FRESH_S = 1.5  # GSA's satellite count stands in for GGA's 00 within this (a 1 Hz receiver's last epoch)
 MAX_SPEED_MPS = 150.0  # a ground robot's receiver: faster is a broken field
 ALT_RANGE_M = (-1000.0, 10000.0)
 
@@ -45,6 +49,7 @@ QUALITY: dict[int, tuple[str, bool]] = {
 }
 
 _START = re.compile(r"\$")
+_PROPRIETARY = re.compile(r"\$(P[A-Z0-9]{2,9})(?:,|\Z)(?!.*\*[0-9A-Fa-f]{2})")  # a proprietary sentence without a checksum
 _SENTENCE = re.compile(r"\$([A-Z0-9]{2,}(?:,[^*]*)?)\*([0-9A-Fa-f]{2})")
 _LAT = re.compile(r"(\d{2})(\d{2}\.\d+)\Z")
 _LON = re.compile(r"(\d{3})(\d{2}\.\d+)\Z")
@@ -142,6 +147,8 @@ class DuroDecoder(Outcomes):
     def __init__(self):
         super().__init__()
         self.speed, self.course, self.heading = _Aux(), _Aux(), _Aux()
+        self._gsa_epoch = 0  # satellites used, summed over the GSAs since the last GGA (one per constellation)
+        self.gsa_sats = _Aux()  # the count of the last epoch's GSAs, for a GGA that says 00
 
     def feed(self, line: str, now_ns: int) -> list[GnssFix]:
         """Every sentence in ``line``; the fixes (valid or not) its GGAs gave. Never raises."""
@@ -159,6 +166,9 @@ class DuroDecoder(Outcomes):
 
     def _candidate(self, text: str, now_ns: int) -> GnssFix | None:
         m = _SENTENCE.match(text)
+        if not m and _PROPRIETARY.match(text):  # $PSRFTXT and the like: text with no checksum, not used
+            self.count("ignored", kind=_PROPRIETARY.match(text).group(1))
+            return None
         if not m:
             self.count("bad_checksum", f"no '*hh' checksum or no address: {text[:60]!r}")
             return None
@@ -182,6 +192,8 @@ class DuroDecoder(Outcomes):
                 self._heading(f, now_ns, "HDT", valid=_field(f, 1) in ("T", ""))
             elif kind == "THS":
                 self._heading(f, now_ns, "THS", valid=_field(f, 1) == "A")
+            elif kind == "GSA":
+                self._gsa(f, now_ns)
             elif len(address) == 5 and kind in _KNOWN:
                 self.count("ignored", kind=kind)
             else:
@@ -199,6 +211,9 @@ class DuroDecoder(Outcomes):
         quality = int(q)
         sats_text = _field(f, 6)
         sats = None if sats_text == "" else int(number(sats_text, "satellites", 0, 255))
+        if not sats:  # some receivers (Furuno GN-80) count the satellites in GSA only
+            sats = self._gsa_count(now_ns) or sats
+        self._gsa_epoch = 0
         usable = QUALITY[quality][1] and sats != 0
         utc = utc_seconds(_field(f, 0))
         if not usable:
@@ -259,6 +274,22 @@ class DuroDecoder(Outcomes):
         self.speed.set(speed, None, now_ns)
         self.course.set(course, None, now_ns)
         self.count("aux", kind="VTG")
+
+    def _gsa(self, f: list[str], now_ns: int) -> None:
+        # mode (M/A), fix (1 none, 2 2-D, 3 3-D), 12 satellite IDs, PDOP, HDOP, VDOP[, system]
+        if len(f) < 14:
+            raise FieldError(f"{len(f)} fields, expected at least 14")
+        fix = _field(f, 1)
+        used = sum(1 for i in range(2, 14) if _field(f, i)) if fix in ("2", "3") else 0
+        self._gsa_epoch += used
+        self.gsa_sats.set(self._gsa_epoch, None, now_ns)
+        self.count("aux", kind="GSA")
+
+    def _gsa_count(self, now_ns: int) -> int | None:
+        """Satellites used by the GSAs of this epoch or the last (within ``GSA_FRESH_S``), or None."""
+        if self.gsa_sats.value is None or (now_ns - self.gsa_sats.arrival_ns) * 1e-9 > GSA_FRESH_S:
+            return None
+        return int(self.gsa_sats.value)
 
     def _heading(self, f: list[str], now_ns: int, kind: str, valid: bool) -> None:
         if not f:

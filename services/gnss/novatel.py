@@ -115,7 +115,11 @@ def _floats(log: Log, idx, need: int) -> list[float]:
         raise NovatelError(f"{log.name}: {e}", e.outcome) from None
 
 
-def _position(log: Log, lat: float, lon: float, height: float) -> None:
+def _position(log: Log, lat: float, lon: float, height: float, solved: bool = True) -> None:
+    """Position and height within range; 0, 0 only where the log says it has no solution yet
+    (``solved`` False: an INS aligning, a receiver with too few observations), which it reports so."""
+    if not solved and lat == 0.0 and lon == 0.0:
+        return
     if not (-90 <= lat <= 90 and -180 <= lon <= 180) or (lat == 0.0 and lon == 0.0):
         raise NovatelError(f"{log.name}: position out of range: {lat}, {lon}", "out_of_range")
     if not -1000.0 <= height <= 10000.0:
@@ -158,7 +162,7 @@ def inspva(log: Log) -> InsPva:
     week, lat, lon = v[0], v[2], v[3]
     if week != int(week) or not 0 <= week <= 9999 or not 0 <= v[1] <= WEEK_SECONDS:
         raise NovatelError(f"{log.name}: GPS time {week} {v[1]} out of range", "out_of_range")
-    _position(log, lat, lon, v[4])
+    _position(log, lat, lon, v[4], log.fields[11].strip() in GOOD_INS_STATUS)
     _attitude(log, v[8], v[9], v[10], v[5:8])
     return InsPva(int(week), v[1], lat, lon, v[4], v[5], v[6], v[7], v[8], v[9], v[10] % 360.0, log.fields[11].strip())
 
@@ -168,7 +172,7 @@ def inspvax(log: Log) -> InsPva:
     roll, pitch, azimuth, lat/lon/height std, north/east/up velocity std, roll/pitch/azimuth std, ..."""
     v = _floats(log, range(2, 21), 21)
     lat, lon, height = v[0], v[1], v[2] + v[3]  # MSL + undulation = ellipsoidal
-    _position(log, lat, lon, height)
+    _position(log, lat, lon, height, log.fields[0].strip() in GOOD_INS_STATUS)
     _attitude(log, v[7], v[8], v[9], v[4:7])
     std = (v[10], v[11], v[12], v[16], v[17], v[18])
     _std(log, list(v[10:19]))
@@ -196,7 +200,7 @@ class BestPos:
 def bestpos(log: Log) -> BestPos:
     """BESTPOS / BESTGNSSPOS: status, type, lat, lon, height (MSL), undulation, datum, lat/lon/height std."""
     v = _floats(log, [2, 3, 4, 5, 7, 8, 9], 10)
-    _position(log, v[0], v[1], v[2] + v[3])
+    _position(log, v[0], v[1], v[2] + v[3], log.fields[0].strip() == "SOL_COMPUTED")
     _std(log, v[4:7])
     return BestPos(log.fields[0].strip(), log.fields[1].strip(), v[0], v[1], v[2] + v[3], v[4], v[5], v[6],
                    log.seconds)

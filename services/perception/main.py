@@ -32,7 +32,7 @@ from vinenav.hardware.robot import load_robot
 from vinenav.model.infer import PathModel
 from vinenav.model.message import SIDE_CAMERAS, path_message
 from vinenav.model.quality import COLOUR_ONLY_BELOW
-from vinenav.runtime import Bus, run_service
+from vinenav.runtime import Bus, run_service, setup_logging
 
 log = logging.getLogger("vinenav.perception")
 
@@ -57,6 +57,7 @@ class _Perception:
         self.active = set(cameras)
         self.processed = 0
         self.last_ns: dict[str, int] = {}
+        self.loading: asyncio.Future | None = None  # a job's weights being loaded
 
     def sync(self) -> None:
         """Subscribe to the active cameras' frames, and only to those."""
@@ -121,6 +122,8 @@ class _Perception:
                          path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
 
     def close(self) -> None:
+        if self.loading is not None:
+            self.loading.cancel()
         for t in self.tasks.values():
             t.cancel()
         for s in self.subs.values():
@@ -129,13 +132,14 @@ class _Perception:
 
 
 async def _new_weights(per: _Perception, job, loader) -> None:
-    """A job started with other weights: loaded beside the running ones (in the inference
-    thread, between frames), swapped in when ready; weights that do not load leave the old."""
+    """A job started with other weights: loaded beside the running ones (on a thread of their
+    own: exporting and quantizing new weights takes about 25 s, and the running ones go on
+    answering frames meanwhile), swapped in when ready; weights that do not load leave the old."""
     if not job.weights or loader is None:
         return
     loop = asyncio.get_running_loop()
     try:
-        model = await loop.run_in_executor(per.pool, loader, job.weights)
+        model = await loop.run_in_executor(None, loader, job.weights)
     except Exception as e:  # noqa: BLE001 - a bad file from the base station must not stop perception
         log.error("job from %s: weights %s not loaded (%s): the running ones stay", job.source or "unnamed",
                   job.weights, e)
@@ -163,7 +167,8 @@ async def perceive(bus: Bus, model: PathModel, cameras: tuple[str, ...] = ("fron
                 job = job_task.result()
                 job_task = asyncio.ensure_future(jobs.recv())
                 if job.action == "start":
-                    await _new_weights(per, job, loader)
+                    # loaded beside the running loop: frames are answered meanwhile
+                    per.loading = asyncio.ensure_future(_new_weights(per, job, loader))
             if nav_task in done:
                 state = nav_task.result()
                 nav_task = asyncio.ensure_future(nav.recv())
@@ -191,18 +196,27 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
     # files set), else the packaged default
     weights = weights or os.environ.get("VINENAV_WEIGHTS") or None
 
-    async def run(bus: Bus) -> None:
+    # the network is made ready before the service says it is alive (its health token): the
+    # first start of new weights exports them and, in 8 bits, quantizes them (about 25 s), and the
+    # planner must not start steering before there are paths
+    setup_logging()
+    try:
         model = PathModel(weights, backend, threads)
-        log.info("path network %s on %s, input %s", model.weights.name, backend, model.input)
-        cal = model.calibration
-        if cal is None:
-            log.warning("%s has no calibration (vinenav calibrate): paths are accepted on the navigator's constant "
-                        "floor, not on a measured one", model.weights.name)
-        else:
-            log.info("calibrated: paths refused below p_right %.2f, slower below %.2f", cal.floor, cal.slow_below)
-            if cal.colour is not None:
-                log.info("colour-only frames (depth on under %.0f %% of the frame): refused below %.2f, slower below "
-                         "%.2f", 100 * COLOUR_ONLY_BELOW, cal.colour.floor, cal.colour.slow_below)
+    except (FileNotFoundError, ValueError) as e:
+        log.error("perception: %s", e)
+        return 2
+    log.info("path network %s on %s, input %s", model.weights.name, backend, model.input)
+    cal = model.calibration
+    if cal is None:
+        log.warning("%s has no calibration (vinenav calibrate): paths are accepted on the navigator's constant "
+                    "floor, not on a measured one", model.weights.name)
+    else:
+        log.info("calibrated: paths refused below p_right %.2f, slower below %.2f", cal.floor, cal.slow_below)
+        if cal.colour is not None:
+            log.info("colour-only frames (depth on under %.0f %% of the frame): refused below %.2f, slower below "
+                     "%.2f", 100 * COLOUR_ONLY_BELOW, cal.colour.floor, cal.colour.slow_below)
+
+    async def run(bus: Bus) -> None:
         await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz,
                        loader=lambda w: PathModel(w, backend, threads))
 

@@ -63,13 +63,32 @@ class GatewayMap:
 ESTOP_REPEAT_S = 0.05  # while an e-stop holds, a zero twist at least this often
 
 
+def ros_key(text: str) -> str:
+    """A ROS topic name or a Zenoh key -> the Zenoh key zenoh-bridge-ros2dds carries it on: the
+    leading (and any trailing) slash dropped, ``/a200_0000/cmd_vel`` -> ``a200_0000/cmd_vel``;
+    ArgumentTypeError naming a name that is no key even so (an empty level, a space)."""
+    import zenoh
+
+    key = text.strip().strip("/")
+    try:
+        zenoh.KeyExpr(key)
+    except Exception:  # noqa: BLE001 - zenoh's ZError, whatever its module
+        raise argparse.ArgumentTypeError(f"{text!r} is not a topic name: levels between single slashes, "
+                                         "none empty (e.g. /a200_0000/cmd_vel)") from None
+    return key
+
+
 def parse_camera(text: str) -> tuple[str, tuple[str, str, str]]:
     cam, sep, keys = text.partition("=")
     parts = keys.split(",")
     if not sep or cam not in ("front", "back", "left", "right") or len(parts) != 3 or not all(parts):
         raise argparse.ArgumentTypeError(f"--camera {text!r}: expected CAM=COLOR_KEY,DEPTH_KEY,INFO_KEY with CAM "
                                          "front, back, left or right")
-    return cam, (parts[0], parts[1], parts[2])
+    try:
+        colour, depth, info = (ros_key(p) for p in parts)
+    except argparse.ArgumentTypeError as e:
+        raise argparse.ArgumentTypeError(f"--camera {text!r}: {e}") from None
+    return cam, (colour, depth, info)
 
 
 class Codec:
@@ -212,9 +231,10 @@ async def _to_ros(bus: Bus, gw: Gateway, m: GatewayMap) -> None:
 
 
 def arguments_ros2(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--cmd-vel", metavar="KEY", help="Zenoh key of the robot's geometry_msgs/Twist command topic")
-    s.add_argument("--odom", metavar="KEY", help="Zenoh key of its nav_msgs/Odometry")
-    s.add_argument("--fix", metavar="KEY", help="Zenoh key of its sensor_msgs/NavSatFix (-> gps/dgps)")
+    s.add_argument("--cmd-vel", metavar="KEY", type=ros_key, help="the robot's geometry_msgs/Twist command topic "
+                   "(its ROS name, /a200_0000/cmd_vel, or its Zenoh key, a200_0000/cmd_vel)")
+    s.add_argument("--odom", metavar="KEY", type=ros_key, help="its nav_msgs/Odometry topic")
+    s.add_argument("--fix", metavar="KEY", type=ros_key, help="its sensor_msgs/NavSatFix topic (-> gps/dgps)")
     s.add_argument("--camera", action="append", type=parse_camera, metavar="CAM=COLOR,DEPTH,INFO",
                    help="a camera's colour Image, aligned 16UC1 depth Image and CameraInfo keys; repeatable")
     s.add_argument("--robot", help="robot description YAML (its track integrates the wheel travel)")

@@ -239,8 +239,12 @@ def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, 
     with b.w, tqdm(total=total, unit="msg", desc="export", file=sys.stderr, disable=not progress) as bar:
         for m in read_messages(recording):
             bar.update()
-            if first:
-                _mounts(b, load_robot(robot), m.log_time_ns)
+            if first:  # stamped as the recording's own first message, so the bag spans what was recorded
+                try:
+                    t0 = decode(m.key, m.payload).stamp_ns
+                except (UnknownTopic, DecodeError):
+                    t0 = m.log_time_ns
+                _mounts(b, load_robot(robot), t0)
                 first = False
             try:
                 fn = by_model.get(lookup(m.key).model)

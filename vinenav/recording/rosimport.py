@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-KINDS = ("color", "depth", "info", "dgps", "rtk", "odom", "cmd", "path", "state", "skip")
+KINDS = ("color", "depth", "info", "dgps", "rtk", "solution", "bestpos", "odom", "cmd", "path", "state", "skip")
 CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left", "left"), ("right", "right"))
 ROS_MSG_DIR = Path(__file__).resolve().parents[1] / "data" / "ros"  # <package>/<Type>.msg: NovAtel's, vinenav's
 TYPE_KINDS = {
@@ -373,6 +373,9 @@ class _Out:
             self.report.converted[key] += 1
 
 
+WAIT_FOR_INFO = 30  # colour frames of a camera held until its CameraInfo comes (2 s at 15 Hz)
+
+
 class _Cameras:
     """Colour frames paired with the nearest depth frame of the same camera, and intrinsics."""
 
@@ -383,10 +386,14 @@ class _Cameras:
         self.info: dict[str, dict[tuple[int, int], object]] = defaultdict(dict)
         self.depth_used: set[tuple[str, int]] = set()
         self.depth_seen = 0
+        self.waiting: dict[str, list[tuple[int, np.ndarray, str]]] = defaultdict(list)  # frames before their CameraInfo
 
     def on_info(self, cam: str, msg) -> None:
         intr = intrinsics_of(msg)
         self.info[cam][(intr.width, intr.height)] = intr
+        held, self.waiting[cam] = self.waiting[cam], []
+        for t, rgb, topic in held:  # a driver publishes a frame and its CameraInfo together, in either order
+            self.on_color(cam, t, rgb, topic)
 
     def on_depth(self, cam: str, t: int, mm: np.ndarray) -> None:
         self.depth_seen += 1
@@ -397,7 +404,10 @@ class _Cameras:
 
     def on_color(self, cam: str, t: int, rgb: np.ndarray, topic: str) -> None:
         if (rgb.shape[1], rgb.shape[0]) not in self.info[cam]:
-            self.report.skipped[(topic, f"no CameraInfo of {rgb.shape[1]}x{rgb.shape[0]} for camera {cam} yet")] += 1
+            self.waiting[cam].append((t, rgb, topic))
+            for t0, old, tp in self.waiting[cam][:-WAIT_FOR_INFO]:  # never an intrinsics: skipped, counted
+                self.report.skipped[(tp, f"no CameraInfo of {old.shape[1]}x{old.shape[0]} for camera {cam}")] += 1
+            del self.waiting[cam][:-WAIT_FOR_INFO]
             return
         self.pending[cam].append((t, rgb))
         self.settle(cam, self.depth[cam][-1][0] if self.depth[cam] else None)
@@ -428,6 +438,9 @@ class _Cameras:
         self.out.put(RGBD_TOPIC.key(cam=cam), msg)
 
     def finish(self) -> None:
+        for cam, held in self.waiting.items():
+            for _, rgb, topic in held:
+                self.report.skipped[(topic, f"no CameraInfo of {rgb.shape[1]}x{rgb.shape[0]} for camera {cam}")] += 1
         for cam in list(self.pending):
             self.settle(cam, None, force=True)
         self.report.unpaired_depth = max(0, self.depth_seen - len(self.depth_used))
@@ -473,7 +486,86 @@ def routes_of(reader, maps: dict[str, Route]) -> dict[str, tuple[str, int, Route
     for topic, (msgtype, count, route, _) in out.items():
         if route is not None and route.kind in full and msgtype not in FULL_TYPES and topic not in maps:
             out[topic] = (msgtype, count, None, f"the same {route.kind} as {full[route.kind]}, which carries every field")
+    _one_per_camera(out, maps)
+    _one_position_source(out, maps)
     return out
+
+
+#: the levels of a camera driver's topic below its camera's namespace (realsense-ros and others)
+CAMERA_LEVELS = ("color", "depth", "aligned_depth_to_color", "aligned_depth_to_infra1", "infra1", "infra2", "rgb",
+                 "image_raw", "image_rect_raw", "image", "camera_info", "compressed", "compressedDepth")
+
+
+def camera_namespace(topic: str) -> str:
+    """``/camera1/color/image_raw`` -> ``camera1``: the levels before the driver's own."""
+    parts = [p for p in topic.split("/") if p]
+    for i, p in enumerate(parts):
+        if p in CAMERA_LEVELS:
+            return "/".join(parts[:i]) or "/"
+    return "/".join(parts[:-1]) or "/"
+
+
+def _skip(out: dict, topic: str, why: str) -> None:
+    msgtype, count, _, _ = out[topic]
+    out[topic] = (msgtype, count, None, why)
+
+
+def _one_per_camera(out: dict, maps: dict[str, Route]) -> None:
+    """By default, one colour, one depth and one intrinsics topic per camera, and one camera per
+    namespace: a compressed copy of a raw colour stream, the unaligned depth beside the aligned
+    one, and another stream's CameraInfo beside the colour's are left out (``--list`` says which
+    was kept); two cameras' namespaces that both default to one camera are refused, with the
+    ``--map`` that tells them apart."""
+    images = {t: r for t, (_, _, r, _) in out.items() if r is not None and r.kind in ("color", "depth", "info")
+              and t not in maps}
+    by_cam: dict[str, set[str]] = defaultdict(set)
+    for t, r in images.items():
+        by_cam[r.camera].add(camera_namespace(t))
+    for cam, spaces in by_cam.items():
+        if len(spaces) < 2:
+            continue
+        others = ["front", "back", "left", "right"]
+        hint = " ".join(f"--map {t}={r.kind}:{others[sorted(spaces).index(camera_namespace(t)) % 4]}"
+                        for t, r in sorted(images.items()) if r.camera == cam)
+        for t, r in images.items():
+            if r.camera == cam:
+                _skip(out, t, f"cameras {', '.join(sorted(spaces))} would all be {cam}: name each ({hint})")
+    for kind, prefer in (("color", lambda t, ty: ty == "sensor_msgs/msg/Image"),
+                         ("depth", lambda t, ty: "aligned" in t),
+                         ("info", lambda t, ty: "/color/" in f"/{t.strip('/')}/" or "/rgb/" in f"/{t.strip('/')}/")):
+        groups: dict[str, list[str]] = defaultdict(list)
+        for t, (ty, _, r, _) in out.items():
+            if r is not None and r.kind == kind and t not in maps:
+                groups[r.camera].append(t)
+        for cam, topics in groups.items():
+            if len(topics) < 2:
+                continue
+            best = sorted(topics, key=lambda t: (not prefer(t, out[t][0]), "compressed" in t, len(t), t))[0]
+            for t in topics:
+                if t != best:
+                    _skip(out, t, f"camera {cam}'s {kind} comes from {best}")
+
+
+#: which of several position topics becomes ``gps/dgps``, in this order: vinenav's own, a
+#: NavSatFix (the cheap receiver's), NovAtel's BESTPOS
+DGPS_ORDER = ("vinenav_msgs/msg/GnssFix", "sensor_msgs/msg/NavSatFix", "novatel_oem7_msgs/msg/BESTPOS")
+
+
+def _one_position_source(out: dict, maps: dict[str, Route]) -> None:
+    """One topic becomes ``gps/dgps`` (``DGPS_ORDER``), never two interleaved; a BESTPOS beside
+    an INSPVA(X) is the RTK receiver's own solution: its position type goes to ``gps/rtk``."""
+    rtk = any(r is not None and r.kind == "rtk" for _, _, r, _ in out.values())
+    dgps = sorted((t for t, (ty, _, r, _) in out.items() if r is not None and r.kind == "dgps" and t not in maps),
+                  key=lambda t: (DGPS_ORDER.index(out[t][0]) if out[t][0] in DGPS_ORDER else 9, t))
+    named = any(r is not None and r.kind in ("dgps", "bestpos") for t, (_, _, r, _) in out.items() if t in maps)
+    keep = None if named else (dgps[0] if dgps else None)  # --map named the source: every other one left out
+    for t in dgps:
+        ty, count, _, _ = out[t]
+        if rtk and ty == "novatel_oem7_msgs/msg/BESTPOS":  # the RTK receiver's own solution, for gps/rtk
+            out[t] = (ty, count, Route("bestpos" if t == keep else "solution"), "")
+        elif t != keep:
+            _skip(out, t, f"a second position source: gps/dgps comes from {keep or 'the --map'} (--map {t}=dgps "
+                          "and --map OTHER=skip to choose)")
 
 
 def _target(route: Route | None) -> str:
@@ -483,7 +575,9 @@ def _target(route: Route | None) -> str:
         return "-"
     cam = RGBD_TOPIC.key(cam=route.camera)
     return {"color": f"{cam} (colour)", "depth": f"{cam} (depth)", "info": f"{cam} (intrinsics)",
-            "dgps": DGPS.key(), "rtk": RTK.key(), "odom": ODOM.key(), "cmd": CMD_VEL.key(),
+            "dgps": DGPS.key(), "rtk": RTK.key(), "solution": f"{RTK.key()} (its position type)",
+            "bestpos": f"{DGPS.key()}, and {RTK.key()}'s position type", "odom": ODOM.key(),
+            "cmd": CMD_VEL.key(),
             "path": PATH.key(cam=route.camera), "state": NAV_STATE.key()}[route.kind]
 
 
@@ -502,7 +596,27 @@ def list_bags(paths: list[str], maps: dict[str, Route]) -> str:
     return "\n".join(lines)
 
 
-def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, odom: OdomIntegrator, topic: str) -> None:
+class Solutions:
+    """The RTK receiver's BESTPOS position types (its solution: ``NARROW_INT`` ...), newest first
+    within ``SOLUTION_S``, for an INSPVA, which carries none."""
+
+    def __init__(self):
+        self.last: tuple[int, str] | None = None
+
+    def put(self, msg, t_ns: int) -> None:
+        self.last = (t_ns, POS_TYPES.get(int(msg.pos_type.type), f"POS_TYPE_{int(msg.pos_type.type)}"))
+
+    def attach(self, fix):
+        if not fix.pos_type and self.last is not None and abs(fix.stamp_ns - self.last[0]) <= SOLUTION_S * 1e9:
+            return fix.model_copy(update={"pos_type": self.last[1]})
+        return fix
+
+
+SOLUTION_S = 1.0  # a BESTPOS this close to an INSPVA gives it its position type (BESTPOS at 1-20 Hz)
+
+
+def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, odom: OdomIntegrator, topic: str,
+             solutions: Solutions | None = None) -> None:
     from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, RTK
 
     if kind == "color":
@@ -511,10 +625,15 @@ def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, od
         cams.on_depth(route.camera, t, depth_mm(msg))
     elif kind == "info":
         cams.on_info(route.camera, msg)
-    elif kind == "dgps":
+    elif kind in ("dgps", "bestpos"):
         out.put(DGPS.key(), dgps_of(msg, t))
+        if kind == "bestpos" and solutions is not None:
+            solutions.put(msg, t)
     elif kind == "rtk":
-        out.put(RTK.key(), rtk_of(msg, t))
+        fix = rtk_of(msg, t)
+        out.put(RTK.key(), fix if solutions is None else solutions.attach(fix))
+    elif kind == "solution" and solutions is not None:
+        solutions.put(msg, t)
     elif kind == "odom":
         out.put(ODOM.key(), odom(msg, t))
     elif kind == "cmd":
@@ -543,11 +662,17 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
             if route is None:
                 report.skipped[(topic, why)] += count
         conns = [c for c in reader.connections if rows[c.topic][2] is not None]
+        if not conns:  # (an empty list would read every topic)
+            kinds = sorted({ty for ty, _, _, _ in rows.values()})
+            raise ImportError_(f"{', '.join(map(str, paths))}: " + (
+                "no messages" if not reader.message_count else
+                f"none of its {len(rows)} topics converts ({', '.join(kinds[:6])}{' ...' if len(kinds) > 6 else ''}); "
+                "--list shows what each would become, --map TOPIC=KIND converts one"))
         total = sum(c.msgcount for c in conns)
         writer = RecordingWriter(output, metadata={"made_by": "vinenav import", "source": ", ".join(map(str, paths))})
         out = _Out(writer, report)
         cams = _Cameras(out, report, round(pair_tol_s * 1e9))
-        odom = OdomIntegrator(load_robot(robot).track_m)
+        odom, solutions = OdomIntegrator(load_robot(robot).track_m), Solutions()
         done, bar = 0, tqdm(total=total, unit="msg", desc="import", file=sys.stderr, disable=not progress)
         try:
             it = reader.messages(connections=conns)
@@ -564,7 +689,8 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
                 route = rows[conn.topic][2]
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
-                    _convert(route.kind, route, msg, stamp_ns(msg, bag_ns, report), cams, out, odom, conn.topic)
+                    _convert(route.kind, route, msg, stamp_ns(msg, bag_ns, report), cams, out, odom, conn.topic,
+                             solutions)
                 except Exception as e:  # noqa: BLE001 - one bad message is counted and named, the rest converted
                     report.skipped[(conn.topic, f"{type(e).__name__}: {e}")] += 1
             cams.finish()
