@@ -519,3 +519,141 @@ def test_vinenav_s_own_types_stand_in_for_the_standard_topics_of_the_same_data(t
     assert rows["/vinenav/gps/dgps"].endswith("gps/dgps") and rows["/vinenav/odom"].endswith("odom")
     mapped = {ln.split()[0]: ln for ln in list_bags([str(bag)], parse_maps(["/gps/fix=dgps"])).splitlines()[2:]}
     assert mapped["/gps/fix"].endswith("gps/dgps")
+
+
+def _write(path: Path, ty: _Types, msgs, fmt: str = "mcap") -> Path:
+    """A bag of (topic, type, bag time, message)."""
+    if fmt == "ros1":
+        from rosbags.rosbag1 import Writer
+
+        w = Writer(path)
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3)
+    with w:
+        conns = {}
+        for topic, msgtype, t, msg in sorted(msgs, key=lambda m: m[2]):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ty.ts)
+            w.write(conns[topic], t, ty.ser(msg, msgtype))
+    return path
+
+
+def _renamed(msgs, names: dict[str, str]):
+    return [(names.get(t, t), ty, bt, m) for t, ty, bt, m in msgs]
+
+
+def test_two_realsense_cameras_under_the_drivers_default_names_are_refused_with_the_map_to_give(tmp_path):
+    ty = _Types(False)
+    one = [m for m in _messages(ty) if m[0] in (COLOR, DEPTH, INFO)]
+    msgs = _renamed(one, {COLOR: "/camera1/color/image_raw", DEPTH: "/camera1/aligned_depth_to_color/image_raw",
+                          INFO: "/camera1/color/camera_info"})
+    msgs += _renamed(one, {COLOR: "/camera2/color/image_raw", DEPTH: "/camera2/aligned_depth_to_color/image_raw",
+                           INFO: "/camera2/color/camera_info"})
+    bag = _write(tmp_path / "two", ty, msgs)
+    listed = list_bags([str(bag)], {})
+    assert "cameras camera1, camera2 would all be front" in listed
+    assert "--map /camera2/color/image_raw=color:back" in listed and "--map /camera1/color/image_raw=color:front" in listed
+    from vinenav.recording.rosimport import ImportError_
+
+    with pytest.raises(ImportError_, match="would all be front"):
+        import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    maps = parse_maps([f"/camera2/{p}={k}:back" for p, k in (("color/image_raw", "color"), ("color/camera_info", "info"),
+                                                               ("aligned_depth_to_color/image_raw", "depth"))])
+    import_bags([str(bag)], str(tmp_path / "run.mcap"), maps, progress=False)
+    got = _read(tmp_path / "run.mcap")
+    assert len(got["cams/front/rgbd"]) == len(got["cams/back/rgbd"]) == N
+
+
+def test_a_compressed_copy_and_unaligned_depth_beside_the_raw_streams_are_left_out(tmp_path):
+    """realsense-ros with image_transport: colour raw and compressed, depth aligned and not, each
+    with its CameraInfo. Every stamp gives one frame, raw colour, aligned depth, colour intrinsics."""
+    import cv2
+
+    ty = _Types(False)
+    t_ = ty.ts.types
+    msgs = _messages(ty)
+    extra = []
+    for topic, msgtype, bt, m in msgs:
+        if topic == COLOR:
+            ok, jpg = cv2.imencode(".jpg", np.zeros((H, W, 3), np.uint8))
+            extra.append((COLOR + "/compressed", "sensor_msgs/msg/CompressedImage", bt + 1,
+                          t_["sensor_msgs/msg/CompressedImage"](header=m.header, format="jpeg",
+                                                                data=np.frombuffer(jpg.tobytes(), np.uint8))))
+        elif topic == DEPTH:
+            extra.append(("/camera/depth/image_rect_raw", msgtype, bt + 1, m))
+        elif topic == INFO:
+            bent = t_["sensor_msgs/msg/CameraInfo"](**{**{f: getattr(m, f) for f in m.__dataclass_fields__},
+                                                       "k": np.array([1.0, 0, 2, 0, 1.0, 3, 0, 0, 1])})
+            extra.append(("/camera/depth/camera_info", msgtype, bt + 1, bent))
+    bag = _write(tmp_path / "rs", ty, msgs + extra)
+    listed = list_bags([str(bag)], {})
+    assert f"camera front's color comes from {COLOR}" in listed and f"camera front's depth comes from {DEPTH}" in listed
+    assert f"camera front's info comes from {INFO}" in listed
+    import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    frames = _read(tmp_path / "run.mcap")["cams/front/rgbd"]
+    assert len(frames) == N and len({f.stamp_ns for f in frames}) == N
+    for k, f in enumerate(frames):
+        rgb, mm = frame(k)
+        assert np.array_equal(f.rgb.array(), rgb) and np.array_equal(f.depth.array(), mm) and f.intrinsics.fx == 300.0
+
+
+def test_the_first_frame_is_kept_when_its_camera_info_comes_after_it(tmp_path):
+    ty = _Types(True)
+    msgs = [(t, typ, bt + (3_000_000 if t == INFO else 0), m) for t, typ, bt, m in _messages(ty)]
+    bag = _write(tmp_path / "late.bag", ty, msgs, "ros1")
+    report = import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    assert len(_read(tmp_path / "run.mcap")["cams/front/rgbd"]) == N and not report.skipped.get((COLOR, ""))
+    assert not [k for k in report.skipped if k[0] == COLOR]
+
+
+def test_one_position_source_for_gps_dgps_and_bestpos_gives_gps_rtk_its_solution_type(tmp_path):
+    """NavSatFix and BESTPOS beside INSPVA: gps/dgps is the NavSatFix alone; INSPVA, which has no
+    position type, gets BESTPOS's (NARROW_INT), so that a survey takes the import."""
+    ty = _Types(False)
+    t_ = ty.ts.types
+    msgs = _messages(ty)
+    for topic, msgtype, bt, m in list(msgs):
+        if topic == INSPVA:
+            bp = t_["novatel_oem7_msgs/msg/BESTPOS"](
+                header=m.header, nov_header=m.nov_header, sol_status=t_["novatel_oem7_msgs/msg/SolutionStatus"](status=0),
+                pos_type=t_["novatel_oem7_msgs/msg/PositionOrVelocityType"](type=50), lat=44.1, lon=7.5, hgt=300.0,
+                undulation=47.5, datum_id=61, lat_stdev=0.01, lon_stdev=0.01, hgt_stdev=0.02, stn_id="0", diff_age=1.0,
+                sol_age=0.0, num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, reserved=0,
+                ext_sol_stat=t_["novatel_oem7_msgs/msg/BestExtendedSolutionStatus"](status=0),
+                galileo_beidou_sig_mask=0, gps_glonass_sig_mask=0)
+            msgs.append(("/novatel/oem7/bestpos", "novatel_oem7_msgs/msg/BESTPOS", bt - 1, bp))
+    bag = _write(tmp_path / "gnss", ty, msgs)
+    listed = list_bags([str(bag)], {})
+    assert "gps/rtk (its position type)" in listed
+    import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    got = _read(tmp_path / "run.mcap")
+    assert len(got["gps/dgps"]) == 4 and all(d.quality == 2 for d in got["gps/dgps"])  # the NavSatFix's, alone
+    assert [r.pos_type for r in got["gps/rtk"]] == ["NARROW_INT"] * 4
+
+
+def test_a_bag_with_nothing_to_convert_says_so_in_one_line(tmp_path):
+    from vinenav.recording.rosimport import ImportError_
+
+    ty = _Types(False)
+    bag = _write(tmp_path / "chat", ty, [("/chatter", "std_msgs/msg/String", T0 + k, ty.ts.types["std_msgs/msg/String"](
+        data=f"hi {k}")) for k in range(5)])
+    with pytest.raises(ImportError_, match="none of its 1 topics converts .*std_msgs/msg/String.*--map"):
+        import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+
+
+def test_tf_static_is_stamped_within_the_recording_so_the_bag_spans_it(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from vinenav.recording.rosexport import export_bag
+
+    run = tmp_path / "run.mcap"
+    _vinenav_recording(run)
+    export_bag(str(run), str(tmp_path / "out"), "mcap", progress=False)
+    with AnyReader([tmp_path / "out"]) as r:
+        conn = next(c for c in r.connections if c.topic == "/tf_static")
+        (_, t, raw), = r.messages(connections=[conn])
+        tf = r.deserialize(raw, conn.msgtype)
+        assert t == T0 and tf.transforms[0].header.stamp.sec == T0 // 10**9
+        assert r.start_time == T0 and r.end_time - r.start_time < 10**9  # 0.8 s of drive, not the export's clock

@@ -658,6 +658,9 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
     reader = _open(paths)
     try:
         rows = routes_of(reader, maps or {})
+        clash = next((why for _, _, route, why in rows.values() if route is None and why.startswith("cameras ")), "")
+        if clash:  # two cameras would be one: nothing is imported rather than one camera's frames mixed or lost
+            raise ImportError_(clash)
         for topic, (_, count, route, why) in rows.items():
             if route is None:
                 report.skipped[(topic, why)] += count
