@@ -9,6 +9,16 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_collection_finish(session):
+    """Stacks that run perception (integration tests) start with the packaged weights in 8 bits,
+    which are quantized once per machine on first use (about 25 s, then cached): done here, before
+    the first of them, so that no single test's time limit pays for it."""
+    if any(item.get_closest_marker("integration") for item in session.items):
+        from vinenav.model.infer import PathModel
+
+        PathModel(None, "int8")
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
