@@ -524,12 +524,11 @@ def _one_per_camera(out: dict, maps: dict[str, Route]) -> None:
     for cam, spaces in by_cam.items():
         if len(spaces) < 2:
             continue
-        others = ["front", "back", "left", "right"]
-        hint = " ".join(f"--map {t}={r.kind}:{others[sorted(spaces).index(camera_namespace(t)) % 4]}"
-                        for t, r in sorted(images.items()) if r.camera == cam)
+        names = ["front", "back", "left", "right"]
         for t, r in images.items():
             if r.camera == cam:
-                _skip(out, t, f"cameras {', '.join(sorted(spaces))} would all be {cam}: name each ({hint})")
+                _skip(out, t, f"cameras {', '.join(sorted(spaces))} would all be {cam}: name each, e.g. --map "
+                              f"{t}={r.kind}:{names[sorted(spaces).index(camera_namespace(t)) % 4]}")
     for kind, prefer in (("color", lambda t, ty: ty == "sensor_msgs/msg/Image"),
                          ("depth", lambda t, ty: "aligned" in t),
                          ("info", lambda t, ty: "/color/" in f"/{t.strip('/')}/" or "/rgb/" in f"/{t.strip('/')}/")):
@@ -658,9 +657,9 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
     reader = _open(paths)
     try:
         rows = routes_of(reader, maps or {})
-        clash = next((why for _, _, route, why in rows.values() if route is None and why.startswith("cameras ")), "")
+        clash = sorted(why for _, _, route, why in rows.values() if route is None and why.startswith("cameras "))
         if clash:  # two cameras would be one: nothing is imported rather than one camera's frames mixed or lost
-            raise ImportError_(clash)
+            raise ImportError_(clash[0].split(", e.g. ")[0] + ": " + " ".join(w.split("e.g. ")[1] for w in clash))
         for topic, (_, count, route, why) in rows.items():
             if route is None:
                 report.skipped[(topic, why)] += count
