@@ -106,22 +106,7 @@ def _messages(ty: _Types, bad_image: bool = False):
 def write_bag(path: Path, fmt: str, bad_image: bool = False) -> Path:
     """A bag of ``fmt``: ros1, sqlite3 or mcap."""
     ty = _Types(fmt == "ros1")
-    msgs = _messages(ty, bad_image)
-    if fmt == "ros1":
-        from rosbags.rosbag1 import Writer
-
-        w = Writer(path)
-    else:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3)
-    with w:
-        conns = {}
-        for topic, msgtype, t, msg in msgs:
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=ty.ts)
-            w.write(conns[topic], t, ty.ser(msg, msgtype))
-    return path
+    return _write(path, ty, _messages(ty, bad_image), fmt)
 
 
 def _read(path: Path) -> dict[str, list]:
