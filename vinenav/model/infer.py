@@ -171,7 +171,9 @@ class PathModel:
         if not out.is_file():
             from vinenav.model.quantize import quantize
 
-            log.info("quantizing %s to 8 bits (once, about 20 s)", onnx.name)
+            # said at warning level: the demo and the trials show warnings only, and this start waits for it
+            log.warning("first start of these weights in 8 bits: quantizing %s (once, about 25 s; then cached)",
+                        onnx.name)
             try:
                 quantize(onnx, out)
             except Exception as e:  # noqa: BLE001 - no renderer for the calibration frames: fp32 still sees the lane
