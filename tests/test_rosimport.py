@@ -232,7 +232,8 @@ def _vinenav_recording(path: Path) -> None:
                                       x_m=k * 0.1, y_m=0.25, yaw_rad=0.3, left_wheel_mps=0.45 + k / 100,
                                       right_wheel_mps=0.55 + k / 100, left_travel_m=k * 0.0333,
                                       right_travel_m=k * 0.0367, valid=k != 3)),
-                (CMD_VEL.key(), CmdVel(stamp_ns=t + 2, linear_mps=0.75, angular_radps=0.0625)),
+                (CMD_VEL.key(), CmdVel(stamp_ns=t + 2, linear_mps=0.75, angular_radps=0.0625, ref_stamp_ns=t,
+                                       valid=k != 5)),
                 (RTK.key(), RtkFix(stamp_ns=t + 3, frame_id="gps", lat_deg=44.123456789 + k * 1e-7, lon_deg=7.5, height_m=300.25,
                                    roll_deg=1.5, pitch_deg=-0.5, azimuth_deg=271.25, north_mps=0.1, east_mps=-0.2,
                                    up_mps=0.0, lat_std_m=0.01, lon_std_m=0.012, height_std_m=0.015, roll_std_deg=0.1,
@@ -278,8 +279,8 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
     for key in ("gps/dgps", "odom", "path/front", "nav/state"):  # every field: the fix's quality,
         # satellites, HDOP, speed; the wheels' travel; the path's heatmap peaks, confidence, statistics
         assert [x.model_dump(exclude={"seq"}) for x in a[key]] == [y.model_dump(exclude={"seq"}) for y in b[key]], key
-    assert [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in a["cmd_vel"]] == \
-        [(c.stamp_ns, c.linear_mps, c.angular_radps) for c in b["cmd_vel"]]
+    # every field of the command too: the frame it was computed from and its validity
+    assert [x.model_dump(exclude={"seq"}) for x in a["cmd_vel"]] == [y.model_dump(exclude={"seq"}) for y in b["cmd_vel"]]
 
 
 def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):

@@ -8,7 +8,7 @@
 | ``gps/rtk`` | ``/novatel/oem7/inspvax`` | ``novatel_oem7_msgs/INSPVAX`` |
 | ``gps/dgps`` | ``/gps/fix``; ``/vinenav/gps/dgps`` | ``sensor_msgs/NavSatFix``; ``vinenav_msgs/GnssFix`` (every field) |
 | ``odom`` | ``/odom``; ``/vinenav/odom`` | ``nav_msgs/Odometry``; ``vinenav_msgs/WheelOdometry`` (every field) |
-| ``cmd_vel`` | ``/cmd_vel`` | ``geometry_msgs/Twist`` (stamped by the bag's time) |
+| ``cmd_vel`` | ``/cmd_vel``; ``/vinenav/cmd_vel`` | ``geometry_msgs/Twist`` (stamped by the bag's time); ``vinenav_msgs/VelocityCommand`` (every field) |
 | ``path/<cam>`` | ``/<cam>/path``; ``/vinenav/<cam>/path`` | ``nav_msgs/Path`` in ``base_link``; ``vinenav_msgs/DetectedPath`` (every field) |
 | ``nav/state`` | ``/nav/state`` | ``std_msgs/String``: the NavState as JSON (read back as it) |
 | (the robot description) | ``/tf_static`` | ``tf2_msgs/TFMessage``: ``base_link`` -> ``<cam>_optical`` |
@@ -262,3 +262,6 @@ def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, 
 
 def _cmd(b: _Bag, m) -> None:
     b.put("/cmd_vel", _twist(b, m.linear_mps, m.angular_radps), m.stamp_ns)
+    b.put("/vinenav/cmd_vel", b.VelocityCommand(header=b.header(m.stamp_ns, m.frame_id), linear=m.linear_mps,
+                                                angular=m.angular_radps, ref_stamp_ns=m.ref_stamp_ns, valid=m.valid),
+          m.stamp_ns)

@@ -24,8 +24,8 @@ A colour frame and the depth frame of the same camera nearest in time (within ``
 make one ``RGBD``; a colour frame without one gets an empty depth (as a camera without depth
 gives). The camera is the word ``front``, ``back``/``rear``, ``left`` or ``right`` in the topic,
 else ``front``; ``--map TOPIC=KIND[:CAMERA]`` overrides a topic (``skip`` leaves it out).
-``vinenav_msgs/GnssFix`` and ``WheelOdometry`` (what ``vinenav export`` writes beside
-``NavSatFix`` and ``Odometry``) carry every field of vinenav's message: where a bag has one, the
+``vinenav_msgs/GnssFix``, ``WheelOdometry`` and ``VelocityCommand`` (what ``vinenav export``
+writes beside ``NavSatFix``, ``Odometry`` and ``Twist``) carry every field of vinenav's message: where a bag has one, the
 standard topics of that kind are the same data and are left out (``--list`` says so).
 
 Time: each message's header stamp; where a header is zero, the bag's receive time (the summary
@@ -55,11 +55,12 @@ TYPE_KINDS = {
     "novatel_oem7_msgs/msg/INSPVA": "rtk", "novatel_oem7_msgs/msg/INSPVAX": "rtk", "nav_msgs/msg/Odometry": "odom",
     "geometry_msgs/msg/Twist": "cmd", "geometry_msgs/msg/TwistStamped": "cmd",
     "vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom",
-    "vinenav_msgs/msg/DetectedPath": "path",
+    "vinenav_msgs/msg/DetectedPath": "path", "vinenav_msgs/msg/VelocityCommand": "cmd",
 }
 #: vinenav's own types (what ``vinenav export`` writes beside the standard ones): every field of
 #: the vinenav message; where a bag has one, the standard topics of that kind are the same data
-FULL_TYPES = {"vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom"}
+FULL_TYPES = {"vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom",
+              "vinenav_msgs/msg/VelocityCommand": "cmd"}
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
 COLOR_ENCODINGS = ("rgb8", "bgr8", "mono8", "rgba8", "bgra8")
 
@@ -341,6 +342,9 @@ def state_of(msg, t_ns: int):
 def cmd_of(msg, t_ns: int):
     from schemas import CmdVel
 
+    if hasattr(msg, "ref_stamp_ns"):  # vinenav's own: every field
+        return CmdVel(stamp_ns=t_ns, frame_id=msg.header.frame_id, linear_mps=float(msg.linear),
+                      angular_radps=float(msg.angular), ref_stamp_ns=int(msg.ref_stamp_ns), valid=bool(msg.valid))
     tw = msg.twist if hasattr(msg, "twist") else msg
     return CmdVel(stamp_ns=t_ns, linear_mps=float(tw.linear.x), angular_radps=float(tw.angular.z))
 
