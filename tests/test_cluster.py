@@ -21,6 +21,11 @@ def test_without_ray_the_tasks_run_here_in_order():
     assert run_tasks(_square, [], None) == []
 
 
+def test_the_tasks_say_their_progress_by_name(capsys):
+    assert run_tasks(_square, [(1,), (2,)], None, names=["random:1", "random:2"]) == [1, 4]
+    assert capsys.readouterr().out.splitlines() == ["[1/2] random:1", "[2/2] random:2"]
+
+
 def test_ray_missing_is_named(monkeypatch):
     import builtins
 

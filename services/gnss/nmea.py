@@ -166,8 +166,8 @@ class DuroDecoder(Outcomes):
 
     def _candidate(self, text: str, now_ns: int) -> GnssFix | None:
         m = _SENTENCE.match(text)
-        if not m and _PROPRIETARY.match(text):  # $PSRFTXT and the like: text with no checksum, not used
-            self.count("ignored", kind=_PROPRIETARY.match(text).group(1))
+        if not m and (p := _PROPRIETARY.match(text)):  # $PSRFTXT and the like: text with no checksum, not used
+            self.count("ignored", kind=p.group(1))
             return None
         if not m:
             self.count("bad_checksum", f"no '*hh' checksum or no address: {text[:60]!r}")

@@ -111,7 +111,7 @@ class _Perception:
         if not todo:
             return
         loop = asyncio.get_running_loop()
-        paths = await loop.run_in_executor(self.pool, _detect_all, self.model, [t[3] for t in todo])
+        paths = await loop.run_in_executor(self.pool, self.model.detect_many, [t[3] for t in todo])
         for (cam, frame, depth, job), (path, _) in zip(todo, paths):
             # the depth statistics (near share, standing structure) are the side cameras' turning-point cue only
             self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None, job[2]))
@@ -129,15 +129,6 @@ class _Perception:
         for s in self.subs.values():
             s.close()
         self.pool.shutdown(wait=False)
-
-
-def _detect_all(model, frames: list) -> list:
-    """``model.detect_many(frames)``; one frame at a time for a model with ``detect`` only (a
-    test's stand-in)."""
-    many = getattr(model, "detect_many", None)
-    if many is not None:
-        return many(frames)
-    return [model.detect(rgb, depth, cam, assess) for rgb, depth, cam, assess, _ in frames]
 
 
 async def _new_weights(per: _Perception, job, loader) -> None:

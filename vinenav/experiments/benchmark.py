@@ -157,14 +157,14 @@ def main(vineyards: int = 10, weights: str | None = None, backend: str = "onnx",
             print(f"vineyard {k + 1}/{vineyards}: random:{seed}: done before (--resume)", flush=True)
     todo = [s for s in seeds if s not in got]
     if ray:
-        calls = [(s, weights, backend, str(root), size, lanes, nav) for s in todo]
+        calls = [(s, weights, backend, str(root.resolve()), size, lanes, nav) for s in todo]
     else:  # here: one network for all, each vineyard's progress as it goes
         calls = [(s, model, root, size, lanes, nav, lambda m: print("  " + m, flush=True), weights) for s in todo]
     try:
         # a trial is a stack of processes (simulator, perception, planner): two CPUs a task
-        for i, row in as_completed(_row_task if ray else run_one, calls, ray, cpus=2.0 if nav else 1.0):
+        for i, row in as_completed(_row_task if ray else run_one, calls, ray, cpus=2.0 if nav else 1.0,
+                                   names=[f"random:{s}" for s in todo]):
             got[todo[i]] = row
-            print(f"vineyard {seeds.index(todo[i]) + 1}/{vineyards}: random:{todo[i]} done", flush=True)
             rows = [got[s] for s in seeds if s in got]  # in the seeds' order, whatever finished first
             (root / "generalization.json").write_text(json.dumps({"rows": rows, "summary": summarize(rows)}, indent=1))
     except ClusterError as e:

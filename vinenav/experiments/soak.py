@@ -82,11 +82,13 @@ class _Listener:
         self.session, self.ticks, self.cmds = session, [], []
         self.tick_stamps: list[tuple[float, int]] = []  # (arrival, the tick's sim stamp ns)
         self.refs: list[tuple[float, int]] = []  # (arrival, the stamp of the frame the command used)
-        self.subs = [session.declare_subscriber(CMD_VEL.key(), lambda s: self._on(CMD_VEL, s, self.cmds, self.refs)),
-                     session.declare_subscriber(CLOCK.key(), lambda s: self._on(CLOCK, s, self.ticks, self.tick_stamps))]
+        self.subs = [session.declare_subscriber(CMD_VEL.key(), lambda s: self._on(CMD_VEL, "ref_stamp_ns", s, self.cmds,
+                                                                                 self.refs)),
+                     session.declare_subscriber(CLOCK.key(), lambda s: self._on(CLOCK, "stamp_ns", s, self.ticks,
+                                                                               self.tick_stamps))]
 
     @staticmethod
-    def _on(topic, sample, arrivals: list, stamps: list) -> None:
+    def _on(topic, stamp_field: str, sample, arrivals: list, stamps: list) -> None:
         from schemas import decode
 
         now = time.monotonic()
@@ -95,7 +97,7 @@ class _Listener:
             msg = decode(topic, sample.payload.to_bytes())
         except Exception:  # noqa: BLE001 - a message that does not decode has no stamp to give
             return
-        stamp = msg.ref_stamp_ns if hasattr(msg, "ref_stamp_ns") else msg.stamp_ns
+        stamp = getattr(msg, stamp_field)
         if stamp:
             stamps.append((now, int(stamp)))
 

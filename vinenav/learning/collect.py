@@ -134,19 +134,12 @@ def collect_random(out: str, count: int, first_seed: int = 1, lanes: list[str] |
     base = root.resolve() if ray else root  # a task's paths hold on the node it runs on
     calls = [(str(base / f"random-{s}" / "run.mcap"), f"random:{s}", lanes, size, every_m, amp_deg, exc_s, seed, False,
               None, cameras) for s in seeds]
-    if not ray:
-        print(f"[1/{count}] random:{seeds[0]}", flush=True)
     try:
         # a drive is a stack of processes (simulator, RTK, recorder): two CPUs a task
-        for n, (i, code) in enumerate(as_completed(collect, calls, ray, cpus=2.0), 1):
-            s = seeds[i]
-            codes[s] = code
+        for i, code in as_completed(collect, calls, ray, cpus=2.0, names=[f"random:{s}" for s in seeds]):
+            codes[seeds[i]] = code
             if Path(calls[i][0]).is_file():
                 done.append(Path(calls[i][0]))
-            if not ray and n < count:
-                print(f"[{n + 1}/{count}] random:{seeds[n]}", flush=True)
-            elif ray:
-                print(f"[{n}/{count}] random:{s} done (exit {code})", flush=True)
     except ClusterError as e:
         print(f"vinenav collect --random: {e}", file=sys.stderr)
         return 2

@@ -237,18 +237,12 @@ def collect_each(root: Path, seeds: list[int], collect, what: str, ray: str | No
 
     total: Counter = Counter()
     calls = [(s, (root.resolve() if ray else root) / f"random-{s}" / "dataset", _say) for s in seeds]
-    if not ray:
-        for k, s in enumerate(seeds, 1):
-            print(f"[{k}/{len(seeds)}] random:{s}", flush=True)
-            total.update(collect(*calls[k - 1]))
-    else:
-        try:
-            for n, (i, counts) in enumerate(as_completed(collect, calls, ray), 1):
-                print(f"[{n}/{len(seeds)}] random:{seeds[i]} done", flush=True)
-                total.update(counts)
-        except ClusterError as e:
-            print(f"vinenav: {e}", file=sys.stderr)
-            return 2
+    try:
+        for _, counts in as_completed(collect, calls, ray, names=[f"random:{s}" for s in seeds]):
+            total.update(counts)
+    except ClusterError as e:
+        print(f"vinenav: {e}", file=sys.stderr)
+        return 2
     print(f"\n{len(seeds)} vineyards: {total['train']} training and {total['val']} validation {what}, "
           f"under {root}/random-*/dataset")
     print(f"next: vinenav train <annotated datasets> {root}/random-*/dataset -o runs/NAME --init <weights>")

@@ -37,7 +37,6 @@ from vinenav.model.quality import (
     sha256_of,
 )
 
-BACKENDS = cliargs.BACKENDS
 log = logging.getLogger("vinenav.infer")
 
 DEFAULT_WEIGHTS = FsPath(__file__).resolve().parents[1] / "data" / "weights" / "pathnet_random.pt"
@@ -54,6 +53,16 @@ def weights_path(weights: str | os.PathLike | None) -> FsPath:
     if p.suffix not in (".pt", ".onnx"):
         raise ValueError(f"weights {weights}: neither .pt (from vinenav train) nor .onnx")
     return p.resolve()
+
+
+def fit(rgb: np.ndarray, depth_mm: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A frame at the network input ``size`` (W, H): RGB by area, depth by nearest neighbour (a
+    mean would mix invalid zeros into valid depths)."""
+    w, h = size
+    if rgb.shape[1] != w or rgb.shape[0] != h:
+        rgb = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA)
+        depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
+    return rgb, depth_mm
 
 
 def cache_dir() -> FsPath:
@@ -114,8 +123,8 @@ class PathModel:
     def __init__(self, weights: str | os.PathLike | None = None, backend: str = "onnx", threads: int = 0,
                  size: tuple[int, int] | None = None, params: PathParams | None = None, calibrated: bool = True,
                  calibration: str | os.PathLike | None = None):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        if backend not in cliargs.BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(cliargs.BACKENDS)}, got {backend!r}")
         self.backend = backend
         self.params = params or PathParams()
         path = FsPath(weights) if weights else DEFAULT_WEIGHTS
@@ -161,13 +170,13 @@ class PathModel:
             onnx = cache_dir() / f"{digest}-{self.size[0]}x{self.size[1]}-batched.onnx"
             if not onnx.is_file():
                 export_onnx(path, onnx, self.size)
-            self._open_onnx(self._int8_of(onnx) if backend == "int8" else onnx, threads)
+            self._open_onnx(self._int8_of(onnx, f"{digest}-{self.input}") if backend == "int8" else onnx, threads)
 
     @staticmethod
-    def _int8_of(onnx: FsPath) -> FsPath:
-        """The 8-bit model of an fp32 ``.onnx`` (quantize.py), made once into the cache."""
-        digest = hashlib.sha256(onnx.read_bytes()).hexdigest()[:16]
-        out = cache_dir() / f"{digest}-int8.onnx"
+    def _int8_of(onnx: FsPath, name: str | None = None) -> FsPath:
+        """The 8-bit model of an fp32 ``.onnx`` (quantize.py), made once into the cache: named by
+        ``name`` (the weights' digest and input size of a cached export), else by the file's digest."""
+        out = cache_dir() / f"{name or hashlib.sha256(onnx.read_bytes()).hexdigest()[:16]}-int8.onnx"
         if not out.is_file():
             from vinenav.model.quantize import quantize
 
@@ -207,11 +216,7 @@ class PathModel:
         return f"{self.size[0]}x{self.size[1]}"
 
     def resize(self, rgb: np.ndarray, depth_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        w, h = self.size
-        if rgb.shape[1] != w or rgb.shape[0] != h:
-            rgb = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA)
-            depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
-        return rgb, depth_mm
+        return fit(rgb, depth_mm, self.size)
 
     def logits(self, x: np.ndarray) -> np.ndarray:
         """Logits of a batch (N, 4, H, W) of normalized frames in one call of the network (views
@@ -277,19 +282,22 @@ class PathModel:
         passes together. A guess that was wrong costs one more call with the passes missing,
         never another result: the paths are those of one frame at a time."""
         jobs = [_Assessment(self, *f) for f in frames]
-        views = [v for j in jobs for v in j.views()]
-        heats = self._probabilities_of(views)
-        novelty = [self.frame_novelty(i) for i in range(len(views))]
-        at = 0
+        self._run_views([(j, name, v) for j in jobs for name, v in j.views()])
         for j in jobs:
-            at = j.take(heats, novelty, at)
-        missing = [v for j in jobs for v in j.missing()]
-        if missing:
-            heats = self._probabilities_of(missing)
-            at = 0
-            for j in jobs:
-                at = j.take_missing(heats, at)
+            j.take()
+        self._run_views([(j, name, v) for j in jobs for name, v in j.missing()])
         return [j.result() for j in jobs]
+
+    def _run_views(self, views: list) -> None:
+        """``(assessment, name, view)`` in one call, each heatmap set on its assessment as
+        ``name``: ``heat`` (the frame itself, with its novelty), ``heat_f`` (mirrored), ``heat_t``
+        (turned)."""
+        if not views:
+            return
+        for i, ((j, name, _), h) in enumerate(zip(views, self._probabilities_of([v for _, _, v in views]))):
+            setattr(j, name, h)
+            if name == "heat":  # the novelty of the frame itself, not of its mirrored or turned views
+                j.novelty = self.frame_novelty(i)
 
 
 class _Assessment:
@@ -307,27 +315,26 @@ class _Assessment:
         guess = model._expect.get(key) if self.assessed else None  # (found, side) of the stream's last frame
         self.want_flip = guess is not None and guess[0]
         self.want_side = guess[1] if self.want_flip and self.turn else None
-        self.heat_f = self.heat_t = None
+        self.heat = self.heat_f = self.heat_t = self.novelty = None
+
+    def _mirrored(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])
 
     def views(self) -> list:
-        v = [(self.rgb, self.depth)]
+        """``(name, view)``: the frame itself, then the passes its stream's last frame says it will need."""
+        v = [("heat", (self.rgb, self.depth))]
         if self.want_flip:
-            v.append((np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])))
+            v.append(("heat_f", self._mirrored()))
         if self.want_side is not None:
-            v.append(self.m._turned(self.rgb, self.depth, self.small, self.want_side))
+            v.append(("heat_t", self.m._turned(self.rgb, self.depth, self.small, self.want_side)))
         return v
 
-    def take(self, heats: np.ndarray, novelty: list, at: int) -> int:
+    def take(self) -> None:
+        """From the frame's own heatmap: its path, and the side its turned pass must face."""
         m, p = self.m, self.m.params
-        self.heat, self.novelty = heats[at], novelty[at]
-        m.last_novelty = self.novelty  # of this frame's own pass, not of its mirrored or turned one
+        m.last_novelty = self.novelty
         self.depth_m = self.depth.astype(np.float32) / 1000.0 if p.bev == "depth" else None
         self.path = extract_path(self.heat, self.small, p, self.depth_m)
-        at += 1
-        if self.want_flip:
-            self.heat_f, at = heats[at], at + 1
-        if self.want_side is not None:
-            self.heat_t, at = heats[at], at + 1
         self.need = self.assessed and self.path.found
         self.side = None
         if self.need and self.turn:
@@ -336,22 +343,15 @@ class _Assessment:
             self.side = (1.0 if self.flat.heading_rad >= 0 else -1.0) if self.flat.found else None
         if self.assessed:
             m._expect[self.key] = (self.path.found, self.side if self.side is not None else 1.0)
-        return at
 
     def missing(self) -> list:
+        """``(name, view)`` of the passes the guess left out (or turned the wrong way)."""
         v = []
-        if self.need and self.heat_f is None:
-            v.append((np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])))
+        if self.need and not self.want_flip:
+            v.append(("heat_f", self._mirrored()))
         if self.need and self.side is not None and self.want_side != self.side:
-            v.append(self.m._turned(self.rgb, self.depth, self.small, self.side))
+            v.append(("heat_t", self.m._turned(self.rgb, self.depth, self.small, self.side)))
         return v
-
-    def take_missing(self, heats: np.ndarray, at: int) -> int:
-        if self.need and self.heat_f is None:
-            self.heat_f, at = heats[at], at + 1
-        if self.need and self.side is not None and self.want_side != self.side:
-            self.heat_t, at = heats[at], at + 1
-        return at
 
     def _yaw_error(self) -> float:
         """How far the turned pass's path is from turning with the view by ``YAW_TEST_DEG`` (deg)."""

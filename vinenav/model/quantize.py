@@ -32,8 +32,7 @@ CAMERAS = ("front", "back", "left", "right")
 def calibration_frames(size: tuple[int, int]) -> list[np.ndarray]:
     """Normalized network inputs (1, 4, H, W): the robot's cameras in the training seeds'
     vineyards, as rendered and with the depth zeroed."""
-    import cv2
-
+    from vinenav.model.infer import fit
     from vinenav.model.net import normalize
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
@@ -44,8 +43,7 @@ def calibration_frames(size: tuple[int, int]) -> list[np.ndarray]:
             sim = Simulator(load_spec(f"random:{seed}"), SimOptions(start_lane=1, start_x_m=x))
             try:
                 for f in sim.frames(list(CAMERAS)):
-                    rgb = cv2.resize(f.rgb.array(), size, interpolation=cv2.INTER_AREA)
-                    dep = cv2.resize(f.depth.array(), size, interpolation=cv2.INTER_NEAREST)
+                    rgb, dep = fit(f.rgb.array(), f.depth.array(), size)
                     out.append(normalize(rgb, dep)[None])
                     out.append(normalize(rgb, np.zeros_like(dep))[None])
             finally:

@@ -47,27 +47,37 @@ def _connect(address: str):
     return ray
 
 
-def as_completed(fn: Callable, calls: Sequence[tuple], ray: str | None, cpus: float = 1.0) -> Iterator[tuple[int, object]]:
+def as_completed(fn: Callable, calls: Sequence[tuple], ray: str | None, cpus: float = 1.0,
+                 names: Sequence[str] | None = None) -> Iterator[tuple[int, object]]:
     """``(index, fn(*calls[index]))`` for every call: here in order without ``ray``, else each a
-    Ray task of ``cpus`` CPUs, as they finish. A task that raises re-raises here."""
+    Ray task of ``cpus`` CPUs, as they finish. A task that raises re-raises here. With ``names``
+    (one a call), progress: ``[k/N] NAME`` as each starts here, ``[k/N] NAME done`` as each
+    task comes back."""
+    n = len(calls)
     if not ray:
         for i, args in enumerate(calls):
+            if names:
+                print(f"[{i + 1}/{n}] {names[i]}", flush=True)
             yield i, fn(*args)
         return
     r = _connect(ray)
     remote = r.remote(num_cpus=cpus, max_retries=0)(fn)
     pending = {remote.remote(*args): i for i, args in enumerate(calls)}
     total = r.cluster_resources().get("CPU", 0)
-    print(f"ray: {len(calls)} tasks on a cluster of {total:g} CPUs ({cpus:g} each)", file=sys.stderr, flush=True)
-    while pending:
+    print(f"ray: {n} tasks on a cluster of {total:g} CPUs ({cpus:g} each)", file=sys.stderr, flush=True)
+    for k in range(1, n + 1):
         done, _ = r.wait(list(pending), num_returns=1)
         i = pending.pop(done[0])
-        yield i, r.get(done[0])
+        res = r.get(done[0])
+        if names:
+            print(f"[{k}/{n}] {names[i]} done", flush=True)
+        yield i, res
 
 
-def run_tasks(fn: Callable, calls: Sequence[tuple], ray: str | None, cpus: float = 1.0) -> list:
+def run_tasks(fn: Callable, calls: Sequence[tuple], ray: str | None, cpus: float = 1.0,
+              names: Sequence[str] | None = None) -> list:
     """Every ``fn(*call)``'s result, in the order of ``calls`` (see ``as_completed``)."""
     out: list = [None] * len(calls)
-    for i, res in as_completed(fn, calls, ray, cpus):
+    for i, res in as_completed(fn, calls, ray, cpus, names):
         out[i] = res
     return out
