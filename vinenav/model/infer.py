@@ -24,7 +24,7 @@ import numpy as np
 
 from vinenav import cliargs
 from vinenav.geometry.camera_model import CameraModel
-from vinenav.model.net import normalize
+from vinenav.model.net import fit, normalize
 from vinenav.model.novelty import load_for as novelty_for
 from vinenav.model.novelty import novelty_path
 from vinenav.model.path import Path, PathParams, extract_path
@@ -53,16 +53,6 @@ def weights_path(weights: str | os.PathLike | None) -> FsPath:
     if p.suffix not in (".pt", ".onnx"):
         raise ValueError(f"weights {weights}: neither .pt (from vinenav train) nor .onnx")
     return p.resolve()
-
-
-def fit(rgb: np.ndarray, depth_mm: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """A frame at the network input ``size`` (W, H): RGB by area, depth by nearest neighbour (a
-    mean would mix invalid zeros into valid depths)."""
-    w, h = size
-    if rgb.shape[1] != w or rgb.shape[0] != h:
-        rgb = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA)
-        depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
-    return rgb, depth_mm
 
 
 def cache_dir() -> FsPath:

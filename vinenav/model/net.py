@@ -16,6 +16,7 @@ Input normalization (``normalize``), the one place it is defined:
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -109,6 +110,16 @@ class PathNet(nn.Module):
 def describe(stage: torch.Tensor) -> torch.Tensor:
     """(N, C, h, w) -> (N, 2C): each channel's mean and standard deviation over the image."""
     return torch.cat([stage.mean(dim=(2, 3)), stage.std(dim=(2, 3))], 1)
+
+
+def fit(rgb: np.ndarray, depth_mm: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A frame at the network input ``size`` (W, H): RGB by area, depth by nearest neighbour (a
+    mean would mix invalid zeros into valid depths)."""
+    w, h = size
+    if rgb.shape[1] != w or rgb.shape[0] != h:
+        rgb = cv2.resize(np.asarray(rgb), (w, h), interpolation=cv2.INTER_AREA)
+        depth_mm = cv2.resize(np.asarray(depth_mm), (w, h), interpolation=cv2.INTER_NEAREST)
+    return rgb, depth_mm
 
 
 def normalize(rgb: np.ndarray, depth_mm: np.ndarray) -> np.ndarray:

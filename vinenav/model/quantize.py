@@ -32,8 +32,7 @@ CAMERAS = ("front", "back", "left", "right")
 def calibration_frames(size: tuple[int, int]) -> list[np.ndarray]:
     """Normalized network inputs (1, 4, H, W): the robot's cameras in the training seeds'
     vineyards, as rendered and with the depth zeroed."""
-    from vinenav.model.infer import fit
-    from vinenav.model.net import normalize
+    from vinenav.model.net import fit, normalize
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
