@@ -26,9 +26,10 @@ COLOR, DEPTH, INFO = "/camera/color/image_raw", "/camera/aligned_depth_to_color/
 INSPVA, FIX, ODOM, CMD = "/novatel/oem7/inspva", "/gps/fix", "/odometry/filtered", "/cmd_vel"
 
 
-def frame(k: int) -> tuple[np.ndarray, np.ndarray]:
+def frame(k: int, w: int | None = None, h: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(k)
-    return rng.integers(0, 256, (H, W, 3), dtype=np.uint8), rng.integers(0, 9000, (H, W), dtype=np.uint16)
+    w, h = w or W, h or H
+    return rng.integers(0, 256, (h, w, 3), dtype=np.uint8), rng.integers(0, 9000, (h, w), dtype=np.uint16)
 
 
 class _Types:
@@ -156,19 +157,58 @@ def test_a_bad_image_is_named_and_the_rest_converted(tmp_path):
     assert len(_read(out)["cams/front/rgbd"]) == N - 1
 
 
-def test_a_bag_cut_short_keeps_what_was_read(tmp_path):
-    bag = write_bag(tmp_path / "cut.bag", "ros1")
-    data = bag.read_bytes()
-    cut = tmp_path / "short.bag"
-    cut.write_bytes(data[: len(data) * 2 // 3])
-    from vinenav.recording.rosimport import ImportError_
-
+def _cut_drive(path: Path, fmt: str, compression: str) -> tuple[Path, Path, list]:
+    """A 3 s drive of 320x240 frames (several 1 MiB chunks), written as ``fmt`` with chunks
+    compressed by ``compression``; (bag, its data file, its messages in the order written)."""
+    global W, H, N
+    size = W, H, N
+    W, H, N = 320, 240, 45
     try:
-        report = import_bags([str(cut)], str(tmp_path / "run.mcap"), progress=False)
-    except ImportError_ as e:  # an unindexed ROS 1 bag cannot be opened at all: a clear message
-        assert "cannot be read as a ROS bag" in str(e)
-        return
-    assert report.truncated or sum(report.converted.values()) > 0
+        ty = _Types(fmt == "ros1")
+        msgs = sorted(_messages(ty), key=lambda m: m[2])
+        bag = _write(path, ty, msgs, fmt, compression)
+    finally:
+        W, H, N = size
+    data = bag if fmt == "ros1" else next(p for p in bag.iterdir() if p.suffix in (".mcap", ".db3"))
+    return bag, data, [(topic, t, bytes(ty.ser(m, msgtype))) for topic, msgtype, t, m in msgs]
+
+
+@pytest.mark.parametrize("fmt,compression", [("ros1", ""), ("ros1", "lz4"), ("ros1", "bz2"), ("mcap", ""),
+                                             ("mcap", "zstd"), ("sqlite3", "")])
+def test_a_bag_cut_at_three_quarters_keeps_what_came_before_the_cut_and_says_what_was_lost(tmp_path, fmt,
+                                                                                          compression):
+    bag, data_file, msgs = _cut_drive(tmp_path / ("drive.bag" if fmt == "ros1" else "drive"), fmt, compression)
+    data = data_file.read_bytes()
+    cut = len(data) * 3 // 4
+    data_file.write_bytes(data[:cut])
+    if compression or fmt == "sqlite3":  # bytes not findable in the file: the share of the file before the cut
+        before = int(len(msgs) * 0.75)
+    else:  # the messages whose bytes end before the cut, found in the file in the order written
+        before, at = 0, 0
+        for _, _, raw in msgs:
+            at = data.index(raw, at) + len(raw)
+            before += at <= cut
+    from vinenav.recording.salvage import CutBag
+
+    reader = CutBag(bag, None)
+    try:
+        read = [(c.topic, t, raw) for c, t, raw in reader.messages()]
+    finally:
+        reader.close()
+    assert len(read) >= 0.95 * before, (len(read), before)
+    assert set(read) <= set(msgs)  # every message read is one written, byte for byte, at its time
+    report = import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    assert "cut short" in report.truncated and "lost" in report.truncated, report.truncated
+    if fmt != "ros1":  # rosbag2's metadata counts the messages: the loss is exact
+        assert f"{len(msgs) - len(read)} of its {len(msgs)} messages lost" in report.truncated
+    frames = _read(tmp_path / "run.mcap")["cams/front/rgbd"]
+    assert len(frames) >= 0.95 * 0.75 * 45 - 2
+    for f in frames:  # each a whole frame, bit for bit (the one whose depth came after the cut: none)
+        rgb, mm = frame(round((f.stamp_ns - T0) / 66_666_667), 320, 240)
+        assert np.array_equal(f.rgb.array(), rgb)
+        assert np.array_equal(f.depth.array(), mm) or not f.depth.array().any()
+    assert report.unpaired_color <= 1
+    assert "cut short" in list_bags([str(bag)], {}).splitlines()[0]
 
 
 def test_maps_are_checked_and_override_the_defaults():
@@ -507,16 +547,21 @@ def test_vinenav_s_own_types_stand_in_for_the_standard_topics_of_the_same_data(t
     assert mapped["/gps/fix"].endswith("gps/dgps")
 
 
-def _write(path: Path, ty: _Types, msgs, fmt: str = "mcap") -> Path:
-    """A bag of (topic, type, bag time, message)."""
+def _write(path: Path, ty: _Types, msgs, fmt: str = "mcap", compression: str = "") -> Path:
+    """A bag of (topic, type, bag time, message); ROS 1 chunks compressed by ``compression`` (lz4,
+    bz2), an MCAP's by zstd."""
     if fmt == "ros1":
         from rosbags.rosbag1 import Writer
 
         w = Writer(path)
+        if compression:
+            w.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
     else:
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
         w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3)
+        if compression:
+            w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     with w:
         conns = {}
         for topic, msgtype, t, msg in sorted(msgs, key=lambda m: m[2]):

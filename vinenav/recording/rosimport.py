@@ -31,13 +31,15 @@ standard topics of that kind are the same data and are left out (``--list`` says
 Time: each message's header stamp; where a header is zero, the bag's receive time (the summary
 says how many). Bad input is counted and named, never fatal: a message type with no kind, an
 image whose size does not match its encoding, a message that does not deserialize; a bag that
-ends short keeps what was read before it.
+ends short keeps what was read before it (``salvage.py`` reads a bag that lost its index from its
+start, and the summary says how much was lost).
 """
 
 from __future__ import annotations
 
 import argparse
 import heapq
+import logging
 import math
 import sys
 from collections import Counter, defaultdict
@@ -45,6 +47,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 KINDS = ("color", "depth", "info", "dgps", "rtk", "solution", "bestpos", "odom", "cmd", "path", "state", "skip")
 CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left", "left"), ("right", "right"))
@@ -453,6 +457,8 @@ class _Cameras:
 def _open(paths: list[str]):
     from rosbags.highlevel import AnyReader
 
+    from vinenav.recording.salvage import NotCut, open_cut
+
     missing = [p for p in paths if not Path(p).exists()]
     if missing:
         raise ImportError_(f"{missing[0]}: no such bag")
@@ -460,6 +466,10 @@ def _open(paths: list[str]):
         reader = AnyReader([Path(p) for p in paths], default_typestore=typestore())
         reader.open()
     except Exception as e:  # noqa: BLE001 - rosbags raises its own errors for files that are not bags
+        try:  # a bag cut short has lost its index: read from its start
+            return open_cut(paths, typestore())
+        except NotCut as why:
+            log.debug("not read as a cut bag: %s", why)
         raise ImportError_(f"{', '.join(paths)}: cannot be read as a ROS bag ({type(e).__name__}: {e})") from None
     return reader
 
@@ -589,10 +599,12 @@ def list_bags(paths: list[str], maps: dict[str, Route]) -> str:
     try:
         rows = routes_of(reader, maps)
         dur = (reader.end_time - reader.start_time) / 1e9 if reader.message_count else 0.0
+        cut = getattr(reader, "cut", "")
     finally:
         reader.close()
     w = max([len(t) for t in rows] + [5])
-    lines = [f"{', '.join(paths)}: {len(rows)} topics, {sum(r[1] for r in rows.values())} messages, {dur:.1f} s",
+    lines = [f"{', '.join(paths)}: {len(rows)} topics, {sum(r[1] for r in rows.values())} messages, {dur:.1f} s"
+             + (f" ({cut})" if cut else ""),
              f"{'topic':<{w}}  {'type':<36} {'count':>7}  becomes"]
     for topic, (msgtype, count, route, why) in sorted(rows.items()):
         lines.append(f"{topic:<{w}}  {msgtype:<36} {count:>7}  {_target(route) if route else 'skipped: ' + why}")
@@ -659,6 +671,7 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
 
     report = Report()
     reader = _open(paths)
+    report.truncated = getattr(reader, "cut", "")
     try:
         rows = routes_of(reader, maps or {})
         clash = sorted(why for _, _, route, why in rows.values() if route is None and why.startswith("cameras "))
