@@ -267,7 +267,8 @@ def _vinenav_recording(path: Path) -> None:
         rgb, mm = frame(k)
         msgs = [(RGBD_TOPIC.key(cam="front"), RGBD(stamp_ns=t, frame_id="front_optical", camera="front",
                                                      rgb=Image.from_array(rgb, "rgb8"), depth=Image.from_array(mm, "16UC1"),
-                                                     intrinsics=intr)),
+                                                     intrinsics=intr, valid=k != 4, exposure_us=8000.0 + k,
+                                                     depth_scale_m=0.001)),
                 (ODOM.key(), Odometry(stamp_ns=t + 1, frame_id="odom", linear_mps=0.5 + k / 100, angular_radps=-0.125,
                                       x_m=k * 0.1, y_m=0.25, yaw_rad=0.3, left_wheel_mps=0.45 + k / 100,
                                       right_wheel_mps=0.55 + k / 100, left_travel_m=k * 0.0333,
@@ -293,7 +294,8 @@ def _vinenav_recording(path: Path) -> None:
                                                      p_right=0.93 if k % 3 else None, floor=0.5, slow_below=0.8)),
                 (NAV_STATE.key(), NavState(stamp_ns=t + 6, state=LaneState.TRACK_FRONT, lane_index=0, lane_id="L1",
                                            active_cameras=["front"]))]
-        for key, m in msgs:
+        for i, (key, m) in enumerate(msgs):  # each publisher's own sequence numbers, none of them 0
+            m = m.model_copy(update={"seq": 1000 * (i + 1) + k})
             w.write(key, encode(m), m.stamp_ns, m.stamp_ns)
     w.close()
 
@@ -311,16 +313,16 @@ def test_a_recording_exported_and_imported_again_is_the_same(tmp_path, fmt):
     back = tmp_path / "back.mcap"
     import_bags([str(bag)], str(back), progress=False)
     a, b = _read(run), _read(back)
-    for x, y in zip(a["cams/front/rgbd"], b["cams/front/rgbd"], strict=True):
-        assert x.stamp_ns == y.stamp_ns and x.intrinsics == y.intrinsics
+    assert a.keys() == b.keys()
+    for x, y in zip(a["cams/front/rgbd"], b["cams/front/rgbd"], strict=True):  # every field, pixels bit for bit
         assert np.array_equal(x.rgb.array(), y.rgb.array()) and np.array_equal(x.depth.array(), y.depth.array())
-    for x, y in zip(a["gps/rtk"], b["gps/rtk"], strict=True):  # every field of the RTK fix
-        assert x.model_dump(exclude={"seq"}) == y.model_dump(exclude={"seq"})
-    for key in ("gps/dgps", "odom", "path/front", "nav/state"):  # every field: the fix's quality,
-        # satellites, HDOP, speed; the wheels' travel; the path's heatmap peaks, confidence, statistics
-        assert [x.model_dump(exclude={"seq"}) for x in a[key]] == [y.model_dump(exclude={"seq"}) for y in b[key]], key
-    # every field of the command too: the frame it was computed from and its validity
-    assert [x.model_dump(exclude={"seq"}) for x in a["cmd_vel"]] == [y.model_dump(exclude={"seq"}) for y in b["cmd_vel"]]
+        assert x.model_dump(exclude={"rgb", "depth"}) == y.model_dump(exclude={"rgb", "depth"})
+        assert (x.rgb.width, x.rgb.height, x.rgb.encoding) == (y.rgb.width, y.rgb.height, y.rgb.encoding)
+    # every field of every other message, seq and validity included: the RTK fix's pose, position
+    # type and deviations; the DGPS fix's quality, satellites, HDOP, speed; the wheels' travel; the
+    # path's heatmap peaks, confidence, statistics; the command's frame; the navigator's state
+    for key in ("gps/rtk", "gps/dgps", "odom", "path/front", "nav/state", "cmd_vel"):
+        assert [x.model_dump() for x in a[key]] == [y.model_dump() for y in b[key]], key
 
 
 def test_the_ros1_bag_reads_with_ros_s_own_rosbag(tmp_path):

@@ -11,6 +11,7 @@
 | ``cmd_vel`` | ``/cmd_vel``; ``/vinenav/cmd_vel`` | ``geometry_msgs/Twist`` (stamped by the bag's time); ``vinenav_msgs/VelocityCommand`` (every field) |
 | ``path/<cam>`` | ``/<cam>/path``; ``/vinenav/<cam>/path`` | ``nav_msgs/Path`` in ``base_link``; ``vinenav_msgs/DetectedPath`` (every field) |
 | ``nav/state`` | ``/nav/state`` | ``std_msgs/String``: the NavState as JSON (read back as it) |
+| (what those leave out) | ``/vinenav/meta`` | ``vinenav_msgs/MessageMeta``: a frame's and an RTK fix's ``seq``, validity, exposure and depth scale |
 | (the robot description) | ``/tf_static`` | ``tf2_msgs/TFMessage``: ``base_link`` -> ``<cam>_optical`` |
 
 The names are the RealSense and NovAtel drivers' defaults, so ``vinenav import`` reads the bag back
@@ -25,6 +26,7 @@ definition carried in the bag, so any ROS reader decodes it), which the import p
 
 from __future__ import annotations
 
+import json
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -32,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vinenav.recording.rosimport import INS_STATUS, POS_TYPES, typestore
+from schemas import RGBD_TOPIC, RTK
+from vinenav.recording.rosimport import INS_STATUS, META_TOPIC, POS_TYPES, typestore
 
 FORMATS = ("ros1", "sqlite3", "mcap")
 
@@ -108,6 +111,13 @@ def _rgbd(b: _Bag, m) -> None:
     b.put(f"/{cam}/color/image_raw", _image(b, t, frame, m.rgb.array(), "rgb8"), t)
     if m.depth.width and m.depth.height:
         b.put(f"/{cam}/aligned_depth_to_color/image_raw", _image(b, t, frame, m.depth.array(), "16UC1"), t)
+    _meta(b, RGBD_TOPIC.key(cam=cam), m, {"exposure_us": m.exposure_us, "depth_scale_m": m.depth_scale_m})
+
+
+def _meta(b: _Bag, key: str, m, extra: dict) -> None:
+    """``vinenav_msgs/MessageMeta``: what the standard type of ``m`` leaves out of it."""
+    b.put(META_TOPIC, b.MessageMeta(header=b.header(m.stamp_ns, m.frame_id), key=key, seq=m.seq, valid=m.valid,
+                                    extra=json.dumps(extra, sort_keys=True)), m.stamp_ns)
 
 
 STATUS_NUMBER = {v: k for k, v in INS_STATUS.items()}
@@ -133,6 +143,7 @@ def _rtk(b: _Bag, m) -> None:
         east_velocity_stdev=f32(0), up_velocity_stdev=f32(0), roll_stdev=f32(m.roll_std_deg),
         pitch_stdev=f32(m.pitch_std_deg), azimuth_stdev=f32(m.azimuth_std_deg),
         ext_sol_status=b.INSExtendedSolutionStatus(status=0), time_since_update=0), m.stamp_ns)
+    _meta(b, RTK.key(), m, {})
 
 
 def _dgps(b: _Bag, m) -> None:
@@ -142,7 +153,7 @@ def _dgps(b: _Bag, m) -> None:
                       position_covariance=np.zeros(9), position_covariance_type=0)
     b.put("/gps/fix", fix, m.stamp_ns)
     b.put("/vinenav/gps/dgps", b.GnssFix(
-        header=b.header(m.stamp_ns, m.frame_id), latitude=m.lat_deg, longitude=m.lon_deg,
+        header=b.header(m.stamp_ns, m.frame_id), seq=m.seq, latitude=m.lat_deg, longitude=m.lon_deg,
         altitude=_nan(m.alt_m), quality=m.quality, num_sats=m.num_sats, hdop=m.hdop,
         speed=_nan(m.speed_mps), course=_nan(m.course_deg),
         heading=_nan(m.heading_deg), valid=m.valid), m.stamp_ns)
@@ -165,7 +176,8 @@ def _odom(b: _Bag, m) -> None:
     b.put("/odom", b.Odometry(header=b.header(m.stamp_ns, "odom"), child_frame_id="base_link", pose=pose, twist=tw),
           m.stamp_ns)
     b.put("/vinenav/odom", b.WheelOdometry(
-        header=b.header(m.stamp_ns, m.frame_id), linear=m.linear_mps, angular=m.angular_radps, x=m.x_m, y=m.y_m,
+        header=b.header(m.stamp_ns, m.frame_id), seq=m.seq, linear=m.linear_mps, angular=m.angular_radps, x=m.x_m,
+        y=m.y_m,
         yaw=m.yaw_rad, left_wheel=m.left_wheel_mps, right_wheel=m.right_wheel_mps, left_travel=m.left_travel_m,
         right_travel=m.right_travel_m, valid=m.valid), m.stamp_ns)
 
@@ -178,7 +190,7 @@ def _path(b: _Bag, m) -> None:
     b.put(f"/{m.camera}/path", b.Path(header=b.header(m.stamp_ns, "base_link"), poses=poses), m.stamp_ns)
     f64 = np.float64
     b.put(f"/vinenav/{m.camera}/path", b.DetectedPath(
-        header=b.header(m.stamp_ns, m.frame_id), camera=m.camera, ref_stamp_ns=m.ref_stamp_ns,
+        header=b.header(m.stamp_ns, m.frame_id), seq=m.seq, camera=m.camera, ref_stamp_ns=m.ref_stamp_ns,
         u_px=np.array(m.u_px, f64), v_px=np.array(m.v_px, f64), score=np.array(m.score, f64),
         bev_x_m=np.array(m.bev_x_m, f64), bev_y_m=np.array(m.bev_y_m, f64), heading_rad=m.heading_rad,
         offset_m=m.offset_m, confidence=m.confidence, found=m.found, curvature_1pm=m.curvature_1pm,
@@ -262,6 +274,6 @@ def export_bag(recording: str, output: str, fmt: str, robot: str | None = None, 
 
 def _cmd(b: _Bag, m) -> None:
     b.put("/cmd_vel", _twist(b, m.linear_mps, m.angular_radps), m.stamp_ns)
-    b.put("/vinenav/cmd_vel", b.VelocityCommand(header=b.header(m.stamp_ns, m.frame_id), linear=m.linear_mps,
-                                                angular=m.angular_radps, ref_stamp_ns=m.ref_stamp_ns, valid=m.valid),
-          m.stamp_ns)
+    b.put("/vinenav/cmd_vel", b.VelocityCommand(header=b.header(m.stamp_ns, m.frame_id), seq=m.seq,
+                                                linear=m.linear_mps, angular=m.angular_radps,
+                                                ref_stamp_ns=m.ref_stamp_ns, valid=m.valid), m.stamp_ns)

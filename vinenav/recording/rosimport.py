@@ -50,7 +50,9 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-KINDS = ("color", "depth", "info", "dgps", "rtk", "solution", "bestpos", "odom", "cmd", "path", "state", "skip")
+KINDS = ("color", "depth", "info", "dgps", "rtk", "solution", "bestpos", "odom", "cmd", "path", "state", "meta",
+         "skip")
+META_TOPIC = "/vinenav/meta"  # what vinenav export writes beside the standard types that lack a field
 CAMERA_WORDS = (("front", "front"), ("back", "back"), ("rear", "back"), ("left", "left"), ("right", "right"))
 ROS_MSG_DIR = Path(__file__).resolve().parents[1] / "data" / "ros"  # <package>/<Type>.msg: NovAtel's, vinenav's
 TYPE_KINDS = {
@@ -60,6 +62,7 @@ TYPE_KINDS = {
     "geometry_msgs/msg/Twist": "cmd", "geometry_msgs/msg/TwistStamped": "cmd",
     "vinenav_msgs/msg/GnssFix": "dgps", "vinenav_msgs/msg/WheelOdometry": "odom",
     "vinenav_msgs/msg/DetectedPath": "path", "vinenav_msgs/msg/VelocityCommand": "cmd",
+    "vinenav_msgs/msg/MessageMeta": "meta",
 }
 #: vinenav's own types (what ``vinenav export`` writes beside the standard ones): every field of
 #: the vinenav message; where a bag has one, the standard topics of that kind are the same data
@@ -234,7 +237,8 @@ def dgps_of(msg, t_ns: int):
     from schemas import GnssFix
 
     if hasattr(msg, "hdop"):  # vinenav's own: every field
-        return GnssFix(stamp_ns=t_ns, frame_id=msg.header.frame_id, valid=bool(msg.valid), lat_deg=float(msg.latitude),
+        return GnssFix(stamp_ns=t_ns, seq=int(msg.seq), frame_id=msg.header.frame_id, valid=bool(msg.valid),
+                       lat_deg=float(msg.latitude),
                        lon_deg=float(msg.longitude), alt_m=_opt(msg.altitude), quality=int(msg.quality),
                        num_sats=int(msg.num_sats), hdop=float(msg.hdop), speed_mps=_opt(msg.speed),
                        course_deg=_opt(msg.course), heading_deg=_opt(msg.heading))
@@ -296,7 +300,7 @@ class OdomIntegrator:
         from schemas import Odometry
 
         if hasattr(msg, "left_travel"):  # vinenav_msgs/WheelOdometry: every field, the travel counted
-            return Odometry(stamp_ns=t_ns, frame_id=msg.header.frame_id, valid=bool(msg.valid),
+            return Odometry(stamp_ns=t_ns, seq=int(msg.seq), frame_id=msg.header.frame_id, valid=bool(msg.valid),
                             linear_mps=float(msg.linear), angular_radps=float(msg.angular), x_m=float(msg.x),
                             y_m=float(msg.y), yaw_rad=float(msg.yaw), left_wheel_mps=float(msg.left_wheel),
                             right_wheel_mps=float(msg.right_wheel), left_travel_m=float(msg.left_travel),
@@ -324,7 +328,8 @@ def path_of(msg, t_ns: int):
     def floats(a) -> list[float]:
         return [float(v) for v in a]
 
-    return DetectedPath(stamp_ns=t_ns, frame_id=msg.header.frame_id, valid=bool(msg.valid), camera=msg.camera,
+    return DetectedPath(stamp_ns=t_ns, seq=int(msg.seq), frame_id=msg.header.frame_id, valid=bool(msg.valid),
+                        camera=msg.camera,
                         ref_stamp_ns=int(msg.ref_stamp_ns), u_px=floats(msg.u_px), v_px=floats(msg.v_px),
                         score=floats(msg.score), bev_x_m=floats(msg.bev_x_m), bev_y_m=floats(msg.bev_y_m),
                         heading_rad=float(msg.heading_rad), offset_m=float(msg.offset_m),
@@ -347,7 +352,7 @@ def cmd_of(msg, t_ns: int):
     from schemas import CmdVel
 
     if hasattr(msg, "ref_stamp_ns"):  # vinenav's own: every field
-        return CmdVel(stamp_ns=t_ns, frame_id=msg.header.frame_id, linear_mps=float(msg.linear),
+        return CmdVel(stamp_ns=t_ns, seq=int(msg.seq), frame_id=msg.header.frame_id, linear_mps=float(msg.linear),
                       angular_radps=float(msg.angular), ref_stamp_ns=int(msg.ref_stamp_ns), valid=bool(msg.valid))
     tw = msg.twist if hasattr(msg, "twist") else msg
     return CmdVel(stamp_ns=t_ns, linear_mps=float(tw.linear.x), angular_radps=float(tw.angular.z))
@@ -358,26 +363,39 @@ def cmd_of(msg, t_ns: int):
 
 class _Out:
     """Messages written in stamp order through a one-second reorder window (a bag is in receive
-    order; a colour frame waits for its depth)."""
+    order; a colour frame waits for its depth). A ``vinenav_msgs/MessageMeta`` amends the message
+    of its key and stamp with the fields its standard type left out, whichever came first."""
 
     def __init__(self, writer, report: Report, window_ns: int = 1_000_000_000):
         self.w, self.report, self.window_ns = writer, report, window_ns
         self._heap: list = []
         self._n = 0
         self.newest = 0
+        self.amends: dict[tuple[str, int], dict] = {}
 
     def put(self, key: str, msg) -> None:
-        from schemas import encode
-
         self._n += 1
-        heapq.heappush(self._heap, (msg.stamp_ns, self._n, key, encode(msg)))
+        heapq.heappush(self._heap, (msg.stamp_ns, self._n, key, msg))
         self.newest = max(self.newest, msg.stamp_ns)
         self.drain(self.newest - self.window_ns)
 
+    def amend(self, meta, t_ns: int) -> None:
+        import json
+
+        self.amends[(meta.key, t_ns)] = {"seq": int(meta.seq), "valid": bool(meta.valid), **json.loads(meta.extra or "{}")}
+
     def drain(self, before_ns: int | None = None) -> None:
+        from schemas import encode
+
         while self._heap and (before_ns is None or self._heap[0][0] < before_ns):
-            t, _, key, payload = heapq.heappop(self._heap)
-            self.w.write(key, payload, t, t)
+            t, _, key, msg = heapq.heappop(self._heap)
+            fields = self.amends.pop((key, t), None)
+            if fields:
+                try:
+                    msg = type(msg).model_validate({**dict(msg), **fields})
+                except ValueError as e:  # a meta that does not fit its message: the message as it was
+                    self.report.skipped[(META_TOPIC, f"does not fit {key}: {e}".splitlines()[0])] += 1
+            self.w.write(key, encode(msg), t, t)
             self.report.converted[key] += 1
 
 
@@ -591,7 +609,8 @@ def _target(route: Route | None) -> str:
             "dgps": DGPS.key(), "rtk": RTK.key(), "solution": f"{RTK.key()} (its position type)",
             "bestpos": f"{DGPS.key()}, and {RTK.key()}'s position type", "odom": ODOM.key(),
             "cmd": CMD_VEL.key(),
-            "path": PATH.key(cam=route.camera), "state": NAV_STATE.key()}[route.kind]
+            "path": PATH.key(cam=route.camera), "state": NAV_STATE.key(),
+            "meta": "the fields of the frames and fixes it names"}[route.kind]
 
 
 def list_bags(paths: list[str], maps: dict[str, Route]) -> str:
@@ -658,6 +677,8 @@ def _convert(kind: str, route: Route, msg, t: int, cams: _Cameras, out: _Out, od
         out.put(PATH.key(cam=p.camera), p)
     elif kind == "state":
         out.put(NAV_STATE.key(), state_of(msg, t))
+    elif kind == "meta":
+        out.amend(msg, t)
 
 
 def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = None, robot: str | None = None,
@@ -714,6 +735,8 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
                     report.skipped[(conn.topic, f"{type(e).__name__}: {e}")] += 1
             cams.finish()
             out.drain()
+            if out.amends:
+                report.skipped[(META_TOPIC, "names a message the bag does not hold")] += len(out.amends)
         finally:
             bar.close()
             writer.close()

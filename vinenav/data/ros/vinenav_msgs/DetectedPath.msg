@@ -2,6 +2,7 @@
 # one camera frame, with its heatmap peaks, confidence and the side camera's depth statistics.
 # vinenav export writes it beside nav_msgs/Path (the path alone, for RViz); vinenav import reads it.
 std_msgs/Header header          # stamp: the path's; frame_id: base_link
+uint64 seq           # the publisher's sequence number (ROS 2's header has none)
 string camera                   # front, back, left, right
 uint64 ref_stamp_ns             # stamp of the frame it was computed from
 float64[] u_px                  # per heatmap row: column of the peak

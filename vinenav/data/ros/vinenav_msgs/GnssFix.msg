@@ -2,6 +2,7 @@
 # sensor_msgs/NavSatFix has no room for (GGA quality, satellites, HDOP; RMC/VTG speed and course).
 # vinenav export writes it beside /gps/fix; vinenav import prefers it, so the fix round-trips exactly.
 std_msgs/Header header
+uint64 seq           # the publisher's sequence number (ROS 2's header has none)
 float64 latitude     # deg
 float64 longitude    # deg
 float64 altitude     # m above mean sea level; NaN: the receiver left it empty

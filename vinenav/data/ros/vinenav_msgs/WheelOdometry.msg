@@ -2,6 +2,7 @@
 # wheel's speed and the travel the base's MCU counts (the navigator's distance and GPS gate use it).
 # vinenav export writes it beside /odom; vinenav import prefers it, so odometry round-trips exactly.
 std_msgs/Header header
+uint64 seq           # the publisher's sequence number (ROS 2's header has none)
 float64 linear       # m/s
 float64 angular      # rad/s
 float64 x            # m, odom frame
