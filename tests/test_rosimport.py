@@ -503,7 +503,7 @@ def test_inspvax_and_bestpos_carry_their_standard_deviations_and_position_type(t
         header=ty.header(T0 + 5, "gps"), nov_header=nov, sol_status=t_["novatel_oem7_msgs/msg/SolutionStatus"](status=0),
         pos_type=t_["novatel_oem7_msgs/msg/PositionOrVelocityType"](type=34), lat=44.21, lon=7.61, hgt=302.0,
         undulation=47.5, datum_id=61, lat_stdev=0.2, lon_stdev=0.2, hgt_stdev=0.4, stn_id="0", diff_age=1.0, sol_age=0.0,
-        num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, reserved=0,
+        num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, num_sol_multi_svs=17, reserved=0,
         ext_sol_stat=t_["novatel_oem7_msgs/msg/BestExtendedSolutionStatus"](status=0), galileo_beidou_sig_mask=0,
         gps_glonass_sig_mask=0)
     bag = tmp_path / ("n.bag" if fmt == "ros1" else "n")
@@ -653,7 +653,7 @@ def test_one_position_source_for_gps_dgps_and_bestpos_gives_gps_rtk_its_solution
                 header=m.header, nov_header=m.nov_header, sol_status=t_["novatel_oem7_msgs/msg/SolutionStatus"](status=0),
                 pos_type=t_["novatel_oem7_msgs/msg/PositionOrVelocityType"](type=50), lat=44.1, lon=7.5, hgt=300.0,
                 undulation=47.5, datum_id=61, lat_stdev=0.01, lon_stdev=0.01, hgt_stdev=0.02, stn_id="0", diff_age=1.0,
-                sol_age=0.0, num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, reserved=0,
+                sol_age=0.0, num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, num_sol_multi_svs=17, reserved=0,
                 ext_sol_stat=t_["novatel_oem7_msgs/msg/BestExtendedSolutionStatus"](status=0),
                 galileo_beidou_sig_mask=0, gps_glonass_sig_mask=0)
             msgs.append(("/novatel/oem7/bestpos", "novatel_oem7_msgs/msg/BESTPOS", bt - 1, bp))
@@ -664,6 +664,62 @@ def test_one_position_source_for_gps_dgps_and_bestpos_gives_gps_rtk_its_solution
     got = _read(tmp_path / "run.mcap")
     assert len(got["gps/dgps"]) == 4 and all(d.quality == 2 for d in got["gps/dgps"])  # the NavSatFix's, alone
     assert [r.pos_type for r in got["gps/rtk"]] == ["NARROW_INT"] * 4
+
+
+def test_a_humble_sqlite3_bag_without_definitions_from_the_driver_s_later_release_imports_its_rtk_fixes(tmp_path):
+    """ROS 2 Humble's sqlite3 bags carry no message definitions: the import reads NovAtel's with the
+    shipped ones, and where those do not fit the bytes (the driver's later Oem7Header has 8 bytes
+    more) with the layouts of the driver's other releases, so the RTK fixes come through."""
+    import sqlite3
+
+    from vinenav.recording.rosimport import NOVATEL_LAYOUTS, typestore
+
+    later = next(k for k in NOVATEL_LAYOUTS if "header" in k)
+    ty = _Types(False)
+    drive = _messages(ty)
+    ty.ts = typestore(layout=later)  # the bytes as the later driver writes them
+    t_ = ty.ts.types
+    msgs = []
+    for topic, msgtype, bt, m in drive:
+        if topic == INSPVA:
+            hdr = t_["novatel_oem7_msgs/msg/Oem7Header"](
+                message_name="INSPVA", message_id=507, message_type=0, sequence_number=0, time_status=180,
+                gps_week_number=2290, gps_week_milliseconds=m.nov_header.gps_week_milliseconds, receiver_status=0x2000,
+                idle_time=71.5)
+            m = t_["novatel_oem7_msgs/msg/INSPVA"](**{**{f: getattr(m, f) for f in m.__dataclass_fields__},
+                                                     "nov_header": hdr})
+            msgs.append((INSPVA, msgtype, bt, m))
+            msgs.append(("/novatel/oem7/bestpos", "novatel_oem7_msgs/msg/BESTPOS", bt - 1, t_["novatel_oem7_msgs/msg/BESTPOS"](
+                header=m.header, nov_header=hdr, sol_status=t_["novatel_oem7_msgs/msg/SolutionStatus"](status=0),
+                pos_type=t_["novatel_oem7_msgs/msg/PositionOrVelocityType"](type=50), lat=44.1, lon=7.5, hgt=300.0,
+                undulation=47.5, datum_id=61, lat_stdev=0.01, lon_stdev=0.01, hgt_stdev=0.02, stn_id="0", diff_age=1.0,
+                sol_age=0.0, num_svs=20, num_sol_svs=17, num_sol_l1_svs=17, num_sol_multi_svs=17, reserved=0,
+                ext_sol_stat=t_["novatel_oem7_msgs/msg/BestExtendedSolutionStatus"](status=0),
+                galileo_beidou_sig_mask=0, gps_glonass_sig_mask=0)))
+        elif topic in (COLOR, DEPTH, INFO, FIX):
+            msgs.append((topic, msgtype, bt, m))
+    bag = _write(tmp_path / "humble", ty, msgs, "sqlite3")
+    with sqlite3.connect(bag / "humble.db3") as db:  # as Humble writes it: no definitions
+        db.execute("DELETE FROM message_definitions")
+    report = import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    got = _read(tmp_path / "run.mcap")
+    rtk = got["gps/rtk"]
+    assert len(rtk) == 4 and [r.pos_type for r in rtk] == ["NARROW_INT"] * 4, report.skipped
+    assert rtk[1].lat_deg == 44.1 + 3e-6 and rtk[1].gps_seconds == pytest.approx(100.201) and rtk[1].azimuth_deg == 91.5
+    assert len(got["cams/front/rgbd"]) == N and not report.skipped
+    assert report.layouts[("novatel_oem7_msgs/msg/INSPVA", later)] == 4
+    assert f"read with {later}" in render_report(report, "run.mcap")
+
+
+def test_exported_novatel_messages_carry_the_driver_s_md5():
+    """The shipped NovAtel definitions are the driver's released ones, constants included: ROS 1's
+    MD5 of each is the one the driver's generated code declares (novatel_oem7_msgs 2.x)."""
+    from vinenav.recording.rosimport import typestore
+
+    ts = typestore(ros1=True)
+    assert ts.generate_msgdef("novatel_oem7_msgs/msg/INSPVAX")[1] == "ed91b0a9b45cec79c5555245c5db0a4e"
+    assert ts.generate_msgdef("novatel_oem7_msgs/msg/INSPVA")[1] == "29f9ba1f809b13b4f0eed8681b50004b"
+    assert ts.generate_msgdef("novatel_oem7_msgs/msg/BESTPOS")[1] == "31b3dab4b00d6508367964c5496f9450"
 
 
 def test_a_bag_with_nothing_to_convert_says_so_in_one_line(tmp_path):

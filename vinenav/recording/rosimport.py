@@ -90,17 +90,33 @@ class Report:
     unpaired_color: int = 0
     unpaired_depth: int = 0
     truncated: str = ""
+    layouts: Counter = field(default_factory=Counter)  # (ROS type, the layout it was read with) -> messages
 
 
-def typestore(ros1: bool = False):
+#: the layouts of NovAtel types other releases of novatel_oem7_driver have, tried where a bag
+#: carries no definitions (ROS 2 Humble's sqlite3) and the shipped one does not fit the bytes:
+#: its later header with the receiver status and idle time (8 bytes more), its earlier BESTPOS
+#: without ``num_sol_multi_svs``
+NOVATEL_LAYOUTS = {
+    "the driver's later header (receiver status, idle time)":
+        {"Oem7Header": lambda text: text + "uint32 receiver_status\nfloat32 idle_time\n"},
+    "the driver's earlier BESTPOS (no num_sol_multi_svs)":
+        {"BESTPOS": lambda text: text.replace("uint8 num_sol_multi_svs\n", "")},
+}
+
+
+def typestore(ros1: bool = False, layout: str | None = None):
     """ROS 2 Humble's (or with ``ros1`` ROS 1 Noetic's) standard types, the definitions shipped
-    with vinenav (NovAtel OEM7's, vinenav's own), and ``tf2_msgs/TFMessage`` where the store lacks it."""
+    with vinenav (NovAtel OEM7's, vinenav's own), and ``tf2_msgs/TFMessage`` where the store lacks
+    it; with ``layout`` (a key of ``NOVATEL_LAYOUTS``) the NovAtel types as that release has them."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     types = {}
+    changes = NOVATEL_LAYOUTS[layout] if layout else {}
     for p in sorted(ROS_MSG_DIR.glob("*/*.msg")):
-        types.update(get_types_from_msg(p.read_text(), f"{p.parent.name}/msg/{p.stem}"))
+        text = changes.get(p.stem, lambda t: t)(p.read_text())
+        types.update(get_types_from_msg(text, f"{p.parent.name}/msg/{p.stem}"))
     if "tf2_msgs/msg/TFMessage" not in ts.types:  # ROS 1's store has no tf2_msgs
         types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     ts.register(types)
@@ -472,6 +488,40 @@ class _Cameras:
         self.report.unpaired_depth = max(0, self.depth_seen - len(self.depth_used))
 
 
+class _Decoder:
+    """A bag's messages deserialized by its reader; a NovAtel message of a bag without its
+    definitions that the shipped definition does not fit (rosbags checks that a message is read
+    to its end) is read with the layouts of the driver's other releases, the first that fits,
+    and then always with that one."""
+
+    def __init__(self, reader, report: Report):
+        self.reader, self.report = reader, report
+        self.chosen: dict[str, tuple[str, object]] = {}
+        self.without = {c.msgtype for c in reader.connections if getattr(reader, "is2", False)
+                        and c.msgtype.startswith("novatel_oem7_msgs/") and not c.msgdef.data}
+
+    def __call__(self, raw: bytes, msgtype: str):
+        if msgtype in self.chosen:
+            name, store = self.chosen[msgtype]
+            self.report.layouts[(msgtype, name)] += 1
+            return store.deserialize_cdr(raw, msgtype)
+        try:
+            return self.reader.deserialize(raw, msgtype)
+        except Exception:
+            if msgtype not in self.without:
+                raise
+            for name in NOVATEL_LAYOUTS:
+                store = typestore(layout=name)
+                try:
+                    msg = store.deserialize_cdr(raw, msgtype)
+                except Exception:  # noqa: BLE001, S112 - not this layout: the next
+                    continue
+                self.chosen[msgtype] = (name, store)
+                self.report.layouts[(msgtype, name)] += 1
+                return msg
+            raise
+
+
 def _open(paths: list[str]):
     from rosbags.highlevel import AnyReader
 
@@ -714,6 +764,7 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
         cams = _Cameras(out, report, round(pair_tol_s * 1e9))
         odom, solutions = OdomIntegrator(load_robot(robot).track_m), Solutions()
         done, bar = 0, tqdm(total=total, unit="msg", desc="import", file=sys.stderr, disable=not progress)
+        decode = _Decoder(reader, report)
         try:
             it = reader.messages(connections=conns)
             while True:
@@ -728,7 +779,7 @@ def import_bags(paths: list[str], output: str, maps: dict[str, Route] | None = N
                 bar.update()
                 route = rows[conn.topic][2]
                 try:
-                    msg = reader.deserialize(raw, conn.msgtype)
+                    msg = decode(raw, conn.msgtype)
                     _convert(route.kind, route, msg, stamp_ns(msg, bag_ns, report), cams, out, odom, conn.topic,
                              solutions)
                 except Exception as e:  # noqa: BLE001 - one bad message is counted and named, the rest converted
@@ -756,6 +807,8 @@ def render_report(report: Report, output: str) -> str:
                      f"depth frames not used: {report.unpaired_depth}")
     for (topic, why), n in sorted(report.skipped.items()):
         lines.append(f"skipped {n} of {topic}: {why}")
+    for (msgtype, layout), n in sorted(report.layouts.items()):
+        lines.append(f"{n} {msgtype} read with {layout}: the bag carries no definition and the shipped one did not fit")
     if report.truncated:
         lines.append(report.truncated)
     return "\n".join(lines)

@@ -1,4 +1,6 @@
 # NovAtel OEM7 BESTPOS (novatel_oem7_msgs/BESTPOS): the receiver's best GNSS position
+# Field names, types and constants as novatel_oem7_driver's released messages have them (so the
+# ROS 1 MD5 and the ROS 2 type hash are the driver's); the driver's spellings are kept.
 std_msgs/Header header
 Oem7Header nov_header
 SolutionStatus sol_status
@@ -17,6 +19,7 @@ float32 sol_age
 uint8 num_svs
 uint8 num_sol_svs
 uint8 num_sol_l1_svs
+uint8 num_sol_multi_svs
 uint8 reserved
 BestExtendedSolutionStatus ext_sol_stat
 uint8 galileo_beidou_sig_mask

@@ -1,5 +1,7 @@
 # NovAtel OEM7 INSPVAX (novatel_oem7_msgs/INSPVAX): INSPVA with the solution's position type and
 # standard deviations. Used when a bag does not carry its own definition.
+# Field names, types and constants as novatel_oem7_driver's released messages have them (so the
+# ROS 1 MD5 and the ROS 2 type hash are the driver's); the driver's spellings are kept.
 std_msgs/Header header
 Oem7Header nov_header
 InertialSolutionStatus ins_status
