@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from services.base_driver.main import BaseParams, HuskyDriver, wheel_speeds
+from vinenav.hardware.husky import BaseParams, HuskyDriver, wheel_speeds
 from vinenav.hardware import horizon as hz
 from vinenav.hardware.husky_emulator import HuskyEmulator
 from vinenav.runtime import MonotonicClock

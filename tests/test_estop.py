@@ -158,7 +158,8 @@ def test_the_simulated_base_holds_at_zero_while_commands_go_on():
 
 @pytest.mark.integration
 def test_the_husky_driver_commands_zero_within_100_ms_of_a_stop(tmp_path):
-    from services.base_driver.main import BaseParams, drive
+    from services.base_driver.main import drive
+    from vinenav.hardware.husky import BaseParams
     from vinenav.hardware.husky_emulator import HuskyEmulator
 
     link = tmp_path / "husky"

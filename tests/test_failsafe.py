@@ -126,7 +126,8 @@ def test_a_restarted_planner_picks_the_sequence_up(tmp_path):
 
 
 def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
-    from services.base_driver.main import BaseParams, drive
+    from services.base_driver.main import drive
+    from vinenav.hardware.husky import BaseParams
     from vinenav.hardware.husky_emulator import HuskyEmulator
 
     link = tmp_path / "husky"
