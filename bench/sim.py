@@ -93,7 +93,7 @@ def _renders_per_s(width: int, height: int, frames: int, spec=None,
 
 
 def _lockstep_factor(seconds: float, width: int, height: int) -> float:
-    from services.sim.main import run_sim
+    from vinenav.sim.loop import run_sim
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 

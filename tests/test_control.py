@@ -174,7 +174,7 @@ def test_planner_answers_each_tick_with_the_path_of_its_frame():
     import asyncio
 
     from schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, DetectedPath, SimClock
-    from services.planner.main import plan
+    from vinenav.autonomy.planner import plan
     from vinenav.runtime import MemoryBus, SteppedClock
 
     bus = MemoryBus(SteppedClock())

@@ -118,7 +118,7 @@ def test_the_planner_shows_the_stop_and_starts_again_from_zero():
 
 @pytest.mark.integration
 def test_the_simulated_base_holds_at_zero_while_commands_go_on():
-    from services.sim.main import run_sim
+    from vinenav.sim.loop import run_sim
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 

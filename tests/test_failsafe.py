@@ -57,7 +57,7 @@ def _path(t: int) -> DetectedPath:
 def test_planner_stops_the_base_when_perception_dies_and_carries_on_when_it_is_back():
     from test_navigate import FM
 
-    from services.planner.main import supervise
+    from vinenav.autonomy.planner import supervise
     from vinenav.autonomy.navigator import Navigator
     from vinenav.autonomy.supervisor import plan_sequence
 
@@ -162,7 +162,7 @@ def test_husky_driver_stops_when_the_planner_is_gone(tmp_path):
 
 @pytest.mark.integration
 def test_sim_fault_flags_say_what_is_wrong():
-    from services.sim.main import parse_faults
+    from vinenav.sim.loop import parse_faults
 
     got = parse_faults(["frames-stop@15:2", "gnss-jump@20.5:10", "dgps-loss@end-25m:40"])
     assert [(f.kind, f.start_s, f.end_s, f.before_end_m) for f in got] == [

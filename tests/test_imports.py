@@ -1,8 +1,8 @@
 """The import rules of the tree: every module imports from a plain checkout by the dotted path
 of its file; the import graph has no circle; a process file is imported by nobody outside its
-own folder (the command line and the in-process runs reach a process by its name, through
-``vinenav.runtime.service.process_entry``; tests and benchmarks, which test and measure each
-process alone, may import them)."""
+own folder (the command line starts a process by its module's name, ``vinenav/cli.py``'s table;
+what the in-process runs share with a process, its loop, is in the library; tests and benchmarks,
+which test and measure each process alone, may import them)."""
 
 from __future__ import annotations
 
@@ -151,4 +151,4 @@ def test_the_rules_see_what_they_forbid():
     assert _process_of("services.planner.main") == "services.planner"
     assert _process_of("vinenav.autonomy.navigator") is None
     tracked = GRAPH["services.planner.main"]
-    assert "vinenav.autonomy.lane_tracker" in tracked and "schemas" in tracked
+    assert "vinenav.autonomy.planner" in tracked and "schemas" in tracked

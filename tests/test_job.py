@@ -57,7 +57,7 @@ def _frame(t: int) -> RGBD:
 
 @pytest.mark.integration
 def test_the_planner_pauses_asks_for_help_with_its_frame_and_carries_on_when_a_person_answers():
-    from services.planner.main import supervise
+    from vinenav.autonomy.planner import supervise
 
     clock = MonotonicClock()
     bus = MemoryBus(clock)

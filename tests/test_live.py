@@ -66,7 +66,7 @@ class FoxgloveClient:
 def test_a_foxglove_client_watches_a_trial_and_its_estop_stops_the_robot(tmp_path):
     import websockets
 
-    from services.sim.main import run_sim
+    from vinenav.sim.loop import run_sim
     from vinenav.recording.live import LiveRates, serve_live
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec

@@ -115,7 +115,7 @@ def test_planner_service_runs_the_state_machine_in_lockstep():
     """``supervise`` on the in-memory bus: it waits for this tick's odometry and path, answers
     every tick, and says its state and active cameras on nav/state."""
     from schemas import CLOCK, CMD_VEL, NAV_STATE, PATH, SimClock
-    from services.planner.main import supervise
+    from vinenav.autonomy.planner import supervise
     from vinenav.runtime import MemoryBus, SteppedClock
 
     bus = MemoryBus(SteppedClock())

@@ -222,7 +222,7 @@ def _frame(stamp_ns, cam="front", valid=True, w=320, h=240):
 
 def test_perception_service_follows_the_active_cameras_and_marks_stale_input(tmp_path, monkeypatch):
     from schemas import NAV_STATE
-    from services.perception.main import perceive
+    from vinenav.model.perceive import perceive
     from vinenav.model.infer import PathModel
 
     monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))

@@ -8,7 +8,7 @@ import pytest
 
 from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, RTK, SIM_EVENT, SIM_TRUTH, CmdVel
 from services.rtk_nav.main import navigate
-from services.sim.main import run_sim
+from vinenav.sim.loop import run_sim
 from vinenav.autonomy.rtk_follower import Follower, plan_route
 from vinenav.geometry.frames import rpy_matrix, rtk_base_pose
 from vinenav.hardware.robot import load_robot

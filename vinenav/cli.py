@@ -62,6 +62,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("topics", "vinenav.runtime.introspect", "the topic registry"),
     ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),
 ]
+PROCESS_SUBCOMMANDS = {("sim", "run"): "services.sim.main"}  # a process of its own: run_<command>_<subcommand>
 ZENOH_OPTIONS = (  # the global options: every Zenoh session of this process and of the services it launches
     ("--connect", "ENDPOINTS", "VINENAV_ZENOH_CONNECT", "comma-separated endpoints to connect to, e.g. tcp/10.0.0.2:7447"),
     ("--listen", "ENDPOINTS", "VINENAV_ZENOH_LISTEN", "comma-separated endpoints to listen on"),
@@ -91,10 +92,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 def _zenoh_env(args: argparse.Namespace) -> None:
     """The Zenoh options for every session this process (and the services it launches) opens."""
-    for option, _, var, _ in ZENOH_OPTIONS:
-        value = getattr(args, option[2:].replace("-", "_"))
-        if value:
-            os.environ[var] = value
+    os.environ.update({var: v for option, _, var, _ in ZENOH_OPTIONS if (v := getattr(args, option[2:].replace("-", "_")))})
 
 
 def _command_word(argv: list[str]) -> str:
@@ -116,4 +114,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     _zenoh_env(args)
-    return _attr(args.module, args.cmd, "run")(args)
+    sub = (args.cmd, getattr(args, f"{args.cmd}_cmd", None))
+    module, name = (PROCESS_SUBCOMMANDS[sub], "_".join(sub)) if sub in PROCESS_SUBCOMMANDS else (args.module, args.cmd)
+    return _attr(module, name, "run")(args)

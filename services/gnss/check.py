@@ -20,7 +20,6 @@ from services.gnss.lines import LineSplitter
 from services.gnss.nmea import DuroDecoder
 from services.gnss.novatel import NovatelDecoder
 
-
 NMEA_START = re.compile(r"\$[A-Z][A-Z0-9]{2,9},")
 NOVATEL_START = re.compile(r"[#%][A-Z][A-Z0-9]*A,")  # an ASCII log's name ends in A (BESTPOSA, INSPVASA)
 FORMATS = ("nmea", "novatel")

@@ -134,13 +134,12 @@ async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: i
     (``launcher.inprocess.run_stack``)."""
     from schemas import CAMERAS, CMD_VEL, NAV_STATE, PATH
     from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.planner import supervise
     from vinenav.autonomy.supervisor import plan_sequence
     from vinenav.launcher.inprocess import run_stack
     from vinenav.mapping.fieldmap import load_field_map
     from vinenav.model.infer import PathModel
-    from vinenav.runtime.service import process_entry
 
-    supervise = process_entry("planner", "supervise")
     fm = load_field_map(field_path)
     nav = Navigator(fm, plan_sequence(fm, "L1", 2), nav_params)
     model = PathModel(weights, "onnx", threads=threads)

@@ -71,11 +71,11 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
     import time
 
     from vinenav.autonomy.navigator import Navigator, NavParams
+    from vinenav.autonomy.planner import supervise
     from vinenav.autonomy.supervisor import plan_sequence
     from vinenav.launcher.inprocess import TappedSim, run_stack
     from vinenav.mapping.fieldmap import parse_field_map
     from vinenav.model.infer import PathModel
-    from vinenav.runtime.service import process_entry
     from vinenav.sim.core import SimOptions, Simulator, lane_index
     from vinenav.sim.spec import load_spec
 
@@ -89,7 +89,6 @@ def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int 
         nav = Navigator(fm, plan, params or NavParams())
         res = TrialResult(f"{spec.name}-s{seed if seed is not None else spec.seed}", spec.name, plan.lanes,
                           spec.seed if seed is None else seed)
-        supervise = process_entry("planner", "supervise")
         asyncio.run(run_stack(TappedSim(sim, on_tick=lambda s, _out: _note_tick(res, s, nav, verbose)),
                               lambda bus: supervise(bus, nav, exit_when_done=True), model or PathModel(None, "onnx"),
                               ("front",), max_s, keep_sent=False))

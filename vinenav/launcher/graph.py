@@ -26,7 +26,6 @@ from schemas import CLOCK, ESTOP, HEARTBEAT, JOB, TELEOP, TOPICS
 FROM_OUTSIDE = {ESTOP.keyexpr, HEARTBEAT.keyexpr, JOB.keyexpr, TELEOP.keyexpr}
 
 # the command's process, where it is not the command's own module (vinenav/cli.py's table)
-SUBCOMMAND_PROCESS = {("sim", "run"): "services.sim.main"}
 
 
 @dataclass
@@ -54,7 +53,7 @@ def _intersects(a: str, b: str) -> bool:
 
 
 def _node(service: str, spec) -> Node:
-    from vinenav.cli import COMMANDS, build_parser
+    from vinenav.cli import COMMANDS, PROCESS_SUBCOMMANDS, build_parser
 
     words = list(spec.command)
     node = Node(service, shlex.join(words))
@@ -71,7 +70,7 @@ def _node(service: str, spec) -> Node:
     if cmd == "replay":
         node.outputs += [t.keyexpr for t in TOPICS if t.record]
         return node
-    module = SUBCOMMAND_PROCESS.get((cmd, getattr(args, f"{cmd}_cmd", "")))
+    module = PROCESS_SUBCOMMANDS.get((cmd, getattr(args, f"{cmd}_cmd", "")))
     if module is None:
         module = next((m for n, m, _ in COMMANDS if n == cmd), "")
     if not module.startswith("services."):

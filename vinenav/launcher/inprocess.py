@@ -63,11 +63,10 @@ async def run_stack(sim, controller: Callable[[Any], Awaitable], model, cameras:
     ``seconds`` or the controller returns (a finished sequence). Returns the simulator's bus:
     with ``keep_sent`` it holds every message published (``bus.messages(TOPIC)``); a long run
     with camera frames should not keep them."""
+    from vinenav.model.perceive import perceive  # the processes' own loops
     from vinenav.runtime import MemoryBus, SteppedClock
-    from vinenav.runtime.service import _follow_sim_clock, process_entry
-
-    perceive = process_entry("perception", "perceive")  # the processes' own loops
-    run_sim = process_entry("sim", "run_sim")
+    from vinenav.runtime.service import _follow_sim_clock
+    from vinenav.sim.loop import run_sim
     sim_bus = MemoryBus(SteppedClock(), keep_sent=keep_sent)
     perc_bus, ctl_bus = sim_bus.peer(SteppedClock()), sim_bus.peer(SteppedClock())
     aux = [asyncio.create_task(_follow_sim_clock(b, b.clock)) for b in (perc_bus, ctl_bus)]

@@ -9,7 +9,6 @@ promptly instead of hanging on a Zenoh callback thread.
 from __future__ import annotations
 
 import asyncio
-import importlib
 import logging
 import os
 import signal
@@ -29,14 +28,6 @@ log = logging.getLogger("vinenav")
 T = TypeVar("T")
 
 CLOCKS = ("monotonic", "sim")
-
-
-def process_entry(process: str, name: str, module: str = "main") -> Any:
-    """The entry ``name`` (a function or a service coroutine) of the process in
-    ``services/<process>/``, looked up by the process's name the way the launcher starts it by
-    its command: the command line and the in-process runs (process replay) reach a process
-    this way, and no library depends on a process's files."""
-    return getattr(importlib.import_module(f"services.{process}.{module}"), name)
 
 
 def setup_logging(level: str | None = None) -> None:

@@ -13,8 +13,8 @@ import yaml
 
 from vinenav import cliargs
 from vinenav.hardware.robot import load_robot
-from vinenav.runtime.estop import deadman_argument
 from vinenav.runtime import MonotonicClock
+from vinenav.runtime.estop import deadman_argument
 from vinenav.sim.field import Field
 from vinenav.sim.spec import SpecError, load_spec
 from vinenav.sim.world import build_mjcf
@@ -228,11 +228,4 @@ def run_sim(args: argparse.Namespace) -> int:
         return simtools.random_grid(seeds, args.output)
     if args.sim_cmd == "survey-drive":
         return simtools.survey_drive(args.spec, args.output, args.seed, args.wobble)
-    if args.sim_cmd == "run":
-        from vinenav.runtime.service import process_entry
-
-        run_cli = process_entry("sim", "run_cli")
-
-        return run_cli(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
-                            tuple(args.always_render), args.seed, args.fault, args.start_x, args.deadman)
     return simtools.snapshot(args.spec, args.output, args.pose, *args.size)
