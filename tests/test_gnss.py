@@ -16,9 +16,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from schemas import DGPS
-from services.gnss import nmea, novatel
-from services.gnss.lines import LineSplitter
-from services.gnss.main import SourceError, parse_source
+from vinenav.hardware.gnss import nmea, novatel
+from vinenav.hardware.gnss.source import SourceError, parse_source
+from vinenav.hardware.gnss.lines import LineSplitter
 from vinenav.runtime import MemoryBus
 
 DATA = Path(__file__).with_name("data") / "gnss"
@@ -351,7 +351,7 @@ def test_sources_parse_or_say_what_is_expected():
 def test_gnss_service_reads_a_tcp_stream_and_survives_garbage_and_reconnects():
     """A receiver on TCP that sends real logs with garbage between, closes, and comes back."""
     from schemas import DGPS
-    from services.gnss.main import Source, read_source
+    from vinenav.hardware.gnss.source import Source, read_source
     from vinenav.runtime import MemoryBus
 
     nmea_lines = [ln for ln in (DATA / "gpsd-nmea-rtk.log").read_text().splitlines() if ln.startswith("$")][:20]
@@ -391,7 +391,7 @@ def test_gnss_service_reads_a_tcp_stream_and_survives_garbage_and_reconnects():
 def test_gnss_service_with_every_kind_of_line_publishes_exactly_the_good_fixes_and_survives_a_dead_source():
     """The DGPS receiver sends every kind of line of the field; the RTK receiver is not there at all."""
     from schemas import DGPS, RTK
-    from services.gnss.main import Source, SourceHealth, read_source
+    from vinenav.hardware.gnss.source import Source, SourceHealth, read_source
     from vinenav.runtime import MemoryBus
 
     good = [gga(lat=f"48{m:02d}.500", t=f"1235{m:02d}.00") for m in range(10, 20)]
@@ -579,7 +579,7 @@ def test_fuzz_byte_streams_frame_without_error(chunks):
 def test_a_tcp_stream_that_stalls_is_reported_down_and_opened_again(caplog):
     """A receiver's TCP stream that stays open but stops sending is a source gone quiet: reported
     DOWN as stalled and connected again, not waited on forever."""
-    from services.gnss.main import Source, SourceHealth, read_source
+    from vinenav.hardware.gnss.source import Source, SourceHealth, read_source
 
     connections = []
 
@@ -612,7 +612,7 @@ def test_a_tcp_stream_that_stalls_is_reported_down_and_opened_again(caplog):
 
 
 def test_a_receiver_log_plays_as_a_source_in_a_loop(tmp_path):
-    from services.gnss.main import read_source
+    from vinenav.hardware.gnss.source import read_source
 
     log_file = tmp_path / "duro.log"
     log_file.write_text(gga() + "\r\n" + gga(lat="4807.100") + "\r\n")
@@ -683,7 +683,7 @@ def test_novatel_logs_without_a_solution_at_0_0_are_no_fix_not_out_of_range():
 def test_check_chooses_the_decoder_per_line_whatever_the_comments_and_binary_say(tmp_path):
     """gpsd's logs open with '#' comment lines; binary between lines holds '#' and '%' bytes. An
     NMEA capture goes to the NMEA decoder, a NovAtel log to the NovAtel one, line by line."""
-    from services.gnss.check import check_file
+    from vinenav.hardware.gnss.check import check_file
 
     gga = nmea_sentence("GPGGA,123519.00,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
     log = tmp_path / "furuno.log"

@@ -8,7 +8,7 @@ import types
 import numpy as np
 import pytest
 
-from services.camera.realsense import (
+from vinenav.hardware.realsense import (
     CameraError,
     frame_message,
     import_realsense,

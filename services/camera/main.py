@@ -12,8 +12,8 @@ import argparse
 import logging
 
 from schemas import CAMERAS, RGBD_TOPIC
-from services.camera.testpattern import TestPattern
 from vinenav import cliargs
+from vinenav.hardware.testpattern import TestPattern
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.camera")
@@ -54,7 +54,7 @@ def main(cams: list[str], rate_hz: float, width: int, height: int) -> int:
 
 
 def main_realsense(serials: str | None, bags: str | None, width: int = 640, height: int = 480, fps: int = 15) -> int:
-    from services.camera.realsense import (
+    from vinenav.hardware.realsense import (
         CameraError,
         open_cameras,
         parse_assignment,

@@ -26,7 +26,7 @@ import pynmea2
 from pydantic import ValidationError
 
 from schemas import GnssFix
-from services.gnss.counts import FieldError, Outcomes, number, optional
+from vinenav.hardware.gnss.counts import FieldError, Outcomes, number, optional
 
 KNOT_MPS = 1852.0 / 3600.0
 FRESH_S = 0.2  # a course or heading older than this (receiver time, else arrival) is not attached

@@ -16,9 +16,9 @@ import re
 from collections import Counter
 from pathlib import Path
 
-from services.gnss.lines import LineSplitter
-from services.gnss.nmea import DuroDecoder
-from services.gnss.novatel import NovatelDecoder
+from vinenav.hardware.gnss.lines import LineSplitter
+from vinenav.hardware.gnss.nmea import DuroDecoder
+from vinenav.hardware.gnss.novatel import NovatelDecoder
 
 NMEA_START = re.compile(r"\$[A-Z][A-Z0-9]{2,9},")
 NOVATEL_START = re.compile(r"[#%][A-Z][A-Z0-9]*A,")  # an ASCII log's name ends in A (BESTPOSA, INSPVASA)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pydantic import ValidationError
 
 from schemas import RtkFix
-from services.gnss.counts import FieldError, Outcomes, number
+from vinenav.hardware.gnss.counts import FieldError, Outcomes, number
 
 FRESH_S = 2.0  # standard deviations / solution type older than this (GPS time) are not attached
 WEEK_SECONDS = 604800.0
