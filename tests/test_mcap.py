@@ -110,7 +110,7 @@ def test_recording_keys_from_the_summary_or_by_reading_through(tmp_path):
 
 
 def test_recorder_keeps_one_frame_per_period_of_the_keys_matched():
-    from services.recorder.main import Throttle, parse_every
+    from vinenav.recording.recorder import Throttle, parse_every
 
     th = Throttle(parse_every(["cams/*/rgbd=2"]))
     kept = [t for t in range(0, 10_000_000_000, 66_666_667) if th.keep("cams/front/rgbd", t)]

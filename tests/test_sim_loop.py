@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 
 from schemas import CMD_VEL, DGPS, NAV_STATE, ODOM, RTK, SIM_EVENT, SIM_TRUTH, CmdVel
-from services.rtk_nav.main import navigate
-from vinenav.sim.loop import run_sim
 from vinenav.autonomy.rtk_follower import Follower, plan_route
+from vinenav.autonomy.rtk_route import navigate
 from vinenav.geometry.frames import rpy_matrix, rtk_base_pose
 from vinenav.hardware.robot import load_robot
 from vinenav.mapping.fieldmap import FieldMapError, parse_field_map
 from vinenav.mapping.geo import heading_to_yaw
 from vinenav.runtime import MemoryBus, SteppedClock, serve
 from vinenav.sim.core import SimOptions, Simulator, lane_index
+from vinenav.sim.loop import run_sim
 from vinenav.sim.spec import load_spec
 
 

@@ -1,25 +1,14 @@
-"""``vinenav planner``: the lane tracker on ``path/front`` alone, or with ``--navigate`` the whole
-sequence: the lane state machine (``supervise``, the navigator of ``vinenav.autonomy``), both
-publishing ``cmd_vel``.
+"""``vinenav planner``: the lane tracker on ``path/front`` alone, or with ``--field`` the whole
+sequence: the lane state machine (``vinenav/autonomy/planner.py``), both publishing ``cmd_vel``.
 
-Inputs: ``path/<cam>`` (the lanes, from perception), with ``--navigate`` also ``odom`` and
-``gps/dgps``; ``clock`` in simulation.
-Outputs: ``cmd_vel`` (``ref_stamp_ns`` = the stamp of the frame whose path it used, or of the
-tick it answers in lockstep), ``nav/state`` (the lane state, the active cameras, the reason;
-on change and at 1 Hz).
+Inputs: ``path/<cam>``; with ``--field`` also ``odom``, ``gps/dgps``, the base station's
+``job/command`` and ``teleop/cmd_vel``, the front camera's frames for a help request; ``clock``
+in simulation. Outputs: ``cmd_vel`` (``ref_stamp_ns``: the frame whose path it used, or the tick
+it answers in lockstep), ``nav/state`` (on change and at 1 Hz), ``nav/help``.
 
-Lockstep (simulation): for every tick the planner waits for the path of that tick's frame
-(``recv_covering``), so a run depends only on its seed. On the robot it answers every path.
-Fail safe: a path not found keeps the last line and slows down; no valid path for
-``--stop-after-s`` (default 3 s), or none at all yet, stops the robot and says so in
-``nav/state``.
-
-With ``--field`` the base station runs the job (``autonomy/job.py``): ``job/command`` starts a
-new lane sequence, pauses, resumes or aborts it, with no service restarted; the robot's help
-request (``nav/help``: the reason, the lane, the front camera's frame as JPEG) goes out when it
-stops to ask; the base station answers with ``resume`` or drives it (``teleop/cmd_vel``, taken
-only while it asks for help). ``--help-resume person``: only a person's resume ends a help
-request (default ``auto``: also the front camera seeing the lane again).
+Fail safe: a path not found keeps the last line and slows down; no valid path for a while, or
+none yet, stops the robot and says so. The base station starts, pauses, resumes or aborts a job
+with no restart, answers a help request with ``resume`` or drives (``--help-resume``).
 """
 
 from __future__ import annotations
@@ -41,7 +30,7 @@ from schemas import (
 from vinenav import cliargs
 from vinenav.autonomy.control import ControlParams
 from vinenav.autonomy.persistence import resume_state
-from vinenav.autonomy.planner import plan, supervise
+from vinenav.autonomy.planner import navigators, plan, supervise
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.planner")
@@ -67,26 +56,9 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
                   help_resume: str = "auto") -> int:
     """The lane state machine on the vineyard's map, with the navigation parameters ``params``
     (``NavParams``; default: the defaults)."""
-    from vinenav.autonomy.navigator import Navigator, NavParams
-    from vinenav.autonomy.supervisor import plan_sequence
-    from vinenav.mapping.fieldmap import load_field_map
-
-    fm = load_field_map(field_path)
-    plan = plan_sequence(fm, first, count, skip)
-
-    def new_nav(lanes: str, skip_: int) -> Navigator:
-        """A job started from the base station: that sequence, from its first lane."""
-        try:
-            first_, count_ = cliargs.lane_range(lanes, skip_)
-            nav_ = Navigator(fm, plan_sequence(fm, first_, count_, skip_), params or NavParams())
-        except (KeyError, IndexError) as e:
-            raise ValueError(f"lanes {lanes!r}: {e}") from None
-        nav_.auto_resume = help_resume == "auto"
-        return nav_
+    nav, new_nav = navigators(field_path, first, count, skip, params, help_resume)
 
     async def run(bus: Bus) -> None:
-        nav = Navigator(fm, plan, params or NavParams())
-        nav.auto_resume = help_resume == "auto"
         if state_file:
             why = resume_state(state_file, nav)
             if why:
@@ -122,17 +94,12 @@ def arguments_planner(s: argparse.ArgumentParser) -> None:
 
 def _params(args: argparse.Namespace):
     """The navigation parameters: the --params file (or the defaults), --offset and --v-max on top."""
-    from dataclasses import replace
-
-    from vinenav.autonomy.navigator import NavParams
-    from vinenav.autonomy.params import ParamsError, load_params
+    from vinenav.autonomy.params import ParamsError, with_control
 
     try:
-        p = load_params(args.params) if args.params else NavParams()
+        return with_control(args.params, offset_setpoint_m=args.offset, v_max_mps=args.v_max)
     except ParamsError as e:
         args.parser.error(f"--params {e}")
-    over = {k: v for k, v in (("offset_setpoint_m", args.offset), ("v_max_mps", args.v_max)) if v is not None}
-    return replace(p, control=replace(p.control, **over)) if over else p
 
 
 def run_planner(args: argparse.Namespace) -> int:

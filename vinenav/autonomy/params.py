@@ -142,3 +142,15 @@ def params_table() -> str:
         shown = f"{value:.6g}" if isinstance(value, float) else str(value)
         rows.append(f"| `{name}` | {shown} | {unit} | {note.replace('|', '/')} |")
     return "\n".join(rows)
+
+
+def with_control(path: str | None, **control):
+    """The navigation parameters of the file ``path`` (or the defaults), with the control law's
+    ``control`` fields that are not None on top (the planner's ``--offset`` and ``--v-max``)."""
+    from dataclasses import replace
+
+    from vinenav.autonomy.navigator import NavParams
+
+    p = load_params(path) if path else NavParams()
+    over = {k: v for k, v in control.items() if v is not None}
+    return replace(p, control=replace(p.control, **over)) if over else p

@@ -235,3 +235,30 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
     log.info("plan: %s, turning %s", " -> ".join(nav.plan.lanes),
              ", ".join("left" if t else "right" for t in nav.plan.turn_left[:-1]) or "-")
     return await run_controller(bus, Supervise(bus, nav, exit_when_done, path_timeout_s, require, state_file, new_nav))
+
+
+def navigators(field_path: str, first: str | None, count: int | None, skip: int, params=None,
+               help_resume: str = "auto"):
+    """The navigator of the lane sequence ``first`` (``count`` lanes, ``skip`` at each switch) on
+    the field map ``field_path``, and how a job from the base station makes a new one (its lanes
+    ``A-B``, from the first); ``help_resume`` ``auto``: the front camera seeing the lane again
+    also ends a help request, ``person``: only a person's resume."""
+    from vinenav import cliargs
+    from vinenav.autonomy.navigator import Navigator, NavParams
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.mapping.fieldmap import load_field_map
+
+    fm = load_field_map(field_path)
+
+    def new_nav(lanes: str, skip_: int) -> Navigator:
+        try:
+            first_, count_ = cliargs.lane_range(lanes, skip_)
+            nav_ = Navigator(fm, plan_sequence(fm, first_, count_, skip_), params or NavParams())
+        except (KeyError, IndexError) as e:
+            raise ValueError(f"lanes {lanes!r}: {e}") from None
+        nav_.auto_resume = help_resume == "auto"
+        return nav_
+
+    nav = Navigator(fm, plan_sequence(fm, first, count, skip), params or NavParams())
+    nav.auto_resume = help_resume == "auto"
+    return nav, new_nav
