@@ -50,9 +50,9 @@ def main(seconds: float = 30.0) -> int:
         build_lanes,
         label_frame,
     )
+    from vinenav.learning.drives import drive_and_record
     from vinenav.mapping.fieldmap import load_field_map
     from vinenav.recording.mcapio import read_messages
-    from vinenav.sim.offline import drive_and_record
     from vinenav.sim.spec import load_spec
 
     tmp = Path(tempfile.mkdtemp(prefix="vinenav-bench-annotate-"))

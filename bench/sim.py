@@ -93,8 +93,8 @@ def _renders_per_s(width: int, height: int, frames: int, spec=None,
 
 
 def _lockstep_factor(seconds: float, width: int, height: int) -> float:
-    from vinenav.sim.loop import run_sim
     from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.loop import run_sim
     from vinenav.sim.spec import load_spec
 
     async def controller(bus) -> None:

@@ -24,10 +24,10 @@ from vinenav.learning.annotate import (
     build_lanes,
     label_frame,
 )
-from vinenav.learning.dataset import Dataset, npy_header
+from vinenav.recording.dataset import Dataset, npy_header
 from vinenav.mapping.fieldmap import parse_field_map
 from vinenav.sim.field import Field
-from vinenav.sim.offline import drive_and_record
+from vinenav.learning.drives import drive_and_record
 from vinenav.sim.spec import load_spec, parse_spec
 
 SMALL = {"preset": "crt", "line_length_m": 40, "vine_lines": 3, "headland_m": 5, "ditches": [{"at_m": 25.0}]}

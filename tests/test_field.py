@@ -1,4 +1,4 @@
-"""Field maps made on site (vinenav/mapping/survey.py): a survey of a teleoperated RTK drive of every
+"""Field maps made on site (vinenav/learning/field.py, vinenav/mapping/survey.py): a survey of a teleoperated RTK drive of every
 lane of the simulator's vineyards against the vineyard's own lanes, a walk with a receiver on a
 pole, vine-line points with surveying noise, what a survey refuses, the checks, the picture."""
 
@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 from schemas import RTK, RtkFix, encode
-from vinenav.experiments.metrics import robot_lever
+from vinenav.hardware.robot import robot_lever
+from vinenav.learning import field as fc
+from vinenav.learning.drives import survey_drive
 from vinenav.mapping import survey as fs
 from vinenav.mapping.fieldmap import load_field_map, parse_field_map
 from vinenav.mapping.geo import EnuFrame
 from vinenav.recording.mcapio import RecordingWriter
 from vinenav.sim.field import Field
-from vinenav.sim.offline import survey_drive
 from vinenav.sim.spec import load_spec
 
 _DRIVES: dict = {}
@@ -40,12 +41,12 @@ def drive_of(name: str, tmp_path_factory):
 @pytest.mark.parametrize("name", ["crt", "vg3", "rn"])
 def test_a_teleop_drive_of_every_lane_gives_every_lane_within_5cm(name, tmp_path_factory):
     run, truth = drive_of(name, tmp_path_factory)
-    s = fs.survey([run], robot_lever())
+    s = fc.survey([run], robot_lever())
     fm = parse_field_map(s.geojson())
     rows = fs.accuracy(fm, truth)
     assert all(r["found"] for r in rows) and len(fm.lanes) == len(truth.lanes), name
     mean = np.mean([r["mean_m"] for r in rows])
-    assert mean < 0.05, fs.format_accuracy(rows)
+    assert mean < 0.05, fc.format_accuracy(rows)
     assert max(r["heading_deg"] for r in rows) < 0.3
     assert max(max(r["start_m"], r["end_m"]) for r in rows) < 1.5  # lane ends within the overrun's spread
     spec = load_spec(name)
@@ -59,7 +60,7 @@ def test_a_teleop_drive_of_every_lane_gives_every_lane_within_5cm(name, tmp_path
 def test_without_the_lever_arm_a_slope_moves_the_lanes(tmp_path_factory):
     """crt's 10 deg cross slope with the INS 0.75 m up: 0.13 m downhill if the lever is ignored."""
     run, truth = drive_of("crt", tmp_path_factory)
-    rows = fs.accuracy(parse_field_map(fs.survey([run], None).geojson()), truth)
+    rows = fs.accuracy(parse_field_map(fc.survey([run], None).geojson()), truth)
     assert np.mean([r["mean_m"] for r in rows]) > 0.08
 
 
@@ -103,7 +104,7 @@ def test_a_walk_with_a_pole_receiver_gives_the_lanes_named_from_the_first(tmp_pa
     ys = [0.0, 2.5, 5.0, 7.5]
     run = tmp_path / "walk.mcap"
     write_track(run, walk(ys[::-1]), ENU)  # walked from the far side: L1 is the lane at y = 7.5
-    s = fs.survey([run], None)
+    s = fc.survey([run], None)
     assert [ln.id for ln in s.lanes] == ["L1", "L2", "L3", "L4"]
     fm = parse_field_map(s.geojson())
     got = [fm.enu.to_enu(*ENU.to_geodetic(0, 0, 0)[:2])]  # the datums differ: compare in one frame
@@ -121,14 +122,14 @@ def test_what_a_survey_cannot_use_is_said(tmp_path):
     run = tmp_path / "single.mcap"
     write_track(run, en, ENU, pos_type="SINGLE")
     with pytest.raises(fs.FieldSurveyError, match="no RTK fixed solution.*SINGLE"):
-        fs.survey([run], None)
+        fc.survey([run], None)
     # a short pass is refused (said), the long ones are lanes
     w2 = walk([0.0, 3.0])
     up = np.array([(w2[-1, 0], y) for y in np.arange(3.1, 9.0, 0.1)])  # across the headland
     short = np.array([(x, 9.0) for x in np.arange(w2[-1, 0], w2[-1, 0] - 12, -0.1)])  # 12 m into the next lane
     run2 = tmp_path / "short.mcap"
     write_track(run2, np.concatenate([w2, up, short]), ENU)
-    s = fs.survey([run2], None)
+    s = fc.survey([run2], None)
     assert len(s.lanes) == 2 and any("shorter than 20 m" in r for r in s.refused)
     # two lanes that cross
     x = np.arange(0, 60, 0.1)
@@ -137,7 +138,7 @@ def test_what_a_survey_cannot_use_is_said(tmp_path):
     run3 = tmp_path / "cross.mcap"
     write_track(run3, np.concatenate([a, b]), ENU)
     with pytest.raises(fs.FieldSurveyError, match="lanes crossing"):
-        fs.survey([run3], None)
+        fc.survey([run3], None)
     assert subprocess.run([sys.executable, "-m", "vinenav", "field", "survey", str(run), "-o",
                            str(tmp_path / "x.geojson")], capture_output=True, text=True).returncode == 2
 
@@ -164,7 +165,7 @@ def test_vine_line_points_with_survey_noise_give_the_lanes(tmp_path):
         s = fs.from_points(fs.read_points(tmp_path / src))
         got = fs.accuracy(parse_field_map(s.geojson()), truth)
         assert all(r["found"] for r in got) and len(s.lanes) == spec.lanes
-        assert np.mean([r["mean_m"] for r in got]) < 0.05, fs.format_accuracy(got)
+        assert np.mean([r["mean_m"] for r in got]) < 0.05, fc.format_accuracy(got)
         assert max(max(r["start_m"], r["end_m"]) for r in got) < 0.15
         assert all(abs(r["width_m"] - spec.lane_width_m) < 0.1 for r in got)
     (tmp_path / "bad.csv").write_text("line,lat,lon\nV1,46.5,7.2\nV2,46.5,7.3\nV2,46.6,7.3\n")
@@ -200,7 +201,7 @@ def test_check_names_what_is_wrong():
 def test_a_survey_map_is_a_field_map_qgis_and_the_stack_read(tmp_path, tmp_path_factory):
     run, _ = drive_of("vg3", tmp_path_factory)
     out = tmp_path / "field.geojson"
-    assert fs.main_survey([str(run)], str(out), truth=None) == 0
+    assert fc.main_survey([str(run)], str(out), truth=None) == 0
     doc = json.loads(out.read_text())
     kinds = [f["properties"]["kind"] for f in doc["features"]]
     assert kinds.count("lane") == 4 and kinds.count("vine_line") == 5
@@ -208,6 +209,6 @@ def test_a_survey_map_is_a_field_map_qgis_and_the_stack_read(tmp_path, tmp_path_
                for f in doc["features"])
     assert len(load_field_map(out).lanes) == 4  # vine lines are not lanes
     png = tmp_path / "map.png"
-    assert fs.main_show(str(out), [str(run)], str(png)) == 0
+    assert fc.main_show(str(out), [str(run)], str(png)) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
-    assert fs.main_check(str(out)) == 0
+    assert fc.main_check(str(out)) == 0

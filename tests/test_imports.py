@@ -145,10 +145,53 @@ def test_nothing_outside_a_process_imports_its_files():
     assert not hits, "process files are imported only in their own folder:\n" + "\n".join(sorted(hits))
 
 
+#: the floors of the tree, lowest first: a module imports its own floor or the ones below, never
+#: one above (the message models and the command table below everything; the middleware; the
+#: physical world; what is recorded and simulated; perception and navigation; the launcher; the
+#: collection and training workflows; the experiments; the processes and the benchmarks)
+FLOORS = (
+    ("schemas", "vinenav", "vinenav.cliargs", "vinenav.cli", "vinenav.__main__"),
+    ("vinenav.runtime",),
+    ("vinenav.geometry", "vinenav.mapping", "vinenav.hardware"),
+    ("vinenav.recording", "vinenav.sim"),
+    ("vinenav.model", "vinenav.autonomy"),
+    ("vinenav.launcher",),
+    ("vinenav.learning",),
+    ("vinenav.experiments",),
+    ("services", "bench"),
+)
+
+
+def _floor(name: str) -> int | None:
+    """The floor of module ``name``: that of the longest package of ``FLOORS`` it lies in."""
+    found = [(len(p), i) for i, f in enumerate(FLOORS) for p in f if name == p or name.startswith(p + ".")]
+    return max(found)[1] if found else None
+
+
+def _upward(graph: dict[str, set[str]]) -> list[str]:
+    out = []
+    for name, deps in graph.items():
+        here = _floor(name)
+        out += [f"{name} (floor {here}) imports {t} (floor {_floor(t)})" for t in sorted(deps)
+                if here is not None and (_floor(t) or 0) > here]
+    return sorted(out)
+
+
+def test_no_floor_imports_one_above_it():
+    """The tree's floors hold: the dataset format lies below the model, the collection drives in
+    learning/, the INS lever with the robot description, the field survey's recordings read in
+    learning/field.py, the compose graph in launcher/; nothing reaches up, lazily or not."""
+    up = _upward(GRAPH)
+    assert not up, "imports that run up a floor:\n" + "\n".join(up)
+
+
 def test_the_rules_see_what_they_forbid():
     """The checks above can fail: a made-up circle and a made-up import of a process file are found."""
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert _process_of("services.planner.main") == "services.planner"
     assert _process_of("vinenav.autonomy.navigator") is None
+    assert _upward({"vinenav.model.data": {"vinenav.learning.annotate", "vinenav.sim.core"}}) == [
+        "vinenav.model.data (floor 4) imports vinenav.learning.annotate (floor 6)"]
+    assert _floor("vinenav.cli") == 0 and _floor("vinenav.runtime.bus") == 1 and _floor("services.sim.main") == 8
     tracked = GRAPH["services.planner.main"]
     assert "vinenav.autonomy.planner" in tracked and "schemas" in tracked

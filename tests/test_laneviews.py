@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vinenav.learning import laneviews
-from vinenav.learning.dataset import Dataset
+from vinenav.recording.dataset import Dataset
 from vinenav.sim.field import Field
 from vinenav.sim.spec import load_spec
 

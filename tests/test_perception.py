@@ -21,7 +21,7 @@ from vinenav.model.net import PathNet, count_parameters, normalize
 from vinenav.model.path import extract_path
 from vinenav.model.train import TrainConfig, load_weights, save_weights, train
 from vinenav.runtime import MemoryBus, SteppedClock
-from vinenav.sim.offline import drive_and_record
+from vinenav.learning.drives import drive_and_record
 from vinenav.sim.spec import load_spec
 from vinenav.sim.world import sim_intrinsics
 

@@ -27,14 +27,14 @@ def _codec(msgtype: str):
 
 
 def _gateway_map(**kw):
-    from vinenav.hardware.ros2 import GatewayMap
+    from vinenav.recording.ros2 import GatewayMap
 
     return GatewayMap(**kw)
 
 
 async def _run(m, feed, n_ros: int):
     """The gateway on one peer; ``feed(bus)`` publishes on another; returns the outside bus."""
-    from vinenav.hardware.ros2 import bridge
+    from vinenav.recording.ros2 import bridge
 
     bus = MemoryBus(SteppedClock())
     gw_bus = bus.peer(SteppedClock())
@@ -144,7 +144,7 @@ def test_a_camera_s_colour_depth_and_info_become_rgbd():
 def test_camera_options_are_checked():
     import argparse
 
-    from vinenav.hardware.ros2 import parse_camera
+    from vinenav.recording.ros2 import parse_camera
 
     assert parse_camera("left=a,b,c") == ("left", ("a", "b", "c"))
     with pytest.raises(argparse.ArgumentTypeError, match="CAM=COLOR_KEY"):
@@ -158,7 +158,7 @@ def test_ros_topic_names_become_the_bridges_keys():
     import subprocess
     import sys
 
-    from vinenav.hardware.ros2 import parse_camera, ros_key
+    from vinenav.recording.ros2 import parse_camera, ros_key
 
     assert ros_key("/a200_0000/cmd_vel") == ros_key("a200_0000/cmd_vel") == "a200_0000/cmd_vel"
     assert parse_camera("front=/camera/color/image_raw,/camera/aligned_depth_to_color/image_raw,"

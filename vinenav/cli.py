@@ -18,7 +18,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("label-quality", "vinenav.learning.labelcheck", "auto labels vs the simulator's true lane centre line"),
     ("collect-negatives", "vinenav.learning.negatives", "views with no lane (outside the outer vine lines), labelled no path"),
     ("collect-lane-views", "vinenav.learning.laneviews", "views along the lanes of many vineyards, labelled from the pose"),
-    ("dataset", "vinenav.learning.dataset", "annotated datasets"),
+    ("dataset", "vinenav.recording.dataset", "annotated datasets"),
     ("train", "vinenav.model.train", "train the path network on annotated datasets"),
     ("adapt", "vinenav.learning.adapt", "one RTK drive of a new field -> weights fine-tuned for it"),
     ("package-weights", "vinenav.model.train", "a training run's weights as shipped (fp16, size, sha256)"),
@@ -41,8 +41,8 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("camera", "services.camera.main", "camera service: RealSense D435s, their .bag files, or a test pattern"),
     ("bench", "bench", "benchmarks; each prints one JSON line last"),
     ("benchmark", "vinenav.experiments.benchmark", "generalization to vineyards never seen"),
-    ("field", "vinenav.mapping.survey", "field maps made on site: survey a drive, from points, show, check"),
-    ("sim", "vinenav.sim.commands", "the simulated vineyard"),
+    ("field", "vinenav.learning.field", "field maps made on site: survey a drive, from points, show, check"),
+    ("sim", "vinenav.learning.simtools", "the simulated vineyard"),
     ("navigate", "vinenav.experiments.trials", "complete autonomous trials through a simulated vineyard"),
     ("evaluate", "vinenav.experiments.metrics", "trajectory analysis of recordings, the paper's Table 2"),
     ("report", "vinenav.experiments.report", "one HTML page: tables, trajectory plot, frames with the path"),
@@ -59,7 +59,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("estop", "vinenav.runtime.estop", "stop the robot from any machine, or release it; the dead-man's heartbeat"),
     ("job", "vinenav.runtime.basestation", "the base station's job: start, pause, resume, abort; help requests"),
     ("rtk-nav", "services.rtk_nav.main", "RTK waypoint navigation along the surveyed lanes"),
-    ("topics", "vinenav.runtime.introspect", "the topic registry"),
+    ("topics", "vinenav.launcher.graph", "the topic registry; --graph: who feeds whom in a compose file"),
     ("ros2", "services.ros2.main", "gateway to a ROS 2 robot through zenoh-bridge-ros2dds (CDR both ways)"),
 ]
 PROCESS_SUBCOMMANDS = {("sim", "run"): "services.sim.main"}  # a process of its own: run_<command>_<subcommand>

@@ -25,7 +25,7 @@ import argparse
 import logging
 
 from schemas import CMD_VEL, DGPS, ESTOP, HEARTBEAT, ODOM, RGBD_TOPIC
-from vinenav.hardware.ros2 import GatewayMap, bridge, parse_camera, ros_key
+from vinenav.recording.ros2 import GatewayMap, bridge, parse_camera, ros_key
 from vinenav.runtime import Bus, run_service
 from vinenav.runtime.estop import deadman_argument
 

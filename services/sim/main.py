@@ -91,6 +91,6 @@ def run_cli(spec_arg: str, mode: str, width: int, height: int, duration_s: float
 
 
 def run_sim_run(args) -> int:
-    """``vinenav sim run`` (its options are ``vinenav/sim/commands.py``'s, with the simulator's other tools)."""
+    """``vinenav sim run`` (its options are ``vinenav/learning/simtools.py``'s, with the simulator's other tools)."""
     return run_cli(args.vineyard, args.mode, *args.size, args.duration, args.start_lane - 1,
                    tuple(args.always_render), args.seed, args.fault, args.start_x, args.deadman)

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from vinenav.geometry.trajectory import PARTS, deviation_table, downsample_1hz, split
+from vinenav.hardware.robot import robot_lever
 from vinenav.mapping.fieldmap import FieldMap, FieldMapError, load_field_map
 
 HUMAN_SOURCES = ("operator", "joystick", "intervention")
@@ -178,14 +179,6 @@ def evaluate_run(run: Run, fm: FieldMap, radius_m: float = 12.0, lever_m: np.nda
             "interventions": len(run.interventions), "where": where, **table,
             "max_tracking_deviation_at": worst, "samples_1hz": int(len(tr.t_s)),
             "duration_s": round(float(run.t_s[-1] - run.t_s[0]), 1)}
-
-
-def robot_lever(robot: str | None = None) -> np.ndarray:
-    """The INS output point in base_link, from the robot description (default: the packaged Husky)."""
-    from vinenav.hardware.robot import load_robot
-
-    ins = load_robot(robot).ins
-    return np.array([ins.x_m, ins.y_m, ins.z_m])
 
 
 # ------------------------------------------------------------------------------ the table

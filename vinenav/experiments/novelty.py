@@ -20,8 +20,8 @@ from vinenav.model.novelty import QUANTILE, fit_for_datasets, novelty_path
 def main_fit(args) -> int:
     import torch
 
-    from vinenav.learning.dataset import DatasetError
     from vinenav.model.infer import weights_path
+    from vinenav.recording.dataset import DatasetError
 
     if args.threads:
         torch.set_num_threads(args.threads)

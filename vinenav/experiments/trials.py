@@ -285,7 +285,8 @@ def navigate(vineyard: str, trials: int, seed: int, first: str | None, count: in
     import time
     from pathlib import Path
 
-    from vinenav.experiments.metrics import plot, robot_lever
+    from vinenav.experiments.metrics import plot
+    from vinenav.hardware.robot import robot_lever
     from vinenav.launcher.run import run_compose
 
     got = _inputs(vineyard, field, weights)

@@ -83,3 +83,12 @@ def load_robot(path: str | Path | None = None) -> RobotDescription:
         raise ValueError(f"{p}: cannot be read: {e}") from None
     except ValidationError as e:
         raise ValueError("\n".join(f"{p}: {line}" for line in field_problems(e))) from None
+
+
+def robot_lever(robot: str | None = None):
+    """The INS output point in base_link (x, y, z metres, an array), from the robot description
+    ``robot`` (default: the packaged Husky)."""
+    import numpy as np
+
+    ins = load_robot(robot).ins
+    return np.array([ins.x_m, ins.y_m, ins.z_m])

@@ -11,9 +11,11 @@ producer (exit 1 when there is one).
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import re
 import shlex
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -118,3 +120,28 @@ def render(g: Graph) -> str:
     lines += [f"  {p:>12} -> {c:<12} {k}" for p, c, k in g.edges]
     lines += [f"  NO PRODUCER: {c} needs {k}" for c, k in g.missing]
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_topics(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--json", action="store_true")
+    s.add_argument("--graph", metavar="COMPOSE.yaml", help="who feeds whom in a compose file: each service's inputs "
+                   "and outputs, and every input without a producer (exit 1 if there is one)")
+
+
+def run_topics(args: argparse.Namespace) -> int:
+    if args.graph:
+        from vinenav.launcher.compose import ComposeError
+
+        try:
+            g = compose_graph(args.graph)
+        except ComposeError as e:
+            print(f"vinenav topics --graph: {e}", file=sys.stderr)
+            return 2
+        print(render(g))
+        return 1 if g.missing else 0
+    from vinenav.runtime.introspect import topics
+
+    return topics(args.json)

@@ -495,7 +495,7 @@ class _Labeller:
                                                       rec_meta)))
 
     def _start(self, msg) -> None:
-        from vinenav.learning.dataset import ShardWriter
+        from vinenav.recording.dataset import ShardWriter
 
         w, h = msg.rgb.width, msg.rgb.height
         lw, lh = max(1, round(w * self.label_scale)), max(1, round(h * self.label_scale))
@@ -617,7 +617,7 @@ def annotate(mcap: str, field_path: str, out_dir: str, params: LabelParams | Non
 def _write_index(out, mcap, field_path, camera, robot, info, params, stride, split, n, counts, in_recording,
                  skipped, shards, lanes) -> None:
     """``dataset.json``: what the dataset is, where it came from, how it was made, what it holds."""
-    from vinenav.learning.dataset import FORMAT
+    from vinenav.recording.dataset import FORMAT
 
     index = {
         "format": FORMAT, "source": str(mcap), "field": str(field_path), "camera": camera,
@@ -694,7 +694,7 @@ def run_annotate(args) -> int:
         print("skipped: " + ", ".join(f"{v} {k}" for k, v in rep.skipped.items()))
     if rep.preview:
         print(f"preview: {len(rep.preview)} overlays in {os.path.dirname(rep.preview[0])}")
-    from vinenav.learning.dataset import Dataset
+    from vinenav.recording.dataset import Dataset
 
     print(Dataset(rep.out).summary())
     return 0

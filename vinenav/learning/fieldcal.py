@@ -44,7 +44,7 @@ def collect(model, dataset: str | Path, split: str = "val", say=print) -> dict[s
     from schemas import Intrinsics
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.hardware.robot import load_robot
-    from vinenav.learning.dataset import Dataset
+    from vinenav.recording.dataset import Dataset
 
     ds = Dataset(dataset)
     cam = CameraModel.of(Intrinsics(**ds.info["intrinsics"]), load_robot().cameras[ds.info.get("camera", "front")])

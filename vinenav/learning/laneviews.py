@@ -87,9 +87,9 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
-    from vinenav.learning.dataset import ShardWriter
     from vinenav.learning.negatives import robot_with_mount, spec_with_sward
     from vinenav.mapping.geo import wrap_angle
+    from vinenav.recording.dataset import ShardWriter
     from vinenav.sim.core import SimOptions, Simulator
 
     spec, grassed = spec_with_sward(seed, sward)

@@ -134,8 +134,8 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                      say=print, along: bool = False, sward: float = 0.0, mounts: float = 0.0) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
-    from vinenav.learning.dataset import ShardWriter
     from vinenav.mapping.geo import wrap_angle
+    from vinenav.recording.dataset import ShardWriter
     from vinenav.sim.core import SimOptions, Simulator
 
     spec, grassed = spec_with_sward(seed, sward)
@@ -253,7 +253,7 @@ def sim_index(seed: int, sim, intr, size: tuple[int, int], sigma_px: float, sour
               step_deg: float, n: int, counts: dict, shards: list) -> dict:
     """``dataset.json`` of a dataset of simulated views of the front camera (one random vineyard,
     the last place its validation split)."""
-    from vinenav.learning.dataset import FORMAT
+    from vinenav.recording.dataset import FORMAT
 
     w, h = size
     return {"format": FORMAT, "source": f"random:{seed} (simulated: {source})", "field": f"random:{seed}",

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 import torch
 
-from vinenav.learning.dataset import Dataset
+from vinenav.recording.dataset import Dataset
 
 
 class FrameCache:

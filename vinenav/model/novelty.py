@@ -140,10 +140,10 @@ def fit_for_datasets(weights: str | Path, datasets: list, looks: str = "train", 
                      out: str | Path | None = None, say=print) -> tuple[Novelty, Path]:
     """The novelty statistics of ``weights`` over the training split of ``datasets`` (as training
     showed them, with ``looks``), written beside the weights (or to ``out``)."""
-    from vinenav.learning.dataset import Dataset
     from vinenav.model.data import FrameCache
     from vinenav.model.quality import sha256_of
     from vinenav.model.train import load_weights
+    from vinenav.recording.dataset import Dataset
 
     model, ck = load_weights(weights)
     model.eval()

@@ -193,8 +193,8 @@ def _devices() -> tuple[bool, int, int, torch.device]:
 
 def _frames(cfg: TrainConfig, say):
     """The training and validation frames of every dataset of ``cfg`` (several train as one)."""
-    from vinenav.learning.dataset import Dataset
     from vinenav.model.data import FrameCache
+    from vinenav.recording.dataset import Dataset
 
     size = (cfg.width, cfg.height)
     trs, vas = [], []
@@ -320,7 +320,7 @@ def main(args) -> int:
                       warmup_epochs=rec["warmup_epochs"], width=args.input[0], height=args.input[1], seed=args.seed,
                       init=args.init, resume=args.resume, threads=args.threads,
                       max_train_frames=args.max_train_frames, looks=args.looks)
-    from vinenav.learning.dataset import DatasetError
+    from vinenav.recording.dataset import DatasetError
 
     try:
         r = train(cfg)

@@ -137,24 +137,3 @@ def arguments_listen(s: argparse.ArgumentParser) -> None:
 
 def run_listen(args: argparse.Namespace) -> int:
     return listen(args.keyexpr, args.echo, args.count, args.duration)
-
-
-def arguments_topics(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--json", action="store_true")
-    s.add_argument("--graph", metavar="COMPOSE.yaml", help="who feeds whom in a compose file: each service's inputs "
-                   "and outputs, and every input without a producer (exit 1 if there is one)")
-
-
-def run_topics(args: argparse.Namespace) -> int:
-    if args.graph:
-        from vinenav.launcher.compose import ComposeError
-        from vinenav.launcher.graph import compose_graph, render
-
-        try:
-            g = compose_graph(args.graph)
-        except ComposeError as e:
-            print(f"vinenav topics --graph: {e}", file=sys.stderr)
-            return 2
-        print(render(g))
-        return 1 if g.missing else 0
-    return topics(args.json)

@@ -112,7 +112,7 @@ def survey_drive(spec_arg: str, out: str, seed: int = 0, wobble_m: float = 0.15)
     except SpecError as e:
         print(f"vinenav sim survey-drive: {e}", file=sys.stderr)
         return 2
-    from vinenav.sim.offline import survey_drive as drive
+    from vinenav.learning.drives import survey_drive as drive
 
     print(f"driving every lane of {spec.name} ({spec.lanes} lanes of {spec.line_length_m:g} m), weaving "
           f"{wobble_m:g} m ...", flush=True)
@@ -214,7 +214,7 @@ def arguments_sim(s: argparse.ArgumentParser) -> None:
 
 
 def run_sim(args: argparse.Namespace) -> int:
-    from vinenav.sim import commands as simtools
+    from vinenav.learning import simtools
 
     if args.sim_cmd == "make-vineyard":
         return simtools.make_vineyard(args.spec, args.output)

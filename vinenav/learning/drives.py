@@ -35,7 +35,7 @@ def drive_and_record(spec: VineyardSpec, out: str | Path, seconds: float, lanes:
     sim.field.write_field_map(out.with_name("field.geojson"))
     fm = parse_field_map(doc)
     fol = Follower(plan_route(fm, lanes), params or FollowerParams())
-    writer = RecordingWriter(out, metadata={"source": "vinenav.sim.offline"})
+    writer = RecordingWriter(out, metadata={"source": "vinenav.learning.drives"})
     front = RGBD_TOPIC.key(cam="front")
     wanted = {t.key() for t in keys}
     v = w = 0.0
