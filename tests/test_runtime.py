@@ -5,6 +5,7 @@ import threading
 import msgpack
 import pytest
 from _examples import small_rgbd
+from conftest import ROOT
 
 from schemas import (
     CLOCK,
@@ -365,3 +366,52 @@ def test_a_command_is_not_valid_while_the_odometry_it_rests_on_is_stale(caplog):
     assert "not valid: odom stale" in caplog.text and "valid again" in caplog.text
     # said once as it went stale, not again on each of the ten ticks its age grew
     assert caplog.text.count("not valid: odom stale") == 1 and caplog.text.count("valid again") == 1
+
+
+def test_a_process_that_publishes_or_subscribes_what_it_does_not_declare_fails_at_start():
+    """Every process's node (services/<name>/node.py) is a contract: the runtime hands out only
+    its declared publishers and subscriptions, and a process asking for any other fails at start,
+    naming the topic and the file; the simulator's clock is the runtime's own."""
+    import importlib
+
+    from schemas import CLOCK, CMD_VEL, NAV_STATE, PATH
+    from vinenav.runtime import MemoryBus
+    from vinenav.runtime.bus import Contract, UndeclaredTopic
+    from vinenav.runtime.service import serve
+
+    node = importlib.import_module("services.perception.node")
+    bus = MemoryBus()
+    bus.contract = Contract.of("perception", node.INPUTS, node.OUTPUTS)
+
+    async def rogue(b):
+        b.publisher(PATH, cam="front")  # declared
+        b.subscribe(NAV_STATE)  # declared
+        b.subscribe(CLOCK)  # the runtime's
+        b.publisher(CMD_VEL)  # perception does not command the base
+
+    with pytest.raises(UndeclaredTopic, match=r"perception publishes cmd_vel, which its OUTPUTS do not declare "
+                                              r"\(services/perception/node.py"):
+        asyncio.run(serve("perception", rogue, bus))
+
+    async def deaf(b):
+        b.subscribe(CMD_VEL)
+
+    with pytest.raises(UndeclaredTopic, match="perception subscribes to cmd_vel, which its INPUTS"):
+        asyncio.run(serve("perception", deaf, bus))
+    bus.close()
+
+
+def test_every_process_node_is_light_and_the_graph_reads_it_without_torch():
+    """``vinenav topics --graph`` parses a compose file's commands and reads each process's
+    contract from its node.py: with torch and ONNX Runtime missing, it still runs."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['torch'] = None; sys.modules['onnxruntime'] = None\n"
+            "from vinenav.launcher.graph import compose_graph\n"
+            "for f in ('compose/sim.yaml', 'compose/robot.yaml'):\n"
+            "    g = compose_graph(f); print(f, len(g.nodes), len(g.edges), len(g.missing))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    sim = out.stdout.splitlines()[0].split()
+    assert int(sim[1]) >= 3 and int(sim[2]) > 5 and sim[3] == "0", out.stdout

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import os
 import sys
 
@@ -70,7 +71,9 @@ ZENOH_OPTIONS = (  # the global options: every Zenoh session of this process and
 )
 
 
-def _attr(module: str, command: str, what: str):  # arguments_<command> / run_<command> of its module
+def _attr(module: str, command: str, what: str):  # arguments_<command> / run_<command>; a process's options: node.py
+    node = module.rpartition(".")[0] + ".node" if what == "arguments" and module.startswith("services.") else ""
+    module = node if node and importlib.util.find_spec(node) else module
     return getattr(importlib.import_module(module), f"{what}_{command.replace('-', '_')}")
 
 
@@ -88,11 +91,6 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         if only is None or only == name:
             _attr(module, name, "arguments")(s)
     return p
-
-
-def _zenoh_env(args: argparse.Namespace) -> None:
-    """The Zenoh options for every session this process (and the services it launches) opens."""
-    os.environ.update({var: v for option, _, var, _ in ZENOH_OPTIONS if (v := getattr(args, option[2:].replace("-", "_")))})
 
 
 def _command_word(argv: list[str]) -> str:
@@ -113,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd is None:
         parser.print_help()
         return 0
-    _zenoh_env(args)
+    # the Zenoh options for every session this process (and the services it launches) opens
+    os.environ.update({var: v for option, _, var, _ in ZENOH_OPTIONS if (v := getattr(args, option[2:].replace("-", "_")))})
     sub = (args.cmd, getattr(args, f"{args.cmd}_cmd", None))
     module, name = (PROCESS_SUBCOMMANDS[sub], "_".join(sub)) if sub in PROCESS_SUBCOMMANDS else (args.module, args.cmd)
     return _attr(module, name, "run")(args)

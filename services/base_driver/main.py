@@ -25,14 +25,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 
-from schemas import BASE_STATUS, CMD_VEL, ESTOP, HEARTBEAT, ODOM
+from schemas import BASE_STATUS, CMD_VEL, ODOM
+from services.base_driver.node import INPUTS, OUTPUTS
 from vinenav.hardware.husky import BaseParams, HuskyDriver, params_from_robot
 from vinenav.runtime import Bus, run_service
-from vinenav.runtime.estop import StopGuard, deadman_argument
-
-# the topics this process takes and gives (commands in, odometry and health out); ``vinenav topics --graph`` wires them
-INPUTS = (CMD_VEL, ESTOP, HEARTBEAT)
-OUTPUTS = (ODOM, BASE_STATUS, ESTOP)
+from vinenav.runtime.estop import StopGuard
 
 
 async def drive(bus: Bus, port: str, params: BaseParams, baud: int = 115200, deadman_s: float | None = None) -> None:
@@ -74,17 +71,10 @@ def main(port: str, baud: int = 115200, robot: str | None = None, deadman_s: flo
     async def run(bus: Bus) -> None:
         await drive(bus, port, params, baud, deadman_s)
 
-    return run_service("base_driver", run)
+    return run_service("base_driver", run, node=(INPUTS, OUTPUTS))
 
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_base_driver(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--port", required=True, help="serial device of the MCU, e.g. /dev/husky (udev) or /dev/ttyUSB0")
-    s.add_argument("--baud", type=int, default=115200)
-    s.add_argument("--robot", help="robot description YAML (track, wheel radius, limits; default: the packaged Husky)")
-    deadman_argument(s)
 
 
 def run_base_driver(args: argparse.Namespace) -> int:

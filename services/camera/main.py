@@ -12,15 +12,12 @@ import argparse
 import logging
 
 from schemas import CAMERAS, RGBD_TOPIC
-from vinenav import cliargs
+from services.camera.node import INPUTS, OUTPUTS
 from vinenav.hardware.testpattern import TestPattern
 from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.camera")
 
-# the topics this process takes and gives (the cameras' frames out (a camera nobody subscribes to is not served)); ``vinenav topics --graph`` wires them
-INPUTS = ()
-OUTPUTS = (RGBD_TOPIC,)
 
 
 async def publish_testpattern(bus: Bus, cams: list[str], rate_hz: float, width: int = 640, height: int = 480,
@@ -50,7 +47,7 @@ def main(cams: list[str], rate_hz: float, width: int, height: int) -> int:
     async def run(bus: Bus) -> None:
         await publish_testpattern(bus, cams, rate_hz, width, height)
 
-    return run_service("camera", run)
+    return run_service("camera", run, node=(INPUTS, OUTPUTS))
 
 
 def main_realsense(serials: str | None, bags: str | None, width: int = 640, height: int = 480, fps: int = 15) -> int:
@@ -73,19 +70,10 @@ def main_realsense(serials: str | None, bags: str | None, width: int = 640, heig
     async def run(bus: Bus) -> None:
         await publish_realsense(bus, streams)
 
-    return run_service("camera", run)
+    return run_service("camera", run, node=(INPUTS, OUTPUTS))
 
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_camera(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--source", choices=["testpattern", "realsense"], default="testpattern")
-    s.add_argument("--serials", help="realsense: CAMERA=SERIAL,... e.g. front=123622270001,back=123622270002")
-    s.add_argument("--bag", help="realsense: play recordings instead, CAMERA=FILE.bag,...")
-    s.add_argument("--cams", type=cliargs.cameras, default=["front", "back", "left", "right"])
-    s.add_argument("--rate", type=float, default=15.0, help="Hz")
-    s.add_argument("--size", type=cliargs.size, default=(640, 480), help="WIDTHxHEIGHT")
 
 
 def run_camera(args: argparse.Namespace) -> int:

@@ -24,6 +24,7 @@ import asyncio
 import logging
 
 from schemas import DGPS, RTK
+from services.gnss.node import INPUTS, OUTPUTS
 from vinenav.hardware.gnss.nmea import DuroDecoder
 from vinenav.hardware.gnss.novatel import NovatelDecoder
 from vinenav.hardware.gnss.source import SourceError, parse_source, read_source
@@ -31,9 +32,6 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.gnss")
 
-# the topics this process takes and gives (the receivers' serial lines in, their fixes out); ``vinenav topics --graph`` wires them
-INPUTS = ()
-OUTPUTS = (RTK, DGPS)
 
 
 
@@ -57,21 +55,10 @@ def main(rtk: str | None, dgps: str | None) -> int:
         finally:
             stop.set()
 
-    return run_service("gnss", run)
+    return run_service("gnss", run, node=(INPUTS, OUTPUTS))
 
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_gnss(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--rtk", metavar="SOURCE", help="the NovAtel: /dev/ttyUSB0[@BAUD], serial:DEV@BAUD, tcp:HOST:PORT "
-                   "or file:LOG[@LINES_PER_S] (a log played in a loop)")
-    s.add_argument("--dgps", metavar="SOURCE", help="the Duro: /dev/ttyUSB1[@BAUD], serial:DEV@BAUD, tcp:HOST:PORT "
-                   "or file:LOG[@LINES_PER_S]")
-    s.add_argument("--check", nargs="+", metavar="LOG", help="decode receiver log files offline and count every line by outcome")
-    s.add_argument("--json", action="store_true", help="with --check: one JSON line with every file's counts")
-    s.add_argument("--format", choices=["nmea", "novatel"], help="with --check: this decoder for every line (default: "
-                   "each line's own, by its sentence or log start)")
 
 
 def run_gnss(args: argparse.Namespace) -> int:

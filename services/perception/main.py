@@ -21,8 +21,7 @@ import argparse
 import logging
 import os
 
-from schemas import JOB, NAV_STATE, PATH, RGBD_TOPIC
-from vinenav import cliargs
+from services.perception.node import INPUTS, OUTPUTS
 from vinenav.model.infer import PathModel
 from vinenav.model.perceive import perceive
 from vinenav.model.quality import COLOUR_ONLY_BELOW
@@ -30,9 +29,6 @@ from vinenav.runtime import Bus, run_service, setup_logging
 
 log = logging.getLogger("vinenav.perception")
 
-# the topics this process takes and gives (the active cameras' frames in, their paths out); ``vinenav topics --graph`` wires them
-INPUTS = (NAV_STATE, RGBD_TOPIC, JOB)
-OUTPUTS = (PATH,)
 
 
 def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: int = 0, stale_s: float = 0.3,
@@ -65,21 +61,10 @@ def main(weights: str | None, backend: str, cameras: tuple[str, ...], threads: i
         await perceive(bus, model, cameras, stale_s, robot_path, max_hz=max_hz,
                        loader=lambda w: PathModel(w, backend, threads))
 
-    return run_service("perception", run)
+    return run_service("perception", run, node=(INPUTS, OUTPUTS))
 
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_perception(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--weights", help="WEIGHTS.pt or MODEL.onnx (default: the packaged crt weights)")
-    s.add_argument("--backend", choices=cliargs.BACKENDS, default="int8",
-                   help="int8 (default): the network in 8 bits (model/quantize.py); onnx: in fp32; torch: eager")
-    s.add_argument("--cameras", type=cliargs.cameras, default=["front"], help="active cameras until nav/state says otherwise")
-    s.add_argument("--threads", type=int, default=0, help="inference threads (default: the backend's)")
-    s.add_argument("--stale-s", type=float, default=0.3, help="frames older than this give invalid paths")
-    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
-    s.add_argument("--max-hz", type=float, help="answer at most this many frames a second per camera (fault tests)")
 
 
 def run_perception(args: argparse.Namespace) -> int:

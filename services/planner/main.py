@@ -16,17 +16,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from schemas import (
-    CMD_VEL,
-    DGPS,
-    HELP,
-    JOB,
-    NAV_STATE,
-    ODOM,
-    PATH,
-    RGBD_TOPIC,
-    TELEOP,
-)
+from services.planner.node import INPUTS, OUTPUTS
 from vinenav import cliargs
 from vinenav.autonomy.control import ControlParams
 from vinenav.autonomy.persistence import resume_state
@@ -35,9 +25,6 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.planner")
 
-# the topics this process takes and gives (with --field the lane state machine (paths, odometry, low-cost GPS); without, path/front alone); ``vinenav topics --graph`` wires them
-INPUTS = (PATH, ODOM, DGPS, JOB, TELEOP, RGBD_TOPIC)
-OUTPUTS = (CMD_VEL, NAV_STATE, HELP)
 
 
 def main(control: ControlParams | None = None) -> int:
@@ -45,7 +32,7 @@ def main(control: ControlParams | None = None) -> int:
     async def run(bus: Bus) -> None:
         await plan(bus, control or ControlParams())
 
-    return run_service("planner", run)
+    return run_service("planner", run, node=(INPUTS, OUTPUTS))
 
 
 # ------------------------------------------------------------------------ the whole vineyard
@@ -65,31 +52,10 @@ def main_navigate(field_path: str, first: str | None, count: int | None, skip: i
                 log.warning("%s (%s %s)", why, nav.mem.state.name, nav.lane_id())
         await supervise(bus, nav, exit_when_done, require=require, state_file=state_file, new_nav=new_nav)
 
-    return run_service("planner", run)
+    return run_service("planner", run, node=(INPUTS, OUTPUTS))
 
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_planner(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--offset", type=float, help="lateral setpoint, m left of the lane centre (control.offset_setpoint_m)")
-    s.add_argument("--v-max", type=float, help="top speed, m/s (control.v_max_mps, default 0.8)")
-    s.add_argument("--params", metavar="NAV.yaml", help="the navigation parameters (any left out keep their defaults; "
-                   "--print-params lists them)")
-    s.add_argument("--print-params", action="store_true", help="print every navigation parameter at its default, "
-                   "with unit and meaning, as a --params file, and exit")
-    s.add_argument("--field", help="FIELD.geojson: drive the lane sequence with the lane state machine "
-                   "(without: track the lane ahead with the front camera)")
-    s.add_argument("--lanes", default="all", help="with --field: A-B, lanes A to B in driving order (default all)")
-    s.add_argument("--skip", type=int, default=0, help="with --field: lanes skipped at each switch")
-    s.add_argument("--exit-when-done", action="store_true", help="with --field: exit after the last lane")
-    s.add_argument("--require", default="", help="services the robot drives on (e.g. perception,camera): "
-                   "if one dies the base is stopped at once until it is back")
-    s.add_argument("--state-file", help="with --field: keep where the sequence stands here; a restarted planner "
-                   "carries on from it")
-    s.add_argument("--help-resume", choices=["auto", "person"], default="auto", help="with --field: what ends a "
-                   "help request: the front camera seeing the lane again or a person's resume (auto, default), or "
-                   "only a person's (vinenav job resume)")
 
 
 def _params(args: argparse.Namespace):

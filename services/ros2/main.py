@@ -24,29 +24,14 @@ from __future__ import annotations
 import argparse
 import logging
 
-from schemas import CMD_VEL, DGPS, ESTOP, HEARTBEAT, ODOM, RGBD_TOPIC
-from vinenav.recording.ros2 import GatewayMap, bridge, parse_camera, ros_key
+from services.ros2.node import INPUTS, OUTPUTS
+from vinenav.recording.ros2 import GatewayMap, bridge
 from vinenav.runtime import Bus, run_service
-from vinenav.runtime.estop import deadman_argument
 
 log = logging.getLogger("vinenav.ros2")
 
-INPUTS = (CMD_VEL, ESTOP, HEARTBEAT)
-OUTPUTS = (ODOM, DGPS, RGBD_TOPIC, ESTOP)
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_ros2(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--cmd-vel", metavar="KEY", type=ros_key, help="the robot's geometry_msgs/Twist command topic "
-                   "(its ROS name, /a200_0000/cmd_vel, or its Zenoh key, a200_0000/cmd_vel)")
-    s.add_argument("--odom", metavar="KEY", type=ros_key, help="its nav_msgs/Odometry topic")
-    s.add_argument("--fix", metavar="KEY", type=ros_key, help="its sensor_msgs/NavSatFix topic (-> gps/dgps)")
-    s.add_argument("--camera", action="append", type=parse_camera, metavar="CAM=COLOR,DEPTH,INFO",
-                   help="a camera's colour Image, aligned 16UC1 depth Image and CameraInfo keys; repeatable")
-    s.add_argument("--robot", help="robot description YAML (its track integrates the wheel travel)")
-    s.add_argument("--stale", type=float, default=0.5, help="no cmd_vel this long: zero twists (default 0.5 s)")
-    deadman_argument(s)
 
 
 def run_ros2(args: argparse.Namespace) -> int:
@@ -62,4 +47,4 @@ def run_ros2(args: argparse.Namespace) -> int:
     async def run(bus: Bus) -> None:
         await bridge(bus, m, track)
 
-    return run_service("ros2", run)
+    return run_service("ros2", run, node=(INPUTS, OUTPUTS))

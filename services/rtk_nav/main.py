@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from schemas import CMD_VEL, NAV_STATE, RTK
+from services.rtk_nav.node import INPUTS, OUTPUTS
 from vinenav import cliargs
 from vinenav.autonomy.rtk_follower import FollowerParams
 from vinenav.autonomy.rtk_route import navigate
@@ -22,9 +22,6 @@ from vinenav.runtime import Bus, run_service
 
 log = logging.getLogger("vinenav.rtk_nav")
 
-# the topics this process takes and gives (the RTK fix in, commands and the lane state out); ``vinenav topics --graph`` wires them
-INPUTS = (RTK,)
-OUTPUTS = (CMD_VEL, NAV_STATE)
 def main(field_path: str, lane_ids: list[str] | None = None, exit_when_done: bool = False,
          cameras: tuple[str, ...] = ("front",), params: FollowerParams | None = None,
          robot_path: str | None = None) -> int:
@@ -34,19 +31,10 @@ def main(field_path: str, lane_ids: list[str] | None = None, exit_when_done: boo
         if f.p.excursion_every_m > 0:
             log.info("%d heading excursions", f.excursions_done)
 
-    return run_service("rtk_nav", run)
+    return run_service("rtk_nav", run, node=(INPUTS, OUTPUTS))
 
 
 # ---------------------------------------------------------------------------- the command line
-
-
-def arguments_rtk_nav(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--field", required=True, help="FIELD.geojson")
-    s.add_argument("--lanes", help="comma-separated lane ids in driving order, or 'all' (default: all, in order)")
-    s.add_argument("--exit-when-done", action="store_true", help="exit after the last lane (in simulation too)")
-    s.add_argument("--cameras", default="front", help="cameras to keep active in nav/state, comma-separated, or 'none'")
-    cliargs.excursion_args(s, default_every=0.0)
-    s.add_argument("--robot", help="robot description YAML (default: the packaged Husky)")
 
 
 def run_rtk_nav(args: argparse.Namespace) -> int:

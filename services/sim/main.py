@@ -29,28 +29,12 @@ from __future__ import annotations
 
 import sys
 
-from schemas import (
-    BASE_STATUS,
-    CLOCK,
-    CMD_VEL,
-    DGPS,
-    ESTOP,
-    HEARTBEAT,
-    NAV_STATE,
-    ODOM,
-    RGBD_TOPIC,
-    RTK,
-    SIM_EVENT,
-    SIM_TRUTH,
-)
+from services.sim.node import INPUTS, OUTPUTS
 from vinenav.runtime import Bus, run_service
 from vinenav.sim.core import SimOptions, Simulator
 from vinenav.sim.loop import parse_faults, run_sim
 from vinenav.sim.spec import SpecError, VineyardSpec, load_spec
 
-# the topics this process takes and gives (the simulator: the base's commands and the active cameras in; clock, cameras, receivers, odometry, truth out); ``vinenav topics --graph`` wires them
-INPUTS = (CMD_VEL, NAV_STATE, ESTOP, HEARTBEAT)
-OUTPUTS = (CLOCK, RGBD_TOPIC, RTK, DGPS, ODOM, BASE_STATUS, SIM_TRUTH, SIM_EVENT)
 
 def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,
          always_cams: tuple[str, ...] = (), seed: int | None = None, faults: list[str] | None = None,
@@ -69,7 +53,7 @@ def main(spec: VineyardSpec, mode: str, width: int, height: int, duration_s: flo
         finally:
             sim.close()
 
-    return run_service("sim", run)
+    return run_service("sim", run, node=(INPUTS, OUTPUTS))
 
 
 def run_cli(spec_arg: str, mode: str, width: int, height: int, duration_s: float | None, start_lane: int,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import re
 import shlex
 import sys
@@ -77,7 +78,8 @@ def _node(service: str, spec) -> Node:
         module = next((m for n, m, _ in COMMANDS if n == cmd), "")
     if not module.startswith("services."):
         return node  # an offline tool (make-vineyard, listen, ...): no topics it must be fed
-    mod = importlib.import_module(module)
+    contract = module.rpartition(".")[0] + ".node"  # the process's contract: light, no torch
+    mod = importlib.import_module(contract if importlib.util.find_spec(contract) else module)
     node.inputs += [t.keyexpr for t in getattr(mod, "INPUTS", ())]
     node.outputs += [t.keyexpr for t in getattr(mod, "OUTPUTS", ())]
     return node

@@ -27,6 +27,7 @@ from typing import Generic, TypeVar
 import zenoh
 
 from schemas import (
+    CLOCK,
     HEALTH_KEYEXPR,
     WIRE_ENCODING,
     Congestion,
@@ -292,6 +293,35 @@ class ServiceWatch:
         return service in self.lost_at
 
 
+class UndeclaredTopic(RuntimeError):
+    """A process asked for a publisher or a subscription its node does not declare."""
+
+
+@dataclass(frozen=True)
+class Contract:
+    """What a process declares it takes (``INPUTS``) and gives (``OUTPUTS``), its
+    ``services/<name>/node.py``. A bus under a contract hands out only those: any other typed
+    publisher or subscription raises :class:`UndeclaredTopic` (a process creates its publishers
+    and subscriptions as it starts, so it fails at start, naming the topic). The simulator's
+    ``clock`` is the runtime's own (a service on ``VINENAV_CLOCK=sim`` follows it) and is always
+    allowed; raw key expressions (the recorder's and the replay's) are not topics and not held."""
+
+    service: str
+    inputs: frozenset[str]
+    outputs: frozenset[str]
+
+    @classmethod
+    def of(cls, service: str, inputs, outputs) -> Contract:
+        return cls(service, frozenset(t.keyexpr for t in inputs), frozenset(t.keyexpr for t in outputs))
+
+    def check(self, topic: Topic, as_input: bool) -> None:
+        declared, what, where = (self.inputs, "subscribes to", "INPUTS") if as_input else \
+            (self.outputs, "publishes", "OUTPUTS")
+        if topic.keyexpr not in declared and not (as_input and topic is CLOCK):
+            raise UndeclaredTopic(f"{self.service} {what} {topic.keyexpr}, which its {where} do not declare "
+                                  f"(services/{self.service}/node.py: {', '.join(sorted(declared)) or 'none'})")
+
+
 class Bus(ABC):
     """Typed pub/sub plus liveliness; subclasses provide the transport."""
 
@@ -299,6 +329,7 @@ class Bus(ABC):
         self.clock: Clock = clock or MonotonicClock()
         self._closers: list[Callable[[], None]] = []
         self._closed = False
+        self.contract: Contract | None = None  # set by the runtime for a process (run_service's node)
 
     # ------------------------------------------------------------ transport hooks
     @abstractmethod
@@ -338,12 +369,16 @@ class Bus(ABC):
 
     # ------------------------------------------------------------ typed API
     def publisher(self, topic: Topic, **params: str) -> Publisher:
+        if self.contract is not None:
+            self.contract.check(topic, as_input=False)
         key = topic.key(**params)
         put, matching, undeclare = self._declare_publisher(key, topic)
         self._closers.append(undeclare)
         return Publisher(topic, key, put, matching, self.clock, undeclare, self._parts_sender(put))
 
     def subscribe(self, topic: Topic, depth: int | None = None, **params: str) -> Subscription:
+        if self.contract is not None:
+            self.contract.check(topic, as_input=True)
         keyexpr = _key_for(topic, params)
         if depth is None:
             # keep-newest means one slot per key: a wildcard over N cameras keeps N

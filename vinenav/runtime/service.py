@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 from schemas import CLOCK
 from vinenav.runtime import shm
 from vinenav.runtime.alloc import trim
-from vinenav.runtime.bus import Bus, ZenohBus
+from vinenav.runtime.bus import Bus, Contract, ZenohBus
 from vinenav.runtime.clock import Clock, MonotonicClock, SteppedClock
 from vinenav.runtime.config import ZenohConfigError, ZenohOptions, env_int, open_session
 
@@ -110,9 +110,12 @@ def set_niceness(value: str | None) -> int | None:
 
 
 def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | None = None,
-                zenoh: ZenohOptions | None = None) -> int:
-    """Process entry point. Returns the exit code: 0 when stopped by a signal or done, 1 on error."""
+                zenoh: ZenohOptions | None = None, node: tuple | None = None) -> int:
+    """Process entry point. Returns the exit code: 0 when stopped by a signal or done, 1 on error.
+    ``node``: the process's (INPUTS, OUTPUTS) from its ``services/<name>/node.py``; its bus then
+    hands out only those (``bus.Contract``), and anything else fails the process at start."""
     setup_logging()
+    contract = Contract.of(name, *node) if node is not None else None
     name = os.environ.get("VINENAV_SERVICE_NAME", name)
     try:
         set_niceness(os.environ.get("VINENAV_NICE"))
@@ -123,6 +126,7 @@ def run_service(name: str, main: Callable[[Bus], Awaitable[None]], clock: str | 
         log.error("%s: %s", name, e)
         return 2
     bus = ZenohBus(session, clk)
+    bus.contract = contract
     code = 0
 
     async def amain() -> None:
