@@ -93,3 +93,11 @@ def test_functions_are_short_and_the_command_line_is_a_table():
                 long.append(f"{p.relative_to(ROOT)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)")
     assert not long, "functions over 80 lines:\n" + "\n".join(long)
     assert len((ROOT / "vinenav" / "cli.py").read_text().splitlines()) < 120
+
+
+def test_the_perception_doc_is_a_reference_with_its_results_log_beside_it():
+    """docs/perception.md says what the code does now, in at most 250 lines; what was measured,
+    and the candidates' histories, are in the results log beside it, which it names."""
+    ref = (ROOT / "docs" / "perception.md").read_text()
+    assert len(ref.splitlines()) <= 250
+    assert "perception-results.md" in ref and (ROOT / "docs" / "perception-results.md").is_file()

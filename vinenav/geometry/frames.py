@@ -1,6 +1,6 @@
 """Rigid transforms between the world (ENU), ``base_link`` and the camera optical frames.
 
-Conventions (DESIGN.md, Frames): ENU world; ``base_link`` x forward, y left, z up; attitude as
+Conventions (these are the whole stack's; docs/backbone.md): ENU world; ``base_link`` x forward, y left, z up; attitude as
 ROS roll (left side up positive), pitch (nose down positive) and ENU yaw (counter-clockwise from
 east), composed R = Rz(yaw) Ry(pitch) Rx(roll). ``gps/rtk`` carries roll/pitch in this
 convention and the azimuth clockwise from north (``geo.heading_to_yaw`` converts it).

@@ -1,6 +1,6 @@
 """Automatic annotation: every front frame of an RTK drive labelled with the lane it shows.
 
-For each frame (DESIGN.md, Method; the paper's x_c = P [R|t] x_w):
+For each frame (docs/annotation.md; the paper's x_c = P [R|t] x_w):
 1. the base pose at the frame time is interpolated between the ``gps/rtk`` fixes around it
    (position linearly, attitude on unwrapped angles), after the camera/GNSS time offset; the
    INS lever arm of the robot description is taken off; the fixes are first smoothed offline

@@ -1,6 +1,6 @@
 """WGS84 <-> local ENU (east, north, up) metres around a datum, through pyproj.
 
-The world frame of vinenav is the ENU frame of the field map's datum (DESIGN.md, Frames).
+The world frame of vinenav is the ENU frame of the field map's datum (vinenav/geometry/frames.py).
 """
 
 from __future__ import annotations

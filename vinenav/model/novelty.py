@@ -15,7 +15,7 @@ mid-lane and at the lane end, as rendered against in the looks no training drew,
 ``style.HELD_OUT_LOOKS``; the packaged c4 candidate, 100 frames each, 1360 training frames): the
 area under the ROC curve of rendered against held-out looks was 0.85 for the last stage's average
 (the first version of this score), 0.77-0.79 for its nearest neighbours (cosine, k 1-20), 0.96
-for the third stage's statistics and 0.98 for the second's (docs/perception.md).
+for the third stage's statistics and 0.98 for the second's (docs/perception-results.md).
 
 It is stored beside the weights as ``<weights>.novelty.npz`` (the weights' sha256 in it, so that
 retrained weights do not use another network's statistics), made by ``vinenav novelty fit``, and

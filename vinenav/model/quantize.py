@@ -4,7 +4,7 @@ Weights in int8 per output channel, activations in uint8 per tensor (QDQ format,
 the activations from min-max over calibration frames), the rest of the graph as the fp32
 export (``infer.export_onnx``). On this machine's AVX2 cores one pass takes about 0.6 of the
 fp32 pass's time; the heatmaps stay within a few hundredths of the fp32 ones (the figures:
-docs/perception.md, "Within the robot's budget").
+docs/perception-results.md, "Within the robot's budget").
 
 The calibration frames are rendered, never read from a dataset: every camera of the robot
 mid-lane and near a lane's end in random vineyards of the training seeds (``SEEDS``: 300 on,
