@@ -28,7 +28,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${FAULT_OUT:-runs/faults/run}/vineyard/field.geojson --lanes 1-2 --require perception --state-file ${FAULT_OUT:-runs/faults/run}/planner-state.json ${FAULT_PLANNER:-}
+    command: vinenav planner --field ${FAULT_OUT:-runs/faults/run}/vineyard/field.geojson --lanes 1-2 --require perception --state-file ${FAULT_OUT:-runs/faults/run}/planner-state.json --params ${NAV_PARAMS:-compose/params/navigation.yaml} ${FAULT_PLANNER:-}
     environment:
       VINENAV_CLOCK: sim
     restart: always

@@ -45,7 +45,7 @@ services:
     depends_on:
       camera: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0} --require perception,camera --state-file ${STATE_FILE:-runs/robot/planner-state.json}
+    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0} --require perception,camera --state-file ${STATE_FILE:-runs/robot/planner-state.json} --params ${NAV_PARAMS:-compose/params/navigation.yaml}
     environment:
       VINENAV_CLOCK: monotonic
     restart: always

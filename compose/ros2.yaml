@@ -21,7 +21,7 @@ services:
       VINENAV_CLOCK: monotonic
     restart: always
   planner:
-    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0}
+    command: vinenav planner --field ${FIELD:?FIELD=the field map, FIELD.geojson} --lanes ${LANES:-all} --skip ${SKIP:-0} --params ${NAV_PARAMS:-compose/params/navigation.yaml}
     environment:
       VINENAV_CLOCK: monotonic
     restart: on-failure:3

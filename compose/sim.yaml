@@ -32,7 +32,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${NAV_OUT:-runs/sim}/vineyard/${NAV_FIELD_NAME:-field.geojson} --lanes ${NAV_LANES:-all} --skip ${NAV_SKIP:-0} --exit-when-done
+    command: vinenav planner --field ${NAV_OUT:-runs/sim}/vineyard/${NAV_FIELD_NAME:-field.geojson} --lanes ${NAV_LANES:-all} --skip ${NAV_SKIP:-0} --exit-when-done --params ${NAV_PARAMS:-compose/params/navigation.yaml}
     environment:
       VINENAV_CLOCK: sim
     depends_on:

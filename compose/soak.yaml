@@ -28,7 +28,7 @@ services:
     depends_on:
       sim: {condition: service_healthy}
   planner:
-    command: vinenav planner --field ${SOAK_OUT:-runs/soak}/vineyard/field.geojson --lanes all --require perception
+    command: vinenav planner --field ${SOAK_OUT:-runs/soak}/vineyard/field.geojson --lanes all --require perception --params ${NAV_PARAMS:-compose/params/navigation.yaml}
     environment:
       VINENAV_CLOCK: sim
     depends_on:

@@ -53,3 +53,18 @@ def test_the_table_in_docs_is_the_code_s():
     table = re.search(r"<!-- params-table -->\n(.*?)\n<!-- /params-table -->", doc, re.S).group(1)
     assert table == params_table()
     assert "| `supervisor.centred_offset_m` | 0.25 | m |" in table
+
+
+def test_the_committed_navigation_file_is_the_code_s_and_every_compose_planner_takes_it():
+    """compose/params/navigation.yaml is the whole parameter set at the code's defaults
+    (regenerate it with ``vinenav planner --print-params > compose/params/navigation.yaml``),
+    and every compose file that runs the lane state machine passes it."""
+    from vinenav.autonomy.navigator import NavParams
+
+    committed = ROOT / "compose" / "params" / "navigation.yaml"
+    assert committed.read_text() == params_yaml()
+    assert load_params(committed) == NavParams()
+    for f in sorted((ROOT / "compose").glob("*.yaml")):
+        for line in f.read_text().splitlines():
+            if "vinenav planner --field" in line:
+                assert "--params ${NAV_PARAMS:-compose/params/navigation.yaml}" in line, f.name

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from vinenav.autonomy import speed
-from vinenav.autonomy.control import ControlParams, LineFilter, RateLimiter, track
+from vinenav.autonomy.control import ControlParams, FilterParams, LineFilter, RateLimiter, track
 from vinenav.model.quality import accepted, unsure
 
 
@@ -19,15 +19,16 @@ class LaneTracker:
     """The controller with its memory: the last path, since when there is none, rate limits."""
 
     def __init__(self, params: ControlParams | None = None, slow_after_s: float = 1.0, stop_after_s: float = 3.0,
-                 fuse: bool = True):
+                 fuse: bool = True, filter_params: FilterParams | None = None, slow_scale: float = 0.3,
+                 unsure_scale: float = 0.5):
         self.p = params or ControlParams()
         self.lim = RateLimiter(self.p)
-        self.filter = LineFilter() if fuse else None
+        self.filter = LineFilter(filter_params) if fuse else None
         self.slow_after_s, self.stop_after_s = slow_after_s, stop_after_s
         self.line: tuple[float, float, float] | None = None  # psi, c, curvature
         self.conf = 0.0
-        self.slow_scale = 0.3
-        self.unsure_scale = 0.5
+        self.slow_scale = slow_scale
+        self.unsure_scale = unsure_scale
         self.last_good_ns: int | None = None
         self.last_ns: int | None = None
         self.limited_by = ""  # the speed constraint that bound the last step (speed.py), "" for none

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 
 from schemas import LaneState, NavState
 from vinenav.autonomy import speed
-from vinenav.autonomy.control import ControlParams
+from vinenav.autonomy.control import ControlParams, FilterParams
 from vinenav.autonomy.dgps_gate import DgpsGate, GateParams
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.supervisor import (
@@ -78,13 +78,19 @@ class NavParams:
     # the depth also lost reads open for a few tenths of a metre)
     rise_open_m: float = 0.6
     resume_s: float = 1.0
+    # the lane line fused over time from every camera's path (control.LineFilter)
+    filter: FilterParams = field(default_factory=FilterParams)
+    tracker_slow_scale: float = 0.3  # the lane tracker's speed share after supervisor.slow_after_s with no path
+    tracker_unsure_scale: float = 0.5  # ... and with paths under the calibration's slow-down
 
 
 class Navigator:
     def __init__(self, fm: FieldMap, plan: Plan, params: NavParams | None = None):
         self.fm, self.plan = fm, plan
         self.p = params or NavParams()
-        self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s)
+        self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s,
+                                   filter_params=self.p.filter, slow_scale=self.p.tracker_slow_scale,
+                                   unsure_scale=self.p.tracker_unsure_scale)
         self.limited_by = ""  # tracking: the speed constraint (speed.py) that bound the last command
         self.mem = Memory()
         self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames, self.p.rise_structure_below,

@@ -65,5 +65,7 @@ def run_compose(name: str, env: dict[str, str], prog: str, what: str) -> int:
     except ComposeError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
+    # the planner's parameters: the committed compose/params/navigation.yaml beside the compose file found
+    os.environ.setdefault("NAV_PARAMS", str(path.parent / "params" / "navigation.yaml"))
     print(f"{prog}: {what}: {', '.join(compose.services)} from {path}", flush=True)
     return asyncio.run(Launcher(compose, path.parent, abort_on_exit=True).run())
