@@ -67,3 +67,40 @@ def test_the_navigator_names_its_own_caps():
         v, _ = nav._command(Action("track", "front", speed_scale=0.25), {"front": _path(t)}, t)
     assert nav.limited_by == "state" and v == pytest.approx(0.2)
     assert nav.tracker.limited_by == ""
+
+
+def test_a_path_its_calibration_refuses_is_ignored_by_every_consumer():
+    """One judgement (quality.usable): a confident path whose p_right is under its floor is, for
+    the lane state machine, the tracker that steers and the planner without a field, exactly no
+    path; the same path above the floor is taken by all three (so the check can fail)."""
+    from test_failsafe import _path
+    from test_navigate import FM
+
+    from vinenav.autonomy.lane_tracker import LaneTracker
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.model.quality import usable
+
+    def refused(t):
+        return _path(t).model_copy(update={"heading_rad": 0.2, "offset_m": 0.3, "p_right": 0.5, "floor": 0.9,
+                                           "slow_below": 0.95})
+
+    def taken(t):
+        return refused(t).model_copy(update={"p_right": 0.97})
+
+    assert not usable(refused(0)) and usable(taken(0))
+
+    def drive(make):
+        """(navigator's commands and states, tracker's commands) over 3 s of paths from ``make``."""
+        nav, tr, out = Navigator(FM, plan_sequence(FM, "L1", 2)), LaneTracker(), []
+        for k in range(45):
+            t = int(k * 1e9 / 15)
+            paths = {} if make is None else {"front": make(t)}
+            v, w, st = nav.step(t, paths)
+            tv, tw, status = tr.step(paths.get("front"), t)
+            out.append((round(v, 9), round(w, 9), st.state, st.reason, round(tv, 9), round(tw, 9), status))
+        return out
+
+    none, no, yes = drive(None), drive(refused), drive(taken)
+    assert no == none  # refused: the same as no path at all, in every consumer
+    assert yes != none and any(s[6] == "tracking" for s in yes)  # taken: the tracker steers on it

@@ -12,7 +12,7 @@ import numpy as np
 
 from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams, FilterParams, LineFilter, RateLimiter, track
-from vinenav.model.quality import accepted, unsure
+from vinenav.model.quality import UNCALIBRATED_FLOOR, unsure, usable
 
 
 class LaneTracker:
@@ -20,7 +20,7 @@ class LaneTracker:
 
     def __init__(self, params: ControlParams | None = None, slow_after_s: float = 1.0, stop_after_s: float = 3.0,
                  fuse: bool = True, filter_params: FilterParams | None = None, slow_scale: float = 0.3,
-                 unsure_scale: float = 0.5):
+                 unsure_scale: float = 0.5, min_confidence: float = UNCALIBRATED_FLOOR):
         self.p = params or ControlParams()
         self.lim = RateLimiter(self.p)
         self.filter = LineFilter(filter_params) if fuse else None
@@ -29,6 +29,7 @@ class LaneTracker:
         self.conf = 0.0
         self.slow_scale = slow_scale
         self.unsure_scale = unsure_scale
+        self.min_confidence = min_confidence
         self.last_good_ns: int | None = None
         self.last_ns: int | None = None
         self.limited_by = ""  # the speed constraint that bound the last step (speed.py), "" for none
@@ -62,8 +63,8 @@ class LaneTracker:
         got = 0
         unsure_seen = False
         for path in path if isinstance(path, (list, tuple)) else [path]:
-            if path is None or not path.valid or not path.found or not accepted(path):
-                continue  # a path its calibration refuses is no path
+            if not usable(path, self.min_confidence):
+                continue  # a path refused (by its calibration, or under the constant floor) is no path
             unsure_seen = unsure_seen or unsure(path)
             used = True
             if self.filter is not None:

@@ -48,7 +48,7 @@ from vinenav.autonomy.supervisor import (
 from vinenav.geometry.depth import DepthRise
 from vinenav.mapping.fieldmap import FieldMap
 from vinenav.mapping.geo import wrap_angle
-from vinenav.model.quality import UNCALIBRATED_FLOOR, accepted
+from vinenav.model.quality import UNCALIBRATED_FLOOR, usable
 
 TICK_NS = round(1e9 / 15)
 SWITCHING = (LaneState.TURN_OUT, LaneState.TRANSIT, LaneState.TURN_IN)
@@ -90,7 +90,7 @@ class Navigator:
         self.p = params or NavParams()
         self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s,
                                    filter_params=self.p.filter, slow_scale=self.p.tracker_slow_scale,
-                                   unsure_scale=self.p.tracker_unsure_scale)
+                                   unsure_scale=self.p.tracker_unsure_scale, min_confidence=self.p.min_confidence)
         self.limited_by = ""  # tracking: the speed constraint (speed.py) that bound the last command
         self.mem = Memory()
         self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames, self.p.rise_structure_below,
@@ -176,7 +176,7 @@ class Navigator:
                 prev = self.path_interval_s.get(cam, dt)
                 self.path_interval_s[cam] = prev + 0.3 * (dt - prev)
             self._last_ref[cam] = max(p.ref_stamp_ns, last or 0)
-        if p is not None and p.valid and p.found and p.confidence >= self.p.min_confidence and accepted(p):
+        if usable(p, self.p.min_confidence):
             self.last_good[cam] = now_ns
             return PathObs(True, p.heading_rad, p.offset_m, p.confidence, 0.0)
         ref = max(self.last_good.get(cam, -(10**18)), self.since.get(cam, now_ns), self.t0)

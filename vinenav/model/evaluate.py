@@ -40,7 +40,7 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
     by as much."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.mapping.geo import wrap_angle
-    from vinenav.model.quality import acceptance_floor, taken_confidence
+    from vinenav.model.quality import acceptance_floor, usable
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
@@ -84,7 +84,7 @@ def evaluate(spec_arg: str, model, rate_radps: float = 0.25, lane: int | None = 
                 psi = float(wrap_angle(s.yaw - lane_yaw))
                 true_off = (sim.field.lane_center_y(k) - yf) / math.cos(psi)
                 rows.append((h, det, path.found, path.confidence, path.offset_m - true_off if path.found else math.nan))
-                acc = bool(path.found and taken_confidence(path) >= acceptance_floor(cal, path))
+                acc = usable(path)  # the navigator's one judgement (quality.usable)
                 bad = acc and (abs(det - h) > WRONG_DEG or abs(path.offset_m - true_off) > WRONG_M)
                 judged.append((acc, bad))
                 if worst and path.found:

@@ -278,6 +278,15 @@ def accepted(msg) -> bool:
     return p is None or p >= getattr(msg, "floor", 0.0)
 
 
+def usable(msg, min_confidence: float = UNCALIBRATED_FLOOR) -> bool:
+    """The one judgement of a path that every consumer makes (the lane state machine, the lane
+    tracker's steering, the planner without a field): a valid path, found, at or above the
+    constant floor ``min_confidence`` (``NavParams.min_confidence``, for uncalibrated weights),
+    and not refused by its calibration (``accepted``)."""
+    return (msg is not None and bool(getattr(msg, "valid", True)) and bool(msg.found)
+            and msg.confidence >= min_confidence and accepted(msg))
+
+
 def unsure(msg) -> bool:
     """Accepted, but below the calibration's slow-down: the robot goes slower on it."""
     p = getattr(msg, "p_right", None)
