@@ -104,4 +104,4 @@ class Lines:
 
 def pytest_addoption(parser):
     parser.addoption("--update-references", action="store_true",
-                     help="process replay: write the outputs as the new references (tests/data/replay/reference.json)")
+                     help="process replay: write the outputs as the new references (vinenav/data/replay/reference.json)")

@@ -1,9 +1,9 @@
-"""Process replay: the segment (recorded from its seed by the simulator, 7 s) through perception and
-the planner in lockstep, compared with the committed references (tests/data/replay/reference.json)
-within per-field tolerances, and with the live run that recorded it.
+"""Process replay: the committed segment (vinenav/data/replay/, recorded from its seed) through
+perception and the planner, each alone and together, in lockstep, compared with the committed
+references within per-field tolerances, and with the live run that recorded the segment.
 
 A change to the model, the path extraction, the controller or the state machine fails here and is
-accepted, as a reviewed diff of reference.json, with
+accepted, as a reviewed diff of vinenav/data/replay/reference.json, with
 ``pytest tests/test_process_replay.py --update-references`` (or ``vinenav process-replay --update``).
 """
 
@@ -11,65 +11,77 @@ from __future__ import annotations
 
 import copy
 import json
+import subprocess
+import sys
 from dataclasses import replace
 
 import pytest
 
 from vinenav.experiments.process_replay import (
     DATA,
-    LIVE,
     REFERENCE,
+    REPLAYS,
     compare,
-    record_segment,
+    live_outputs,
     replay_segment,
 )
 
 
 @pytest.fixture(scope="module")
-def segment(tmp_path_factory):
-    d = tmp_path_factory.mktemp("replay")
-    record_segment(d)
-    return d
-
-
-@pytest.fixture(scope="module")
-def replayed(segment):
-    return replay_segment(segment)
+def replayed():
+    return {name: replay_segment(alone=name) for name in REPLAYS}
 
 
 @pytest.mark.integration
-def test_replay_reproduces_the_references(segment, replayed, request):
+def test_each_process_alone_and_the_stack_reproduce_the_references(replayed, request):
     ref_path = DATA / REFERENCE
     if request.config.getoption("--update-references"):
-        ref_path.write_text(json.dumps(replayed, indent=0) + "\n")
+        ref_path.write_text(json.dumps(replayed["stack"], indent=0) + "\n")
     ref = json.loads(ref_path.read_text())
-    assert len(replayed["paths"]) == len(ref["paths"]) == 60  # every frame answered
-    assert len(replayed["commands"]) == 60 and [c["ref_stamp_ns"] for c in replayed["commands"]] == \
-        [p["stamp_ns"] for p in replayed["paths"]]  # lockstep: one command per frame, for that frame
-    assert not compare(replayed, json.loads((segment / LIVE).read_text()))  # the replay is the live run
-    diffs = compare(replayed, ref)
-    assert not diffs, "\n".join(diffs[:20]) + "\n(accept with: pytest tests/test_process_replay.py --update-references)"
+    stack = replayed["stack"]
+    assert len(stack["paths"]) == len(ref["paths"]) == 60  # every frame answered
+    assert len(stack["commands"]) == 60 and [c["ref_stamp_ns"] for c in stack["commands"]] == \
+        [p["stamp_ns"] for p in stack["paths"]]  # lockstep: one command per frame, for that frame
+    assert not compare(stack, live_outputs())  # the replay is the live run
+    for name, got in replayed.items():
+        assert set(got) == set(REPLAYS[name].outputs)
+        diffs = compare(got, ref, REPLAYS[name].tolerances())
+        assert not diffs, name + ":\n" + "\n".join(diffs[:20]) + "\n(accept with: pytest tests/test_process_replay.py --update-references)"
 
 
 @pytest.mark.integration
-def test_a_changed_controller_shows_up(segment, replayed):
-    """A softer lateral gain changes the commands beyond the tolerances; the paths stay."""
+def test_a_changed_controller_shows_up_in_the_planner_alone_and_not_in_perception(replayed):
+    """A softer lateral gain changes the planner's commands beyond the tolerances; perception
+    replayed alone, fed the recorded commands, gives the same paths."""
     from vinenav.autonomy.control import ControlParams
     from vinenav.autonomy.navigator import NavParams
 
-    soft = replay_segment(segment, nav_params=NavParams(control=replace(ControlParams(), natural_freq=0.4)))
-    diffs = compare(soft, replayed)
+    soft = NavParams(control=replace(ControlParams(), natural_freq=0.4))
+    diffs = compare(replay_segment(nav_params=soft, alone="planner"), replayed["planner"],
+                    REPLAYS["planner"].tolerances())
     assert any(d.startswith("commands[") and ".angular_radps" in d for d in diffs)
-    assert not [d for d in diffs if d.startswith("paths")]
+    assert not compare(replay_segment(nav_params=soft, alone="perception"), replayed["perception"],
+                       REPLAYS["perception"].tolerances())
 
 
 @pytest.mark.integration
 def test_compare_names_the_field_and_the_tolerance(replayed):
-    bent = copy.deepcopy(replayed)
+    stack = replayed["stack"]
+    bent = copy.deepcopy(stack)
     bent["paths"][7]["heading_rad"] += 0.01
     bent["paths"][9]["found"] = not bent["paths"][9]["found"]
     bent["commands"].pop()
-    diffs = compare(bent, replayed)
+    diffs = compare(bent, stack)
     assert any(d.startswith("paths[7].heading_rad") and "tolerance 0.002" in d for d in diffs)
     assert any(d.startswith("paths[9].found") for d in diffs)
     assert "commands: 59 messages, the reference has 60" in diffs
+
+
+@pytest.mark.integration
+def test_the_command_replays_the_committed_segment_from_anywhere(tmp_path):
+    """The segment and references are package data: ``vinenav process-replay`` needs no checkout
+    beside it (run here from an empty folder)."""
+    out = subprocess.run([sys.executable, "-m", "vinenav", "process-replay", "--process", "planner"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "process replay planner" in out.stdout and "0 differences beyond the tolerances" in out.stdout

@@ -1,26 +1,29 @@
-"""Process replay: a short recorded segment through perception and the planner, in lockstep,
-their outputs compared with committed references.
+"""Process replay: a short recorded segment through perception and the planner, each alone and
+together, in lockstep, their outputs compared with committed references.
 
 A change to the path network, the path extraction, the line filter, the controller or the state
-machine then shows up as a reviewed diff of ``tests/data/replay/reference.json`` rather than as
-a surprise in a field trial.
+machine then shows up as a reviewed diff of the references rather than as a surprise in a field
+trial, and the replay of each process alone says which process it is in.
 
-- **The segment** (``record_segment``): the simulator (crt, lane 1, 160x120 cameras: the network
-  input, seed 1) driven by the real perception and planner services in lockstep on the in-memory
-  bus; what the simulator published (camera frames, odometry, GNSS, clock, ...) is recorded to
-  MCAP, with the live run's outputs beside it. It is generated data: made from its seed in 7 s
-  into a cache folder (``~/.cache/vinenav/replay``, ``VINENAV_CACHE``) when missing, never
-  committed. Only the reviewed references, ``tests/data/replay/reference.json``, are.
-- **The replay** (``replay_segment``): ``RecordedSim`` plays the simulator's part from that file
-  through the simulator's own lockstep loop (``run_sim``): each tick's frames, then, once the
-  planner's ``cmd_vel`` covers the tick, that tick's odometry, GNSS and clock. Perception and the
-  planner run unchanged; their ``path/<cam>``, ``cmd_vel`` and ``nav/state`` are collected.
-- **The comparison** (``compare``): per topic and field, within ``TOLERANCES`` (CPU float
-  differences between machines stay far inside them; a changed model or gain does not).
+- **The segment** (``record_segment``, committed: ``vinenav/data/replay/``, 2 MB, installed with
+  the package): the simulator (crt, lane 1, 160x120 cameras: the network input, seed 1) driven for
+  4 s by the real perception and planner in lockstep on the in-memory bus; what the simulator
+  published (camera frames, odometry, GNSS, clock, ...) and what the live perception and planner
+  published (``path/<cam>``, ``cmd_vel``, ``nav/state``), recorded to MCAP. ``--record`` makes it
+  again from its seed (after a simulator change).
+- **The replays** (``REPLAYS``): ``RecordedSim`` plays the simulator's part from the segment
+  through the simulator's own lockstep loop (``run_sim``). Each process's replay names what it is
+  fed and what is compared: ``stack`` (perception and planner together: the sim's outputs in;
+  paths, commands and states out), ``perception`` alone (frames and the recorded ``nav/state`` in,
+  the recorded commands keeping the lockstep; its paths out) and ``planner`` alone (the recorded
+  paths in for each frame, odometry, GNSS, clock; its commands and states out).
+- **The comparison** (``compare``): per topic and field, within the process's tolerances (CPU
+  float differences between machines stay far inside them; a changed model or gain does not).
 
-    vinenav process-replay                       # replay, compare, print the differences
+    vinenav process-replay                       # every process, compared; the differences printed
+    vinenav process-replay --process planner     # one process alone
     vinenav process-replay --update              # accept the new outputs as the references
-    vinenav process-replay --record              # record the segment again (after a simulator change)
+    vinenav process-replay --record --segment-dir DIR   # record the segment again from its seed
 """
 
 from __future__ import annotations
@@ -28,13 +31,15 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "replay"  # the committed references
+DATA = Path(__file__).resolve().parents[1] / "data" / "replay"  # the committed segment and references (package data)
 SEGMENT = "segment.mcap"
 FIELD = "field.geojson"
 REFERENCE = "reference.json"
-LIVE = "live.json"
+LIVE_KEYS = ("path/", "cmd_vel", "nav/state")  # the live perception's and planner's outputs in the segment
 
 # per output (paths: path/<cam>, commands: cmd_vel, states: nav/state changes): field -> absolute
 # tolerance (0: exactly equal)
@@ -42,6 +47,25 @@ TOLERANCES: dict[str, dict[str, float]] = {
     "paths": {"found": 0, "heading_rad": 2e-3, "offset_m": 5e-3, "confidence": 1e-2, "curvature_1pm": 5e-3},
     "commands": {"ref_stamp_ns": 0, "linear_mps": 5e-3, "angular_radps": 5e-3},
     "states": {"state": 0, "lane_id": 0, "active_cameras": 0},
+}
+
+
+@dataclass(frozen=True)
+class ProcessReplay:
+    """A process replayed alone (or the stack): what it is fed from the segment, the outputs
+    compared with the references, and their tolerances."""
+
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    def tolerances(self) -> dict[str, dict[str, float]]:
+        return {k: TOLERANCES[k] for k in self.outputs}
+
+
+REPLAYS = {
+    "stack": ProcessReplay(("cams/*/rgbd", "odom", "gps/rtk", "gps/dgps", "clock"), ("paths", "commands", "states")),
+    "perception": ProcessReplay(("cams/*/rgbd", "nav/state (recorded)", "cmd_vel (recorded)"), ("paths",)),
+    "planner": ProcessReplay(("path/* (recorded)", "odom", "gps/dgps", "clock"), ("commands", "states")),
 }
 
 
@@ -55,9 +79,13 @@ class RecordedSim:
         self.first_clock = None
         self.frames_at: dict[int, list] = {}
         outs: list[tuple[int, object, object]] = []
+        self.live: dict[str, list] = {"paths": [], "commands": [], "states": []}
         for m in read_messages(path):
             msg = decode(m.key, m.payload)
-            if lookup(m.key) is RGBD_TOPIC:
+            if m.key.startswith(LIVE_KEYS):  # what the live perception and planner said: not the sim's
+                self.live["paths" if m.key.startswith("path/") else "commands" if m.key == "cmd_vel" else
+                          "states"].append(msg)
+            elif lookup(m.key) is RGBD_TOPIC:
                 self.frames_at.setdefault(msg.stamp_ns, []).append(msg)
             elif m.key == CLOCK.key() and self.first_clock is None:
                 self.first_clock = msg
@@ -129,9 +157,11 @@ def _recording_tap(sim, writer):
     return TappedSim(sim, on_frames=frames, on_tick=tick, on_clock=lambda m: write(CLOCK.key(), m))
 
 
-async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: int = 1, nav_params=None) -> dict:
+async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: int = 1, nav_params=None,
+                 alone: str = "stack", live: dict | None = None) -> dict:
     """Simulator (or its recording) + perception + planner on the in-memory bus, in lockstep
-    (``launcher.inprocess.run_stack``)."""
+    (``launcher.inprocess.run_stack``); with ``alone`` ``perception`` or ``planner`` the other one
+    is played from ``live`` (the segment's recorded outputs)."""
     from schemas import CAMERAS, CMD_VEL, NAV_STATE, PATH
     from vinenav.autonomy.navigator import Navigator
     from vinenav.autonomy.planner import supervise
@@ -142,10 +172,43 @@ async def _stack(sim, field_path: Path, seconds: float, weights=None, threads: i
 
     fm = load_field_map(field_path)
     nav = Navigator(fm, plan_sequence(fm, "L1", 2), nav_params)
-    model = PathModel(weights, "onnx", threads=threads)
-    bus = await run_stack(sim, lambda b: supervise(b, nav), model, ("front",), seconds, timeout_s=30 + 20 * seconds)
+    model = None if alone == "planner" else PathModel(weights, "onnx", threads=threads)
+    controller = (lambda b: _recorded_planner(b, live)) if alone == "perception" else (lambda b: supervise(b, nav))
+    perception = (lambda b: _recorded_perception(b, live)) if alone == "planner" else None
+    bus = await run_stack(sim, controller, model, ("front",), seconds, timeout_s=30 + 20 * seconds,
+                          perception=perception)
     return {"paths": [m for c in CAMERAS for m in bus.messages(PATH, cam=c)],
             "commands": bus.messages(CMD_VEL), "states": bus.messages(NAV_STATE)}
+
+
+async def _recorded_perception(bus, live: dict) -> None:
+    """Perception played from the segment: for each camera frame, the path the live run gave it."""
+    from schemas import PATH, RGBD_TOPIC
+
+    by_frame = {(p.camera, p.ref_stamp_ns): p for p in live["paths"]}
+    frames = bus.subscribe(RGBD_TOPIC)  # every camera
+    pubs: dict = {}
+    while True:
+        f = await frames.recv()
+        p = by_frame.get((f.camera, f.stamp_ns))
+        if p is not None:
+            pubs.setdefault(f.camera, bus.publisher(PATH, cam=f.camera)).publish(p)
+
+
+async def _recorded_planner(bus, live: dict) -> None:
+    """The planner played from the segment: its states up to each path, and the command the live
+    run gave that path's frame (what keeps the simulator's lockstep going)."""
+    from schemas import CMD_VEL, NAV_STATE, PATH
+
+    cmds = {c.ref_stamp_ns: c for c in live["commands"]}
+    states = sorted(live["states"], key=lambda st: st.stamp_ns)
+    paths, cmd_pub, nav_pub = bus.subscribe(PATH), bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
+    while True:
+        p = await paths.recv()
+        while states and states[0].stamp_ns <= p.ref_stamp_ns:
+            nav_pub.publish(states.pop(0))
+        if p.ref_stamp_ns in cmds:
+            cmd_pub.publish(cmds[p.ref_stamp_ns])
 
 
 def outputs_of(got: dict) -> dict:
@@ -167,25 +230,12 @@ def outputs_of(got: dict) -> dict:
     }
 
 
-def cache_dir() -> Path:
-    import os
-
-    return Path(os.environ.get("VINENAV_CACHE", Path.home() / ".cache" / "vinenav")) / "replay"
-
-
-def ensure_segment(seg_dir: str | Path | None = None) -> Path:
-    """The folder of the segment, recorded from its seed first if it is not there."""
-    d = Path(seg_dir) if seg_dir else cache_dir()
-    if not (d / SEGMENT).is_file() or not (d / FIELD).is_file():
-        record_segment(d)
-    return d
-
-
 def record_segment(out_dir: str | Path, vineyard: str = "crt", seconds: float = 4.0, size=(160, 120),
                    seed: int = 1) -> Path:
     """Drive lane 1 of ``vineyard`` for ``seconds`` with the live stack; record what the
-    simulator published, the field map beside it, and what the live perception and planner
-    published (``live.json``: a replay must reproduce the live run)."""
+    simulator published and, after it, what the live perception and planner published, with the
+    field map beside it (a replay must reproduce the live run)."""
+    from schemas import CMD_VEL, NAV_STATE, PATH, encode
     from vinenav.recording.mcapio import RecordingWriter
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
@@ -197,18 +247,32 @@ def record_segment(out_dir: str | Path, vineyard: str = "crt", seconds: float = 
     w = RecordingWriter(out / SEGMENT, metadata={"made_by": "vinenav process-replay --record",
                                                  "vineyard": vineyard, "seed": str(seed)}, compression="zstd")
     try:
-        live = outputs_of(asyncio.run(_stack(_recording_tap(sim, w), out / FIELD, seconds)))
+        got = asyncio.run(_stack(_recording_tap(sim, w), out / FIELD, seconds))
+        for key_of, msgs in ((lambda m: PATH.key(cam=m.camera), got["paths"]),
+                             (lambda m: CMD_VEL.key(), got["commands"]), (lambda m: NAV_STATE.key(), got["states"])):
+            for m in msgs:
+                w.write(key_of(m), encode(m), m.stamp_ns, m.stamp_ns)
     finally:
         w.close()
         sim.close()
-    (out / LIVE).write_text(json.dumps(live, indent=0) + "\n")
     return out / SEGMENT
 
 
-def replay_segment(seg_dir: str | Path | None = None, weights=None, nav_params=None) -> dict:
-    data = ensure_segment(seg_dir)
+def replay_segment(seg_dir: str | Path | None = None, weights=None, nav_params=None, alone: str = "stack") -> dict:
+    """The outputs of ``alone`` (``stack``, ``perception`` or ``planner``; ``REPLAYS``) replayed
+    on the segment in ``seg_dir`` (default: the committed one)."""
+    data = Path(seg_dir) if seg_dir else DATA
+    if not (data / SEGMENT).is_file():
+        raise FileNotFoundError(f"{data / SEGMENT}: no segment (vinenav process-replay --record --segment-dir {data})")
     sim = RecordedSim(data / SEGMENT)
-    return outputs_of(asyncio.run(_stack(sim, data / FIELD, sim.duration_s, weights, nav_params=nav_params)))
+    got = outputs_of(asyncio.run(_stack(sim, data / FIELD, sim.duration_s, weights, nav_params=nav_params,
+                                        alone=alone, live=sim.live)))
+    return {k: got[k] for k in REPLAYS[alone].outputs}
+
+
+def live_outputs(seg_dir: str | Path | None = None) -> dict:
+    """What the live perception and planner published when the segment was recorded."""
+    return outputs_of(RecordedSim(Path(seg_dir or DATA) / SEGMENT).live)
 
 
 def compare(got: dict, ref: dict, tolerances: dict | None = None) -> list[str]:
@@ -232,36 +296,48 @@ def compare(got: dict, ref: dict, tolerances: dict | None = None) -> list[str]:
     return out
 
 
-def main(record: bool = False, update: bool = False, seg_dir: str | None = None) -> int:
-    seg = Path(seg_dir) if seg_dir else cache_dir()
+def main(record: bool = False, update: bool = False, seg_dir: str | None = None, process: str = "all") -> int:
+    seg = Path(seg_dir) if seg_dir else DATA
     if record:
         p = record_segment(seg)
         print(f"recorded {p} ({p.stat().st_size / 1e6:.1f} MB); replaying it")
-    got = replay_segment(seg)
-    ref_path = DATA / REFERENCE
-    counts = ", ".join(f"{len(v)} {k}" for k, v in got.items())
+    ref_path = seg / REFERENCE
+    names = list(REPLAYS) if process == "all" else [process]
     if update or not ref_path.is_file():
+        got = replay_segment(seg)
         ref_path.write_text(json.dumps(got, indent=0) + "\n")
-        print(f"references written: {ref_path} ({counts})")
+        print(f"references written: {ref_path} ({', '.join(f'{len(v)} {k}' for k, v in got.items())})")
         return 0
-    diffs = compare(got, json.loads(ref_path.read_text()))
-    for d in diffs[:50]:
-        print(d)
-    if len(diffs) > 50:
-        print(f"... {len(diffs) - 50} more")
-    print(f"process replay: {counts}; {len(diffs)} differences beyond the tolerances"
-          f"{'' if not diffs else ' (accept them with: vinenav process-replay --update)'}")
-    return 1 if diffs else 0
+    ref, total = json.loads(ref_path.read_text()), 0
+    for name in names:
+        got = replay_segment(seg, alone=name)
+        diffs = compare(got, ref, REPLAYS[name].tolerances())
+        for d in diffs[:20]:
+            print(f"  {name}: {d}")
+        fed = ", ".join(REPLAYS[name].inputs)
+        print(f"process replay {name} ({fed} in): {', '.join(f'{len(v)} {k}' for k, v in got.items())}; "
+              f"{len(diffs)} differences beyond the tolerances")
+        total += len(diffs)
+    if total:
+        print("accept them with: vinenav process-replay --update")
+    return 1 if total else 0
 
 
 # ---------------------------------------------------------------------------- the command line
 
 
 def arguments_process_replay(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--process", choices=["all", *REPLAYS], default="all",
+                   help="one process alone (its inputs played from the segment), the stack, or all (default)")
     s.add_argument("--update", action="store_true", help="accept the outputs as the new references")
     s.add_argument("--record", action="store_true", help="record the segment from the simulator again first")
-    s.add_argument("--segment-dir", help="folder of the generated segment (default: ~/.cache/vinenav/replay)")
+    s.add_argument("--segment-dir", help="folder of the segment and references (default: the committed "
+                   "vinenav/data/replay)")
 
 
 def run_process_replay(args: argparse.Namespace) -> int:
-    return main(args.record, args.update, args.segment_dir)
+    try:
+        return main(args.record, args.update, args.segment_dir, args.process)
+    except FileNotFoundError as e:
+        print(f"vinenav process-replay: {e}", file=sys.stderr)
+        return 2

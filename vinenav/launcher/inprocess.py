@@ -56,13 +56,15 @@ class TappedSim:
 
 
 async def run_stack(sim, controller: Callable[[Any], Awaitable], model, cameras: tuple[str, ...] = ("front",),
-                    seconds: float | None = None, keep_sent: bool = True, timeout_s: float | None = None):
+                    seconds: float | None = None, keep_sent: bool = True, timeout_s: float | None = None,
+                    perception: Callable[[Any], Awaitable] | None = None):
     """The simulator's lockstep loop (``services/sim``), perception (``services/perception``) with
     ``model`` on ``cameras`` (more as ``nav/state`` asks for them) and ``controller(bus)`` (e.g.
     the planner's ``supervise``) on one in-memory network, until the simulator has run
     ``seconds`` or the controller returns (a finished sequence). Returns the simulator's bus:
     with ``keep_sent`` it holds every message published (``bus.messages(TOPIC)``); a long run
-    with camera frames should not keep them."""
+    with camera frames should not keep them. ``perception(bus)``: another perception in its
+    place (the process replay's recorded one)."""
     from vinenav.model.perceive import perceive  # the processes' own loops
     from vinenav.runtime import MemoryBus, SteppedClock
     from vinenav.runtime.service import _follow_sim_clock
@@ -70,7 +72,7 @@ async def run_stack(sim, controller: Callable[[Any], Awaitable], model, cameras:
     sim_bus = MemoryBus(SteppedClock(), keep_sent=keep_sent)
     perc_bus, ctl_bus = sim_bus.peer(SteppedClock()), sim_bus.peer(SteppedClock())
     aux = [asyncio.create_task(_follow_sim_clock(b, b.clock)) for b in (perc_bus, ctl_bus)]
-    aux.append(asyncio.create_task(perceive(perc_bus, model, cameras)))
+    aux.append(asyncio.create_task(perception(perc_bus) if perception else perceive(perc_bus, model, cameras)))
     ctl = asyncio.create_task(controller(ctl_bus))
     await asyncio.sleep(0.05)  # the subscriptions in place before the first clock
     sim_task = asyncio.create_task(run_sim(sim_bus, sim, "lockstep", seconds))
