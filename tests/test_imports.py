@@ -194,4 +194,5 @@ def test_the_rules_see_what_they_forbid():
         "vinenav.model.data (floor 4) imports vinenav.learning.annotate (floor 6)"]
     assert _floor("vinenav.cli") == 0 and _floor("vinenav.runtime.bus") == 1 and _floor("services.sim.main") == 8
     tracked = GRAPH["services.planner.main"]
-    assert "vinenav.autonomy.planner" in tracked and "schemas" in tracked
+    assert "vinenav.autonomy.planner" in tracked and "services.planner.node" in tracked
+    assert "schemas" in GRAPH["services.planner.node"]

@@ -35,11 +35,12 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from schemas import CLOCK, CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, RGBD_TOPIC, RTK, Topic
+
 DATA = Path(__file__).resolve().parents[1] / "data" / "replay"  # the committed segment and references (package data)
 SEGMENT = "segment.mcap"
 FIELD = "field.geojson"
 REFERENCE = "reference.json"
-LIVE_KEYS = ("path/", "cmd_vel", "nav/state")  # the live perception's and planner's outputs in the segment
 
 # per output (paths: path/<cam>, commands: cmd_vel, states: nav/state changes): field -> absolute
 # tolerance (0: exactly equal)
@@ -52,21 +53,27 @@ TOLERANCES: dict[str, dict[str, float]] = {
 
 @dataclass(frozen=True)
 class ProcessReplay:
-    """A process replayed alone (or the stack): what it is fed from the segment, the outputs
-    compared with the references, and their tolerances."""
+    """A process replayed alone (or the stack): what it is fed from the segment (the sim's
+    outputs, and the other process's recorded ones), the outputs compared with the references,
+    and their tolerances."""
 
-    inputs: tuple[str, ...]
+    inputs: tuple[Topic, ...]
+    recorded: tuple[Topic, ...]
     outputs: tuple[str, ...]
 
     def tolerances(self) -> dict[str, dict[str, float]]:
         return {k: TOLERANCES[k] for k in self.outputs}
 
+    def fed(self) -> str:
+        return ", ".join([t.keyexpr for t in self.inputs] + [f"{t.keyexpr} (recorded)" for t in self.recorded])
+
 
 REPLAYS = {
-    "stack": ProcessReplay(("cams/*/rgbd", "odom", "gps/rtk", "gps/dgps", "clock"), ("paths", "commands", "states")),
-    "perception": ProcessReplay(("cams/*/rgbd", "nav/state (recorded)", "cmd_vel (recorded)"), ("paths",)),
-    "planner": ProcessReplay(("path/* (recorded)", "odom", "gps/dgps", "clock"), ("commands", "states")),
+    "stack": ProcessReplay((RGBD_TOPIC, ODOM, RTK, DGPS, CLOCK), (), ("paths", "commands", "states")),
+    "perception": ProcessReplay((RGBD_TOPIC,), (NAV_STATE, CMD_VEL), ("paths",)),
+    "planner": ProcessReplay((ODOM, DGPS, CLOCK), (PATH,), ("commands", "states")),
 }
+LIVE = {PATH.keyexpr: "paths", CMD_VEL.keyexpr: "commands", NAV_STATE.keyexpr: "states"}  # the live perception's and planner's outputs
 
 
 class RecordedSim:
@@ -82,9 +89,8 @@ class RecordedSim:
         self.live: dict[str, list] = {"paths": [], "commands": [], "states": []}
         for m in read_messages(path):
             msg = decode(m.key, m.payload)
-            if m.key.startswith(LIVE_KEYS):  # what the live perception and planner said: not the sim's
-                self.live["paths" if m.key.startswith("path/") else "commands" if m.key == "cmd_vel" else
-                          "states"].append(msg)
+            if lookup(m.key).keyexpr in LIVE:  # what the live perception and planner said: not the sim's
+                self.live[LIVE[lookup(m.key).keyexpr]].append(msg)
             elif lookup(m.key) is RGBD_TOPIC:
                 self.frames_at.setdefault(msg.stamp_ns, []).append(msg)
             elif m.key == CLOCK.key() and self.first_clock is None:
@@ -314,7 +320,7 @@ def main(record: bool = False, update: bool = False, seg_dir: str | None = None,
         diffs = compare(got, ref, REPLAYS[name].tolerances())
         for d in diffs[:20]:
             print(f"  {name}: {d}")
-        fed = ", ".join(REPLAYS[name].inputs)
+        fed = REPLAYS[name].fed()
         print(f"process replay {name} ({fed} in): {', '.join(f'{len(v)} {k}' for k, v in got.items())}; "
               f"{len(diffs)} differences beyond the tolerances")
         total += len(diffs)
