@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from schemas import RGBD_TOPIC
 from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams, FilterParams, LineFilter, RateLimiter, track
 from vinenav.model.quality import UNCALIBRATED_FLOOR, unsure, usable
@@ -55,7 +56,7 @@ class LaneTracker:
         """(v, omega, status) for the newest path (or None, or a list of this tick's paths from
         several cameras, all fused) at ``now_ns``; ``odom`` = the base's measured (v, omega)
         since the last step (default: the last command)."""
-        dt = 1 / 15 if self.last_ns is None else max(1e-3, min(0.5, (now_ns - self.last_ns) / 1e9))
+        dt = 1 / RGBD_TOPIC.rate_hz if self.last_ns is None else max(1e-3, min(0.5, (now_ns - self.last_ns) / 1e9))
         self.last_ns = now_ns
         conf = self.conf * 0.95  # a frame without a path: the last confidence, fading
         if self.filter is not None:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from schemas import LaneState, NavState
+from schemas import RGBD_TOPIC, LaneState, NavState
 from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams, FilterParams
 from vinenav.autonomy.dgps_gate import DgpsGate, GateParams
@@ -50,7 +50,7 @@ from vinenav.mapping.fieldmap import FieldMap
 from vinenav.mapping.geo import wrap_angle
 from vinenav.model.quality import UNCALIBRATED_FLOOR, usable
 
-TICK_NS = round(1e9 / 15)
+TICK_NS = round(1e9 / RGBD_TOPIC.rate_hz)  # a control tick: one camera period (the registry's rate)
 SWITCHING = (LaneState.TURN_OUT, LaneState.TRANSIT, LaneState.TURN_IN)
 
 
@@ -244,7 +244,7 @@ class Navigator:
 
     def _command(self, act: Action, paths: dict, now_ns: int) -> tuple[float, float]:
         tr, p = self.tracker, self.p
-        dt = 1 / 15
+        dt = 1 / RGBD_TOPIC.rate_hz
         if act.mode == "track":
             # every ready camera that looks along the lane (the tracked one, a helper, the one
             # handed over from): the line filter fuses them, each by its noise

@@ -106,7 +106,7 @@ class Supervise:
     async def pace(self) -> None:  # on the robot: the path of the camera in use, at most one control period
         nav = self.nav
         cam = nav.action.camera if nav.action.camera in nav.active else "front"
-        await self.paths[cam].recv_covering(self.bus.clock.now_ns(), timeout_s=1 / 15)
+        await self.paths[cam].recv_covering(self.bus.clock.now_ns(), timeout_s=1 / RGBD_TOPIC.rate_hz)
 
     async def _lockstep_inputs(self, tick: Tick) -> dict:
         nav, ref = self.nav, tick.now_ns

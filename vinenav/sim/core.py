@@ -19,6 +19,7 @@ from schemas import (
     DGPS,
     ODOM,
     RGBD,
+    RGBD_TOPIC,
     RTK,
     SIM_EVENT,
     SIM_TRUTH,
@@ -39,7 +40,7 @@ from vinenav.sim.skid_steer import DiffDriveBase
 from vinenav.sim.spec import VineyardSpec
 from vinenav.sim.world import build_mjcf, sim_intrinsics
 
-CAMERA_HZ = 15
+CAMERA_HZ = int(RGBD_TOPIC.rate_hz)  # a tick: one camera period, the registry's rate
 SUBSTEPS = 10  # 150 Hz base integration
 ODOM_EVERY = 3  # substeps: 50 Hz
 GNSS_EVERY = 15  # 10 Hz

@@ -27,7 +27,7 @@ from schemas import (
 )
 from vinenav.runtime import Bus, MonotonicClock
 from vinenav.runtime.estop import StopGuard
-from vinenav.sim.core import Simulator, lane_index
+from vinenav.sim.core import CAMERA_HZ, Simulator, lane_index
 
 log = logging.getLogger("vinenav.sim")
 
@@ -244,7 +244,7 @@ async def run_sim(bus: Bus, sim: Simulator, mode: str = "realtime", duration_s: 
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"--mode must be lockstep or realtime, got {mode!r}")
     loop = _SimLoop(bus, sim, mode, always_cams, faults or [], deadman_s)
-    t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * 15))
+    t_end = None if duration_s is None else Simulator.tick_ns(round(duration_s * CAMERA_HZ))
     loop.publish(CLOCK, {}, sim.clock_msg(lockstep=mode == "lockstep"))
     log.info("%s: %d lanes, %s mode, %dx%d", sim.spec.name, sim.spec.lanes, mode, sim.opts.width, sim.opts.height)
     while t_end is None or sim.now_ns < t_end:
