@@ -31,7 +31,7 @@ from vinenav.autonomy.job import teleop as teleop_twist
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.persistence import save_state
 from vinenav.runtime import Bus
-from vinenav.runtime.control import ANNOUNCED_WAIT_S, Output, Tick, run_controller
+from vinenav.runtime.control import Output, Tick, run_controller
 
 log = logging.getLogger("vinenav.planner")
 
@@ -58,8 +58,8 @@ class TrackLane:
 
     async def step(self, tick: Tick) -> Output:
         if tick.sim is not None:
-            ref = tick.sim.stamp_ns
-            self.path = await self.paths.recv_covering(ref, timeout_s=2.0)
+            ref = tick.now_ns
+            self.path = await tick.answer(self.paths, 2.0)
             if self.path is None:
                 log.warning("tick %d: no path for the frame of this tick", tick.sim.tick)
         else:
@@ -109,20 +109,13 @@ class Supervise:
         await self.paths[cam].recv_covering(self.bus.clock.now_ns(), timeout_s=1 / RGBD_TOPIC.rate_hz)
 
     async def _lockstep_inputs(self, tick: Tick) -> dict:
-        nav, ref = self.nav, tick.now_ns
+        nav = self.nav
         for sub, topic, handler in ((self.odom, ODOM, nav.on_odom), (self.dgps, DGPS, nav.on_dgps)):
-            m = sub.poll()
-            if m is not None:
-                handler(m)
-            need = tick.sim.inputs_ns.get(topic.key(), 0)  # this tick's samples may still be on their way
-            if need and (sub.latest is None or sub.latest.stamp_ns < need):
-                m = await sub.recv_covering(need, timeout_s=ANNOUNCED_WAIT_S)
-                if m is not None:
-                    handler(m)
+            await tick.feed(sub, topic.key(), handler)  # this tick's samples may still be on their way
         got = {}
-        for cam in nav.wanted(ref):
-            p = await self.paths[cam].recv_covering(ref, timeout_s=self.path_timeout_s)
-            if p is None or p.ref_stamp_ns != ref:
+        for cam in nav.wanted(tick.now_ns):
+            p = await tick.answer(self.paths[cam], self.path_timeout_s)
+            if p is None:
                 log.warning("tick %d: no path/%s for this tick's frame", tick.sim.tick, cam)
                 continue
             got[cam] = p

@@ -31,6 +31,7 @@ own as well: this is what the planner shows and how it starts again.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -69,6 +70,25 @@ class Tick:
         if need and (got is None or got.stamp_ns < need):
             got = await sub.recv_covering(need, timeout_s=ANNOUNCED_WAIT_S) or got
         return got
+
+    async def feed(self, sub: Subscription, key: str, handler: Callable[[Any], None]) -> None:
+        """Lockstep: the samples of ``sub`` this tick needs, each given to ``handler``: the newest
+        pending, then, where the tick announces a newer one for ``key`` still on its way, that one
+        (a controller that integrates every sample, the navigator's odometry, sees both)."""
+        m = sub.poll()
+        if m is not None:
+            handler(m)
+        need = self.sim.inputs_ns.get(key, 0) if self.sim is not None else 0
+        if need and (sub.latest is None or sub.latest.stamp_ns < need):
+            m = await sub.recv_covering(need, timeout_s=ANNOUNCED_WAIT_S)
+            if m is not None:
+                handler(m)
+
+    async def answer(self, sub: Subscription, timeout_s: float) -> Any:
+        """Lockstep: the message answering this tick's frame (``ref_stamp_ns`` the tick's stamp:
+        its path), waited for up to ``timeout_s`` of wall time; None if it does not come."""
+        m = await sub.recv_covering(self.now_ns, timeout_s=timeout_s)
+        return m if m is not None and m.ref_stamp_ns == self.now_ns else None
 
 
 @dataclass
