@@ -211,6 +211,18 @@ def test_a_bag_cut_at_three_quarters_keeps_what_came_before_the_cut_and_says_wha
     assert "cut short" in list_bags([str(bag)], {}).splitlines()[0]
 
 
+def test_a_rosbag2_whose_recorder_was_killed_before_its_metadata_is_read_from_its_storage_file(tmp_path):
+    """``ros2 bag record`` killed: no metadata.yaml, the MCAP without its summary. The folder is
+    read from its storage file, and the summary says the lost part is unknown."""
+    bag, data_file, msgs = _cut_drive(tmp_path / "killed", "mcap", "")
+    data = data_file.read_bytes()
+    data_file.write_bytes(data[: len(data) * 3 // 4])
+    (bag / "metadata.yaml").unlink()
+    report = import_bags([str(bag)], str(tmp_path / "run.mcap"), progress=False)
+    assert "cut short" in report.truncated and "the rest of it is lost" in report.truncated, report.truncated
+    assert len(_read(tmp_path / "run.mcap")["cams/front/rgbd"]) >= 0.95 * 0.75 * 45 - 2
+
+
 def test_maps_are_checked_and_override_the_defaults():
     assert parse_maps(["/cam/x=color:left"])["/cam/x"].camera == "left"
     assert parse_maps(["/a=skip"])["/a"].kind == "skip"

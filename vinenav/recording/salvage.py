@@ -313,13 +313,20 @@ class CutBag:
         if path.is_dir():
             from ruamel.yaml import YAML
 
-            meta = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-            files = [path / Path(p).name for p in meta["relative_file_paths"]]
-            if meta.get("storage_identifier") == "sqlite3":
+            if (path / "metadata.yaml").is_file():
+                meta = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+                files = [path / Path(p).name for p in meta["relative_file_paths"]]
+                sqlite, expected = meta.get("storage_identifier") == "sqlite3", int(meta.get("message_count", 0))
+            else:  # a recorder killed before it wrote its metadata: the storage files as they are
+                files = sorted(path.glob("*.db3")) or sorted(path.glob("*.mcap"))
+                sqlite, expected = bool(files) and files[0].suffix == ".db3", 0
+                if not files:
+                    raise NotCut(f"{path}: a folder with neither metadata.yaml nor a .db3 or .mcap file")
+            if sqlite:
                 self._tmp = Path(tempfile.mkdtemp(prefix="vinenav-cut-"))
                 log.warning("%s: reading a padded copy of its database in %s", path, self._tmp)
-                return [_padded_copy(f, self._tmp) for f in files], _scan_sqlite, int(meta.get("message_count", 0))
-            return files, _scan_mcap, int(meta.get("message_count", 0))
+                return [_padded_copy(f, self._tmp) for f in files], _scan_sqlite, expected
+            return files, _scan_mcap, expected
         head = path.open("rb").read(16)
         if head.startswith(ROS1_MAGIC):
             return [path], _scan_ros1, 0
