@@ -1,4 +1,4 @@
-"""Process replay: the committed segment (vinenav/data/replay/, recorded from its seed) through
+"""Process replay: the segment (recorded from its seed into the cache when missing) through
 perception and the planner, each alone and together, in lockstep, compared with the committed
 references within per-field tolerances, and with the live run that recorded the segment.
 
@@ -78,9 +78,9 @@ def test_compare_names_the_field_and_the_tolerance(replayed):
 
 
 @pytest.mark.integration
-def test_the_command_replays_the_committed_segment_from_anywhere(tmp_path):
-    """The segment and references are package data: ``vinenav process-replay`` needs no checkout
-    beside it (run here from an empty folder)."""
+def test_the_command_replays_the_segment_from_anywhere(tmp_path):
+    """The references are package data and the segment is made from its seed: ``vinenav
+    process-replay`` needs no checkout beside it (run here from an empty folder)."""
     out = subprocess.run([sys.executable, "-m", "vinenav", "process-replay", "--process", "planner"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr

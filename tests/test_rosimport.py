@@ -460,14 +460,14 @@ def test_a_bag_written_by_ros_s_own_writer_imports(tmp_path):
 @pytest.mark.integration
 @pytest.mark.parametrize("fmt", ["ros1", "sqlite3", "mcap"])
 def test_annotate_and_evaluate_on_a_re_imported_drive_give_the_same_results(tmp_path, fmt):
-    """A simulated RTK drive (process replay's committed segment: 4 s of crt lane 1, its front camera,
+    """A simulated RTK drive (process replay's segment: 4 s of crt lane 1, its front camera,
     RTK and odometry) exported to a bag and imported again is annotated to the same dataset and
     evaluated (``vinenav evaluate``'s reading of a run) to the same track."""
-    from vinenav.experiments.process_replay import DATA, FIELD, SEGMENT
+    from vinenav.experiments.process_replay import FIELD, SEGMENT, ensure_segment
     from vinenav.learning.annotate import annotate
     from vinenav.recording.rosexport import export_bag
 
-    seg = DATA  # the committed segment
+    seg = ensure_segment()  # recorded from its seed when missing
     bag = tmp_path / ("drive.bag" if fmt == "ros1" else "drive")
     export_bag(str(seg / SEGMENT), str(bag), fmt, progress=False)
     back = tmp_path / "back.mcap"

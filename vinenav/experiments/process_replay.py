@@ -5,12 +5,13 @@ A change to the path network, the path extraction, the line filter, the controll
 machine then shows up as a reviewed diff of the references rather than as a surprise in a field
 trial, and the replay of each process alone says which process it is in.
 
-- **The segment** (``record_segment``, committed: ``vinenav/data/replay/``, 2 MB, installed with
-  the package): the simulator (crt, lane 1, 160x120 cameras: the network input, seed 1) driven for
+- **The segment** (``record_segment``: generated, never committed; recorded from its seed in 7 s
+  into ``~/.cache/vinenav/replay`` when missing, so an installed copy makes its own): the simulator (crt, lane 1, 160x120 cameras: the network input, seed 1) driven for
   4 s by the real perception and planner in lockstep on the in-memory bus; what the simulator
   published (camera frames, odometry, GNSS, clock, ...) and what the live perception and planner
   published (``path/<cam>``, ``cmd_vel``, ``nav/state``), recorded to MCAP. ``--record`` makes it
-  again from its seed (after a simulator change).
+  again (after a simulator change). The reviewed references are committed as package data
+  (``vinenav/data/replay/reference.json``).
 - **The replays** (``REPLAYS``): ``RecordedSim`` plays the simulator's part from the segment
   through the simulator's own lockstep loop (``run_sim``). Each process's replay names what it is
   fed and what is compared: ``stack`` (perception and planner together: the sim's outputs in;
@@ -37,7 +38,7 @@ from pathlib import Path
 
 from schemas import CLOCK, CMD_VEL, DGPS, NAV_STATE, ODOM, PATH, RGBD_TOPIC, RTK, Topic
 
-DATA = Path(__file__).resolve().parents[1] / "data" / "replay"  # the committed segment and references (package data)
+DATA = Path(__file__).resolve().parents[1] / "data" / "replay"  # the committed references (package data)
 SEGMENT = "segment.mcap"
 FIELD = "field.geojson"
 REFERENCE = "reference.json"
@@ -264,12 +265,24 @@ def record_segment(out_dir: str | Path, vineyard: str = "crt", seconds: float = 
     return out / SEGMENT
 
 
+def cache_dir() -> Path:
+    import os
+
+    return Path(os.environ.get("VINENAV_CACHE", Path.home() / ".cache" / "vinenav")) / "replay"
+
+
+def ensure_segment(seg_dir: str | Path | None = None) -> Path:
+    """The folder of the segment (default: the cache), recorded from its seed first if it is not there."""
+    d = Path(seg_dir) if seg_dir else cache_dir()
+    if not (d / SEGMENT).is_file() or not (d / FIELD).is_file():
+        record_segment(d)
+    return d
+
+
 def replay_segment(seg_dir: str | Path | None = None, weights=None, nav_params=None, alone: str = "stack") -> dict:
     """The outputs of ``alone`` (``stack``, ``perception`` or ``planner``; ``REPLAYS``) replayed
-    on the segment in ``seg_dir`` (default: the committed one)."""
-    data = Path(seg_dir) if seg_dir else DATA
-    if not (data / SEGMENT).is_file():
-        raise FileNotFoundError(f"{data / SEGMENT}: no segment (vinenav process-replay --record --segment-dir {data})")
+    on the segment in ``seg_dir`` (default: the cache's, recorded from its seed when missing)."""
+    data = ensure_segment(seg_dir)
     sim = RecordedSim(data / SEGMENT)
     got = outputs_of(asyncio.run(_stack(sim, data / FIELD, sim.duration_s, weights, nav_params=nav_params,
                                         alone=alone, live=sim.live)))
@@ -278,7 +291,7 @@ def replay_segment(seg_dir: str | Path | None = None, weights=None, nav_params=N
 
 def live_outputs(seg_dir: str | Path | None = None) -> dict:
     """What the live perception and planner published when the segment was recorded."""
-    return outputs_of(RecordedSim(Path(seg_dir or DATA) / SEGMENT).live)
+    return outputs_of(RecordedSim(ensure_segment(seg_dir) / SEGMENT).live)
 
 
 def compare(got: dict, ref: dict, tolerances: dict | None = None) -> list[str]:
@@ -303,11 +316,11 @@ def compare(got: dict, ref: dict, tolerances: dict | None = None) -> list[str]:
 
 
 def main(record: bool = False, update: bool = False, seg_dir: str | None = None, process: str = "all") -> int:
-    seg = Path(seg_dir) if seg_dir else DATA
+    seg = Path(seg_dir) if seg_dir else cache_dir()
     if record:
         p = record_segment(seg)
         print(f"recorded {p} ({p.stat().st_size / 1e6:.1f} MB); replaying it")
-    ref_path = seg / REFERENCE
+    ref_path = DATA / REFERENCE
     names = list(REPLAYS) if process == "all" else [process]
     if update or not ref_path.is_file():
         got = replay_segment(seg)
@@ -337,8 +350,7 @@ def arguments_process_replay(s: argparse.ArgumentParser) -> None:
                    help="one process alone (its inputs played from the segment), the stack, or all (default)")
     s.add_argument("--update", action="store_true", help="accept the outputs as the new references")
     s.add_argument("--record", action="store_true", help="record the segment from the simulator again first")
-    s.add_argument("--segment-dir", help="folder of the segment and references (default: the committed "
-                   "vinenav/data/replay)")
+    s.add_argument("--segment-dir", help="folder of the generated segment (default: ~/.cache/vinenav/replay)")
 
 
 def run_process_replay(args: argparse.Namespace) -> int:
