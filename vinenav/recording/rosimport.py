@@ -38,6 +38,7 @@ start, and the summary says how much was lost).
 from __future__ import annotations
 
 import argparse
+import functools
 import heapq
 import logging
 import math
@@ -488,6 +489,12 @@ class _Cameras:
         self.report.unpaired_depth = max(0, self.depth_seen - len(self.depth_used))
 
 
+@functools.lru_cache(maxsize=None)
+def _layout_store(name: str):
+    """The ROS 2 store with the NovAtel types of layout ``name``, made once (not per message)."""
+    return typestore(layout=name)
+
+
 class _Decoder:
     """A bag's messages deserialized by its reader; a NovAtel message of a bag without its
     definitions that the shipped definition does not fit (rosbags checks that a message is read
@@ -511,7 +518,7 @@ class _Decoder:
             if msgtype not in self.without:
                 raise
             for name in NOVATEL_LAYOUTS:
-                store = typestore(layout=name)
+                store = _layout_store(name)
                 try:
                     msg = store.deserialize_cdr(raw, msgtype)
                 except Exception:  # noqa: BLE001, S112 - not this layout: the next
