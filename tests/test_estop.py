@@ -92,7 +92,7 @@ def test_the_planner_shows_the_stop_and_starts_again_from_zero():
         cmds, states = bus.subscribe(CMD_VEL, depth=64), bus.subscribe(NAV_STATE, depth=64)
         clk, stop = bus.publisher(CLOCK), bus.publisher(ESTOP)
         ctl = Ctl()
-        task = asyncio.create_task(run_controller(bus, ctl))
+        task = asyncio.create_task(run_controller(bus, ctl, NAV_STATE))
         await asyncio.sleep(0)
         v, shown = [], []
         for k in range(60):

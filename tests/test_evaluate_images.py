@@ -10,7 +10,9 @@ import pytest
 
 from vinenav.experiments.evaluate_images import (
     ImagesError,
+    covering_zoom,
     delivery,
+    frame_camera,
     load_frames,
     score_frame,
     summarize,
@@ -39,6 +41,36 @@ def test_the_delivered_view_maps_the_principal_point_and_keeps_angles():
     L = delivery(CAM, K, 12.0, level=True)
     h = L @ np.array([476.1, 276.8 - 528.5 * math.tan(math.radians(2.0)), 1.0])
     assert (h[1] / h[2] - 239.5) / 605.6 == pytest.approx(-math.tan(math.radians(12.0)), abs=1e-6)
+
+
+def test_a_camera_that_does_not_fill_the_packaged_view_is_cropped_not_bordered():
+    # the ZED2's 960x540 (84 x 54 deg) covers the packaged 56 x 43 deg view: no zoom
+    assert covering_zoom(CAM, K, 12.0, False, (640, 480), (960, 540)) == 1.0
+    # a 16:9 webcam of 64 deg across is only 38 deg high: the view is lengthened until it is filled
+    cam = {"fx": 1024.0, "fy": 1024.0, "cx": 639.5, "cy": 359.5}
+    z = covering_zoom(cam, K, 12.0, False, (640, 480), (1280, 720))
+    vfov = 2 * math.degrees(math.atan(239.5 / (605.6 * z)))
+    assert 1.1 < z < 1.2 and vfov == pytest.approx(2 * math.degrees(math.atan(359.5 / 1024.0)), abs=0.2)
+    Kz = K.copy()
+    Kz[:2, :2] *= z
+    inv = np.linalg.inv(delivery(cam, Kz, 12.0, False))
+    for u, v in ((0, 0), (639, 479), (0, 479), (639, 0)):  # every delivered corner comes from the frame
+        q = inv @ np.array([u, v, 1.0])
+        assert -0.5 <= q[0] / q[2] <= 1279.5 and -0.5 <= q[1] / q[2] <= 719.5
+    # levelled from 2 deg to 12 deg down, the frame's bottom runs short: lengthened too
+    assert covering_zoom(CAM, K, 12.0, True, (640, 480), (960, 540)) > 1.0
+
+
+def test_the_path_is_found_in_the_geometry_of_the_frames_own_mount():
+    f = {"camera": {**CAM, "height_m": 0.763}}
+    cam = frame_camera(f, K, (640, 480), 12.0, level=False)
+    assert cam.t_bc[2] == pytest.approx(0.763) and np.allclose(cam.K, K)
+    fwd = cam.R_bc @ np.array([0.0, 0.0, 1.0])  # the optical axis, 2 deg down
+    assert math.degrees(math.asin(-fwd[2])) == pytest.approx(2.0, abs=1e-6)
+    lev = frame_camera(f, K, (640, 480), 12.0, level=True)  # turned to the packaged pitch
+    assert math.degrees(math.asin(-(lev.R_bc @ np.array([0.0, 0.0, 1.0]))[2])) == pytest.approx(12.0, abs=1e-6)
+    bare = frame_camera({"camera": {k: v for k, v in CAM.items() if k != "pitch_deg"}}, K, (640, 480), 12.0, level=False)
+    assert bare.t_bc[2] == pytest.approx(1.0)  # not given: the packaged front camera's
 
 
 def test_score_follows_off_and_no_path():

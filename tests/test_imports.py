@@ -185,6 +185,21 @@ def test_no_floor_imports_one_above_it():
     assert not up, "imports that run up a floor:\n" + "\n".join(up)
 
 
+def test_the_middleware_publishes_no_planner_message():
+    """The control loop and the rest of runtime/ hand out commands and read states; the planner's
+    own message, ``nav/state``, is published only by the autonomy floor's controllers, which name it."""
+    import ast
+
+    for f in sorted((ROOT / "vinenav" / "runtime").glob("*.py")):
+        tree = ast.parse(f.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "publisher":
+                named = {n.id for a in node.args for n in ast.walk(a) if isinstance(n, ast.Name)}
+                assert "NAV_STATE" not in named, f"{f.name}:{node.lineno} publishes nav/state"
+    src = (ROOT / "vinenav" / "runtime" / "control.py").read_text()
+    assert "NavState" not in src and "NAV_STATE" not in src
+
+
 def test_the_rules_see_what_they_forbid():
     """The checks above can fail: a made-up circle and a made-up import of a process file are found."""
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]

@@ -392,11 +392,15 @@ def test_calibrate_jobs_take_each_vineyard_in_order_and_keep_what_was_collected(
     # frames collected with held-out looks are kept only for a run that asks for the same looks
     f = tmp_path / "frames-800003-mid.npz"
     np.savez_compressed(f, weights_sha256=digest, features=np.array(FEATURES), labels=cal.LABELS, looks_every=3,
-                        found=np.array([True]))
+                        look_regimes=cal.LOOK_REGIMES, found=np.array([True]))
     assert cal._kept(f, digest) is None and set(cal._kept(f, digest, cal.Draws(looks_every=3))) == {"found"}
+    # frames whose looks were run with depth only (before the colour-only looks) are collected again
+    np.savez_compressed(f, weights_sha256=digest, features=np.array(FEATURES), labels=cal.LABELS, looks_every=3,
+                        found=np.array([True]))
+    assert cal._kept(f, digest, cal.Draws(looks_every=3)) is None
     # and frames from other camera mounts only for a run that asks for the same share
     np.savez_compressed(f, weights_sha256=digest, features=np.array(FEATURES), labels=cal.LABELS, looks_every=3,
-                        mounts=0.5, found=np.array([True]))
+                        look_regimes=cal.LOOK_REGIMES, mounts=0.5, found=np.array([True]))
     assert cal._kept(f, digest, cal.Draws(looks_every=3)) is None
     assert set(cal._kept(f, digest, cal.Draws(looks_every=3, mounts=0.5))) == {"found"}
 
@@ -476,3 +480,40 @@ def test_the_8_bit_network_stays_near_the_32_bit_one(tmp_path, monkeypatch):
         assert a.shape == b.shape and 0 < np.abs(a - b).max() < 0.1
     PathModel(w, "int8")
     assert made == [(160, 120)]  # from the cache the second time
+
+
+def test_a_frame_more_novel_than_the_calibration_was_fitted_on_is_refused_however_confident():
+    """Refusal where nothing was calibrated: beyond the novelty ceiling the model is not asked."""
+    coef = [0.0] * len(FEATURES)
+    coef[FEATURES.index("peak")] = 3.0  # a strong peak: very likely right, by the model
+    cal = _cal(coef=coef, novelty_max=1.8, colour=_cal(coef=coef, novelty_max=1.2))
+    f = {k: 0.0 for k in FEATURES} | {"peak": 2.0, "depth_valid": 1.0, "novelty": 1.5}
+    assert cal.probability(f) > 0.99 and not cal.beyond(f)
+    assert cal.probability(f | {"novelty": 1.81}) == 0.0 and cal.beyond(f | {"novelty": 1.81})
+    # the colour-only regime has its own ceiling
+    assert cal.probability(f | {"depth_valid": 0.0}) == 0.0 and cal.beyond(f | {"depth_valid": 0.0})
+    assert cal.probability(f | {"depth_valid": 0.0, "novelty": 1.1}) > 0.99
+    # no ceiling (weights without novelty statistics): never refused for it
+    assert _cal(coef=coef).probability(f | {"novelty": 19.0}) > 0.99
+
+
+def test_the_fit_sets_the_novelty_ceiling_from_its_own_paths_and_reports_what_lies_beyond(tmp_path):
+    from vinenav.learning.calibrate import fit
+
+    def part(seed, novelty_shift=0.0):
+        rng = np.random.default_rng(seed)
+        n = 400
+        x = rng.uniform(0, 1, (n, len(FEATURES)))
+        x[:, FEATURES.index("flip_heading_deg")] = 0.5
+        x[:, FEATURES.index("flip_offset_m")] = 0.05
+        x[:, FEATURES.index("depth_valid")] = np.where(np.arange(n) % 2, 1.0, 0.0)
+        x[:, FEATURES.index("novelty")] = rng.uniform(0.5, 1.5, n) + novelty_shift
+        right = x[:, FEATURES.index("peak")] > 0.3
+        return {"x": x, "found": np.ones(n, bool), "right": right, "wrong": ~right, "rel_deg": np.zeros(n),
+                "place": np.zeros(n, int)}
+
+    cal, res = fit([part(1), part(2), part(3, novelty_shift=1.0)], 2)
+    assert 1.4 < cal.novelty_max <= 1.5 and 1.4 < cal.colour.novelty_max <= 1.5
+    reg = res["validation"]["regimes"]
+    assert reg["depth"]["beyond_novelty"] > 0.4 * reg["depth"]["paths"]  # the shifted vineyard: half beyond
+    assert Calibration.load(cal.save(tmp_path / "c.json")).novelty_max == cal.novelty_max

@@ -324,7 +324,7 @@ def test_a_command_is_not_valid_while_the_odometry_it_rests_on_is_stale(caplog):
     """The control loop derives the command's validity from the inputs the controller names as
     required: odometry that stops coming makes the command invalid (the base stops) until it
     comes again."""
-    from schemas import CLOCK, ODOM, NavState, Odometry, SimClock
+    from schemas import CLOCK, NAV_STATE, ODOM, NavState, Odometry, SimClock
     from vinenav.runtime.control import Output, run_controller
 
     class Ctl:
@@ -347,7 +347,7 @@ def test_a_command_is_not_valid_while_the_odometry_it_rests_on_is_stale(caplog):
         bus = MemoryBus(clock)
         cmds = bus.subscribe(CMD_VEL, depth=64)
         clk, odom = bus.publisher(CLOCK), bus.publisher(ODOM)
-        ctl = asyncio.create_task(run_controller(bus, Ctl(bus)))
+        ctl = asyncio.create_task(run_controller(bus, Ctl(bus), NAV_STATE))
         await asyncio.sleep(0)
         got = []
         for k in range(40):  # 0.1 s ticks; odometry on ticks 0-9 and 25-39

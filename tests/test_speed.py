@@ -52,8 +52,24 @@ def test_the_tracker_says_which_constraint_bound():
     assert tr.limited_by == "calibration" and v == pytest.approx(0.4)
 
 
+def test_the_ladder_ramps_the_limits_and_caps_at_once():
+    """``regulate``: the ramped limits go through the acceleration limit, the caps bound what
+    leaves it at once; the slowest wins and is named."""
+    from vinenav.autonomy.control import RateLimiter
+
+    lim = RateLimiter(P)
+    v, w, bound = speed.regulate(0.8, 0.1, [speed.calibration(True, 0.5, P)], [], lim, 0.1)
+    assert v < 0.4 and bound == "calibration"  # ramping up from standstill toward 0.4
+    for _ in range(40):
+        v, w, bound = speed.regulate(0.8, 0.1, [speed.calibration(True, 0.5, P)], [], lim, 0.1)
+    assert v == pytest.approx(0.4) and bound == "calibration"
+    v, w, bound = speed.regulate(0.8, 0.1, [speed.calibration(True, 0.5, P)], [speed.state(0.25, P)], lim, 0.1)
+    assert v == pytest.approx(0.2) and bound == "state"  # a cap is not ramped: at once
+    assert speed.regulate(0.8, 0.1, [], [speed.state(1.0, P)], RateLimiter(P), 0.1)[2] == ""
+
+
 def test_the_navigator_names_its_own_caps():
-    """The state's cap binds below the tracker's limits: the navigator names it, the tracker is left alone."""
+    """The state's cap binds below the tracker's limits: it is named, by the one ladder."""
     from test_failsafe import _path
     from test_navigate import FM
 
@@ -66,7 +82,7 @@ def test_the_navigator_names_its_own_caps():
         nav._obs("front", {"front": _path(t)}, t)  # the camera's paths flow: it is ready, at full rate
         v, _ = nav._command(Action("track", "front", speed_scale=0.25), {"front": _path(t)}, t)
     assert nav.limited_by == "state" and v == pytest.approx(0.2)
-    assert nav.tracker.limited_by == ""
+    assert nav.tracker.limited_by == "state"  # applied in the tracker's one call of speed.regulate
 
 
 def test_a_path_its_calibration_refuses_is_ignored_by_every_consumer():

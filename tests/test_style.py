@@ -150,8 +150,13 @@ def test_the_novelty_of_a_frame_comes_from_the_statistics_beside_the_weights(tmp
     nov.weights_sha256 = "0" * 64
     nov.save(novelty_path(w))
     assert PathModel(w, "torch").novelty is None
-    # a calibration that judges by novelty does not start without the statistics
-    cal = _cal(weights_sha256=sha256_of(w)).save(tmp_path / "c.json")
+    # a calibration that judges by novelty (a ceiling, or a weight on it) does not start without
+    # the statistics; one that does not judge by it does
     assert "novelty" in FEATURES
-    with pytest.raises(ValueError, match="novelty"):
-        PathModel(w, "torch", calibration=cal)
+    assert PathModel(w, "torch", calibration=_cal(weights_sha256=sha256_of(w)).save(tmp_path / "c0.json")).novelty is None
+    coef = [0.0] * len(FEATURES)
+    coef[FEATURES.index("novelty")] = -0.2
+    for i, cal in enumerate((_cal(weights_sha256=sha256_of(w), novelty_max=2.0),
+                             _cal(weights_sha256=sha256_of(w), coef=coef))):
+        with pytest.raises(ValueError, match="novelty"):
+            PathModel(w, "torch", calibration=cal.save(tmp_path / f"c{i + 1}.json"))

@@ -52,10 +52,13 @@ class LaneTracker:
             self.filter.x = np.array([-c * math.cos(psi), -psi])
             self.filter.P = np.diag([sigma_m**2, math.radians(sigma_deg) ** 2])
 
-    def step(self, path, now_ns: int, odom: tuple[float, float] | None = None) -> tuple[float, float, str]:
+    def step(self, path, now_ns: int, odom: tuple[float, float] | None = None,
+             caps: list[speed.Limit] | None = None) -> tuple[float, float, str]:
         """(v, omega, status) for the newest path (or None, or a list of this tick's paths from
         several cameras, all fused) at ``now_ns``; ``odom`` = the base's measured (v, omega)
-        since the last step (default: the last command)."""
+        since the last step (default: the last command); ``caps``: the caller's speed limits
+        (speed.py: the lane state's, the perception rate's), applied with the tracker's own in
+        ``speed.regulate``; ``limited_by`` names the one that bound."""
         dt = 1 / RGBD_TOPIC.rate_hz if self.last_ns is None else max(1e-3, min(0.5, (now_ns - self.last_ns) / 1e9))
         self.last_ns = now_ns
         conf = self.conf * 0.95  # a frame without a path: the last confidence, fading
@@ -82,11 +85,12 @@ class LaneTracker:
             self.line = (psi, c, self.line[2])
         since = float("inf") if self.last_good_ns is None else (now_ns - self.last_good_ns) / 1e9
         if self.line is None or since > self.stop_after_s:
-            v, w = self.lim(0.0, 0.0, dt)
+            v, w, bound = speed.regulate(0.0, 0.0, [], caps or [], self.lim, dt)  # ramping down, still capped
+            self.limited_by = bound or self.limited_by
             return v, w, "no path: stopped, asking for help" if self.line is not None else "waiting for a path"
         self.conf = conf
         v, w = track(self.line[0], self.line[1], self.line[2], conf, self.p)  # v: curvature and confidence
-        v, self.limited_by = speed.slowest(v, [speed.path_age(since, self.slow_after_s, self.slow_scale, self.p),
-                                               speed.calibration(unsure_seen, self.unsure_scale, self.p)])
-        v, w = self.lim(v, w, dt)
+        ramped = [speed.path_age(since, self.slow_after_s, self.slow_scale, self.p),
+                  speed.calibration(unsure_seen, self.unsure_scale, self.p)]
+        v, w, self.limited_by = speed.regulate(v, w, ramped, caps or [], self.lim, dt)
         return v, w, "tracking" if since <= self.slow_after_s else "path lost: slowing down"

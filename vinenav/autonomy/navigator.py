@@ -249,11 +249,11 @@ class Navigator:
             # every ready camera that looks along the lane (the tracked one, a helper, the one
             # handed over from): the line filter fuses them, each by its noise
             used = [paths[c] for c in ("front", "back") if c in paths and self.ready(c, now_ns)]
-            v, w, _ = tr.step(used, now_ns, self.odom_vw)
+            v, w, _ = tr.step(used, now_ns, self.odom_vw,
+                              caps=[speed.state(act.speed_scale, p.control), self.rate_limit(act.camera)])
             if act.camera == "back":  # the lane's last straight metres: a sharp turn can only be a bad line
                 w = max(-p.back_omega_max_radps, min(p.back_omega_max_radps, w))
-            v, bound = speed.slowest(v, [speed.state(act.speed_scale, p.control), self.rate_limit(act.camera)])
-            self.limited_by = bound or tr.limited_by  # the constraint that bound this tick's speed
+            self.limited_by = tr.limited_by  # the constraint that bound this tick's speed
             return v, w
         tr.last_ns = now_ns
         if act.mode == "turn":

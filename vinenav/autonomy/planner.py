@@ -16,6 +16,7 @@ from schemas import (
     DGPS,
     HELP,
     JOB,
+    NAV_STATE,
     ODOM,
     PATH,
     RGBD_TOPIC,
@@ -77,7 +78,7 @@ class TrackLane:
 
 async def plan(bus: Bus, params: ControlParams | None = None, camera: str = "front") -> None:
     """Lane tracking alone on ``path/<camera>``: ``cmd_vel`` for every path (every tick in the simulator)."""
-    await run_controller(bus, TrackLane(bus, params, camera))
+    await run_controller(bus, TrackLane(bus, params, camera), NAV_STATE)
 
 
 class Supervise:
@@ -227,7 +228,7 @@ async def supervise(bus: Bus, nav, exit_when_done: bool = False, path_timeout_s:
     when ``exit_when_done`` and the sequence is done."""
     log.info("plan: %s, turning %s", " -> ".join(nav.plan.lanes),
              ", ".join("left" if t else "right" for t in nav.plan.turn_left[:-1]) or "-")
-    return await run_controller(bus, Supervise(bus, nav, exit_when_done, path_timeout_s, require, state_file, new_nav))
+    return await run_controller(bus, Supervise(bus, nav, exit_when_done, path_timeout_s, require, state_file, new_nav), NAV_STATE)
 
 
 def navigators(field_path: str, first: str | None, count: int | None, skip: int, params=None,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 
-from schemas import RTK, LaneState, NavState
+from schemas import NAV_STATE, RTK, LaneState, NavState
 from vinenav.autonomy.rtk_follower import Follower, FollowerParams, plan_route
 from vinenav.geometry.frames import rtk_base_pose
 from vinenav.hardware.robot import load_robot
@@ -84,4 +84,4 @@ async def navigate(bus: Bus, field_path: str, lane_ids: list[str] | None = None,
                    cameras: tuple[str, ...] = ("front",), robot_path: str | None = None) -> Follower:
     """The route through ``lane_ids`` on RTK: ``cmd_vel`` for every fix (every tick in the simulator)."""
     return await run_controller(bus, FollowRoute(bus, field_path, lane_ids, params, exit_when_done, cameras,
-                                                 robot_path))
+                                                 robot_path), NAV_STATE)

@@ -1,5 +1,5 @@
 """How fast the base may go: speed regulation as named constraints, each a speed limit (m/s)
-that can be computed and tested alone, applied in one order:
+that can be computed and tested alone, applied by one function, ``regulate``, in one order:
 
 1. ``curvature_and_confidence``: the control law's speed (``control.speed_for``): lower on a
    bending path, down to the creep speed as the path's confidence falls;
@@ -11,7 +11,9 @@ that can be computed and tested alone, applied in one order:
 5. ``perception_rate``: paths coming seldom (a starved perception): down to 30 % of the top speed;
    these two bound what leaves the limiter, at once (a cap is not ramped).
 
-``slowest(v, limits)`` takes the lowest and names the one that binds.
+``slowest(v, limits)`` takes the lowest and names the one that binds; ``regulate`` applies the
+whole ladder to a control law's command (the lane tracker's, with the caps its caller adds: the
+navigator's state and perception rate), the slowest winning, and reports which bound it.
 """
 
 from __future__ import annotations
@@ -52,6 +54,17 @@ def perception_rate(interval_s: float | None, full_s: float, slow_s: float, p: C
         return Limit("perception rate", p.v_max_mps)
     a = min(1.0, (interval_s - full_s) / (slow_s - full_s))
     return Limit("perception rate", p.v_max_mps * (1.0 - 0.7 * a))
+
+
+def regulate(v: float, w: float, ramped: list[Limit], caps: list[Limit], limiter, dt: float) -> tuple[float, float, str]:
+    """The speed ladder, applied once: ``v`` bounded by the ``ramped`` limits, then (v, w) through
+    the acceleration ``limiter`` (``control.RateLimiter``), then bounded by the ``caps`` at once
+    (a cap is not ramped). Returns (v, w, the name of the limit that bound, "" if none): a cap
+    that binds names itself, else the ramped limit that did."""
+    v, ramp_bound = slowest(v, ramped)
+    v, w = limiter(v, w, dt)
+    v, cap_bound = slowest(v, caps)
+    return v, w, cap_bound or ramp_bound
 
 
 def slowest(v: float, limits: list[Limit]) -> tuple[float, str]:

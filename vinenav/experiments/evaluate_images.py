@@ -6,8 +6,14 @@ Each frame is brought to the packaged camera's view the way a camera driver for 
 would deliver it: the frame's intrinsics (``camera`` in frames.json) are mapped onto the robot
 description's front camera (its focal length and 4:3 image, principal point at the centre), a
 crop and resize with no rotation; ``--level`` also turns the view by the difference in pitch (an
-exact homography for a rotation; the mount's height cannot be changed after the fact). The marks
-go through the same map. There is no depth: the network sees zeros, as when a D435 loses it.
+exact homography for a rotation; the mount's height cannot be changed after the fact). Where the
+frame does not fill that view (a camera with a narrower field, a 16:9 image with a shorter
+one), the delivered focal length is lengthened until it does (``covering_zoom``): a driver
+crops, it does not invent a black border no training frame had. The marks go through the same
+map. Paths are found in the geometry of the frame's own mount (``height_m``, ``pitch_deg``
+where frames.json gives them, as a robot description of that robot would): the flat-ground
+projection, the path's heading and offset and so its judgement are that camera's. There is no
+depth: the network sees zeros, as when a D435 loses it.
 
 Confidence is the calibrated ``p_right`` where the weights have a calibration (model/quality.py)
 and the floor the calibration's, as the navigator takes them; for uncalibrated weights the raw
@@ -101,6 +107,58 @@ def delivery(cam: dict, target_K: np.ndarray, target_pitch_deg: float, level: bo
     # down sees the scene higher in its image
     R = _rot_x(target_pitch_deg - float(cam.get("pitch_deg", 0.0))) if level else np.eye(3)
     return target_K @ R @ np.linalg.inv(Ks)
+
+
+def covering_zoom(cam: dict, K: np.ndarray, target_pitch_deg: float, level: bool, size: tuple[int, int],
+                  src_size: tuple[int, int], most: float = 4.0) -> float:
+    """The least scale (1 or more) of the delivered camera's focal length at which every pixel of
+    the delivered image (``size``) falls inside the frame (``src_size``, W x H): 1 where the frame
+    covers the packaged camera's view already."""
+    w, h = size
+    ws, hs = src_size
+    t = np.linspace(0.0, 1.0, 33)
+    border = np.concatenate([np.column_stack([t * (w - 1), np.zeros_like(t)]),
+                             np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
+                             np.column_stack([np.zeros_like(t), t * (h - 1)]),
+                             np.column_stack([np.full_like(t, w - 1), t * (h - 1)])])
+
+    def covers(z: float) -> bool:
+        Kz = K.copy()
+        Kz[0, 0] *= z
+        Kz[1, 1] *= z
+        src = _apply(np.linalg.inv(delivery(cam, Kz, target_pitch_deg, level)), border)
+        return bool(np.all((src[:, 0] >= -0.5) & (src[:, 0] <= ws - 0.5) & (src[:, 1] >= -0.5) & (src[:, 1] <= hs - 0.5)))
+
+    if covers(1.0):
+        return 1.0
+    lo, hi = 1.0, most
+    if not covers(hi):
+        return hi
+    for _ in range(30):
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if covers(mid) else (mid, hi)
+    return hi
+
+
+def frame_camera(f: dict, K: np.ndarray, size: tuple[int, int], target_pitch_deg: float, level: bool):
+    """The camera model a frame's path is found in: the delivered intrinsics ``K`` on the frame's
+    own mount (its ``height_m`` and, unless ``level`` turned it to the packaged pitch, its
+    ``pitch_deg``; the packaged front camera's where frames.json does not say)."""
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.hardware.robot import load_robot
+    from vinenav.sim.world import sim_intrinsics
+
+    robot = load_robot()
+    mount = robot.cameras["front"]
+    c = f["camera"]
+    upd = {}
+    if "height_m" in c:
+        upd["z_m"] = float(c["height_m"])
+    if "pitch_deg" in c and not level:
+        upd["pitch_deg"] = float(c["pitch_deg"])
+    intr = sim_intrinsics(robot, *size).model_copy(update={"fx": float(K[0, 0]), "fy": float(K[1, 1]),
+                                                           "cx": float(K[0, 2]), "cy": float(K[1, 2])})
+    return CameraModel.of(intr, mount.model_copy(update=upd) if upd else mount)
 
 
 def _apply(H: np.ndarray, pts) -> np.ndarray:
@@ -203,8 +261,9 @@ def packaged_camera():
 
 
 def delivered(root: Path, frames: list[dict], K: np.ndarray, pitch: float, size: tuple[int, int], level: bool):
-    """Each frame as a driver for its camera delivers it in the packaged camera's view: (frame,
-    RGB, the homography from its pixels)."""
+    """Each frame as a driver for its camera delivers it in the packaged camera's view, its focal
+    length lengthened where the frame does not fill that view (``covering_zoom``): (frame, RGB,
+    the homography from its pixels, the camera model its path is found in)."""
     import cv2
 
     for f in frames:
@@ -212,10 +271,14 @@ def delivered(root: Path, frames: list[dict], K: np.ndarray, pitch: float, size:
         bgr = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise ImagesError(f"{img_path}: cannot be read as an image")
-        H = delivery(f["camera"], K, pitch, level)
+        z = covering_zoom(f["camera"], K, pitch, level, size, (bgr.shape[1], bgr.shape[0]))
+        Kf = K.copy()
+        Kf[0, 0] *= z
+        Kf[1, 1] *= z
+        H = delivery(f["camera"], Kf, pitch, level)
         rgb = cv2.warpPerspective(bgr[:, :, ::-1], H, size, flags=cv2.INTER_AREA if not level else cv2.INTER_LINEAR,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        yield f, np.ascontiguousarray(rgb), H
+                                  borderMode=cv2.BORDER_REPLICATE)
+        yield f, np.ascontiguousarray(rgb), H, frame_camera(f, Kf, size, pitch, level)
 
 
 def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx", floor: float | None = None,
@@ -224,16 +287,16 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
     from vinenav.model.infer import PathModel
 
     root, frames = load_frames(where)
-    cam, K, size, pitch = packaged_camera()
+    _, K, size, pitch = packaged_camera()
     model = PathModel(weights, backend, calibration=calibration)
     given = None if floor is None else float(floor)
     cal = model.calibration
     # the navigator's by default: these frames have no depth, so the colour-only one where there is one
     floor = (acceptance_floor(cal) if cal is None else cal.regime({"depth_valid": 0.0}).floor) if given is None else given
     scores, images, marks = [], [], []
-    for k, (f, rgb, H) in enumerate(delivered(root, frames, K, pitch, size, level), 1):
+    for k, (f, rgb, H, cam) in enumerate(delivered(root, frames, K, pitch, size, level), 1):
         path, _ = model.detect(rgb, np.zeros(size[::-1], np.uint16), cam)
-        s = score_frame(f, path, H, K, size, given)
+        s = score_frame(f, path, H, cam.K, size, given)
         s.novelty = None if model.last_novelty is None else round(float(model.last_novelty), 3)
         scores.append(s)
         images.append(rgb)

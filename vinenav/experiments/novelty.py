@@ -82,7 +82,7 @@ def real_novelty(model, where: str) -> tuple[list[str], list[str], np.ndarray]:
     root, frames = load_frames(where)
     _, K, size, pitch = packaged_camera()
     vals = []
-    for _, rgb, _ in delivered(root, frames, K, pitch, size, False):
+    for _, rgb, _, _ in delivered(root, frames, K, pitch, size, False):
         model.heatmap(rgb, np.zeros(size[::-1], np.uint16))
         vals.append(model.frame_novelty())
     return [f["id"] for f in frames], [f["status"] for f in frames], np.asarray(vals, float)

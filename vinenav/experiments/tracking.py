@@ -254,6 +254,7 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     from vinenav.autonomy.lane_tracker import LaneTracker
     from vinenav.autonomy.supervisor import Params
     from vinenav.launcher.inprocess import TappedSim, run_stack
+    from schemas import NAV_STATE
     from vinenav.runtime.control import run_controller
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
@@ -278,7 +279,7 @@ def track_lane(spec_arg: str, reference: str = "perception", lane: int | None = 
     def controller(bus):
         ctl = holder["ctl"] = _Tracking(bus, sim.field, k, spec.line_length_m, reference, camera,
                                         LaneTracker(p, fuse=fuse), sp, res, (s0.e, s0.n, s0.yaw, s0.v, s0.omega))
-        return run_controller(bus, ctl)
+        return run_controller(bus, ctl, NAV_STATE)
 
     def after_tick(s, _out):
         if "ctl" in holder:

@@ -58,6 +58,7 @@ from vinenav.learning.negatives import mounts_argument
 from vinenav.model.quality import (
     COLOUR_ONLY_BELOW,
     FEATURES,
+    NOVELTY_CEILING_QUANTILE,
     RIGHT,
     WRONG,
     Calibration,
@@ -104,6 +105,10 @@ ENTRY_M, ENTRY_OFF_M = 1.5, 0.2
 DEFAULT_PLACES = ("mid", "end", "outer", "outside")
 # how the collected frames were judged (lanes_in_view): frames judged otherwise are collected again
 LABELS = "corridor-in-view/2"
+# a held-out look is run with depth as rendered and colour only (depth zeroed): the colour-only
+# regime, the one of real colour cameras, must meet frames unlike the training as well, or its
+# novelty ceiling is the rendered frames' and every real frame lies beyond it
+LOOK_REGIMES = 2
 
 
 def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float,
@@ -194,7 +199,7 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
     """Features and judgements of every found path in the in-place turns of one vineyard, at
     each of ``places`` (``place`` holds the index in ``PLACES``). With ``looks_every`` N, every
     N-th frame is also run in a look no training drew (model/style.py ``held_out_look``: other
-    texture families and camera pipeline, depth as rendered; ``look`` 1): what a frame unlike the
+    texture families and camera pipeline, depth as rendered and zeroed; ``look`` 1): what a frame unlike the
     training gives, so that the fit learns what the novelty score says of it. With ``mounts`` a
     share of the vineyards is seen from another robot's camera (``learning/negatives.py``
     ``robot_with_mount``): paths judged in that camera's geometry."""
@@ -233,8 +238,9 @@ def collect_vineyard(seed: int, model, size=(320, 240), rate_radps: float = 0.5,
                 rgb, depth = f.rgb.array(), f.depth.array()
                 k += 1
                 passes = [(rgb, False, 0), (rgb, True, 0)]
-                if looks_every and k % looks_every == 0:
-                    passes.append((held_out_look(rgb, look_rng), False, 1))
+                if looks_every and k % looks_every == 0:  # the look in both regimes: with depth and colour only
+                    look_rgb = held_out_look(rgb, look_rng)
+                    passes += [(look_rgb, False, 1), (look_rgb, True, 1)]
                 for img, zero, look in passes:
                     path, _ = model.detect(img, np.zeros_like(depth) if zero else depth, cam)
                     rows["found"].append(path.found)
@@ -361,8 +367,13 @@ def _fit_model(X: np.ndarray, y: np.ndarray, model: str) -> Calibration:
         coef = w.tolist()
     else:
         raise ValueError(f"model {model!r} is not one of {', '.join(MODELS)}")
+    nov = X[:, FEATURES.index("novelty")]
+    # the novelty the fit's paths lay under (NOVELTY_CEILING_QUANTILE of them): beyond it nothing was
+    # calibrated and every path is refused; none where the weights had no novelty statistics (all 0)
+    ceiling = float(np.quantile(nov, NOVELTY_CEILING_QUANTILE)) if np.any(nov > 0) else 0.0
     return Calibration(list(FEATURES), mean.tolist(), scale.tolist(), coef, icpt, floor=0.5, slow_below=0.5,
-                       terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist())
+                       terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist(),
+                       novelty_max=round(ceiling, 4))
 
 
 def colour_only(x: np.ndarray) -> np.ndarray:
@@ -413,9 +424,12 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
         reg.floor = _levels(pv[mm], wv[mm], WRONG_SHARE)
         reg.slow_below = max(reg.floor, _levels(pv[mm], ~rv[mm], NOT_RIGHT_SHARE))
         floor_of[m] = reg.floor
+        past = mm & (xv[:, FEATURES.index("novelty")] > reg.novelty_max) if reg.novelty_max > 0 else np.zeros_like(mm)
         regimes[name] = {"paths": int(mm.sum()), "wrong": int((wv & mm).sum()), "floor": round(reg.floor, 4),
                          "slow_below": round(reg.slow_below, 4), "accepted": int((mm & (pv >= reg.floor)).sum()),
-                         "wrong_accepted": int((mm & wv & (pv >= reg.floor)).sum())}
+                         "wrong_accepted": int((mm & wv & (pv >= reg.floor)).sum()),
+                         "novelty_max": reg.novelty_max, "beyond_novelty": int(past.sum()),
+                         "beyond_novelty_wrong": int((past & wv).sum())}
     acc = pv >= floor_of
 
     def central_of(rel, place):  # Table 1's central bin: mid-lane, facing along the lane either way
@@ -462,9 +476,12 @@ def _kept(cache: Path, digest: str, draws: Draws = Draws()) -> dict[str, np.ndar
     # files from before the held-out looks have none: collected without them
     if (int(z["looks_every"]) if "looks_every" in z.files else 0) != draws.looks_every:
         return None
+    # files from before the looks were run colour-only too have them with depth only
+    if draws.looks_every and (int(z["look_regimes"]) if "look_regimes" in z.files else 1) != LOOK_REGIMES:
+        return None
     if (float(z["mounts"]) if "mounts" in z.files else 0.0) != draws.mounts:
         return None
-    return {kk: z[kk] for kk in z.files if kk not in (*meta, "looks_every", "mounts")}
+    return {kk: z[kk] for kk in z.files if kk not in (*meta, "looks_every", "mounts", "look_regimes")}
 
 
 def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: str, tag: str,
@@ -480,7 +497,7 @@ def _collect_seed(seed: int, places: tuple[str, ...], out: Path, model, digest: 
             d = collect_vineyard(seed, model, places=(name,), draws=draws)
             tmp = cache.with_suffix(".tmp.npz")
             np.savez_compressed(tmp, weights_sha256=digest, features=np.array(FEATURES), labels=LABELS,
-                                looks_every=draws.looks_every, mounts=draws.mounts, **d)
+                                looks_every=draws.looks_every, mounts=draws.mounts, look_regimes=LOOK_REGIMES, **d)
             tmp.replace(cache)  # a killed run leaves no half-written file
         else:
             kept.append(name)
@@ -595,7 +612,9 @@ def main(args) -> int:
               f"({r['right_accepted']} right, {r['wrong_accepted']} wrong)")
     for name, r in v["regimes"].items():
         print(f"  {name}: {r['paths']} paths, {r['wrong']} wrong; floor {r['floor']:.2f}: accepted {r['accepted']}, "
-              f"of them wrong {r['wrong_accepted']}")
+              f"of them wrong {r['wrong_accepted']}"
+              + (f"; novelty ceiling {r['novelty_max']:.2f}: {r['beyond_novelty']} paths beyond it refused "
+                 f"({r['beyond_novelty_wrong']} of them wrong)" if r["novelty_max"] else "; no novelty ceiling"))
     print(f"calibration: {dest}; reliability diagram: {png}")
     if args.json:
         print(json.dumps({"calibrate": str(dest), "floor": cal.floor, "slow_below": cal.slow_below, **v}))

@@ -109,6 +109,14 @@ def _WithDescription(model):
     return WithDescription(model).eval()
 
 
+def _needs_novelty(cal) -> bool:
+    """Does this calibration judge paths by the frame's novelty (its ceiling, or a weight on the
+    feature, in either regime, or a fit made with the statistics)?"""
+    regs = [r for r in (cal, cal.colour) if r is not None]
+    return (bool(cal.fitted_on.get("novelty")) or any(r.novelty_max > 0 for r in regs)
+            or any("novelty" in r.features and abs(r.coef[r.features.index("novelty")]) > 0 for r in regs if not r.terms))
+
+
 class PathModel:
     def __init__(self, weights: str | os.PathLike | None = None, backend: str = "onnx", threads: int = 0,
                  size: tuple[int, int] | None = None, params: PathParams | None = None, calibrated: bool = True,
@@ -132,7 +140,7 @@ class PathModel:
             self.calibration = Calibration.load(calibration)
             if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
                 raise ValueError(f"calibration {calibration} was made for other weights than {path.name}")
-        if self.calibration is not None and "novelty" in self.calibration.features and self.novelty is None:
+        if self.calibration is not None and self.novelty is None and _needs_novelty(self.calibration):
             raise ValueError(f"the calibration of {path.name} judges paths by their novelty, and "
                              f"{novelty_path(path).name} (vinenav novelty fit) is not beside the weights")
         if path.suffix == ".onnx":
@@ -367,7 +375,10 @@ class _Assessment:
                 reg = cal.regime(path.features)  # colour-only frames by their own model and levels
                 path.p_right = reg.probability(path.features)
                 path.floor, path.slow_below = reg.floor, reg.slow_below
-                if path.p_right < reg.floor:
+                if cal.beyond(path.features):
+                    path.reason = (f"refused: the frame is unlike any the calibration judged (novelty "
+                                   f"{path.features['novelty']:.2f} over its ceiling {reg.novelty_max:.2f})")
+                elif path.p_right < reg.floor:
                     kind = "colour-only floor" if reg is not cal else "calibrated floor"
                     path.reason = f"refused: p_right {path.p_right:.2f} below the {kind} {reg.floor:.2f}"
         h, w = self.shape

@@ -67,6 +67,10 @@ YAW_MISSING_DEG = 8.0  # the turned frame found no path: as far off as not turni
 # sun), with a model and levels of its own where the calibration has them (``Calibration.colour``)
 COLOUR_ONLY_BELOW = 0.05
 NOVELTY_MAX = 20.0  # a frame this unlike the training (novelty.py) or more: all the same
+# the calibration's novelty ceiling: the novelty under which this share of its fitted paths lay.
+# Beyond it the calibration has (nearly) never seen a frame, so it cannot say a path is right there
+# and every path is refused, however confident (``Calibration.novelty_max``)
+NOVELTY_CEILING_QUANTILE = 0.995
 
 
 def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
@@ -159,6 +163,9 @@ class Calibration:
     # the colour-only regime's own model, floor and slow-down (frames with depth on less than
     # COLOUR_ONLY_BELOW of them): its wrong paths are not those of a frame with depth
     colour: Calibration | None = None
+    # frames more novel than this (model/novelty.py) lie beyond what the calibration was fitted on:
+    # their paths are refused outright (p_right 0). 0: no ceiling (weights without novelty statistics)
+    novelty_max: float = 0.0
 
     def regime(self, f: dict[str, float]) -> Calibration:
         """The calibration that judges a path of these features: the colour-only one for a frame
@@ -167,15 +174,21 @@ class Calibration:
             return self.colour
         return self
 
+    def beyond(self, f: dict[str, float]) -> bool:
+        """Is the frame of these features more novel than any the calibration (of its regime) can
+        judge (``novelty_max``)?"""
+        reg = self.regime(f)
+        return reg.novelty_max > 0 and float(f.get("novelty", 0.0)) > reg.novelty_max
+
     def probability(self, f: dict[str, float]) -> float:
         """p_right of a found path's features: 0 when the mirrored pass disagrees by more than
-        what counts as a wrong path (one of the two is wrong); the model (of the frame's regime)
-        otherwise, each feature clipped to the range it had in the fit (a quadratic model must
-        not extrapolate)."""
+        what counts as a wrong path (one of the two is wrong) or the frame is more novel than the
+        calibration was fitted on (``beyond``); the model (of the frame's regime) otherwise, each
+        feature clipped to the range it had in the fit (a quadratic model must not extrapolate)."""
         reg = self.regime(f)
         if reg is not self:
             return reg.probability(f)
-        if mirror_refuses(f.get("flip_heading_deg", 0.0), f.get("flip_offset_m", 0.0)):
+        if mirror_refuses(f.get("flip_heading_deg", 0.0), f.get("flip_offset_m", 0.0)) or self.beyond(f):
             return 0.0
         v = vector(f, self.features)
         if self.lo and self.hi:
@@ -223,6 +236,8 @@ class Calibration:
             raise ValueError(f"{path}: fields 'lo' and 'hi' need one value per feature")
         if any(not t or any(not isinstance(i, int) or not 0 <= i < n for i in t) for t in terms):
             raise ValueError(f"{path}: field 'terms': each term lists feature indices 0..{n - 1}")
+        if not 0.0 <= float(d.get("novelty_max", 0.0)) <= NOVELTY_MAX:
+            raise ValueError(f"{path}: field 'novelty_max' = {d['novelty_max']} is not within 0..{NOVELTY_MAX:g}")
         for k in ("floor", "slow_below"):
             if not 0.0 <= float(d[k]) <= 1.0:
                 raise ValueError(f"{path}: field '{k}' = {d[k]} is not within 0..1")

@@ -1,6 +1,8 @@
 """The one control-tick loop every controller runs (the lane tracker, the lane state machine, the
-RTK follower): tick -> inputs -> step -> publish ``nav/state`` (on change and at 1 Hz) and
-``cmd_vel`` (every tick), until the controller says it is done.
+RTK follower): tick -> inputs -> step -> publish the controller's state (on change and at 1 Hz,
+on the topic its process names: the planner's ``nav/state``) and ``cmd_vel`` (every tick), until
+the controller says it is done. The loop knows commands, not what a controller's state says: it
+only marks a state held by an e-stop (its ``estop`` and ``reason`` fields).
 
 Where the time comes from:
 - **lockstep** (the simulator's ``clock`` ticks with ``lockstep``): every tick is answered, and
@@ -35,7 +37,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from schemas import CLOCK, CMD_VEL, NAV_STATE, CmdVel, NavState, SimClock
+from pydantic import BaseModel
+
+from schemas import CLOCK, CMD_VEL, CmdVel, SimClock, Topic
 from vinenav.runtime.bus import Bus, Subscription
 from vinenav.runtime.clock import SteppedClock
 from vinenav.runtime.estop import StopGuard, StopLatch
@@ -101,7 +105,7 @@ class Output:
     v: float
     w: float
     ref_ns: int
-    state: NavState
+    state: BaseModel  # the controller's state message (with ``estop`` and ``reason`` fields)
     key: tuple
     now_ns: int
     valid: bool = True
@@ -157,10 +161,11 @@ def held_by_stop(out: Output, latch: StopLatch, ctl) -> Output:
                   done=out.done, state_at_end=out.state_at_end)
 
 
-async def run_controller(bus: Bus, ctl: Controller) -> Any:
-    """Run ``ctl`` until its step says it is done; returns what it said."""
+async def run_controller(bus: Bus, ctl: Controller, state_topic: Topic) -> Any:
+    """Run ``ctl`` until its step says it is done, its state published on ``state_topic``;
+    returns what it said."""
     ticks = bus.subscribe(CLOCK, depth=4) if isinstance(bus.clock, SteppedClock) else None
-    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(NAV_STATE)
+    cmd_pub, nav_pub = bus.publisher(CMD_VEL), bus.publisher(state_topic)
     health = InputHealth(getattr(ctl, "required", None) or {})
     stops = StopGuard(bus, name="planner")
     last_key, last_ns, last_failing = None, -(10**18), ()
