@@ -160,3 +160,16 @@ def test_the_novelty_of_a_frame_comes_from_the_statistics_beside_the_weights(tmp
                              _cal(weights_sha256=sha256_of(w), coef=coef))):
         with pytest.raises(ValueError, match="novelty"):
             PathModel(w, "torch", calibration=cal.save(tmp_path / f"c{i + 1}.json"))
+
+
+def test_the_novelty_plot_has_a_panel_per_regime_with_its_ceiling(tmp_path):
+    from vinenav.experiments.novelty import plot
+
+    rng = np.random.default_rng(0)
+    panels = {"with depth": {"sim": rng.uniform(0.4, 1.2, 50)},
+              "colour only": {"sim": rng.uniform(0.6, 1.5, 50), "real": rng.uniform(0.8, 2.0, 9)}}
+    png = plot(panels, tmp_path / "n.png", "w.pt: novelty", {"with depth": 2.9, "colour only": 3.4})
+    import cv2
+
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape[1] > 1.8 * img.shape[0]  # two panels side by side

@@ -40,10 +40,12 @@ def main_fit(args) -> int:
 
 
 def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), size=(320, 240),
-                say=print) -> tuple[np.ndarray, np.ndarray]:
+                say=print) -> dict[str, np.ndarray]:
     """The novelty of front frames of simulated vineyards ``seeds``: mid-lane in the middle lane,
-    the robot turned by each of ``turns_deg`` from the lane's heading, depth as rendered; and of
-    the same frames in a look no training drew (style.py ``held_out_look``)."""
+    the robot turned by each of ``turns_deg`` from the lane's heading, as rendered and in a look no
+    training drew (style.py ``held_out_look``), each with depth and colour only (depth zeroed, the
+    regime of a colour camera): ``{"rendered": ..., "looks": ..., "rendered_colour": ...,
+    "looks_colour": ...}``."""
     import math
 
     from vinenav.learning.calibrate import place_of
@@ -51,7 +53,7 @@ def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), siz
     from vinenav.sim.core import SimOptions, Simulator
     from vinenav.sim.spec import load_spec
 
-    rendered, looks = [], []
+    out: dict[str, list] = {"rendered": [], "looks": [], "rendered_colour": [], "looks_colour": []}
     rng = np.random.default_rng(0)
     for k, seed in enumerate(seeds, 1):
         spec = load_spec(f"random:{seed}")
@@ -63,15 +65,18 @@ def sim_novelty(model, seeds: list[int], turns_deg=tuple(range(-20, 21, 5)), siz
                 sim.base.place(e, n, sim.field.yaw + math.radians(t))
                 (f,) = sim.frames(["front"])
                 rgb, depth = f.rgb.array(), f.depth.array()
-                model.heatmap(rgb, depth)
-                rendered.append(model.frame_novelty())
-                model.heatmap(held_out_look(rgb, rng), depth)
-                looks.append(model.frame_novelty())
+                look = held_out_look(rgb, rng)
+                for name, img, d in (("rendered", rgb, depth), ("looks", look, depth),
+                                     ("rendered_colour", rgb, np.zeros_like(depth)), ("looks_colour", look, np.zeros_like(depth))):
+                    model.heatmap(img, d)
+                    out[name].append(model.frame_novelty())
         finally:
             sim.close()
-        say(f"  [{k}/{len(seeds)}] random:{seed}: novelty median {np.median(rendered[-len(turns_deg):]):.2f}, "
-            f"in held-out looks {np.median(looks[-len(turns_deg):]):.2f}")
-    return np.asarray(rendered, float), np.asarray(looks, float)
+        n = len(turns_deg)
+        say(f"  [{k}/{len(seeds)}] random:{seed}: novelty median {np.median(out['rendered'][-n:]):.2f}, "
+            f"in held-out looks {np.median(out['looks'][-n:]):.2f}; colour only {np.median(out['rendered_colour'][-n:]):.2f}, "
+            f"{np.median(out['looks_colour'][-n:]):.2f}")
+    return {k: np.asarray(v, float) for k, v in out.items()}
 
 
 def real_novelty(model, where: str) -> tuple[list[str], list[str], np.ndarray]:
@@ -88,22 +93,31 @@ def real_novelty(model, where: str) -> tuple[list[str], list[str], np.ndarray]:
     return [f["id"] for f in frames], [f["status"] for f in frames], np.asarray(vals, float)
 
 
-def plot(groups: dict[str, np.ndarray], out: Path, title: str) -> Path:
+def plot(panels: dict[str, dict[str, np.ndarray]], out: Path, title: str,
+         ceilings: dict[str, float] | None = None) -> Path:
+    """One histogram panel per regime (``panels``: regime -> group -> novelties), the
+    calibration's novelty ceiling of the regime (``ceilings``) drawn where it has one."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    top = max(float(np.nanmax(v)) for v in groups.values() if len(v))
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), squeeze=False)
+    top = max(float(np.nanmax(v)) for g in panels.values() for v in g.values() if len(v))
     bins = np.linspace(0, max(top * 1.05, 2.0), 40)
-    for k, (name, v) in enumerate(groups.items()):
-        ax.hist(v, bins=bins, alpha=0.55, color=f"C{k}", label=f"{name} (n {len(v)}, median {np.median(v):.2f})")
-    ax.axvline(1.0, color="grey", ls="--", lw=1, label="the training frames' 95th percentile")
-    ax.set_xlabel("novelty (Mahalanobis distance of the encoder's description / training 95th percentile)")
-    ax.set_ylabel("frames")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
+    k = 0
+    for ax, (regime, groups) in zip(axes[0], panels.items()):
+        for name, v in groups.items():
+            ax.hist(v, bins=bins, alpha=0.55, color=f"C{k}", label=f"{name} (n {len(v)}, median {np.median(v):.2f})")
+            k += 1
+        ax.axvline(1.0, color="grey", ls="--", lw=1, label="the training frames' 95th percentile")
+        c = (ceilings or {}).get(regime, 0.0)
+        if c:
+            ax.axvline(c, color="red", lw=1.5, label=f"the calibration's ceiling {c:.2f}: beyond, refused")
+        ax.set_xlabel("novelty (Mahalanobis distance of the encoder's description / training 95th percentile)", fontsize=8)
+        ax.set_ylabel("frames")
+        ax.set_title(f"{title}: {regime}", fontsize=9)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -128,12 +142,14 @@ def main_show(args) -> int:
     except ValueError:
         print(f"vinenav novelty show: --sim {args.sim!r} is not a seed range A-B", file=sys.stderr)
         return 2
-    groups: dict[str, np.ndarray] = {}
     print(f"simulated vineyards random:{a}-{b}, mid-lane, turned -20..20 deg:")
-    rendered, looks = sim_novelty(model, list(range(a, b + 1)))
-    groups[f"simulated random:{a}-{b}"] = rendered
-    groups[f"simulated random:{a}-{b}, held-out looks"] = looks
-    res = {"sim_median": float(np.median(rendered)), "sim_held_out_looks_median": float(np.median(looks))}
+    sim = sim_novelty(model, list(range(a, b + 1)))
+    depth = {f"simulated random:{a}-{b}": sim["rendered"], f"simulated random:{a}-{b}, held-out looks": sim["looks"]}
+    groups = {f"simulated random:{a}-{b}, colour only": sim["rendered_colour"],
+              f"simulated random:{a}-{b}, held-out looks, colour only": sim["looks_colour"]}
+    res = {"sim_median": float(np.median(sim["rendered"])), "sim_held_out_looks_median": float(np.median(sim["looks"])),
+           "sim_colour_median": float(np.median(sim["rendered_colour"])),
+           "sim_held_out_looks_colour_median": float(np.median(sim["looks_colour"]))}
     for where in args.real:
         ids, status, v = real_novelty(model, where)
         name = Path(where).name or where
@@ -144,8 +160,16 @@ def main_show(args) -> int:
         res[f"real_median:{name}"] = float(np.median(v))
         for i, s, x in zip(ids, status, v):
             print(f"  {i} ({s}): novelty {x:.2f}")
-    png = plot(groups, Path(args.output), f"{model.weights.name}: novelty of simulated and real frames")
-    for k, v in groups.items():
+    from vinenav.model.quality import load_for
+
+    cal = load_for(model.weights)
+    ceilings = {} if cal is None else {"with depth": cal.novelty_max,
+                                       "colour only": (cal.colour or cal).novelty_max}
+    png = plot({"with depth": depth, "colour only": groups}, Path(args.output),
+               f"{model.weights.name}: novelty", ceilings)
+    if ceilings:
+        res.update({"ceiling_depth": ceilings["with depth"], "ceiling_colour": ceilings["colour only"]})
+    for k, v in {**depth, **groups}.items():
         print(f"{k}: {len(v)} frames, novelty median {np.median(v):.2f}, 5-95 % {np.quantile(v, 0.05):.2f}-"
               f"{np.quantile(v, 0.95):.2f}")
     print(f"wrote {png}")
