@@ -368,6 +368,13 @@ def test_the_packaged_weights_come_with_their_calibration():
     assert v["accepted"] > 0.5 * v["paths"] and v["wrong_accepted"] <= WRONG_SHARE * v["accepted"] + 1e-9
     assert v["central_accepted"] >= 0.9 * v["central_frames"]
     assert (DEFAULT_WEIGHTS.parent / "pathnet_random.md").read_text().count(sha256_of(DEFAULT_WEIGHTS)) == 1
+    # the novelty statistics travel with them, and each regime refuses beyond what it was fitted on,
+    # a ceiling above the simulated frames' (about 1) that the held-out looks reached in both regimes
+    from vinenav.model.novelty import load_for as novelty_for
+
+    assert novelty_for(DEFAULT_WEIGHTS) is not None
+    assert 1.5 < cal.novelty_max < 20 and 1.5 < cal.colour.novelty_max < 20
+    assert v["regimes"]["colour"]["beyond_novelty"] > 0 and v["held_out_looks"]["paths"] > 0
 
 
 @pytest.mark.integration

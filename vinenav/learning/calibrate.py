@@ -381,6 +381,27 @@ def colour_only(x: np.ndarray) -> np.ndarray:
     return np.nan_to_num(x[:, FEATURES.index("depth_valid")], nan=1.0) < COLOUR_ONLY_BELOW
 
 
+def _set_levels(cal: Calibration, xv, pv, rv, wv, dom, cv) -> tuple[np.ndarray, dict]:
+    """Each regime's floor and slow-down set over the held-out paths of the navigator's views
+    (``dom``; ``cv``: colour-only), and its figures: (each path's floor, the figures per regime)."""
+    floor_of = np.zeros(len(xv))
+    regimes = {}
+    for name, reg, m in (("depth", cal, ~cv), ("colour", cal.colour, cv)):
+        if reg is None:
+            continue
+        mm = dom & m
+        reg.floor = _levels(pv[mm], wv[mm], WRONG_SHARE)
+        reg.slow_below = max(reg.floor, _levels(pv[mm], ~rv[mm], NOT_RIGHT_SHARE))
+        floor_of[m] = reg.floor
+        past = mm & (xv[:, FEATURES.index("novelty")] > reg.novelty_max) if reg.novelty_max > 0 else np.zeros_like(mm)
+        regimes[name] = {"paths": int(mm.sum()), "wrong": int((wv & mm).sum()), "floor": round(reg.floor, 4),
+                         "slow_below": round(reg.slow_below, 4), "accepted": int((mm & (pv >= reg.floor)).sum()),
+                         "wrong_accepted": int((mm & wv & (pv >= reg.floor)).sum()),
+                         "novelty_max": reg.novelty_max, "beyond_novelty": int(past.sum()),
+                         "beyond_novelty_wrong": int((past & wv).sum())}
+    return floor_of, regimes
+
+
 def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
         domain_deg: float = DOMAIN_DEG, split: bool = True) -> tuple[Calibration, dict]:
     """The model fitted on the first ``n_fit`` vineyards (all views: the ones across the lanes
@@ -415,21 +436,7 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
     rv, wv = dval["right"][fval].astype(bool), dval["wrong"][fval].astype(bool)
     dom = along_lane(dval["rel_deg"][fval], domain_deg)
     cv = colour_only(xv) if split else np.zeros(len(xv), bool)
-    floor_of = np.zeros(len(xv))
-    regimes = {}
-    for name, reg, m in (("depth", cal, ~cv), ("colour", cal.colour, cv)):
-        if reg is None:
-            continue
-        mm = dom & m
-        reg.floor = _levels(pv[mm], wv[mm], WRONG_SHARE)
-        reg.slow_below = max(reg.floor, _levels(pv[mm], ~rv[mm], NOT_RIGHT_SHARE))
-        floor_of[m] = reg.floor
-        past = mm & (xv[:, FEATURES.index("novelty")] > reg.novelty_max) if reg.novelty_max > 0 else np.zeros_like(mm)
-        regimes[name] = {"paths": int(mm.sum()), "wrong": int((wv & mm).sum()), "floor": round(reg.floor, 4),
-                         "slow_below": round(reg.slow_below, 4), "accepted": int((mm & (pv >= reg.floor)).sum()),
-                         "wrong_accepted": int((mm & wv & (pv >= reg.floor)).sum()),
-                         "novelty_max": reg.novelty_max, "beyond_novelty": int(past.sum()),
-                         "beyond_novelty_wrong": int((past & wv).sum())}
+    floor_of, regimes = _set_levels(cal, xv, pv, rv, wv, dom, cv)
     acc = pv >= floor_of
 
     def central_of(rel, place):  # Table 1's central bin: mid-lane, facing along the lane either way
@@ -437,6 +444,10 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
 
     central = central_of(dval["rel_deg"][fval], dval["place"][fval])
     central_all = central_of(dval["rel_deg"], dval["place"])
+    if "look" in dval:  # Table 1's frames are as rendered: the held-out looks' are counted apart
+        central_looks = central & (dval["look"][fval] == 1)
+        central = central & (dval["look"][fval] == 0)
+        central_all = central_all & (dval["look"] == 0)
     val = {"paths": int(dom.sum()), "right": int((rv & dom).sum()), "wrong": int((wv & dom).sum()),
            "accepted": int((acc & dom).sum()), "wrong_accepted": int((acc & dom & wv).sum()),
            "wrong_accepted_share": round(float((acc & dom & wv).sum() / max((acc & dom).sum(), 1)), 4),
@@ -458,7 +469,9 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
     if "look" in dval:  # the frames run in a look no training drew (--held-out-looks)
         lk = dval["look"][fval].astype(bool) & dom
         val["held_out_looks"] = {"paths": int(lk.sum()), "wrong": int((lk & wv).sum()),
-                                 "accepted": int((lk & acc).sum()), "wrong_accepted": int((lk & acc & wv).sum())}
+                                 "accepted": int((lk & acc).sum()), "wrong_accepted": int((lk & acc & wv).sum()),
+                                 "central_paths": int(central_looks.sum()),
+                                 "central_accepted": int((central_looks & acc).sum())}
     return cal, {"validation": val, "p": pv[dom], "right": rv[dom], "wrong": wv[dom], "colour": cv[dom]}
 
 
@@ -539,6 +552,23 @@ def _collect_all(seeds: list[int], places, out: Path, model, digest: str, jobs: 
         return [f.result() for f in futs]
 
 
+def _say_held_out(v: dict) -> None:
+    """The held-out figures in the held-out looks, per place and per regime, a line each."""
+    if v.get("held_out_looks", {}).get("paths"):
+        hl = v["held_out_looks"]
+        print(f"  in held-out looks: {hl['paths']} paths, {hl['wrong']} wrong; accepted {hl['accepted']}, "
+              f"of them wrong {hl['wrong_accepted']}; central frames' paths accepted {hl.get('central_accepted', '-')}/"
+              f"{hl.get('central_paths', '-')}")
+    for name, r in v.get("places", {}).items():
+        print(f"  at {name}: {r['paths']} paths, {r['right']} right, {r['wrong']} wrong; accepted {r['accepted']} "
+              f"({r['right_accepted']} right, {r['wrong_accepted']} wrong)")
+    for name, r in v["regimes"].items():
+        print(f"  {name}: {r['paths']} paths, {r['wrong']} wrong; floor {r['floor']:.2f}: accepted {r['accepted']}, "
+              f"of them wrong {r['wrong_accepted']}"
+              + (f"; novelty ceiling {r['novelty_max']:.2f}: {r['beyond_novelty']} paths beyond it refused "
+                 f"({r['beyond_novelty_wrong']} of them wrong)" if r.get("novelty_max") else "; no novelty ceiling"))
+
+
 def main(args) -> int:
     from vinenav.model.infer import PathModel
     from vinenav.sim.randomize import CALIBRATION_SEEDS
@@ -603,18 +633,7 @@ def main(args) -> int:
           f"accepted {v['accepted']}, of them wrong {v['wrong_accepted']} ({100 * v['wrong_accepted_share']:.1f} %); "
           f"central frames accepted {v['central_accepted']}/{v['central_frames']}; wrong at the old constant floor 0.1: "
           f"{v['wrong_accepted_raw_0.1']}")
-    if v.get("held_out_looks", {}).get("paths"):
-        hl = v["held_out_looks"]
-        print(f"  in held-out looks: {hl['paths']} paths, {hl['wrong']} wrong; accepted {hl['accepted']}, "
-              f"of them wrong {hl['wrong_accepted']}")
-    for name, r in v.get("places", {}).items():
-        print(f"  at {name}: {r['paths']} paths, {r['right']} right, {r['wrong']} wrong; accepted {r['accepted']} "
-              f"({r['right_accepted']} right, {r['wrong_accepted']} wrong)")
-    for name, r in v["regimes"].items():
-        print(f"  {name}: {r['paths']} paths, {r['wrong']} wrong; floor {r['floor']:.2f}: accepted {r['accepted']}, "
-              f"of them wrong {r['wrong_accepted']}"
-              + (f"; novelty ceiling {r['novelty_max']:.2f}: {r['beyond_novelty']} paths beyond it refused "
-                 f"({r['beyond_novelty_wrong']} of them wrong)" if r["novelty_max"] else "; no novelty ceiling"))
+    _say_held_out(v)
     print(f"calibration: {dest}; reliability diagram: {png}")
     if args.json:
         print(json.dumps({"calibrate": str(dest), "floor": cal.floor, "slow_below": cal.slow_below, **v}))
