@@ -519,8 +519,12 @@ def test_the_fit_sets_the_novelty_ceiling_from_its_own_paths_and_reports_what_li
         return {"x": x, "found": np.ones(n, bool), "right": right, "wrong": ~right, "rel_deg": np.zeros(n),
                 "place": np.zeros(n, int)}
 
-    cal, res = fit([part(1), part(2), part(3, novelty_shift=1.0)], 2)
-    assert 1.4 < cal.novelty_max <= 1.5 and 1.4 < cal.colour.novelty_max <= 1.5
+    cal, res = fit([part(1, 0.6), part(2, 0.6), part(3, novelty_shift=1.6)], 2)
+    assert 2.0 < cal.novelty_max <= 2.1 and 2.0 < cal.colour.novelty_max <= 2.1
     reg = res["validation"]["regimes"]
     assert reg["depth"]["beyond_novelty"] > 0.4 * reg["depth"]["paths"]  # the shifted vineyard: half beyond
+    # a calibration whose frames all lay near the training's centre still takes frames as new as
+    # the training's own (NOVELTY_CEILING_MIN)
+    near, _ = fit([part(1), part(2), part(3)], 2)
+    assert near.novelty_max == 1.5 and near.colour.novelty_max == 1.5
     assert Calibration.load(cal.save(tmp_path / "c.json")).novelty_max == cal.novelty_max

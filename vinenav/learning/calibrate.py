@@ -58,6 +58,7 @@ from vinenav.learning.negatives import mounts_argument
 from vinenav.model.quality import (
     COLOUR_ONLY_BELOW,
     FEATURES,
+    NOVELTY_CEILING_MIN,
     NOVELTY_CEILING_QUANTILE,
     RIGHT,
     WRONG,
@@ -370,7 +371,7 @@ def _fit_model(X: np.ndarray, y: np.ndarray, model: str) -> Calibration:
     nov = X[:, FEATURES.index("novelty")]
     # the novelty the fit's paths lay under (NOVELTY_CEILING_QUANTILE of them): beyond it nothing was
     # calibrated and every path is refused; none where the weights had no novelty statistics (all 0)
-    ceiling = float(np.quantile(nov, NOVELTY_CEILING_QUANTILE)) if np.any(nov > 0) else 0.0
+    ceiling = max(float(np.quantile(nov, NOVELTY_CEILING_QUANTILE)), NOVELTY_CEILING_MIN) if np.any(nov > 0) else 0.0
     return Calibration(list(FEATURES), mean.tolist(), scale.tolist(), coef, icpt, floor=0.5, slow_below=0.5,
                        terms=terms, lo=X.min(axis=0).tolist(), hi=X.max(axis=0).tolist(),
                        novelty_max=round(ceiling, 4))

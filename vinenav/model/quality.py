@@ -71,6 +71,11 @@ NOVELTY_MAX = 20.0  # a frame this unlike the training (novelty.py) or more: all
 # Beyond it the calibration has (nearly) never seen a frame, so it cannot say a path is right there
 # and every path is refused, however confident (``Calibration.novelty_max``)
 NOVELTY_CEILING_QUANTILE = 0.995
+# ... but never under this: a frame within 1.5 times the training frames' own 95th-percentile
+# distance (novelty 1) is like the frames the network learnt from, whatever the calibration met (a
+# calibration on one field's held-out drive meets frames nearer the training's centre than the
+# augmented training frames themselves, and would refuse frames as new as a training frame)
+NOVELTY_CEILING_MIN = 1.5
 
 
 def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
