@@ -481,10 +481,22 @@ def test_the_8_bit_network_stays_near_the_32_bit_one(tmp_path, monkeypatch):
         normalize(r, d)[None] for r, d in frames[:4]])
     w = _save_random(tmp_path)
     fp32, int8 = PathModel(w, "onnx"), PathModel(w, "int8")
-    assert made == [(160, 120)] and int8.onnx_path.name.endswith("-int8.onnx")
+    assert made == [(160, 120)] and int8.onnx_path.name.endswith(f"-int8v{quantize.LAYOUT}.onnx")
     for rgb, dep in frames[4:]:
         a, b = fp32.heatmap(rgb, dep), int8.heatmap(rgb, dep)
         assert a.shape == b.shape and 0 < np.abs(a - b).max() < 0.1
+        # the description the novelty score reads is computed in fp32: it is the fp32 one,
+        # also on a frame far darker than any calibration frame
+        for r in (rgb, (rgb * 0.2).astype(np.uint8)):
+            fp32.heatmap(r, dep)
+            d32 = fp32._description[0].copy()
+            int8.heatmap(r, dep)
+            d8 = int8._description[0]
+            assert np.abs(d8 - d32).max() < 1e-3 * (np.abs(d32).max() + 1e-6)
+    import onnx
+
+    q = onnx.load(str(int8.onnx_path))
+    assert not any(n.op_type == "QuantizeLinear" and n.name in quantize.description_only(q) for n in q.graph.node)
     PathModel(w, "int8")
     assert made == [(160, 120)]  # from the cache the second time
 

@@ -174,7 +174,9 @@ class PathModel:
     def _int8_of(onnx: FsPath, name: str | None = None) -> FsPath:
         """The 8-bit model of an fp32 ``.onnx`` (quantize.py), made once into the cache: named by
         ``name`` (the weights' digest and input size of a cached export), else by the file's digest."""
-        out = cache_dir() / f"{name or hashlib.sha256(onnx.read_bytes()).hexdigest()[:16]}-int8.onnx"
+        from vinenav.model.quantize import LAYOUT
+
+        out = cache_dir() / f"{name or hashlib.sha256(onnx.read_bytes()).hexdigest()[:16]}-int8v{LAYOUT}.onnx"
         if not out.is_file():
             from vinenav.model.quantize import quantize
 

@@ -25,6 +25,10 @@ import numpy as np
 log = logging.getLogger("vinenav.quantize")
 
 SEEDS = (300, 301, 302, 303, 304, 305)  # training vineyards (lanes0: 300-359), never evaluated on
+# the 8-bit file's layout: from /4 the nodes the description is computed from stay in fp32
+# (``description_only``), each consumer with its own quantization pair; a cached file of an older
+# layout is made again
+LAYOUT = 4
 PLACES_M = (8.0, 35.0)  # along lane 1, from its start
 CAMERAS = ("front", "back", "left", "right")
 
@@ -48,6 +52,34 @@ def calibration_frames(size: tuple[int, int]) -> list[np.ndarray]:
             finally:
                 sim.close()
     return out
+
+
+def description_only(model) -> list[str]:
+    """The names of the nodes of an ONNX graph that its ``description`` output is computed from:
+    the stem and the first two residual stages, and the frame's statistics over them (net.py
+    ``describe``) that the novelty score reads. They stay in fp32. Quantized, with activation
+    ranges set on the calibration frames, they move the novelty of a frame unlike those frames by
+    many times (the adapted weights on the dusk field: 0.6 in fp32; 10 all in 8 bits, 2.6 with only
+    the statistics in fp32, 0.85 with the stages in fp32 but their outputs' quantization shared
+    with the heatmap's path, 0.6 with a pair of its own for each consumer): a novelty ceiling would
+    then refuse every path there. They cost a pass 8.6 ms against 7.0 all in 8 bits and 10.5 in fp32
+    (160x120, two threads, here)."""
+    graph = model.graph
+    producer = {o: n for n in graph.node for o in n.output}
+
+    def ancestors(tensor: str) -> set[str]:
+        seen, todo = set(), [tensor]
+        while todo:
+            n = producer.get(todo.pop())
+            if n is not None and n.name not in seen:
+                seen.add(n.name)
+                todo.extend(n.input)
+        return seen
+
+    outs = [o.name for o in graph.output]
+    if "description" not in outs:
+        return []
+    return sorted(ancestors("description"))
 
 
 def quantize(fp32_onnx: str | os.PathLike, out: str | os.PathLike, frames: list[np.ndarray] | None = None) -> Path:
@@ -82,8 +114,12 @@ def quantize(fp32_onnx: str | os.PathLike, out: str | os.PathLike, frames: list[
         quiet = logging.getLogger().level
         logging.getLogger().setLevel(logging.ERROR)  # its notes on the tensors it leaves in fp32
         try:
+            import onnx
+
+            keep_fp32 = description_only(onnx.load(str(pre)))
             quantize_static(str(pre), str(q), Frames(), quant_format=QuantFormat.QDQ, activation_type=QuantType.QUInt8,
-                            weight_type=QuantType.QInt8, per_channel=True)
+                            weight_type=QuantType.QInt8, per_channel=True, nodes_to_exclude=keep_fp32,
+                            extra_options={"DedicatedQDQPair": True})
         finally:
             logging.getLogger().setLevel(quiet)
         q.chmod(0o644)
