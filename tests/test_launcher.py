@@ -207,3 +207,20 @@ def test_the_robot_stack_runs_with_no_hardware(tmp_path, spawn, zenoh_env):
     assert all("received 2 messages" in got[k] for k in got), got
     assert '"connected": true' in got["base/status"].replace("'", '"').replace("True", "true")
     assert "no path" in got["nav/state"] or "HELP" in got["nav/state"], got["nav/state"]
+
+
+def test_a_simulated_job_runs_on_a_bus_of_its_own_unless_the_user_chose_one():
+    """demo, navigate and collect (``run_compose``) never join the default hub, where a second
+    job's cameras and commands, or a robot's own stack, would share the bus with them."""
+    from vinenav.launcher.run import own_bus
+    from vinenav.runtime.config import DEFAULT_HUB, ZenohOptions
+
+    env = {"PATH": "/usr/bin"}
+    hub = own_bus(env)
+    assert hub and hub != DEFAULT_HUB and hub.startswith("tcp/127.0.0.1:")
+    opts = ZenohOptions.from_env(env)
+    assert opts.hub == hub and not opts.gateway  # every process of the job reads it from its environment
+    assert own_bus(env) is None and env["VINENAV_ZENOH_HUB"] == hub  # the job's next trial stays on it
+    for chosen in ({"VINENAV_ZENOH_HUB": DEFAULT_HUB}, {"VINENAV_ZENOH_CONNECT": "tcp/10.0.0.2:7447"}):
+        env = dict(chosen)
+        assert own_bus(env) is None and env == chosen
