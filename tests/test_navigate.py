@@ -174,10 +174,11 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
 
     spec = tmp_path / "small.yaml"
     spec.write_text(yaml.safe_dump(SMALL))
-    # the state machine's test, on the weights trained on crt (uncalibrated: the constant floor).
-    # The packaged weights' calibration refuses L3's entrance of these 30 m lanes and the robot
-    # asks for help there (docs/navigation.md, "The presets with the packaged weights now")
-    model = PathModel(str(DEFAULT_WEIGHTS.parent / "pathnet_crt.pt"), "onnx")
+    # the packaged weights with their calibration (floor 0.93): the transit drives on to the
+    # lane's centre line before turning in, and L3's entrance is accepted (turned in at the
+    # band's edge, 0.2 m off the line, its paths stayed under the floor and the robot asked)
+    model = PathModel(str(DEFAULT_WEIGHTS), "onnx")
+    assert model.calibration is not None and model.calibration.floor > 0.5
     res = drive_inprocess(str(spec), "L1", 2, skip=1, max_s=250.0, size=(320, 240), model=model)
     assert res.lanes == ("L1", "L3")
     states = [s for _, s, _, _ in res.transitions]
@@ -189,7 +190,7 @@ def test_a_lane_switch_in_the_simulator_on_perception(tmp_path):
     assert [k for i, k in enumerate(lanes) if k and (i == 0 or lanes[i - 1] != k)] == ["L1", "L3"]  # never in L2
     dev = res.deviations(fm)["position_m"]
     assert dev["exiting"]["samples"] > 5 and dev["entering"]["samples"] > 5
-    assert dev["exiting"]["mean"] < 0.2 and dev["entering"]["mean"] < 0.2
+    assert dev["exiting"]["mean"] < 0.2 and dev["entering"]["mean"] < 0.1
 
 
 def test_a_failed_trial_still_reports_and_says_what_could_not_be_measured():

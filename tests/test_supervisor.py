@@ -398,3 +398,62 @@ def test_the_end_of_a_turn_in_creeps_toward_the_lane_before_asking_for_help():
     assert act.speed_scale == P.slow_scale
     mem, act = step(turning, Inputs(**{**square, "odom_dist_m": 5.0 + P.entry_creep_m}), P, PLAN)
     assert mem.state == S.HELP and act.mode == "stop"
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_transit_drives_on_to_the_counted_lane_s_centre_line_before_turning_in(side):
+    """The next lane counts when the side camera first sees it within ``centred_offset_m``: the
+    robot then drives on at ``home_speed_scale`` until the lane's centre line, by the side
+    camera's own view, runs through its centre, and turns in there (turned in at the band's edge
+    it stood about 0.2 m off the new lane's centre line); ``home_max_m`` on at most."""
+    plan = Plan(("L1", "L2"), (side == "left", side == "left"), (1, 1), (20.0, 0.0), (2.5, 2.5))
+    sign = 1.0 if side == "right" else -1.0  # the side camera's offset of a line ahead (test below)
+    mem = Memory(state=S.TRANSIT)
+    for dist, ahead in [(2.25, 0.24), (2.35, 0.14), (2.45, 0.05)]:
+        mem, act = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, sign * ahead, 0.9, 0.0),
+                                       "odom_dist_m": dist}), P, plan)
+        assert mem.state == S.TRANSIT and act.mode == "straight" and act.speed_scale == P.home_speed_scale, dist
+        assert mem.home_at == pytest.approx(dist + ahead)
+    # a frame without the lane: carried on by odometry toward where the last view put the line
+    mem, act = step(mem, Inputs(**{**BASE, "side": PathObs(False, age_s=0.1), "odom_dist_m": 2.46}), P, plan)
+    assert mem.state == S.TRANSIT and mem.home_at == pytest.approx(2.5)
+    mem, act = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, sign * 0.02, 0.9, 0.0),
+                                   "odom_dist_m": 2.465}), P, plan)
+    assert mem.state == S.TRANSIT and mem.home_at == pytest.approx(2.485)  # 2 cm to go
+    mem, act = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, -sign * 0.005, 0.9, 0.0),
+                                   "odom_dist_m": 2.475}), P, plan)  # the line just behind the centre
+    assert mem.state == S.TURN_IN and act.mode == "turn" and mem.home_at is None
+    # the view lost for good right after the count: turned in past the band, not driven on for ever
+    mem = Memory(state=S.TRANSIT)
+    mem, _ = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, sign * 0.24, 0.9, 0.0), "odom_dist_m": 2.25}),
+                  P, plan)
+    mem, _ = step(mem, Inputs(**{**BASE, "side": None, "odom_dist_m": 2.30}), P, plan)
+    assert mem.state == S.TRANSIT
+    mem, _ = step(mem, Inputs(**{**BASE, "side": None, "odom_dist_m": 2.25 + P.home_max_m + 0.01}), P, plan)
+    assert mem.state == S.TURN_IN
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_a_side_camera_s_offset_of_a_lane_ahead_has_the_sign_the_transit_reads(side):
+    """A lane's centre line 0.2 m ahead of the robot's centre, running off to the side, seen by
+    that side's camera (a perfect heatmap): its offset is -0.2 for the left camera, +0.2 for the
+    right one, which ``_home_at`` turns into 0.2 m still to drive."""
+    from vinenav.autonomy.supervisor import _home_at
+    from vinenav.geometry.camera_model import CameraModel, clip_near, clip_to_image
+    from vinenav.hardware.robot import load_robot
+    from vinenav.learning.annotate import HeatmapRenderer
+    from vinenav.model.path import extract_path
+    from vinenav.sim.world import sim_intrinsics
+
+    robot = load_robot()
+    w, h = 160, 120
+    cam = CameraModel.of(sim_intrinsics(robot, 640, 480), robot.cameras[side]).scaled(w, h)
+    s = np.linspace(0.5, 30, 200) * (1.0 if side == "left" else -1.0)
+    pts = np.column_stack([np.full_like(s, 0.2), s, np.zeros_like(s)])  # x = 0.2 m ahead, along +-y
+    pc = cam.world_to_camera(pts, np.zeros(3), np.eye(3))
+    pieces = [q for p in clip_near(pc, 0.3) for q in clip_to_image(cam.project(p), w, h)]
+    heat = HeatmapRenderer(w // 2, h // 2, 15 * (w // 2) / 640, w, h).render(pieces).astype(np.float32) / 255
+    p = extract_path(heat, cam)
+    assert p.found, p.reason
+    seen = PathObs(True, p.heading_rad, p.offset_m, 0.9, 0.0)
+    assert _home_at(Memory(state=S.TRANSIT), Inputs(side=seen, odom_dist_m=5.0), P, side) == pytest.approx(5.2, abs=0.05)

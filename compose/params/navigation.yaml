@@ -29,6 +29,9 @@ supervisor:
   back_speed_scale: 0.5                  # -; the lane's last metres on the back camera, slower: the turn comes
   rise_max_dist_m: 5.0                   # m; a depth rise is the turning point only from this far before the lane's surveyed end on (by the gated GPS position, along the lane; past the end always): a D435 that loses the vines' depth in the sun or at thin trunks "rises" too, and a turn 7-13 m early goes into the vine line (measured on random vineyards with D435 depth)
   heading_gain: 0.1                      # -; TRANSIT: how much each side-camera view corrects the headland heading
+  home_speed_scale: 0.3                  # -; TRANSIT, the next lane counted (first seen within centred_offset_m): on at this share of the transit speed until the side camera has the lane's centre line this close to the robot's centre, then the turn in (the paper's "row at the centre of the side view"): turned in at the band's edge, the robot stood 0.2 m off the new lane's centre line, where its paths are refused. The side camera's offset of a lane beside it reads short (about half the true distance, in the simulator: the network draws the line toward the image's middle), but it crosses zero where the true one does: 0 turns in where the line is seen through the robot's centre
+  home_tol_m: 0.0                        # m
+  home_max_m: 0.6                        # m; ... and at most this far on from the count (a view lost on the way)
   heading_min_confidence: 0.4            # -
   heading_max_offset_m: 0.3              # m
   turn_tol_deg: 2.0                      # deg; TURN_IN: done this close to the target heading

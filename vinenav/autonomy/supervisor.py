@@ -7,7 +7,8 @@
     2 TURN_OUT     turn 90 deg in place toward the next lane until the side camera sees the
                    just-finished lane centred
     3 TRANSIT      drive straight along the headland until the side camera sees the next lane
-                   centred (counting the lanes passed, to skip some)
+                   centred (counting the lanes passed, to skip some), then on slowly until its
+                   centre line runs through the robot's centre
     4 TURN_IN      turn 90 deg in place, the same way (a quarter turn from the transit's heading,
                    which the side camera kept square to the lanes), until the front camera sees
                    the lane ahead; then 0 on the new lane
@@ -75,6 +76,16 @@ class Params:
     # line (measured on random vineyards with D435 depth)
     rise_max_dist_m: float = 5.0
     heading_gain: float = 0.1  # TRANSIT: how much each side-camera view corrects the headland heading
+    # TRANSIT, the next lane counted (first seen within centred_offset_m): on at this share of the
+    # transit speed until the side camera has the lane's centre line this close to the robot's
+    # centre, then the turn in (the paper's "row at the centre of the side view"): turned in at the
+    # band's edge, the robot stood 0.2 m off the new lane's centre line, where its paths are refused.
+    # The side camera's offset of a lane beside it reads short (about half the true distance, in
+    # the simulator: the network draws the line toward the image's middle), but it crosses zero
+    # where the true one does: 0 turns in where the line is seen through the robot's centre
+    home_speed_scale: float = 0.3
+    home_tol_m: float = 0.0
+    home_max_m: float = 0.6  # ... and at most this far on from the count (a view lost on the way)
     heading_min_confidence: float = 0.4
     heading_max_offset_m: float = 0.3
     turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
@@ -119,6 +130,7 @@ class Memory:
     entry_dist: float = 0.0
     passed: int = 0  # lanes seen centred in TRANSIT
     counted_at: float = 0.0  # odometry distance where TRANSIT last counted a lane (or began)
+    home_at: float | None = None  # TRANSIT: odometry distance of the counted lane's centre line (side camera)
     yaw_ref: float | None = None  # odometry yaw to hold in TRANSIT, or to reach in TURN_IN
     support: bool = False  # TRACK_FRONT: the back camera helps while the front one sees no lane
     front_ok: int = 0  # ticks in a row with a front path
@@ -264,7 +276,7 @@ def _turn_out(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tu
     if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
         # the side camera looks down the finished lane: its heading says how far the robot is
         # from square to it; the transit holds the corrected heading
-        mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0,
+        mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, home_at=None,
                      counted_at=inp.odom_dist_m, yaw_ref=inp.odom_yaw_rad + inp.side.heading_rad)
         return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=mem.yaw_ref)
     return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
@@ -305,15 +317,37 @@ def _transit(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
         ref += prm.heading_gain * (inp.odom_yaw_rad + sd.heading_rad - ref)
     mem = replace(mem, passed=passed,
                   counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
+    if passed >= need and not _homed(mem, inp, prm, side):
+        mem = replace(mem, home_at=_home_at(mem, inp, prm, side))
+        return mem, Action("straight", side, speed_scale=prm.home_speed_scale, active_cameras=(side,),
+                           reason=f"lane {plan.lanes[mem.lane + 1]} in view: to its centre line", yaw_target=ref)
     if passed >= need:
         mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",
-                     yaw_ref=ref + tdir * math.pi / 2)
+                     yaw_ref=ref + tdir * math.pi / 2, home_at=None)
         return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason,
                            yaw_target=mem.yaw_ref)
     if moved > limit:
         mem = _enter(mem, LaneState.HELP, inp, f"crossed {moved:.1f} m without finding the next lane")
         return mem, Action("stop", reason=mem.reason)
     return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=ref)
+
+
+def _home_at(mem: Memory, inp: Inputs, prm: Params, side: str) -> float:
+    """TRANSIT: where (odometry distance) the counted lane's centre line crosses the headland, by
+    the side camera's newest view within the centred band (its offset, in the camera's ground
+    frame, is how far ahead of the robot's centre the line is: -y for the left camera, +y for the
+    right), else where the last view put it."""
+    sd = inp.side
+    if sd is not None and sd.found and sd.age_s == 0.0 and abs(sd.offset_m) <= prm.centred_offset_m:
+        return inp.odom_dist_m + (sd.offset_m if side == "right" else -sd.offset_m)
+    return inp.odom_dist_m if mem.home_at is None else mem.home_at
+
+
+def _homed(mem: Memory, inp: Inputs, prm: Params, side: str) -> bool:
+    """TRANSIT, the lane counted: the robot's centre on its centre line (within ``home_tol_m``),
+    or ``home_max_m`` on since the count (a view lost on the way: turn in where it is)."""
+    home = _home_at(mem, inp, prm, side)
+    return inp.odom_dist_m >= home - prm.home_tol_m or inp.odom_dist_m - mem.counted_at > prm.home_max_m
 
 
 def _turn_in(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tuple[Memory, Action]:
