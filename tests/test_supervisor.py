@@ -405,7 +405,8 @@ def test_transit_drives_on_to_the_counted_lane_s_centre_line_before_turning_in(s
     """The next lane counts when the side camera first sees it within ``centred_offset_m``: the
     robot then drives on at ``home_speed_scale`` until the lane's centre line, by the side
     camera's own view, runs through its centre, and turns in there (turned in at the band's edge
-    it stood about 0.2 m off the new lane's centre line); ``home_max_m`` on at most."""
+    it stood about 0.2 m off the new lane's centre line); not before ``home_map_margin_m`` short
+    of where the map's spacing puts the lane; ``home_max_m`` on at most."""
     plan = Plan(("L1", "L2"), (side == "left", side == "left"), (1, 1), (20.0, 0.0), (2.5, 2.5))
     sign = 1.0 if side == "right" else -1.0  # the side camera's offset of a line ahead (test below)
     mem = Memory(state=S.TRANSIT)
@@ -423,6 +424,16 @@ def test_transit_drives_on_to_the_counted_lane_s_centre_line_before_turning_in(s
     mem, act = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, -sign * 0.005, 0.9, 0.0),
                                    "odom_dist_m": 2.475}), P, plan)  # the line just behind the centre
     assert mem.state == S.TURN_IN and act.mode == "turn" and mem.home_at is None
+    # a side view that reads the lane centred too early (0.0 m, 0.4 m before the map has it): not
+    # before home_map_margin_m short of the map's place, one spacing on from the transit's start
+    mem = Memory(state=S.TRANSIT)
+    for dist in (2.1, 2.2, 2.3, 2.39):
+        mem, act = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, 0.0, 0.9, 0.0), "odom_dist_m": dist}),
+                        P, plan)
+        assert mem.state == S.TRANSIT and act.speed_scale == P.home_speed_scale, dist
+    assert mem.map_at == pytest.approx(2.5)
+    mem, _ = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, 0.0, 0.9, 0.0), "odom_dist_m": 2.41}), P, plan)
+    assert mem.state == S.TURN_IN and mem.map_at is None
     # the view lost for good right after the count: turned in past the band, not driven on for ever
     mem = Memory(state=S.TRANSIT)
     mem, _ = step(mem, Inputs(**{**BASE, "side": PathObs(True, 0.0, sign * 0.24, 0.9, 0.0), "odom_dist_m": 2.25}),

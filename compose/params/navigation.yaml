@@ -32,6 +32,7 @@ supervisor:
   home_speed_scale: 0.3                  # -; TRANSIT, the next lane counted (first seen within centred_offset_m): on at this share of the transit speed until the side camera has the lane's centre line this close to the robot's centre, then the turn in (the paper's "row at the centre of the side view"): turned in at the band's edge, the robot stood 0.2 m off the new lane's centre line, where its paths are refused. The side camera's offset of a lane beside it reads short (about half the true distance, in the simulator: the network draws the line toward the image's middle), but it crosses zero where the true one does: 0 turns in where the line is seen through the robot's centre
   home_tol_m: 0.0                        # m
   home_max_m: 0.6                        # m; ... and at most this far on from the count (a view lost on the way)
+  home_map_margin_m: 0.1                 # m; ... and, with the map's lane spacing, not before this much short of where the map and odometry put the lane (one spacing from the last one counted): on random vineyards the side camera read a lane 0.3-0.6 m off as 0.0 +- 0.05 m and the turn in came 0.25-0.30 m short
   heading_min_confidence: 0.4            # -
   heading_max_offset_m: 0.3              # m
   turn_tol_deg: 2.0                      # deg; TURN_IN: done this close to the target heading

@@ -86,6 +86,10 @@ class Params:
     home_speed_scale: float = 0.3
     home_tol_m: float = 0.0
     home_max_m: float = 0.6  # ... and at most this far on from the count (a view lost on the way)
+    # ... and, with the map's lane spacing, not before this much short of where the map and
+    # odometry put the lane (one spacing from the last one counted): on random vineyards the side
+    # camera read a lane 0.3-0.6 m off as 0.0 +- 0.05 m and the turn in came 0.25-0.30 m short
+    home_map_margin_m: float = 0.1
     heading_min_confidence: float = 0.4
     heading_max_offset_m: float = 0.3
     turn_tol_deg: float = 2.0  # TURN_IN: done this close to the target heading
@@ -131,6 +135,7 @@ class Memory:
     passed: int = 0  # lanes seen centred in TRANSIT
     counted_at: float = 0.0  # odometry distance where TRANSIT last counted a lane (or began)
     home_at: float | None = None  # TRANSIT: odometry distance of the counted lane's centre line (side camera)
+    map_at: float | None = None  # ... and where the map's spacing puts it (odometry distance)
     yaw_ref: float | None = None  # odometry yaw to hold in TRANSIT, or to reach in TURN_IN
     support: bool = False  # TRACK_FRONT: the back camera helps while the front one sees no lane
     front_ok: int = 0  # ticks in a row with a front path
@@ -276,7 +281,8 @@ def _turn_out(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tu
     if turned >= math.radians(prm.min_turn_deg) and centred(inp.side, prm):
         # the side camera looks down the finished lane: its heading says how far the robot is
         # from square to it; the transit holds the corrected heading
-        mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0, home_at=None,
+        mem = _enter(mem, LaneState.TRANSIT, inp, "the finished lane is centred: crossing", passed=0,
+                     home_at=None, map_at=None,
                      counted_at=inp.odom_dist_m, yaw_ref=inp.odom_yaw_rad + inp.side.heading_rad)
         return mem, Action("straight", side, active_cameras=(side,), reason=mem.reason, yaw_target=mem.yaw_ref)
     return mem, Action("turn", side, tdir, active_cameras=(side,), reason=mem.reason)
@@ -315,7 +321,10 @@ def _transit(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
     if (sd is not None and sd.found and sd.age_s == 0.0 and sd.confidence >= prm.heading_min_confidence
             and abs(sd.offset_m) <= prm.heading_max_offset_m):  # seen off-centre, its heading is biased
         ref += prm.heading_gain * (inp.odom_yaw_rad + sd.heading_rad - ref)
-    mem = replace(mem, passed=passed,
+    map_at = mem.map_at
+    if new_lane and passed >= need and spacing > 0:
+        map_at = mem.counted_at + spacing  # where the map has the lane: one spacing from the last one counted
+    mem = replace(mem, passed=passed, map_at=map_at,
                   counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
     if passed >= need and not _homed(mem, inp, prm, side):
         mem = replace(mem, home_at=_home_at(mem, inp, prm, side))
@@ -323,7 +332,7 @@ def _transit(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
                            reason=f"lane {plan.lanes[mem.lane + 1]} in view: to its centre line", yaw_target=ref)
     if passed >= need:
         mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",
-                     yaw_ref=ref + tdir * math.pi / 2, home_at=None)
+                     yaw_ref=ref + tdir * math.pi / 2, home_at=None, map_at=None)
         return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason,
                            yaw_target=mem.yaw_ref)
     if moved > limit:
@@ -345,8 +354,11 @@ def _home_at(mem: Memory, inp: Inputs, prm: Params, side: str) -> float:
 
 def _homed(mem: Memory, inp: Inputs, prm: Params, side: str) -> bool:
     """TRANSIT, the lane counted: the robot's centre on its centre line (within ``home_tol_m``),
-    or ``home_max_m`` on since the count (a view lost on the way: turn in where it is)."""
+    not before ``home_map_margin_m`` short of where the map has it, or ``home_max_m`` on since the
+    count (a view lost on the way: turn in where it is)."""
     home = _home_at(mem, inp, prm, side)
+    if mem.map_at is not None:
+        home = max(home, mem.map_at - prm.home_map_margin_m)
     return inp.odom_dist_m >= home - prm.home_tol_m or inp.odom_dist_m - mem.counted_at > prm.home_max_m
 
 
