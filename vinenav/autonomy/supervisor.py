@@ -326,11 +326,12 @@ def _transit(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
         map_at = mem.counted_at + spacing  # where the map has the lane: one spacing from the last one counted
     mem = replace(mem, passed=passed, map_at=map_at,
                   counted_at=inp.odom_dist_m if new_lane else mem.counted_at, yaw_ref=ref)
-    if passed >= need and not _homed(mem, inp, prm, side):
-        mem = replace(mem, home_at=_home_at(mem, inp, prm, side))
-        return mem, Action("straight", side, speed_scale=prm.home_speed_scale, active_cameras=(side,),
-                           reason=f"lane {plan.lanes[mem.lane + 1]} in view: to its centre line", yaw_target=ref)
     if passed >= need:
+        home = _home_at(mem, inp, prm, side)
+        if not _homed(mem, inp, prm, home):
+            mem = replace(mem, home_at=home)
+            return mem, Action("straight", side, speed_scale=prm.home_speed_scale, active_cameras=(side,),
+                               reason=f"lane {plan.lanes[mem.lane + 1]} in view: to its centre line", yaw_target=ref)
         mem = _enter(mem, LaneState.TURN_IN, inp, f"lane {plan.lanes[mem.lane + 1]} centred: turning in",
                      yaw_ref=ref + tdir * math.pi / 2, home_at=None, map_at=None)
         return mem, Action("turn", "front", tdir, active_cameras=("front",), reason=mem.reason,
@@ -352,11 +353,10 @@ def _home_at(mem: Memory, inp: Inputs, prm: Params, side: str) -> float:
     return inp.odom_dist_m if mem.home_at is None else mem.home_at
 
 
-def _homed(mem: Memory, inp: Inputs, prm: Params, side: str) -> bool:
-    """TRANSIT, the lane counted: the robot's centre on its centre line (within ``home_tol_m``),
-    not before ``home_map_margin_m`` short of where the map has it, or ``home_max_m`` on since the
-    count (a view lost on the way: turn in where it is)."""
-    home = _home_at(mem, inp, prm, side)
+def _homed(mem: Memory, inp: Inputs, prm: Params, home: float) -> bool:
+    """TRANSIT, the lane counted: the robot's centre on its centre line (``home``, by the side
+    camera; within ``home_tol_m``), not before ``home_map_margin_m`` short of where the map has it,
+    or ``home_max_m`` on since the count (a view lost on the way: turn in where it is)."""
     if mem.map_at is not None:
         home = max(home, mem.map_at - prm.home_map_margin_m)
     return inp.odom_dist_m >= home - prm.home_tol_m or inp.odom_dist_m - mem.counted_at > prm.home_max_m

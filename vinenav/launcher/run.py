@@ -55,18 +55,15 @@ def find_compose(name: str) -> Path:
     raise ComposeError(f"compose/{name} not found in {Path.cwd()} or {SOURCE_ROOT}")
 
 
-ZENOH_CHOICES = ("VINENAV_ZENOH_HUB", "VINENAV_ZENOH_CONNECT", "VINENAV_ZENOH_LISTEN", "VINENAV_ZENOH_CONFIG")
-
-
 def own_bus(environ) -> str | None:
     """A simulated job's own hub: a free loopback endpoint, set in ``environ`` (the gateway's
-    endpoint cleared), unless the user chose the bus (``ZENOH_CHOICES``). On the default hub a
-    simulated job would share the bus with whatever else runs on the machine: a second trial's
-    cameras and commands, or a robot's own stack, whose base would take the simulation's
-    ``cmd_vel``. Returns the hub chosen, or None."""
-    from vinenav.runtime import free_local_endpoint
+    endpoint cleared), unless the user chose the bus (a hub, or explicit endpoints or a config
+    file: ``ZenohOptions``). On the default hub a simulated job would share the bus with whatever
+    else runs on the machine: a second trial's cameras and commands, or a robot's own stack, whose
+    base would take the simulation's ``cmd_vel``. Returns the hub chosen, or None."""
+    from vinenav.runtime import ZenohOptions, free_local_endpoint
 
-    if any(environ.get(k) for k in ZENOH_CHOICES):
+    if environ.get("VINENAV_ZENOH_HUB") or ZenohOptions.from_env(environ).explicit:
         return None
     hub = free_local_endpoint()
     environ["VINENAV_ZENOH_HUB"], environ["VINENAV_ZENOH_GATEWAY"] = hub, ""
