@@ -261,7 +261,7 @@ def test_front_then_back_hands_over_twelve_metres_before_the_lane_end(tmp_path):
 
     class StraightAhead:  # sees the lane straight and centred, where each camera looks
         def detect_many(self, frames):  # perception's one call a tick (PathModel.detect_many)
-            return [self.detect(rgb, depth, cam) for rgb, depth, cam, _, _ in frames]
+            return [self.detect(rgb, depth, cam) for rgb, depth, cam, *_ in frames]
 
         def detect(self, rgb, depth, cam, calibrated=True):
             side = 1.0 if cam.t_bc[0] > 0 else -1.0

@@ -540,3 +540,69 @@ def test_the_fit_sets_the_novelty_ceiling_from_its_own_paths_and_reports_what_li
     near, _ = fit([part(1), part(2), part(3)], 2)
     assert near.novelty_max == 1.5 and near.colour.novelty_max == 1.5
     assert Calibration.load(cal.save(tmp_path / "c.json")).novelty_max == cal.novelty_max
+
+
+def _front_frames_turned(yaws_deg=(0.0, 6.0)):
+    """The crt preset's front camera mid-lane, the robot turned by each of ``yaws_deg``."""
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    sim = Simulator(load_spec("crt"), SimOptions(width=320, height=240, start_lane=2, start_x_m=40.0))
+    try:
+        s, out = sim.base.state, []
+        e, n, yaw = s.e, s.n, s.yaw
+        for d in yaws_deg:
+            sim.base.place(e, n, yaw + math.radians(d))
+            f = sim.frames(["front"])[0]
+            out.append((f.rgb.array(), f.depth.array(), CameraModel.of(f.intrinsics, sim.robot.cameras["front"])))
+    finally:
+        sim.close()
+    return out
+
+
+@pytest.mark.integration
+def test_a_stream_s_mirrored_and_turned_passes_hold_only_for_an_accepted_path_that_stays_in_place(tmp_path,
+                                                                                                    monkeypatch):
+    """``HoldParams``: in a camera's stream (frames with stamps) the mirrored and turned passes
+    of an accepted path judge the next frames' agreement while their path stays where it was:
+    made again every ``frames``-th frame, after a gap in the stream, for a path elsewhere, and
+    after a refusal; never without stamps (the calibration's and Table 1's frames)."""
+    from vinenav.model.infer import HoldParams, PathModel
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    (rgb, dep, cam), (rgb6, dep6, _) = _front_frames_turned()
+    m = PathModel(None, "onnx", hold=HoldParams(frames=5))
+    calls = []
+    run = m._sess.run
+    m._sess.run = lambda *a, **k: calls.append(a[1]["rgbd"].shape[0]) or run(*a, **k)
+    tick = round(1e9 / 15)
+    got = [m.detect(rgb, dep, cam, key="front", stamp_ns=(i + 1) * tick)[0] for i in range(10)]
+    assert all(p.found and not p.reason and p.p_right >= p.floor for p in got)
+    # judged whole on frames 1 and 6 (the first one's passes in a second call: no guess yet; the
+    # sixth's with its own), held on the others: one pass of the network each
+    assert m.judged == {"whole": 2, "held": 8} and calls == [1, 2, 1, 1, 1, 1, 3, 1, 1, 1, 1]
+    # the same frame, the same agreement: a held path's p_right is the whole one's
+    assert all(p.p_right == pytest.approx(got[0].p_right, abs=1e-9) for p in got)
+    assert all(p.features == got[0].features for p in got)
+    # a gap in the stream: judged whole again
+    m.detect(rgb, dep, cam, key="front", stamp_ns=30 * tick)
+    assert m.judged["whole"] == 3
+    # the path 6 deg elsewhere: judged whole, however fresh the held passes
+    turned, _ = m.detect(rgb6, dep6, cam, key="front", stamp_ns=31 * tick)
+    assert m.judged["whole"] == 4 and abs(math.degrees(turned.heading_rad - got[0].heading_rad)) > 3
+    # another stream holds nothing of this one's
+    m.detect(rgb, dep, cam, key="back", stamp_ns=32 * tick)
+    assert m.judged["whole"] == 5
+    # without stamps every frame is judged whole
+    for _ in range(3):
+        m.detect(rgb, dep, cam, key="front")
+    assert m.judged["whole"] == 8
+    # a refused path holds nothing: every frame after it judged whole until one is accepted
+    monkeypatch.setattr(m.calibration, "floor", 1.0)
+    for regime in [r for r in (m.calibration.colour,) if r is not None]:
+        monkeypatch.setattr(regime, "floor", 1.0)
+    before = dict(m.judged)
+    refused = [m.detect(rgb, dep, cam, key="front", stamp_ns=(40 + i) * tick)[0] for i in range(3)]
+    assert all(p.reason.startswith("refused") for p in refused)
+    assert m.judged["whole"] - before["whole"] == 3 and m.judged["held"] == before["held"]

@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path as FsPath
 
 import cv2
@@ -109,6 +110,36 @@ def _WithDescription(model):
     return WithDescription(model).eval()
 
 
+@dataclass(frozen=True)
+class HoldParams:
+    """How long a stream's mirrored and turned passes judge its paths (``PathModel.detect_many``
+    with frame stamps: the perception service). Those two passes cost twice the frame's own; a
+    path that stays where the last fully judged one was gets its agreement features from them
+    for a few frames, while everything else about it (its heatmap, its novelty, its place) is
+    judged anew. Only an accepted path is held: a refused path, no path, another place, a gap in
+    the stream or ``frames`` frames since, and the passes are made again, so a path refused
+    never turns accepted without them. ``frames`` 1: every frame judged whole."""
+
+    frames: int = 5  # the passes made at least every this many frames of a stream
+    max_age_s: float = 0.35  # and held no longer than this, by the frames' stamps
+    heading_deg: float = 2.0  # held while the path stays this near the one they judged
+    offset_m: float = 0.08
+
+
+@dataclass
+class _Held:
+    """A stream's last fully judged, accepted path: its stamp, place and agreement features."""
+
+    stamp_ns: int
+    heading_rad: float
+    offset_m: float
+    agreement: dict
+    carried: int = 0  # frames judged on it since
+
+
+AGREEMENT = ("flip_heading_deg", "flip_offset_m", "flip_corr", "yaw_err_deg")  # the features of those passes
+
+
 def _needs_novelty(cal) -> bool:
     """Does this calibration judge paths by the frame's novelty (its ceiling, or a weight on the
     feature, in either regime, or a fit made with the statistics)?"""
@@ -120,7 +151,7 @@ def _needs_novelty(cal) -> bool:
 class PathModel:
     def __init__(self, weights: str | os.PathLike | None = None, backend: str = "onnx", threads: int = 0,
                  size: tuple[int, int] | None = None, params: PathParams | None = None, calibrated: bool = True,
-                 calibration: str | os.PathLike | None = None):
+                 calibration: str | os.PathLike | None = None, hold: HoldParams | None = None):
         if backend not in cliargs.BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(cliargs.BACKENDS)}, got {backend!r}")
         self.backend = backend
@@ -136,6 +167,9 @@ class PathModel:
         self.features = False  # the features of each found path even without a calibration (vinenav calibrate)
         self._expect: dict[str, tuple[bool, float]] = {}  # per stream: (a path found, its side) in its last frame
         self._batch_of_one = False  # an .onnx of another export, with a fixed batch of one
+        self.hold = hold or HoldParams()
+        self._held: dict[str, _Held] = {}  # per stream: its last fully judged accepted path
+        self.judged = {"whole": 0, "held": 0}  # assessed paths, by their passes made or held
         if calibration:  # a calibration file named outright (made for these weights)
             self.calibration = Calibration.load(calibration)
             if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
@@ -266,15 +300,18 @@ class PathModel:
         return np.ascontiguousarray(rgb2), np.ascontiguousarray(dep2)
 
     def detect(self, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None,
-               assess: bool = True, key: str = "") -> tuple[Path, np.ndarray]:
+               assess: bool = True, key: str = "", stamp_ns: int | None = None) -> tuple[Path, np.ndarray]:
         """(path in the pixels of the *given* image and in base_link, heatmap). With a calibration
         and ``assess`` the path gets its ``p_right`` (the mirrored and turned passes, quality.py).
-        ``key``: the stream the frame is of (a camera), for guessing which passes it will need."""
-        return self.detect_many([(rgb, depth_mm, cam, assess, key)])[0]
+        ``key``: the stream the frame is of (a camera), for guessing which passes it will need;
+        with the frame's ``stamp_ns`` too, the stream's last fully judged path may judge this
+        one's agreement (``HoldParams``: a camera's stream, as the perception service runs it)."""
+        return self.detect_many([(rgb, depth_mm, cam, assess, key, stamp_ns)])[0]
 
     def detect_many(self, frames) -> list[tuple[Path, np.ndarray]]:
-        """``detect`` of several frames ``(rgb, depth_mm, cam, assess, key)`` (each tick's active
-        cameras): every pass their assessment needs goes through the network in one call.
+        """``detect`` of several frames ``(rgb, depth_mm, cam, assess, key[, stamp_ns])`` (each
+        tick's active cameras): every pass their assessment needs goes through the network in one
+        call.
 
         Which passes a frame needs shows only after its own: the mirrored and the turned pass
         where a path is found, turned toward the path's side. Each stream's last frame says
@@ -304,18 +341,30 @@ class _Assessment:
     """One frame through ``PathModel.detect_many``: its views, its path and its features."""
 
     def __init__(self, model: PathModel, rgb: np.ndarray, depth_mm: np.ndarray, cam: CameraModel | None,
-                 assess: bool, key: str):
-        self.m, self.key, self.shape = model, key, rgb.shape[:2]
+                 assess: bool, key: str, stamp_ns: int | None = None):
+        self.m, self.key, self.shape, self.stamp_ns = model, key, rgb.shape[:2], stamp_ns
         self.rgb, self.depth = model.resize(rgb, depth_mm)
         self.small = cam.scaled(*model.size) if cam is not None else None
         self.cal = model.calibration if assess else None
         self.assessed = self.cal is not None or (assess and model.features)
         self.yaw = model.features or (self.cal is not None and "yaw_err_deg" in self.cal.features)
         self.turn = self.yaw and self.small is not None
-        guess = model._expect.get(key) if self.assessed else None  # (found, side) of the stream's last frame
+        # the stream's last fully judged path, while it may still judge this frame's (HoldParams);
+        # never for the features of a calibration (every path judged whole)
+        self.held = self._holding() if self.cal is not None and not model.features else None
+        if self.held is None:
+            model._held.pop(key, None)
+        guess = model._expect.get(key) if self.assessed and self.held is None else None  # (found, side) last frame
         self.want_flip = guess is not None and guess[0]
         self.want_side = guess[1] if self.want_flip and self.turn else None
         self.heat = self.heat_f = self.heat_t = self.novelty = None
+        self.holds = False  # this frame's path judged with the held passes
+
+    def _holding(self) -> _Held | None:
+        h, hp = self.m._held.get(self.key), self.m.hold
+        if h is None or self.stamp_ns is None or h.carried + 1 >= hp.frames:
+            return None
+        return h if 0 < self.stamp_ns - h.stamp_ns <= hp.max_age_s * 1e9 else None
 
     def _mirrored(self) -> tuple[np.ndarray, np.ndarray]:
         return np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])
@@ -337,6 +386,12 @@ class _Assessment:
         self.path = extract_path(self.heat, self.small, p, self.depth_m)
         self.need = self.assessed and self.path.found
         self.side = None
+        h, hp = self.held, m.hold
+        if self.need and h is not None and abs(math.degrees(self.path.heading_rad - h.heading_rad)) <= hp.heading_deg \
+                and abs(self.path.offset_m - h.offset_m) <= hp.offset_m:
+            self.holds, self.need = True, False  # judged by the held passes: none made for it
+            m._expect[self.key] = (True, 1.0 if self.path.heading_rad >= 0 else -1.0)
+            return
         if self.need and self.turn:
             # the turned pass: both paths on the flat ground (depth does not turn with the view)
             self.flat = self.path if self.depth_m is None else extract_path(self.heat, self.small, p, None)
@@ -353,6 +408,32 @@ class _Assessment:
             v.append(("heat_t", self.m._turned(self.rgb, self.depth, self.small, self.side)))
         return v
 
+    def _features(self) -> dict:
+        """The path's features: its agreement with the mirrored and turned passes made for it, or
+        held from the stream's last fully judged path."""
+        path, p = self.path, self.m.params
+        if self.holds:
+            f = features(path, self.heat, None, self.heat, self.depth, p.split_gap_px, None, self.novelty)
+            return {**f, **self.held.agreement}
+        # the mirrored frame: a lane seen is mirrored with the image, a guess is not
+        heat_f = np.ascontiguousarray(self.heat_f[:, ::-1])
+        path_f = extract_path(heat_f, self.small, p, self.depth_m)
+        yaw_err = self._yaw_error() if self.yaw else None
+        return features(path, self.heat, path_f, heat_f, self.depth, p.split_gap_px, yaw_err, self.novelty)
+
+    def _keep(self, accepted: bool) -> None:
+        """After the judgement: a whole one accepted is held for the stream's next frames (with
+        their stamps); a held one counts a frame; a refused one holds nothing."""
+        m = self.m
+        m.judged["held" if self.holds else "whole"] += 1
+        if not accepted:
+            m._held.pop(self.key, None)
+        elif self.holds:
+            self.held.carried += 1
+        elif self.stamp_ns is not None and m.hold.frames > 1:
+            m._held[self.key] = _Held(self.stamp_ns, self.path.heading_rad, self.path.offset_m,
+                                      {k: self.path.features[k] for k in AGREEMENT if k in self.path.features})
+
     def _yaw_error(self) -> float:
         """How far the turned pass's path is from turning with the view by ``YAW_TEST_DEG`` (deg)."""
         if self.small is None or self.side is None:
@@ -362,17 +443,12 @@ class _Assessment:
         return YAW_MISSING_DEG if not p2.found else abs(math.degrees(p2.heading_rad - self.flat.heading_rad + d))
 
     def result(self) -> tuple[Path, np.ndarray]:
-        path, cal, p = self.path, self.cal, self.m.params
+        path, cal = self.path, self.cal
         if cal is not None:
             path.floor, path.slow_below = cal.floor, cal.slow_below
             path.p_right = 0.0
-        if self.need:
-            # the mirrored frame: a lane seen is mirrored with the image, a guess is not
-            heat_f = np.ascontiguousarray(self.heat_f[:, ::-1])
-            path_f = extract_path(heat_f, self.small, p, self.depth_m)
-            yaw_err = self._yaw_error() if self.yaw else None
-            path.features = features(path, self.heat, path_f, heat_f, self.depth, p.split_gap_px, yaw_err,
-                                     self.novelty)
+        if self.need or self.holds:
+            path.features = self._features()
             if cal is not None:
                 reg = cal.regime(path.features)  # colour-only frames by their own model and levels
                 path.p_right = reg.probability(path.features)
@@ -383,6 +459,7 @@ class _Assessment:
                 elif path.p_right < reg.floor:
                     kind = "colour-only floor" if reg is not cal else "calibrated floor"
                     path.reason = f"refused: p_right {path.p_right:.2f} below the {kind} {reg.floor:.2f}"
+                self._keep(not path.reason)
         h, w = self.shape
         sx, sy = w / self.m.size[0], h / self.m.size[1]
         path.u_px = (path.u_px + 0.5) * sx - 0.5

@@ -73,12 +73,19 @@ class Path:
 
 def robust_line(x: np.ndarray, y: np.ndarray, iters: int = 6, k: float | None = None) -> tuple[float, float, np.ndarray]:
     """y = m x + c by IRLS with Huber weights; returns (m, c, residuals)."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     w = np.ones_like(x)
     m = c = 0.0
     for _ in range(iters):
-        A = np.column_stack([x * np.sqrt(w), np.sqrt(w)])
-        sol, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
-        m, c = float(sol[0]), float(sol[1])
+        # the weighted least squares of two unknowns in closed form (its normal equations)
+        sw, sx, sy = w.sum(), w @ x, w @ y
+        sxx, sxy = w @ (x * x), w @ (x * y)
+        det = sw * sxx - sx * sx
+        if det > 1e-9 * max(sw * sxx, 1e-300):
+            m, c = float((sw * sxy - sx * sy) / det), float((sxx * sy - sx * sxy) / det)
+        else:  # the points stand on one x: the least-norm solution, as a solver gives it
+            sol, *_ = np.linalg.lstsq(np.column_stack([x * np.sqrt(w), np.sqrt(w)]), y * np.sqrt(w), rcond=None)
+            m, c = float(sol[0]), float(sol[1])
         r = y - (m * x + c)
         scale = k if k is not None else max(1.4826 * float(np.median(np.abs(r))), 1e-6)
         w = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))

@@ -93,7 +93,8 @@ class _Perception:
                 rgb = rgb[:, :, ::-1]
             # the calibration is of cameras looking along a lane (front, back): a side camera's
             # path is judged by the lane state machine, not by it
-            todo.append((cam, frame, depth, (rgb, depth, self._camera_model(cam, frame), cam not in SIDE_CAMERAS, cam)))
+            todo.append((cam, frame, depth, (rgb, depth, self._camera_model(cam, frame), cam not in SIDE_CAMERAS, cam,
+                                             frame.stamp_ns)))
         if not todo:
             return
         loop = asyncio.get_running_loop()
@@ -103,9 +104,11 @@ class _Perception:
             self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None, job[2]))
             self.processed += 1
             if self.processed % 150 == 0:
-                log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s", self.processed, cam,
-                         "found" if path.found else "no path", np.degrees(path.heading_rad), path.offset_m,
-                         path.confidence, "" if path.p_right is None else f", p_right {path.p_right:.2f}")
+                j = getattr(self.model, "judged", {"whole": 0, "held": 0})  # a stand-in model may keep none
+                log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s; paths judged whole "
+                         "%d, on held passes %d", self.processed, cam, "found" if path.found else "no path",
+                         np.degrees(path.heading_rad), path.offset_m, path.confidence,
+                         "" if path.p_right is None else f", p_right {path.p_right:.2f}", j["whole"], j["held"])
 
     def close(self) -> None:
         if self.loading is not None:
