@@ -201,6 +201,45 @@ def test_planner_answers_each_tick_with_the_path_of_its_frame():
     assert bus.messages(NAV_STATE)[0].active_cameras == ["front"]
 
 
+def test_in_the_real_time_simulator_a_path_is_answered_when_it_comes_not_at_the_next_tick():
+    """The simulator in real time (its clock without lockstep): the loop is paced as on the robot,
+    by the controller's input; a path that comes between two clock ticks gets its command at once."""
+    import asyncio
+    import time
+
+    from schemas import CLOCK, CMD_VEL, PATH, DetectedPath, SimClock
+    from vinenav.autonomy.planner import plan
+    from vinenav.runtime import MemoryBus, SteppedClock
+
+    bus = MemoryBus(SteppedClock())
+    feed = bus.peer(SteppedClock())
+    sent, got = [], []
+
+    async def scenario():
+        task = asyncio.ensure_future(plan(bus))
+        await asyncio.sleep(0.05)
+        clk, path = feed.publisher(CLOCK), feed.publisher(PATH, cam="front")
+        cmds = bus.subscribe(CMD_VEL)
+        t = 0
+        bus.clock.set_ns(t)
+        clk.publish(SimClock(stamp_ns=t, tick=0, lockstep=False))
+        await asyncio.sleep(0.02)
+        for k in range(3):  # paths 0.1 s after their tick, the next tick 0.4 s away
+            t = k * 66_666_667
+            bus.clock.set_ns(t)
+            sent.append(time.monotonic())
+            path.publish(DetectedPath(stamp_ns=t, camera="front", ref_stamp_ns=t, found=True, confidence=0.9))
+            c = await asyncio.wait_for(cmds.recv(), 0.3)
+            got.append((time.monotonic(), c.ref_stamp_ns))
+            await asyncio.sleep(0.4)
+        task.cancel()
+
+    asyncio.run(scenario())
+    assert [r for _, r in got] == [0, 66_666_667, 133_333_334]
+    assert all(g - s < 0.1 for s, (g, _) in zip(sent, got))
+    assert len(bus.messages(CMD_VEL)) == 3  # one command a path, none between
+
+
 def test_track_lane_measures_perception_against_the_truth():
     """track-lane's perception figures: the slope of the perceived line's lateral position (at
     its points) on the true one, the residual about it, and the heading's slope and bias."""

@@ -101,7 +101,7 @@ def test_the_planner_shows_the_stop_and_starts_again_from_zero():
                 stop.publish(EStop(engaged=True, source="basestation", reason="person in lane"))
             if k == 40:
                 stop.publish(EStop(engaged=False, source="basestation"))
-            clk.publish(SimClock(stamp_ns=clock.now_ns(), tick=k))
+            clk.publish(SimClock(stamp_ns=clock.now_ns(), tick=k, lockstep=True))
             v.append((await cmds.recv()).linear_mps)
             shown += states.drain()
         await task

@@ -354,7 +354,7 @@ def test_a_command_is_not_valid_while_the_odometry_it_rests_on_is_stale(caplog):
             clock.set_ns(k * 100_000_000)
             if k < 10 or k >= 25:
                 odom.publish(Odometry(stamp_ns=clock.now_ns()))
-            clk.publish(SimClock(stamp_ns=clock.now_ns(), tick=k))
+            clk.publish(SimClock(stamp_ns=clock.now_ns(), tick=k, lockstep=True))
             got.append((await cmds.recv()).valid)
         return await ctl, got
 

@@ -9,9 +9,10 @@ Where the time comes from:
   a tick's inputs are awaited until they cover it (``Tick.covering``: the samples its
   ``inputs_ns`` announces, or a frame's path stamped with the tick), so a run depends only on
   its seed;
-- **the simulator in real time**: its clock ticks pace the loop, inputs are taken as they are;
-- **on the robot** (no ``clock``): the controller's ``pace()`` waits for the input that paces
-  it (a path, a fix), at most one control period.
+- **on the robot** (no ``clock``), and **the simulator in real time** (its ``clock`` without
+  ``lockstep``) as on the robot: the controller's ``pace()`` waits for the input that paces it
+  (a path, a fix; the lane state machine at most one control period), and its inputs are taken
+  as they are: a frame's path is answered when it comes, not at the next clock tick.
 
 A controller is an object with ``async pace() -> None`` (the robot) and ``async step(tick) ->
 Output`` (its command, the state to publish and when it is done); the loop does the rest.
@@ -170,10 +171,13 @@ async def run_controller(bus: Bus, ctl: Controller, state_topic: Topic) -> Any:
     stops = StopGuard(bus, name="planner")
     last_key, last_ns, last_failing = None, -(10**18), ()
     while True:
-        if ticks is not None:
-            sim = await ticks.recv()
+        sim = await ticks.recv() if ticks is not None else None
+        if sim is not None and sim.lockstep:
             tick = Tick(sim, sim.stamp_ns)
         else:
+            if sim is not None:  # the simulator in real time: paced as on the robot (the service keeps the clock)
+                ticks.close()
+                ticks = None
             await ctl.pace()
             tick = Tick(None, bus.clock.now_ns())
         out = await ctl.step(tick)
