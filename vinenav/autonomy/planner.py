@@ -104,10 +104,14 @@ class Supervise:
     def hold(self) -> None:  # the base is held at zero (an e-stop, a pause, a service gone): start again from zero
         self.nav.tracker.lim.reset()
 
-    async def pace(self) -> None:  # on the robot: the path of the camera in use, at most one control period
+    async def pace(self) -> None:
+        """On the robot and in the real-time simulator: the next path of the camera in use (one
+        newer than the last one taken and than now), at most one control period."""
         nav = self.nav
         cam = nav.action.camera if nav.action.camera in nav.active else "front"
-        await self.paths[cam].recv_covering(self.bus.clock.now_ns(), timeout_s=1 / RGBD_TOPIC.rate_hz)
+        sub = self.paths[cam]
+        after = max(self.bus.clock.now_ns(), sub.latest.stamp_ns + 1 if sub.latest is not None else 0)
+        await sub.recv_covering(after, timeout_s=1 / RGBD_TOPIC.rate_hz)
 
     async def _lockstep_inputs(self, tick: Tick) -> dict:
         nav = self.nav
