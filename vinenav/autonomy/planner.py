@@ -38,6 +38,7 @@ log = logging.getLogger("vinenav.planner")
 
 ODOM_MAX_AGE_S = 0.5  # odometry older than this: the lane state machine's command is not valid
 HELP_FRAME_WAIT_S = 1.0  # a help request waits this long for the front camera's frame
+PACE_PERIODS = 1.5  # on the robot: a command at least every this many frame periods, without a new path
 
 
 class TrackLane:
@@ -106,12 +107,14 @@ class Supervise:
 
     async def pace(self) -> None:
         """On the robot and in the real-time simulator: the next path of the camera in use (one
-        newer than the last one taken and than now), at most one control period."""
+        newer than the last one taken and than now), at most a period and a half of its frames
+        (a frame's jitter is waited for: a command at each period's end would answer the old
+        path once more)."""
         nav = self.nav
         cam = nav.action.camera if nav.action.camera in nav.active else "front"
         sub = self.paths[cam]
         after = max(self.bus.clock.now_ns(), sub.latest.stamp_ns + 1 if sub.latest is not None else 0)
-        await sub.recv_covering(after, timeout_s=1 / RGBD_TOPIC.rate_hz)
+        await sub.recv_covering(after, timeout_s=PACE_PERIODS / RGBD_TOPIC.rate_hz)
 
     async def _lockstep_inputs(self, tick: Tick) -> dict:
         nav = self.nav

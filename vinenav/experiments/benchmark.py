@@ -51,7 +51,8 @@ def run_one(seed: int, model, out: Path, size: tuple[int, int], lanes: int, nav:
             row["navigate"] = {"completed": bool(rep["completed"]), "interventions": rep["interventions"],
                                "help_requests": rep["help_requests"], "exit": code,
                                "not_measured": trial.get("not_measured", []),
-                               "tracking_m": trial.get("position_m", {}).get("tracking", {}).get("mean")}
+                               "tracking_m": trial.get("position_m", {}).get("tracking", {}).get("mean"),
+                               "paths_accepted": trial.get("paths_accepted"), "paths_wrong": trial.get("paths_wrong")}
         else:
             row["navigate"] = {"completed": False, "interventions": None, "help_requests": None, "exit": code,
                                "not_measured": [f"the trial wrote no results (launcher exit {code})"]}
@@ -93,6 +94,9 @@ def summarize(rows: list[dict]) -> dict:
         out["nav_zero_interventions"] = sum(1 for n in navs if n["interventions"] == 0 and n["completed"])
         out["nav_interventions"] = sum(n["interventions"] or 0 for n in navs)
         out["nav_failed_to_report"] = sum(1 for n in navs if n["interventions"] is None)
+        if any(n.get("paths_accepted") is not None for n in navs):  # the paths driven on, against the truth
+            out["nav_paths_accepted"] = sum(n.get("paths_accepted") or 0 for n in navs)
+            out["nav_paths_wrong"] = sum(n.get("paths_wrong") or 0 for n in navs)
     return out
 
 
@@ -121,7 +125,9 @@ def render(rows: list[dict], summ: dict) -> str:
                      f"{summ['wrong_accepted']} wrong paths accepted in all Table 1 frames")
     if "nav_zero_interventions" in summ:
         lines.append(f"navigation: {summ['nav_zero_interventions']}/{summ['vineyards']} completed with 0 "
-                     f"interventions, {summ['nav_interventions']} interventions in all")
+                     f"interventions, {summ['nav_interventions']} interventions in all"
+                     + (f"; {summ['nav_paths_accepted']} paths accepted while driving, {summ['nav_paths_wrong']} "
+                        "of them wrong" if "nav_paths_accepted" in summ else ""))
     return "\n".join(lines)
 
 

@@ -80,11 +80,15 @@ def demo(out_dir: str = "runs/demo", vineyard: str = "crt", lanes: str | None = 
         return 1
     from vinenav.experiments.trials import read_trial
 
+    from vinenav.mapping.fieldmap import load_field_map
+
     res = read_trial(run, "demo", spec.name, [f"L{k}" for k in range(a, b + 1)], seed)
+    judged = res.judged(load_field_map(out / "vineyard" / "field.geojson"))
     done = res.end_state == "DONE"
     print(f"\n{'completed' if done else 'NOT completed (' + (res.end_state or 'no state') + ')'}: {count} lanes in "
           f"{res.sim_s:.0f} s sim, {wall:.0f} s wall; {ev['trials'][0]['interventions']} interventions, "
-          f"{len(res.help_requests)} help requests")
+          f"{len(res.help_requests)} help requests; {judged['paths_accepted']} paths accepted, "
+          f"{judged['paths_wrong']} of them wrong (against the simulator's truth)")
     print(f"recording: {run.resolve()}   (vinenav info {run}; vinenav export {run} --foxglove -o view.mcap)")
     print(f"plot:      {(out / 'trajectory.png').resolve()}")
     print(f"report:    {page.resolve()}")

@@ -41,6 +41,8 @@ class TrialResult:
     sim_s: float = 0.0
     wall_s: float = 0.0
     recording: str = ""
+    # the front and back paths the navigator would take: (frame stamp s, camera, heading rad, offset m)
+    accepted: list = field(default_factory=list)
 
     def deviations(self, fm) -> dict:
         from vinenav.geometry.trajectory import deviation_table, downsample_1hz, split
@@ -50,6 +52,22 @@ class TrialResult:
         s = split(fm, np.asarray(self.e)[i], np.asarray(self.n)[i], np.asarray(self.yaw)[i])
         return deviation_table(s)
 
+    def judged(self, fm) -> dict:
+        """The accepted front and back paths against the truth: wrong when over 5 deg or 0.25 m
+        from every lane's centre line (as the calibration counts a wrong path), at the true pose
+        of the frame's stamp."""
+        from vinenav.model.evaluate import WRONG_DEG, WRONG_M
+
+        t = np.asarray(self.t)
+        wrong = []
+        for ts, cam, heading, offset in self.accepted if len(t) else []:
+            i = min(int(np.searchsorted(t, ts)), len(t) - 1)
+            dh, do = path_error(heading, offset, self.e[i], self.n[i], self.yaw[i], fm)
+            if dh > WRONG_DEG or do > WRONG_M:
+                wrong.append({"t_s": round(ts, 2), "camera": cam, "heading_err_deg": round(dh, 1),
+                              "offset_err_m": round(do, 2)})
+        return {"paths_accepted": len(self.accepted), "paths_wrong": len(wrong), "paths_wrong_at": wrong[:20]}
+
     def summary(self, fm) -> dict:
         return {"name": self.name, "vineyard": self.vineyard, "lanes": list(self.lanes), "seed": self.seed,
                 "completed": self.end_state == LaneState.DONE.name, "end_state": self.end_state,
@@ -57,8 +75,27 @@ class TrialResult:
                 "help": [{"t_s": round(t, 1), "why": why} for t, why in self.help_requests],
                 "where": [{"t_s": round(t, 1), "e_m": round(e, 2), "n_m": round(n, 2), "what": d}
                           for t, e, n, d in self.interventions],
-                **self.deviations(fm), "sim_s": round(self.sim_s, 1), "wall_s": round(self.wall_s, 1),
-                "recording": self.recording}
+                **self.deviations(fm), **self.judged(fm), "sim_s": round(self.sim_s, 1),
+                "wall_s": round(self.wall_s, 1), "recording": self.recording}
+
+
+def path_error(heading_rad: float, offset_m: float, e: float, n: float, yaw: float, fm) -> tuple[float, float]:
+    """(heading error deg, offset error m) of a base_link path seen from the pose (e, n, yaw)
+    against the nearest of the field map's lane centre lines (nearest by offset)."""
+    import math
+
+    best = (math.inf, math.inf)
+    c, s = math.cos(yaw), math.sin(yaw)
+    for ln in fm.lanes:
+        d = ln.direction
+        a = (math.atan2(d[1], d[0]) - yaw + math.pi / 2) % math.pi - math.pi / 2  # a line has no direction
+        dx, dy = ln.start[0] - e, ln.start[1] - n
+        px, py = c * dx + s * dy, -s * dx + c * dy
+        off = py - px * math.tan(a)
+        dh = abs(math.degrees((heading_rad - a + math.pi / 2) % math.pi - math.pi / 2))
+        if abs(offset_m - off) < best[1]:
+            best = (dh, abs(offset_m - off))
+    return best
 
 
 def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int = 0, seed: int | None = None,
@@ -124,13 +161,19 @@ def _note_tick(res: TrialResult, sim, nav, verbose: bool, pose: bool = True) -> 
 
 def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
     """A trial's result from its recording: true pose, interventions, state transitions."""
-    from schemas import NAV_STATE, SIM_EVENT, SIM_TRUTH, decode
+    from schemas import NAV_STATE, PATH, SIM_EVENT, SIM_TRUTH, decode
+    from vinenav.model.quality import usable
     from vinenav.recording.mcapio import read_messages
 
     res = TrialResult(name, vineyard, tuple(lanes), seed, recording=str(mcap))
     last = None
+    judged = {PATH.key(cam=c) for c in ("front", "back")}
     for m in read_messages(mcap):
-        if m.key == SIM_TRUTH.key():
+        if m.key in judged:
+            p = decode(m.key, m.payload)
+            if usable(p):  # as the navigator judges it (NavParams' default floor for uncalibrated weights)
+                res.accepted.append((p.ref_stamp_ns / 1e9, p.camera, p.heading_rad, p.offset_m))
+        elif m.key == SIM_TRUTH.key():
             t = decode(m.key, m.payload)
             res.t.append(t.stamp_ns / 1e9)
             res.e.append(t.x_m)
@@ -166,9 +209,13 @@ def format_trial(s: dict) -> str:
     head = (f"{s['name']}: {'completed' if s['completed'] else 'NOT completed (' + (s['end_state'] or 'no nav/state recorded') + ')'} "
             f"{'-'.join(s['lanes'])} in {s['sim_s']:.0f} s sim ({s['wall_s']:.0f} s wall), "
             f"{s['interventions']} interventions, {s['help_requests']} help requests")
+    if s.get("paths_accepted"):
+        head += f"; {s['paths_accepted']} paths accepted, {s['paths_wrong']} of them wrong"
     lines = [head] + [f"  {f(p)}" for p in ("tracking", "exiting", "entering")]
     lines += [f"  intervention at t={w['t_s']:.1f} s (e={w['e_m']:.1f}, n={w['n_m']:.1f}): {w['what']}" for w in s["where"]]
     lines += [f"  help asked at t={h['t_s']:.1f} s: {h['why']}" for h in s["help"]]
+    lines += [f"  wrong path accepted at t={w['t_s']:.1f} s ({w['camera']}): {w['heading_err_deg']} deg, "
+              f"{w['offset_err_m']} m off the nearest lane" for w in s.get("paths_wrong_at", [])[:5]]
     if s.get("error"):
         lines.append(f"  not evaluated from gps/rtk: {s['error']}")
     return "\n".join(lines)

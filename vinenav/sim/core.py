@@ -8,6 +8,8 @@ at 50 Hz, both receivers at 10 Hz, ``base/status`` at 1 Hz, ``clock`` and ``sim/
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import mujoco
@@ -113,6 +115,12 @@ class Simulator:
 
     def frames(self, cams: list[str]) -> list[RGBD]:
         """RGB-D of the given cameras at the current tick's time."""
+        return list(self.frame_stream(cams))
+
+    def frame_stream(self, cams: list[str]) -> Iterator[RGBD]:
+        """``frames`` one camera at a time, each given as soon as it is ready (the next one's render
+        overlapping its post-processing), so that a publisher sends the first camera's frame
+        before the last one is rendered; the same frames, in the same order."""
         if self._renderer is None:
             raise RuntimeError("this simulator was built without rendering")
         from vinenav.sim.render import (
@@ -133,7 +141,7 @@ class Simulator:
 
             self._look = CameraLook(cfx, (self.opts.height, self.opts.width), self.intrinsics.fy, self._fx_rng)
         s = self.base.state
-        pending = []
+        pending: deque = deque()
         for cam in cams:
             rgb, z = self._renderer.render(self._data, cam)
             noise = self._depth_noise.sample() if self._depth_noise is not None else None  # drawn here: same order
@@ -141,13 +149,16 @@ class Simulator:
             self._last_frame_ns[cam] = self.now_ns
             pending.append((cam, self._post.submit(self._post_process, cam, rgb, z, noise, dt, s.omega, abs(s.v),
                                                    cfx.active, dfx)))
-        out = []
-        for cam, fut in pending:
-            rgb, depth = fut.result()
-            out.append(RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
-                            rgb=Image.from_array(rgb, "rgb8", copy=False),
-                            depth=Image.from_array(depth, "16UC1", copy=False), intrinsics=self.intrinsics))
-        return out
+            if cam == cams[0] or len(pending) > 1:  # the first at once; then the one before, post-processed
+                yield self._frame(*pending.popleft())  # while this one rendered
+        while pending:
+            yield self._frame(*pending.popleft())
+
+    def _frame(self, cam: str, fut) -> RGBD:
+        rgb, depth = fut.result()
+        return RGBD(stamp_ns=self.now_ns, frame_id=f"{cam}_optical", camera=cam,
+                    rgb=Image.from_array(rgb, "rgb8", copy=False),
+                    depth=Image.from_array(depth, "16UC1", copy=False), intrinsics=self.intrinsics)
 
     def _post_process(self, cam, rgb, z, noise, dt, omega, speed, colour_fx, dfx):
         """Depth to the driver's millimetres and the spec's camera and depth effects (worker

@@ -169,7 +169,7 @@ class _SimLoop:
             # frames too) so that physics, clock and odometry keep their rate and the base its commands
             self.skipped += 1
             cams = []
-        for f in sim.frames(cams) if cams else []:
+        for f in sim.frame_stream(cams) if cams else []:  # each camera's frame out as soon as it is ready
             if f.camera in ("front", "back") and _faulty(faults, "blind", t_s):
                 f = _blinded(f)
             self.frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
