@@ -9,6 +9,7 @@ services:
     command: vinenav sim run --vineyard ${SOAK_OUT:-runs/soak}/vineyard/spec.yaml --mode realtime --size ${SOAK_SIZE:-320x240} --duration ${SOAK_SECONDS:-630} --always-render front,back,left,right
     environment:
       VINENAV_CLOCK: monotonic
+      VINENAV_NICE: "5"  # the cameras' stand-in: on the robot they take none of its cores, here no more than perception
     depends_on:
       prepare: {condition: service_completed_successfully}
   recorder:

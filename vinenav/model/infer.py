@@ -120,7 +120,7 @@ class HoldParams:
     the stream or ``frames`` frames since, and the passes are made again, so a path refused
     never turns accepted without them. ``frames`` 1: every frame judged whole."""
 
-    frames: int = 5  # the passes made at least every this many frames of a stream
+    frames: int = 6  # the passes made at least every this many frames of a stream (5 held: 0.33 s at 15 Hz)
     max_age_s: float = 0.35  # and held no longer than this, by the frames' stamps
     heading_deg: float = 2.0  # held while the path stays this near the one they judged
     offset_m: float = 0.08

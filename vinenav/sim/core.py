@@ -17,6 +17,7 @@ import numpy as np
 
 from schemas import (
     BASE_STATUS,
+    CAMERAS,
     CLOCK,
     DGPS,
     ODOM,
@@ -141,10 +142,13 @@ class Simulator:
 
             self._look = CameraLook(cfx, (self.opts.height, self.opts.width), self.intrinsics.fy, self._fx_rng)
         s = self.base.state
+        # the depth noise drawn in the cameras' fixed order, whatever the order they render in
+        fixed = sorted(cams, key=lambda c: CAMERAS.index(c) if c in CAMERAS else len(CAMERAS))
+        noises = {c: self._depth_noise.sample() for c in fixed} if self._depth_noise is not None else {}
         pending: deque = deque()
         for cam in cams:
             rgb, z = self._renderer.render(self._data, cam)
-            noise = self._depth_noise.sample() if self._depth_noise is not None else None  # drawn here: same order
+            noise = noises.get(cam)
             dt = (self.now_ns - self._last_frame_ns.get(cam, self.now_ns - self.tick_ns(1))) / 1e9
             self._last_frame_ns[cam] = self.now_ns
             pending.append((cam, self._post.submit(self._post_process, cam, rgb, z, noise, dt, s.omega, abs(s.v),

@@ -141,6 +141,7 @@ class _SimLoop:
         self.covered_ns = -1
         self.cmd_wall = -1e18
         self.active: set[str] = set(always_cams)
+        self.first: tuple[str, ...] = ()  # the cameras nav/state names, in its order
         self.start_wall = self.wall.now_ns()
         self.waited_log = 0.0
         self.skipped = 0  # realtime: ticks whose frames were dropped to keep up
@@ -158,9 +159,13 @@ class _SimLoop:
         nav = self.nav_sub.poll()
         if nav is not None:
             self.active = set(nav.active_cameras) | set(self.always_cams)
+            self.first = tuple(nav.active_cameras)
             sim.nav_lane = lane_index(nav.lane_id)
             sim.nav_forward = nav.lane_forward
         cams = [c for c in CAMERAS if c in self.active or self.frames[c].matching] if sim.renders else []
+        # the cameras the robot steers by first, in the order nav/state names them (the one in use
+        # first): their frames go out before the others are rendered
+        cams.sort(key=lambda c: self.first.index(c) if c in self.first else len(self.first) + CAMERAS.index(c))
         t_s = sim.now_ns / 1e9
         if cams and _faulty(faults, "frames-stop", t_s):
             cams = []
