@@ -174,7 +174,10 @@ class _SimLoop:
             # frames too) so that physics, clock and odometry keep their rate and the base its commands
             self.skipped += 1
             cams = []
-        for f in sim.frame_stream(cams) if cams else []:  # each camera's frame out as soon as it is ready
+        # in real time each camera's frame goes out as soon as it is ready (the path of the one in
+        # use comes sooner); in lockstep the planner waits for them all, and perception takes them
+        # in one call
+        for f in (sim.frames(cams) if self.lockstep else sim.frame_stream(cams)) if cams else []:
             if f.camera in ("front", "back") and _faulty(faults, "blind", t_s):
                 f = _blinded(f)
             self.frames[f.camera].publish(_zero_depth(f) if _faulty(faults, "depth-zero", t_s) else f)
