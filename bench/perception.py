@@ -39,14 +39,21 @@ TICK_S = 1.0 / 15.0
 DRIVE_S = 3.0
 
 
-def _ms(fn, n: int) -> np.ndarray:
-    fn()  # warm up
+def _timed(calls, warm: bool = True) -> np.ndarray:
+    """The time of each call (ms); ``warm``: the first one run once before, as a warm-up."""
+    calls = list(calls)
+    if warm:
+        calls[0]()
     t = []
-    for _ in range(n):
+    for fn in calls:
         t0 = time.perf_counter()
         fn()
         t.append(time.perf_counter() - t0)
     return np.array(t) * 1e3
+
+
+def _ms(fn, n: int) -> np.ndarray:
+    return _timed([fn] * n)
 
 
 def _drive(cams: tuple[str, ...]) -> list[list[tuple]]:
@@ -74,25 +81,13 @@ def _stream(model, frames: list[tuple], laps: int) -> np.ndarray:
     """Each frame's whole assessment, one stream in order, ``laps`` times over (each lap a stream
     of its own: its stamps run on from the last lap's)."""
     span = frames[-1][5] - frames[0][5] + round(TICK_S * 1e9)
-    model.detect(*frames[0][:5])  # warm up
-    t = []
-    for lap in range(laps):
-        for rgb, depth, cam, _, key, stamp in frames:
-            t0 = time.perf_counter()
-            model.detect(rgb, depth, cam, key=key, stamp_ns=stamp + lap * span)
-            t.append(time.perf_counter() - t0)
-    return np.array(t) * 1e3
+    model.detect(*frames[0][:5])  # warm up, without a stamp: no stream held from it
+    return _timed([lambda f=f, lap=lap: model.detect(*f[:3], key=f[4], stamp_ns=f[5] + lap * span)
+                   for lap in range(laps) for f in frames], warm=False)
 
 
 def _plain(model, frames: list[tuple], laps: int) -> np.ndarray:
-    model.heatmap(*frames[0][:2])
-    t = []
-    for _ in range(laps):
-        for rgb, depth, *_ in frames:
-            t0 = time.perf_counter()
-            model.heatmap(rgb, depth)
-            t.append(time.perf_counter() - t0)
-    return np.array(t) * 1e3
+    return _timed([lambda f=f: model.heatmap(*f[:2]) for _ in range(laps) for f in frames])
 
 
 def _four_cameras(model, ticks: list[list[tuple]], seconds: float) -> dict:

@@ -251,8 +251,9 @@ def test_a_trial_counts_the_accepted_paths_that_were_wrong_against_the_truth():
 
     import numpy as np
 
-    from vinenav.experiments.trials import TrialResult, path_error
+    from vinenav.experiments.trials import TrialResult, lanes_from
     from vinenav.mapping.fieldmap import FieldMap, Lane
+    from vinenav.model.quality import judge
 
     # two lanes along +45 deg, 2.5 m apart; the robot on the first's centre line, turned 10 deg left of it
     d = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)])
@@ -262,11 +263,11 @@ def test_a_trial_counts_the_accepted_paths_that_were_wrong_against_the_truth():
     yaw = math.pi / 4 + math.radians(10)
     # in base_link the lane runs at -10 deg; its centre line crosses x = 0 0.2 m to the right, over cos 10 deg
     truth = (-math.radians(10), -0.2 / math.cos(math.radians(10)))
-    dh, do = path_error(*truth, *at, yaw, fm)
+    _, _, dh, do = judge(*truth, lanes_from(*at, yaw, fm))
     assert dh == pytest.approx(0, abs=1e-9) and do == pytest.approx(0, abs=1e-9)
     # the next lane, seen right, is right too; 6 deg or 0.3 m off it is not
     nxt = (truth[0], truth[1] + 2.5 / math.cos(math.radians(10)))
-    assert path_error(*nxt, *at, yaw, fm) == pytest.approx((0, 0), abs=1e-9)
+    assert judge(*nxt, lanes_from(*at, yaw, fm))[2:] == pytest.approx((0, 0), abs=1e-9)
     r = TrialResult("t", "v", ("L1",), 1, t=[0.0, 1.0], e=[at[0]] * 2, n=[at[1]] * 2, yaw=[yaw] * 2)
     r.accepted = [(0.5, "front", *truth), (0.6, "back", *nxt), (0.7, "front", truth[0] + math.radians(6), truth[1]),
                   (0.8, "front", truth[0], truth[1] + 0.3)]

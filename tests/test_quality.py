@@ -15,11 +15,10 @@ from vinenav.learning.calibrate import (
     MONOTONE,
     _levels,
     fit_monotone,
-    judge,
     lanes_in_view,
 )
 from vinenav.model.path import extract_path
-from vinenav.model.quality import FEATURES, Calibration, accepted, features, sha256_of, unsure
+from vinenav.model.quality import FEATURES, Calibration, accepted, features, judge, sha256_of, unsure
 
 
 def _ridge(h=60, w=80, col=lambda r: 40.0, sigma=1.5) -> np.ndarray:

@@ -139,9 +139,6 @@ class RecordedSim:
     def frames(self, cams: list[str]) -> list:
         return [f for f in self.frames_at.get(self.now_ns, []) if f.camera in cams]
 
-    def frame_stream(self, cams: list[str]):
-        return iter(self.frames(cams))
-
     def tick(self, v: float, omega: float, lockstep: bool = False) -> list:
         out = self.out_of.get(self.now_ns, [])
         self.k += 1

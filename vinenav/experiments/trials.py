@@ -53,17 +53,17 @@ class TrialResult:
         return deviation_table(s)
 
     def judged(self, fm) -> dict:
-        """The accepted front and back paths against the truth: wrong when over 5 deg or 0.25 m
-        from every lane's centre line (as the calibration counts a wrong path), at the true pose
-        of the frame's stamp."""
-        from vinenav.model.evaluate import WRONG_DEG, WRONG_M
+        """The accepted front and back paths against the truth, at the true pose of each frame's
+        stamp, as the calibration judges a path against the lanes (``quality.judge``): wrong when
+        over 5 deg or 0.25 m from the nearest lane's centre line."""
+        from vinenav.model.quality import judge
 
         t = np.asarray(self.t)
         wrong = []
         for ts, cam, heading, offset in self.accepted if len(t) else []:
             i = min(int(np.searchsorted(t, ts)), len(t) - 1)
-            dh, do = path_error(heading, offset, self.e[i], self.n[i], self.yaw[i], fm)
-            if dh > WRONG_DEG or do > WRONG_M:
+            _, bad, dh, do = judge(heading, offset, lanes_from(self.e[i], self.n[i], self.yaw[i], fm))
+            if bad:
                 wrong.append({"t_s": round(ts, 2), "camera": cam, "heading_err_deg": round(dh, 1),
                               "offset_err_m": round(do, 2)})
         return {"paths_accepted": len(self.accepted), "paths_wrong": len(wrong), "paths_wrong_at": wrong[:20]}
@@ -79,84 +79,20 @@ class TrialResult:
                 "wall_s": round(self.wall_s, 1), "recording": self.recording}
 
 
-def path_error(heading_rad: float, offset_m: float, e: float, n: float, yaw: float, fm) -> tuple[float, float]:
-    """(heading error deg, offset error m) of a base_link path seen from the pose (e, n, yaw)
-    against the nearest of the field map's lane centre lines (nearest by offset)."""
+def lanes_from(e: float, n: float, yaw: float, fm) -> list[tuple[float, float]]:
+    """(heading, offset) in base_link of every lane centre line of the field map, seen from the
+    pose (e, n, yaw): the line's direction to the robot's x axis, and where it crosses y at x = 0."""
     import math
 
-    best = (math.inf, math.inf)
     c, s = math.cos(yaw), math.sin(yaw)
+    out = []
     for ln in fm.lanes:
         d = ln.direction
         a = (math.atan2(d[1], d[0]) - yaw + math.pi / 2) % math.pi - math.pi / 2  # a line has no direction
         dx, dy = ln.start[0] - e, ln.start[1] - n
         px, py = c * dx + s * dy, -s * dx + c * dy
-        off = py - px * math.tan(a)
-        dh = abs(math.degrees((heading_rad - a + math.pi / 2) % math.pi - math.pi / 2))
-        if abs(offset_m - off) < best[1]:
-            best = (dh, abs(offset_m - off))
-    return best
-
-
-def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int = 0, seed: int | None = None,
-                    model=None, size=(640, 480), max_s: float = 1500.0, params=None, verbose: bool = False,
-                    start_lane: int | None = None) -> TrialResult:
-    """A trial in one process: the simulator's loop, perception and the planner's lane state
-    machine, the services' own coroutines on in-memory bus peers (``launcher.inprocess``), until
-    the sequence is done or ``max_s`` of sim time; the true pose every tick."""
-    import asyncio
-    import time
-
-    from vinenav.autonomy.navigator import Navigator, NavParams
-    from vinenav.autonomy.planner import supervise
-    from vinenav.autonomy.supervisor import plan_sequence
-    from vinenav.launcher.inprocess import TappedSim, run_stack
-    from vinenav.mapping.fieldmap import parse_field_map
-    from vinenav.model.infer import PathModel
-    from vinenav.sim.core import SimOptions, Simulator, lane_index
-    from vinenav.sim.spec import load_spec
-
-    spec = load_spec(spec_arg)
-    t_wall = time.monotonic()
-    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], seed=seed,
-                                     start_lane=lane_index(first) if start_lane is None else start_lane))
-    try:
-        fm = parse_field_map(sim.field.field_map())
-        plan = plan_sequence(fm, first, count, skip)
-        nav = Navigator(fm, plan, params or NavParams())
-        res = TrialResult(f"{spec.name}-s{seed if seed is not None else spec.seed}", spec.name, plan.lanes,
-                          spec.seed if seed is None else seed)
-        asyncio.run(run_stack(TappedSim(sim, on_tick=lambda s, _out: _note_tick(res, s, nav, verbose)),
-                              lambda bus: supervise(bus, nav, exit_when_done=True), model or PathModel(None, "onnx"),
-                              ("front",), max_s, keep_sent=False))
-        _note_tick(res, sim, nav, verbose, pose=False)  # what the last tick decided
-        res.end_state = nav.state.name
-        res.sim_s = sim.now_ns / 1e9
-        res.wall_s = time.monotonic() - t_wall
-        return res
-    finally:
-        sim.close()
-
-
-def _note_tick(res: TrialResult, sim, nav, verbose: bool, pose: bool = True) -> None:
-    """After a tick of the in-process trial: the true pose, new interventions, new transitions."""
-    if pose:
-        s = sim.base.state
-        res.t.append(sim.now_ns / 1e9)
-        res.e.append(s.e)
-        res.n.append(s.n)
-        res.yaw.append(s.yaw)
-    for ev in sim.interventions[len(res.interventions):]:
-        res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
-        if verbose:
-            print(f"  t={ev.stamp_ns / 1e9:6.1f} s INTERVENTION {ev.detail}", file=sys.stderr, flush=True)
-    while len(res.transitions) < len(nav.transitions):
-        ts, st, ln, why = nav.transitions[len(res.transitions)]
-        res.transitions.append((ts / 1e9, st.name, ln, why))
-        if st == LaneState.HELP:
-            res.help_requests.append((ts / 1e9, why))
-        if verbose:
-            print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
+        out.append((a, py - px * math.tan(a)))
+    return out
 
 
 def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:

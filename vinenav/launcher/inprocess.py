@@ -48,9 +48,6 @@ class TappedSim:
             self._hooks[0](fs)
         return fs
 
-    def frame_stream(self, cams):  # the loop's way to the frames: the same hook, every frame at once
-        return iter(self.frames(cams))
-
     def tick(self, v, omega, lockstep=False):
         out = self._sim.tick(v, omega, lockstep)
         if self._hooks[1]:

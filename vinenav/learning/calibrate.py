@@ -65,6 +65,7 @@ from vinenav.model.quality import (
     Calibration,
     calibration_path,
     expand,
+    judge,
     mirror_refuses,
     quadratic_terms,
     sha256_of,
@@ -136,20 +137,6 @@ def lanes_in_view(field, spec, xf: float, yf: float, psi: float, hfov_rad: float
                 out.append((theta, (yc - yf) / c))
                 break
     return out
-
-
-def judge(heading: float, offset: float, truths: list[tuple[float, float]]) -> tuple[bool, bool, float, float]:
-    """(right, wrong, heading error deg, offset error m) of a found path against the lanes in view."""
-    best = (math.inf, math.inf)
-    for th, off in truths:
-        dh = abs(math.degrees((heading - th + math.pi / 2) % math.pi - math.pi / 2))
-        do = abs(offset - off)
-        if dh / WRONG["heading_deg"] + do / WRONG["offset_m"] < best[0] / WRONG["heading_deg"] + best[1] / WRONG["offset_m"]:
-            best = (dh, do)
-    dh, do = best
-    right = dh <= RIGHT["heading_deg"] and do <= RIGHT["offset_m"]
-    wrong = not (dh <= WRONG["heading_deg"] and do <= WRONG["offset_m"])
-    return right, wrong, dh, do
 
 
 def add_judged(rows: dict[str, list], path, truths: list[tuple[float, float]]) -> None:

@@ -104,7 +104,7 @@ class _Perception:
             self.pubs[cam].publish(path_message(cam, frame, path, depth if cam in SIDE_CAMERAS else None, job[2]))
             self.processed += 1
             if self.processed % 150 == 0:
-                j = getattr(self.model, "judged", {"whole": 0, "held": 0})  # a stand-in model may keep none
+                j = self.model.judged
                 log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s; paths judged whole "
                          "%d, on held passes %d", self.processed, cam, "found" if path.found else "no path",
                          np.degrees(path.heading_rad), path.offset_m, path.confidence,

@@ -117,6 +117,20 @@ def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm:
             "novelty": float(min(novelty, NOVELTY_MAX)) if novelty is not None else 0.0}
 
 
+def judge(heading: float, offset: float, truths: list[tuple[float, float]]) -> tuple[bool, bool, float, float]:
+    """(right, wrong, heading error deg, offset error m) of a found path against the lanes in view."""
+    best = (math.inf, math.inf)
+    for th, off in truths:
+        dh = abs(math.degrees((heading - th + math.pi / 2) % math.pi - math.pi / 2))
+        do = abs(offset - off)
+        if dh / WRONG["heading_deg"] + do / WRONG["offset_m"] < best[0] / WRONG["heading_deg"] + best[1] / WRONG["offset_m"]:
+            best = (dh, do)
+    dh, do = best
+    right = dh <= RIGHT["heading_deg"] and do <= RIGHT["offset_m"]
+    wrong = not (dh <= WRONG["heading_deg"] and do <= WRONG["offset_m"])
+    return right, wrong, dh, do
+
+
 def vector(f: dict[str, float], names=FEATURES) -> np.ndarray:
     return np.array([f[n] for n in names], dtype=np.float64)
 

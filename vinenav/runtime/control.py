@@ -176,6 +176,7 @@ async def run_controller(bus: Bus, ctl: Controller, state_topic: Topic) -> Any:
             tick = Tick(sim, sim.stamp_ns)
         else:
             if sim is not None:  # the simulator in real time: paced as on the robot (the service keeps the clock)
+                ticks.close()
                 ticks = None
             await ctl.pace()
             tick = Tick(None, bus.clock.now_ns())
