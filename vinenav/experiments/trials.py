@@ -95,6 +95,67 @@ def lanes_from(e: float, n: float, yaw: float, fm) -> list[tuple[float, float]]:
     return out
 
 
+def drive_inprocess(spec_arg: str, first: str = "L1", count: int = 2, skip: int = 0, seed: int | None = None,
+                    model=None, size=(640, 480), max_s: float = 1500.0, params=None, verbose: bool = False,
+                    start_lane: int | None = None) -> TrialResult:
+    """A trial in one process: the simulator's loop, perception and the planner's lane state
+    machine, the services' own coroutines on in-memory bus peers (``launcher.inprocess``), until
+    the sequence is done or ``max_s`` of sim time; the true pose every tick."""
+    import asyncio
+    import time
+
+    from vinenav.autonomy.navigator import Navigator, NavParams
+    from vinenav.autonomy.planner import supervise
+    from vinenav.autonomy.supervisor import plan_sequence
+    from vinenav.launcher.inprocess import TappedSim, run_stack
+    from vinenav.mapping.fieldmap import parse_field_map
+    from vinenav.model.infer import PathModel
+    from vinenav.sim.core import SimOptions, Simulator, lane_index
+    from vinenav.sim.spec import load_spec
+
+    spec = load_spec(spec_arg)
+    t_wall = time.monotonic()
+    sim = Simulator(spec, SimOptions(width=size[0], height=size[1], seed=seed,
+                                     start_lane=lane_index(first) if start_lane is None else start_lane))
+    try:
+        fm = parse_field_map(sim.field.field_map())
+        plan = plan_sequence(fm, first, count, skip)
+        nav = Navigator(fm, plan, params or NavParams())
+        res = TrialResult(f"{spec.name}-s{seed if seed is not None else spec.seed}", spec.name, plan.lanes,
+                          spec.seed if seed is None else seed)
+        asyncio.run(run_stack(TappedSim(sim, on_tick=lambda s, _out: _note_tick(res, s, nav, verbose)),
+                              lambda bus: supervise(bus, nav, exit_when_done=True), model or PathModel(None, "onnx"),
+                              ("front",), max_s, keep_sent=False))
+        _note_tick(res, sim, nav, verbose, pose=False)  # what the last tick decided
+        res.end_state = nav.state.name
+        res.sim_s = sim.now_ns / 1e9
+        res.wall_s = time.monotonic() - t_wall
+        return res
+    finally:
+        sim.close()
+
+
+def _note_tick(res: TrialResult, sim, nav, verbose: bool, pose: bool = True) -> None:
+    """After a tick of the in-process trial: the true pose, new interventions, new transitions."""
+    if pose:
+        s = sim.base.state
+        res.t.append(sim.now_ns / 1e9)
+        res.e.append(s.e)
+        res.n.append(s.n)
+        res.yaw.append(s.yaw)
+    for ev in sim.interventions[len(res.interventions):]:
+        res.interventions.append((ev.stamp_ns / 1e9, ev.x_m, ev.y_m, ev.detail))
+        if verbose:
+            print(f"  t={ev.stamp_ns / 1e9:6.1f} s INTERVENTION {ev.detail}", file=sys.stderr, flush=True)
+    while len(res.transitions) < len(nav.transitions):
+        ts, st, ln, why = nav.transitions[len(res.transitions)]
+        res.transitions.append((ts / 1e9, st.name, ln, why))
+        if st == LaneState.HELP:
+            res.help_requests.append((ts / 1e9, why))
+        if verbose:
+            print(f"  t={ts / 1e9:6.1f} s {st.name:<11} {ln:<4} {why}", file=sys.stderr, flush=True)
+
+
 def read_trial(mcap, name: str, vineyard: str, lanes, seed: int) -> TrialResult:
     """A trial's result from its recording: true pose, interventions, state transitions."""
     from schemas import NAV_STATE, PATH, SIM_EVENT, SIM_TRUTH, decode
