@@ -11,7 +11,8 @@ calibration, the side cameras not, as the service does; all in one run and one p
   (``fps``, ``p50_ms``, ``p99_ms``, ``assessment_ms``) and in fp32; ``assessment_over_plain`` is
   the deployed assessment over the deployed plain pass, ``assessment_over_plain_fp32`` over the
   fp32 pass; ``judged_whole`` the share of the assessed paths whose mirrored and turned passes
-  were made for their own frame; ``assessment_every_frame_ms`` and ``..._over_plain`` the same
+  were made for their own frame, ``judged_part`` of those with one of the two made for it (the
+  other held); ``assessment_every_frame_ms`` and ``..._over_plain`` the same
   drive with those passes made for every frame (``HoldParams(frames=1)``) beside it;
 - **four cameras at 15 Hz**: each 1/15 s a tick of the drive's next four frames through
   ``detect_many`` (one call of the network), paced as the cameras would be, for ``--seconds``;
@@ -149,7 +150,8 @@ def main(weights: str | None = None, frames: int = 200, backend: str = "int8", s
            "assessment_ms": round(mean(t_dep), 2), "assessment_fp32_ms": round(mean(t_32), 2),
            "assessment_over_plain": round(mean(t_dep) / mean(plain), 2),
            "assessment_over_plain_fp32": round(mean(t_dep) / mean(plain32), 2),
-           "judged_whole": round(judged["whole"] / max(1, judged["whole"] + judged["held"]), 3),
+           "judged_whole": round(judged["whole"] / max(1, sum(judged.values())), 3),
+           "judged_part": round(judged["part"] / max(1, sum(judged.values())), 3),
            "assessment_every_frame_ms": round(mean(t_every), 2),
            "assessment_every_frame_over_plain": round(mean(t_every) / mean(plain), 2),
            **four, "cores": os.cpu_count(),
@@ -159,7 +161,8 @@ def main(weights: str | None = None, frames: int = 200, backend: str = "int8", s
     print(f"  one plain pass: {res['plain_ms']} ms ({backend}), {res['plain_fp32_ms']} ms (fp32); the whole assessment: "
           f"{res['assessment_ms']} ms ({backend}; p50 {res['p50_ms']}, p99 {res['p99_ms']}), {res['assessment_fp32_ms']} "
           f"ms (fp32): {res['assessment_over_plain']} x the plain pass ({res['assessment_over_plain_fp32']} x the fp32 "
-          f"one); {res['judged_whole']:.0%} of the paths with their own mirrored and turned passes; with them for "
+          f"one); {res['judged_whole']:.0%} of the paths with their own mirrored and turned passes, "
+          f"{res['judged_part']:.0%} with one of them; with both for "
           f"every frame {res['assessment_every_frame_ms']} ms, {res['assessment_every_frame_over_plain']} x"
           f"\n  four cameras at 15 Hz: {res['cpu_share_4x15hz']:.0%} of the machine's {res['cores']} cores, "
           f"{res['rate_4x15hz']} ticks/s, a tick p50 {res['tick_4x15hz_p50_ms']} ms, p99 {res['tick_4x15hz_p99_ms']} "

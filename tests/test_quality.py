@@ -565,8 +565,10 @@ def test_a_stream_s_mirrored_and_turned_passes_hold_only_for_an_accepted_path_th
                                                                                                     monkeypatch):
     """``HoldParams``: in a camera's stream (frames with stamps) the mirrored and turned passes
     of an accepted path judge the next frames' agreement while their path stays where it was:
-    made again every ``frames``-th frame, after a gap in the stream, for a path elsewhere, and
-    after a refusal; never without stamps (the calibration's and Table 1's frames)."""
+    each made again every ``frames``-th frame after it was made, the turned one half way between
+    the mirrored one's (never both on one frame along a steady stream), both after a gap in the
+    stream, for a path elsewhere, and after a refusal; never held without stamps (the
+    calibration's and Table 1's frames)."""
     from vinenav.model.infer import HoldParams, PathModel
 
     monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
@@ -578,25 +580,26 @@ def test_a_stream_s_mirrored_and_turned_passes_hold_only_for_an_accepted_path_th
     tick = round(1e9 / 15)
     got = [m.detect(rgb, dep, cam, key="front", stamp_ns=(i + 1) * tick)[0] for i in range(10)]
     assert all(p.found and not p.reason and p.p_right >= p.floor for p in got)
-    # judged whole on frames 1 and 6 (the first one's passes in a second call: no guess yet; the
-    # sixth's with its own), held on the others: one pass of the network each
-    assert m.judged == {"whole": 2, "held": 8} and calls == [1, 2, 1, 1, 1, 1, 3, 1, 1, 1, 1]
+    # judged whole on the first frame (its passes in a second call: no guess yet); then the turned
+    # pass made again on frames 4 and 9, the mirrored one on frame 6, each with the frame's own
+    # pass in one call; held on the others: one pass of the network each
+    assert m.judged == {"whole": 1, "part": 3, "held": 6} and calls == [1, 2, 1, 1, 2, 1, 2, 1, 1, 2, 1]
     # the same frame, the same agreement: a held path's p_right is the whole one's
     assert all(p.p_right == pytest.approx(got[0].p_right, abs=1e-9) for p in got)
     assert all(p.features == got[0].features for p in got)
     # a gap in the stream: judged whole again
     m.detect(rgb, dep, cam, key="front", stamp_ns=30 * tick)
-    assert m.judged["whole"] == 3
+    assert m.judged["whole"] == 2
     # the path 6 deg elsewhere: judged whole, however fresh the held passes
     turned, _ = m.detect(rgb6, dep6, cam, key="front", stamp_ns=31 * tick)
-    assert m.judged["whole"] == 4 and abs(math.degrees(turned.heading_rad - got[0].heading_rad)) > 3
+    assert m.judged["whole"] == 3 and abs(math.degrees(turned.heading_rad - got[0].heading_rad)) > 3
     # another stream holds nothing of this one's
     m.detect(rgb, dep, cam, key="back", stamp_ns=32 * tick)
-    assert m.judged["whole"] == 5
+    assert m.judged["whole"] == 4
     # without stamps every frame is judged whole
     for _ in range(3):
         m.detect(rgb, dep, cam, key="front")
-    assert m.judged["whole"] == 8
+    assert m.judged["whole"] == 7
     # a refused path holds nothing: every frame after it judged whole until one is accepted
     monkeypatch.setattr(m.calibration, "floor", 1.0)
     for regime in [r for r in (m.calibration.colour,) if r is not None]:

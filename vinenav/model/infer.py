@@ -114,13 +114,17 @@ def _WithDescription(model):
 class HoldParams:
     """How long a stream's mirrored and turned passes judge its paths (``PathModel.detect_many``
     with frame stamps: the perception service). Those two passes cost twice the frame's own; a
-    path that stays where the last fully judged one was gets its agreement features from them
+    path that stays where the path a pass was made for was gets that pass's agreement features
     for a few frames, while everything else about it (its heatmap, its novelty, its place) is
-    judged anew. Only an accepted path is held: a refused path, no path, another place, a gap in
-    the stream or ``frames`` frames since, and the passes are made again, so a path refused
-    never turns accepted without them. ``frames`` 1: every frame judged whole."""
+    judged anew. Only an accepted path is held: a refused path, no path, another place or a gap
+    in the stream, and both passes are made again, so a path refused never turns accepted without
+    them. Each pass is made again ``frames`` frames after it was made, the turned one half way
+    between the mirrored one's (``stagger``): a frame makes at most one of them along a steady
+    stream, never both at once (the frame that makes both costs three passes: the latency's
+    tail). ``frames`` 1: every frame judged whole."""
 
-    frames: int = 6  # the passes made at least every this many frames of a stream (5 held: 0.33 s at 15 Hz)
+    frames: int = 6  # each pass made at least every this many frames of a stream (5 held: 0.33 s at 15 Hz)
+    stagger: bool = True  # the turned pass made half way between the mirrored pass's frames
     max_age_s: float = 0.35  # and held no longer than this, by the frames' stamps
     heading_deg: float = 2.0  # held while the path stays this near the one they judged
     offset_m: float = 0.08
@@ -128,16 +132,19 @@ class HoldParams:
 
 @dataclass
 class _Held:
-    """A stream's last fully judged, accepted path: its stamp, place and agreement features."""
+    """A pass made for an accepted path of a stream: the path's stamp and place, the pass's
+    agreement features."""
 
     stamp_ns: int
     heading_rad: float
     offset_m: float
     agreement: dict
-    carried: int = 0  # frames judged on it since
+    carried: int = 0  # frames judged on it since (or counted as such: the stagger)
 
 
-AGREEMENT = ("flip_heading_deg", "flip_offset_m", "flip_corr", "yaw_err_deg")  # the features of those passes
+# the features of the mirrored and the turned pass, by pass
+PASSES = {"flip": ("flip_heading_deg", "flip_offset_m", "flip_corr"), "turn": ("yaw_err_deg",)}
+AGREEMENT = PASSES["flip"] + PASSES["turn"]
 
 
 def _needs_novelty(cal) -> bool:
@@ -168,8 +175,9 @@ class PathModel:
         self._expect: dict[str, tuple[bool, float]] = {}  # per stream: (a path found, its side) in its last frame
         self._batch_of_one = False  # an .onnx of another export, with a fixed batch of one
         self.hold = hold or HoldParams()
-        self._held: dict[str, _Held] = {}  # per stream: its last fully judged accepted path
-        self.judged = {"whole": 0, "held": 0}  # assessed paths, by their passes made or held
+        self._held: dict[str, dict[str, _Held]] = {}  # per stream and pass: the last made for an accepted path
+        # assessed paths: both passes made for their frame, one made and one held, both held
+        self.judged = {"whole": 0, "part": 0, "held": 0}
         if calibration:  # a calibration file named outright (made for these weights)
             self.calibration = Calibration.load(calibration)
             if self.calibration.weights_sha256 and self.calibration.weights_sha256 != sha256_of(path):
@@ -349,22 +357,25 @@ class _Assessment:
         self.assessed = self.cal is not None or (assess and model.features)
         self.yaw = model.features or (self.cal is not None and "yaw_err_deg" in self.cal.features)
         self.turn = self.yaw and self.small is not None
-        # the stream's last fully judged path, while it may still judge this frame's (HoldParams);
-        # never for the features of a calibration (every path judged whole)
-        self.held = self._holding() if self.cal is not None and not model.features else None
-        if self.held is None:
-            model._held.pop(key, None)
-        guess = model._expect.get(key) if self.assessed and self.held is None else None  # (found, side) last frame
-        self.want_flip = guess is not None and guess[0]
-        self.want_side = guess[1] if self.want_flip and self.turn else None
+        # the stream's passes that may still judge this frame's path (HoldParams); never for the
+        # features of a calibration (every path judged whole)
+        self.held = self._holding() if self.cal is not None and not model.features else {}
+        guess = model._expect.get(key) if self.assessed else None  # (found, side) in the stream's last frame
+        self.want_flip = guess is not None and guess[0] and "flip" not in self.held
+        self.want_side = guess[1] if guess is not None and guess[0] and self.turn and "turn" not in self.held else None
         self.heat = self.heat_f = self.heat_t = self.novelty = None
-        self.holds = False  # this frame's path judged with the held passes
+        self.kept: dict[str, _Held] = {}  # the held passes this frame's path is judged with
 
-    def _holding(self) -> _Held | None:
-        h, hp = self.m._held.get(self.key), self.m.hold
-        if h is None or self.stamp_ns is None or h.carried + 1 >= hp.frames:
-            return None
-        return h if 0 < self.stamp_ns - h.stamp_ns <= hp.max_age_s * 1e9 else None
+    def _holding(self) -> dict[str, _Held]:
+        """The stream's held passes still fresh for this frame (by count and stamp); the others dropped."""
+        hs, hp = self.m._held.get(self.key), self.m.hold
+        if not hs or self.stamp_ns is None:
+            self.m._held.pop(self.key, None)
+            return {}
+        fresh = {g: h for g, h in hs.items()
+                 if h.carried + 1 < hp.frames and 0 < self.stamp_ns - h.stamp_ns <= hp.max_age_s * 1e9}
+        self.m._held[self.key] = fresh
+        return dict(fresh)
 
     def _mirrored(self) -> tuple[np.ndarray, np.ndarray]:
         return np.ascontiguousarray(self.rgb[:, ::-1]), np.ascontiguousarray(self.depth[:, ::-1])
@@ -379,60 +390,69 @@ class _Assessment:
         return v
 
     def take(self) -> None:
-        """From the frame's own heatmap: its path, and the side its turned pass must face."""
-        m, p = self.m, self.m.params
+        """From the frame's own heatmap: its path, the passes it needs (those no held pass made
+        for a path in the same place judges), and the side its turned pass must face."""
+        m, p, hp = self.m, self.m.params, self.m.hold
         m.last_novelty = self.novelty
         self.depth_m = self.depth.astype(np.float32) / 1000.0 if p.bev == "depth" else None
         self.path = extract_path(self.heat, self.small, p, self.depth_m)
-        self.need = self.assessed and self.path.found
+        self.judge = self.assessed and self.path.found
+        if self.judge:
+            self.kept = {g: h for g, h in self.held.items()
+                         if abs(math.degrees(self.path.heading_rad - h.heading_rad)) <= hp.heading_deg
+                         and abs(self.path.offset_m - h.offset_m) <= hp.offset_m}
+        self.need_flip = self.judge and "flip" not in self.kept
+        self.need_turn = self.judge and self.turn and "turn" not in self.kept
         self.side = None
-        h, hp = self.held, m.hold
-        if self.need and h is not None and abs(math.degrees(self.path.heading_rad - h.heading_rad)) <= hp.heading_deg \
-                and abs(self.path.offset_m - h.offset_m) <= hp.offset_m:
-            self.holds, self.need = True, False  # judged by the held passes: none made for it
-            m._expect[self.key] = (True, 1.0 if self.path.heading_rad >= 0 else -1.0)
-            return
-        if self.need and self.turn:
+        if self.need_turn:
             # the turned pass: both paths on the flat ground (depth does not turn with the view)
             self.flat = self.path if self.depth_m is None else extract_path(self.heat, self.small, p, None)
             self.side = (1.0 if self.flat.heading_rad >= 0 else -1.0) if self.flat.found else None
         if self.assessed:
-            m._expect[self.key] = (self.path.found, self.side if self.side is not None else 1.0)
+            side = self.side if self.side is not None else (1.0 if self.path.heading_rad >= 0 else -1.0)
+            m._expect[self.key] = (self.path.found, side)
 
     def missing(self) -> list:
         """``(name, view)`` of the passes the guess left out (or turned the wrong way)."""
         v = []
-        if self.need and not self.want_flip:
+        if self.need_flip and not self.want_flip:
             v.append(("heat_f", self._mirrored()))
-        if self.need and self.side is not None and self.want_side != self.side:
+        if self.need_turn and self.side is not None and self.want_side != self.side:
             v.append(("heat_t", self.m._turned(self.rgb, self.depth, self.small, self.side)))
         return v
 
     def _features(self) -> dict:
         """The path's features: its agreement with the mirrored and turned passes made for it, or
-        held from the stream's last fully judged path."""
+        held from those made for the stream's path in the same place."""
         path, p = self.path, self.m.params
-        if self.holds:
-            f = features(path, self.heat, None, self.heat, self.depth, p.split_gap_px, None, self.novelty)
-            return {**f, **self.held.agreement}
-        # the mirrored frame: a lane seen is mirrored with the image, a guess is not
-        heat_f = np.ascontiguousarray(self.heat_f[:, ::-1])
-        path_f = extract_path(heat_f, self.small, p, self.depth_m)
-        yaw_err = self._yaw_error() if self.yaw else None
-        return features(path, self.heat, path_f, heat_f, self.depth, p.split_gap_px, yaw_err, self.novelty)
+        path_f = heat_f = None
+        if self.need_flip:  # the mirrored frame: a lane seen is mirrored with the image, a guess is not
+            heat_f = np.ascontiguousarray(self.heat_f[:, ::-1])
+            path_f = extract_path(heat_f, self.small, p, self.depth_m)
+        yaw_err = self._yaw_error() if self.yaw and "turn" not in self.kept else None
+        f = features(path, self.heat, path_f, heat_f, self.depth, p.split_gap_px, yaw_err, self.novelty)
+        for h in self.kept.values():
+            f.update(h.agreement)
+        return f
 
     def _keep(self, accepted: bool) -> None:
-        """After the judgement: a whole one accepted is held for the stream's next frames (with
-        their stamps); a held one counts a frame; a refused one holds nothing."""
-        m = self.m
-        m.judged["held" if self.holds else "whole"] += 1
-        if not accepted:
+        """After the judgement: each pass made for an accepted path is held for the stream's next
+        frames (with their stamps), a held one counts a frame; a refusal holds nothing."""
+        m, hp = self.m, self.m.hold
+        made = [g for g, need in (("flip", self.need_flip), ("turn", self.need_turn)) if need]
+        m.judged["whole" if not self.kept else "part" if made else "held"] += 1
+        if not accepted or self.stamp_ns is None or hp.frames <= 1:
             m._held.pop(self.key, None)
-        elif self.holds:
-            self.held.carried += 1
-        elif self.stamp_ns is not None and m.hold.frames > 1:
-            m._held[self.key] = _Held(self.stamp_ns, self.path.heading_rad, self.path.offset_m,
-                                      {k: self.path.features[k] for k in AGREEMENT if k in self.path.features})
+            return
+        for h in self.kept.values():
+            h.carried += 1
+        holds = m._held.setdefault(self.key, {})
+        for g in made:
+            # made both at once: the turned pass counted half its frames already, so that the two
+            # are made again on different frames
+            start = hp.frames // 2 if g == "turn" and len(made) == 2 and hp.stagger else 0
+            holds[g] = _Held(self.stamp_ns, self.path.heading_rad, self.path.offset_m,
+                             {k: self.path.features[k] for k in PASSES[g] if k in self.path.features}, start)
 
     def _yaw_error(self) -> float:
         """How far the turned pass's path is from turning with the view by ``YAW_TEST_DEG`` (deg)."""
@@ -447,7 +467,7 @@ class _Assessment:
         if cal is not None:
             path.floor, path.slow_below = cal.floor, cal.slow_below
             path.p_right = 0.0
-        if self.need or self.holds:
+        if self.judge:
             path.features = self._features()
             if cal is not None:
                 reg = cal.regime(path.features)  # colour-only frames by their own model and levels

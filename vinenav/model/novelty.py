@@ -25,7 +25,7 @@ can only lower p_right.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,11 +48,14 @@ class Novelty:
     weights_sha256: str = ""
     frames: int = 0
     looks: str = ""
+    _p64: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     def score(self, description: np.ndarray) -> np.ndarray | float:
         """Novelty of one frame's description (d,) or of several (n, d)."""
         x = np.atleast_2d(np.asarray(description, np.float64)) - self.mean
-        m = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", x, self.precision, x), 0.0)) / self.scale
+        if self._p64 is None:  # the precision in float64 once, not at every frame
+            self._p64 = np.ascontiguousarray(self.precision, np.float64)
+        m = np.sqrt(np.maximum(((x @ self._p64) * x).sum(axis=1), 0.0)) / self.scale
         return float(m[0]) if np.ndim(description) == 1 else m
 
     def save(self, path: str | Path) -> Path:

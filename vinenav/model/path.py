@@ -71,24 +71,36 @@ class Path:
     features: dict = field(default_factory=dict)
 
 
+def median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-d array, the same number, without its general machinery (a few dozen
+    points, several times a frame)."""
+    n = a.size
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    s = np.partition(a, (k - 1, k))
+    return float((s[k - 1] + s[k]) / 2)
+
+
 def robust_line(x: np.ndarray, y: np.ndarray, iters: int = 6, k: float | None = None) -> tuple[float, float, np.ndarray]:
     """y = m x + c by IRLS with Huber weights; returns (m, c, residuals)."""
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     w = np.ones_like(x)
+    # the weighted least squares of two unknowns in closed form: its normal equations' five sums
+    # of the weights times 1, x, y, x x and x y, one product a round
+    terms = np.stack([np.ones_like(x), x, y, x * x, x * y])
     m = c = 0.0
     for _ in range(iters):
-        # the weighted least squares of two unknowns in closed form (its normal equations)
-        sw, sx, sy = w.sum(), w @ x, w @ y
-        sxx, sxy = w @ (x * x), w @ (x * y)
+        sw, sx, sy, sxx, sxy = (terms @ w).tolist()
         det = sw * sxx - sx * sx
         if det > 1e-9 * max(sw * sxx, 1e-300):
-            m, c = float((sw * sxy - sx * sy) / det), float((sxx * sy - sx * sxy) / det)
+            m, c = (sw * sxy - sx * sy) / det, (sxx * sy - sx * sxy) / det
         else:  # the points stand on one x: the least-norm solution, as a solver gives it
             sol, *_ = np.linalg.lstsq(np.column_stack([x * np.sqrt(w), np.sqrt(w)]), y * np.sqrt(w), rcond=None)
             m, c = float(sol[0]), float(sol[1])
-        r = y - (m * x + c)
-        scale = k if k is not None else max(1.4826 * float(np.median(np.abs(r))), 1e-6)
-        w = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))
+        a = np.abs(y - (m * x + c))
+        scale = k if k is not None else max(1.4826 * median(a), 1e-6)
+        w = np.minimum(1.0, (1.345 * scale) / np.maximum(a, 1e-12))
     return m, c, y - (m * x + c)
 
 
@@ -159,7 +171,7 @@ def extract_path(heat: np.ndarray, cam: CameraModel | None = None, p: PathParams
     xi = xr[inl]
     if len(xi) >= 6 and np.ptp(xi) >= 3.0:
         q = np.polyfit(xi, yr[inl], 2)
-        curv = float(2 * q[0] / (1 + (q[1] + 2 * q[0] * np.median(xi)) ** 2) ** 1.5)
+        curv = float(2 * q[0] / (1 + (q[1] + 2 * q[0] * median(xi)) ** 2) ** 1.5)
     if abs(cy_) >= 0.5:  # front or back: the line in base_link
         theta = math.atan(m) + cam_yaw
         theta = (theta + math.pi / 2) % math.pi - math.pi / 2  # a line has no direction

@@ -54,6 +54,8 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from vinenav.model.path import median
+
 log = logging.getLogger("vinenav.quality")
 
 FEATURES = ("confidence", "rows", "peak", "flip_heading_deg", "flip_offset_m", "flip_corr", "spread", "residual",
@@ -78,7 +80,7 @@ NOVELTY_CEILING_QUANTILE = 0.995
 NOVELTY_CEILING_MIN = 1.5
 
 
-def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm: np.ndarray | None,
+def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray | None, depth_mm: np.ndarray | None,
              split_gap_px: int = 6, yaw_err_deg: float | None = None,
              novelty: float | None = None) -> dict[str, float]:
     """The features of one found ``path`` (in the heatmap's input pixels) and its mirrored twin;
@@ -92,8 +94,11 @@ def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm:
         do = abs(path.offset_m - path_flip.offset_m)
     else:
         dh, do = FLIP_MISSING_DEG, FLIP_MISSING_M
-    a, b = float(np.std(heat)), float(np.std(heat_flip))
-    corr = float(np.corrcoef(heat.ravel(), heat_flip.ravel())[0, 1]) if a > 1e-9 and b > 1e-9 else 0.0
+    if heat_flip is not None:
+        a, b = float(np.std(heat)), float(np.std(heat_flip))
+        corr = float(np.corrcoef(heat.ravel(), heat_flip.ravel())[0, 1]) if a > 1e-9 and b > 1e-9 else 0.0
+    else:  # no mirrored pass made (its features held from an earlier frame's: infer.py)
+        corr = 0.0
     rows = np.clip(np.round((np.asarray(path.v_px) + 0.5) / 2 - 0.5).astype(int), 0, h - 1)
     cols = np.clip(np.round((np.asarray(path.u_px) + 0.5) / 2 - 0.5).astype(int), 0, w - 1)
     g = max(2, round(split_gap_px * w / 80))
@@ -103,7 +108,7 @@ def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray, depth_mm:
         near = np.where(np.abs(jj - cols[:, None]) <= g, r, 0.0).sum(axis=1)
         spread = float(np.mean(near / np.maximum(r.sum(axis=1), 1e-9)))
         u, v = np.asarray(path.u_px, float), np.asarray(path.v_px, float)
-        resid = float(np.median(np.abs(u - (path.image_slope * v + np.median(u - path.image_slope * v))))) / (2 * w)
+        resid = median(np.abs(u - (path.image_slope * v + median(u - path.image_slope * v)))) / (2 * w)
     else:
         spread, resid = 0.0, 1.0
     bev = np.asarray(path.bev)
