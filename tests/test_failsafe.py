@@ -194,6 +194,37 @@ def test_a_starved_perception_slows_the_robot():
     assert 0.24 < cap_after(0.25) < 0.8
 
 
+def test_one_path_timer_per_camera_is_read_by_the_state_machine_and_the_tracker():
+    """The navigator's cameras each have one record (``path_ages.PathAges``), handed to its lane
+    tracker: the same paths give the state machine's age of the front camera and the tracker's
+    line age, and their thresholds act on them: slow after 1 s without a path, help after 3 s."""
+    from test_navigate import FM
+
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.supervisor import plan_sequence
+
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+    assert nav.tracker.ages is nav.ages
+    tick = round(1e9 / 15)
+    seen = {}
+    for k in range(15 * 5):
+        t = k * tick
+        paths = {"front": _path(t)} if k < 15 else {}  # a path for 1 s, then none
+        v, _, state = nav.step(t, paths)
+        seen[k] = (v, state.state, nav.inputs.front.age_s, nav.ages.line_age_s(t), nav.tracker.limited_by)
+    v1, s1, age1, line1, _ = seen[14]
+    assert s1 == LaneState.TRACK_FRONT and age1 == 0.0 and line1 == 0.0 and v1 > 0.3
+    # 1.5 s without a path: the front's age and the line's are one record's; the state and the tracker slow
+    v2, s2, age2, line2, bound = seen[14 + 22]
+    assert age2 == pytest.approx(22 / 15, abs=1e-6) and line2 == pytest.approx(age2)
+    assert s2 == LaneState.TRACK_FRONT and v2 <= 0.3 * 0.8 + 1e-6 and bound in ("path age", "state")
+    # past 3 s on the same age the tracker stops and the state machine, the base standing, asks for help
+    first = [k for k, got in seen.items() if got[1] == LaneState.HELP][0]
+    assert all(seen[k][1] == LaneState.TRACK_FRONT for k in seen if seen[k][2] <= 3.0)
+    assert seen[first][2] > 3.0 and seen[first - 1][0] == 0.0 and seen[first - 6][0] > 0.0
+    assert "front camera: no path for 3 s" in nav.mem.reason
+
+
 def test_soak_control_figures_count_missed_ticks_and_gaps():
     """`vinenav soak`'s control figures from arrival times: a tick is missed when no command
     follows within 100 ms; command gaps are counted against 200 ms and the 500 ms watchdog."""

@@ -2,7 +2,8 @@
 when there is none, the rate limits, the line filter over several cameras), as the planner and
 the navigator run it. ``step`` gives (v, omega, status) for this tick's paths: no path for
 ``slow_after_s`` slows down on the last line, for ``stop_after_s`` stops; a path the calibration
-refuses is no path, one below its slow-down halves the speed."""
+refuses is no path, one below its slow-down halves the speed. Its path timer is the line's, in
+the cameras' records (``path_ages.PathAges``: the navigator's, handed to it)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 from schemas import RGBD_TOPIC
 from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams, FilterParams, LineFilter, RateLimiter, track
+from vinenav.autonomy.path_ages import PathAges
 from vinenav.model.quality import UNCALIBRATED_FLOOR, unsure, usable
 
 
@@ -21,7 +23,8 @@ class LaneTracker:
 
     def __init__(self, params: ControlParams | None = None, slow_after_s: float = 1.0, stop_after_s: float = 3.0,
                  fuse: bool = True, filter_params: FilterParams | None = None, slow_scale: float = 0.3,
-                 unsure_scale: float = 0.5, min_confidence: float = UNCALIBRATED_FLOOR):
+                 unsure_scale: float = 0.5, min_confidence: float = UNCALIBRATED_FLOOR,
+                 ages: PathAges | None = None):
         self.p = params or ControlParams()
         self.lim = RateLimiter(self.p)
         self.filter = LineFilter(filter_params) if fuse else None
@@ -31,7 +34,7 @@ class LaneTracker:
         self.slow_scale = slow_scale
         self.unsure_scale = unsure_scale
         self.min_confidence = min_confidence
-        self.last_good_ns: int | None = None
+        self.ages = ages or PathAges()  # the cameras' path timers: the line's age (path_ages.py)
         self.last_ns: int | None = None
         self.limited_by = ""  # the speed constraint that bound the last step (speed.py), "" for none
 
@@ -40,13 +43,13 @@ class LaneTracker:
         if self.filter is not None:
             self.filter = LineFilter(self.filter.p)
         self.line = None
-        self.last_good_ns = None
+        self.ages.forget_line()
         self.conf = 0.0
 
     def seed(self, psi: float, c: float, now_ns: int, sigma_m: float = 0.3, sigma_deg: float = 5.0) -> None:
         """Start from a line known otherwise (after a turn into a lane: straight ahead)."""
         self.line = (psi, c, 0.0)
-        self.last_good_ns = now_ns
+        self.ages.line_known(now_ns)
         self.conf = 0.5
         if self.filter is not None:
             self.filter.x = np.array([-c * math.cos(psi), -psi])
@@ -77,13 +80,13 @@ class LaneTracker:
             if used:
                 if not got or path.camera == "front":
                     self.line = (path.heading_rad, path.offset_m, path.curvature_1pm)
-                self.last_good_ns = now_ns
+                self.ages.took(path.camera, now_ns)
                 conf = max(conf, path.confidence) if got else path.confidence
                 got += 1
         if self.filter is not None and self.line is not None and self.filter.line() is not None:
             psi, c = self.filter.line()
             self.line = (psi, c, self.line[2])
-        since = float("inf") if self.last_good_ns is None else (now_ns - self.last_good_ns) / 1e9
+        since = self.ages.line_age_s(now_ns)
         if self.line is None or since > self.stop_after_s:
             v, w, bound = speed.regulate(0.0, 0.0, [], caps or [], self.lim, dt)  # ramping down, still capped
             self.limited_by = bound or self.limited_by

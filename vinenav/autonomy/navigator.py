@@ -34,6 +34,7 @@ from vinenav.autonomy import speed
 from vinenav.autonomy.control import ControlParams, FilterParams
 from vinenav.autonomy.dgps_gate import DgpsGate, GateParams
 from vinenav.autonomy.lane_tracker import LaneTracker
+from vinenav.autonomy.path_ages import PathAges
 from vinenav.autonomy.supervisor import (
     Action,
     Inputs,
@@ -88,17 +89,16 @@ class Navigator:
     def __init__(self, fm: FieldMap, plan: Plan, params: NavParams | None = None):
         self.fm, self.plan = fm, plan
         self.p = params or NavParams()
+        self.ages = PathAges()  # one fail-safe timer per camera, the state machine's and the tracker's
         self.tracker = LaneTracker(self.p.control, self.p.supervisor.slow_after_s, self.p.supervisor.stop_after_s,
                                    filter_params=self.p.filter, slow_scale=self.p.tracker_slow_scale,
-                                   unsure_scale=self.p.tracker_unsure_scale, min_confidence=self.p.min_confidence)
+                                   unsure_scale=self.p.tracker_unsure_scale, min_confidence=self.p.min_confidence,
+                                   ages=self.ages)
         self.limited_by = ""  # tracking: the speed constraint (speed.py) that bound the last command
         self.mem = Memory()
         self.rise = DepthRise(self.p.rise_open_below, self.p.rise_frames, self.p.rise_structure_below,
                               self.p.rise_open_m)
         self.active: tuple[str, ...] = ("front",)
-        self.since: dict[str, int] = {"front": -(10**18)}  # when each active camera became active (front: ready)
-        self.t0: int | None = None  # the first tick: no camera's path is older than that
-        self.last_good: dict[str, int] = {}
         self.yaw = 0.0  # unwrapped odometry yaw
         self.dist = 0.0  # odometry distance travelled
         self._odom: tuple[float, float, float] | None = None  # yaw, left, right travel of the last sample
@@ -112,6 +112,15 @@ class Navigator:
         self._last_ref: dict[str, int] = {}
         self.action = Action("track", "front")
         self.transitions: list[tuple[int, LaneState, str, str]] = []  # (stamp, state, lane, reason)
+
+    @property
+    def t0(self) -> int | None:
+        """The first tick: no camera's path is older than that."""
+        return self.ages.start_ns
+
+    @t0.setter
+    def t0(self, now_ns: int | None) -> None:
+        self.ages.start_ns = now_ns
 
     # ------------------------------------------------------------------------------ inputs
 
@@ -143,7 +152,7 @@ class Navigator:
 
     def ready(self, cam: str, now_ns: int) -> bool:
         """An active camera whose frames surely flow: the planner may wait for its paths."""
-        return cam in self.active and now_ns - self.since.get(cam, now_ns) >= self.p.handover_ticks * TICK_NS
+        return cam in self.active and now_ns - self.ages.on_ns(cam) >= self.p.handover_ticks * TICK_NS
 
     def wanted(self, now_ns: int) -> list[str]:
         return [c for c in self.active if self.ready(c, now_ns)]
@@ -177,15 +186,13 @@ class Navigator:
                 self.path_interval_s[cam] = prev + 0.3 * (dt - prev)
             self._last_ref[cam] = max(p.ref_stamp_ns, last or 0)
         if usable(p, self.p.min_confidence):
-            self.last_good[cam] = now_ns
+            self.ages.path(cam, now_ns)
             return PathObs(True, p.heading_rad, p.offset_m, p.confidence, 0.0)
-        ref = max(self.last_good.get(cam, -(10**18)), self.since.get(cam, now_ns), self.t0)
-        return PathObs(False, age_s=(now_ns - ref) / 1e9)
+        return PathObs(False, age_s=self.ages.age_s(cam, now_ns))
 
     def step(self, now_ns: int, paths: dict) -> tuple[float, float, NavState]:
         """(v, omega, nav/state) for this tick; ``paths``: camera -> DetectedPath (or missing)."""
-        if self.t0 is None:
-            self.t0 = now_ns
+        self.ages.start(now_ns)
         mem0 = self.mem
         side = "left" if self.plan.turn_left[min(mem0.lane, len(self.plan.turn_left) - 1)] else "right"
         dist = None
@@ -233,14 +240,13 @@ class Navigator:
             cams = ("front",)  # to see the lane it is put back on
         for c in cams:
             if c not in self.active:
-                self.since[c] = now_ns
+                self.ages.switched_on(c, now_ns)
                 self._last_ref.pop(c, None)  # its path rate is measured afresh
                 self.path_interval_s.pop(c, None)
         # the cameras handed over from stay on until the new ones are ready
-        warming = any(now_ns - self.since[c] < self.p.handover_ticks * TICK_NS for c in cams)
+        warming = any(now_ns - self.ages.on_ns(c) < self.p.handover_ticks * TICK_NS for c in cams)
         stay = tuple(c for c in self.active if c not in cams) if warming else ()
         self.active = tuple(dict.fromkeys(tuple(cams) + stay))
-        self.since = {c: t for c, t in self.since.items() if c in self.active}
 
     def _command(self, act: Action, paths: dict, now_ns: int) -> tuple[float, float]:
         tr, p = self.tracker, self.p
