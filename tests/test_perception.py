@@ -297,8 +297,11 @@ def test_perception_benchmark_reports(tmp_path):
     res = json.loads(r.stdout.strip().splitlines()[-1])
     assert {"bench", "fps", "p50_ms", "p99_ms", "input", "backend", "baseline_fps", "plain_ms", "plain_fp32_ms"} <= set(res)
     assert res["bench"] == "perception" and res["backend"] == "int8" and res["fps"] > 0 and res["assessed"]
-    # the assessment's three passes cost more than one, and the 8-bit pass less than the fp32 one
-    assert res["assessment_over_plain"] > 1.0 and res["plain_ms"] < res["plain_fp32_ms"]
+    # the report's figures, not their speed (a benchmark's, never a test's): every time there, the
+    # ratios those times', the shares of the paths judged whole and with one pass made within 0..1
+    assert all(res[k] > 0 for k in ("plain_ms", "plain_fp32_ms", "assessment_ms", "assessment_every_frame_ms"))
+    assert res["assessment_over_plain"] == pytest.approx(res["assessment_ms"] / res["plain_ms"], abs=0.01)
+    assert 0 <= res["judged_whole"] and 0 <= res["judged_part"] and res["judged_whole"] + res["judged_part"] <= 1
     assert 0 < res["cpu_share_4x15hz"] <= 1.0 and 0 < res["rate_4x15hz"] <= 16
 
 
