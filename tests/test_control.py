@@ -240,6 +240,35 @@ def test_in_the_real_time_simulator_a_path_is_answered_when_it_comes_not_at_the_
     assert len(bus.messages(CMD_VEL)) == 3  # one command a path, none between
 
 
+def test_the_real_time_loop_is_paced_by_a_camera_whose_frames_flow():
+    """Handed over to the back camera, the loop waits for the front camera's paths until the
+    back camera's frames surely flow (``Navigator.ready``): a path that cannot come yet is not
+    waited for (a command a period and a half late at every hand-over)."""
+    from test_navigate import FM
+
+    from vinenav.autonomy.navigator import Navigator
+    from vinenav.autonomy.planner import Supervise
+    from vinenav.autonomy.supervisor import Action, plan_sequence
+    from vinenav.runtime import MemoryBus, SteppedClock
+
+    import asyncio
+
+    async def made():  # its subscriptions want a running loop
+        return Supervise(MemoryBus(SteppedClock()), nav, False, 2.0, (), None)
+
+    nav = Navigator(FM, plan_sequence(FM, "L1", 2))
+    sup = asyncio.run(made())
+    tick = round(1e9 / 15)
+    nav.step(0, {})
+    assert sup.paced_by(tick) == "front"  # on from the start
+    now = 10 * tick
+    nav.action = Action("track", "back")
+    nav._set_active(("back", "left"), now)
+    assert set(nav.active) == {"back", "left", "front"}  # the front camera stays on meanwhile
+    assert [sup.paced_by(now + k * tick) for k in range(nav.p.handover_ticks + 1)] == \
+        ["front"] * nav.p.handover_ticks + ["back"]
+
+
 def test_track_lane_measures_perception_against_the_truth():
     """track-lane's perception figures: the slope of the perceived line's lateral position (at
     its points) on the true one, the residual about it, and the heading's slope and bias."""

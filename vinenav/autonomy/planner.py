@@ -109,12 +109,21 @@ class Supervise:
         """On the robot and in the real-time simulator: the next path of the camera in use (one
         newer than the last one taken and than now), at most a period and a half of its frames
         (a frame's jitter is waited for: a command at each period's end would answer the old
-        path once more)."""
-        nav = self.nav
-        cam = nav.action.camera if nav.action.camera in nav.active else "front"
-        sub = self.paths[cam]
+        path once more). Just handed over to, a camera's frames do not flow yet (``ready``): the
+        path waited for is then one of the cameras the tick uses meanwhile (the one handed over
+        from), not one that cannot come."""
+        sub = self.paths[self.paced_by(self.bus.clock.now_ns())]
         after = max(self.bus.clock.now_ns(), sub.latest.stamp_ns + 1 if sub.latest is not None else 0)
         await sub.recv_covering(after, timeout_s=PACE_PERIODS / RGBD_TOPIC.rate_hz)
+
+    def paced_by(self, now_ns: int) -> str:
+        """The camera whose next path paces the loop: the one in use where its frames flow, else
+        one the tick uses (a camera along the lane first: the tracker's), else the front camera."""
+        nav = self.nav
+        if nav.ready(nav.action.camera, now_ns):
+            return nav.action.camera
+        wanted = nav.wanted(now_ns)
+        return next((c for c in ("front", "back", *wanted) if c in wanted), "front")
 
     async def _lockstep_inputs(self, tick: Tick) -> dict:
         nav = self.nav
