@@ -2,7 +2,8 @@
 
 A drive of the robot's four cameras at 640x480 along the crt preset's second lane, 3 s at 15 Hz
 (0.5 m/s, the heading weaving as a tracking controller's does), front and back judged by the
-calibration, the side cameras not, as the service does; all in one run and one process:
+calibration, the side cameras not, as the service does; all in one run and one process, the
+plain pass and the assessments timed frame by frame side by side (``_side_by_side``):
 - **one plain pass** of the network (resize, normalization, inference: ``PathModel.heatmap``)
   per frame of the drive, in fp32 and in 8 bits (``plain_fp32_ms``, ``plain_ms``);
 - **the whole assessment** of the drive's front frames, one stream with their stamps as the
@@ -78,17 +79,26 @@ def _drive(cams: tuple[str, ...]) -> list[list[tuple]]:
     return ticks
 
 
-def _stream(model, frames: list[tuple], laps: int) -> np.ndarray:
-    """Each frame's whole assessment, one stream in order, ``laps`` times over (each lap a stream
-    of its own: its stamps run on from the last lap's)."""
+def _side_by_side(plain, streams: list, frames: list[tuple], laps: int) -> list[np.ndarray]:
+    """Per frame, one after the other: ``plain``'s plain pass, then each model of ``streams``
+    assessing it as the next frame of its stream (the frames' stamps, each lap running on from
+    the last one's). The machine's speed moves
+    (its clock, its neighbours): timed frame by frame together, every figure meets the same
+    machine, and each ratio is of figures measured within a few milliseconds of each other."""
     span = frames[-1][5] - frames[0][5] + round(TICK_S * 1e9)
-    model.detect(*frames[0][:5])  # warm up, without a stamp: no stream held from it
-    return _timed([lambda f=f, lap=lap: model.detect(*f[:3], key=f[4], stamp_ns=f[5] + lap * span)
-                   for lap in range(laps) for f in frames], warm=False)
-
-
-def _plain(model, frames: list[tuple], laps: int) -> np.ndarray:
-    return _timed([lambda f=f: model.heatmap(*f[:2]) for _ in range(laps) for f in frames])
+    plain.heatmap(*frames[0][:2])
+    for m in streams:
+        m.detect(*frames[0][:5])  # warm up, without a stamp: no stream held from it
+    times: list[list[float]] = [[] for _ in range(1 + len(streams))]
+    for lap in range(laps):
+        for f in frames:
+            calls = [lambda: plain.heatmap(*f[:2])] + [
+                lambda m=m: m.detect(*f[:3], key=f[4], stamp_ns=f[5] + lap * span) for m in streams]
+            for k, fn in enumerate(calls):
+                t0 = time.perf_counter()
+                fn()
+                times[k].append(time.perf_counter() - t0)
+    return [np.array(t) * 1e3 for t in times]
 
 
 def _four_cameras(model, ticks: list[list[tuple]], seconds: float) -> dict:
@@ -130,11 +140,9 @@ def main(weights: str | None = None, frames: int = 200, backend: str = "int8", s
     print(f"bench perception: {backend} at {dep.input}: a drive of {len(front)} frames, {laps} times: plain passes "
           f"and assessments, fp32 beside it; then four cameras at 15 Hz for {seconds:.0f} s; then torch eager at "
           f"640x480 and at {dep.input}", file=sys.stderr, flush=True)
-    plain, plain32 = _plain(dep, front, laps), _plain(fp32, front, laps)
-    t_dep = _stream(dep, front, laps)
+    plain, t_dep, t_every = _side_by_side(dep, [dep, every], front, laps)
     judged = dict(dep.judged)
-    t_every = _stream(every, front, laps)
-    t_32 = _stream(fp32, front, max(1, laps // 2))
+    plain32, t_32 = _side_by_side(fp32, [fp32], front, max(1, laps // 2))
     path, _ = dep.detect(rgb, depth, cam, key="front")
     four = _four_cameras(PathModel(weights, backend), ticks, seconds)
     base = PathModel(weights, "torch", size=(640, 480))

@@ -259,3 +259,9 @@ def test_soak_frame_to_command_latency_from_the_frames_capture_stamp():
     assert f["frame_to_cmd_n"] == 100 and f["frame_to_cmd_p50_ms"] == pytest.approx(29.6, abs=0.05)
     assert 29.6 < f["frame_to_cmd_p99_ms"] <= 249.6 and f["frame_to_cmd_max_ms"] == pytest.approx(249.6, abs=0.05)
     assert frame_to_cmd([], ticks) == {"frame_to_cmd_n": 0}
+    # by the state each command came in: the tail where it is
+    states = [(offset, "TRACK_FRONT front"), (offset + 97.5 / 15, "TRACK_BACK back,left")]
+    by = frame_to_cmd(refs, ticks, states)["frame_to_cmd_by_state"]
+    assert list(by) == ["TRACK_FRONT front", "TRACK_BACK back,left"]
+    assert by["TRACK_FRONT front"]["n"] == 98 and by["TRACK_FRONT front"]["max_ms"] == pytest.approx(29.6, abs=0.05)
+    assert by["TRACK_BACK back,left"]["n"] == 2 and by["TRACK_BACK back,left"]["over_p99"] == 1

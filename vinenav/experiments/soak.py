@@ -74,18 +74,30 @@ def control_figures(ticks, cmds) -> dict:
 
 class _Listener:
     """On the stack's Zenoh: the arrival of each clock tick and ``cmd_vel`` (monotonic s), each
-    tick's simulation stamp and each command's frame stamp (``ref_stamp_ns``)."""
+    tick's simulation stamp and each command's frame stamp (``ref_stamp_ns``), and each
+    ``nav/state`` (its lane state and active cameras)."""
 
     def __init__(self, session):
-        from schemas import CLOCK, CMD_VEL
+        from schemas import CLOCK, CMD_VEL, NAV_STATE
 
         self.session, self.ticks, self.cmds = session, [], []
         self.tick_stamps: list[tuple[float, int]] = []  # (arrival, the tick's sim stamp ns)
         self.refs: list[tuple[float, int]] = []  # (arrival, the stamp of the frame the command used)
+        self.states: list[tuple[float, str]] = []  # (arrival, "STATE cam,cam")
         self.subs = [session.declare_subscriber(CMD_VEL.key(), lambda s: self._on(CMD_VEL, "ref_stamp_ns", s, self.cmds,
                                                                                  self.refs)),
                      session.declare_subscriber(CLOCK.key(), lambda s: self._on(CLOCK, "stamp_ns", s, self.ticks,
-                                                                               self.tick_stamps))]
+                                                                               self.tick_stamps)),
+                     session.declare_subscriber(NAV_STATE.key(), self._on_state)]
+
+    def _on_state(self, sample) -> None:
+        from schemas import NAV_STATE, LaneState, decode
+
+        try:
+            msg = decode(NAV_STATE, sample.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - a state that does not decode names no state
+            return
+        self.states.append((time.monotonic(), f"{LaneState(msg.state).name} {','.join(msg.active_cameras)}"))
 
     @staticmethod
     def _on(topic, stamp_field: str, sample, arrivals: list, stamps: list) -> None:
@@ -107,20 +119,35 @@ class _Listener:
         self.session.close()
 
 
-def frame_to_cmd(refs, tick_stamps) -> dict:
+def frame_to_cmd(refs, tick_stamps, states=()) -> dict:
     """Each command's time from the capture of the frame whose path it used (its ``ref_stamp_ns``,
     simulation time) to its arrival here: p50, p99 and max in ms (``frame_to_cmd_*``). Simulation
     time runs with the wall clock in real time; its offset to this machine's monotonic clock is
     the least delayed clock tick's (arrival minus stamp: the offset plus that tick's delivery,
-    under a millisecond on loopback)."""
+    under a millisecond on loopback). With the ``nav/state`` arrivals ``(t, "STATE cams")``, the
+    same per state the command came in (``frame_to_cmd_by_state``: where the tail is)."""
+    import bisect
+
     import numpy as np
 
     if not len(refs) or not len(tick_stamps):
         return {"frame_to_cmd_n": 0}
     offset = min(t - s / 1e9 for t, s in tick_stamps)
     lat = np.array([t - (r / 1e9 + offset) for t, r in refs])
-    return {"frame_to_cmd_n": int(len(lat)), "frame_to_cmd_p50_ms": _ms(np.percentile(lat, 50)),
-            "frame_to_cmd_p99_ms": _ms(np.percentile(lat, 99)), "frame_to_cmd_max_ms": _ms(lat.max())}
+    out = {"frame_to_cmd_n": int(len(lat)), "frame_to_cmd_p50_ms": _ms(np.percentile(lat, 50)),
+           "frame_to_cmd_p99_ms": _ms(np.percentile(lat, 99)), "frame_to_cmd_max_ms": _ms(lat.max())}
+    if states:
+        at = [t for t, _ in states]
+        groups: dict[str, list[float]] = {}
+        for (t, _), x in zip(refs, lat):
+            i = bisect.bisect_right(at, t) - 1
+            groups.setdefault(states[i][1] if i >= 0 else "before any state", []).append(x)
+        tail = float(np.percentile(lat, 99))
+        out["frame_to_cmd_by_state"] = {
+            k: {"n": len(v), "p50_ms": _ms(np.percentile(v, 50)), "p99_ms": _ms(np.percentile(v, 99)),
+                "max_ms": _ms(max(v)), "over_p99": int(sum(x > tail for x in v))}
+            for k, v in sorted(groups.items(), key=lambda kv: -len(kv[1]))}
+    return out
 
 
 def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", keep: bool = False) -> int:
@@ -182,7 +209,8 @@ def main(minutes: float = 10.0, out: str = "runs/soak", size: str = "320x240", k
     control = control_figures([t for t in listen.ticks if t0 + 30 < t < t_stop],
                               [t for t in listen.cmds if t0 + 30 < t < t_stop + 1])
     control["sim_ticks_frames_dropped"] = frames_dropped[0]
-    control.update(frame_to_cmd([(t, r) for t, r in listen.refs if t0 + 30 < t < t_stop], listen.tick_stamps))
+    control.update(frame_to_cmd([(t, r) for t, r in listen.refs if t0 + 30 < t < t_stop], listen.tick_stamps,
+                                listen.states))
     services = sorted({k for r in samples for k in r if k not in ("t_s", "recorder_dropped", "prepare")})
     rss = rss_figures(samples, services)
     report = {"minutes": minutes, "size": size, "rss": rss, "samples": samples,
@@ -229,6 +257,9 @@ def _say(report: dict) -> None:
     print(f"frame to command: p50 {c.get('frame_to_cmd_p50_ms')} ms, p99 {c.get('frame_to_cmd_p99_ms')} ms, max "
           f"{c.get('frame_to_cmd_max_ms')} ms over {c['frame_to_cmd_n']} commands (from the capture stamp of the frame "
           f"whose path a command used to its arrival)")
+    for state, f in c.get("frame_to_cmd_by_state", {}).items():
+        print(f"  {state:<28} {f['n']:6d} commands: p50 {f['p50_ms']} ms, p99 {f['p99_ms']} ms, max {f['max_ms']} ms, "
+              f"{f['over_p99']} over the run's p99")
     print(f"recorder dropped {report['recorder_dropped']} messages")
     print(json.dumps({"bench": "soak", **{k: v for k, v in report.items() if k != "samples"},
                       "frame_to_cmd_p99_ms": c.get("frame_to_cmd_p99_ms"), "max_cmd_gap_ms": c.get("gap_max_ms")}))

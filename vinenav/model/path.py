@@ -100,7 +100,10 @@ def robust_line(x: np.ndarray, y: np.ndarray, iters: int = 6, k: float | None = 
             m, c = float(sol[0]), float(sol[1])
         a = np.abs(y - (m * x + c))
         scale = k if k is not None else max(1.4826 * median(a), 1e-6)
-        w = np.minimum(1.0, (1.345 * scale) / np.maximum(a, 1e-12))
+        w2 = np.minimum(1.0, (1.345 * scale) / np.maximum(a, 1e-12))
+        if np.array_equal(w2, w):  # a fixed point (most often every weight 1): the rounds left repeat this one
+            break
+        w = w2
     return m, c, y - (m * x + c)
 
 
