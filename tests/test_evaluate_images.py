@@ -149,3 +149,18 @@ def test_frames_are_scored_end_to_end(tmp_path, capsys):
     assert (last["lane_frames"], last["follows"], last["wrong_accepted"]) == (1, 1, 0)
     assert (tmp_path / "out" / "overlays.png").is_file()
     assert json.loads((tmp_path / "out" / "scores.json").read_text())["frames"][0]["heading_err_deg"] < 3.0
+
+
+def test_a_folder_of_hand_marked_frames_is_refused_by_every_reader_of_training_frames(tmp_path):
+    """The real frames are for evaluation only: a folder laid out as they are (``frames.json``
+    and ``frames/``), whatever it holds, is not a vinenav dataset, and the readers that training,
+    the novelty statistics and adapt's calibration take frames through refuse it by name."""
+    from vinenav.model.data import FrameCache
+    from vinenav.recording.dataset import Dataset, DatasetError
+
+    real = tmp_path / "real-vineyard"
+    (real / "frames").mkdir(parents=True)
+    (real / "frames.json").write_text(json.dumps({"frames": [{"id": "f0", "image": "frames/f0.jpg", "status": "lane"}]}))
+    (real / "frames" / "f0.jpg").write_bytes(b"\xff\xd8\xff")
+    with pytest.raises(DatasetError, match="not a vinenav dataset"):
+        FrameCache(Dataset(real), "train", (160, 120))
