@@ -41,21 +41,15 @@ TICK_S = 1.0 / 15.0
 DRIVE_S = 3.0
 
 
-def _timed(calls, warm: bool = True) -> np.ndarray:
-    """The time of each call (ms); ``warm``: the first one run once before, as a warm-up."""
-    calls = list(calls)
-    if warm:
-        calls[0]()
+def _ms(fn, n: int) -> np.ndarray:
+    """The time of ``n`` calls of ``fn`` (ms), after one as a warm-up."""
+    fn()
     t = []
-    for fn in calls:
+    for _ in range(n):
         t0 = time.perf_counter()
         fn()
         t.append(time.perf_counter() - t0)
     return np.array(t) * 1e3
-
-
-def _ms(fn, n: int) -> np.ndarray:
-    return _timed([fn] * n)
 
 
 def _drive(cams: tuple[str, ...]) -> list[list[tuple]]:
@@ -82,9 +76,9 @@ def _drive(cams: tuple[str, ...]) -> list[list[tuple]]:
 def _side_by_side(plain, streams: list, frames: list[tuple], laps: int) -> list[np.ndarray]:
     """Per frame, one after the other: ``plain``'s plain pass, then each model of ``streams``
     assessing it as the next frame of its stream (the frames' stamps, each lap running on from
-    the last one's). The machine's speed moves
-    (its clock, its neighbours): timed frame by frame together, every figure meets the same
-    machine, and each ratio is of figures measured within a few milliseconds of each other."""
+    the last one's). The machine's speed moves (its clock, its neighbours): timed frame by frame
+    together, every figure meets the same machine, and each ratio is of figures measured within a
+    few milliseconds of each other."""
     span = frames[-1][5] - frames[0][5] + round(TICK_S * 1e9)
     plain.heatmap(*frames[0][:2])
     for m in streams:

@@ -328,7 +328,7 @@ def test_front_then_back_hands_over_twelve_metres_before_the_lane_end(tmp_path):
     from vinenav.model.path import Path
 
     class StraightAhead:  # sees the lane straight and centred, where each camera looks
-        judged = {"whole": 0, "held": 0}  # PathModel's count, logged by perception
+        judged = {"whole": 0, "part": 0, "held": 0}  # PathModel's count, logged by perception
 
         def detect_many(self, frames):  # perception's one call a tick (PathModel.detect_many)
             return [self.detect(rgb, depth, cam) for rgb, depth, cam, *_ in frames]

@@ -185,7 +185,7 @@ def test_paths_below_the_floor_are_refused_and_below_the_slow_down_slow_the_base
     assert accepted(msg(0, 0.7)) and not accepted(msg(0, 0.5)) and accepted(_uncal())
     assert unsure(msg(0, 0.7)) and not unsure(msg(0, 0.9))
     nav = Navigator(FM, plan_sequence(FM, "L1", 2))
-    nav.t0 = 0
+    nav.ages.start(0)
     assert nav._obs("front", {"front": msg(0, 0.9)}, 0).found
     assert not nav._obs("front", {"front": msg(1, 0.5)}, 1).found  # refused: no path
 

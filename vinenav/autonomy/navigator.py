@@ -118,10 +118,6 @@ class Navigator:
         """The first tick: no camera's path is older than that."""
         return self.ages.start_ns
 
-    @t0.setter
-    def t0(self, now_ns: int | None) -> None:
-        self.ages.start_ns = now_ns
-
     # ------------------------------------------------------------------------------ inputs
 
     def on_odom(self, odom) -> None:

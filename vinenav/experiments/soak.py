@@ -90,24 +90,29 @@ class _Listener:
                                                                                self.tick_stamps)),
                      session.declare_subscriber(NAV_STATE.key(), self._on_state)]
 
-    def _on_state(self, sample) -> None:
-        from schemas import NAV_STATE, LaneState, decode
-
-        try:
-            msg = decode(NAV_STATE, sample.payload.to_bytes())
-        except Exception:  # noqa: BLE001 - a state that does not decode names no state
-            return
-        self.states.append((time.monotonic(), f"{LaneState(msg.state).name} {','.join(msg.active_cameras)}"))
-
     @staticmethod
-    def _on(topic, stamp_field: str, sample, arrivals: list, stamps: list) -> None:
+    def _decoded(topic, sample):
+        """The sample's message, or None where it does not decode (it then gives no figure)."""
         from schemas import decode
 
+        try:
+            return decode(topic, sample.payload.to_bytes())
+        except Exception:  # noqa: BLE001 - any undecodable payload alike
+            return None
+
+    def _on_state(self, sample) -> None:
+        from schemas import NAV_STATE, LaneState
+
+        msg = self._decoded(NAV_STATE, sample)
+        if msg is not None:
+            self.states.append((time.monotonic(), f"{LaneState(msg.state).name} {','.join(msg.active_cameras)}"))
+
+    @classmethod
+    def _on(cls, topic, stamp_field: str, sample, arrivals: list, stamps: list) -> None:
         now = time.monotonic()
         arrivals.append(now)
-        try:
-            msg = decode(topic, sample.payload.to_bytes())
-        except Exception:  # noqa: BLE001 - a message that does not decode has no stamp to give
+        msg = cls._decoded(topic, sample)
+        if msg is None:
             return
         stamp = getattr(msg, stamp_field)
         if stamp:

@@ -25,7 +25,7 @@ can only lower p_right.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,14 +48,15 @@ class Novelty:
     weights_sha256: str = ""
     frames: int = 0
     looks: str = ""
-    _p64: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:  # scored in float64 at every frame: cast once (saved as float32)
+        self.mean = np.asarray(self.mean, np.float64)
+        self.precision = np.ascontiguousarray(self.precision, np.float64)
 
     def score(self, description: np.ndarray) -> np.ndarray | float:
         """Novelty of one frame's description (d,) or of several (n, d)."""
         x = np.atleast_2d(np.asarray(description, np.float64)) - self.mean
-        if self._p64 is None:  # the precision in float64 once, not at every frame
-            self._p64 = np.ascontiguousarray(self.precision, np.float64)
-        m = np.sqrt(np.maximum(((x @ self._p64) * x).sum(axis=1), 0.0)) / self.scale
+        m = np.sqrt(np.maximum(((x @ self.precision) * x).sum(axis=1), 0.0)) / self.scale
         return float(m[0]) if np.ndim(description) == 1 else m
 
     def save(self, path: str | Path) -> Path:

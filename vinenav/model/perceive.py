@@ -108,8 +108,7 @@ class _Perception:
                 log.info("%d frames; %s: %s, heading %.1f deg, offset %.2f m, confidence %.2f%s; paths judged whole "
                          "%d, with one pass made %d, on held passes %d", self.processed, cam, "found" if path.found else "no path",
                          np.degrees(path.heading_rad), path.offset_m, path.confidence,
-                         "" if path.p_right is None else f", p_right {path.p_right:.2f}", j["whole"], j.get("part", 0),
-                         j["held"])
+                         "" if path.p_right is None else f", p_right {path.p_right:.2f}", j["whole"], j["part"], j["held"])
 
     def close(self) -> None:
         if self.loading is not None:
