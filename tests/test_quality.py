@@ -608,3 +608,50 @@ def test_a_stream_s_mirrored_and_turned_passes_hold_only_for_an_accepted_path_th
     refused = [m.detect(rgb, dep, cam, key="front", stamp_ns=(40 + i) * tick)[0] for i in range(3)]
     assert all(p.reason.startswith("refused") for p in refused)
     assert m.judged["whole"] - before["whole"] == 3 and m.judged["held"] == before["held"]
+
+
+def test_a_turned_pass_that_does_not_turn_with_the_view_is_refused_outright():
+    """``turn_refuses``: the turned pass's path further from the view's turn than a wrong path is
+    off (5 deg) refuses the path, however confident the model; a turned view that found no path,
+    or a turned pass not made (nan in a calibration's frames), does not."""
+    from vinenav.model.quality import YAW_MISSING_DEG, turn_refuses
+
+    coef = [0.0] * len(FEATURES)
+    coef[FEATURES.index("peak")] = 3.0
+    cal = _cal(coef=coef)
+    f = {k: 0.0 for k in FEATURES} | {"peak": 2.0, "depth_valid": 1.0}
+    assert cal.probability(f | {"yaw_err_deg": 4.9}) > 0.99
+    assert cal.probability(f | {"yaw_err_deg": 5.1}) == 0.0 and cal.probability(f | {"yaw_err_deg": 8.3}) == 0.0
+    # the turned view found no path (the turn may have taken the lane out of view): the model's
+    assert cal.probability(f | {"yaw_err_deg": YAW_MISSING_DEG}) > 0.99
+    assert turn_refuses(np.array([1.0, 6.0, np.nan, YAW_MISSING_DEG])).tolist() == [False, True, False, False]
+
+
+@pytest.mark.integration
+def test_a_network_that_draws_the_same_path_whatever_the_view_is_refused_by_its_turned_pass(tmp_path, monkeypatch):
+    """A straight path up the image's middle drawn for every view (the guess of a network on a
+    frame it does not see: a real frame's wrong path at p_right 0.98 was one) is refused with its
+    reason; the network on a lane, where the turned view turns the path, is not."""
+    from vinenav.model.infer import PathModel
+
+    monkeypatch.setenv("VINENAV_CACHE", str(tmp_path / "cache"))
+    ((rgb, dep, cam),) = _front_frames_turned((0.0,))
+    coef = [0.0] * len(FEATURES)
+    coef[FEATURES.index("peak")] = 3.0
+    m = PathModel(None, "onnx", calibrated=False)
+    m.calibration = _cal(coef=coef, mean=[0.0] * len(FEATURES), intercept=2.0)
+    seen, _ = m.detect(rgb, dep, cam)
+    assert seen.found and seen.features["yaw_err_deg"] < 3.0 and not seen.reason and seen.p_right > 0.99
+    run = m._sess.run
+
+    def guess(names, feeds):  # the network's outputs with the heatmap replaced by a ridge up the middle
+        logits, *rest = run(names, feeds)
+        w = logits.shape[-1]
+        ridge = np.where(np.arange(w) == w // 2, 6.0, -8.0).astype(logits.dtype)
+        return [np.broadcast_to(ridge, logits.shape).copy(), *rest]
+
+    m._sess.run = guess
+    blind, _ = m.detect(rgb, dep, cam)
+    assert blind.found and abs(math.degrees(blind.heading_rad)) < 1.0
+    assert blind.features["yaw_err_deg"] > 5.0 and blind.p_right == 0.0
+    assert blind.reason.startswith("refused: the turned view's path did not turn with it")

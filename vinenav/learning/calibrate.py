@@ -69,6 +69,7 @@ from vinenav.model.quality import (
     mirror_refuses,
     quadratic_terms,
     sha256_of,
+    turn_refuses,
     vector,
 )
 
@@ -406,9 +407,10 @@ def fit(data: list[dict[str, np.ndarray]], n_fit: int, model: str = "monotone",
 
     dfit, ffit = stack(data[:n_fit])
     dval, fval = stack(data[n_fit:])
-    # the model is fitted where it applies: past the mirrored-pass gate (quality.Calibration)
+    # the model is fitted where it applies: past the mirrored and turned passes' gates (quality.Calibration)
     fh, fo = FEATURES.index("flip_heading_deg"), FEATURES.index("flip_offset_m")
     ffit = ffit & ~mirror_refuses(np.nan_to_num(dfit["x"][:, fh], nan=99), np.nan_to_num(dfit["x"][:, fo], nan=99))
+    ffit = ffit & ~turn_refuses(dfit["x"][:, FEATURES.index("yaw_err_deg")])
     X, y = dfit["x"][ffit], dfit["right"][ffit].astype(int)
     if split:
         cx = colour_only(X)

@@ -36,6 +36,7 @@ from vinenav.model.quality import (
     features,
     load_for,
     sha256_of,
+    turn_refuses,
 )
 
 log = logging.getLogger("vinenav.infer")
@@ -460,7 +461,12 @@ class _Assessment:
             return YAW_MISSING_DEG
         d = math.radians(YAW_TEST_DEG) * self.side
         p2 = extract_path(self.heat_t, self.small, self.m.params, None)
-        return YAW_MISSING_DEG if not p2.found else abs(math.degrees(p2.heading_rad - self.flat.heading_rad + d))
+        if not p2.found:
+            return YAW_MISSING_DEG
+        err = abs(math.degrees(p2.heading_rad - self.flat.heading_rad + d))
+        # the same path drawn in the turned view is exactly the turn off: kept apart from the value
+        # of a turned view without a path, which the turn refusal leaves to the model
+        return err if err != YAW_MISSING_DEG else math.nextafter(err, math.inf)
 
     def result(self) -> tuple[Path, np.ndarray]:
         path, cal = self.path, self.cal
@@ -473,7 +479,10 @@ class _Assessment:
                 reg = cal.regime(path.features)  # colour-only frames by their own model and levels
                 path.p_right = reg.probability(path.features)
                 path.floor, path.slow_below = reg.floor, reg.slow_below
-                if cal.beyond(path.features):
+                if turn_refuses(path.features.get("yaw_err_deg", 0.0)):
+                    path.reason = (f"refused: the turned view's path did not turn with it (off by "
+                                   f"{path.features['yaw_err_deg']:.1f} deg of {YAW_TEST_DEG:g})")
+                elif cal.beyond(path.features):
                     path.reason = (f"refused: the frame is unlike any the calibration judged (novelty "
                                    f"{path.features['novelty']:.2f} over its ceiling {reg.novelty_max:.2f})")
                 elif path.p_right < reg.floor:

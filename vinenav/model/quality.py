@@ -15,7 +15,9 @@ features that tell a lane the network knows from a frame unlike anything it was 
   camera's centre (an exact homography for a rotation), toward the path, and run again: a lane
   seen turns with the view by just as much, a guess of the network's does not. The mirrored
   pass cannot tell a guess straight ahead (its own mirror image) from a lane; this can. One more
-  pass of the network, made only when the calibration uses the feature;
+  pass of the network, made only when the calibration uses the feature. A turned path further
+  from the view's turn than a wrong path is off (5 deg) is a refusal outright (``turn_refuses``:
+  the same path drawn whatever the view);
 - ``spread``: how much of each row's heatmap mass lies near its peak (one sharp ridge or a haze);
 - ``residual``: how far the row peaks lie from the image line, per image width;
 - ``extent``: how far along the ground the path reaches (of 12 m);
@@ -206,13 +208,15 @@ class Calibration:
 
     def probability(self, f: dict[str, float]) -> float:
         """p_right of a found path's features: 0 when the mirrored pass disagrees by more than
-        what counts as a wrong path (one of the two is wrong) or the frame is more novel than the
+        what counts as a wrong path (one of the two is wrong), the turned pass's path did not turn
+        with the view (``turn_refuses``) or the frame is more novel than the
         calibration was fitted on (``beyond``); the model (of the frame's regime) otherwise, each
         feature clipped to the range it had in the fit (a quadratic model must not extrapolate)."""
         reg = self.regime(f)
         if reg is not self:
             return reg.probability(f)
-        if mirror_refuses(f.get("flip_heading_deg", 0.0), f.get("flip_offset_m", 0.0)) or self.beyond(f):
+        if (mirror_refuses(f.get("flip_heading_deg", 0.0), f.get("flip_offset_m", 0.0))
+                or turn_refuses(f.get("yaw_err_deg", 0.0)) or self.beyond(f)):
             return 0.0
         v = vector(f, self.features)
         if self.lo and self.hi:
@@ -282,6 +286,16 @@ def load_for(weights: str | FsPath) -> Calibration | None:
                     cal.weights_sha256[:12], FsPath(weights).name)
         return None
     return cal
+
+
+def turn_refuses(yaw_err_deg):
+    """The turned pass found a path that did not turn with the view: its heading further from the
+    view's turn (``YAW_TEST_DEG``) than a wrong path is off. A lane seen turns with the view; a
+    guess drawn straight ahead, the network's habit rather than the lane, stays where it was.
+    A turned view that found no path (``YAW_MISSING_DEG``: it may have turned the lane out of
+    sight) is left to the model, and so is a pass not made (nan). Scalars or arrays."""
+    y = np.nan_to_num(np.asarray(yaw_err_deg, dtype=float), nan=0.0)
+    return (y > WRONG["heading_deg"]) & (y != YAW_MISSING_DEG)
 
 
 def mirror_refuses(flip_heading_deg, flip_offset_m):
