@@ -15,6 +15,7 @@ from vinenav.experiments.evaluate_images import (
     frame_camera,
     load_frames,
     score_frame,
+    split_parts,
     summarize,
 )
 
@@ -164,3 +165,35 @@ def test_a_folder_of_hand_marked_frames_is_refused_by_every_reader_of_training_f
     (real / "frames" / "f0.jpg").write_bytes(b"\xff\xd8\xff")
     with pytest.raises(DatasetError, match="not a vinenav dataset"):
         FrameCache(Dataset(real), "train", (160, 120))
+
+
+def test_the_committed_split_of_the_shared_frames_deals_every_frame_to_one_part(tmp_path):
+    """``docs/perception/real-vineyard-split.json`` (made once, before the candidate it chose was
+    measured): every shared frame in exactly one part, each status in both; a split naming a
+    frame the folder lacks, or a part that is no list of ids, is refused by its field."""
+    from pathlib import Path
+
+    split = Path(__file__).parents[1] / "docs" / "perception" / "real-vineyard-split.json"
+    shared = Path(__file__).parents[2] / "shared" / "testdata" / "real-vineyard"
+    d = json.loads(split.read_text())
+    choose, report = set(d["choose"]), set(d["report"])
+    assert choose and report and not choose & report
+    if (shared / "frames.json").is_file():  # beside the checkout that has the shared data
+        _, frames = load_frames(shared)
+        ids = [f["id"] for f in frames]
+        assert choose | report == set(ids)
+        parts = split_parts(split, ids)
+        for st in ("lane", "none"):
+            assert all(any(f["status"] == st and f["id"] in parts[k] for f in frames) for k in parts)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"choose": ["a", "zz"]}))
+    with pytest.raises(ImagesError, match="field 'choose': frames not in the folder"):
+        split_parts(bad, ["a", "b"])
+    bad.write_text(json.dumps({"choose": "a"}))
+    with pytest.raises(ImagesError, match="field 'choose' is not a list"):
+        split_parts(bad, ["a"])
+    parts = split_parts(tmp_path / "ok.json", ["a"]) if (tmp_path / "ok.json").write_text('{"doc": "x", "p": ["a"]}') else None
+    assert parts == {"p": {"a"}}
+    # each part is summarized as the whole is
+    scores = [SimpleNamespace(id="a", status="none", outcome="false_path", confidence=0.97)]
+    assert summarize([s for s in scores if s.id in parts["p"]], 0.9)["wrong_accepted"] == 1

@@ -218,6 +218,26 @@ def summarize(scores: list[FrameScore], floor: float) -> dict:
             "wrong_confidences": sorted(s.confidence for s in off + false)}
 
 
+def split_parts(split: str | Path, ids: list[str]) -> dict[str, set[str]]:
+    """The parts of a committed split of the frames (``{"PART": [frame ids], ...}``; a "doc"
+    string is allowed): each part's ids, every one of them among ``ids``."""
+    p = Path(split)
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, ValueError) as e:
+        raise ImagesError(f"{p}: not a split file ({e})") from None
+    if not isinstance(d, dict):
+        raise ImagesError(f"{p}: not a split file (a mapping of part names to frame ids)")
+    parts = {k: v for k, v in d.items() if k != "doc"}
+    known = set(ids)
+    for name, members in parts.items():
+        if not isinstance(members, list) or not all(isinstance(i, str) for i in members):
+            raise ImagesError(f"{p}: field '{name}' is not a list of frame ids")
+        if set(members) - known:
+            raise ImagesError(f"{p}: field '{name}': frames not in the folder: {sorted(set(members) - known)[:3]}")
+    return {name: set(members) for name, members in parts.items()}
+
+
 def overlay_grid(images: list[np.ndarray], scores: list[FrameScore], marks: list, out: Path, cols: int = 5) -> Path:
     import cv2
 
@@ -283,10 +303,11 @@ def delivered(root: Path, frames: list[dict], K: np.ndarray, pitch: float, size:
 
 def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx", floor: float | None = None,
                     level: bool = False, out: str = "runs/evaluate-images", say=print,
-                    calibration: str | None = None) -> dict:
+                    calibration: str | None = None, split: str | None = None) -> dict:
     from vinenav.model.infer import PathModel
 
     root, frames = load_frames(where)
+    parts = None if split is None else split_parts(split, [f["id"] for f in frames])
     _, K, size, pitch = packaged_camera()
     model = PathModel(weights, backend, calibration=calibration)
     given = None if floor is None else float(floor)
@@ -307,6 +328,8 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
             extra += f", novelty {s.novelty:.1f}"
         say(f"  [{k}/{len(frames)}] {f['id']} ({f['status']}): {s.outcome.replace('_', ' ')}, confidence {s.confidence:.2f}{extra}")
     summ = summarize(scores, floor)
+    if parts is not None:  # each part of the split apart: the one that chose weights, the one only reported
+        summ["parts"] = {name: summarize([s for s in scores if s.id in ids], floor) for name, ids in parts.items()}
     o = Path(out)
     o.mkdir(parents=True, exist_ok=True)
     png = overlay_grid(images, scores, marks, o / "overlays.png")
@@ -321,7 +344,7 @@ def evaluate_images(where: str, weights: str | None = None, backend: str = "onnx
 def main(args) -> int:
     try:
         summ = evaluate_images(args.frames, args.weights, args.backend, args.floor, args.level, args.output,
-                               calibration=args.calibration)
+                               calibration=args.calibration, split=args.split)
     except (ImagesError, FileNotFoundError, ValueError) as e:
         print(f"vinenav evaluate-images: {e}", file=sys.stderr)
         return 2
@@ -330,6 +353,10 @@ def main(args) -> int:
           f"{summ['edge_frames']}: a path on {summ['edge_found']}")
     print(f"wrong paths at or above the acceptance floor {summ['floor']:g}: {summ['wrong_accepted']}"
           + (f" (confidences {', '.join(f'{c:.2f}' for c in summ['wrong_confidences'])})" if summ['wrong_confidences'] else ""))
+    for name, part in summ.get("parts", {}).items():
+        print(f"  part {name}: lane frames {part['lane_frames']}: follows {part['follows']}, off {part['off']}, "
+              f"no path {part['no_path']}; without a lane {part['none_frames']}: false paths {part['false_paths']}; "
+              f"wrong paths accepted {part['wrong_accepted']}")
     print(f"overlays: {summ['overlays']}; per frame: {summ['scores']}")
     if args.json:
         print(json.dumps({"evaluate": "images", **{k: v for k, v in summ.items() if k not in ("overlays", "scores")}}))
@@ -346,6 +373,8 @@ def arguments_evaluate_images(s: argparse.ArgumentParser) -> None:
     s.add_argument("--floor", type=float, help="acceptance floor (default: the navigator's: the calibration's)")
     s.add_argument("--calibration", help="a calibration file for the weights (default: the one beside them)")
     s.add_argument("--level", action="store_true", help="also turn each frame to the packaged camera's pitch")
+    s.add_argument("--split", help="SPLIT.json ({PART: [frame ids]}): each part's figures apart as well, e.g. "
+                   "docs/perception/real-vineyard-split.json (choose: may decide between weights; report: only reported)")
     s.add_argument("-o", "--output", default="runs/evaluate-images", help="folder for overlays.png and scores.json")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
 
