@@ -59,6 +59,23 @@ def test_headings_look_along_the_lane_both_ways_within_the_turn():
     np.testing.assert_allclose(np.diff(fwd), 5.0)
 
 
+def test_views_across_the_lines_turn_55_to_90_deg_from_the_lane_and_show_no_lane(tmp_path):
+    """``--across``: a place looked at across the lines (a vine line or the headland ahead), each
+    view 55-90 deg from the lane either way; labelled from the pose like the rest, no lane in view."""
+    yaw = np.degrees(laneviews.headings(np.random.default_rng(1), 5.0, across=True))
+    rel = np.abs((yaw + 90.0) % 180.0 - 90.0)  # from the lane's axis, either way along it
+    assert rel.min() >= laneviews.ACROSS_DEG[0] - 1e-9 and rel.max() > 85.0
+    assert (yaw[: len(yaw) // 2] > 0).any() and (yaw[: len(yaw) // 2] < 0).any()  # to both sides
+    out = tmp_path / "random-300" / "dataset"
+    laneviews.collect_vineyard(300, out, (64, 48), count=2, step_deg=25.0, say=lambda m: None, across=1.0)
+    ds = Dataset(out)
+    assert ds.info["across"] == 1.0 and len(ds) == 12
+    assert not any(m["visible"] for m in ds.meta) and all(ds.sample(i).label.max() == 0 for i in range(len(ds)))
+    # the share is of the places: without it, the same views as before (no draw for it)
+    plain = laneviews.collect_vineyard(300, tmp_path / "a", (64, 48), count=2, step_deg=25.0, say=lambda m: None)
+    assert plain == {"train": 6, "val": 6} and "across" not in Dataset(tmp_path / "a").info
+
+
 def test_the_lane_geometry_follows_the_rendered_ground():
     spec = load_spec("random:301")
     field = Field(spec)

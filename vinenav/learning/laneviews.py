@@ -35,6 +35,9 @@ ALONG = (0.1, 0.9)  # where along the lane, as a share of its length
 OFF_CENTRE = 0.2  # up to this share of the lane's width off its centre line
 MAX_OFF_CENTRE = 0.4  # beyond it the camera stands among the vines of the line
 TURNED_DEG = 25.0  # looking along the lane turned up to this either way (Table 1's widest bins)
+# --across: a place looked at across the lines instead, turned this far from the lane either way
+# (facing a vine line or a headland: no lane's line in a 56 deg view, the path label empty)
+ACROSS_DEG = (55.0, 90.0)
 # a lane entrance: this far before a lane's end into the headland (positive) or inside it (negative),
 # where the turn in ends (the first posts beside the robot or just ahead of it)
 ENTRANCE_M = (-1.5, 2.5)
@@ -75,16 +78,21 @@ def places(spec, field, count: int, rng: np.random.Generator, off_centre: float 
     return out
 
 
-def headings(rng: np.random.Generator, step_deg: float) -> np.ndarray:
-    """Yaw to the lines (rad) of one place: along the lane both ways, -25..+25 deg turned from it."""
+def headings(rng: np.random.Generator, step_deg: float, across: bool = False) -> np.ndarray:
+    """Yaw to the lines (rad) of one place: along the lane both ways, -25..+25 deg turned from it;
+    ``across``: as many views turned 55..90 deg from the lane to either side, facing either way."""
     off = np.arange(-TURNED_DEG, TURNED_DEG + 1e-9, step_deg) + rng.uniform(-step_deg / 2, step_deg / 2)
+    if across:
+        lo, hi = ACROSS_DEG
+        off = np.sign(off + 1e-9) * (lo + (np.abs(off) / TURNED_DEG) * (hi - lo))
     return np.radians(np.concatenate([off, 180.0 + off]))
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print,
                      off_centre: float = OFF_CENTRE, sward: float = 0.0, entrances: float = 0.0,
-                     mounts: float = 0.0) -> dict:
-    """The lane views of one random vineyard as a dataset in ``out``; returns its counts."""
+                     mounts: float = 0.0, across: float = 0.0) -> dict:
+    """The lane views of one random vineyard as a dataset in ``out``; returns its counts. ``across``:
+    this share of the places looked at across the lines instead (``headings``), labelled alike."""
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning.annotate import HeatmapRenderer, LabelParams, label_frame
     from vinenav.learning.negatives import robot_with_mount, spec_with_sward
@@ -110,7 +118,8 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
             for k, (lane, x, y) in enumerate(where):
                 split = "val" if k == len(where) - 1 else "train"
                 e, nn_ = (float(v) for v in sim.field.to_enu(x, y))
-                for psi in headings(rng, step_deg):
+                crossing = across > 0 and bool(rng.random() < across)  # no draw without it: the same views as before
+                for psi in headings(rng, step_deg, crossing):
                     sim.base.place(e, nn_, float(sim.field.yaw + psi))
                     (f,) = sim.frames(["front"])
                     if cam is None:
@@ -133,7 +142,8 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     finally:
         sim.close()
     _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(),
-                 {"off_centre": off_centre, "sward": grassed, "entrances": entrances, "other_mount": other_mount})
+                 {"off_centre": off_centre, "sward": grassed, "entrances": entrances, "other_mount": other_mount,
+                  **({"across": across} if across else {})})
     return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
 
 
@@ -153,7 +163,8 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
 
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                        per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE,
-                       sward: float = 0.0, entrances: float = 0.0, mounts: float = 0.0, ray: str | None = None) -> int:
+                       sward: float = 0.0, entrances: float = 0.0, mounts: float = 0.0, ray: str | None = None,
+                       across: float = 0.0) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG,
@@ -162,6 +173,8 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
         err = f": --off-centre {off_centre:g} is not a share of the lane's width within 0..{MAX_OFF_CENTRE:g}"
     if not err and not 0.0 <= entrances <= 1.0:
         err = f": --entrances {entrances:g} is not a share of the places within 0..1"
+    if not err and not 0.0 <= across <= 1.0:
+        err = f": --across {across:g} is not a share of the places within 0..1"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
@@ -169,7 +182,7 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
 
     def one(seed: int, folder: Path, say) -> dict:
         return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward,
-                                entrances=entrances, mounts=mounts)
+                                entrances=entrances, mounts=mounts, across=across)
 
     return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes", ray)
 
@@ -192,6 +205,9 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
     s.add_argument("--entrances", type=float, default=0.0, metavar="SHARE",
                    help="this share of the places at a lane's entrance, 1.5 m inside to 2.5 m before its end, "
                         "where a turn in ends (default 0)")
+    s.add_argument("--across", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the places looked at across the lines instead, turned 55-90 deg from the "
+                        "lane (a vine line or the headland ahead: no lane in view; default 0)")
     mounts_argument(s)
     from vinenav.runtime.cluster import ray_argument
 
@@ -200,4 +216,4 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
     return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
-                              args.off_centre, args.sward, args.entrances, args.mounts, args.ray)
+                              args.off_centre, args.sward, args.entrances, args.mounts, args.ray, args.across)
