@@ -192,7 +192,9 @@ def test_the_committed_split_of_the_shared_frames_deals_every_frame_to_one_part(
     bad.write_text(json.dumps({"choose": "a"}))
     with pytest.raises(ImagesError, match="field 'choose' is not a list"):
         split_parts(bad, ["a"])
-    parts = split_parts(tmp_path / "ok.json", ["a"]) if (tmp_path / "ok.json").write_text('{"doc": "x", "p": ["a"]}') else None
+    ok = tmp_path / "ok.json"
+    ok.write_text(json.dumps({"doc": "x", "p": ["a"]}))  # the "doc" string is no part
+    parts = split_parts(ok, ["a"])
     assert parts == {"p": {"a"}}
     # each part is summarized as the whole is
     scores = [SimpleNamespace(id="a", status="none", outcome="false_path", confidence=0.97)]
