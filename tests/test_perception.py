@@ -19,7 +19,7 @@ from vinenav.hardware.robot import load_robot
 from vinenav.learning.annotate import HeatmapRenderer, SplitRule, annotate
 from vinenav.model.net import PathNet, count_parameters, normalize
 from vinenav.model.path import extract_path
-from vinenav.model.train import TrainConfig, load_weights, save_weights, train
+from vinenav.model.train import PathLoss, TrainConfig, load_weights, save_weights, train
 from vinenav.runtime import MemoryBus, SteppedClock
 from vinenav.learning.drives import drive_and_record
 from vinenav.sim.spec import load_spec
@@ -201,6 +201,32 @@ def test_training_with_ddp_on_two_cpu_processes(dataset, tmp_path):
                        capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     assert (out / "best.pt").is_file() and len((out / "metrics.jsonl").read_text().splitlines()) == 1
+
+
+def test_the_loss_weighs_frames_without_a_path_as_asked():
+    g = torch.Generator().manual_seed(0)
+    logit = torch.randn(4, 1, 6, 8, generator=g)
+    target = torch.zeros(4, 1, 6, 8)
+    target[:2, 0, :, 3] = 1.0  # two frames with a path, two without
+    plain = torch.nn.BCEWithLogitsLoss()(logit, target)
+    assert torch.allclose(PathLoss(1.0)(logit, target), plain)
+    per = torch.nn.functional.binary_cross_entropy_with_logits(logit, target, reduction="none").flatten(1).mean(1)
+    expect = (per[:2].sum() + 3 * per[2:].sum()) / (2 + 3 * 2)
+    assert torch.allclose(PathLoss(3.0)(logit, target), expect)
+    # a false ridge on a frame without a path costs more against a thin miss on one with it
+    ridge = torch.full((2, 1, 6, 8), -6.0)
+    tgt = torch.zeros(2, 1, 6, 8)
+    tgt[0, 0, :, 3] = 1.0
+    ridge[0, 0, :, 3] = -1.0  # the path weakly found
+    ridge[1, 0, :, 5] = 3.0  # a confident path where there is none
+    x = ridge.clone().requires_grad_(True)
+    PathLoss(4.0)(x, tgt).backward()
+    g4 = x.grad[1].abs().sum() / x.grad[0].abs().sum()
+    x.grad = None
+    PathLoss(1.0)(x, tgt).backward()
+    assert g4 > 3 * x.grad[1].abs().sum() / x.grad[0].abs().sum()
+    with pytest.raises(ValueError, match="negative_weight"):
+        PathLoss(0.0)
 
 
 @pytest.mark.integration

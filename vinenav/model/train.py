@@ -1,6 +1,10 @@
 """``vinenav train DATASET -o runs/NAME``: the path network on an annotated dataset.
 
-Binary cross-entropy between the predicted and the annotated heatmaps; Adam. Two recipes:
+Binary cross-entropy between the predicted and the annotated heatmaps, averaged per frame; the
+frames whose label has no path (negatives: a strip beside one vine line, the headland) can weigh
+more (``--negative-weight W``: a false ridge there covers a few dozen of the map's pixels, so
+under a plain mean it costs as little as a thin miss, while it is the error that drives a wrong
+path). Adam. Two recipes:
 - ``paper``: the paper's values (Adam, lr 1e-5, weight decay 0.004, batch 64, constant rate),
   meant for a backbone that starts from pretrained weights (``--init``);
 - ``scratch`` (default): what trains this network from random weights on a CPU in minutes:
@@ -59,6 +63,25 @@ class TrainConfig:
     max_train_frames: int | None = None
     max_val_frames: int | None = None
     looks: str = "none"  # "train": new looks drawn per training frame (model/style.py TRAIN_LOOKS)
+    negative_weight: float = 1.0  # a frame without a path weighs this many frames with one
+
+
+class PathLoss(nn.Module):
+    """Per-pixel binary cross-entropy, each frame's mean weighted: ``negative_weight`` for a frame
+    whose label has no path (no pixel above 0.5), 1 for the others; the weighted mean over the
+    batch. With weight 1 it is ``nn.BCEWithLogitsLoss()``."""
+
+    def __init__(self, negative_weight: float = 1.0):
+        super().__init__()
+        if not negative_weight > 0:
+            raise ValueError(f"negative_weight must be > 0, got {negative_weight}")
+        self.negative_weight = float(negative_weight)
+
+    def forward(self, logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        per_frame = nn.functional.binary_cross_entropy_with_logits(logit, target, reduction="none").flatten(1).mean(1)
+        negative = target.flatten(1).amax(1) <= 0.5
+        w = torch.where(negative, self.negative_weight, 1.0).to(per_frame.dtype)
+        return (per_frame * w).sum() / w.sum()
 
 
 def save_weights(model: nn.Module, path: Path, cfg: TrainConfig, extra: dict | None = None, half: bool = False) -> None:
@@ -277,7 +300,7 @@ def train(cfg: TrainConfig) -> dict:
     net = model
     if ddp:
         net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    loss_fn = nn.BCEWithLogitsLoss()
+    loss_fn = PathLoss(cfg.negative_weight)
     batches = Batches(tr, cfg.batch // world if ddp else cfg.batch, True, cfg.seed, rank, world, looks=cfg.looks)
     val_batches = Batches(va, 64, False, cfg.seed)
     log = open(out / "metrics.jsonl", "a") if main_proc else None
@@ -319,9 +342,13 @@ def main(args) -> int:
                       batch=args.batch if args.batch is not None else rec["batch"], schedule=rec["schedule"],
                       warmup_epochs=rec["warmup_epochs"], width=args.input[0], height=args.input[1], seed=args.seed,
                       init=args.init, resume=args.resume, threads=args.threads,
-                      max_train_frames=args.max_train_frames, looks=args.looks)
+                      max_train_frames=args.max_train_frames, looks=args.looks,
+                      negative_weight=args.negative_weight)
     from vinenav.recording.dataset import DatasetError
 
+    if not args.negative_weight > 0:
+        print(f"vinenav train: --negative-weight {args.negative_weight:g} must be > 0", file=sys.stderr)
+        return 2
     try:
         r = train(cfg)
     except (DatasetError, ValueError, FileNotFoundError) as e:
@@ -357,6 +384,8 @@ def arguments_train(s: argparse.ArgumentParser) -> None:
     s.add_argument("--looks", choices=["none", "train"], default="none", help="train: each training frame given a "
                    "new look in 70 %% of the draws (texture families, random convolution, colour statistics, other "
                    "cameras' pipelines; model/style.py); none: as rendered (default)")
+    s.add_argument("--negative-weight", type=float, default=1.0, metavar="W",
+                   help="a frame whose label has no path weighs W frames with one in the loss (default 1)")
 
 
 def run_train(args: argparse.Namespace) -> int:
