@@ -82,6 +82,9 @@ def test_along_the_strip_faces_along_the_vine_line_beyond_it():
             assert along <= 2.5 * negatives.ALONG_SPREAD_DEG + 1e-9
         ways = [np.cos(psi) > 0 for _, _, psi in poses]
         assert 0 < sum(ways) < len(ways)  # both ways along the line
+    wide = negatives.poses_at(negatives.places(spec, field, 1, rng)[0], 200, True, spec, field, rng, 9.0, 16.0)
+    turned = np.array([abs(np.degrees((psi + np.pi / 2) % np.pi - np.pi / 2)) for _, _, psi in wide])
+    assert turned.max() <= 40.0 + 1e-9 and (turned > 2.5 * negatives.ALONG_SPREAD_DEG).sum() > 10
     turn = negatives.poses_at(("first", 10.0, lo - 1.0), 8, False, spec, field, rng, 45.0)
     assert {(x, y) for x, y, _ in turn} == {(10.0, lo - 1.0)}  # a turn stays on the spot
     assert np.ptp(np.unwrap([p for _, _, p in turn])) == pytest.approx(np.radians(315))

@@ -26,7 +26,9 @@ simulator's pose stands in for the RTK fix.
 
 With ``--along`` the robot drives the strip instead of turning: each place's frames lie at random
 points along the vine line and 0.4-1.0 lane widths beyond it, facing along the line (either way,
-within ``ALONG_SPREAD_DEG``). A full turn holds only a few such views (5 deg steps: 2-4 of 72), yet
+turned from it by a normal draw of ``ALONG_SPREAD_DEG``, cut at 2.5 times that; ``--along-spread-deg``
+sets it: the navigator takes paths in views up to 25 deg off a lane's axis, and the strip's views
+turned that far toward the vines or away from them look like a lane seen turned). A full turn holds only a few such views (5 deg steps: 2-4 of 72), yet
 they are the ones that look most like a lane: the ground runs ahead beside a wall of vines, and
 the network draws a path there with the confidence of a lane (a mown strip beside one vine line
 of a real vineyard: p_right 0.85-0.86, docs/perception.md).
@@ -111,10 +113,11 @@ def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str,
 
 
 def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, rng: np.random.Generator,
-             step_deg: float) -> list[tuple[float, float, float]]:
+             step_deg: float, spread_deg: float = ALONG_SPREAD_DEG) -> list[tuple[float, float, float]]:
     """(x, y, heading to the vine lines) in the field frame of the frames taken at one place: a
     full turn on the spot (``n`` steps of ``step_deg``), or with ``along`` ``n`` points of a drive
-    along the strip beside that place's vine line, facing along it either way."""
+    along the strip beside that place's vine line, facing along it either way, turned from it by a
+    normal draw of ``spread_deg`` (cut at 2.5 times that)."""
     side, x, y = place
     if not along:  # a turn from a random heading (drawn in ENU, as the first version of this did)
         start = rng.uniform(0, 2 * math.pi) - field.yaw
@@ -124,14 +127,15 @@ def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, 
     out = []
     for k in range(n):
         d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, room)
-        spread = np.clip(rng.normal(0.0, ALONG_SPREAD_DEG), -2.5 * ALONG_SPREAD_DEG, 2.5 * ALONG_SPREAD_DEG)
+        spread = np.clip(rng.normal(0.0, spread_deg), -2.5 * spread_deg, 2.5 * spread_deg)
         out.append((float(rng.uniform(*ALONG) * spec.line_length_m), line - d if side == "first" else line + d,
                     float(math.pi * (k % 2) + math.radians(spread))))
     return out
 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, step_deg: float,
-                     say=print, along: bool = False, sward: float = 0.0, mounts: float = 0.0) -> dict:
+                     say=print, along: bool = False, sward: float = 0.0, mounts: float = 0.0,
+                     spread_deg: float = ALONG_SPREAD_DEG) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
     from vinenav.mapping.geo import wrap_angle
@@ -154,7 +158,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
         with open(out / "frames.jsonl", "w") as meta:
             for k, (side, x, y) in enumerate(where):
                 split = "val" if k == len(where) - 1 else "train"
-                for xp, yp, psi in poses_at((side, x, y), steps, along, spec, sim.field, rng, step_deg):
+                for xp, yp, psi in poses_at((side, x, y), steps, along, spec, sim.field, rng, step_deg, spread_deg):
                     e, nn_ = (float(v) for v in sim.field.to_enu(xp, yp))
                     sim.base.place(e, nn_, float(sim.field.yaw + psi))
                     (f,) = sim.frames(["front"])
@@ -180,14 +184,19 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                       {f"{s}_out_of_view": c for s, c in sorted(counts.items())}, shards)
     # drives along the strips or turns on the spot; a grassed floor; another robot's camera mount
     index.update(along=along, sward=grassed, other_mount=other_mount)
+    if along:
+        index.update(along_spread_deg=spread_deg)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
     return dict(counts)
 
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                       turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0,
-                      mounts: float = 0.0, ray: str | None = None) -> int:
+                      mounts: float = 0.0, ray: str | None = None, spread_deg: float = ALONG_SPREAD_DEG) -> int:
     err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward, mounts)
+    if not err and not 0.0 <= spread_deg <= 36.0:
+        err = f": --along-spread-deg {spread_deg:g}: within 0..36 (2.5 times it stays short of facing the vines)"
+
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
@@ -199,7 +208,8 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
     print(f"vineyards with leafy lines from {first_seed}: {', '.join(map(str, seeds))}", flush=True)
 
     def collect(s, d, say):
-        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward, mounts=mounts)
+        return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward, mounts=mounts,
+                                spread_deg=spread_deg)
 
     return collect_each(Path(out), seeds, collect, "frames with no lane", ray)
 
@@ -286,6 +296,9 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
     s.add_argument("--step-deg", type=float, default=5.0, help="one frame every this many degrees of the turn (default 5)")
     s.add_argument("--along", action="store_true", help="drive along the strip beside each place's vine line, facing "
                    "along it, instead of turning (as many frames a place as a turn's)")
+    s.add_argument("--along-spread-deg", type=float, default=ALONG_SPREAD_DEG, metavar="DEG",
+                   help=f"--along: the heading's spread about the line's direction, a normal draw's sigma cut at 2.5 "
+                        f"times it (default {ALONG_SPREAD_DEG:g})")
     s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
                    help="this share of the vineyards grassed over, the strips outside included (default 0)")
     mounts_argument(s)
@@ -296,4 +309,4 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
     return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg,
-                             args.along, args.sward, args.mounts, args.ray)
+                             args.along, args.sward, args.mounts, args.ray, args.along_spread_deg)
