@@ -30,6 +30,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("novelty", "vinenav.experiments.novelty", "novelty of frames to the network: fit its statistics, show them"),
     ("evaluate-detection", "vinenav.model.evaluate", "the paper's Table 1 in sim: detected vs true heading"),
     ("evaluate-turning-point", "vinenav.experiments.turning_point", "where the side camera's depth rises vs the line ends"),
+    ("evaluate-strips", "vinenav.experiments.strips", "paths taken on strips beside leafy outer lines, unseen vineyards"),
     ("planner", "services.planner.main", "planner service: lane state machine + controller -> cmd_vel"),
     ("track-lane", "vinenav.experiments.tracking", "one lane tracked end to end in sim; deviation figures"),
     ("up", "vinenav.launcher.up", "launch the services of a compose file as local processes"),

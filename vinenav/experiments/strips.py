@@ -1,0 +1,136 @@
+"""``vinenav evaluate-strips``: how often weights take the strip beside a leafy outer vine line
+for a lane, on vineyards no training or calibration saw.
+
+A strip beside the field's outer line (vines on one side, open ground, a hedge or a neighbour's
+block on the other) is the most lane-like place there is without a lane, and a path accepted
+there is a wrong path the navigator would drive. The calibration's ``outside`` place measures it
+on its own 30 vineyards, most of them with sparse lines (winter, budbreak) through which the
+first lane is in plain view; this measures the strip where it is a strip: beside lines whose
+canopy hides the lane beyond (``negatives.occludes``), as ``collect-negatives --along`` collects
+them for training, but on calibration seeds (from 800100 by default: never trained on, past the
+30 that ``vinenav calibrate`` fits and checks on).
+
+Each view (``--places`` places a vineyard, ``--views`` along each strip, turned from the line by
+a normal draw of ``--spread-deg``) is judged three ways by every ``--weights`` with its own
+calibration: depth as rendered, colour only (depth zeroed, as on the real frames) and colour
+only in a look no training drew (``style.held_out_look``). Every path accepted is wrong.
+Prints a table and (``--json``) one JSON line; ``-o DIR`` writes ``strips.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REGIMES = ("depth", "colour", "look")
+FIRST_SEED = 800_100  # calibration seeds past those vinenav calibrate uses by default
+
+
+def strip_seeds(first: int, count: int) -> list[int]:
+    """The first ``count`` calibration seeds from ``first`` whose vine lines hide the lane beyond."""
+    from vinenav.learning.negatives import occludes
+    from vinenav.sim.randomize import CALIBRATION_SEEDS
+    from vinenav.sim.spec import load_spec
+
+    if first not in CALIBRATION_SEEDS:
+        raise ValueError(f"--from {first}: the strips are measured on calibration seeds "
+                         f"{CALIBRATION_SEEDS.start}-{CALIBRATION_SEEDS.stop - 1} (never trained on)")
+    out, s = [], first
+    while len(out) < count and s in CALIBRATION_SEEDS:
+        if occludes(load_spec(f"random:{s}")):
+            out.append(s)
+        s += 1
+    return out
+
+
+def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, cam, counts: dict) -> None:
+    zero = np.zeros_like(depth)
+    for name, model in models.items():
+        for regime, (r, d) in zip(REGIMES, ((rgb, depth), (rgb, zero), (look, zero))):
+            path, _ = model.detect(r, d, cam)
+            c = counts[name][regime]
+            c["found"] += bool(path.found)
+            c["accepted"] += bool(path.found and not path.reason and (path.p_right or 0.0) >= path.floor)
+
+
+def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIRST_SEED, places: int = 4,
+                    views: int = 36, spread_deg: float = 14.0, size: tuple[int, int] = (320, 240),
+                    say=print) -> dict:
+    from vinenav.geometry.camera_model import CameraModel
+    from vinenav.learning import negatives
+    from vinenav.model.infer import PathModel
+    from vinenav.model.style import held_out_look
+    from vinenav.sim.core import SimOptions, Simulator
+    from vinenav.sim.spec import load_spec
+
+    models = {(w or "packaged"): PathModel(w) for w in weights}
+    seeds = strip_seeds(first, count)
+    if len(seeds) < count:
+        raise ValueError(f"only {len(seeds)} calibration seeds from {first} have leafy lines")
+    counts = {m: {r: {"found": 0, "accepted": 0} for r in REGIMES} for m in models}
+    n = 0
+    for k, seed in enumerate(seeds, 1):
+        spec, rng = load_spec(f"random:{seed}"), np.random.default_rng(seed)
+        sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
+        try:
+            for place in negatives.places(spec, sim.field, places, rng):
+                for x, y, psi in negatives.poses_at(place, views, True, spec, sim.field, rng, 5.0, spread_deg):
+                    e, nn_ = (float(v) for v in sim.field.to_enu(x, y))
+                    sim.base.place(e, nn_, float(sim.field.yaw + psi))
+                    (f,) = sim.frames(["front"])
+                    rgb = f.rgb.array()
+                    look = held_out_look(rgb, np.random.default_rng([seed, n]))
+                    _judge(models, rgb, f.depth.array(), look, CameraModel.of(f.intrinsics, sim.robot.cameras["front"]),
+                           counts)
+                    n += 1
+        finally:
+            sim.close()
+        say(f"[{k}/{len(seeds)}] random:{seed}: {n} views; accepted so far " + "; ".join(
+            f"{m} " + "/".join(str(counts[m][r]["accepted"]) for r in REGIMES) for m in models))
+    return {"evaluate": "strips", "seeds": seeds, "views": n, "spread_deg": spread_deg, "counts": counts}
+
+
+# ---------------------------------------------------------------------------- the command line
+
+
+def arguments_evaluate_strips(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--weights", action="append", metavar="WEIGHTS",
+                   help="WEIGHTS.pt (with its calibration beside it); repeat to compare; the packaged weights always "
+                        "run first, as the baseline")
+    s.add_argument("--vineyards", type=int, default=12, metavar="N", help="leafy calibration vineyards (default 12)")
+    s.add_argument("--from", dest="first", type=int, default=FIRST_SEED, metavar="SEED",
+                   help=f"the first calibration seed to look from (default {FIRST_SEED})")
+    s.add_argument("--places", type=int, default=4, help="strips a vineyard (default 4, both outer lines in turn)")
+    s.add_argument("--views", type=int, default=36, help="views along each strip (default 36)")
+    s.add_argument("--spread-deg", type=float, default=14.0, help="the heading's spread about the line (default 14)")
+    s.add_argument("-o", "--output", help="folder for strips.json")
+    s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
+
+
+def run_evaluate_strips(args: argparse.Namespace) -> int:
+    if args.vineyards < 1 or args.places < 1 or args.views < 1 or not 0.0 <= args.spread_deg <= 36.0:
+        print("vinenav evaluate-strips: --vineyards, --places and --views at least 1, --spread-deg within 0..36",
+              file=sys.stderr)
+        return 2
+    try:
+        res = evaluate_strips([None] + list(args.weights or []), args.vineyards, args.first, args.places, args.views,
+                              args.spread_deg, say=lambda m: print(m, flush=True))
+    except (ValueError, FileNotFoundError) as e:
+        print(f"vinenav evaluate-strips: {e}", file=sys.stderr)
+        return 2
+    print(f"\n{res['views']} views along leafy strips of {len(res['seeds'])} vineyards; paths accepted (all wrong):")
+    print(f"{'weights':40s} " + " ".join(f"{r:>16s}" for r in REGIMES))
+    for m, c in res["counts"].items():
+        print(f"{m[-40:]:40s} " + " ".join(f"{c[r]['accepted']:>5d} of {c[r]['found']:>3d} found" for r in REGIMES))
+    if args.output:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "strips.json").write_text(json.dumps(res, indent=1) + "\n")
+        print(f"wrote {out / 'strips.json'}")
+    if args.json:
+        print(json.dumps(res))
+    return 0
