@@ -32,19 +32,13 @@ FIRST_SEED = 800_100  # calibration seeds past those vinenav calibrate uses by d
 
 def strip_seeds(first: int, count: int) -> list[int]:
     """The first ``count`` calibration seeds from ``first`` whose vine lines hide the lane beyond."""
-    from vinenav.learning.negatives import occludes
+    from vinenav.learning.negatives import seeds_from
     from vinenav.sim.randomize import CALIBRATION_SEEDS
-    from vinenav.sim.spec import load_spec
 
     if first not in CALIBRATION_SEEDS:
         raise ValueError(f"--from {first}: the strips are measured on calibration seeds "
                          f"{CALIBRATION_SEEDS.start}-{CALIBRATION_SEEDS.stop - 1} (never trained on)")
-    out, s = [], first
-    while len(out) < count and s in CALIBRATION_SEEDS:
-        if occludes(load_spec(f"random:{s}")):
-            out.append(s)
-        s += 1
-    return out
+    return seeds_from(first, count, CALIBRATION_SEEDS)
 
 
 def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, cam, counts: dict) -> None:

@@ -64,13 +64,15 @@ def occludes(spec) -> bool:
     return spec.canopy == "leafy" and spec.canopy_density >= MIN_DENSITY
 
 
-def seeds_from(first: int, count: int) -> list[int]:
-    """The first ``count`` training seeds from ``first`` on whose vine lines occlude."""
+def seeds_from(first: int, count: int, within: range | None = None) -> list[int]:
+    """The first ``count`` seeds from ``first`` on, within ``within`` (default the training
+    seeds), whose vine lines occlude."""
     from vinenav.sim.randomize import TRAIN_SEEDS
     from vinenav.sim.spec import load_spec
 
+    within = TRAIN_SEEDS if within is None else within
     out, s = [], first
-    while len(out) < count and s in TRAIN_SEEDS:
+    while len(out) < count and s in within:
         if occludes(load_spec(f"random:{s}")):
             out.append(s)
         s += 1
