@@ -42,13 +42,17 @@ def strip_seeds(first: int, count: int) -> list[int]:
 
 
 def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, cam, counts: dict) -> None:
+    """Each model's path of the view in each regime, counted found and accepted as the navigator
+    takes a path (``quality.usable``)."""
+    from vinenav.model.quality import usable
+
     zero = np.zeros_like(depth)
     for name, model in models.items():
         for regime, (r, d) in zip(REGIMES, ((rgb, depth), (rgb, zero), (look, zero))):
             path, _ = model.detect(r, d, cam)
             c = counts[name][regime]
             c["found"] += bool(path.found)
-            c["accepted"] += bool(path.found and not path.reason and (path.p_right or 0.0) >= path.floor)
+            c["accepted"] += usable(path)
 
 
 def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIRST_SEED, places: int = 4,
@@ -71,14 +75,16 @@ def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIR
         spec, rng = load_spec(f"random:{seed}"), np.random.default_rng(seed)
         sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
         try:
+            cam = None  # the front camera's model, from its first frame's intrinsics
             for place in negatives.places(spec, sim.field, places, rng):
                 for x, y, psi in negatives.poses_at(place, views, True, spec, sim.field, rng, 5.0, spread_deg):
                     e, nn_ = (float(v) for v in sim.field.to_enu(x, y))
                     sim.base.place(e, nn_, float(sim.field.yaw + psi))
                     (f,) = sim.frames(["front"])
+                    if cam is None:
+                        cam = CameraModel.of(f.intrinsics, sim.robot.cameras["front"])
                     rgb = f.rgb.array()
-                    look = held_out_look(rgb, np.random.default_rng([seed, n]))
-                    _judge(models, rgb, f.depth.array(), look, CameraModel.of(f.intrinsics, sim.robot.cameras["front"]),
+                    _judge(models, rgb, f.depth.array(), held_out_look(rgb, np.random.default_rng([seed, n])), cam,
                            counts)
                     n += 1
         finally:
@@ -106,9 +112,13 @@ def arguments_evaluate_strips(s: argparse.ArgumentParser) -> None:
 
 
 def run_evaluate_strips(args: argparse.Namespace) -> int:
-    if args.vineyards < 1 or args.places < 1 or args.views < 1 or not 0.0 <= args.spread_deg <= 36.0:
-        print("vinenav evaluate-strips: --vineyards, --places and --views at least 1, --spread-deg within 0..36",
-              file=sys.stderr)
+    from vinenav.learning.negatives import spread_error
+
+    if args.vineyards < 1 or args.places < 1 or args.views < 1:
+        print("vinenav evaluate-strips: --vineyards, --places and --views at least 1", file=sys.stderr)
+        return 2
+    if spread_error(args.spread_deg):
+        print(f"vinenav evaluate-strips: --spread-deg{spread_error(args.spread_deg)}", file=sys.stderr)
         return 2
     try:
         res = evaluate_strips([None] + list(args.weights or []), args.vineyards, args.first, args.places, args.views,

@@ -28,7 +28,8 @@ With ``--along`` the robot drives the strip instead of turning: each place's fra
 points along the vine line and 0.4-1.0 lane widths beyond it, facing along the line (either way,
 turned from it by a normal draw of ``ALONG_SPREAD_DEG``, cut at 2.5 times that; ``--along-spread-deg``
 sets it: the navigator takes paths in views up to 25 deg off a lane's axis, and the strip's views
-turned that far toward the vines or away from them look like a lane seen turned). A full turn holds only a few such views (5 deg steps: 2-4 of 72), yet
+turned that far toward the vines or away from them look like a lane seen turned). A full turn
+holds only a few such views (5 deg steps: 2-4 of 72), yet
 they are the ones that look most like a lane: the ground runs ahead beside a wall of vines, and
 the network draws a path there with the confidence of a lane (a mown strip beside one vine line
 of a real vineyard: p_right 0.85-0.86, docs/perception.md).
@@ -57,6 +58,14 @@ ALONG = (0.1, 0.9)  # where along the vine line, as a share of its length
 MIN_DENSITY = 0.5  # a leafy canopy at least this dense hides the lane beyond its line
 # --along: how far the heading strays from the vine line's direction (normal, this sigma, cut at 2.5 sigma)
 ALONG_SPREAD_DEG = 8.0
+MAX_ALONG_SPREAD_DEG = 36.0  # 2.5 times it stays short of facing the vines
+
+
+def spread_error(spread_deg: float) -> str:
+    """What is wrong with a spread of the strip's headings (``--along-spread-deg``), or ""."""
+    if 0.0 <= spread_deg <= MAX_ALONG_SPREAD_DEG:
+        return ""
+    return f" {spread_deg:g}: within 0..{MAX_ALONG_SPREAD_DEG:g} (2.5 times it stays short of facing the vines)"
 
 
 def occludes(spec) -> bool:
@@ -196,9 +205,8 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
                       turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0,
                       mounts: float = 0.0, ray: str | None = None, spread_deg: float = ALONG_SPREAD_DEG) -> int:
     err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward, mounts)
-    if not err and not 0.0 <= spread_deg <= 36.0:
-        err = f": --along-spread-deg {spread_deg:g}: within 0..36 (2.5 times it stays short of facing the vines)"
-
+    if not err and spread_error(spread_deg):
+        err = f": --along-spread-deg{spread_error(spread_deg)}"
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
