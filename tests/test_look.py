@@ -12,7 +12,7 @@ from vinenav.hardware.robot import load_robot
 from vinenav.model.data import augment, camera_homography, degrade, warp_sample
 from vinenav.sim.effects import CameraLook, depth_artefacts
 from vinenav.sim.field import Field
-from vinenav.sim.scenery import background, objects
+from vinenav.sim.scenery import BORDER_KINDS, background, borders, objects
 from vinenav.sim.spec import (
     PRESETS,
     CameraEffects,
@@ -45,6 +45,7 @@ def test_each_option_of_the_look_changes_the_world():
     assert 'castshadow="true"' in shadow and 'mode="track"' in shadow and 'shadowsize="2048"' in shadow
     assert "bg_ground" in build_mjcf(Field(_spec(look={"background": True})), robot, 64, 48)
     assert "obj_" in build_mjcf(Field(_spec(look={"objects": 6})), robot, 64, 48)
+    assert "sb_" not in plain and "sb_" in build_mjcf(Field(_spec(look={"borders": True})), robot, 64, 48)
     assert 'numeric name="fog"' in build_mjcf(Field(_spec(look={"fog_m": 100.0})), robot, 64, 48)
 
 
@@ -85,6 +86,25 @@ def test_the_background_lies_outside_the_field():
             x, y = field.to_field(v[:, 0], v[:, 1])
             inside = (x > x0 + 0.5) & (x < x1 - 0.5) & (y > y0 + 0.5) & (y < y1 - 0.5)
             assert inside.mean() < 0.02, name  # a tree's crown may lean over the edge, no more
+
+
+def test_borders_bound_the_strips_beyond_where_the_robot_is_put_down():
+    """Beside each outer line, past a lane width out (the collectors' reach), never in the field's lanes."""
+    kinds = set()
+    for seed in range(12):
+        spec = _spec(lane_width_m=2.4 + 0.1 * seed, headland_m=5.0 + seed)
+        field = Field(spec)
+        reach = min(spec.lane_width_m, spec.headland_m - 1.0)
+        parts = borders(field, (0.2, 0.4, 0.1), np.random.default_rng(seed), share=1.0)
+        assert parts
+        for name, (_, mb) in parts.items():
+            kinds.add(name.split("_")[1])
+            v, _ = mb.arrays()
+            _, y = field.to_field(v[:, 0], v[:, 1])
+            beyond = np.maximum(field.line_y[0] - y, y - field.line_y[-1])  # how far out of the outer lines
+            assert beyond.min() > reach, (seed, name, beyond.min(), reach)
+    assert len(kinds) >= 4, kinds  # walls and beds (masonry, shrubs), barns (roofs), trees, tracks
+    assert set(BORDER_KINDS) == {"wall", "bed", "barn", "trees", "track"}
 
 
 def test_camera_effects_do_what_they_say():

@@ -94,11 +94,11 @@ def test_along_the_strip_faces_along_the_vine_line_beyond_it():
 def test_along_the_strip_becomes_a_dataset_that_says_so(tmp_path):
     out = tmp_path / "random-217" / "dataset"
     counts = negatives.collect_vineyard(217, out, (64, 48), turns=2, step_deg=45.0, say=lambda m: None, along=True,
-                                        sward=1.0)
+                                        sward=1.0, borders=1.0)
     assert counts == {"train": 8, "val": 8}
     ds = Dataset(out)
     assert ds.info["along"] is True and "along the strips" in ds.info["source"]
-    assert ds.info["sward"] is True  # every vineyard grassed at a share of 1
+    assert ds.info["sward"] is True and ds.info["borders"] is True  # every vineyard grassed and bounded at 1
     assert all(ds.sample(i).label.max() == 0 for i in range(len(ds)))
     assert len({m["x_m"] for m in ds.meta}) > 8  # frames from many points along the line
 
@@ -113,3 +113,21 @@ def test_a_mount_share_outside_0_1_is_refused_by_name(tmp_path, capsys):
     assert negatives.collect_negatives(str(tmp_path), 1, 217, mounts=-0.5) == 2
     assert "--mounts -0.5" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_a_border_share_outside_0_1_is_refused_by_name(tmp_path, capsys):
+    assert negatives.collect_negatives(str(tmp_path), 1, 217, borders=1.2) == 2
+    assert "--borders 1.2" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_borders_are_drawn_for_a_share_of_the_vineyards_apart_from_the_vineyard_itself():
+    from vinenav.sim.randomize import has_borders
+
+    drawn = [has_borders(s, 0.5) for s in range(300, 500)]
+    assert 0.35 < np.mean(drawn) < 0.65 and drawn == [has_borders(s, 0.5) for s in range(300, 500)]
+    assert not any(has_borders(s, 0.0) for s in range(300, 400)) and all(has_borders(s, 1.0) for s in range(300, 400))
+    spec = load_spec("random:217")
+    bounded, yes = negatives.spec_with_borders(spec, 1.0)
+    assert yes and bounded.look.borders and not spec.look.borders
+    assert bounded.model_copy(update={"look": spec.look}) == spec  # nothing else of the vineyard changed

@@ -29,6 +29,9 @@ def test_a_bad_request_is_refused_by_name(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vinenav", "evaluate-strips", "--spread-deg", "50"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "--spread-deg 50: within 0..36" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "vinenav", "evaluate-strips", "--borders", "2"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "--borders 2 is not a share" in r.stderr
 
 
 @pytest.mark.integration

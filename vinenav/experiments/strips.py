@@ -57,13 +57,12 @@ def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, c
 
 def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIRST_SEED, places: int = 4,
                     views: int = 36, spread_deg: float = 14.0, size: tuple[int, int] = (320, 240),
-                    say=print) -> dict:
+                    say=print, borders: float = 0.0, sward: float = 0.0) -> dict:
     from vinenav.geometry.camera_model import CameraModel
     from vinenav.learning import negatives
     from vinenav.model.infer import PathModel
     from vinenav.model.style import held_out_look
     from vinenav.sim.core import SimOptions, Simulator
-    from vinenav.sim.spec import load_spec
 
     models = {(w or "packaged"): PathModel(w) for w in weights}
     seeds = strip_seeds(first, count)
@@ -72,7 +71,9 @@ def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIR
     counts = {m: {r: {"found": 0, "accepted": 0} for r in REGIMES} for m in models}
     n = 0
     for k, seed in enumerate(seeds, 1):
-        spec, rng = load_spec(f"random:{seed}"), np.random.default_rng(seed)
+        spec, _ = negatives.spec_with_sward(seed, sward)  # a share of 0: the vineyard as drawn
+        spec, _ = negatives.spec_with_borders(spec, borders)
+        rng = np.random.default_rng(seed)
         sim = Simulator(spec, SimOptions(width=size[0], height=size[1], start_lane=0, start_x_m=1.0))
         try:
             cam = None  # the front camera's model, from its first frame's intrinsics
@@ -91,7 +92,8 @@ def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIR
             sim.close()
         say(f"[{k}/{len(seeds)}] random:{seed}: {n} views; accepted so far " + "; ".join(
             f"{m} " + "/".join(str(counts[m][r]["accepted"]) for r in REGIMES) for m in models))
-    return {"evaluate": "strips", "seeds": seeds, "views": n, "spread_deg": spread_deg, "counts": counts}
+    return {"evaluate": "strips", "seeds": seeds, "views": n, "spread_deg": spread_deg, "borders": borders,
+            "sward": sward, "counts": counts}
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -107,6 +109,11 @@ def arguments_evaluate_strips(s: argparse.ArgumentParser) -> None:
     s.add_argument("--places", type=int, default=4, help="strips a vineyard (default 4, both outer lines in turn)")
     s.add_argument("--views", type=int, default=36, help="views along each strip (default 36)")
     s.add_argument("--spread-deg", type=float, default=14.0, help="the heading's spread about the line (default 14)")
+    s.add_argument("--borders", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the vineyards with their strips bounded by a wall, a raised bed, a barn, trees "
+                        "or a track, as collect-negatives --borders draws them (default 0)")
+    s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the vineyards grassed over, strips included (default 0)")
     s.add_argument("-o", "--output", help="folder for strips.json")
     s.add_argument("--json", action="store_true", help="the summary as one JSON line last")
 
@@ -117,12 +124,18 @@ def run_evaluate_strips(args: argparse.Namespace) -> int:
     if args.vineyards < 1 or args.places < 1 or args.views < 1:
         print("vinenav evaluate-strips: --vineyards, --places and --views at least 1", file=sys.stderr)
         return 2
+    for flag, share in (("--borders", args.borders), ("--sward", args.sward)):
+        if not 0.0 <= share <= 1.0:
+            print(f"vinenav evaluate-strips: {flag} {share:g} is not a share of the vineyards within 0..1",
+                  file=sys.stderr)
+            return 2
     if spread_error(args.spread_deg):
         print(f"vinenav evaluate-strips: --spread-deg{spread_error(args.spread_deg)}", file=sys.stderr)
         return 2
     try:
         res = evaluate_strips([None] + list(args.weights or []), args.vineyards, args.first, args.places, args.views,
-                              args.spread_deg, say=lambda m: print(m, flush=True))
+                              args.spread_deg, say=lambda m: print(m, flush=True), borders=args.borders,
+                              sward=args.sward)
     except (ValueError, FileNotFoundError) as e:
         print(f"vinenav evaluate-strips: {e}", file=sys.stderr)
         return 2

@@ -99,6 +99,15 @@ def spec_with_sward(seed: int, share: float):
     return (with_sward(spec) if grassed else spec), grassed
 
 
+def spec_with_borders(spec, share: float):
+    """(``spec``, whether its outer strips got borders) when ``share`` of the vineyards do
+    (``--borders``: a wall, raised bed, barn, trees or track beyond the strip, ``scenery.borders``)."""
+    from vinenav.sim.randomize import has_borders, with_borders
+
+    bounded = has_borders(spec.seed, share)
+    return (with_borders(spec) if bounded else spec), bounded
+
+
 def robot_with_mount(seed: int, share: float):
     """(the robot whose front camera takes vineyard ``seed``'s views, whether its mount was drawn)
     when ``share`` of the vineyards are seen from another mount (``--mounts``, both collectors)."""
@@ -146,7 +155,7 @@ def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, 
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, step_deg: float,
                      say=print, along: bool = False, sward: float = 0.0, mounts: float = 0.0,
-                     spread_deg: float = ALONG_SPREAD_DEG) -> dict:
+                     spread_deg: float = ALONG_SPREAD_DEG, borders: float = 0.0) -> dict:
     """The negative views of one random vineyard as a dataset in ``out``; returns its counts."""
     from vinenav.learning.annotate import LabelParams
     from vinenav.mapping.geo import wrap_angle
@@ -154,6 +163,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
     from vinenav.sim.core import SimOptions, Simulator
 
     spec, grassed = spec_with_sward(seed, sward)
+    spec, bounded = spec_with_borders(spec, borders)
     robot, other_mount = robot_with_mount(seed, mounts)
     rng = np.random.default_rng(seed)
     w, h = size
@@ -193,8 +203,11 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
                       "in-place turns outside the outer vine lines", "negatives: no lane in view, every label empty",
                       [{"side": s, "x_m": round(x, 2), "y_m": round(y, 2)} for s, x, y in where], step_deg, n,
                       {f"{s}_out_of_view": c for s, c in sorted(counts.items())}, shards)
-    # drives along the strips or turns on the spot; a grassed floor; another robot's camera mount
+    # drives along the strips or turns on the spot; a grassed floor; another robot's camera mount;
+    # the strips bounded by a wall, a bed, a barn, trees or a track (only when asked for)
     index.update(along=along, sward=grassed, other_mount=other_mount)
+    if borders:
+        index.update(borders=bounded)
     if along:
         index.update(along_spread_deg=spread_deg)
     (out / "dataset.json").write_text(json.dumps(index, indent=1) + "\n")
@@ -203,10 +216,13 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], turns: int, st
 
 def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                       turns: int = 4, step_deg: float = 5.0, along: bool = False, sward: float = 0.0,
-                      mounts: float = 0.0, ray: str | None = None, spread_deg: float = ALONG_SPREAD_DEG) -> int:
+                      mounts: float = 0.0, ray: str | None = None, spread_deg: float = ALONG_SPREAD_DEG,
+                      borders: float = 0.0) -> int:
     err = request_error(count, first_seed, first_seed, "--turns", turns, step_deg, 90.0, sward, mounts)
     if not err and spread_error(spread_deg):
         err = f": --along-spread-deg{spread_error(spread_deg)}"
+    if not err and not 0.0 <= borders <= 1.0:
+        err = f": --borders {borders:g} is not a share of the vineyards within 0..1"
     if err:
         print(f"vinenav collect-negatives{err}", file=sys.stderr)
         return 2
@@ -219,7 +235,7 @@ def collect_negatives(out: str, count: int, first_seed: int, size: tuple[int, in
 
     def collect(s, d, say):
         return collect_vineyard(s, d, size, turns, step_deg, say=say, along=along, sward=sward, mounts=mounts,
-                                spread_deg=spread_deg)
+                                spread_deg=spread_deg, borders=borders)
 
     return collect_each(Path(out), seeds, collect, "frames with no lane", ray)
 
@@ -311,6 +327,9 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
                         f"times it (default {ALONG_SPREAD_DEG:g})")
     s.add_argument("--sward", type=float, default=0.0, metavar="SHARE",
                    help="this share of the vineyards grassed over, the strips outside included (default 0)")
+    s.add_argument("--borders", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the vineyards with the strips beside their outer lines bounded: a wall, a "
+                        "raised bed, a barn, trees or a farm track a few metres out (default 0)")
     mounts_argument(s)
     from vinenav.runtime.cluster import ray_argument
 
@@ -319,4 +338,4 @@ def arguments_collect_negatives(s: argparse.ArgumentParser) -> None:
 
 def run_collect_negatives(args: argparse.Namespace) -> int:
     return collect_negatives(args.output, args.random, args.random_from, args.size, args.turns, args.step_deg,
-                             args.along, args.sward, args.mounts, args.ray, args.along_spread_deg)
+                             args.along, args.sward, args.mounts, args.ray, args.along_spread_deg, args.borders)

@@ -183,3 +183,19 @@ def with_sward(spec):
     """``spec`` with its floor a sward: the soil's colour a green drawn around ``SWARD_GREEN`` per seed."""
     rng = np.random.default_rng([spec.seed, SWARD_STREAM, 1])
     return spec.model_copy(update={"colors": spec.colors.model_copy(update={"soil": _jitter(SWARD_GREEN, rng)})})
+
+
+# What bounds the strip beside each outer vine line (``look.borders``: a wall, a raised bed, a barn,
+# trees or a farm track, ``scenery.borders``). Not drawn by ``random_fields`` either; the collectors
+# give it to a share of their vineyards (``--borders SHARE``), its draw apart from the sward's.
+BORDERS_STREAM = 0x42524452  # "BRDR"
+
+
+def has_borders(seed: int, share: float) -> bool:
+    """Does vineyard ``seed`` get borders beside its outer lines when ``share`` of the vineyards do?"""
+    return share > 0 and float(np.random.default_rng([seed, BORDERS_STREAM]).random()) < share
+
+
+def with_borders(spec):
+    """``spec`` with the strips beside its outer vine lines bounded (``look.borders``)."""
+    return spec.model_copy(update={"look": spec.look.model_copy(update={"borders": True})})

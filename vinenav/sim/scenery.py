@@ -5,7 +5,10 @@
   itself carries on past the headlands on the field's slope;
 - people (standing, a picker's pose beside a vine line), tractors with trailers, harvest bins
   and crates, in the headlands (away from where the robot turns) and beside the vine lines
-  (never on a lane's centre).
+  (never on a lane's centre);
+- what bounds the strip beside each outer vine line (``look.borders``): a wall, a raised bed, a
+  barn, a row of trees or a farm track, a few metres out, as many real blocks have, so that the
+  strip beside the outer line is a corridor with vines on one side only.
 
 Visual only, like the rest of the vineyard (no contacts); one merged mesh per colour, so it
 costs a few draw calls. Deterministic from the spec's seed.
@@ -218,3 +221,98 @@ def objects(field: Field, count: int, rng: np.random.Generator) -> Parts:
         else:
             {"person": _person, "tractor": _tractor}[kind](sc, x, y, yaw, rng)
     return sc.parts
+
+
+# ``look.borders``: what bounds the strip beside an outer vine line. Its near edge lies a lane width
+# out (as far as the collectors put the robot down, ``negatives.BEYOND_LANES``) plus this much
+BORDER_GAP_M = (0.6, 1.8)  # more than a shrub or a roof leans over its near edge
+BORDER_STREAM = 0x424F5244  # "BORD": the borders' draws, apart from the vineyard's own
+BORDER_KINDS = ("wall", "bed", "barn", "trees", "track")
+BORDER_P = (0.3, 0.2, 0.15, 0.15, 0.2)
+MASONRY = [(0.62, 0.62, 0.6), (0.72, 0.66, 0.55), (0.6, 0.33, 0.25), (0.45, 0.45, 0.47), (0.8, 0.78, 0.72)]
+TRACKS = [(0.55, 0.52, 0.47), (0.3, 0.3, 0.32), (0.5, 0.4, 0.3)]  # gravel, asphalt, dirt
+
+
+def borders(field: Field, leaf, rng: np.random.Generator, share: float = 0.9) -> Parts:
+    """Beside each outer vine line, in ``share`` of the sides, one of ``BORDER_KINDS`` along the
+    whole line and a way into the headlands; built in pieces of a few metres, each on the ground
+    beneath it."""
+    sc = _Scene(field)
+    s = field.spec
+    for line, out in ((float(field.line_y[0]), -1.0), (float(field.line_y[-1]), 1.0)):
+        if rng.random() >= share:
+            continue
+        kind = str(rng.choice(BORDER_KINDS, p=BORDER_P))
+        near = min(s.lane_width_m, s.headland_m - 1.0) + rng.uniform(*BORDER_GAP_M)
+        x_a, x_b = -rng.uniform(0, 0.8) * s.headland_m, s.line_length_m + rng.uniform(0, 0.8) * s.headland_m
+        _BORDER[kind](sc, line + out * near, out, x_a, x_b, leaf, rng)
+    return sc.parts
+
+
+def _masonry(sc: _Scene, rng: np.random.Generator) -> MeshBuilder:
+    return sc.mesh(f"sb_masonry_{int(rng.integers(99))}", np.asarray(MASONRY[int(rng.integers(len(MASONRY)))])
+                   * rng.uniform(0.85, 1.1, 3))
+
+
+def _pieces(x_a: float, x_b: float, step: float):
+    x = x_a
+    while x < x_b:
+        yield x, min(x + step, x_b)
+        x += step
+
+
+def _wall(sc: _Scene, y: float, out: float, x_a: float, x_b: float, leaf, rng: np.random.Generator,
+          width=(0.2, 0.5), height=(0.5, 1.5), plants: float = 0.4) -> None:
+    """A wall (or, wider and lower, a raised bed), with shrubs on top in ``plants`` of them."""
+    wall, w, h = _masonry(sc, rng), rng.uniform(*width), rng.uniform(*height)
+    green = sc.mesh("sb_shrubs", np.asarray(leaf) * rng.uniform(0.8, 1.3, 3)) if rng.random() < plants else None
+    for a, b in _pieces(x_a, x_b, 4.0):
+        xm, ym = (a + b) / 2, y + out * w / 2
+        z = sc.z(xm, ym)
+        wall.box(sc.enu(xm, ym, z + h / 2), ((b - a) / 2, w / 2, h / 2), sc.f.yaw)
+        if green is not None:
+            for _ in range(int(rng.integers(1, 4))):
+                r = rng.uniform(0.2, 0.45)
+                green.blob(sc.enu(rng.uniform(a, b), ym + out * rng.uniform(0, w / 3), z + h + r * 0.6), (r, r, r * 0.8), rng)
+
+
+def _bed(sc, y, out, x_a, x_b, leaf, rng) -> None:
+    _wall(sc, y, out, x_a, x_b, leaf, rng, width=(1.0, 2.5), height=(0.35, 0.9), plants=0.8)
+
+
+def _barn(sc: _Scene, y: float, out: float, x_a: float, x_b: float, leaf, rng: np.random.Generator) -> None:
+    """Farm buildings end to end along the strip, with gaps between them."""
+    x = x_a
+    roof = sc.mesh("sb_roofs", (0.35, 0.2, 0.15) if rng.random() < 0.5 else (0.4, 0.42, 0.45))
+    while x < x_b:
+        length, depth, h = rng.uniform(8, 30), rng.uniform(5, 12), rng.uniform(2.5, 6.0)
+        xm, ym = x + length / 2, y + out * depth / 2
+        z = sc.z(xm, ym)
+        _masonry(sc, rng).box(sc.enu(xm, ym, z + h / 2), (length / 2, depth / 2, h / 2), sc.f.yaw)
+        roof.box(sc.enu(xm, ym, z + h + 0.2), (length / 2 + 0.3, depth / 2 + 0.3, 0.2), sc.f.yaw)
+        x += length + rng.uniform(2, 15)
+
+
+def _trees(sc: _Scene, y: float, out: float, x_a: float, x_b: float, leaf, rng: np.random.Generator) -> None:
+    crowns = sc.mesh("sb_trees", np.array([0.16, 0.27, 0.12]) * rng.uniform(0.7, 1.3, 3))
+    trunks = sc.mesh("sb_trunks", (0.25, 0.2, 0.15))
+    x = x_a
+    while x < x_b:
+        h, r = rng.uniform(4, 10), rng.uniform(1.5, 3.5)
+        yt = y + out * (1.25 * r + rng.uniform(0, 1.5))  # the crown (up to 1.2 r) short of the near edge
+        z = sc.z(x, yt)
+        trunks.rod(sc.enu(x, yt, z), sc.enu(x, yt, z + h - r), rng.uniform(0.12, 0.3), sides=5)
+        crowns.blob(sc.enu(x, yt, z + h - r * 0.8), (r, r, r * 1.1), rng)
+        x += rng.uniform(2.5, 7)
+
+
+def _track(sc: _Scene, y: float, out: float, x_a: float, x_b: float, leaf, rng: np.random.Generator) -> None:
+    """A farm track on the ground: gravel, asphalt or dirt, a few metres wide."""
+    c = np.asarray(TRACKS[int(rng.integers(len(TRACKS)))]) * rng.uniform(0.85, 1.15, 3)
+    m, w = sc.mesh("sb_track", c), rng.uniform(2.0, 5.0)
+    for a, b in _pieces(x_a, x_b, 4.0):
+        y0, y1 = y, y + out * w
+        m.quad(*(sc.enu(x_, y_, sc.z(x_, y_) + 0.03) for x_, y_ in ((a, y0), (b, y0), (b, y1), (a, y1))))
+
+
+_BORDER = {"wall": _wall, "bed": _bed, "barn": _barn, "trees": _trees, "track": _track}

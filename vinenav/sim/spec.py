@@ -52,6 +52,7 @@ class Look(BaseModel):
     shadows: bool = Field(False, description="the sun casts shadows (a shadow map)")
     background: bool = Field(False, description="treelines, buildings, hills and other blocks beyond the headlands")
     objects: int = Field(0, ge=0, le=40, description="people, vehicles and bins in the headlands and beside the vine lines")
+    borders: bool = Field(False, description="a wall, raised bed, barn, trees or track bounding the strip beside each outer vine line")
     fog_m: float = Field(0.0, ge=0, le=400, description="haze: distance at which the view fades into the sky (0: none)")
 
 
