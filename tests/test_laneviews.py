@@ -218,3 +218,41 @@ def test_a_view_from_another_mount_is_labelled_in_that_camera():
     horizon = f.intrinsics.cy - f.intrinsics.fy * math.tan(math.radians(front.pitch_deg))
     assert abs(top[0] - f.intrinsics.cx) < 3 and abs(top[1] - horizon) < 6  # up the middle, to the horizon
     assert pts[:, 1].max() > 0.95 * f.intrinsics.height  # from the bottom row
+
+
+def _sparse_and_leafy():
+    from vinenav.learning.negatives import occludes
+
+    specs = [load_spec(f"random:{s}") for s in range(300, 340)]
+    return next(s for s in specs if not occludes(s)), next(s for s in specs if occludes(s))
+
+
+def test_outside_places_stand_beyond_an_outer_line_with_the_lane_beyond_it_theirs():
+    sparse, leafy = _sparse_and_leafy()
+    field = Field(sparse)
+    got = laneviews.places(sparse, field, 200, np.random.default_rng(4), off_centre=0.05, outside=0.5)
+    out = [(k, x, y) for k, x, y in got if y < field.line_y[0] or y > field.line_y[-1]]
+    assert 60 < len(out) < 140  # about half
+    for k, x, y in out:
+        first = y < field.line_y[0]
+        assert k == (0 if first else sparse.lanes - 1)  # the outer lane beyond that line
+        beyond = field.line_y[0] - y if first else y - field.line_y[-1]
+        assert 0.4 * sparse.lane_width_m - 1e-9 <= beyond <= sparse.lane_width_m + 1e-9
+    assert {y < field.line_y[0] for _, _, y in out} == {True, False}  # both sides
+    # lines that hide the lane beyond: no place outside, the same places as without the share
+    lf = Field(leafy)
+    assert laneviews.places(leafy, lf, 50, np.random.default_rng(2), outside=0.5) == laneviews.places(
+        leafy, lf, 50, np.random.default_rng(2))
+
+
+@pytest.mark.integration
+def test_views_from_outside_are_labelled_with_the_lane_beside_the_robot(tmp_path):
+    sparse, _ = _sparse_and_leafy()
+    out = tmp_path / "ds"
+    laneviews.collect_vineyard(sparse.seed, out, (64, 48), 3, 10.0, say=lambda m: None, off_centre=0.0, outside=1.0)
+    ds = Dataset(out)
+    assert ds.info["outside"] == 1.0
+    seen = [m for m in ds.meta if m["visible"]]
+    assert seen  # facing into the field, the lane beyond the sparse line is in view
+    # every place is outside: the lane lies beside the robot, never under it
+    assert all(abs(m["offset_m"]) > 0.35 * sparse.lane_width_m for m in seen)

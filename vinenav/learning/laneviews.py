@@ -61,15 +61,27 @@ def lane_geometries(field, step_m: float = 0.25) -> list:
 
 
 def places(spec, field, count: int, rng: np.random.Generator, off_centre: float = OFF_CENTRE,
-           entrances: float = 0.0) -> list[tuple[int, float, float]]:
+           entrances: float = 0.0, outside: float = 0.0) -> list[tuple[int, float, float]]:
     """(lane, x, y) in the field frame of ``count`` random points inside the lanes, up to
     ``off_centre`` of the lane's width off its centre line; ``entrances`` of them at a lane's
     entrance instead (``ENTRANCE_M`` from either end: in the headland before the first post, or
-    just inside), where a robot that has just turned in stands."""
+    just inside), where a robot that has just turned in stands; ``outside`` of them beside an outer
+    vine line, outside the field (``negatives.BEYOND_LANES``), with the outer lane beyond that line
+    as theirs: only where the lines do not hide it (``negatives.occludes``; in a leafy vineyard
+    those places stay in the lanes, and ``collect-negatives`` covers its strips)."""
+    from vinenav.learning.negatives import BEYOND_LANES, occludes
+
+    beside = outside > 0 and not occludes(spec)
     out = []
     for _ in range(count):
         k = int(rng.integers(spec.lanes))
         x = rng.uniform(*ALONG) * spec.line_length_m
+        if beside and rng.random() < outside:
+            first = rng.random() < 0.5
+            d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, max(0.5, spec.headland_m - 1.0))
+            k, y = (0, field.line_y[0] - d) if first else (spec.lanes - 1, field.line_y[-1] + d)
+            out.append((k, float(x), float(y)))
+            continue
         if entrances > 0 and rng.random() < entrances:
             d = rng.uniform(*ENTRANCE_M)
             x = -d if rng.random() < 0.5 else spec.line_length_m + d
@@ -90,7 +102,7 @@ def headings(rng: np.random.Generator, step_deg: float, across: bool = False) ->
 
 def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, step_deg: float, say=print,
                      off_centre: float = OFF_CENTRE, sward: float = 0.0, entrances: float = 0.0,
-                     mounts: float = 0.0, across: float = 0.0) -> dict:
+                     mounts: float = 0.0, across: float = 0.0, outside: float = 0.0) -> dict:
     """The lane views of one random vineyard as a dataset in ``out``; returns its counts. ``across``:
     this share of the places looked at across the lines instead (``headings``), labelled alike."""
     from vinenav.geometry.camera_model import CameraModel
@@ -113,7 +125,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
     n, intr, cam = 0, None, None
     try:
         lanes = lane_geometries(sim.field)
-        where = places(spec, sim.field, count, rng, off_centre, entrances)
+        where = places(spec, sim.field, count, rng, off_centre, entrances, outside)
         with open(out / "frames.jsonl", "w") as meta:
             for k, (lane, x, y) in enumerate(where):
                 split = "val" if k == len(where) - 1 else "train"
@@ -143,7 +155,7 @@ def collect_vineyard(seed: int, out: Path, size: tuple[int, int], count: int, st
         sim.close()
     _write_index(out, seed, sim, intr, (w, h), params, where, step_deg, n, counts, writer.close(),
                  {"off_centre": off_centre, "sward": grassed, "entrances": entrances, "other_mount": other_mount,
-                  **({"across": across} if across else {})})
+                  **({"across": across} if across else {}), **({"outside": outside} if outside else {})})
     return {s: sum(c for (sp, _), c in counts.items() if sp == s) for s in ("train", "val")}
 
 
@@ -164,7 +176,7 @@ def _write_index(out: Path, seed: int, sim, intr, size, params, where, step_deg,
 def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, int] = (320, 240),
                        per_vineyard: int = 6, step_deg: float = 5.0, off_centre: float = OFF_CENTRE,
                        sward: float = 0.0, entrances: float = 0.0, mounts: float = 0.0, ray: str | None = None,
-                       across: float = 0.0) -> int:
+                       across: float = 0.0, outside: float = 0.0) -> int:
     from vinenav.learning.negatives import request_error
 
     err = request_error(count, first_seed, first_seed + count - 1, "--places", per_vineyard, step_deg, TURNED_DEG,
@@ -175,6 +187,8 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
         err = f": --entrances {entrances:g} is not a share of the places within 0..1"
     if not err and not 0.0 <= across <= 1.0:
         err = f": --across {across:g} is not a share of the places within 0..1"
+    if not err and not 0.0 <= outside <= 1.0:
+        err = f": --outside {outside:g} is not a share of the places within 0..1"
     if err:
         print(f"vinenav collect-lane-views{err}", file=sys.stderr)
         return 2
@@ -182,7 +196,7 @@ def collect_lane_views(out: str, count: int, first_seed: int, size: tuple[int, i
 
     def one(seed: int, folder: Path, say) -> dict:
         return collect_vineyard(seed, folder, size, per_vineyard, step_deg, say=say, off_centre=off_centre, sward=sward,
-                                entrances=entrances, mounts=mounts, across=across)
+                                entrances=entrances, mounts=mounts, across=across, outside=outside)
 
     return collect_each(Path(out), list(range(first_seed, first_seed + count)), one, "views along the lanes", ray)
 
@@ -208,6 +222,10 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
     s.add_argument("--across", type=float, default=0.0, metavar="SHARE",
                    help="this share of the places looked at across the lines instead, turned 55-90 deg from the "
                         "lane (a vine line or the headland ahead: no lane in view; default 0)")
+    s.add_argument("--outside", type=float, default=0.0, metavar="SHARE",
+                   help="this share of the places outside an outer vine line, 0.4-1.0 lane widths beyond it, labelled "
+                        "with the outer lane seen through it; only in vineyards whose lines do not hide that lane "
+                        "(winter, budbreak, thin canopies; default 0)")
     mounts_argument(s)
     from vinenav.runtime.cluster import ray_argument
 
@@ -216,4 +234,5 @@ def arguments_collect_lane_views(s: argparse.ArgumentParser) -> None:
 
 def run_collect_lane_views(args: argparse.Namespace) -> int:
     return collect_lane_views(args.output, args.random, args.random_from, args.size, args.places, args.step_deg,
-                              args.off_centre, args.sward, args.entrances, args.mounts, args.ray, args.across)
+                              args.off_centre, args.sward, args.entrances, args.mounts, args.ray, args.across,
+                              args.outside)
