@@ -37,7 +37,8 @@ def test_a_bad_request_is_refused_by_name(tmp_path):
 @pytest.mark.integration
 def test_strips_are_judged_three_ways_and_counted(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vinenav", "evaluate-strips", "--vineyards", "1", "--places", "2",
-                        "--views", "3", "-o", str(tmp_path), "--json"], capture_output=True, text=True, timeout=600)
+                        "--views", "3", "--borders", "1", "-o", str(tmp_path), "--json"], capture_output=True, text=True,
+                       timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(r.stdout.strip().splitlines()[-1])
     assert res["views"] == 6 and len(res["seeds"]) == 1
@@ -45,3 +46,8 @@ def test_strips_are_judged_three_ways_and_counted(tmp_path):
     assert set(c) == {"depth", "colour", "look"}
     assert all(0 <= c[k]["accepted"] <= c[k]["found"] <= 6 for k in c)
     assert json.loads((tmp_path / "strips.json").read_text())["views"] == 6
+    assert res["borders"] == 1.0
+    import cv2
+
+    png = cv2.imread(str(tmp_path / "strips.png"))
+    assert png is not None and png.shape == (240, 4 * 320, 3)  # a row of the packaged weights' accepted views

@@ -14,7 +14,8 @@ Each view (``--places`` places a vineyard, ``--views`` along each strip, turned 
 a normal draw of ``--spread-deg``) is judged three ways by every ``--weights`` with its own
 calibration: depth as rendered, colour only (depth zeroed, as on the real frames) and colour
 only in a look no training drew (``style.held_out_look``). Every path accepted is wrong.
-Prints a table and (``--json``) one JSON line; ``-o DIR`` writes ``strips.json``.
+Prints a table and (``--json``) one JSON line; ``-o DIR`` writes ``strips.json`` and ``strips.png``
+(the first views on which each model accepted a path, the path drawn, a row a model).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 REGIMES = ("depth", "colour", "look")
+EXAMPLES = 4  # views a model of strips.png
 FIRST_SEED = 800_100  # calibration seeds past those vinenav calibrate uses by default
 
 
@@ -41,9 +43,10 @@ def strip_seeds(first: int, count: int) -> list[int]:
     return seeds_from(first, count, CALIBRATION_SEEDS)
 
 
-def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, cam, counts: dict) -> None:
+def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, cam, counts: dict,
+           examples: dict) -> None:
     """Each model's path of the view in each regime, counted found and accepted as the navigator
-    takes a path (``quality.usable``)."""
+    takes a path (``quality.usable``); the first ``EXAMPLES`` accepted kept in ``examples``."""
     from vinenav.model.quality import usable
 
     zero = np.zeros_like(depth)
@@ -53,6 +56,24 @@ def _judge(models: dict, rgb: np.ndarray, depth: np.ndarray, look: np.ndarray, c
             c = counts[name][regime]
             c["found"] += bool(path.found)
             c["accepted"] += usable(path)
+            if usable(path) and len(examples[name]) < EXAMPLES:
+                examples[name].append((r, path, f"{regime} p {path.p_right:.2f}"))
+
+
+def examples_png(examples: dict, out: Path, size: tuple[int, int]) -> Path:
+    """``strips.png``: a row a model, its first accepted views with their paths (blank: none)."""
+    import cv2
+
+    from vinenav.experiments.report import draw_path
+
+    w, h = size
+    rows = []
+    for name, views in examples.items():
+        tiles = [draw_path(r, p, f"{name[-24:]}: {cap}") for r, p, cap in views]
+        tiles += [np.zeros((h, w, 3), np.uint8)] * (EXAMPLES - len(tiles))
+        rows.append(np.hstack(tiles))
+    cv2.imwrite(str(out), np.vstack(rows))
+    return out
 
 
 def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIRST_SEED, places: int = 4,
@@ -69,6 +90,7 @@ def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIR
     if len(seeds) < count:
         raise ValueError(f"only {len(seeds)} calibration seeds from {first} have leafy lines")
     counts = {m: {r: {"found": 0, "accepted": 0} for r in REGIMES} for m in models}
+    examples: dict = {m: [] for m in models}
     n = 0
     for k, seed in enumerate(seeds, 1):
         spec, _ = negatives.spec_with_sward(seed, sward)  # a share of 0: the vineyard as drawn
@@ -86,14 +108,14 @@ def evaluate_strips(weights: list[str | None], count: int = 12, first: int = FIR
                         cam = CameraModel.of(f.intrinsics, sim.robot.cameras["front"])
                     rgb = f.rgb.array()
                     _judge(models, rgb, f.depth.array(), held_out_look(rgb, np.random.default_rng([seed, n])), cam,
-                           counts)
+                           counts, examples)
                     n += 1
         finally:
             sim.close()
         say(f"[{k}/{len(seeds)}] random:{seed}: {n} views; accepted so far " + "; ".join(
             f"{m} " + "/".join(str(counts[m][r]["accepted"]) for r in REGIMES) for m in models))
     return {"evaluate": "strips", "seeds": seeds, "views": n, "spread_deg": spread_deg, "borders": borders,
-            "sward": sward, "counts": counts}
+            "sward": sward, "counts": counts, "examples": examples}
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -143,11 +165,12 @@ def run_evaluate_strips(args: argparse.Namespace) -> int:
     print(f"{'weights':40s} " + " ".join(f"{r:>16s}" for r in REGIMES))
     for m, c in res["counts"].items():
         print(f"{m[-40:]:40s} " + " ".join(f"{c[r]['accepted']:>5d} of {c[r]['found']:>3d} found" for r in REGIMES))
+    examples = res.pop("examples")
     if args.output:
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
         (out / "strips.json").write_text(json.dumps(res, indent=1) + "\n")
-        print(f"wrote {out / 'strips.json'}")
+        print(f"wrote {out / 'strips.json'} and {examples_png(examples, out / 'strips.png', (320, 240))}")
     if args.json:
         print(json.dumps(res))
     return 0
