@@ -34,6 +34,7 @@ OPTIONS: dict[str, dict] = {
     "look.shadows": {"look": {"shadows": True}},
     "look.background": {"look": {"background": True}},
     "look.objects=12": {"look": {"objects": 12}},
+    "look.borders": {"look": {"borders": True}},
     "look.fog_m=150": {"look": {"fog_m": 150.0}},
     "camera_effects (all)": {"camera_effects": {"exposure_ev": 0.3, "auto_exposure_s": 1.0, "white_balance": (1.1, 1.0, 0.9),
                                                 "noise_std": 4.0, "motion_blur_ms": 10.0, "vignetting": 0.3,
@@ -130,7 +131,7 @@ def _option_costs(frames: int) -> dict[str, dict]:
                      "cost_pct": round(100 * (1 - with_ / base), 1)}
         print(f"  {name:32s} {with_:6.1f} renders/s (default beside it {base:.1f}): costs {out[name]['cost_pct']:.0f} %",
               file=sys.stderr, flush=True)
-    full = {"look": {"textures": True, "shadows": True, "background": True, "objects": 12, "fog_m": 150.0},
+    full = {"look": {"textures": True, "shadows": True, "background": True, "objects": 12, "borders": True, "fog_m": 150.0},
             **OPTIONS["camera_effects (all)"], **OPTIONS["depth_effects (all)"]}
     base, _ = _renders_per_s(640, 480, frames, _spec())
     rnd, _ = _renders_per_s(640, 480, frames, _spec(full))

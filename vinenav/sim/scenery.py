@@ -226,7 +226,7 @@ def objects(field: Field, count: int, rng: np.random.Generator) -> Parts:
 # ``look.borders``: what bounds the strip beside an outer vine line. Its near edge lies a lane width
 # out (as far as the collectors put the robot down, ``negatives.BEYOND_LANES``) plus this much
 BORDER_GAP_M = (0.6, 1.8)  # more than a shrub or a roof leans over its near edge
-BORDER_STREAM = 0x424F5244  # "BORD": the borders' draws, apart from the vineyard's own
+BORDER_SHAPES_STREAM = 0x424F5244  # "BORD": the borders' shapes drawn apart from the vineyard's own draws
 BORDER_KINDS = ("wall", "bed", "barn", "trees", "track")
 BORDER_P = (0.3, 0.2, 0.15, 0.15, 0.2)
 MASONRY = [(0.62, 0.62, 0.6), (0.72, 0.66, 0.55), (0.6, 0.33, 0.25), (0.45, 0.45, 0.47), (0.8, 0.78, 0.72)]

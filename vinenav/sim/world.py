@@ -16,7 +16,7 @@ from schemas import Intrinsics
 from vinenav.hardware.robot import RobotDescription
 from vinenav.sim.field import GRID_M, Field
 from vinenav.sim.mesh import MeshBuilder
-from vinenav.sim.scenery import BORDER_STREAM, background, borders, objects
+from vinenav.sim.scenery import BORDER_SHAPES_STREAM, background, borders, objects
 
 CHUNK_M = 12.0
 SHADOW_MAP = 2048  # texels of the sun's shadow map (look.shadows)
@@ -236,7 +236,7 @@ def _meshes(field: Field, chunks: dict, rng, colours: tuple, assets: list[str], 
     if look.objects:
         extra.update(objects(field, look.objects, np.random.default_rng(spec.seed + 9200)))
     if look.borders:
-        extra.update(borders(field, leaf, np.random.default_rng([spec.seed, BORDER_STREAM])))
+        extra.update(borders(field, leaf, np.random.default_rng([spec.seed, BORDER_SHAPES_STREAM])))
     for name, (c, mb) in sorted(extra.items()):
         if mb.empty:
             continue
