@@ -69,7 +69,7 @@ def places(spec, field, count: int, rng: np.random.Generator, off_centre: float 
     vine line, outside the field (``negatives.BEYOND_LANES``), with the outer lane beyond that line
     as theirs: only where the lines do not hide it (``negatives.occludes``; in a leafy vineyard
     those places stay in the lanes, and ``collect-negatives`` covers its strips)."""
-    from vinenav.learning.negatives import BEYOND_LANES, occludes
+    from vinenav.learning.negatives import beyond_line, occludes
 
     beside = outside > 0 and not occludes(spec)
     out = []
@@ -78,7 +78,7 @@ def places(spec, field, count: int, rng: np.random.Generator, off_centre: float 
         x = rng.uniform(*ALONG) * spec.line_length_m
         if beside and rng.random() < outside:
             first = rng.random() < 0.5
-            d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, max(0.5, spec.headland_m - 1.0))
+            d = beyond_line(spec, rng)
             k, y = (0, field.line_y[0] - d) if first else (spec.lanes - 1, field.line_y[-1] + d)
             out.append((k, float(x), float(y)))
             continue

@@ -118,14 +118,19 @@ def robot_with_mount(seed: int, share: float):
     return (with_other_mount(robot, seed) if other else robot), other
 
 
+def beyond_line(spec, rng: np.random.Generator) -> float:
+    """How far beyond an outer vine line a view is taken (one draw of ``BEYOND_LANES`` lane widths),
+    never farther out than the headland's ground reaches."""
+    return min(float(rng.uniform(*BEYOND_LANES)) * spec.lane_width_m, max(0.5, spec.headland_m - 1.0))
+
+
 def places(spec, field, turns: int, rng: np.random.Generator) -> list[tuple[str, float, float]]:
     """(side, x, y) in the field frame of ``turns`` places outside the outer vine lines, the
     sides taken in turn; never farther out than the headland's ground reaches."""
     out = []
-    room = max(0.5, spec.headland_m - 1.0)
     for k in range(turns):
         side = ("first", "last")[k % 2]
-        d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, room)
+        d = beyond_line(spec, rng)
         x = rng.uniform(*ALONG) * spec.line_length_m
         y = float(field.line_y[0]) - d if side == "first" else float(field.line_y[-1]) + d
         out.append((side, float(x), y))
@@ -142,11 +147,10 @@ def poses_at(place: tuple[str, float, float], n: int, along: bool, spec, field, 
     if not along:  # a turn from a random heading (drawn in ENU, as the first version of this did)
         start = rng.uniform(0, 2 * math.pi) - field.yaw
         return [(x, y, float(start + a)) for a in np.radians(np.arange(n) * step_deg)]
-    room = max(0.5, spec.headland_m - 1.0)
     line = float(field.line_y[0]) if side == "first" else float(field.line_y[-1])
     out = []
     for k in range(n):
-        d = min(rng.uniform(*BEYOND_LANES) * spec.lane_width_m, room)
+        d = beyond_line(spec, rng)
         spread = np.clip(rng.normal(0.0, spread_deg), -2.5 * spread_deg, 2.5 * spread_deg)
         out.append((float(rng.uniform(*ALONG) * spec.line_length_m), line - d if side == "first" else line + d,
                     float(math.pi * (k % 2) + math.radians(spread))))
