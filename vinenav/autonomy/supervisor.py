@@ -98,6 +98,13 @@ class Params:
     # line, they can fall below the calibrated floor, and standing still the view never changes),
     # creep straight on the lane's heading this far for a view it accepts before asking for help
     entry_creep_m: float = 2.0
+    # TRACK_BACK past the lane's surveyed end (by the gated GPS, along the lane) with the back
+    # camera's paths refused: it then looks into the lane from the headland, a lane entrance's view
+    # (on reserved vineyard 900008 they fell under the floor 0.3 m past the line's end, the turning
+    # point 1.7 m on). Creep straight on at the slow speed, the turn-side camera watching for the
+    # turning point (1.9 m past the end post at the median, 2.6 m at most, on training-side random
+    # vineyards; their headlands 5-14 m), until this far past the end; then help
+    exit_creep_m: float = 3.0
     support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
     support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
     front_support_m: float = 0.0  # TRACK_BACK: the front camera's paths are fused too over the state's
@@ -173,8 +180,9 @@ def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, turned_in: b
 
 
 def _creep(why: str, yaw: float, cams: tuple[str, ...], prm: Params) -> Action:
-    """At a lane's entrance with the front camera's paths refused: straight on ``yaw`` at the slow
-    speed (``entry_creep_m`` at most, counted by the caller) for a view the floor accepts."""
+    """At a lane's entrance with the front camera's paths refused, or past its end with the back
+    camera's: straight on ``yaw`` at the slow speed (``entry_creep_m`` or ``exit_creep_m`` at most,
+    counted by the caller) for a view the floor accepts, or the turning point."""
     return Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=cams,
                   reason=f"{why}: creeping straight", yaw_target=yaw)
 
@@ -264,6 +272,8 @@ def _track_back(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> 
         return mem, Action("stop", reason=mem.reason)
     cams = ("front", "back", side) if front_helps_back(moved, inp.front, prm) else ("back", side)
     help_ = _track(mem, inp.back, "back", cams, prm, inp)
+    if help_ and -prm.exit_creep_m < remaining_m(mem, inp, prm) <= 0.0:
+        return mem, _creep("past the lane's end, no back path accepted", mem.entry_yaw, cams, prm)
     if help_:
         return help_
     slow = inp.back is None or inp.back.age_s > prm.slow_after_s
