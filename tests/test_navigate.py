@@ -274,3 +274,26 @@ def test_a_trial_counts_the_accepted_paths_that_were_wrong_against_the_truth():
     got = r.judged(fm)
     assert got["paths_accepted"] == 4 and got["paths_wrong"] == 2
     assert [w["t_s"] for w in got["paths_wrong_at"]] == [0.7, 0.8]
+
+
+def test_past_the_lane_end_without_back_paths_the_navigator_creeps_on_and_the_rise_still_turns_it():
+    """0.5 m past L1's surveyed end by the fix, the back camera's paths refused for over 3 s: the
+    robot goes on straight at the slow speed (not a stop), the turn-side camera still on, and
+    that camera's depth rise is the turning point."""
+    plan = plan_sequence(FM, "L1", 2)
+    nav = Navigator(FM, plan, NavParams(handover_ticks=1))
+    lane = FM.lane("L1")
+    e, n = lane.end + lane.direction * 0.5
+    lat, lon, _ = FM.enu.to_geodetic(e, n)
+    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+    ticks = int(4.0 * 1e9 / TICK_NS)
+    for k in range(ticks):
+        t = k * TICK_NS
+        v, w, st = nav.step(t, {"front": _path("front", t), "back": _path("back", t, found=False),
+                                "left": _path("left", t)})
+    assert st.state == LaneState.TRACK_BACK and "creeping" in st.reason
+    assert v > 0 and "left" in st.active_cameras
+    for k in range(ticks, ticks + nav.p.rise_frames + 2):
+        t = k * TICK_NS
+        v, w, st = nav.step(t, {"back": _path("back", t, found=False), "left": _path("left", t, near=0.0)})
+    assert st.state == LaneState.TURN_OUT
