@@ -470,23 +470,33 @@ def test_a_side_camera_s_offset_of_a_lane_ahead_has_the_sign_the_transit_reads(s
     assert _home_at(Memory(state=S.TRANSIT), Inputs(side=seen, odom_dist_m=5.0), P, side) == pytest.approx(5.2, abs=0.05)
 
 
-def test_past_the_lane_s_end_the_back_camera_s_refused_paths_are_crept_through_to_the_turning_point():
-    """TRACK_BACK with the back camera's paths refused for 3 s: inside the lane, help (as ever);
-    past the lane's surveyed end (the back camera looking into the lane from the headland) straight
-    on at the slow speed on the state's entry heading, the turn-side camera still on, until
-    ``exit_creep_m`` past the end; a depth rise there is the turning point."""
+def test_at_the_lane_s_end_the_back_camera_s_refused_paths_are_crept_through_to_the_turning_point():
+    """TRACK_BACK with the back camera's paths refused for 3 s: farther than ``exit_window_m``
+    from the lane's surveyed end, help (as ever); within it or past the end (the back camera
+    looking into the lane from the headland; the DGPS reads metres behind) straight on at the slow
+    speed on the state's entry heading, the turn-side camera still on, for ``exit_creep_m`` by the
+    odometry at most, then help; a depth rise on the way is the turning point."""
     mem = Memory(state=S.TRACK_BACK, lane=0, entry_yaw=0.03, entry_dist=10.0)
     blind = {**BASE, "back": PathObs(False, age_s=3.5), "front": None, "odom_dist_m": 21.0}
-    inside, act = step(mem, Inputs(**{**blind, "dist_to_end_m": 0.4}), P, PLAN)
+    inside, act = step(mem, Inputs(**{**blind, "dist_to_end_m": P.exit_window_m + 0.5}), P, PLAN)
     assert inside.state == H and act.mode == "stop"
-    past, act = step(mem, Inputs(**{**blind, "dist_to_end_m": -0.5}), P, PLAN)
-    assert past.state == S.TRACK_BACK and act.mode == "straight" and act.yaw_target == 0.03
-    assert act.speed_scale == P.slow_scale and act.active_cameras == ("back", "left") and "creeping" in act.reason
-    far, act = step(mem, Inputs(**{**blind, "dist_to_end_m": -P.exit_creep_m}), P, PLAN)
+    for dist_to_end in (P.exit_window_m - 0.2, -0.5):
+        crept, act = step(mem, Inputs(**{**blind, "dist_to_end_m": dist_to_end}), P, PLAN)
+        assert crept.state == S.TRACK_BACK and act.mode == "straight" and act.yaw_target == 0.03
+        assert act.speed_scale == P.slow_scale and act.active_cameras == ("back", "left") and "creeping" in act.reason
+        assert crept.crept_from == 21.0
+    # on by the odometry: still creeping short of exit_creep_m, help at it (the back path back
+    # in between does not start the count again)
+    on, act = step(crept, Inputs(**{**blind, "dist_to_end_m": -1.0, "odom_dist_m": 21.0 + P.exit_creep_m - 0.1}),
+                   P, PLAN)
+    assert on.state == S.TRACK_BACK and act.mode == "straight"
+    seen, _ = step(on, Inputs(**{**BASE, "dist_to_end_m": -1.5, "odom_dist_m": 21.0 + P.exit_creep_m - 0.05}), P, PLAN)
+    assert seen.state == S.TRACK_BACK and seen.crept_from == 21.0
+    far, act = step(seen, Inputs(**{**blind, "dist_to_end_m": -2.0, "odom_dist_m": 21.0 + P.exit_creep_m}), P, PLAN)
     assert far.state == H and act.mode == "stop"
-    turn, act = step(mem, Inputs(**{**blind, "dist_to_end_m": -1.8, "side_depth_rise": True}), P, PLAN)
-    assert turn.state == S.TURN_OUT and act.mode == "turn"
-    # without a fix: past the end by the odometry since the state began (end_radius_m from it)
-    nofix, act = step(mem, Inputs(**{**blind, "dist_to_end_m": None, "odom_dist_m": 10.0 + P.end_radius_m + 1.0}),
+    turn, act = step(on, Inputs(**{**blind, "dist_to_end_m": -1.8, "side_depth_rise": True}), P, PLAN)
+    assert turn.state == S.TURN_OUT and act.mode == "turn" and turn.crept_from is None
+    # without a fix: the distance to the end by the odometry since the state began (end_radius_m from it)
+    nofix, act = step(mem, Inputs(**{**blind, "dist_to_end_m": None, "odom_dist_m": 10.0 + P.end_radius_m - 1.0}),
                       P, PLAN)
     assert nofix.state == S.TRACK_BACK and act.mode == "straight"

@@ -98,13 +98,16 @@ class Params:
     # line, they can fall below the calibrated floor, and standing still the view never changes),
     # creep straight on the lane's heading this far for a view it accepts before asking for help
     entry_creep_m: float = 2.0
-    # TRACK_BACK past the lane's surveyed end (by the gated GPS, along the lane) with the back
-    # camera's paths refused: it then looks into the lane from the headland, a lane entrance's view
-    # (on reserved vineyard 900008 they fell under the floor 0.3 m past the line's end, the turning
-    # point 1.7 m on). Creep straight on at the slow speed, the turn-side camera watching for the
-    # turning point (1.9 m past the end post at the median, 2.6 m at most, on training-side random
-    # vineyards; their headlands 5-14 m), until this far past the end; then help
-    exit_creep_m: float = 3.0
+    # TRACK_BACK at the lane's end with the back camera's paths refused for ``stop_after_s``: past
+    # the line's end it looks into the lane from the headland, a lane entrance's view (on reserved
+    # vineyard 900008 they fell under the floor 0.3 m past the line's end, the turning point 1.7 m
+    # on). Within ``exit_window_m`` of the surveyed end by the gated GPS (or past it; the DGPS reads
+    # up to 2 m behind), creep straight on the state's entry heading at the slow speed, the
+    # turn-side camera watching for the turning point (1.9 m past the end post at the median, 2.6 m
+    # at most, on training-side random vineyards; their headlands 5-14 m), for ``exit_creep_m`` by
+    # the odometry at most; then help
+    exit_window_m: float = 2.0
+    exit_creep_m: float = 2.0
     support_after_s: float = 0.3  # TRACK_FRONT: no front path this long -> the back camera helps out
     support_release_ticks: int = 15  # ... until the front camera has given paths this many ticks in a row
     front_support_m: float = 0.0  # TRACK_BACK: the front camera's paths are fused too over the state's
@@ -147,6 +150,7 @@ class Memory:
     support: bool = False  # TRACK_FRONT: the back camera helps while the front one sees no lane
     front_ok: int = 0  # ticks in a row with a front path
     turned_in: bool = False  # the state was entered from TURN_IN (TRACK_FRONT's entry creep)
+    crept_from: float | None = None  # TRACK_BACK: odometry distance where its exit creep began
     reason: str = ""
 
 
@@ -176,7 +180,7 @@ def centred(p: PathObs | None, prm: Params) -> bool:
 
 def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, turned_in: bool = False, **kw) -> Memory:
     return replace(mem, state=state, entry_yaw=inp.odom_yaw_rad, entry_dist=inp.odom_dist_m, reason=reason,
-                   turned_in=turned_in, **kw)
+                   turned_in=turned_in, crept_from=None, **kw)
 
 
 def _creep(why: str, yaw: float, cams: tuple[str, ...], prm: Params) -> Action:
@@ -272,8 +276,11 @@ def _track_back(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> 
         return mem, Action("stop", reason=mem.reason)
     cams = ("front", "back", side) if front_helps_back(moved, inp.front, prm) else ("back", side)
     help_ = _track(mem, inp.back, "back", cams, prm, inp)
-    if help_ and -prm.exit_creep_m < remaining_m(mem, inp, prm) <= 0.0:
-        return mem, _creep("past the lane's end, no back path accepted", mem.entry_yaw, cams, prm)
+    if help_ and remaining_m(mem, inp, prm) <= prm.exit_window_m:
+        start = inp.odom_dist_m if mem.crept_from is None else mem.crept_from
+        if inp.odom_dist_m - start < prm.exit_creep_m:
+            return replace(mem, crept_from=start), _creep("at the lane's end, no back path accepted", mem.entry_yaw,
+                                                          cams, prm)
     if help_:
         return help_
     slow = inp.back is None or inp.back.age_s > prm.slow_after_s
