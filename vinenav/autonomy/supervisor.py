@@ -17,7 +17,9 @@
 in ``Inputs`` (the caller measures odometry and path ages), everything it decides goes out in
 ``Action``. Fail safe: the path a state steers by older than ``slow_after_s`` (1 s) -> slow down;
 older than ``stop_after_s`` (3 s), a turn past ``max_turn_deg``, or a transit past its length ->
-HELP (stop and ask), never a guess.
+HELP (stop and ask), never a guess; only at a lane's entrance and at its end, where the view from
+the headland is refused most, a slow creep straight on the lane's heading comes first, a metre or
+two at most (``entry_creep_m``, ``exit_creep_m``).
 """
 
 from __future__ import annotations
