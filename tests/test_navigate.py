@@ -68,13 +68,18 @@ def _path(cam, t, found=True, offset=0.0, near=0.4):
                         offset_m=offset, near_fraction=near, valid=True)
 
 
+def _fix_at(nav, e, n):
+    """A DGPS fix at ENU (e, n) of the crt field, given to the navigator."""
+    lat, lon, _ = FM.enu.to_geodetic(e, n)
+    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+
+
 def test_lane_end_hands_over_to_the_back_and_side_cameras_after_a_warm_up():
     plan = plan_sequence(FM, "L1", 2)
     nav = Navigator(FM, plan, NavParams(handover_ticks=3))
     lane = FM.lane("L1")
     e, n = lane.end - lane.direction * 4.0  # 4 m before the end of L1
-    lat, lon, _ = FM.enu.to_geodetic(e, n)
-    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+    _fix_at(nav, e, n)
     assert nav.wanted(0) == ["front"]
     v, w, st = nav.step(0, {"front": _path("front", 0)})
     assert st.state == LaneState.TRACK_BACK and st.lane_id == "L1"
@@ -103,8 +108,7 @@ def test_a_depth_rise_far_from_the_lane_end_is_not_the_turning_point():
     nav = Navigator(FM, plan, NavParams(handover_ticks=1))
     lane = FM.lane("L1")
     e, n = lane.end - lane.direction * 10.0
-    lat, lon, _ = FM.enu.to_geodetic(e, n)
-    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+    _fix_at(nav, e, n)
     for k in range(0, 4 + 3 * nav.p.rise_frames):
         t = k * TICK_NS
         _, _, st = nav.step(t, {c: _path(c, t, near=0.0) for c in ("front", "back", "left")})
@@ -284,8 +288,7 @@ def test_past_the_lane_end_without_back_paths_the_navigator_creeps_on_and_the_ri
     nav = Navigator(FM, plan, NavParams(handover_ticks=1))
     lane = FM.lane("L1")
     e, n = lane.end + lane.direction * 0.5
-    lat, lon, _ = FM.enu.to_geodetic(e, n)
-    nav.on_dgps(GnssFix(lat_deg=lat, lon_deg=lon, quality=1, valid=True))
+    _fix_at(nav, e, n)
     ticks = int(4.0 * 1e9 / TICK_NS)
     for k in range(ticks):
         t = k * TICK_NS

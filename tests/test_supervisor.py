@@ -484,7 +484,7 @@ def test_at_the_lane_s_end_the_back_camera_s_refused_paths_are_crept_through_to_
         crept, act = step(mem, Inputs(**{**blind, "dist_to_end_m": dist_to_end}), P, PLAN)
         assert crept.state == S.TRACK_BACK and act.mode == "straight" and act.yaw_target == 0.03
         assert act.speed_scale == P.slow_scale and act.active_cameras == ("back", "left") and "creeping" in act.reason
-        assert crept.crept_from == 21.0
+        assert act.camera == "back" and crept.crept_from == 21.0  # the back camera's next path is awaited
     # on by the odometry: still creeping short of exit_creep_m, help at it (the back path back
     # in between does not start the count again)
     on, act = step(crept, Inputs(**{**blind, "dist_to_end_m": -1.0, "odom_dist_m": 21.0 + P.exit_creep_m - 0.1}),

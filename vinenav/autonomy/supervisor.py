@@ -185,11 +185,12 @@ def _enter(mem: Memory, state: LaneState, inp: Inputs, reason: str, turned_in: b
                    turned_in=turned_in, crept_from=None, **kw)
 
 
-def _creep(why: str, yaw: float, cams: tuple[str, ...], prm: Params) -> Action:
-    """At a lane's entrance with the front camera's paths refused, or past its end with the back
-    camera's: straight on ``yaw`` at the slow speed (``entry_creep_m`` or ``exit_creep_m`` at most,
-    counted by the caller) for a view the floor accepts, or the turning point."""
-    return Action("straight", "front", speed_scale=prm.slow_scale, active_cameras=cams,
+def _creep(why: str, yaw: float, cam: str, cams: tuple[str, ...], prm: Params) -> Action:
+    """At a lane's entrance with the front camera's paths refused, or at its end with the back
+    camera's (``cam``, whose next path is awaited): straight on ``yaw`` at the slow speed
+    (``entry_creep_m`` or ``exit_creep_m`` at most, counted by the caller) for a view the floor
+    accepts, or the turning point."""
+    return Action("straight", cam, speed_scale=prm.slow_scale, active_cameras=cams,
                   reason=f"{why}: creeping straight", yaw_target=yaw)
 
 
@@ -255,7 +256,7 @@ def _track_front(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) ->
         best = inp.back
     help_ = _track(mem, best, "front", cams, prm, inp)
     if help_ and mem.turned_in and k.moved < prm.entry_creep_m:
-        return mem, _creep("no path accepted since the turn in", mem.entry_yaw, cams, prm)
+        return mem, _creep("no path accepted since the turn in", mem.entry_yaw, "front", cams, prm)
     if help_:
         return help_
     slow = best is None or best.age_s > prm.slow_after_s
@@ -282,7 +283,7 @@ def _track_back(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> 
         start = inp.odom_dist_m if mem.crept_from is None else mem.crept_from
         if inp.odom_dist_m - start < prm.exit_creep_m:
             return replace(mem, crept_from=start), _creep("at the lane's end, no back path accepted", mem.entry_yaw,
-                                                          cams, prm)
+                                                          "back", cams, prm)
     if help_:
         return help_
     slow = inp.back is None or inp.back.age_s > prm.slow_after_s
@@ -400,7 +401,7 @@ def _turn_in(mem: Memory, inp: Inputs, prm: Params, plan: Plan, k: _Step) -> tup
                 if k.moved < prm.entry_creep_m:
                     # square to the lanes, centred by the side camera: nearer the lane's mouth for
                     # a view the front camera's paths are accepted in, as TRACK_FRONT does on entry
-                    return mem, _creep("turned in, no path accepted yet", mem.yaw_ref, ("front",), prm)
+                    return mem, _creep("turned in, no path accepted yet", mem.yaw_ref, "front", ("front",), prm)
                 mem = _enter(mem, LaneState.HELP, inp, f"turned in, but no lane ahead for {prm.stop_after_s:g} s")
                 return mem, Action("stop", reason=mem.reason)
     elif turned >= math.radians(prm.min_turn_deg) and centred(inp.front, prm):
