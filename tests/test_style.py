@@ -89,6 +89,52 @@ def test_new_looks_keep_types_and_the_rate_they_are_drawn_at():
     assert held.shape == rgb.shape and not np.array_equal(held, rgb)
 
 
+def test_a_photograph_s_spectrum_gives_a_flat_render_its_texture_and_keeps_its_shapes():
+    rgb, _, _ = _scene()
+    rgb = (rgb.astype(np.float32) * 0.6 + 50).astype(np.uint8)  # away from 0 and 255: little is clipped
+    out = style.amplitude_mix(rgb, np.random.default_rng(0), photos=("grass",), strength=(0.5, 0.5))
+    assert out.shape == rgb.shape and out.dtype == np.uint8
+    # the mean colour is the frame's
+    assert np.allclose(out.reshape(-1, 3).mean(0), rgb.reshape(-1, 3).mean(0), atol=2.0)
+    # the render's flat surfaces get the photograph's texture: neighbouring pixels of the soil and
+    # the sky differ where they were all one colour
+    for patch in (np.s_[60:, 40:70], np.s_[:30, 40:70]):
+        assert float(np.abs(np.diff(rgb[patch].astype(int), axis=1)).mean()) == 0
+        assert float(np.abs(np.diff(out[patch].astype(int), axis=1)).mean()) > 1.0
+    # the phase is kept: the shapes stand where they were (the phase correlation peaks at no shift,
+    # the bright centre line is still the brightest column of the soil)
+    fa, fb = np.fft.fft2(rgb.mean(axis=2)), np.fft.fft2(out.astype(np.float32).mean(axis=2))
+    corr = np.abs(np.fft.ifft2(fa * np.conj(fb) / (np.abs(fa * np.conj(fb)) + 1e-9)))
+    assert np.unravel_index(np.argmax(corr), corr.shape) == (0, 0)
+    assert abs(int(np.argmax(out[60:].astype(int).sum(axis=(0, 2)))) - 80) <= 2
+
+
+def test_the_spectra_look_lends_no_held_out_photograph_and_train_never_draws_it(monkeypatch):
+    held = {t.split(":", 1)[1] for t in style.HELD_OUT_LOOKS["textures"] if t.startswith("photo:")}
+    assert held and not held & set(style.SPECTRUM_PHOTOS)
+    assert style.LOOK_SETS["spectra"]["spectra"] == style.SPECTRUM_PHOTOS
+    assert "spectra" not in style.LOOK_SETS["train"]
+    rgb, depth, label = _scene()
+    lent = []
+    monkeypatch.setattr(style, "amplitude_mix", lambda x, rng, photos: lent.append(photos) or x)
+    for k in range(80):
+        style.new_look(rgb, depth, label, np.random.default_rng(k), style.LOOK_SETS["train"])
+    assert not lent  # --looks train draws as it did before the spectra existed
+    for k in range(80):
+        style.new_look(rgb, depth, label, np.random.default_rng(k), style.LOOK_SETS["spectra"])
+    assert 0.1 * 80 < len(lent) < 0.45 * 80  # STYLE_P x 0.35 of the frames, about
+
+
+def test_training_s_augmentation_names_the_looks_it_knows():
+    from vinenav.model.data import augment
+
+    rgb, depth, label = _scene()
+    r, d, lab = augment(rgb, depth, label, np.random.default_rng(0), "spectra")
+    assert r.shape == rgb.shape and d.dtype == np.uint16 and lab.dtype == np.uint8
+    with pytest.raises(ValueError, match="looks 'paint' is not none, train, spectra"):
+        augment(rgb, depth, label, np.random.default_rng(0), "paint")
+
+
 def test_the_novelty_score_is_about_one_on_the_training_frames_and_high_off_them(tmp_path):
     rng = np.random.default_rng(0)
     base = rng.standard_normal((1, 256))  # a frame's description: 256 numbers (net.py describe)

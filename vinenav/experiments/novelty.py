@@ -182,7 +182,7 @@ def arguments_novelty(s: argparse.ArgumentParser) -> None:
     t = sub.add_parser("fit", help="the encoder's statistics over the training frames, beside the weights")
     t.add_argument("dataset", nargs="+", help="the DATASET folders the weights were trained on")
     t.add_argument("--weights", help="WEIGHTS.pt (default: the packaged weights)")
-    t.add_argument("--looks", choices=["none", "train"], default="train", help="the looks the weights were trained "
+    t.add_argument("--looks", choices=["none", "train", "spectra"], default="train", help="the looks the weights were trained "
                    "with (vinenav train --looks; default train)")
     t.add_argument("--max-frames", type=int, default=40, help="frames of each dataset (evenly spread; default 40)")
     t.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")

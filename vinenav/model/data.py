@@ -149,13 +149,14 @@ def degrade(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def augment(rgb: np.ndarray, depth_mm: np.ndarray, label: np.ndarray, rng: np.random.Generator,
             looks: str = "none"):
     """One training sample's augmentation (numpy, uint8/uint16 in and out); ``looks="train"``
-    first draws a new look for it (model/style.py: texture, style, another camera's pipeline)."""
-    if looks == "train":
-        from vinenav.model.style import TRAIN_LOOKS, new_look
+    first draws a new look for it (model/style.py: texture, style, another camera's pipeline),
+    ``looks="spectra"`` those and photographs' spectra."""
+    if looks != "none":
+        from vinenav.model.style import LOOK_SETS, new_look
 
-        rgb, depth_mm, label = new_look(rgb, depth_mm, label, rng, TRAIN_LOOKS)
-    elif looks != "none":
-        raise ValueError(f"looks {looks!r} is not none or train")
+        if looks not in LOOK_SETS:
+            raise ValueError(f"looks {looks!r} is not none, {', '.join(LOOK_SETS)}")
+        rgb, depth_mm, label = new_look(rgb, depth_mm, label, rng, LOOK_SETS[looks])
     if rng.random() < GEOMETRY_P:
         h, w = rgb.shape[:2]
         H = camera_homography(w, h, rng.uniform(*PITCH_DEG), rng.uniform(-ROLL_DEG, ROLL_DEG),

@@ -12,6 +12,10 @@ has its own tone curve, sharpening and noise. Three kinds of change, each drawn 
 - **style** (``random_convolution``, ``colour_statistics``): a random convolution of the image
   blended with it (Xu et al., ICLR 2021: random convolutions keep shapes and change local
   texture and colour), tone curves per channel, hue and saturation;
+- **spectra of photographs** (``amplitude_mix``): the image's Fourier amplitude, per channel,
+  mixed with a photograph's while its phase (where the edges are) is kept (Xu et al., CVPR 2021,
+  "A Fourier-based framework for domain generalization"): the renders' spectra fall off far
+  faster than a real frame's; the photographs are ``SPECTRUM_PHOTOS``;
 - **camera pipelines** (``PIPELINES``): a webcam, a ZED's, a D435's colour and a phone's
   rendering of the same light: tone curve, sharpening, chroma noise, radial lens distortion and a
   rolling shutter. The two geometric effects move image, depth and label together.
@@ -36,6 +40,13 @@ PIPELINES = ("webcam", "zed", "d435", "phone")
 TRAIN_LOOKS = {"textures": ("value", "ridged", "stripes", "photo:grass", "photo:gravel"),
                "pipelines": ("webcam", "zed", "d435")}
 HELD_OUT_LOOKS = {"textures": ("cells", "photo:brick"), "pipelines": ("phone",)}
+
+# photographs whose amplitude spectra ``amplitude_mix`` lends (scikit-image's ``data``: outdoor and
+# indoor scenes and the two surface photos training draws; none of HELD_OUT_LOOKS' brick)
+SPECTRUM_PHOTOS = ("grass", "gravel", "rocket", "coffee", "chelsea", "astronaut")
+# ``--looks spectra``: the training looks and the photographs' spectra
+SPECTRA_LOOKS = {**TRAIN_LOOKS, "spectra": SPECTRUM_PHOTOS}
+LOOK_SETS = {"train": TRAIN_LOOKS, "spectra": SPECTRA_LOOKS}  # by ``vinenav train --looks``
 
 STYLE_P = 0.7  # share of training frames given a new look at all (the rest stay as rendered)
 
@@ -140,6 +151,35 @@ def random_convolution(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip((1 - a) * x + a * out, 0, 255).astype(np.uint8)
 
 
+@functools.cache
+def _spectrum(name: str, shape: tuple[int, int]) -> np.ndarray:
+    """The (h, w, 3) Fourier amplitude of scikit-image photo ``name`` resized to ``shape``, each
+    channel scaled to unit mean amplitude (a grey photo's channels are its luminance)."""
+    import skimage.data
+
+    img = getattr(skimage.data, name)().astype(np.float32)
+    img = np.repeat(img[..., None], 3, axis=2) if img.ndim == 2 else img[..., :3]
+    img = cv2.resize(img, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
+    amp = np.abs(np.fft.fft2(img, axes=(0, 1)))
+    return (amp / (amp.reshape(-1, 3).mean(0) + 1e-6)).astype(np.float32)
+
+
+def amplitude_mix(rgb: np.ndarray, rng: np.random.Generator, photos=SPECTRUM_PHOTOS,
+                  strength: tuple[float, float] = (0.1, 0.6)) -> np.ndarray:
+    """The frame's Fourier amplitude per channel mixed with a photograph's (one of ``photos``,
+    at the frame's own mean amplitude) by a share drawn from ``strength``; its phase and mean
+    colour kept: the shapes stay where they were, their texture and contrast become a photo's."""
+    x = rgb.astype(np.float32)
+    f = np.fft.fft2(x, axes=(0, 1))
+    amp, phase = np.abs(f), np.angle(f)
+    ref = _spectrum(str(rng.choice(photos)), x.shape[:2]) * amp.reshape(-1, 3).mean(0)
+    lam = float(rng.uniform(*strength))
+    mixed = (1 - lam) * amp + lam * ref
+    mixed[0, 0] = amp[0, 0]  # the mean colour is the frame's
+    out = np.real(np.fft.ifft2(mixed * np.exp(1j * phase), axes=(0, 1)))
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
 def colour_statistics(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Tone curve per channel (gamma), a hue turn and a saturation change (real frames in sun are
     far more saturated than the renders)."""
@@ -228,14 +268,16 @@ def camera_pipeline(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray, rng: 
 def new_look(rgb: np.ndarray, depth: np.ndarray, label: np.ndarray, rng: np.random.Generator,
              looks: dict = TRAIN_LOOKS, p: float = STYLE_P):
     """One frame's look, drawn: with probability ``p`` some of retexture, random convolution,
-    colour statistics and a camera pipeline of ``looks`` (uint8 RGB, uint16 depth and uint8
-    label in and out)."""
+    a photograph's spectrum (where ``looks`` has ``spectra``), colour statistics and a camera
+    pipeline of ``looks`` (uint8 RGB, uint16 depth and uint8 label in and out)."""
     if rng.random() >= p:
         return rgb, depth, label
     if rng.random() < 0.6:
         rgb = retexture(rgb, rng, looks["textures"])
     if rng.random() < 0.35:
         rgb = random_convolution(rgb, rng)
+    if looks.get("spectra") and rng.random() < 0.35:
+        rgb = amplitude_mix(rgb, rng, looks["spectra"])
     if rng.random() < 0.6:
         rgb = colour_statistics(rgb, rng)
     if rng.random() < 0.6:

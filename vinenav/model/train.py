@@ -62,7 +62,7 @@ class TrainConfig:
     threads: int = 0
     max_train_frames: int | None = None
     max_val_frames: int | None = None
-    looks: str = "none"  # "train": new looks drawn per training frame (model/style.py TRAIN_LOOKS)
+    looks: str = "none"  # "train" / "spectra": new looks drawn per training frame (model/style.py LOOK_SETS)
     negative_weight: float = 1.0  # a frame without a path weighs this many frames with one
 
 
@@ -381,9 +381,10 @@ def arguments_train(s: argparse.ArgumentParser) -> None:
     s.add_argument("--resume", metavar="LAST.pt", help="continue a run from its last.pt")
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
     s.add_argument("--max-train-frames", type=int, help="use at most this many training frames of each dataset (evenly spread)")
-    s.add_argument("--looks", choices=["none", "train"], default="none", help="train: each training frame given a "
-                   "new look in 70 %% of the draws (texture families, random convolution, colour statistics, other "
-                   "cameras' pipelines; model/style.py); none: as rendered (default)")
+    s.add_argument("--looks", choices=["none", "train", "spectra"], default="none", help="train: each training frame "
+                   "given a new look in 70 %% of the draws (texture families, random convolution, colour statistics, "
+                   "other cameras' pipelines; model/style.py); spectra: those and photographs' Fourier amplitudes; "
+                   "none: as rendered (default)")
     s.add_argument("--negative-weight", type=float, default=1.0, metavar="W",
                    help="a frame whose label has no path weighs W frames with one in the loss (default 1)")
 
