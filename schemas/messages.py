@@ -252,6 +252,9 @@ class DetectedPath(Message):
     floor: float = Field(0.0, ge=0, le=1, description="the calibration's acceptance floor: a path with p_right "
                          "below it is refused (no path)")
     slow_below: float = Field(0.0, ge=0, le=1, description="the calibration's slow-down: below it the base goes slower")
+    reason: str = Field("", max_length=400, description="why there is no path to drive: none found ('flat heatmap: "
+                        "too few confident rows', ...) or refused ('refused: the frame is unlike any the calibration "
+                        "judged ...'); empty for a path accepted")
 
     @model_validator(mode="after")
     def _check_lengths(self) -> DetectedPath:

@@ -35,6 +35,7 @@ from vinenav.autonomy.control import ControlParams, FilterParams
 from vinenav.autonomy.dgps_gate import DgpsGate, GateParams
 from vinenav.autonomy.lane_tracker import LaneTracker
 from vinenav.autonomy.path_ages import PathAges
+from vinenav.autonomy.refusals import Refusals
 from vinenav.autonomy.supervisor import (
     Action,
     Inputs,
@@ -110,6 +111,8 @@ class Navigator:
         self.auto_resume = True  # HELP ends by itself when the front camera sees the lane again
         self.path_interval_s: dict[str, float] = {}  # per camera: smoothed time between its paths
         self._last_ref: dict[str, int] = {}
+        self.refusals = Refusals()  # why each camera's last paths were not driven: told with a help request
+        self._noted: dict[str, int] = {}  # per camera: the frame stamp of the last path noted in it
         self.action = Action("track", "front")
         self.transitions: list[tuple[int, LaneState, str, str]] = []  # (stamp, state, lane, reason)
 
@@ -174,6 +177,7 @@ class Navigator:
         if cam not in self.active:
             return None
         p = paths.get(cam)
+        ok = usable(p, self.p.min_confidence)
         if p is not None and p.valid:
             last = self._last_ref.get(cam)
             if last is not None and p.ref_stamp_ns > last:
@@ -181,7 +185,11 @@ class Navigator:
                 prev = self.path_interval_s.get(cam, dt)
                 self.path_interval_s[cam] = prev + 0.3 * (dt - prev)
             self._last_ref[cam] = max(p.ref_stamp_ns, last or 0)
-        if usable(p, self.p.min_confidence):
+        if p is not None and p.ref_stamp_ns != self._noted.get(cam):  # a new frame's path (or its invalid mark)
+            self._noted[cam] = p.ref_stamp_ns
+            self.refusals.note(cam, "" if ok else p.reason or ("refused: confidence below the floor" if p.found
+                                                               else "no path found"))
+        if ok:
             self.ages.path(cam, now_ns)
             return PathObs(True, p.heading_rad, p.offset_m, p.confidence, 0.0)
         return PathObs(False, age_s=self.ages.age_s(cam, now_ns))
@@ -216,6 +224,7 @@ class Navigator:
         if mem.state != mem0.state:
             if mem.state == LaneState.HELP:
                 self.help_lane = mem0.lane + (1 if mem0.state in SWITCHING else 0)
+                mem, act = self._why(mem, act)
             self.transitions.append((now_ns, mem.state, self.plan.lane_id(mem.lane), mem.reason))
             self.rise.reset()
             if mem.state in (LaneState.TURN_OUT, LaneState.TURN_IN):
@@ -230,6 +239,14 @@ class Navigator:
                        active_cameras=list(self.active), reason=act.reason or mem.reason,
                        lane_forward=Plan.forward(self.lane_step()))
         return v, w, nav
+
+    def _why(self, mem: Memory, act: Action) -> tuple[Memory, Action]:
+        """A help request's reason with why the camera it waited on drove nothing (``Refusals``)."""
+        why = self.refusals.summary(act.camera)
+        if not why:
+            return mem, act
+        reason = f"{mem.reason}; {act.camera} camera: {why}"
+        return replace(mem, reason=reason), replace(act, reason=reason)
 
     def _set_active(self, cams: tuple[str, ...], now_ns: int) -> None:
         if self.mem.state == LaneState.HELP:

@@ -26,4 +26,4 @@ def path_message(cam: str, frame, path, depth: np.ndarray | None = None, model=N
                         confidence=float(np.clip(path.confidence, 0, 1)), found=bool(path.found), valid=True,
                         curvature_1pm=float(path.curvature),
                         p_right=None if path.p_right is None else float(np.clip(path.p_right, 0, 1)),
-                        floor=float(path.floor), slow_below=float(path.slow_below))
+                        floor=float(path.floor), slow_below=float(path.slow_below), reason=str(path.reason)[:400])

@@ -66,7 +66,9 @@ class _Perception:
         if frame.valid and age <= self.stale_s:
             return False
         self.pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
-                                            ref_stamp_ns=frame.stamp_ns, valid=False, found=False))
+                                            ref_stamp_ns=frame.stamp_ns, valid=False, found=False,
+                                            reason=f"frame {'invalid' if not frame.valid else 'stale'} "
+                                                   f"({age:.2f} s old)"))
         log.debug("%s: frame %s (age %.2f s): path marked invalid", cam, "invalid" if not frame.valid else "stale", age)
         self.processed += 1
         return True

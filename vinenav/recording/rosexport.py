@@ -195,7 +195,7 @@ def _path(b: _Bag, m) -> None:
         bev_x_m=np.array(m.bev_x_m, f64), bev_y_m=np.array(m.bev_y_m, f64), heading_rad=m.heading_rad,
         offset_m=m.offset_m, confidence=m.confidence, found=m.found, curvature_1pm=m.curvature_1pm,
         near_fraction=m.near_fraction, structure_fraction=_nan(m.structure_fraction),
-        p_right=_nan(m.p_right), floor=m.floor, slow_below=m.slow_below, valid=m.valid),
+        p_right=_nan(m.p_right), floor=m.floor, slow_below=m.slow_below, valid=m.valid, reason=m.reason),
         m.stamp_ns)
 
 

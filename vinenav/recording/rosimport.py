@@ -353,7 +353,8 @@ def path_of(msg, t_ns: int):
                         confidence=float(msg.confidence), found=bool(msg.found),
                         curvature_1pm=float(msg.curvature_1pm), near_fraction=float(msg.near_fraction),
                         structure_fraction=_opt(msg.structure_fraction), p_right=_opt(msg.p_right),
-                        floor=float(msg.floor), slow_below=float(msg.slow_below))
+                        floor=float(msg.floor), slow_below=float(msg.slow_below),
+                        reason=str(getattr(msg, "reason", "")))
 
 
 def state_of(msg, t_ns: int):

@@ -21,3 +21,4 @@ float64 p_right                 # NaN: weights without a calibration
 float64 floor
 float64 slow_below
 bool valid
+string reason                   # why there is no path to drive (none found, or refused); empty: accepted
