@@ -303,7 +303,8 @@ def _vinenav_recording(path: Path) -> None:
                                                      heading_rad=0.0125 * k, offset_m=-0.03, confidence=0.87,
                                                      curvature_1pm=0.002, near_fraction=0.25,
                                                      structure_fraction=0.125 if k % 2 else None,
-                                                     p_right=0.93 if k % 3 else None, floor=0.5, slow_below=0.8)),
+                                                     p_right=0.93 if k % 3 else None, floor=0.5, slow_below=0.8,
+                                                     reason="" if k != 2 else "flat heatmap: too few confident rows")),
                 (NAV_STATE.key(), NavState(stamp_ns=t + 6, state=LaneState.TRACK_FRONT, lane_index=0, lane_id="L1",
                                            active_cameras=["front"]))]
         for i, (key, m) in enumerate(msgs):  # each publisher's own sequence numbers, none of them 0
