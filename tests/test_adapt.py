@@ -21,7 +21,7 @@ def fake_steps(monkeypatch, tmp_path):
         return 0
 
     def annotate(mcap, field, out, camera="front", stride=1, split=None):
-        calls.append(("annotate", camera, stride))
+        calls.append(("annotate", camera, stride, mcap, field))
         from pathlib import Path
 
         Path(out).mkdir(parents=True)
@@ -137,3 +137,50 @@ def test_adapt_says_so_when_the_calibration_refuses_every_path(tmp_path, fake_st
     err = capsys.readouterr().err
     assert ("refuses every path" in err) == warned
     assert ("refuses every path" in (out / "adapted.md").read_text()) == warned
+
+
+def _drive(path, cams=("front", "back"), rtk=True):
+    """A recording holding an RTK fix and a frame of each of ``cams``."""
+    from schemas import RGBD, RGBD_TOPIC, RTK, Image, Intrinsics, RtkFix, encode
+    from vinenav.recording.mcapio import RecordingWriter
+
+    w = RecordingWriter(path)
+    intr = Intrinsics(width=8, height=6, fx=6.0, fy=6.0, cx=3.5, cy=2.5)
+    for cam in cams:
+        m = RGBD(stamp_ns=1, camera=cam, rgb=Image.from_array(np.zeros((6, 8, 3), np.uint8), "rgb8"),
+                 depth=Image.from_array(np.zeros((6, 8), np.uint16), "16UC1"), intrinsics=intr)
+        w.write(RGBD_TOPIC.key(cam=cam), encode(m), 1, 1)
+    if rtk:
+        w.write(RTK.key(), encode(RtkFix(stamp_ns=2, lat_deg=44.0, lon_deg=7.5)), 2, 2)
+    w.close()
+    return path
+
+
+def test_adapt_on_a_drive_recorded_before_annotates_it_and_drives_nothing(tmp_path, fake_steps, capsys):
+    rec, field = _drive(tmp_path / "robot.mcap"), tmp_path / "field.geojson"
+    field.write_text("{}")
+    out = tmp_path / "adapt"
+    assert ad.adapt("crt", str(out), epochs=1, recording=str(rec), field=str(field)) == 0
+    kinds = [c[0] for c in fake_steps]
+    assert kinds == ["annotate", "annotate", "train", "novelty", "calibrate-drive"]  # nothing driven
+    assert fake_steps[:2] == [("annotate", "front", 2, str(rec), str(field)), ("annotate", "back", 2, str(rec), str(field))]
+    card = (out / "adapted.md").read_text()
+    assert f"the drive recorded in {rec} (field map {field})" in card and "front 321, back 321" in card
+    assert "collect: the drive recorded in" in capsys.readouterr().out
+
+
+def test_adapt_names_what_a_recording_lacks_before_it_starts(tmp_path, fake_steps, capsys):
+    field = tmp_path / "field.geojson"
+    field.write_text("{}")
+    no_rtk = _drive(tmp_path / "cams.mcap", rtk=False)
+    front_only = _drive(tmp_path / "front.mcap", cams=("front",))
+    cases = [(str(no_rtk), None, "give the field map it was driven in (--field"),
+             (str(no_rtk), str(tmp_path / "nope.geojson"), "the field map"),
+             (str(tmp_path / "none.mcap"), str(field), "no such recording"),
+             (str(no_rtk), str(field), "has no gps/rtk (it holds cams/back/rgbd, cams/front/rgbd)"),
+             (str(front_only), str(field), "has no cams/back/rgbd")]
+    for rec, fld, problem in cases:
+        assert ad.adapt("crt", str(tmp_path / "a"), recording=rec, field=fld) == 2
+        err = capsys.readouterr().err
+        assert problem in err and err.startswith("vinenav adapt: --recording "), err
+    assert not fake_steps  # nothing collected, annotated or trained

@@ -3,6 +3,9 @@ new field, in one command.
 
 1. **collect**: the RTK collection drive down ``--lanes`` (default 1-3) with heading excursions,
    the front and back cameras recorded (``vinenav collect``; ``--robot --field F`` on the robot);
+   or ``--recording RUN.mcap --field F``: a drive recorded before (``vinenav collect --robot``, a
+   robot session's recording, a ROS bag brought in by ``vinenav import``), its RTK fixes and
+   camera frames used as they are;
 2. **annotate** each camera's frames from the RTK track and the field map (``vinenav annotate``);
 3. **fine-tune** the weights now in use (``--init``, default the packaged ones) on those frames
    for ``--epochs`` (``vinenav train``; resumable: a second run with the same ``-o`` continues
@@ -43,9 +46,7 @@ HOLD_OUT = SplitRule(rule="segment", val_fraction=0.25, segment_s=10.0)
 def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int = 4, init: str | None = None,
           size: tuple[int, int] = (320, 240), cameras: tuple[str, ...] = ("front", "back"), lr: float = 3e-4,
           robot: bool = False, field: str | None = None, threads: int = 0, calibrate: int = 0, jobs: int = 1,
-          say=print) -> int:
-    from vinenav.learning.annotate import annotate
-    from vinenav.learning.collect import collect
+          recording: str | None = None, say=print) -> int:
     from vinenav.model.infer import weights_path
     from vinenav.model.train import TrainConfig, package_weights, train
 
@@ -57,35 +58,23 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     if calibrate and not 3 <= calibrate <= 300:
         print("vinenav adapt: --calibrate must be 0 (none) or 3..300 vineyards", file=sys.stderr)
         return 2
+    if recording:
+        problem = _recording_problem(recording, field, cameras)
+        if problem:
+            print(f"vinenav adapt: --recording {problem}", file=sys.stderr)
+            return 2
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     lanes = lanes or ["L1", "L2", "L3"]
-    mcap = root / "run.mcap"
-    field_path = Path(field) if robot else root / "vineyard" / "field.geojson"
+    mcap = Path(recording) if recording else root / "run.mcap"
+    field_path = Path(field) if robot or recording else root / "vineyard" / "field.geojson"
     walls: dict[str, float] = {}
     t_all = time.monotonic()
-    # 1. the RTK drive
-    t0 = time.monotonic()
+    # 1. the RTK drive, 2. labels from the RTK track
     datasets = {cam: root / f"dataset-{cam}" for cam in cameras}
-    if all((d / "dataset.json").is_file() for d in datasets.values()):
-        say(f"[1/5] collect: done before ({', '.join(str(d) for d in datasets.values())})")
-    else:
-        say(f"[1/5] collect: the RTK drive of {vineyard}, lanes {','.join(lanes)}, cameras {','.join(cameras)}")
-        code = collect(str(mcap), vineyard, lanes, size, robot=robot, field=field, cameras=cameras)
-        if not mcap.is_file():
-            print(f"vinenav adapt: the collection wrote no recording (exit {code})", file=sys.stderr)
-            return code or 1
-        walls["collect"] = time.monotonic() - t0
-        # 2. labels from the RTK track
-        t0 = time.monotonic()
-        for cam, d in datasets.items():
-            say(f"[2/5] annotate: {cam} camera -> {d}")
-            if d.exists():
-                import shutil
-
-                shutil.rmtree(d)
-            annotate(str(mcap), str(field_path), str(d), camera=cam, stride=2, split=HOLD_OUT)
-        walls["annotate"] = time.monotonic() - t0
+    code = _drive_and_label(datasets, mcap, field_path, vineyard, lanes, size, robot, field, recording, walls, say)
+    if code:
+        return code
     # 3. fine-tuning
     t0 = time.monotonic()
     tdir = root / "train"
@@ -98,7 +87,9 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     # 4. the weights and their card
     info = package_weights(tdir / "best.pt", root / "adapted.pt")
     hist = r["history"]
-    card = _card(vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets, robot, field)
+    where = (f"the drive recorded in {recording} (field map {field})" if recording else
+             f"the robot (field map {field})" if robot else f"the simulated vineyard {vineyard}")
+    card = _card(where, vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets)
     (root / "adapted.md").write_text(card)
     (root / "adapted.json").write_text(json.dumps({"weights": info, "base": str(base), "vineyard": vineyard,
                                                    "lanes": lanes, "history": hist, "wall_s": walls}, indent=1))
@@ -114,7 +105,43 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
             return code
     total = time.monotonic() - t_all
     say(f"done: {total / 60:.1f} min in all")
-    say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
+    if robot or recording:
+        say(f"next: on the robot, FIELD={field} PERCEPTION_WEIGHTS={info['file']} vinenav up compose/robot.yaml")
+    else:
+        say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
+    return 0
+
+
+def _drive_and_label(datasets: dict[str, Path], mcap: Path, field_path: Path, vineyard, lanes, size, robot, field,
+                     recording, walls: dict[str, float], say=print) -> int:
+    """Steps 1 and 2: the RTK drive (driven now, or ``recording``) and each camera's labels from it;
+    skipped where every dataset exists."""
+    from vinenav.learning.annotate import annotate
+    from vinenav.learning.collect import collect
+
+    if all((d / "dataset.json").is_file() for d in datasets.values()):
+        say(f"[1/5] collect: done before ({', '.join(str(d) for d in datasets.values())})")
+        return 0
+    t0 = time.monotonic()
+    if recording:
+        say(f"[1/5] collect: the drive recorded in {recording} (field map {field})")
+    else:
+        cams = tuple(datasets)
+        say(f"[1/5] collect: the RTK drive of {vineyard}, lanes {','.join(lanes)}, cameras {','.join(cams)}")
+        code = collect(str(mcap), vineyard, lanes, size, robot=robot, field=field, cameras=cams)
+        if not mcap.is_file():
+            print(f"vinenav adapt: the collection wrote no recording (exit {code})", file=sys.stderr)
+            return code or 1
+        walls["collect"] = time.monotonic() - t0
+    t0 = time.monotonic()
+    for cam, d in datasets.items():
+        say(f"[2/5] annotate: {cam} camera -> {d}")
+        if d.exists():
+            import shutil
+
+            shutil.rmtree(d)
+        annotate(str(mcap), str(field_path), str(d), camera=cam, stride=2, split=HOLD_OUT)
+    walls["annotate"] = time.monotonic() - t0
     return 0
 
 
@@ -201,7 +228,27 @@ def _refuses_everywhere(weights) -> str:
             f"without --calibrate) they run with the navigator's constant floor, for this field only.")
 
 
-def _card(vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets, robot, field) -> str:
+def _recording_problem(recording: str, field: str | None, cameras) -> str:
+    """What keeps ``recording`` from being adapted on ('' when nothing): the file, the field map,
+    and the RTK fixes and camera frames that annotate labels from."""
+    from schemas import RGBD_TOPIC, RTK
+    from vinenav.recording.mcapio import recording_keys
+
+    if not field:
+        return f"{recording}: give the field map it was driven in (--field FIELD.geojson)"
+    if not Path(field).is_file():
+        return f"{recording}: the field map {field} does not exist"
+    if not Path(recording).is_file():
+        return f"{recording}: no such recording"
+    try:
+        keys, _ = recording_keys(recording)
+    except Exception as e:  # noqa: BLE001 - any reader failure is the file's
+        return f"{recording}: cannot be read as a recording ({e})"
+    missing = [k for k in (RTK.key(), *(RGBD_TOPIC.key(cam=c) for c in cameras)) if k not in keys]
+    return f"{recording}: has no {', '.join(missing)} (it holds {', '.join(keys) or 'nothing'})" if missing else ""
+
+
+def _card(where, vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets) -> str:
     import json as _json
 
     frames = {}
@@ -213,7 +260,6 @@ def _card(vineyard, lanes, cameras, size, base, cfg, hist, info, walls, datasets
             frames[cam] = "?"
     rows = "\n".join(f"| {h['epoch']} | {h['train_loss']:.4f} | {h['val_loss']:.4f} | {h['val_col_err_px']:.2f} | "
                      f"{100 * h['val_found']:.0f} % |" for h in hist)
-    where = f"the robot (field map {field})" if robot else f"the simulated vineyard {vineyard}"
     wall = ", ".join(f"{k} {v / 60:.1f} min" for k, v in walls.items())
     return f"""# Model card: `{Path(info['file']).name}` (adapted)
 
@@ -240,7 +286,8 @@ The path network fine-tuned on one RTK drive of {where} by `vinenav adapt`.
 
 def main(args) -> int:
     return adapt(args.vineyard, args.output, args.lanes, args.epochs, args.init, args.size, tuple(args.cameras),
-                 robot=args.robot, field=args.field, threads=args.threads, calibrate=args.calibrate, jobs=args.jobs)
+                 robot=args.robot, field=args.field, threads=args.threads, calibrate=args.calibrate, jobs=args.jobs,
+                 recording=args.recording)
 
 
 # ---------------------------------------------------------------------------- the command line
@@ -255,10 +302,13 @@ def arguments_adapt(s: argparse.ArgumentParser) -> None:
     s.add_argument("--size", type=cliargs.size, default=(320, 240), help="camera WIDTHxHEIGHT of the drive (simulation)")
     s.add_argument("--cameras", type=cliargs.cameras, default=["front", "back"], help="cameras to record and train on")
     s.add_argument("--robot", action="store_true", help="on the robot: record from the real drivers")
-    s.add_argument("--field", help="FIELD.geojson (required with --robot)")
+    s.add_argument("--field", help="FIELD.geojson (required with --robot and --recording)")
+    s.add_argument("--recording", metavar="RUN.mcap", help="adapt on an RTK drive recorded before (vinenav collect "
+                   "--robot, a robot session, a bag brought in by vinenav import) instead of driving one")
     s.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
-    s.add_argument("--calibrate", type=int, default=0, metavar="K", help="then calibrate the adapted weights on K "
-                   "calibration vineyards (3..300, about 100 s each on one core; default 0: uncalibrated)")
+    s.add_argument("--calibrate", type=int, default=0, metavar="K", help="calibrate the adapted weights on K "
+                   "calibration vineyards (3..300, about 100 s each on one core) instead of on the drive's held-out "
+                   "segments (default 0: on the drive)")
     s.add_argument("--jobs", type=int, default=1, metavar="N", help="with --calibrate: vineyards calibrated at once, "
                    "each in a process")
 
