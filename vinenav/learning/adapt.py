@@ -106,7 +106,8 @@ def adapt(vineyard: str, out: str, lanes: list[str] | None = None, epochs: int =
     total = time.monotonic() - t_all
     say(f"done: {total / 60:.1f} min in all")
     if robot or recording:
-        say(f"next: on the robot, FIELD={field} PERCEPTION_WEIGHTS={info['file']} vinenav up compose/robot.yaml")
+        say(f"next: on the robot, FIELD={field} PERCEPTION_WEIGHTS={info['file']} vinenav up compose/robot.yaml"
+            + (f"; a simulated drive's: vinenav navigate --vineyard SPEC --weights {info['file']}" if recording else ""))
     else:
         say(f"next: vinenav navigate --vineyard {vineyard} --lanes 1-{len(lanes)} --weights {info['file']}")
     return 0
