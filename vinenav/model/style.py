@@ -2,7 +2,7 @@
 
 The simulator's surfaces are flat colours with little texture, its skies gradients and its camera
 one pipeline; real leaves, grass, soil and bark are high-frequency textures, and every camera
-has its own tone curve, sharpening and noise. Three kinds of change, each drawn per image:
+has its own tone curve, sharpening and noise. Four kinds of change, each drawn per image:
 
 - **texture families** (``retexture``): the frame is split into its surfaces by colour (a
   rendered surface is nearly one colour, so a k-means of the colours finds them), and each
@@ -14,8 +14,9 @@ has its own tone curve, sharpening and noise. Three kinds of change, each drawn 
   texture and colour), tone curves per channel, hue and saturation;
 - **spectra of photographs** (``amplitude_mix``): the image's Fourier amplitude, per channel,
   mixed with a photograph's while its phase (where the edges are) is kept (Xu et al., CVPR 2021,
-  "A Fourier-based framework for domain generalization"): the renders' spectra fall off far
-  faster than a real frame's; the photographs are ``SPECTRUM_PHOTOS``;
+  "A Fourier-based framework for domain generalization"): a render's flat surfaces have little
+  energy at high frequencies, a photograph's much; the photographs are ``SPECTRUM_PHOTOS``
+  (``--looks spectra`` only);
 - **camera pipelines** (``PIPELINES``): a webcam, a ZED's, a D435's colour and a phone's
   rendering of the same light: tone curve, sharpening, chroma noise, radial lens distortion and a
   rolling shutter. The two geometric effects move image, depth and label together.
