@@ -3,6 +3,7 @@ the weights when the field's frames are unlike their training."""
 
 from schemas import DetectedPath, LaneState
 from vinenav.autonomy.refusals import ADVICE, Refusals, kind
+from vinenav.model.quality import NOVELTY_REFUSAL
 
 NOVEL = "refused: the frame is unlike any the calibration judged (novelty 2.41 over its ceiling 1.50)"
 LOW = "refused: p_right 0.62 below the calibrated floor 0.93"
@@ -12,7 +13,7 @@ FLAT = "flat heatmap: too few confident rows"
 def test_refusals_are_told_by_kind_with_the_newest_quoted():
     assert kind(LOW) == "refused: p_right below the calibrated floor" == kind("refused: p_right 0.10 below the "
                                                                             "calibrated floor 0.95")
-    assert kind(NOVEL) == "refused: the frame is unlike any the calibration judged"
+    assert kind(NOVEL) == "refused: the frame is unlike any the calibration judged" == NOVELTY_REFUSAL
     r = Refusals(window=10)
     assert r.summary("front") == ""
     for reason in ["", LOW, FLAT, FLAT, "refused: p_right 0.40 below the calibrated floor 0.93", FLAT]:

@@ -17,11 +17,12 @@ from __future__ import annotations
 import re
 from collections import Counter, deque
 
+from vinenav.model.quality import NOVELTY_REFUSAL
+
 WINDOW = 45  # the last 3 s of paths at 15 Hz
 # a field is "unlike the training" to the operator when at least this share of the frames refused
 # in the window were refused for their novelty
 UNLIKE_SHARE = 0.5
-NOVEL = "refused: the frame is unlike any the calibration judged"
 ADVICE = ("this field looks unlike the frames the weights were trained and calibrated on: adapt them to it "
           "(one RTK drive, `vinenav adapt`) before driving it on cameras")
 
@@ -56,7 +57,7 @@ class Refusals:
         newest = next(r for r in reversed(refused) if kind(r) == top)
         parts = [f"{n} {k}" for k, n in counts.most_common(3)]
         text = f"of its last {len(seen)} paths {len(refused)} not driven ({', '.join(parts)}; last: {newest})"
-        novel = sum(n for k, n in counts.items() if k == kind(NOVEL))
+        novel = counts.get(kind(NOVELTY_REFUSAL), 0)
         if novel >= UNLIKE_SHARE * len(refused):
             text += f"; {ADVICE}"
         return text

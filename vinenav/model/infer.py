@@ -30,6 +30,7 @@ from vinenav.model.novelty import load_for as novelty_for
 from vinenav.model.novelty import novelty_path
 from vinenav.model.path import Path, PathParams, extract_path
 from vinenav.model.quality import (
+    NOVELTY_REFUSAL,
     YAW_MISSING_DEG,
     YAW_TEST_DEG,
     Calibration,
@@ -483,7 +484,7 @@ class _Assessment:
                     path.reason = (f"refused: the turned view's path did not turn with it (off by "
                                    f"{path.features['yaw_err_deg']:.1f} deg of {YAW_TEST_DEG:g})")
                 elif cal.beyond(path.features):
-                    path.reason = (f"refused: the frame is unlike any the calibration judged (novelty "
+                    path.reason = (f"{NOVELTY_REFUSAL} (novelty "
                                    f"{path.features['novelty']:.2f} over its ceiling {reg.novelty_max:.2f})")
                 elif path.p_right < reg.floor:
                     kind = "colour-only floor" if reg is not cal else "calibrated floor"

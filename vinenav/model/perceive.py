@@ -65,11 +65,10 @@ class _Perception:
         age = (self.bus.clock.now_ns() - frame.stamp_ns) / 1e9
         if frame.valid and age <= self.stale_s:
             return False
+        why = f"frame {'invalid' if not frame.valid else 'stale'} ({age:.2f} s old)"
         self.pubs[cam].publish(DetectedPath(stamp_ns=frame.stamp_ns, frame_id="base_link", camera=cam,
-                                            ref_stamp_ns=frame.stamp_ns, valid=False, found=False,
-                                            reason=f"frame {'invalid' if not frame.valid else 'stale'} "
-                                                   f"({age:.2f} s old)"))
-        log.debug("%s: frame %s (age %.2f s): path marked invalid", cam, "invalid" if not frame.valid else "stale", age)
+                                            ref_stamp_ns=frame.stamp_ns, valid=False, found=False, reason=why))
+        log.debug("%s: %s: path marked invalid", cam, why)
         self.processed += 1
         return True
 

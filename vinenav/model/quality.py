@@ -80,6 +80,9 @@ NOVELTY_CEILING_QUANTILE = 0.995
 # calibration on one field's held-out drive meets frames nearer the training's centre than the
 # augmented training frames themselves, and would refuse frames as new as a training frame)
 NOVELTY_CEILING_MIN = 1.5
+# the reason a path beyond the ceiling is refused with (model/infer.py), its figures after it in
+# brackets; the planner tells a field unlike the training by it (autonomy/refusals.py)
+NOVELTY_REFUSAL = "refused: the frame is unlike any the calibration judged"
 
 
 def features(path, heat: np.ndarray, path_flip, heat_flip: np.ndarray | None, depth_mm: np.ndarray | None,
